@@ -1,0 +1,21 @@
+"""Check valve from the charge node into a side of the loop (MODEL.md 2.5).
+
+The poppet opens over a small pressure band above its cracking pressure instead of at a
+step (MODEL.md 7: a step makes Newton stick); the flow through the opening follows the
+smoothed orifice law. Flow only goes from the charge node into the side.
+"""
+from numba import njit
+
+from .orifice import orifice_flow
+from .smooth import clamp01
+
+
+@njit(cache=True)
+def check_valve_flow(p_up, p_down, p_crack, band, area_max, cq, dp_t):
+    """Flow [m^3/s] from ``p_up`` to ``p_down`` and (dQ/dp_up, dQ/dp_down)."""
+    dp = p_up - p_down
+    s, ds = clamp01((dp - p_crack) / band, 0.1)
+    a = area_max * s
+    q, dq, k = orifice_flow(a, dp, cq, dp_t)
+    dq_ddp = dq + k * area_max * ds / band
+    return q, dq_ddp, -dq_ddp

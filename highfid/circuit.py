@@ -1,0 +1,527 @@
+"""The closed-loop circuit: state layout, parameter packing and the assembled equations.
+
+This module alone owns the state layout (paper section 2.4: "each component either
+supplies or extracts fluid from both hydraulic lines"). Components (one module each)
+return the flows and forces they add to the nodes they touch; ``evaluate`` sums them
+into the time derivative of every state and, for the implicit integrator, into the
+Jacobian in the block form the integrator exploits:
+
+* 18 chamber pressures (9 pump, 9 motor): each couples only to its own pressure
+  (diagonal ``dg``), to the two sides, its unit's shaft angle and the swash (pump) or
+  motor speed (motor): ``bk[k, :5]`` in the columns ``PUMP_COLS`` / ``MOTOR_COLS``;
+* 12 other states with a dense Jacobian ``e``, into whose rows ``PUMP_ROWS`` /
+  ``MOTOR_ROWS`` each chamber feeds back through ``ck[k, :3]``.
+
+Sides (MODEL.md section 1): side 1 joins pump port B to motor port A, side 2 joins pump
+port A to motor port B. Pressures are absolute, SI throughout.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from . import fluid
+from .charge import charge_pump_flow
+from .check_valve import check_valve_flow
+from .flushing import flushing_flow
+from .friction import lugre
+from .lines import pressure_rate
+from .motor import piston_torque_arm, slipper_drag_force
+from .orifice import orifice_flow
+from .params import BAR, DEG, Params, Z_PISTONS
+from .piston import (bore_leakage_conductance, chamber_volume, chamber_volume_rate)
+from .pump import piston_axial_force, swash_moment_arm
+from .relief import relief_flow
+from .swash_control import (centring_spring_force, end_stop_force, spool_command,
+                            valve_openings)
+from .valve_plate import kidney_area, kidney_half_span, wrap_pi
+
+Z = Z_PISTONS
+_SIN_I = np.sin(2.0 * np.pi * np.arange(Z) / Z)   # piston i sits at theta + 2 pi i / z
+_COS_I = np.cos(2.0 * np.pi * np.arange(Z) / Z)
+
+# --- state layout --------------------------------------------------------------------
+PP0 = 0            # pump chamber pressures PP0 .. PP0 + 8 [Pa]
+PM0 = Z            # motor chamber pressures [Pa]
+N_CH = 2 * Z       # chamber states (the diagonal block)
+P1 = N_CH + 0      # side 1 pressure [Pa]
+P2 = N_CH + 1      # side 2 pressure [Pa]
+PC = N_CH + 2      # charge node pressure [Pa]
+PS1 = N_CH + 3     # servo chamber 1 pressure [Pa]
+PS2 = N_CH + 4     # servo chamber 2 pressure [Pa]
+X = N_CH + 5       # servo piston position [m]; swash angle alpha = x / arm
+V = N_CH + 6       # servo piston velocity [m/s]
+ZS = N_CH + 7      # swash friction bristle deflection [m]
+WM = N_CH + 8      # motor speed [rad/s]
+ZM = N_CH + 9      # motor friction bristle deflection [rad]
+THM = N_CH + 10    # motor shaft angle [rad]
+THP = N_CH + 11    # pump shaft angle [rad]
+N_STATE = N_CH + 12
+N_OTHER = N_STATE - N_CH
+N_PRESSURE = PS2 + 1   # states 0 .. PS2 are absolute pressures
+
+# chamber coupling columns / rows, as indices into the "other" block
+PUMP_COLS = np.array([P1, P2, THP, X, V]) - N_CH
+MOTOR_COLS = np.array([P1, P2, THM, WM, WM]) - N_CH    # 5th entry unused (zero)
+PUMP_ROWS = np.array([P1, P2, V]) - N_CH
+MOTOR_ROWS = np.array([P1, P2, WM]) - N_CH
+
+STATE_NAMES = tuple([f"pp{i}" for i in range(Z)] + [f"pm{i}" for i in range(Z)]
+                    + ["p1", "p2", "pc", "ps1", "ps2", "x", "v", "zs", "wm", "zm",
+                       "theta_m", "theta_p"])
+
+# --- inputs (time profiles evaluated at each step) -------------------------------------
+U_IFWD, U_IREV, U_TLOAD, U_WP = 0, 1, 2, 3
+N_INPUT = 4
+
+# --- auxiliary outputs ----------------------------------------------------------------
+AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
+             "q_check1", "q_check2", "q_ipor1", "q_ipor2", "q_charge_relief",
+             "q_flush1", "q_flush2", "q_leak", "q_control", "q_control_drain",
+             "q_charge_pump", "compression", "volume_rate", "spool")
+(A_QPUMP, A_QMOTOR, A_TORQUE, A_TFRIC, A_MSWASH, A_QCV1, A_QCV2, A_QR1, A_QR2, A_QCR,
+ A_QF1, A_QF2, A_QLEAK, A_QCTRL, A_QDRAIN, A_QCP, A_COMP, A_VRATE, A_SPOOL) = range(19)
+N_AUX = len(AUX_NAMES)
+
+# --- packed parameters ----------------------------------------------------------------
+_PACK = ("bl", "eps", "cq", "dpt", "pcase",
+         "p_ap", "p_r", "p_tmax", "p_vd", "p_gl", "p_m", "p_e", "p_idx",
+         "m_ap", "m_r", "m_tb", "m_vd", "m_gl", "m_m", "m_idx", "slip_k", "j",
+         "m_tc", "m_ts", "m_ws", "m_b", "m_s0", "m_s1",
+         "ak", "c", "h", "an", "phn", "w",
+         "as", "arm", "ks", "fpre", "cs", "ms", "fc", "fs", "s_s0", "s_s1", "vs0", "av",
+         "i0", "i1", "xmax", "kstop", "cstop",
+         "dc", "pcr", "gcr", "vc", "pcv", "bcv", "acv", "pip", "gip", "psh", "bsh", "af",
+         "vl", "mu",
+         "v_eps_s", "v_str_s", "w_eps_m", "x_eps", "w_stop", "w_relief")
+K = {name: i for i, name in enumerate(_PACK)}
+(K_BL, K_EPS, K_CQ, K_DPT, K_PCASE, K_PAP, K_PR, K_PTMAX, K_PVD, K_PGL, K_PM, K_PE, K_PIDX,
+ K_MAP, K_MR, K_MTB, K_MVD, K_MGL, K_MM, K_MIDX, K_SLIPK, K_J, K_MTC, K_MTS, K_MWS, K_MB,
+ K_MS0, K_MS1, K_AK, K_C, K_H, K_AN, K_PHN, K_W, K_AS, K_ARM, K_KS, K_FPRE, K_CS, K_MSRV,
+ K_FC, K_FS, K_SS0, K_SS1, K_VS0, K_AV, K_I0, K_I1, K_XMAX, K_KSTOP, K_CSTOP, K_DC, K_PCR,
+ K_GCR, K_VC, K_PCV, K_BCV, K_ACV, K_PIP, K_GIP, K_PSH, K_BSH, K_AF, K_VL, K_MU,
+ K_VEPS_S, K_VSTR_S, K_WEPS_M, K_XEPS, K_WSTOP, K_WRELIEF) = range(len(_PACK))
+
+SWASH_STRIBECK_SPEED = 1e-3
+"""Stribeck velocity [m/s] of the swash friction (fixed; the breakaway level is a parameter)."""
+
+
+def pack(prm: Params) -> np.ndarray:
+    """Flatten ``Params`` into the array the compiled kernels read (SI, derived values)."""
+    p = prm
+    a_p = math.pi * p.pump_piston_diameter ** 2 / 4.0
+    a_m = math.pi * p.motor_piston_diameter ** 2 / 4.0
+    c = 0.5 * p.cylinder_port_width
+    ms = p.servo_mass
+    vals = dict(
+        bl=p.bulk_modulus, eps=p.air_fraction,
+        cq=p.orifice_cd * math.sqrt(2.0 / p.fluid_density),
+        dpt=p.orifice_transition_pressure, pcase=p.case_pressure,
+        p_ap=a_p, p_r=p.pump_pitch_radius, p_tmax=math.tan(p.pump_max_swash_angle),
+        p_vd=p.pump_dead_volume,
+        p_gl=bore_leakage_conductance(p.pump_piston_diameter, p.pump_piston_clearance,
+                                      p.pump_piston_length, p.viscosity),
+        p_m=p.pump_piston_mass, p_e=p.pump_pivot_offset, p_idx=p.pump_plate_index,
+        m_ap=a_m, m_r=p.motor_pitch_radius, m_tb=math.tan(p.motor_swash_angle),
+        m_vd=p.motor_dead_volume,
+        m_gl=bore_leakage_conductance(p.motor_piston_diameter, p.motor_piston_clearance,
+                                      p.motor_piston_length, p.viscosity),
+        m_m=p.motor_piston_mass, m_idx=p.motor_plate_index,
+        slip_k=slipper_drag_force(p.viscosity, 1.0, p.motor_pitch_radius,
+                                  p.slipper_outer_radius, p.slipper_inner_radius,
+                                  p.slipper_film)[1],
+        j=p.motor_inertia, m_tc=p.motor_coulomb_torque,
+        m_ts=max(p.motor_breakaway_torque, 1e-6), m_ws=p.motor_stribeck_speed,
+        m_b=p.motor_viscous_friction, m_s0=p.motor_bristle_stiffness,
+        m_s1=p.motor_bristle_damping,
+        ak=p.kidney_area, c=c, h=kidney_half_span(c, p.notch_length, p.plate_lap),
+        an=p.notch_area, phn=p.notch_length, w=p.port_edge_smoothing,
+        arm=p.servo_arm, ks=p.servo_spring_rate, fpre=p.servo_spring_preload,
+        cs=p.servo_damping, ms=ms, fc=p.swash_coulomb_force,
+        fs=max(p.swash_breakaway_force, 1e-6), s_s0=p.swash_bristle_stiffness,
+        s_s1=2.0 * 0.7 * math.sqrt(p.swash_bristle_stiffness * ms),
+        vs0=p.servo_dead_volume, av=p.control_orifice_area,
+        i0=p.solenoid_threshold_current, i1=p.solenoid_full_current,
+        xmax=p.servo_arm * p.pump_max_swash_angle, kstop=p.end_stop_stiffness,
+        cstop=p.end_stop_damping,
+        dc=p.charge_displacement, pcr=p.charge_relief_pressure, gcr=p.charge_relief_gradient,
+        vc=p.charge_volume, pcv=p.check_cracking_pressure, bcv=p.check_open_band,
+        acv=p.check_area, pip=p.ipor_pressure, gip=p.ipor_gradient,
+        psh=p.shuttle_shift_pressure, bsh=p.shuttle_band, af=p.flushing_area,
+        vl=p.line_volume, mu=p.viscosity,
+        v_eps_s=1e-5, v_str_s=SWASH_STRIBECK_SPEED, w_eps_m=1e-3, x_eps=2e-5,
+        w_stop=2e-6, w_relief=0.2 * BAR)
+    vals["as"] = p.servo_area
+    out = np.empty(len(_PACK))
+    for name, i in K.items():
+        out[i] = vals[name]
+    return out
+
+
+@njit(cache=True)
+def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
+    """Time derivative ``f`` of the state ``y`` under inputs ``u``; Jacobian blocks if ``jac``.
+
+    y: state (layout above); u: inputs (U_*); P: packed parameters (``pack``).
+    f: out, dy/dt. dg, bk, ck, e: out, Jacobian blocks (see module docstring).
+    aux: out, auxiliary outputs (AUX_NAMES), always filled.
+    """
+    pcase = P[K_PCASE]
+    bl = P[K_BL]
+    eps = P[K_EPS]
+    cq = P[K_CQ]
+    dpt = P[K_DPT]
+    ak = P[K_AK]
+    cc = P[K_C]
+    hh = P[K_H]
+    an = P[K_AN]
+    phn = P[K_PHN]
+    ww = P[K_W]
+    p1 = y[P1]
+    p2 = y[P2]
+    pc = y[PC]
+    ps1 = y[PS1]
+    ps2 = y[PS2]
+    x = y[X]
+    v = y[V]
+    wm = y[WM]
+    wp = u[U_WP]
+    if jac:
+        e[:, :] = 0.0
+    two_pi_z = 2.0 * math.pi / Z
+
+    # side accumulators: net flow into side 1 / side 2 and their partials
+    net1 = 0.0
+    net2 = 0.0
+    dn1_dp1 = 0.0
+    dn1_dp2 = 0.0
+    dn2_dp1 = 0.0
+    dn2_dp2 = 0.0
+    dn1_dthp = 0.0
+    dn2_dthp = 0.0
+    dn1_dthm = 0.0
+    dn2_dthm = 0.0
+    leak = 0.0
+    comp = 0.0
+    vrate = 0.0
+
+    # ---------------- pump rotating group (9 chambers) --------------------------------
+    arm = P[K_ARM]
+    alpha = x / arm
+    tan_a = math.tan(alpha)
+    sec2 = 1.0 + tan_a * tan_a
+    adot = v / arm
+    a_p = P[K_PAP]
+    rr = P[K_PR]
+    ee = P[K_PE]
+    gl = P[K_PGL]
+    mp = P[K_PM]
+    thp = y[THP]
+    s0 = math.sin(thp)
+    c0 = math.cos(thp)
+    moment = 0.0
+    dm_da = 0.0
+    dm_dth = 0.0
+    q_pump = 0.0
+    for i in range(Z):
+        k = PP0 + i
+        si = _SIN_I[i]
+        ci = _COS_I[i]
+        sin_t = s0 * ci + c0 * si
+        cos_t = c0 * ci - s0 * si
+        th_i = thp + two_pi_z * i
+        psi_a = wrap_pi(th_i - P[K_PIDX])
+        psi_b = wrap_pi(th_i - math.pi - P[K_PIDX])
+        a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
+        a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
+        p = y[k]
+        # pump port A is side 2, port B is side 1; flows are into the chamber
+        q_a, g_a, k_a = orifice_flow(a_a, p2 - p, cq, dpt)
+        q_b, g_b, k_b = orifice_flow(a_b, p1 - p, cq, dpt)
+        q_l = gl * (p - pcase)
+        vol = chamber_volume(P[K_PVD], a_p, rr, ee, tan_a, P[K_PTMAX], sin_t)
+        dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
+        net = q_a + q_b - q_l - dvol
+        b, db = fluid.bulk_modulus(p, bl, eps)
+        f[k] = b / vol * net
+        net1 -= q_b
+        net2 -= q_a
+        q_pump -= q_b
+        leak += q_l
+        comp += net
+        vrate += dvol
+        fz, dfz_dtan = piston_axial_force(a_p, p - pcase, mp, rr, tan_a, sin_t, wp)
+        marm = swash_moment_arm(rr, ee, sin_t, sec2)
+        moment += fz * marm
+        if jac:
+            bv = b / vol
+            dg[k] = (db * net + b * (-g_a - g_b - gl)) / vol
+            dv_dth = a_p * rr * cos_t * tan_a
+            ddv_dth = a_p * (rr * cos_t * sec2 * adot - rr * sin_t * tan_a * wp)
+            bk[k, 0] = bv * g_b
+            bk[k, 1] = bv * g_a
+            bk[k, 2] = bv * (k_a * da_a + k_b * da_b - ddv_dth) - bv * net / vol * dv_dth
+            dv_da = a_p * (rr * sin_t - ee) * sec2
+            ddv_da = a_p * ((rr * sin_t - ee) * 2.0 * sec2 * tan_a * adot
+                            + rr * cos_t * sec2 * wp)
+            bk[k, 3] = (-bv * ddv_da - bv * net / vol * dv_da) / arm
+            bk[k, 4] = -bv * a_p * (rr * sin_t - ee) * sec2 / arm
+            ck[k, 0] = g_b
+            ck[k, 1] = g_a
+            ck[k, 2] = a_p * marm
+            dn1_dp1 -= g_b
+            dn2_dp2 -= g_a
+            dn1_dthp -= k_b * da_b
+            dn2_dthp -= k_a * da_a
+            dm_da += dfz_dtan * sec2 * marm + fz * (rr * sin_t - ee) * 2.0 * sec2 * tan_a
+            dm_dth += mp * rr * tan_a * wp * wp * cos_t * marm + fz * rr * cos_t * sec2
+
+    # ---------------- motor rotating group (9 chambers) -------------------------------
+    a_m = P[K_MAP]
+    rm = P[K_MR]
+    tb = P[K_MTB]
+    glm = P[K_MGL]
+    mm = P[K_MM]
+    thm = y[THM]
+    s0 = math.sin(thm)
+    c0 = math.cos(thm)
+    torque = 0.0
+    dt_dw = 0.0
+    dt_dth = 0.0
+    q_motor = 0.0
+    for i in range(Z):
+        k = PM0 + i
+        si = _SIN_I[i]
+        ci = _COS_I[i]
+        sin_t = s0 * ci + c0 * si
+        cos_t = c0 * ci - s0 * si
+        th_i = thm + two_pi_z * i
+        psi_a = wrap_pi(th_i - P[K_MIDX])
+        psi_b = wrap_pi(th_i - math.pi - P[K_MIDX])
+        a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
+        a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
+        p = y[k]
+        # motor port A is side 1, port B is side 2
+        q_a, g_a, k_a = orifice_flow(a_a, p1 - p, cq, dpt)
+        q_b, g_b, k_b = orifice_flow(a_b, p2 - p, cq, dpt)
+        q_l = glm * (p - pcase)
+        vol = chamber_volume(P[K_MVD], a_m, rm, 0.0, tb, tb, sin_t)
+        dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
+        net = q_a + q_b - q_l - dvol
+        b, db = fluid.bulk_modulus(p, bl, eps)
+        f[k] = b / vol * net
+        net1 -= q_a
+        net2 -= q_b
+        q_motor += q_a
+        leak += q_l
+        comp += net
+        vrate += dvol
+        fz, _ = piston_axial_force(a_m, p - pcase, mm, rm, tb, sin_t, wm)
+        tarm = piston_torque_arm(rm, tb, cos_t)
+        torque += fz * tarm
+        if jac:
+            bv = b / vol
+            dg[k] = (db * net + b * (-g_a - g_b - glm)) / vol
+            dv_dth = a_m * rm * cos_t * tb
+            ddv_dth = -a_m * rm * sin_t * tb * wm
+            bk[k, 0] = bv * g_a
+            bk[k, 1] = bv * g_b
+            bk[k, 2] = bv * (k_a * da_a + k_b * da_b - ddv_dth) - bv * net / vol * dv_dth
+            bk[k, 3] = -bv * a_m * rm * cos_t * tb
+            bk[k, 4] = 0.0
+            ck[k, 0] = g_a
+            ck[k, 1] = g_b
+            ck[k, 2] = a_m * tarm
+            dn1_dp1 -= g_a
+            dn2_dp2 -= g_b
+            dn1_dthm -= k_a * da_a
+            dn2_dthm -= k_b * da_b
+            dt_dw += 2.0 * mm * rm * tb * wm * sin_t * tarm
+            dt_dth += mm * rm * tb * wm * wm * cos_t * tarm - fz * rm * tb * sin_t
+    torque -= Z * rm * P[K_SLIPK] * wm
+    dt_dw -= Z * rm * P[K_SLIPK]
+
+    # ---------------- valves on the sides ---------------------------------------------
+    q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt)
+    q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt)
+    q_r1, dr1 = relief_flow(p1 - pcase, P[K_PIP], P[K_GIP], P[K_WRELIEF])
+    q_r2, dr2 = relief_flow(p2 - pcase, P[K_PIP], P[K_GIP], P[K_WRELIEF])
+    # flushing: side 2 drains when p1 - p2 exceeds the shift, side 1 when p2 - p1 does
+    q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt)
+    q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt)
+    net1 += q_cv1 - q_r1 + q_r2 - q_f1
+    net2 += q_cv2 + q_r1 - q_r2 - q_f2
+    vl = P[K_VL]
+    b1, db1 = fluid.bulk_modulus(p1, bl, eps)
+    b2, db2 = fluid.bulk_modulus(p2, bl, eps)
+    f[P1] = b1 / vl * net1
+    f[P2] = b2 / vl * net2
+    comp += net1 + net2
+
+    # ---------------- charge circuit and swash control ---------------------------------
+    q_cp = charge_pump_flow(P[K_DC], wp)
+    q_cr, dcr = relief_flow(pc - pcase, P[K_PCR], P[K_GCR], P[K_WRELIEF])
+    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_I0], P[K_I1])
+    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_AV])
+    q_s1, g_s1, _ = orifice_flow(a_s1, pc - ps1, cq, dpt)
+    q_d1, g_d1, _ = orifice_flow(a_d1, ps1 - pcase, cq, dpt)
+    q_s2, g_s2, _ = orifice_flow(a_s2, pc - ps2, cq, dpt)
+    q_d2, g_d2, _ = orifice_flow(a_d2, ps2 - pcase, cq, dpt)
+    netc = q_cp - q_cr - q_cv1 - q_cv2 - q_s1 - q_s2
+    bc, dbc = fluid.bulk_modulus(pc, bl, eps)
+    f[PC] = bc / P[K_VC] * netc
+    comp += netc
+    a_s = P[K_AS]
+    vs1 = P[K_VS0] + a_s * (P[K_XMAX] + x)   # chamber 1 is smallest at x = -x_max
+    vs2 = P[K_VS0] + a_s * (P[K_XMAX] - x)
+    nets1 = q_s1 - q_d1 - a_s * v
+    nets2 = q_s2 - q_d2 + a_s * v
+    bs1, dbs1 = fluid.bulk_modulus(ps1, bl, eps)
+    bs2, dbs2 = fluid.bulk_modulus(ps2, bl, eps)
+    f[PS1] = bs1 / vs1 * nets1
+    f[PS2] = bs2 / vs2 * nets2
+    comp += nets1 + nets2
+
+    msrv = P[K_MSRV]
+    f_spring, dfs_dx = centring_spring_force(x, P[K_KS], P[K_FPRE], P[K_XEPS])
+    f_stop, dst_dx, dst_dv = end_stop_force(x, v, P[K_XMAX], P[K_KSTOP], P[K_CSTOP], P[K_WSTOP])
+    zr_s, dzs_dv, dzs_dz, f_fr, dfr_dv, dfr_dz = lugre(
+        v, y[ZS], P[K_FC], P[K_FS], P[K_VSTR_S], P[K_SS0], P[K_SS1], 0.0, P[K_VEPS_S])
+    force = (a_s * (ps1 - ps2) + f_spring - P[K_CS] * v - f_fr + moment / arm + f_stop)
+    f[X] = v
+    f[V] = force / msrv
+    f[ZS] = zr_s
+
+    zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = lugre(
+        wm, y[ZM], P[K_MTC], P[K_MTS], P[K_MWS], P[K_MS0], P[K_MS1], P[K_MB], P[K_WEPS_M])
+    jm = P[K_J]
+    f[WM] = (torque - t_fr - u[U_TLOAD]) / jm
+    f[ZM] = zr_m
+    f[THM] = wm
+    f[THP] = wp
+
+    aux[A_QPUMP] = q_pump
+    aux[A_QMOTOR] = q_motor
+    aux[A_TORQUE] = torque
+    aux[A_TFRIC] = t_fr
+    aux[A_MSWASH] = moment
+    aux[A_QCV1] = q_cv1
+    aux[A_QCV2] = q_cv2
+    aux[A_QR1] = q_r1
+    aux[A_QR2] = q_r2
+    aux[A_QCR] = q_cr
+    aux[A_QF1] = q_f1
+    aux[A_QF2] = q_f2
+    aux[A_QLEAK] = leak
+    aux[A_QCTRL] = q_s1 + q_s2
+    aux[A_QDRAIN] = q_d1 + q_d2
+    aux[A_QCP] = q_cp
+    aux[A_COMP] = comp
+    aux[A_VRATE] = vrate
+    aux[A_SPOOL] = y_sp
+
+    if not jac:
+        return
+    # ---------------- Jacobian of the "other" block ------------------------------------
+    o1 = P1 - N_CH
+    o2 = P2 - N_CH
+    oc = PC - N_CH
+    os1 = PS1 - N_CH
+    os2 = PS2 - N_CH
+    ox = X - N_CH
+    ov = V - N_CH
+    ozs = ZS - N_CH
+    ow = WM - N_CH
+    ozm = ZM - N_CH
+    otm = THM - N_CH
+    otp = THP - N_CH
+    # side 1: net1 = sum(chambers) + q_cv1 - q_r1 + q_r2 - q_f1
+    dn1_dp1 += dcv1_d1 - dr1 - df1_dl
+    dn1_dp2 += dr2 - df1_dh
+    dn2_dp2 += dcv2_d2 - dr2 - df2_dl
+    dn2_dp1 += dr1 - df2_dh
+    _, e[o1, o1] = pressure_rate(b1, db1, vl, net1, dn1_dp1)
+    e[o1, o2] = b1 / vl * dn1_dp2
+    e[o1, oc] = b1 / vl * dcv1_dc
+    e[o1, otp] = b1 / vl * dn1_dthp
+    e[o1, otm] = b1 / vl * dn1_dthm
+    _, e[o2, o2] = pressure_rate(b2, db2, vl, net2, dn2_dp2)
+    e[o2, o1] = b2 / vl * dn2_dp1
+    e[o2, oc] = b2 / vl * dcv2_dc
+    e[o2, otp] = b2 / vl * dn2_dthp
+    e[o2, otm] = b2 / vl * dn2_dthm
+    # charge node
+    vc = P[K_VC]
+    _, e[oc, oc] = pressure_rate(bc, dbc, vc, netc, -dcr - dcv1_dc - dcv2_dc - g_s1 - g_s2)
+    e[oc, o1] = -bc / vc * dcv1_d1
+    e[oc, o2] = -bc / vc * dcv2_d2
+    e[oc, os1] = bc / vc * g_s1
+    e[oc, os2] = bc / vc * g_s2
+    # servo chambers
+    _, e[os1, os1] = pressure_rate(bs1, dbs1, vs1, nets1, -g_s1 - g_d1)
+    e[os1, oc] = bs1 / vs1 * g_s1
+    e[os1, ox] = -bs1 * nets1 / (vs1 * vs1) * a_s
+    e[os1, ov] = -bs1 / vs1 * a_s
+    _, e[os2, os2] = pressure_rate(bs2, dbs2, vs2, nets2, -g_s2 - g_d2)
+    e[os2, oc] = bs2 / vs2 * g_s2
+    e[os2, ox] = bs2 * nets2 / (vs2 * vs2) * a_s
+    e[os2, ov] = bs2 / vs2 * a_s
+    # servo piston
+    e[ox, ov] = 1.0
+    e[ov, os1] = a_s / msrv
+    e[ov, os2] = -a_s / msrv
+    e[ov, ox] = (dfs_dx + dst_dx + dm_da / (arm * arm)) / msrv
+    e[ov, ov] = (-P[K_CS] - dfr_dv + dst_dv) / msrv
+    e[ov, ozs] = -dfr_dz / msrv
+    e[ov, otp] = dm_dth / arm / msrv
+    e[ozs, ov] = dzs_dv
+    e[ozs, ozs] = dzs_dz
+    # motor shaft
+    e[ow, ow] = (dt_dw - dtf_dw) / jm
+    e[ow, ozm] = -dtf_dz / jm
+    e[ow, otm] = dt_dth / jm
+    e[ozm, ow] = dzm_dw
+    e[ozm, ozm] = dzm_dz
+    e[otm, ow] = 1.0
+    # scale the chamber -> other couplings into derivatives of f
+    for k in range(N_CH):
+        ck[k, 0] *= b1 / vl
+        ck[k, 1] *= b2 / vl
+    for k in range(PP0, PP0 + Z):
+        ck[k, 2] *= 1.0 / (arm * msrv)
+    for k in range(PM0, PM0 + Z):
+        ck[k, 2] *= 1.0 / jm
+
+
+def rhs(y, u, P):
+    """dy/dt as a new array (Python convenience around ``evaluate``)."""
+    f = np.zeros(N_STATE)
+    _scratch_eval(y, u, P, f, False)
+    return f
+
+
+def dense_jacobian(y, u, P):
+    """The full N_STATE x N_STATE Jacobian assembled from the blocks of ``evaluate``."""
+    f = np.zeros(N_STATE)
+    dg, bk, ck, e = _scratch_eval(y, u, P, f, True)
+    jm = np.zeros((N_STATE, N_STATE))
+    jm[N_CH:, N_CH:] = e
+    for k in range(N_CH):
+        jm[k, k] = dg[k]
+        cols = PUMP_COLS if k < PM0 else MOTOR_COLS
+        rows = PUMP_ROWS if k < PM0 else MOTOR_ROWS
+        for c in range(5):
+            jm[k, N_CH + cols[c]] += bk[k, c] if not (k >= PM0 and c == 4) else 0.0
+        for r in range(3):
+            jm[N_CH + rows[r], k] += ck[k, r]
+    return jm
+
+
+def _scratch_eval(y, u, P, f, jac):
+    dg = np.zeros(N_CH)
+    bk = np.zeros((N_CH, 5))
+    ck = np.zeros((N_CH, 3))
+    e = np.zeros((N_OTHER, N_OTHER))
+    aux = np.zeros(N_AUX)
+    evaluate(np.asarray(y, float), np.asarray(u, float), P, f, dg, bk, ck, e, jac, aux)
+    return dg, bk, ck, e

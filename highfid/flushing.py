@@ -1,0 +1,25 @@
+"""Shuttle / loop-flushing valve (MODEL.md 2.7, paper table 3: shifts at 10 bar).
+
+The shuttle spool is pushed by the two side pressures against centring springs; once
+the difference exceeds the shift pressure (over a band, the spring gradient) it
+connects the low side to case through the flushing orifice, so hot oil leaves the loop
+and the charge pump replaces it. Spool position is taken as algebraic (its dynamics are
+far faster than the loop's).
+"""
+from numba import njit
+
+from .orifice import orifice_flow
+from .smooth import clamp01
+
+
+@njit(cache=True)
+def flushing_flow(p_high, p_low, p_case, p_shift, band, area_max, cq, dp_t):
+    """Flow [m^3/s] from the low side to case while ``p_high - p_low`` exceeds the shift.
+
+    Returns (Q, dQ/dp_high, dQ/dp_low); p_high / p_low are the two sides as seen by one
+    half of the spool (call it once for each direction).
+    """
+    s, ds = clamp01((p_high - p_low - p_shift) / band, 0.05)
+    q, dq, k = orifice_flow(area_max * s, p_low - p_case, cq, dp_t)
+    dq_ds = k * area_max * ds / band
+    return q, dq_ds, dq - dq_ds

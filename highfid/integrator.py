@@ -1,0 +1,222 @@
+"""Stiff implicit integrator: variable-step BDF2 with full Newton, compiled with numba.
+
+The chambers are microsecond-stiff (orifice conductance over a few cm^3 of oil), so an
+explicit method would need steps below 1e-7 s (MODEL.md 7). BDF2 is A-stable; its
+variable-step form (ratio w = h_n / h_{n-1}, Hairer-Wanner II, III.5) is
+
+    y_{n+1} - (1+w)^2/(1+2w) y_n + w^2/(1+2w) y_{n-1} = h (1+w)/(1+2w) f(y_{n+1}).
+
+Each step is solved by Newton's method with the analytic Jacobian, which is refreshed
+at every iteration (the orifice law is too nonlinear for a frozen one, MODEL.md 7).
+The linear system is solved by block elimination: the 18 chamber equations have a
+diagonal block, so a Schur complement reduces every solve to a dense 12 x 12 system
+(``circuit`` module docstring). A step whose Newton iteration has not converged within
+``max_iter`` is never accepted: it is retried with a quarter of the step, and below
+``h_min`` the run stops with an error status that ``simulate`` turns into an exception.
+"""
+import numpy as np
+from numba import njit
+
+from .circuit import (MOTOR_COLS, MOTOR_ROWS, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE,
+                      N_AUX, PM0, PUMP_COLS, PUMP_ROWS, Z, evaluate)
+
+STATUS_OK = 0
+STATUS_NEWTON_FAILED = 1
+STATUS_NONFINITE = 2
+
+P_MIN = 1.0e3
+"""Vapour pressure [Pa]: a volume whose pressure would fall below it cavitates and is
+held there (vapour fills the rest); Newton iterates are projected onto p >= P_MIN and a
+component held at the bound does not count against convergence."""
+
+# stats layout
+S_STEPS, S_ITERS, S_MAX_ITERS, S_REJECTED, S_STATUS, S_T_FAIL = range(6)
+N_STATS = 6
+
+
+@njit(cache=True)
+def inputs_at(prof, t, u):
+    """Interpolate the input profiles (row 0 times, rows 1.. values) at time t."""
+    for j in range(N_INPUT):
+        u[j] = np.interp(t, prof[0], prof[j + 1])
+
+
+@njit(cache=True)
+def solve_dense(a, b):
+    """Solve a x = b in place (Gaussian elimination, partial pivoting); returns x in b."""
+    n = b.size
+    for col in range(n):
+        piv = col
+        big = abs(a[col, col])
+        for r in range(col + 1, n):
+            if abs(a[r, col]) > big:
+                big = abs(a[r, col])
+                piv = r
+        if piv != col:
+            for c in range(n):
+                tmp = a[col, c]
+                a[col, c] = a[piv, c]
+                a[piv, c] = tmp
+            tmp = b[col]
+            b[col] = b[piv]
+            b[piv] = tmp
+        d = a[col, col]
+        for r in range(col + 1, n):
+            m = a[r, col] / d
+            if m != 0.0:
+                for c in range(col + 1, n):
+                    a[r, c] -= m * a[col, c]
+                b[r] -= m * b[col]
+    for r in range(n - 1, -1, -1):
+        s = b[r]
+        for c in range(r + 1, n):
+            s -= a[r, c] * b[c]
+        b[r] = s / a[r, r]
+
+
+@njit(cache=True)
+def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
+    """Solve (I - gamma J) dy = -res by Schur elimination of the diagonal chamber block."""
+    for r in range(N_OTHER):
+        for c in range(N_OTHER):
+            s_mat[r, c] = -gamma * e[r, c]
+        s_mat[r, r] += 1.0
+        ro[r] = -res[N_CH + r]
+    for k in range(N_CH):
+        dm = 1.0 - gamma * dg[k]
+        rc = -res[k]
+        if k < PM0:
+            cols = PUMP_COLS
+            rows = PUMP_ROWS
+        else:
+            cols = MOTOR_COLS
+            rows = MOTOR_ROWS
+        for r in range(3):
+            cr = -gamma * ck[k, r] / dm
+            ro[rows[r]] -= cr * rc
+            for c in range(5):
+                s_mat[rows[r], cols[c]] -= cr * (-gamma * bk[k, c])
+    solve_dense(s_mat, ro)
+    for r in range(N_OTHER):
+        dy[N_CH + r] = ro[r]
+    for k in range(N_CH):
+        dm = 1.0 - gamma * dg[k]
+        cols = PUMP_COLS if k < PM0 else MOTOR_COLS
+        s = -res[k]
+        for c in range(5):
+            s += gamma * bk[k, c] * ro[cols[c]]
+        dy[k] = s / dm
+
+
+@njit(cache=True)
+def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
+              y_out, stats, y_fail):
+    """Integrate from ``y0`` at ``t0`` to ``t_end``; states at ``t_out`` go to ``y_out``.
+
+    atol: per-state absolute Newton tolerance; rtol: relative tolerance. A step is
+    converged when max_i |dy_i| / (atol_i + rtol |y_i|) <= 1. ``stats`` receives the
+    counters (S_*); on failure ``y_fail`` holds the last state tried.
+    """
+    n = N_STATE
+    f = np.zeros(n)
+    dg = np.zeros(N_CH)
+    bk = np.zeros((N_CH, 5))
+    ck = np.zeros((N_CH, 3))
+    e = np.zeros((N_OTHER, N_OTHER))
+    aux = np.zeros(N_AUX)
+    res = np.zeros(n)
+    dy = np.zeros(n)
+    s_mat = np.zeros((N_OTHER, N_OTHER))
+    ro = np.zeros(N_OTHER)
+    u = np.zeros(N_INPUT)
+    y_n = y0.copy()
+    y_nm1 = y0.copy()
+    y = y0.copy()
+    psi = np.zeros(n)
+    t = t0
+    h_prev = 0.0
+    h = h_max * 0.25
+    first = True
+    j = 0
+    n_out = t_out.size
+    while j < n_out and t_out[j] <= t0:
+        y_out[j, :] = y0
+        j += 1
+    for q in range(N_STATS):
+        stats[q] = 0.0
+    while t < t_end - 1e-14:
+        if h > t_end - t:
+            h = t_end - t
+        if first:
+            a1 = 1.0
+            a2 = 0.0
+            bb = 1.0
+            w = 0.0
+        else:
+            w = h / h_prev
+            a1 = (1.0 + w) ** 2 / (1.0 + 2.0 * w)
+            a2 = -w * w / (1.0 + 2.0 * w)
+            bb = (1.0 + w) / (1.0 + 2.0 * w)
+        gamma = h * bb
+        t1 = t + h
+        inputs_at(prof, t1, u)
+        for i in range(n):
+            psi[i] = a1 * y_n[i] + a2 * y_nm1[i]
+            y[i] = y_n[i] + w * (y_n[i] - y_nm1[i])
+        for i in range(N_PRESSURE):
+            if y[i] < P_MIN:
+                y[i] = P_MIN
+        converged = False
+        finite = True
+        it = 0
+        while it < max_iter:
+            it += 1
+            evaluate(y, u, P, f, dg, bk, ck, e, True, aux)
+            for i in range(n):
+                res[i] = y[i] - psi[i] - gamma * f[i]
+            newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro)
+            err = 0.0
+            for i in range(n):
+                y_old = y[i]
+                y[i] += dy[i]
+                if i < N_PRESSURE and y[i] < P_MIN:
+                    y[i] = P_MIN
+                r = abs(y[i] - y_old) / (atol[i] + rtol * abs(y[i]))
+                if not (r < 1e300):
+                    finite = False
+                if r > err:
+                    err = r
+            if not finite:
+                break
+            if err <= 1.0:
+                converged = True
+                break
+        stats[S_ITERS] += it
+        if it > stats[S_MAX_ITERS]:
+            stats[S_MAX_ITERS] = it
+        if converged:
+            while j < n_out and t_out[j] <= t1 + 1e-14:
+                s = (t_out[j] - t) / h
+                for i in range(n):
+                    y_out[j, i] = y_n[i] + s * (y[i] - y_n[i])
+                j += 1
+            for i in range(n):
+                y_nm1[i] = y_n[i]
+                y_n[i] = y[i]
+            h_prev = h
+            t = t1
+            first = False
+            stats[S_STEPS] += 1
+            h = min(2.0 * h, h_max)
+        else:
+            stats[S_REJECTED] += 1
+            h *= 0.25
+            if h < h_min:
+                stats[S_STATUS] = STATUS_NEWTON_FAILED if finite else STATUS_NONFINITE
+                stats[S_T_FAIL] = t1
+                y_fail[:] = y
+                return
+    while j < n_out:
+        y_out[j, :] = y_n
+        j += 1
+    stats[S_STATUS] = STATUS_OK

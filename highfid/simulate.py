@@ -1,0 +1,199 @@
+"""``simulate(params, scenario) -> Result``: run the high-fidelity model of one scenario.
+
+The run is the compiled BDF2 integration of ``circuit.evaluate`` (``integrator``); the
+result's signals are the states at the output times plus the flows, torque and moment
+re-evaluated from them, converted to the units in the column names.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from . import circuit as C
+from . import integrator as I
+from .params import BAR, DEG, Params, RPM
+
+
+class SimulationError(RuntimeError):
+    """A run that failed: a non-finite state or a step whose Newton iteration diverged."""
+
+    def __init__(self, message, t=None, state=None):
+        super().__init__(message)
+        self.t = t
+        self.state = state
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """Integrator settings. dt is the largest step [s]; MODEL.md 7 sets it by port timing."""
+
+    dt: float = 2e-5
+    dt_min: float = 1e-9
+    max_iter: int = 30
+    rtol: float = 1e-5
+    atol_pressure: float = 500.0
+    atol_position: float = 1e-8
+    atol_velocity: float = 1e-6
+    atol_speed: float = 1e-4
+    atol_angle: float = 1e-9
+
+    def atol(self) -> np.ndarray:
+        a = np.full(C.N_STATE, self.atol_pressure)
+        a[C.X] = self.atol_position
+        a[C.ZS] = self.atol_position * 0.1
+        a[C.V] = self.atol_velocity
+        a[C.WM] = self.atol_speed
+        a[C.ZM] = self.atol_angle
+        a[C.THM] = self.atol_angle
+        a[C.THP] = self.atol_angle
+        return a
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class Result:
+    """Outcome of one run: ``signals`` indexed by time [s], plus solver statistics."""
+
+    signals: pd.DataFrame
+    params: Params
+    scenario: object
+    stats: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+    states: np.ndarray | None = None
+
+
+def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
+                  side_dp: float = 0.0) -> np.ndarray:
+    """Loop and chambers at charge pressure (the high side ``side_dp`` above), servo
+    chambers at case, swash at ``alpha`` [rad], motor at ``omega_m`` [rad/s]."""
+    y = np.zeros(C.N_STATE)
+    p_ch = prm.case_pressure + prm.charge_relief_pressure
+    y[:C.N_CH] = p_ch
+    y[C.P1] = y[C.P2] = y[C.PC] = p_ch
+    y[C.P1 if side_dp > 0 else C.P2] += abs(side_dp)
+    y[C.PS1] = y[C.PS2] = prm.case_pressure
+    y[C.X] = alpha * prm.servo_arm
+    y[C.WM] = omega_m
+    return y
+
+
+def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
+               y0: np.ndarray, settings: SolverSettings = SolverSettings()):
+    """Integrate and return (states at t_out, stats dict); raise SimulationError on failure."""
+    P = C.pack(prm)
+    y_out = np.zeros((t_out.size, C.N_STATE))
+    stats = np.zeros(I.N_STATS)
+    y_fail = np.zeros(C.N_STATE)
+    I.integrate(np.asarray(y0, float), float(t_out[0] if t_out.size else 0.0) * 0 + 0.0,
+                float(t_end), P, table, t_out, settings.dt, settings.dt_min,
+                settings.max_iter, settings.atol(), settings.rtol, y_out, stats, y_fail)
+    st = dict(steps=int(stats[I.S_STEPS]), newton_iterations=int(stats[I.S_ITERS]),
+              max_newton_iterations=int(stats[I.S_MAX_ITERS]),
+              rejected_steps=int(stats[I.S_REJECTED]))
+    status = int(stats[I.S_STATUS])
+    if status != I.STATUS_OK:
+        t_fail = float(stats[I.S_T_FAIL])
+        what = "Newton did not converge" if status == I.STATUS_NEWTON_FAILED else \
+            "the state became non-finite"
+        state = dict(zip(C.STATE_NAMES, y_fail.tolist()))
+        worst = {k: state[k] for k in ("p1", "p2", "pc", "ps1", "ps2", "x", "wm")}
+        raise SimulationError(f"simulation failed at t = {t_fail:.6f} s: {what} even at the "
+                              f"smallest step; state {worst}", t=t_fail, state=state)
+    return y_out, st
+
+
+def signals_from_states(prm: Params, table: np.ndarray, t_out: np.ndarray,
+                        y_out: np.ndarray, per_piston: bool = False) -> pd.DataFrame:
+    """Signals with units in their names, recomputed from the states at ``t_out``."""
+    P = C.pack(prm)
+    n = t_out.size
+    aux = np.zeros((n, C.N_AUX))
+    _aux_rows(y_out, t_out, table, P, aux)
+    to_bar = lambda pa: (pa - prm.case_pressure) / BAR  # noqa: E731  gauge bar
+    lpm = 60000.0
+    d = {
+        "p1_bar": to_bar(y_out[:, C.P1]),
+        "p2_bar": to_bar(y_out[:, C.P2]),
+        "pc_bar": to_bar(y_out[:, C.PC]),
+        "ps1_bar": to_bar(y_out[:, C.PS1]),
+        "ps2_bar": to_bar(y_out[:, C.PS2]),
+        "alpha_deg": y_out[:, C.X] / prm.servo_arm / DEG,
+        "omega_m_rpm": y_out[:, C.WM] / RPM,
+        "omega_p_rpm": np.interp(t_out, table[0], table[4]) / RPM,
+        "theta_m_rad": y_out[:, C.THM],
+        "theta_p_rad": y_out[:, C.THP],
+        "motor_torque_nm": aux[:, C.A_TORQUE],
+        "friction_torque_nm": aux[:, C.A_TFRIC],
+        "load_torque_nm": np.interp(t_out, table[0], table[3]),
+        "swash_moment_nm": aux[:, C.A_MSWASH],
+        "pump_flow_lpm": aux[:, C.A_QPUMP] * lpm,
+        "motor_flow_lpm": aux[:, C.A_QMOTOR] * lpm,
+        "check1_flow_lpm": aux[:, C.A_QCV1] * lpm,
+        "check2_flow_lpm": aux[:, C.A_QCV2] * lpm,
+        "ipor1_flow_lpm": aux[:, C.A_QR1] * lpm,
+        "ipor2_flow_lpm": aux[:, C.A_QR2] * lpm,
+        "charge_relief_flow_lpm": aux[:, C.A_QCR] * lpm,
+        "flush1_flow_lpm": aux[:, C.A_QF1] * lpm,
+        "flush2_flow_lpm": aux[:, C.A_QF2] * lpm,
+        "leakage_flow_lpm": aux[:, C.A_QLEAK] * lpm,
+        "control_flow_lpm": aux[:, C.A_QCTRL] * lpm,
+        "charge_pump_flow_lpm": aux[:, C.A_QCP] * lpm,
+        "forward_current_a": np.interp(t_out, table[0], table[1]),
+        "reverse_current_a": np.interp(t_out, table[0], table[2]),
+    }
+    if per_piston:
+        for i in range(C.Z):
+            d[f"pump_piston{i}_bar"] = to_bar(y_out[:, C.PP0 + i])
+        for i in range(C.Z):
+            d[f"motor_piston{i}_bar"] = to_bar(y_out[:, C.PM0 + i])
+    df = pd.DataFrame(d, index=pd.Index(t_out, name="t_s"))
+    return df
+
+
+def _aux_rows(y_out, t_out, table, P, aux):
+    from numba import njit  # noqa: F401  (kernel below is compiled once, cached)
+    _aux_kernel(y_out, t_out, table, P, aux)
+
+
+from numba import njit  # noqa: E402
+
+
+@njit(cache=True)
+def _aux_kernel(y_out, t_out, table, P, aux):
+    f = np.zeros(C.N_STATE)
+    dg = np.zeros(C.N_CH)
+    bk = np.zeros((C.N_CH, 5))
+    ck = np.zeros((C.N_CH, 3))
+    e = np.zeros((C.N_OTHER, C.N_OTHER))
+    u = np.zeros(C.N_INPUT)
+    row = np.zeros(C.N_AUX)
+    for j in range(t_out.size):
+        I.inputs_at(table, t_out[j], u)
+        C.evaluate(y_out[j], u, P, f, dg, bk, ck, e, False, row)
+        aux[j, :] = row
+
+
+def simulate(params: Params, scenario, settings: SolverSettings | None = None,
+             per_piston: bool = False) -> Result:
+    """Run ``scenario`` (see ``scenarios``) on ``params`` and return its ``Result``.
+
+    Raises SimulationError with the time and state when the integration fails.
+    """
+    settings = settings or SolverSettings()
+    table = scenario.inputs.table()
+    t_out = scenario.output_times()
+    y0 = initial_state(params, omega_m=scenario.initial_motor_speed_rpm * RPM,
+                       alpha=scenario.initial_stroke * params.pump_max_swash_angle,
+                       side_dp=scenario.initial_side_dp)
+    t0 = time.perf_counter()
+    y_out, st = run_states(params, table, scenario.t_end, t_out, y0, settings)
+    wall = time.perf_counter() - t0
+    sig = signals_from_states(params, table, t_out, y_out, per_piston)
+    st["realtime_factor"] = scenario.t_end / wall if wall > 0 else float("inf")
+    return Result(signals=sig, params=params, scenario=scenario, stats=st, wall_s=wall,
+                  states=y_out)
