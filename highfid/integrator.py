@@ -17,8 +17,8 @@ diagonal block, so a Schur complement reduces every solve to a dense 12 x 12 sys
 import numpy as np
 from numba import njit
 
-from .circuit import (MOTOR_COLS, MOTOR_ROWS, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE,
-                      N_AUX, PM0, PUMP_COLS, PUMP_ROWS, Z, evaluate)
+from .circuit import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0,
+                      PS1, PS2, THM, THP, U_WP, V, WM, X, ZM, ZS, evaluate)
 
 STATUS_OK = 0
 STATUS_NEWTON_FAILED = 1
@@ -74,37 +74,70 @@ def solve_dense(a, b):
         b[r] = s / a[r, r]
 
 
+# Newton unknowns of the "other" block: the shaft angles are eliminated (theta_p is
+# fixed by the speed profile, theta_m = psi + gamma * omega_m is linear in omega_m).
+_RED = np.array([P1, P2, PC, PS1, PS2, X, V, ZS, WM, ZM]) - N_CH
+N_RED = 10
+_R_P1, _R_P2, _R_X, _R_V, _R_WM = 0, 1, 5, 6, 8
+_O_THM = THM - N_CH
+_PUMP_RC = np.array([_R_P1, _R_P2, _R_X, _R_V])       # reduced columns of bk[:, (0, 1, 3, 4)]
+_PUMP_BK = np.array([0, 1, 3, 4])
+_PUMP_RR = np.array([_R_P1, _R_P2, _R_V])
+_MOTOR_RR = np.array([_R_P1, _R_P2, _R_WM])
+
+
 @njit(cache=True)
 def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
-    """Solve (I - gamma J) dy = -res by Schur elimination of the diagonal chamber block."""
-    for r in range(N_OTHER):
-        for c in range(N_OTHER):
-            s_mat[r, c] = -gamma * e[r, c]
+    """Solve (I - gamma J) dy = -res for the chamber block and the reduced other block.
+
+    The angle rows must have zero residual (the caller sets theta_p and theta_m from
+    the BDF relation), so d theta_p = 0 and d theta_m = gamma * d omega_m. The diagonal
+    chamber block is eliminated by its Schur complement, leaving a dense 10 x 10 solve.
+    """
+    for r in range(N_RED):
+        orr = _RED[r]
+        for c in range(N_RED):
+            s_mat[r, c] = -gamma * e[orr, _RED[c]]
+        s_mat[r, _R_WM] -= gamma * gamma * e[orr, _O_THM]
         s_mat[r, r] += 1.0
-        ro[r] = -res[N_CH + r]
+        ro[r] = -res[N_CH + orr]
     for k in range(N_CH):
         dm = 1.0 - gamma * dg[k]
-        rc = -res[k]
+        rc = -res[k] / dm
         if k < PM0:
-            cols = PUMP_COLS
-            rows = PUMP_ROWS
+            for r in range(3):
+                cr = -gamma * ck[k, r]
+                rr = _PUMP_RR[r]
+                ro[rr] -= cr * rc
+                for c in range(4):
+                    s_mat[rr, _PUMP_RC[c]] += cr * gamma * bk[k, _PUMP_BK[c]] / dm
         else:
-            cols = MOTOR_COLS
-            rows = MOTOR_ROWS
-        for r in range(3):
-            cr = -gamma * ck[k, r] / dm
-            ro[rows[r]] -= cr * rc
-            for c in range(5):
-                s_mat[rows[r], cols[c]] -= cr * (-gamma * bk[k, c])
+            b0 = bk[k, 0]
+            b1 = bk[k, 1]
+            b3 = bk[k, 3] + gamma * bk[k, 2]
+            for r in range(3):
+                cr = -gamma * ck[k, r]
+                rr = _MOTOR_RR[r]
+                ro[rr] -= cr * rc
+                g = cr * gamma / dm
+                s_mat[rr, _R_P1] += g * b0
+                s_mat[rr, _R_P2] += g * b1
+                s_mat[rr, _R_WM] += g * b3
     solve_dense(s_mat, ro)
     for r in range(N_OTHER):
-        dy[N_CH + r] = ro[r]
+        dy[N_CH + r] = 0.0
+    for r in range(N_RED):
+        dy[N_CH + _RED[r]] = ro[r]
+    dy[N_CH + _O_THM] = gamma * ro[_R_WM]
     for k in range(N_CH):
         dm = 1.0 - gamma * dg[k]
-        cols = PUMP_COLS if k < PM0 else MOTOR_COLS
         s = -res[k]
-        for c in range(5):
-            s += gamma * bk[k, c] * ro[cols[c]]
+        if k < PM0:
+            for c in range(4):
+                s += gamma * bk[k, _PUMP_BK[c]] * ro[_PUMP_RC[c]]
+        else:
+            s += gamma * (bk[k, 0] * ro[_R_P1] + bk[k, 1] * ro[_R_P2]
+                          + (bk[k, 3] + gamma * bk[k, 2]) * ro[_R_WM])
         dy[k] = s / dm
 
 
@@ -126,8 +159,8 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
     aux = np.zeros(N_AUX)
     res = np.zeros(n)
     dy = np.zeros(n)
-    s_mat = np.zeros((N_OTHER, N_OTHER))
-    ro = np.zeros(N_OTHER)
+    s_mat = np.zeros((N_RED, N_RED))
+    ro = np.zeros(N_RED)
     u = np.zeros(N_INPUT)
     y_n = y0.copy()
     y_nm1 = y0.copy()
@@ -169,8 +202,11 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
         converged = False
         finite = True
         it = 0
+        y[THP] = psi[THP] + gamma * u[U_WP]
+        err_prev = 0.0
         while it < max_iter:
             it += 1
+            y[THM] = psi[THM] + gamma * y[WM]
             evaluate(y, u, P, f, dg, bk, ck, e, True, aux)
             for i in range(n):
                 res[i] = y[i] - psi[i] - gamma * f[i]
@@ -188,9 +224,17 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
                     err = r
             if not finite:
                 break
-            if err <= 1.0:
+            # stop when the remaining error, estimated from the contraction rate
+            # theta of successive updates (Hairer & Wanner II, IV.8), is below tolerance
+            if err <= 1.0 and it == 1:
                 converged = True
                 break
+            if it > 1:
+                theta = err / err_prev if err_prev > 0.0 else 0.0
+                if err <= 1e-3 or (theta < 0.9 and theta / (1.0 - theta) * err <= 1.0):
+                    converged = True
+                    break
+            err_prev = err
         stats[S_ITERS] += it
         if it > stats[S_MAX_ITERS]:
             stats[S_MAX_ITERS] = it

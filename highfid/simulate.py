@@ -30,7 +30,7 @@ class SimulationError(RuntimeError):
 class SolverSettings:
     """Integrator settings. dt is the largest step [s]; MODEL.md 7 sets it by port timing."""
 
-    dt: float = 2e-5
+    dt: float = 5e-5
     dt_min: float = 1e-9
     max_iter: int = 30
     rtol: float = 1e-5

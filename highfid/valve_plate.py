@@ -57,6 +57,9 @@ def kidney_area(psi, a_kidney, c, h, a_notch, phi_n, w):
     reach = h + phi_n + c + w
     if psi > reach or psi < -reach:
         return 0.0, 0.0
+    inside = h - c - w
+    if -inside < psi < inside:       # port wholly over the kidney, both notches behind it
+        return a_kidney + a_notch, 0.0
     r1, d1 = ramp(psi + c + h, w)
     r2, d2 = ramp(psi - c + h, w)
     r3, d3 = ramp(psi + c - h, w)

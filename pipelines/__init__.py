@@ -1,0 +1,1 @@
+"""Scheduled jobs (generate, train, evaluate, report) and the ``hst`` command line."""

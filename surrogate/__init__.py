@@ -1,0 +1,1 @@
+"""Reduced (mean-value) models and learned surrogates of the HST CTQs."""
