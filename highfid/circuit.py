@@ -24,7 +24,7 @@ from . import fluid
 from .charge import charge_pump_flow
 from .check_valve import check_valve_flow
 from .flushing import flushing_flow
-from .friction import lugre
+from .friction import bristle_friction
 from .lines import pressure_rate
 from .motor import piston_torque_arm, slipper_drag_force
 from .orifice import orifice_flow
@@ -54,9 +54,10 @@ V = N_CH + 6       # servo piston velocity [m/s]
 ZS = N_CH + 7      # swash friction bristle deflection [m]
 WM = N_CH + 8      # motor speed [rad/s]
 ZM = N_CH + 9      # motor friction bristle deflection [rad]
-THM = N_CH + 10    # motor shaft angle [rad]
-THP = N_CH + 11    # pump shaft angle [rad]
-N_STATE = N_CH + 12
+WR = N_CH + 10     # dynamometer reference speed [rad/s] (washout of the motor speed)
+THM = N_CH + 11    # motor shaft angle [rad]
+THP = N_CH + 12    # pump shaft angle [rad]
+N_STATE = N_CH + 13
 N_OTHER = N_STATE - N_CH
 N_PRESSURE = PS2 + 1   # states 0 .. PS2 are absolute pressures
 
@@ -67,20 +68,28 @@ PUMP_ROWS = np.array([P1, P2, V]) - N_CH
 MOTOR_ROWS = np.array([P1, P2, WM]) - N_CH
 
 STATE_NAMES = tuple([f"pp{i}" for i in range(Z)] + [f"pm{i}" for i in range(Z)]
-                    + ["p1", "p2", "pc", "ps1", "ps2", "x", "v", "zs", "wm", "zm",
+                    + ["p1", "p2", "pc", "ps1", "ps2", "x", "v", "zs", "wm", "zm", "w_ref",
                        "theta_m", "theta_p"])
 
 # --- inputs (time profiles evaluated at each step) -------------------------------------
-U_IFWD, U_IREV, U_TLOAD, U_WP = 0, 1, 2, 3
-N_INPUT = 4
+U_IFWD, U_IREV, U_TLOAD, U_WP, U_DYNO_GAIN = 0, 1, 2, 3, 4
+N_INPUT = 5
+
+DYNO_WASHOUT_S = 0.1
+"""Time constant [s] with which the dynamometer's reference follows the motor speed.
+
+The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/dt =
+(omega_m - omega_ref) / DYNO_WASHOUT_S: the gain G damps the line/flywheel resonance
+while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
 
 # --- auxiliary outputs ----------------------------------------------------------------
 AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
              "q_check1", "q_check2", "q_ipor1", "q_ipor2", "q_charge_relief",
              "q_flush1", "q_flush2", "q_leak", "q_control", "q_control_drain",
-             "q_charge_pump", "compression", "volume_rate", "spool")
+             "q_charge_pump", "compression", "volume_rate", "spool", "load_torque")
 (A_QPUMP, A_QMOTOR, A_TORQUE, A_TFRIC, A_MSWASH, A_QCV1, A_QCV2, A_QR1, A_QR2, A_QCR,
- A_QF1, A_QF2, A_QLEAK, A_QCTRL, A_QDRAIN, A_QCP, A_COMP, A_VRATE, A_SPOOL) = range(19)
+ A_QF1, A_QF2, A_QLEAK, A_QCTRL, A_QDRAIN, A_QCP, A_COMP, A_VRATE, A_SPOOL,
+ A_TLOAD) = range(20)
 N_AUX = len(AUX_NAMES)
 
 # --- packed parameters ----------------------------------------------------------------
@@ -385,17 +394,19 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     msrv = P[K_MSRV]
     f_spring, dfs_dx = centring_spring_force(x, P[K_KS], P[K_FPRE], P[K_XEPS])
     f_stop, dst_dx, dst_dv = end_stop_force(x, v, P[K_XMAX], P[K_KSTOP], P[K_CSTOP], P[K_WSTOP])
-    zr_s, dzs_dv, dzs_dz, f_fr, dfr_dv, dfr_dz = lugre(
+    zr_s, dzs_dv, dzs_dz, f_fr, dfr_dv, dfr_dz = bristle_friction(
         v, y[ZS], P[K_FC], P[K_FS], P[K_VSTR_S], P[K_SS0], P[K_SS1], 0.0, P[K_VEPS_S])
     force = (a_s * (ps1 - ps2) + f_spring - P[K_CS] * v - f_fr + moment / arm + f_stop)
     f[X] = v
     f[V] = force / msrv
     f[ZS] = zr_s
 
-    zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = lugre(
+    zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = bristle_friction(
         wm, y[ZM], P[K_MTC], P[K_MTS], P[K_MWS], P[K_MS0], P[K_MS1], P[K_MB], P[K_WEPS_M])
     jm = P[K_J]
-    f[WM] = (torque - t_fr - u[U_TLOAD]) / jm
+    t_load = u[U_TLOAD] + u[U_DYNO_GAIN] * (wm - y[WR])
+    f[WM] = (torque - t_fr - t_load) / jm
+    f[WR] = (wm - y[WR]) / DYNO_WASHOUT_S
     f[ZM] = zr_m
     f[THM] = wm
     f[THP] = wp
@@ -419,6 +430,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     aux[A_COMP] = comp
     aux[A_VRATE] = vrate
     aux[A_SPOOL] = y_sp
+    aux[A_TLOAD] = t_load
 
     if not jac:
         return
@@ -477,7 +489,11 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[ozs, ov] = dzs_dv
     e[ozs, ozs] = dzs_dz
     # motor shaft
-    e[ow, ow] = (dt_dw - dtf_dw) / jm
+    owr = WR - N_CH
+    e[ow, ow] = (dt_dw - dtf_dw - u[U_DYNO_GAIN]) / jm
+    e[ow, owr] = u[U_DYNO_GAIN] / jm
+    e[owr, ow] = 1.0 / DYNO_WASHOUT_S
+    e[owr, owr] = -1.0 / DYNO_WASHOUT_S
     e[ow, ozm] = -dtf_dz / jm
     e[ow, otm] = dt_dth / jm
     e[ozm, ow] = dzm_dw

@@ -1,22 +1,29 @@
-"""Friction with stiction: the LuGre model (Canudas de Wit et al., IEEE TAC 40(3), 1995).
+"""Friction with true stiction: the elasto-plastic bristle model.
 
 Used for the swash servo's Coulomb friction (MODEL.md 2.3) and for the motor shaft's
-breakaway friction (MODEL.md 2.4). A bristle state ``z`` deflects under sliding:
+breakaway friction (MODEL.md 2.4). It is the LuGre model (Canudas de Wit et al., IEEE
+TAC 40(3), 1995) with the elasto-plastic correction of Dupont, Hayward, Armstrong and
+Altpeter (IEEE TAC 47(5), 2002): a bristle state ``z`` deflects under sliding,
 
-    dz/dt = v - sigma0 |v| z / g(v),     g(v) = F_c + (F_s - F_c) exp(-(v / v_s)^2)
-    F     = sigma0 z + sigma1 exp(-(v / v_s)^2) dz/dt + b v
+    dz/dt = v - a(z, v) |v| sigma0 z / g(v),     g(v) = F_c + (F_s - F_c) exp(-(v/v_s)^2)
+    F     = sigma0 z + sigma1 exp(-(v/v_s)^2) dz/dt + b v
 
-Below the breakaway force ``F_s`` the body sticks (z settles, v -> 0) instead of
-creeping, which is what holds a swash plate off centre or a motor at rest; above it the
-force falls to the Coulomb level ``F_c`` plus viscous ``b v`` (Stribeck curve). The
-micro-damping sigma1 fades with speed so that it damps presliding only. |v| is
-smoothed (``smooth_abs``) so the Jacobian stays finite.
+where a = 0 while the bristle is unloading or deflected less than a fraction Z_BREAK of
+its sliding deflection g / sigma0 (purely elastic presliding), rising to 1 at full
+deflection. Plain LuGre (a = 1) drifts under a vibrating load: the swash-moment ripple
+of the pistons would let a swash plate creep back through its friction, which real
+stiction prevents. With the correction, a body loaded below Z_BREAK * F_s under such a
+vibration does not move. Above breakaway the force falls to the Coulomb level F_c plus
+viscous b v (Stribeck curve). |v| and sign(v) are smoothed so the Jacobian is finite.
 """
 import math
 
 from numba import njit
 
-from .smooth import smooth_abs
+from .smooth import clamp01, smooth_abs, smooth_sign
+
+Z_BREAK = 0.7
+"""Fraction of the sliding bristle deflection below which presliding is purely elastic."""
 
 
 @njit(cache=True)
@@ -28,16 +35,24 @@ def stribeck_level(v, f_coulomb, f_static, v_s):
 
 
 @njit(cache=True)
-def lugre(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps):
-    """LuGre bristle rate and friction force.
+def bristle_friction(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps):
+    """Elasto-plastic bristle rate and friction force.
 
     Returns (dz/dt, d(dz/dt)/dv, d(dz/dt)/dz, F, dF/dv, dF/dz).
     """
     g, dg = stribeck_level(v, f_coulomb, f_static, v_s)
     av, dav = smooth_abs(v, v_eps)
-    zr = v - sigma0 * av * z / g
-    dzr_dv = 1.0 - sigma0 * z * (dav * g - av * dg) / (g * g)
-    dzr_dz = -sigma0 * av / g
+    sv, dsv = smooth_sign(v, v_eps)
+    zn = sigma0 * z / g
+    dzn_dz = sigma0 / g
+    dzn_dv = -sigma0 * z * dg / (g * g)
+    span = 1.0 - Z_BREAK
+    a, da = clamp01((zn * sv - Z_BREAK) / span, 0.05)
+    da_dz = da * sv * dzn_dz / span
+    da_dv = da * (dzn_dv * sv + zn * dsv) / span
+    zr = v - a * av * zn
+    dzr_dz = -(da_dz * av * zn + a * av * dzn_dz)
+    dzr_dv = 1.0 - (da_dv * av * zn + a * dav * zn + a * av * dzn_dv)
     x = v / v_s
     s1 = sigma1 * math.exp(-x * x)
     ds1 = s1 * (-2.0 * x / v_s)

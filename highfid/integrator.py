@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from .circuit import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0,
-                      PS1, PS2, THM, THP, U_WP, V, WM, X, ZM, ZS, evaluate)
+                      PS1, PS2, THM, THP, U_WP, V, WM, WR, X, ZM, ZS, evaluate)
 
 STATUS_OK = 0
 STATUS_NEWTON_FAILED = 1
@@ -76,8 +76,8 @@ def solve_dense(a, b):
 
 # Newton unknowns of the "other" block: the shaft angles are eliminated (theta_p is
 # fixed by the speed profile, theta_m = psi + gamma * omega_m is linear in omega_m).
-_RED = np.array([P1, P2, PC, PS1, PS2, X, V, ZS, WM, ZM]) - N_CH
-N_RED = 10
+_RED = np.array([P1, P2, PC, PS1, PS2, X, V, ZS, WM, ZM, WR]) - N_CH
+N_RED = 11
 _R_P1, _R_P2, _R_X, _R_V, _R_WM = 0, 1, 5, 6, 8
 _O_THM = THM - N_CH
 _PUMP_RC = np.array([_R_P1, _R_P2, _R_X, _R_V])       # reduced columns of bk[:, (0, 1, 3, 4)]
@@ -92,7 +92,7 @@ def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
 
     The angle rows must have zero residual (the caller sets theta_p and theta_m from
     the BDF relation), so d theta_p = 0 and d theta_m = gamma * d omega_m. The diagonal
-    chamber block is eliminated by its Schur complement, leaving a dense 10 x 10 solve.
+    chamber block is eliminated by its Schur complement, leaving a dense 11 x 11 solve.
     """
     for r in range(N_RED):
         orr = _RED[r]

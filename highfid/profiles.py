@@ -55,17 +55,22 @@ class Inputs:
     load_torque: torque [N m] that the load applies to the motor shaft against
         positive motor speed (a scenario gives it the sign of the motion it brakes).
     pump_speed_rpm: pump (and charge pump) shaft speed [rpm].
+    dyno_gain: gain [N m s/rad] of the test-bench dynamometer, which adds the torque
+        dyno_gain * (omega_m - omega_ref) with a reference that slowly follows the motor
+        speed (``circuit.DYNO_WASHOUT_S``): it damps transients, not the mean load.
     """
 
     forward_current: Profile = field(default_factory=lambda: Profile.constant(0.0))
     reverse_current: Profile = field(default_factory=lambda: Profile.constant(0.0))
     load_torque: Profile = field(default_factory=lambda: Profile.constant(0.0))
     pump_speed_rpm: Profile = field(default_factory=lambda: Profile.constant(1525.0))
+    dyno_gain: Profile = field(default_factory=lambda: Profile.constant(0.0))
 
     def table(self) -> np.ndarray:
-        """Rows: times, forward current, reverse current, load torque, pump speed [rad/s]."""
+        """Rows: times, forward and reverse current [A], load torque [N m], pump speed
+        [rad/s], dyno gain [N m s/rad] (``circuit.U_*`` order)."""
         profs = (self.forward_current, self.reverse_current, self.load_torque,
-                 self.pump_speed_rpm)
+                 self.pump_speed_rpm, self.dyno_gain)
         t = np.unique(np.concatenate([np.asarray(p.times) for p in profs]))
         if t.size == 1:
             t = np.array([t[0], t[0] + 1.0])

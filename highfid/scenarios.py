@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .params import PSI, Params
+from .params import PSI, RPM, Params
 from .profiles import Inputs, Profile
 
 
@@ -41,9 +41,23 @@ VALIDATION_PUMP_SPEED_RPM = 3100.0
 49 cc pump at full stroke (paper section 3: "around 3000 rpm in one direction")."""
 
 
-def load_torque_for_pressure(prm: Params, dp: float) -> float:
-    """Motor torque [N m] that holds a loop pressure difference ``dp`` [Pa]: D dp / 2 pi."""
-    return prm.motor_displacement * dp / (2.0 * math.pi)
+def load_torque_for_pressure(prm: Params, dp: float, omega_m: float = 0.0) -> float:
+    """Load torque [N m] that holds a loop pressure difference ``dp`` [Pa] at ``omega_m``.
+
+    The motor's ideal torque D dp / (2 pi) less the losses the motor itself takes at
+    that speed: Coulomb and viscous shaft friction and the slipper drag (paper eq 24),
+    so that the loop, not the load, sees ``dp`` (MODEL.md 4: "the loop runs at the load
+    pressure").
+    """
+    from .motor import slipper_drag_force
+    ideal = prm.motor_displacement * dp / (2.0 * math.pi)
+    w = abs(omega_m)
+    _, k_slip = slipper_drag_force(prm.viscosity, 1.0, prm.motor_pitch_radius,
+                                   prm.slipper_outer_radius, prm.slipper_inner_radius,
+                                   prm.slipper_film)
+    losses = (prm.motor_coulomb_torque if w > 0 else 0.0) + prm.motor_viscous_friction * w \
+        + 9 * prm.motor_pitch_radius * k_slip * w
+    return max(ideal - losses, 0.0)
 
 
 def validation(prm: Params) -> Scenario:
@@ -62,3 +76,105 @@ def validation(prm: Params) -> Scenario:
                     pump_speed_rpm=Profile.constant(VALIDATION_PUMP_SPEED_RPM))
     return Scenario("validation", inputs, t_end=16.0, output_dt=1e-3,
                     description="motor with flywheel to +3000 rpm, back to zero, to -3000 rpm")
+
+
+# --- CTQ scenarios (MODEL.md section 4) --------------------------------------------------
+DYNO_GAIN = 10.0
+"""Speed-control gain [N m s/rad] of the test-bench dynamometer that loads the motor.
+
+It holds the motor near the flow-matched speed while the load torque sets the loop
+pressure, and damps the line/flywheel resonance (damping ratio ~0.5 at nominal values)
+so that a loaded window settles within a few tenths of a second."""
+
+LOADED_END_S = 0.6
+"""End of the loaded full-stroke phase [s]; the ripple window closes here."""
+RIPPLE_WINDOW_S = 0.15
+"""Ripple window [s] before LOADED_END_S (whole motor revolutions are taken inside)."""
+DESTROKE_S = 0.2
+"""Duration [s] of the ramp of current, load and dyno speed to zero."""
+NEUTRAL_SETTLE_S = 1.4
+"""Time [s] at neutral before the neutral-pressure window opens."""
+NEUTRAL_WINDOW_S = 0.6
+"""Neutral-pressure window [s] at the end of the run (whole pump revolutions inside)."""
+START_RUN_S = 0.8
+"""Length [s] of the start-from-rest run."""
+
+
+def _matched_motor_speed_rpm(prm: Params) -> float:
+    """Motor speed [rpm] that swallows the full-stroke pump flow: n_p D_p / D_m."""
+    return prm.pump_speed_rpm * prm.pump_displacement / prm.motor_displacement
+
+
+def to_neutral(prm: Params, direction: int) -> Scenario:
+    """Full stroke under load, then currents and load to zero (MODEL.md 4, paper 4).
+
+    direction +1: forward to neutral (side 1 high); -1: reverse to neutral. The run starts
+    at the loaded operating point (swash at full stroke, motor at the flow-matched speed,
+    high side at ``load_pressure_psi``); the dynamometer holds it for LOADED_END_S, then
+    the solenoid current, the load torque and the dyno gain ramp to zero over
+    DESTROKE_S, and the loop settles at neutral with the motor free on its flywheel
+    against its own friction (the flywheel is braked hydrostatically on the way).
+    """
+    if direction not in (1, -1):
+        raise ValueError(f"direction must be +1 or -1, got {direction!r}")
+    dp = prm.load_pressure_psi * PSI
+    n_m = _matched_motor_speed_rpm(prm) * direction
+    t_load = load_torque_for_pressure(prm, dp, n_m * RPM) * direction
+    t1 = LOADED_END_S
+    t2 = t1 + DESTROKE_S
+    t_end = t2 + NEUTRAL_SETTLE_S + NEUTRAL_WINDOW_S
+    i_cmd = Profile.points((0.0, prm.stroke_current), (t1, prm.stroke_current), (t2, 0.0))
+    zero = Profile.constant(0.0)
+    inputs = Inputs(
+        forward_current=i_cmd if direction > 0 else zero,
+        reverse_current=i_cmd if direction < 0 else zero,
+        load_torque=Profile.points((0.0, t_load), (t1, t_load), (t2, 0.0)),
+        pump_speed_rpm=Profile.constant(prm.pump_speed_rpm),
+        dyno_gain=Profile.points((0.0, DYNO_GAIN), (t1, DYNO_GAIN), (t2, 0.0)))
+    name = "forward_to_neutral" if direction > 0 else "reverse_to_neutral"
+    return Scenario(name, inputs, t_end=t_end, output_dt=5e-5,
+                    initial_motor_speed_rpm=n_m, initial_stroke=float(direction),
+                    initial_side_dp=dp * direction,
+                    description=f"{'forward' if direction > 0 else 'reverse'} full stroke at "
+                    f"{prm.load_pressure_psi:g} psi, {prm.pump_speed_rpm:g} rpm, then to neutral",
+                    meta=dict(ripple_window=(t1 - RIPPLE_WINDOW_S, t1),
+                              neutral_window=(t_end - NEUTRAL_WINDOW_S, t_end),
+                              loaded_end=t1))
+
+
+def forward_to_neutral(prm: Params) -> Scenario:
+    """Forward full stroke at the load pressure, then to neutral (``to_neutral``)."""
+    return to_neutral(prm, 1)
+
+
+def reverse_to_neutral(prm: Params) -> Scenario:
+    """Reverse full stroke at the load pressure, then to neutral (``to_neutral``)."""
+    return to_neutral(prm, -1)
+
+
+def start_from_rest(prm: Params) -> Scenario:
+    """Motor at rest on its flywheel, no external load; the pump strokes to full.
+
+    The forward current steps (over 10 ms) to ``stroke_current`` at 20 ms; the high side
+    rises until the motor breaks away and accelerates the flywheel (paper figures 15-16).
+    """
+    i = Profile.points((0.0, 0.0), (0.02, 0.0), (0.03, prm.stroke_current))
+    inputs = Inputs(forward_current=i, pump_speed_rpm=Profile.constant(prm.pump_speed_rpm))
+    return Scenario("start", inputs, t_end=START_RUN_S, output_dt=2e-4,
+                    description="start from rest: pump strokes to full, motor on its flywheel")
+
+
+def ripple(prm: Params) -> Scenario:
+    """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``)."""
+    full = forward_to_neutral(prm)
+    return Scenario("ripple", full.inputs, t_end=LOADED_END_S, output_dt=5e-5,
+                    initial_motor_speed_rpm=full.initial_motor_speed_rpm,
+                    initial_stroke=1.0, initial_side_dp=full.initial_side_dp,
+                    description="steady forward full stroke at the load pressure",
+                    meta=dict(ripple_window=full.meta["ripple_window"]))
+
+
+SCENARIOS = {"validation": validation, "forward_to_neutral": forward_to_neutral,
+             "reverse_to_neutral": reverse_to_neutral, "start": start_from_rest,
+             "ripple": ripple}
+"""Scenario factories by name (the names ``hst sim`` accepts)."""

@@ -46,6 +46,7 @@ class SolverSettings:
         a[C.ZS] = self.atol_position * 0.1
         a[C.V] = self.atol_velocity
         a[C.WM] = self.atol_speed
+        a[C.WR] = self.atol_speed
         a[C.ZM] = self.atol_angle
         a[C.THM] = self.atol_angle
         a[C.THP] = self.atol_angle
@@ -79,6 +80,7 @@ def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
     y[C.PS1] = y[C.PS2] = prm.case_pressure
     y[C.X] = alpha * prm.servo_arm
     y[C.WM] = omega_m
+    y[C.WR] = omega_m
     return y
 
 
@@ -129,7 +131,7 @@ def signals_from_states(prm: Params, table: np.ndarray, t_out: np.ndarray,
         "theta_p_rad": y_out[:, C.THP],
         "motor_torque_nm": aux[:, C.A_TORQUE],
         "friction_torque_nm": aux[:, C.A_TFRIC],
-        "load_torque_nm": np.interp(t_out, table[0], table[3]),
+        "load_torque_nm": aux[:, C.A_TLOAD],
         "swash_moment_nm": aux[:, C.A_MSWASH],
         "pump_flow_lpm": aux[:, C.A_QPUMP] * lpm,
         "motor_flow_lpm": aux[:, C.A_QMOTOR] * lpm,
