@@ -86,13 +86,13 @@ It holds the motor near the flow-matched speed while the load torque sets the lo
 pressure, and damps the line/flywheel resonance (damping ratio ~0.5 at nominal values)
 so that a loaded window settles within a few tenths of a second."""
 
-LOADED_END_S = 0.6
+LOADED_END_S = 1.6
 """End of the loaded full-stroke phase [s]; the ripple window closes here."""
-RIPPLE_WINDOW_S = 0.15
+RIPPLE_WINDOW_S = 0.5
 """Ripple window [s] before LOADED_END_S (whole motor revolutions are taken inside)."""
 DESTROKE_S = 0.2
 """Duration [s] of the ramp of current, load and dyno speed to zero."""
-NEUTRAL_SETTLE_S = 1.4
+NEUTRAL_SETTLE_S = 3.5
 """Time [s] at neutral before the neutral-pressure window opens."""
 NEUTRAL_WINDOW_S = 0.6
 """Neutral-pressure window [s] at the end of the run (whole pump revolutions inside)."""

@@ -77,6 +77,11 @@ def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
     y[:C.N_CH] = p_ch
     y[C.P1] = y[C.P2] = y[C.PC] = p_ch
     y[C.P1 if side_dp > 0 else C.P2] += abs(side_dp)
+    # each chamber starts at the pressure of the side its kidney joins (theta = 0):
+    # pump kidney B (cos < 0) and motor kidney A (cos > 0) face side 1
+    cos_i = np.cos(2.0 * np.pi * np.arange(C.Z) / C.Z)
+    y[C.PP0:C.PP0 + C.Z] = np.where(cos_i < 0.0, y[C.P1], y[C.P2])
+    y[C.PM0:C.PM0 + C.Z] = np.where(cos_i > 0.0, y[C.P1], y[C.P2])
     y[C.PS1] = y[C.PS2] = prm.case_pressure
     y[C.X] = alpha * prm.servo_arm
     y[C.WM] = omega_m
