@@ -4,7 +4,7 @@ numba invalidates a cached kernel when the file that defines it changes, but not
 function it calls from another file does: ``integrator.integrate`` would keep running a
 stale ``circuit.evaluate``. Keying the cache folder by every source file of ``highfid``
 makes any edit start a fresh cache, while unchanged sources reuse the compiled code
-(only the first call compiles). Must run before any ``@njit(cache=True)`` is applied.
+(only the first call compiles). Must run before any ``@njit(**JIT)`` is applied.
 """
 import hashlib
 import os

@@ -9,8 +9,10 @@ import math
 
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def charge_pump_flow(displacement, omega_p):
     """Charge pump delivery [m^3/s]: displacement [m^3/rev] times shaft speed [rad/s] / 2 pi."""
     return displacement * abs(omega_p) / (2.0 * math.pi)

@@ -6,11 +6,13 @@ smoothed orifice law. Flow only goes from the charge node into the side.
 """
 from numba import njit
 
+from ._jit import JIT
+
 from .orifice import orifice_flow
 from .smooth import clamp01
 
 
-@njit(cache=True)
+@njit(**JIT)
 def check_valve_flow(p_up, p_down, p_crack, band, area_max, cq, dp_t):
     """Flow [m^3/s] from ``p_up`` to ``p_down`` and (dQ/dp_up, dQ/dp_down)."""
     dp = p_up - p_down

@@ -20,6 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ._jit import JIT
+
 from . import fluid
 from .charge import charge_pump_flow
 from .check_valve import check_valve_flow
@@ -167,7 +169,7 @@ def pack(prm: Params) -> np.ndarray:
     return out
 
 
-@njit(cache=True)
+@njit(**JIT)
 def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     """Time derivative ``f`` of the state ``y`` under inputs ``u``; Jacobian blocks if ``jac``.
 

@@ -16,14 +16,20 @@ import math
 
 from numba import njit
 
+from ._jit import JIT
+
 P_ATM = 1.01325e5
 """Atmospheric pressure [Pa], the reference state of the entrained air."""
 
-P_FLOOR = 1.0e3
-"""Pressure [Pa] below which the law is evaluated at a smooth floor (vapour-pressure order)."""
+P_FLOOR = 10.0
+"""Width [Pa] of the smooth floor at zero absolute pressure: the law is evaluated at
+p_s = (p + sqrt(p^2 + P_FLOOR^2)) / 2 > 0, so a Newton iterate below zero stays
+defined. Exact solutions never reach zero (B_eff ~ p as p -> 0: a cavitating volume's
+pressure decays towards zero but cannot cross it); the integrator rejects steps that
+overshoot below it."""
 
 
-@njit(cache=True)
+@njit(**JIT)
 def bulk_modulus(p, b_liquid, eps0):
     """Effective bulk modulus [Pa] and its pressure derivative of oil with air.
 
@@ -35,7 +41,7 @@ def bulk_modulus(p, b_liquid, eps0):
     """
     if eps0 <= 0.0:
         return b_liquid, 0.0
-    # smooth floor p_s = (p + sqrt(p^2 + P_FLOOR^2)) / 2: no kink for Newton to trip on
+    # smooth floor p_s > 0 (see P_FLOOR): no kink for Newton to trip on
     root = math.sqrt(p * p + P_FLOOR * P_FLOOR)
     dpdp = 0.5 * (1.0 + p / root)
     p = 0.5 * (p + root)

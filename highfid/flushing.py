@@ -8,11 +8,13 @@ far faster than the loop's).
 """
 from numba import njit
 
+from ._jit import JIT
+
 from .orifice import orifice_flow
 from .smooth import clamp01
 
 
-@njit(cache=True)
+@njit(**JIT)
 def flushing_flow(p_high, p_low, p_case, p_shift, band, area_max, cq, dp_t):
     """Flow [m^3/s] from the low side to case while ``p_high - p_low`` exceeds the shift.
 

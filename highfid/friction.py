@@ -20,13 +20,15 @@ import math
 
 from numba import njit
 
+from ._jit import JIT
+
 from .smooth import clamp01, smooth_abs, smooth_sign
 
 Z_BREAK = 0.7
 """Fraction of the sliding bristle deflection below which presliding is purely elastic."""
 
 
-@njit(cache=True)
+@njit(**JIT)
 def stribeck_level(v, f_coulomb, f_static, v_s):
     """g(v) [N or N m] and dg/dv: the steady sliding friction without viscous part."""
     x = v / v_s
@@ -34,7 +36,7 @@ def stribeck_level(v, f_coulomb, f_static, v_s):
     return f_coulomb + (f_static - f_coulomb) * ex, (f_static - f_coulomb) * ex * (-2.0 * x / v_s)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def bristle_friction(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps):
     """Elasto-plastic bristle rate and friction force.
 

@@ -17,6 +17,8 @@ diagonal block, so a Schur complement reduces every solve to a dense 12 x 12 sys
 import numpy as np
 from numba import njit
 
+from ._jit import JIT
+
 from .circuit import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0,
                       PS1, PS2, THM, THP, U_WP, V, WM, WR, X, ZM, ZS, evaluate)
 
@@ -24,24 +26,29 @@ STATUS_OK = 0
 STATUS_NEWTON_FAILED = 1
 STATUS_NONFINITE = 2
 
-P_MIN = 1.0e3
-"""Vapour pressure [Pa]: a volume whose pressure would fall below it cavitates and is
-held there (vapour fills the rest); Newton iterates are projected onto p >= P_MIN and a
+P_MIN = -1.0e5
+"""Bound [Pa] on Newton iterates of pressures. The fluid law (``fluid``) keeps exact
+solutions positive (B_eff -> 0 as p -> 0), so this only stops a wild iterate; a
 component held at the bound does not count against convergence."""
 
+P_UNDERSHOOT = 1.0
+"""A step that leaves an absolute pressure below -P_UNDERSHOOT [Pa] has overshot (exact
+solutions stay positive) and is retried smaller; above it, a negative value is round-off
+of a volume cavitated to vacuum and is set to zero."""
+
 # stats layout
-S_STEPS, S_ITERS, S_MAX_ITERS, S_REJECTED, S_STATUS, S_T_FAIL = range(6)
-N_STATS = 6
+S_STEPS, S_ITERS, S_MAX_ITERS, S_REJECTED, S_STATUS, S_T_FAIL, S_LTE_REJECTED = range(7)
+N_STATS = 7
 
 
-@njit(cache=True)
+@njit(**JIT)
 def inputs_at(prof, t, u):
     """Interpolate the input profiles (row 0 times, rows 1.. values) at time t."""
     for j in range(N_INPUT):
         u[j] = np.interp(t, prof[0], prof[j + 1])
 
 
-@njit(cache=True)
+@njit(**JIT)
 def solve_dense(a, b):
     """Solve a x = b in place (Gaussian elimination, partial pivoting); returns x in b."""
     n = b.size
@@ -86,7 +93,7 @@ _PUMP_RR = np.array([_R_P1, _R_P2, _R_V])
 _MOTOR_RR = np.array([_R_P1, _R_P2, _R_WM])
 
 
-@njit(cache=True)
+@njit(**JIT)
 def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
     """Solve (I - gamma J) dy = -res for the chamber block and the reduced other block.
 
@@ -141,14 +148,17 @@ def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
         dy[k] = s / dm
 
 
-@njit(cache=True)
+@njit(**JIT)
 def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
-              y_out, stats, y_fail):
+              lte_atol, lte_rtol, y_out, stats, y_fail):
     """Integrate from ``y0`` at ``t0`` to ``t_end``; states at ``t_out`` go to ``y_out``.
 
     atol: per-state absolute Newton tolerance; rtol: relative tolerance. A step is
-    converged when max_i |dy_i| / (atol_i + rtol |y_i|) <= 1. ``stats`` receives the
-    counters (S_*); on failure ``y_fail`` holds the last state tried.
+    converged when max_i |dy_i| / (atol_i + rtol |y_i|) <= 1. The step size follows the
+    local error: LTE ~ 2/11 |y - p| with p the quadratic extrapolation through the last
+    three points (Milne's device for BDF2, whose error constant is 2/9), accepted when
+    max_i LTE_i / (lte_atol_i + lte_rtol |y_i|) <= 1, with the step at most ``h_max``.
+    ``stats`` receives the counters (S_*); on failure ``y_fail`` holds the last state.
     """
     n = N_STATE
     f = np.zeros(n)
@@ -164,6 +174,9 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
     u = np.zeros(N_INPUT)
     y_n = y0.copy()
     y_nm1 = y0.copy()
+    y_nm2 = y0.copy()
+    h_prev2 = 0.0
+    n_hist = 1
     y = y0.copy()
     psi = np.zeros(n)
     t = t0
@@ -238,28 +251,65 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
         stats[S_ITERS] += it
         if it > stats[S_MAX_ITERS]:
             stats[S_MAX_ITERS] = it
-        if converged:
+        lte_ok = True
+        fac = 2.0
+        if converged and n_hist >= 3:
+            # local error estimate against the quadratic extrapolation (divided differences)
+            lte = 0.0
+            for i in range(n):
+                d1 = (y_n[i] - y_nm1[i]) / h_prev
+                d0 = (y_nm1[i] - y_nm2[i]) / h_prev2
+                d2 = (d1 - d0) / (h_prev + h_prev2)
+                pr = y_n[i] + h * d1 + h * (h + h_prev) * d2
+                r = (2.0 / 11.0) * abs(y[i] - pr) / (lte_atol[i] + lte_rtol * abs(y[i]))
+                if r > lte:
+                    lte = r
+            fac = 0.9 * (lte + 1e-12) ** (-1.0 / 3.0)
+            if fac > 2.0:
+                fac = 2.0
+            if fac < 0.2:
+                fac = 0.2
+            if lte > 1.0:
+                lte_ok = False
+        if converged and lte_ok:
+            # positivity: BDF2's history term can overshoot a fast decompression below
+            # zero absolute pressure, which the exact solution never reaches; such a
+            # step is retried smaller instead of being accepted (resolves cavitation)
+            for i in range(N_PRESSURE):
+                if y[i] < -P_UNDERSHOOT:
+                    lte_ok = False
+                    fac = 0.5
+                    break
+                if y[i] < 0.0:
+                    y[i] = 0.0      # round-off of a volume cavitated to vacuum
+        if converged and lte_ok:
             while j < n_out and t_out[j] <= t1 + 1e-14:
                 s = (t_out[j] - t) / h
                 for i in range(n):
                     y_out[j, i] = y_n[i] + s * (y[i] - y_n[i])
                 j += 1
             for i in range(n):
+                y_nm2[i] = y_nm1[i]
                 y_nm1[i] = y_n[i]
                 y_n[i] = y[i]
+            h_prev2 = h_prev
             h_prev = h
+            n_hist += 1
             t = t1
             first = False
             stats[S_STEPS] += 1
-            h = min(2.0 * h, h_max)
+            h = min(fac * h, h_max)
+        elif converged:
+            stats[S_LTE_REJECTED] += 1
+            h *= fac
         else:
             stats[S_REJECTED] += 1
             h *= 0.25
-            if h < h_min:
-                stats[S_STATUS] = STATUS_NEWTON_FAILED if finite else STATUS_NONFINITE
-                stats[S_T_FAIL] = t1
-                y_fail[:] = y
-                return
+        if h < h_min:
+            stats[S_STATUS] = STATUS_NEWTON_FAILED if finite else STATUS_NONFINITE
+            stats[S_T_FAIL] = t1
+            y_fail[:] = y
+            return
     while j < n_out:
         y_out[j, :] = y_n
         j += 1

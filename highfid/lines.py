@@ -9,8 +9,10 @@ Each side of the loop (pump, motor, valves and hoses) is lumped into one such vo
 """
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def pressure_rate(b, db_dp, volume, net_flow, dnet_dp):
     """dp/dt [Pa/s] and its derivative with respect to the volume's own pressure."""
     g = b / volume

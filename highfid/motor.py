@@ -18,14 +18,16 @@ Shaft (eq 32): J domega/dt = sum M_z,i - T_friction - T_load, with the friction 
 """
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def piston_torque_arm(r, tan_b, cos_t):
     """Arm [m] turning a piston's axial force into shaft torque: R tan(beta) cos(phi)."""
     return r * tan_b * cos_t
 
 
-@njit(cache=True)
+@njit(**JIT)
 def slipper_drag_force(mu, omega, r, r_outer, r_inner, film):
     """Viscous slipper drag [N] (paper eq 24) and its derivative per unit omega.
 

@@ -13,8 +13,10 @@ import math
 
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def orifice_flow(area, dp, cq, dp_t):
     """Flow [m^3/s] through an orifice and its derivatives.
 

@@ -18,20 +18,22 @@ the arc cos(theta) > 0 (port A) when omega > 0.
 """
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def chamber_volume(v_dead, a_p, r, e, tan_a, tan_amax, sin_t):
     """Chamber volume [m^3] (eq 7 in this project's sign convention)."""
     return v_dead + a_p * ((r + abs(e)) * tan_amax + (r * sin_t - e) * tan_a)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def chamber_volume_rate(a_p, r, e, tan_a, sec2_a, alpha_dot, sin_t, cos_t, omega):
     """Chamber volume rate dV/dt [m^3/s] (eq 8 in this project's sign convention)."""
     return a_p * ((r * sin_t - e) * sec2_a * alpha_dot + r * cos_t * tan_a * omega)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def piston_acceleration(r, tan_a, sin_t, omega):
     """Axial piston acceleration [m/s^2] at constant speed and angle: -R tan(a) w^2 sin(theta).
 
@@ -41,7 +43,7 @@ def piston_acceleration(r, tan_a, sin_t, omega):
     return -r * tan_a * omega * omega * sin_t
 
 
-@njit(cache=True)
+@njit(**JIT)
 def bore_leakage_conductance(d_p, clearance, length, mu):
     """Laminar leakage conductance [m^3/(s Pa)] of the piston-bore gap.
 

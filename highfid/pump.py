@@ -17,15 +17,17 @@ relief notch gives a mean moment proportional to the pressure difference (MODEL.
 """
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def piston_axial_force(a_p, dp_case, m_p, r, tan_a, sin_t, omega):
     """Axial force [N] of one piston on the swash plate (eq 10-12), and dF/d(tan alpha)."""
     inertia = m_p * r * omega * omega * sin_t
     return a_p * dp_case + inertia * tan_a, inertia
 
 
-@njit(cache=True)
+@njit(**JIT)
 def swash_moment_arm(r, e, sin_t, sec2_a):
     """Arm [m] that turns the axial piston force into the moment on the swash (eq 14)."""
     return (r * sin_t - e) * sec2_a

@@ -11,10 +11,12 @@ for the two IPOR high-pressure reliefs, which vent the high side into the other 
 """
 from numba import njit
 
+from ._jit import JIT
+
 from .smooth import ramp
 
 
-@njit(cache=True)
+@njit(**JIT)
 def relief_flow(dp, p_crack, gradient, w):
     """Relief flow [m^3/s] and dQ/d(dp) for a pressure over the reference ``dp`` [Pa]."""
     r, dr = ramp(dp - p_crack, w)

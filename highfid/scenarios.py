@@ -178,3 +178,25 @@ SCENARIOS = {"validation": validation, "forward_to_neutral": forward_to_neutral,
              "reverse_to_neutral": reverse_to_neutral, "start": start_from_rest,
              "ripple": ripple}
 """Scenario factories by name (the names ``hst sim`` accepts)."""
+
+
+def reversal(prm: Params, t_end: float = 0.15) -> Scenario:
+    """A loaded run that reverses: forward full stroke at the load pressure, then the
+    swash is driven through neutral to full reverse while the flywheel still turns
+    forward, so the loop pressure reverses (hydrostatic braking). Short enough for the
+    stiff reference solver (``reference``): the check of the compiled integrator."""
+    full = forward_to_neutral(prm)
+    i1 = prm.stroke_current
+    fwd = Profile.points((0.0, i1), (0.02, i1), (0.06, 0.0))
+    rev = Profile.points((0.0, 0.0), (0.06, 0.0), (0.10, i1))
+    inputs = Inputs(forward_current=fwd, reverse_current=rev,
+                    load_torque=full.inputs.load_torque,
+                    pump_speed_rpm=Profile.constant(prm.pump_speed_rpm),
+                    dyno_gain=Profile.constant(DYNO_GAIN))
+    return Scenario("reversal", inputs, t_end=t_end, output_dt=5e-5,
+                    initial_motor_speed_rpm=full.initial_motor_speed_rpm, initial_stroke=1.0,
+                    initial_side_dp=full.initial_side_dp,
+                    description="loaded forward run reversed through neutral")
+
+
+SCENARIOS["reversal"] = reversal

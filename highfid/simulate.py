@@ -28,7 +28,13 @@ class SimulationError(RuntimeError):
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """Integrator settings. dt is the largest step [s]; MODEL.md 7 sets it by port timing."""
+    """Integrator settings (SI).
+
+    dt is the largest step: 5e-5 s, where MODEL.md 7 finds Newton still converging at
+    the port openings; the local-error control (``lte_*``) shortens it through fast
+    events (port transitions under pressure, cavitation, valve openings). Newton
+    tolerances are ``atol_*`` / ``rtol`` (``integrator.integrate``).
+    """
 
     dt: float = 5e-5
     dt_min: float = 1e-9
@@ -39,6 +45,23 @@ class SolverSettings:
     atol_velocity: float = 1e-6
     atol_speed: float = 1e-4
     atol_angle: float = 1e-9
+    lte_rtol: float = 1e-4
+    lte_pressure_line: float = 1e3
+    lte_pressure_chamber: float = 2e3
+    lte_position: float = 1e-6
+    lte_velocity: float = 1e-3
+    lte_speed: float = 1e-2
+
+    def lte_atol(self) -> np.ndarray:
+        """Per-state absolute local-error tolerances (SI)."""
+        a = np.full(C.N_STATE, self.lte_pressure_line)
+        a[:C.N_CH] = self.lte_pressure_chamber
+        a[C.X] = self.lte_position
+        a[C.ZS] = self.lte_position
+        a[C.V] = self.lte_velocity
+        a[C.WM] = a[C.WR] = self.lte_speed
+        a[C.ZM] = a[C.THM] = a[C.THP] = self.lte_position
+        return a
 
     def atol(self) -> np.ndarray:
         a = np.full(C.N_STATE, self.atol_pressure)
@@ -98,10 +121,12 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
     y_fail = np.zeros(C.N_STATE)
     I.integrate(np.asarray(y0, float), float(t_out[0] if t_out.size else 0.0) * 0 + 0.0,
                 float(t_end), P, table, t_out, settings.dt, settings.dt_min,
-                settings.max_iter, settings.atol(), settings.rtol, y_out, stats, y_fail)
+                settings.max_iter, settings.atol(), settings.rtol, settings.lte_atol(),
+                settings.lte_rtol, y_out, stats, y_fail)
     st = dict(steps=int(stats[I.S_STEPS]), newton_iterations=int(stats[I.S_ITERS]),
               max_newton_iterations=int(stats[I.S_MAX_ITERS]),
-              rejected_steps=int(stats[I.S_REJECTED]))
+              rejected_steps=int(stats[I.S_REJECTED]),
+              error_rejected_steps=int(stats[I.S_LTE_REJECTED]))
     status = int(stats[I.S_STATUS])
     if status != I.STATUS_OK:
         t_fail = float(stats[I.S_T_FAIL])
@@ -169,8 +194,10 @@ def _aux_rows(y_out, t_out, table, P, aux):
 
 from numba import njit  # noqa: E402
 
+from ._jit import JIT  # noqa: E402
 
-@njit(cache=True)
+
+@njit(**JIT)
 def _aux_kernel(y_out, t_out, table, P, aux):
     f = np.zeros(C.N_STATE)
     dg = np.zeros(C.N_CH)

@@ -11,8 +11,10 @@ import math
 
 from numba import njit
 
+from ._jit import JIT
 
-@njit(cache=True)
+
+@njit(**JIT)
 def ramp(u, w):
     """C1 ramp: 0 for u <= -w, u for u >= w, (u + w)^2 / (4 w) between.
 
@@ -29,7 +31,7 @@ def ramp(u, w):
     return s * s / (4.0 * w), s / (2.0 * w)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def clamp01(u, w):
     """C1 saturation of ``u`` to [0, 1] (ramp(u) - ramp(u - 1)); requires w < 0.5.
 
@@ -43,14 +45,14 @@ def clamp01(u, w):
     return a - b, da - db
 
 
-@njit(cache=True)
+@njit(**JIT)
 def smooth_abs(u, eps):
     """sqrt(u^2 + eps^2) - eps: zero at u = 0, |u| for |u| >> eps, smooth."""
     r = math.sqrt(u * u + eps * eps)
     return r - eps, u / r
 
 
-@njit(cache=True)
+@njit(**JIT)
 def smooth_sign(u, eps):
     """u / sqrt(u^2 + eps^2), a sign function with a linear core of width eps."""
     r = math.sqrt(u * u + eps * eps)

@@ -17,10 +17,12 @@ Chain: solenoid currents -> 4-way directional valve spool -> servo chamber press
 """
 from numba import njit
 
+from ._jit import JIT
+
 from .smooth import clamp01, ramp, smooth_sign
 
 
-@njit(cache=True)
+@njit(**JIT)
 def spool_command(i_fwd, i_rev, i_threshold, i_full):
     """Normalised spool position y in [-1, 1] from the solenoid currents [A]."""
     span = i_full - i_threshold
@@ -29,7 +31,7 @@ def spool_command(i_fwd, i_rev, i_threshold, i_full):
     return yf - yr
 
 
-@njit(cache=True)
+@njit(**JIT)
 def valve_openings(y, area_max):
     """Areas [m^2] of the four metering edges: (supply->S1, S1->case, supply->S2, S2->case)."""
     a_s1, _ = clamp01(y, 0.02)
@@ -39,14 +41,14 @@ def valve_openings(y, area_max):
     return area_max * a_s1, area_max * a_d1, area_max * a_s2, area_max * a_d2
 
 
-@njit(cache=True)
+@njit(**JIT)
 def centring_spring_force(x, k, preload, x_eps):
     """Restoring force [N] of the preloaded centring spring pair and dF/dx."""
     s, ds = smooth_sign(x, x_eps)
     return -k * x - preload * s, -k - preload * ds
 
 
-@njit(cache=True)
+@njit(**JIT)
 def end_stop_force(x, v, x_max, k_stop, c_stop, w):
     """Force [N] of the stiff, damped end stops at +-x_max, with dF/dx and dF/dv."""
     rp, drp = ramp(x - x_max, w)

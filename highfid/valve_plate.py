@@ -23,24 +23,26 @@ import math
 
 from numba import njit
 
+from ._jit import JIT
+
 from .smooth import clamp01, ramp
 
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(**JIT)
 def wrap_pi(a):
     """Angle wrapped into [-pi, pi)."""
     return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
 
 
-@njit(cache=True)
+@njit(**JIT)
 def kidney_half_span(port_half_width, notch_length, lap):
     """Half-span h [rad] of a kidney's full opening (ideal timing at lap = 0)."""
     return 0.5 * math.pi - port_half_width - notch_length - lap
 
 
-@njit(cache=True)
+@njit(**JIT)
 def kidney_area(psi, a_kidney, c, h, a_notch, phi_n, w):
     """Flow area [m^2] between the cylinder port at ``psi`` [rad] and one kidney.
 

@@ -1,0 +1,431 @@
+"""Label Latin-hypercube batches with ``highfid.evaluate_ctqs`` on dask.distributed.
+
+``generate(DIR, n)`` brings data set ``DIR`` to ``n`` designs: it takes the data set's
+lock, finishes a batch left in progress by a killed run (evaluating only the designs
+its journal lacks), then plans and labels new batches until the data set holds ``n``
+designs. Designs go to Dask one task each (``client.submit``); results are journalled
+as they arrive (``as_completed``), so a run killed at any point loses at most the
+designs being evaluated at that moment and never duplicates one.
+
+Default cluster: a ``LocalCluster`` with one single-threaded worker process per core
+(numba and BLAS pinned to one thread). ``scheduler='tcp://HOST:PORT'`` uses an existing
+cluster; its workers need this package installed and should run with
+``NUMBA_NUM_THREADS=1`` and ``--nthreads 1``.
+"""
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import subprocess
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+
+import highfid
+from highfid import CTQ_NAMES
+
+from . import store
+from .sample import BatchPlan, plan_batch
+from .space import DesignSpace
+
+log = logging.getLogger("dataset.generate")
+
+DEFAULT_BATCH_SIZE = 16
+MAX_DESIGNS = 1_000_000
+MAX_BATCH_SIZE = 100_000
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "OPENBLAS_NUM_THREADS": "1"}
+CONNECT_TIMEOUT_S = 20.0
+
+
+class GenerationError(RuntimeError):
+    """The run cannot go on (cluster lost, broken worker environment); nothing that was
+    journalled is lost, and running again resumes."""
+
+
+# --- one design (runs on a worker) ---------------------------------------------------
+def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> dict:
+    """CTQs of one design: ``base`` Params values with ``changes`` applied.
+
+    Any error of the model or of the design (``SimulationError``, ``NotSettledError``,
+    an invalid combination of values, a non-finite CTQ) is returned as a failed record
+    with the message; only a broken environment (``highfid`` not importable) raises.
+    """
+    import highfid as hf  # outside the try: a missing package is not a design failure
+
+    t0 = time.perf_counter()
+    try:
+        prm = hf.Params(base).replace(**changes)
+        solver = hf.SolverSettings(**settings) if settings else None
+        r = hf.evaluate_ctqs(prm, solver)
+        ctqs = {k: float(r[k]) for k in CTQ_NAMES}
+        bad = [k for k, v in ctqs.items() if not math.isfinite(v)]
+        if bad:
+            raise hf.SimulationError(f"non-finite CTQ(s): {', '.join(bad)}")
+        return {"status": "ok", "error": "", **ctqs, "wall_s": float(r["wall_s"])}
+    except Exception as exc:  # noqa: BLE001 - a failed design is data, never fatal
+        return failed_record(f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
+
+
+def failed_record(message: str, wall_s: float = 0.0) -> dict:
+    return {"status": "failed", "error": message or "unknown error",
+            **{k: None for k in CTQ_NAMES}, "wall_s": float(wall_s)}
+
+
+# --- provenance ------------------------------------------------------------------------
+def package_version() -> str:
+    try:
+        return metadata.version("hst-surrogate")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def git_commit() -> dict:
+    """Commit of the source tree and whether it has local changes (None outside git)."""
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=10,
+                               check=True).stdout.strip() != ""
+    except (OSError, subprocess.SubprocessError):
+        return {"git_commit": None, "git_dirty": None}
+    return {"git_commit": sha, "git_dirty": dirty}
+
+
+def provenance() -> dict:
+    return {"package_version": package_version(), **git_commit()}
+
+
+# --- Dask ----------------------------------------------------------------------------------
+def pin_worker_threads() -> None:
+    """One numba/BLAS thread per worker process (inherited by the workers we start)."""
+    os.environ.update(WORKER_ENV)
+    try:
+        import dask
+        dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)})
+    except Exception:  # noqa: BLE001 - older dask without the key: env vars suffice
+        pass
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, n_workers: int | None = None):
+    """A ``distributed.Client``: on ``scheduler`` or on a new local cluster."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as exc:
+            raise ValueError(f"--scheduler = {scheduler!r}: cannot connect ({exc})") from None
+        try:
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        except (TimeoutError, OSError):
+            client.close()
+            raise ValueError(f"--scheduler = {scheduler!r}: the scheduler has no workers "
+                             f"(waited {CONNECT_TIMEOUT_S:g} s)") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    pin_worker_threads()
+    n = n_workers or os.cpu_count() or 1
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+# --- the run ---------------------------------------------------------------------------------
+@dataclass
+class GenerateResult:
+    directory: Path
+    n_before: int
+    n_after: int
+    batches: list[int] = field(default_factory=list)
+    evaluated: int = 0
+    failed: int = 0
+    wall_s: float = 0.0
+
+    @property
+    def nothing_to_do(self) -> bool:
+        return not self.batches
+
+
+def _check_int(name: str, value, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not lo <= value <= hi:
+        raise ValueError(f"{name} = {value!r} is out of range: an integer in [{lo}, {hi}]")
+    return int(value)
+
+
+def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
+                 batch_size: int | None) -> tuple[dict, DesignSpace]:
+    """Create the manifest of a new data set, or check a request against an existing one."""
+    settings = highfid.SolverSettings().to_dict()
+    base = highfid.Params.nominal().to_dict()
+    if store.manifest_path(directory).exists():
+        m = store.read_manifest(directory)
+        have = DesignSpace.from_dict({"name": m.get("space_name", "custom"),
+                                      "parameter": m["space"], "derived": m.get("derived", [])},
+                                     source=f"{directory}/{store.MANIFEST}")
+        if space is not None and space.hash != m["space_hash"]:
+            raise ValueError(f"design space {space.source} (hash {space.hash}) differs from "
+                             f"the space of data set {directory} (hash {m['space_hash']}); "
+                             "write it to a new directory")
+        if seed is not None and seed != m["seed"]:
+            raise ValueError(f"--seed = {seed} differs from the seed {m['seed']} of data set "
+                             f"{directory}; leave it out to extend the data set, or write "
+                             "to a new directory")
+        for key, now_val in (("solver_settings", settings), ("base_params", base)):
+            old = m.get(key)
+            if old is not None and old != now_val:
+                diff = sorted(k for k in set(old) | set(now_val) if old.get(k) != now_val.get(k))
+                raise ValueError(f"{key} changed since data set {directory} was created "
+                                 f"({', '.join(diff[:6])}); its designs would not be "
+                                 "comparable: write to a new directory")
+        if batch_size is not None:
+            m["batch_size"] = batch_size
+        return m, have
+    space = space or DesignSpace.default()
+    m = {"format": store.FORMAT, "format_version": store.FORMAT_VERSION,
+         "space_name": space.name, "space_source": space.source,
+         "space": space.parameters_list(), "derived": space.derived_list(),
+         "space_hash": space.hash, "seed": 0 if seed is None else seed,
+         "batch_size": batch_size or DEFAULT_BATCH_SIZE, "seeds": [], "batches": [],
+         "ctq_names": list(CTQ_NAMES), "columns": store.columns(space.names),
+         **provenance(), "solver_settings": settings, "base_params": base,
+         "created": store.now()}
+    store.write_manifest(directory, m)
+    return m, space
+
+
+def reconcile(directory: Path, m: dict) -> dict:
+    """Make the manifest agree with the batch files (the files are the truth) and drop
+    the work of batches whose file was already written (a run killed after the rename)."""
+    store.remove_temporaries(directory)
+    files = store.batch_files(directory)
+    for w in store.Work.pending(directory):
+        if w.k in files:
+            w.remove()
+    known = {b["batch"]: b for b in m["batches"]}
+    batches = []
+    for k, path in files.items():
+        rec = known.get(k) or store.read_batch_record(path)
+        if k not in known:
+            log.warning("batch %05d: file present but missing from the manifest; restored "
+                        "from the file's metadata", k)
+        batches.append(rec)
+    lost = sorted(set(known) - set(files))
+    if lost:
+        log.warning("batches %s are in the manifest but their files are gone; dropped", lost)
+    m["batches"] = batches
+    m["seeds"] = [b["seed"] for b in batches]
+    m["n_designs"] = sum(b["n"] for b in batches)
+    m["n_ok"] = sum(b["n_ok"] for b in batches)
+    m["n_failed"] = sum(b["n_failed"] for b in batches)
+    store.write_manifest(directory, m)
+    return m
+
+
+def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
+             seed: int | None = None, batch_size: int | None = None,
+             scheduler: str | None = None, n_workers: int | None = None,
+             max_batches: int | None = None, progress: bool | None = None,
+             client=None, inline: bool = False, evaluator=evaluate_design,
+             settings: dict | None = None, on_result=None) -> GenerateResult:
+    """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch.
+
+    A batch left in progress is completed first (as it was planned, even if that
+    passes ``n``). ``max_batches`` caps the batches written by this call. ``client``
+    reuses a Dask client; ``inline`` evaluates in this process without Dask (debugging
+    and tests). ``on_result(batch, sample_id, record)`` is called after each design.
+    Raises ``store.LockedError`` when another run holds the data set.
+    """
+    t_start = time.perf_counter()
+    directory = Path(directory)
+    n = _check_int("--n", n, 1, MAX_DESIGNS)
+    if batch_size is not None:
+        batch_size = _check_int("--batch-size", batch_size, 1, MAX_BATCH_SIZE)
+    if seed is not None:
+        seed = _check_int("--seed", seed, 0, 2**63 - 1)
+    if n_workers is not None:
+        n_workers = _check_int("--workers", n_workers, 1, 4096)
+    if max_batches is not None:
+        max_batches = _check_int("max_batches", max_batches, 0, MAX_DESIGNS)
+    with store.lock(directory, what=f"generate --n {n} into {directory}"):
+        m, space = open_dataset(directory, space, seed, batch_size)
+        m = reconcile(directory, m)
+        count = m["n_designs"]
+        result = GenerateResult(directory, count, count)
+        pending = store.Work.pending(directory)
+        todo, n_batches = _work_ahead(pending, count, n, m["batch_size"], max_batches)
+        if n_batches == 0:
+            log.info("data set %s has %d designs (requested %d): nothing to do",
+                     directory, count, n)
+            return result
+        with contextlib.ExitStack() as stack:
+            if client is None and not inline:
+                client = stack.enter_context(dask_client(scheduler, n_workers))
+            bar = stack.enter_context(_progress(todo, progress))
+            while True:
+                if pending:
+                    work = pending.pop(0)
+                    plan = BatchPlan.from_dict(work.read_plan())
+                    if plan.space_hash != m["space_hash"]:
+                        raise GenerationError(f"{work.plan_path} was planned in another "
+                                              f"design space ({plan.space_hash}); delete it")
+                    log.info("batch %05d: resuming (%d designs planned)", work.k, plan.n)
+                else:
+                    if count >= n or (max_batches is not None
+                                      and len(result.batches) >= max_batches):
+                        break
+                    k = max(store.batch_files(directory), default=-1) + 1
+                    ids, values = store.existing_designs(directory, space.names)
+                    plan = plan_batch(space, m["seed"], k, min(m["batch_size"], n - count),
+                                      values, ids)
+                    work = store.Work(directory, k)
+                    work.write_plan(plan.to_dict())
+                    log.info("batch %05d: planned %d designs (seed %d, CD discrepancy %.4g, "
+                             "min distance %.3g)", k, plan.n, plan.seed,
+                             plan.figures["discrepancy_cd"],
+                             plan.figures["min_distance"] or float("nan"))
+                rec = _run_batch(directory, space, m, plan, work, client, evaluator,
+                                 settings, bar, on_result, result)
+                m["batches"].append(rec)
+                m = reconcile(directory, m)
+                work.remove()
+                count = m["n_designs"]
+                result.batches.append(plan.batch)
+                log.info("batch %05d: written, %d designs (%d ok, %d failed) in %.1f s",
+                         plan.batch, rec["n"], rec["n_ok"], rec["n_failed"], rec["wall_s"])
+        result.n_after = count
+        result.wall_s = time.perf_counter() - t_start
+        return result
+
+
+def _work_ahead(pending, count, n, batch_size, max_batches) -> tuple[int, int]:
+    """(evaluations, batches) this call will make: the batches in progress, then new ones."""
+    evals = batches = 0
+    for w in pending:
+        ids = w.read_plan()["sample_ids"]
+        evals += len(set(ids) - set(w.records()))
+        count += len(ids)
+        batches += 1
+    while count < n and (max_batches is None or batches < max_batches):
+        size = min(batch_size, n - count)
+        evals += size
+        count += size
+        batches += 1
+    return evals, batches
+
+
+class _NoBar:
+    def update(self, k=1):
+        pass
+
+    def set_postfix_str(self, s):
+        pass
+
+
+@contextlib.contextmanager
+def _progress(total: int, enabled: bool | None):
+    """A tqdm bar (designs done, failures, ETA) on stderr; off when not a terminal."""
+    import sys
+    from tqdm import tqdm
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        yield _NoBar()
+        return
+    with tqdm(total=total, unit="design", dynamic_ncols=True, smoothing=0.1) as bar:
+        yield bar
+
+
+def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar,
+               on_result, result) -> dict:
+    """Evaluate the designs of ``plan`` the journal lacks, then write the batch file."""
+    t0 = time.perf_counter()
+    started = store.now()
+    base = m["base_params"]
+    done = work.records()
+    todo = [i for i, sid in enumerate(plan.sample_ids) if sid not in done]
+    failed = sum(1 for sid in plan.sample_ids if done.get(sid, {}).get("status") == "failed")
+
+    def record(sid, rec):
+        nonlocal failed
+        rec = dict(rec, sample_id=sid)
+        work.append(rec)
+        done[sid] = rec
+        result.evaluated += 1
+        if rec["status"] == "failed":
+            failed += 1
+            result.failed += 1
+            log.debug("batch %05d: design %s failed: %s", plan.batch, sid, rec["error"])
+        bar.update(1)
+        bar.set_postfix_str(f"batch {plan.batch}, failed {failed}")
+        if on_result is not None:
+            on_result(plan.batch, sid, rec)
+
+    if client is None:  # inline
+        for i in todo:
+            record(plan.sample_ids[i],
+                   evaluator(space.changes_for(plan.design(i)), base, settings))
+    elif todo:
+        _run_on_dask(client, plan, space, todo, base, settings, evaluator, record)
+    missing = [sid for sid in plan.sample_ids if sid not in done]
+    if missing:
+        raise GenerationError(f"batch {plan.batch}: {len(missing)} designs have no result")
+    rows = []
+    for i, sid in enumerate(plan.sample_ids):
+        r = done[sid]
+        rows.append({"sample_id": sid, **plan.design(i),
+                     **{k: (np.nan if r.get(k) is None else float(r[k])) for k in CTQ_NAMES},
+                     "status": r["status"], "error": r.get("error") or "",
+                     "wall_s": float(r.get("wall_s") or 0.0), "batch": plan.batch})
+    n_failed = sum(r["status"] == "failed" for r in rows)
+    rec = {"batch": plan.batch, "file": store.batch_name(plan.batch), "n": plan.n,
+           "n_ok": plan.n - n_failed, "n_failed": n_failed, "seed": plan.seed,
+           "draw": plan.draw, **plan.figures, "started": started, "finished": store.now(),
+           "wall_s": time.perf_counter() - t0, "solver_settings": m["solver_settings"],
+           **provenance()}
+    store.write_batch(directory, plan.batch, rows, space.names, rec)
+    return rec
+
+
+def _run_on_dask(client, plan, space, todo, base, settings, evaluator, record) -> None:
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    futures = {}
+    for i in todo:
+        f = client.submit(evaluator, space.changes_for(plan.design(i)), base, settings,
+                          pure=False, retries=0)
+        futures[f] = plan.sample_ids[i]
+    try:
+        for fut in as_completed(futures):
+            sid = futures[fut]
+            if fut.status == "finished":
+                record(sid, fut.result())
+                continue
+            exc = fut.exception()
+            if isinstance(exc, KilledWorker):
+                # the design killed every worker that tried it (a crash of the model)
+                record(sid, failed_record(f"KilledWorker: {exc}"))
+                continue
+            raise GenerationError(f"batch {plan.batch}: design {sid} could not be "
+                                  f"evaluated ({type(exc).__name__}: {exc}); the journal "
+                                  "keeps every finished design, run again to resume")
+    finally:
+        client.cancel(list(futures))

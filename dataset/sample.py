@@ -1,0 +1,133 @@
+"""Seeded, optimised Latin-hypercube batches that extend a data set without repeats.
+
+The design of batch ``k`` is a deterministic function of the space, the data set's seed,
+``k``, the batch size and the designs already in the store: ``CANDIDATES`` optimised
+Latin hypercubes (``scipy.stats.qmc.LatinHypercube(optimization='random-cd')``) are
+drawn from seeds derived from (seed, k, candidate), any candidate that repeats an
+existing ``sample_id`` is rejected, and the one whose points lie farthest from each other
+and from the existing designs (largest minimum distance in the unit cube) is kept. So a
+new batch fills the gaps the earlier batches left, and a re-run of the same request
+plans the same batch.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import distance
+from scipy.stats import qmc
+
+from .space import DesignSpace, sample_id
+
+CANDIDATES = 4
+"""Optimised Latin hypercubes drawn per batch; the most space-filling one is kept."""
+MAX_DRAWS = 64
+"""Draws before giving up on finding a batch that repeats no existing design."""
+
+
+def batch_seed(seed: int, batch: int, draw: int = 0) -> int:
+    """The 63-bit seed of draw ``draw`` of batch ``batch`` of a data set seeded ``seed``."""
+    state = np.random.SeedSequence([int(seed), int(batch), int(draw)]).generate_state(2)
+    return int((int(state[0]) << 31) ^ int(state[1]))
+
+
+def latin_hypercube(d: int, n: int, seed: int) -> np.ndarray:
+    """``n`` points of an optimised (centred-discrepancy) Latin hypercube in [0, 1)^d."""
+    if n < 1:
+        raise ValueError(f"a batch needs at least 1 design, got n = {n}")
+    optimization = "random-cd" if n >= 2 else None
+    return qmc.LatinHypercube(d, optimization=optimization, rng=seed).random(n)
+
+
+def space_filling(u: np.ndarray) -> dict:
+    """Space-filling figures of unit-cube points: centred L2 discrepancy (lower is more
+    uniform) and the minimum pairwise distance (higher is better spread)."""
+    u = np.atleast_2d(np.asarray(u, dtype=float))
+    if len(u) == 0:
+        return {"discrepancy_cd": None, "min_distance": None}
+    cd = float(qmc.discrepancy(np.clip(u, 0.0, 1.0), method="CD"))
+    md = float(distance.pdist(u).min()) if len(u) >= 2 else None
+    return {"discrepancy_cd": cd, "min_distance": md}
+
+
+def min_distance_to(u: np.ndarray, others: np.ndarray | None) -> float:
+    """Smallest distance between the points of ``u`` and of ``others``, or within ``u``."""
+    within = distance.pdist(u).min() if len(u) >= 2 else np.inf
+    if others is None or len(others) == 0:
+        return float(within)
+    return float(min(within, distance.cdist(u, others).min()))
+
+
+@dataclass
+class BatchPlan:
+    """The designs of one batch, fixed before any of them is evaluated."""
+
+    batch: int
+    seed: int
+    draw: int
+    space_hash: str
+    names: list[str]
+    sample_ids: list[str]
+    values: list[list[float]]
+    figures: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.sample_ids)
+
+    def design(self, i: int) -> dict[str, float]:
+        return dict(zip(self.names, self.values[i]))
+
+    def to_dict(self) -> dict:
+        return {"batch": self.batch, "seed": self.seed, "draw": self.draw,
+                "space_hash": self.space_hash, "names": self.names,
+                "sample_ids": self.sample_ids, "values": self.values,
+                "figures": self.figures}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BatchPlan":
+        return cls(int(d["batch"]), int(d["seed"]), int(d["draw"]), d["space_hash"],
+                   list(d["names"]), list(d["sample_ids"]),
+                   [[float(v) for v in row] for row in d["values"]], dict(d["figures"]))
+
+
+def plan_batch(space: DesignSpace, seed: int, batch: int, n: int,
+               existing_values: np.ndarray | None = None,
+               existing_ids: set[str] | None = None,
+               candidates: int = CANDIDATES) -> BatchPlan:
+    """Plan batch ``batch`` of ``n`` designs that repeats none of ``existing_ids``.
+
+    ``existing_values`` (m, d) are the designs already in the data set, in the units of
+    the space; the kept candidate maximises the minimum distance to them and within
+    itself. Space-filling figures of the batch, and of the data set with it, are attached.
+    """
+    existing_ids = existing_ids or set()
+    prior = (space.to_unit(existing_values) if existing_values is not None
+             and len(existing_values) else None)
+    best = None
+    kept = 0
+    for draw in range(MAX_DRAWS):
+        s = batch_seed(seed, batch, draw)
+        u = latin_hypercube(space.d, n, s)
+        x = space.from_unit(u)
+        ids = [sample_id(dict(zip(space.names, row)), space.names) for row in x]
+        if len(set(ids)) < n or existing_ids.intersection(ids):
+            continue  # a repeated design: draw again
+        score = min_distance_to(u, prior)
+        if best is None or score > best[0]:
+            best = (score, draw, s, u, x, ids)
+        kept += 1
+        if kept >= candidates:
+            break
+    if best is None:
+        raise RuntimeError(f"batch {batch}: {MAX_DRAWS} Latin-hypercube draws all repeat "
+                           "existing designs")
+    score, draw, s, u, x, ids = best
+    figures = space_filling(u)
+    if prior is not None:
+        whole = space_filling(np.vstack([prior, u]))
+        figures.update(min_distance_to_existing=score,
+                       dataset_discrepancy_cd=whole["discrepancy_cd"],
+                       dataset_min_distance=whole["min_distance"])
+    return BatchPlan(batch, s, draw, space.hash, list(space.names), ids,
+                     [[float(v) for v in row] for row in x], figures)

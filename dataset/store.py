@@ -1,0 +1,391 @@
+"""Crash-safe Parquet store of a data set: one file per batch, a manifest, a journal.
+
+Layout of a data-set directory ``DIR`` (the format other tools rely on)::
+
+    DIR/manifest.json          space, space hash, seeds and batches, versions, settings
+    DIR/batch-00000.parquet    one file per completed batch
+    DIR/batch-00001.parquet
+    DIR/.lock                  advisory lock of the run that writes DIR (flock)
+    DIR/_work/                 the batch in progress: its plan and its journal
+
+Every file is written under a name starting with '.' or '_' and renamed into place
+(``os.replace``) only when complete and synced, so a reader never sees a partial file
+and a killed writer leaves nothing corrupt. The batch in progress keeps a plan (its
+designs, fixed before any is evaluated) and a journal with one JSON line per evaluated
+design, synced after each design: a re-run evaluates only the designs the journal
+lacks. Each batch file also carries its batch record (seed, space-filling figures,
+versions) in its Parquet metadata, so the manifest can always be rebuilt from the files.
+
+Rows: ``sample_id``, one column per design parameter (named as the ``Params`` field),
+the four CTQs (NaN when failed), ``status`` ('ok' or 'failed'), ``error`` ('' when ok),
+``wall_s``, ``batch``. Read them with ``load_dataset``. (``pandas.read_parquet(DIR)``
+alone trips over ``manifest.json``; pass ``ignore_prefixes=['.', '_', 'manifest']``.)
+"""
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import fcntl
+import json
+import os
+import re
+import socket
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from highfid import CTQ_NAMES
+
+MANIFEST = "manifest.json"
+LOCK_FILE = ".lock"
+WORK_DIR = "_work"
+FORMAT = "hst-dataset"
+FORMAT_VERSION = 1
+BATCH_RE = re.compile(r"^batch-(\d{5})\.parquet$")
+META_KEY = b"hst_batch"
+STATUSES = ("ok", "failed")
+
+
+class LockedError(RuntimeError):
+    """Another run holds the data set's lock."""
+
+
+def batch_name(k: int) -> str:
+    return f"batch-{k:05d}.parquet"
+
+
+def now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+# --- atomic files ------------------------------------------------------------------
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a synced '.'-prefixed temporary and os.replace."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+# --- lock --------------------------------------------------------------------------
+_HELD: dict[str, list] = {}
+
+
+@contextlib.contextmanager
+def lock(directory: str | Path, what: str = ""):
+    """Hold the exclusive lock of a data set (re-entrant within this process).
+
+    A non-blocking ``flock`` on ``DIR/.lock``: a second run on the same directory gets
+    ``LockedError`` at once, naming the holder. The kernel drops the lock when the
+    holder exits, however it dies (SIGKILL included), so a stale lock cannot remain.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    path = os.path.realpath(directory / LOCK_FILE)
+    if path in _HELD:
+        _HELD[path][1] += 1
+        try:
+            yield
+        finally:
+            _HELD[path][1] -= 1
+        return
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = _read_holder(fd)
+        os.close(fd)
+        raise LockedError(f"data set {directory} is locked by another run ({holder}); "
+                          "it is still writing this data set, so this run stops here. "
+                          "Try again when it has finished.") from None
+    info = {"pid": os.getpid(), "host": socket.gethostname(), "since": now(),
+            "what": what or " ".join(sys.argv)}
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, json.dumps(info).encode(), 0)
+    _HELD[path] = [fd, 1]
+    try:
+        yield
+    finally:
+        _HELD.pop(path)
+        os.ftruncate(fd, 0)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def _read_holder(fd: int) -> str:
+    try:
+        info = json.loads(os.pread(fd, 4096, 0).decode() or "{}")
+    except (OSError, ValueError):
+        info = {}
+    if not info:
+        return "holder unknown"
+    return (f"pid {info.get('pid')} on {info.get('host')} since {info.get('since')}: "
+            f"{info.get('what')}")
+
+
+def lock_holder(directory: str | Path) -> str | None:
+    """Who holds the lock of ``directory`` (None when it is free)."""
+    path = Path(directory) / LOCK_FILE
+    if not path.exists():
+        return None
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return _read_holder(fd)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
+# --- manifest ----------------------------------------------------------------------
+def manifest_path(directory: str | Path) -> Path:
+    return Path(directory) / MANIFEST
+
+
+def read_manifest(directory: str | Path) -> dict:
+    """The manifest of data set ``directory`` (ValueError when it is not a data set)."""
+    p = manifest_path(directory)
+    try:
+        m = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{directory} is not a data set: it has no {MANIFEST} "
+                         "(make one with `hst dataset generate`)") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{p} is not valid JSON ({exc})") from None
+    if m.get("format") != FORMAT:
+        raise ValueError(f"{p} is not an {FORMAT} manifest")
+    return m
+
+
+def write_manifest(directory: str | Path, manifest: dict) -> None:
+    manifest = dict(manifest, updated=now())
+    atomic_write_text(manifest_path(directory), json.dumps(manifest, indent=2) + "\n")
+
+
+# --- batch files -------------------------------------------------------------------
+def columns(names) -> list[str]:
+    """Column order of a batch file for design parameters ``names``."""
+    return ["sample_id", *names, *CTQ_NAMES, "status", "error", "wall_s", "batch"]
+
+
+def schema(names) -> pa.Schema:
+    fields = [pa.field("sample_id", pa.string())]
+    fields += [pa.field(n, pa.float64()) for n in names]
+    fields += [pa.field(c, pa.float64()) for c in CTQ_NAMES]
+    fields += [pa.field("status", pa.string()), pa.field("error", pa.string()),
+               pa.field("wall_s", pa.float64()), pa.field("batch", pa.int64())]
+    return pa.schema(fields)
+
+
+def batch_files(directory: str | Path) -> dict[int, Path]:
+    """Completed batch files of ``directory`` by batch index."""
+    d = Path(directory)
+    if not d.is_dir():
+        return {}
+    out = {}
+    for p in d.iterdir():
+        m = BATCH_RE.match(p.name)
+        if m:
+            out[int(m.group(1))] = p
+    return dict(sorted(out.items()))
+
+
+def write_batch(directory: str | Path, k: int, rows: list[dict], names, record: dict) -> Path:
+    """Write batch ``k`` atomically: a synced '.'-prefixed temporary, then os.replace."""
+    directory = Path(directory)
+    cols = columns(names)
+    data = {c: [r[c] for r in rows] for c in cols}
+    table = pa.Table.from_pydict(data, schema=schema(names))
+    table = table.replace_schema_metadata({META_KEY: json.dumps(record).encode()})
+    final = directory / batch_name(k)
+    tmp = directory / f".{final.name}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as f:
+        pq.write_table(table, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, final)
+    _fsync_dir(directory)
+    return final
+
+
+def read_batch_record(path: str | Path) -> dict:
+    """The batch record stored in a batch file's Parquet metadata."""
+    meta = pq.read_schema(path).metadata or {}
+    return json.loads(meta[META_KEY]) if META_KEY in meta else {}
+
+
+def load_dataset(directory: str | Path, status: str | None = "ok",
+                 columns: list[str] | None = None) -> pd.DataFrame:
+    """All rows of the completed batches of ``directory``, in batch order.
+
+    ``status``: 'ok' (default) keeps the labelled designs, 'failed' the failures, None
+    or 'all' every row.
+    """
+    if status not in (None, "all", *STATUSES):
+        raise ValueError(f"status = {status!r} must be one of ok, failed, all")
+    m = read_manifest(directory)
+    names = [p["name"] for p in m["space"]]
+    files = list(batch_files(directory).values())
+    if files:
+        frame = pq.read_table(files, schema=schema(names), columns=columns).to_pandas()
+    else:
+        frame = pd.DataFrame({c: pd.Series(dtype=t.to_pandas_dtype()) for c, t in
+                              zip(schema(names).names, schema(names).types)})
+        if columns:
+            frame = frame[columns]
+    if status in STATUSES:
+        frame = frame[frame["status"] == status]
+    return frame.reset_index(drop=True)
+
+
+def existing_designs(directory: str | Path, names) -> tuple[set[str], np.ndarray]:
+    """The sample ids and design values (m, d) of every completed row (ok or failed)."""
+    files = list(batch_files(directory).values())
+    if not files:
+        return set(), np.empty((0, len(names)))
+    t = pq.read_table(files, columns=["sample_id", *names])
+    ids = set(t.column("sample_id").to_pylist())
+    return ids, np.column_stack([t.column(n).to_numpy() for n in names])
+
+
+# --- the batch in progress ----------------------------------------------------------
+class Work:
+    """Plan and journal of a batch in progress, under ``DIR/_work``."""
+
+    def __init__(self, directory: str | Path, k: int):
+        self.dir = Path(directory) / WORK_DIR
+        self.k = k
+        self.plan_path = self.dir / f"batch-{k:05d}.plan.json"
+        self.journal_path = self.dir / f"batch-{k:05d}.journal.jsonl"
+
+    @classmethod
+    def pending(cls, directory: str | Path) -> list["Work"]:
+        """Batches with a plan in ``DIR/_work``, in batch order."""
+        d = Path(directory) / WORK_DIR
+        if not d.is_dir():
+            return []
+        ks = sorted(int(m.group(1)) for p in d.iterdir()
+                    if (m := re.match(r"^batch-(\d{5})\.plan\.json$", p.name)))
+        return [cls(directory, k) for k in ks]
+
+    def write_plan(self, plan: dict) -> None:
+        self.dir.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.plan_path, json.dumps(plan) + "\n")
+
+    def read_plan(self) -> dict:
+        return json.loads(self.plan_path.read_text())
+
+    def records(self) -> dict[str, dict]:
+        """Journalled results by sample id; a torn last line (killed mid-write) is
+        ignored, so that design is evaluated again."""
+        out: dict[str, dict] = {}
+        try:
+            text = self.journal_path.read_text()
+        except FileNotFoundError:
+            return out
+        for line in text.splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(rec, dict) and "sample_id" in rec and rec.get("status") in STATUSES:
+                out[rec["sample_id"]] = rec
+        return out
+
+    def append(self, record: dict) -> None:
+        """Append one result and sync it to disk before returning."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        line = json.dumps(record, allow_nan=False) + "\n"
+        with open(self.journal_path, "a") as f:
+            if f.tell() and not self._ends_with_newline():
+                f.write("\n")  # close a torn line left by a killed run
+            f.write(line)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def _ends_with_newline(self) -> bool:
+        with open(self.journal_path, "rb") as f:
+            f.seek(-1, os.SEEK_END)
+            return f.read(1) == b"\n"
+
+    def remove(self) -> None:
+        for p in (self.journal_path, self.plan_path):
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+        with contextlib.suppress(OSError):
+            self.dir.rmdir()  # only when empty
+
+
+def remove_temporaries(directory: str | Path) -> list[Path]:
+    """Delete '.batch-*.tmp' / '.manifest.json.*.tmp' files left by a killed writer."""
+    gone = []
+    for d in (Path(directory), Path(directory) / WORK_DIR):
+        if d.is_dir():
+            for p in d.iterdir():
+                if p.name.startswith(".") and p.name.endswith(".tmp"):
+                    p.unlink()
+                    gone.append(p)
+    return gone
+
+
+# --- status ------------------------------------------------------------------------
+def failure_reason(message: str) -> str:
+    """An error message with its numbers replaced by '#', so that failures of the same
+    kind group together ('NotSettledError: torque_ripple_pct has not settled: # ...')."""
+    text = re.sub(r"(?<![A-Za-z_])[-+]?\d+(\.\d*)?([eE][-+]?\d+)?", "#", message or "")
+    return text.strip()[:160] or "unknown error"
+
+
+def summary(directory: str | Path, bins: int = 10) -> dict:
+    """Counts, failures by reason, batches, the batch in progress and space coverage."""
+    from .sample import space_filling
+    from .space import DesignSpace
+
+    m = read_manifest(directory)
+    space = DesignSpace.from_dict({"parameter": m["space"], "derived": m.get("derived", [])},
+                                  source=f"{directory}/{MANIFEST}")
+    df = load_dataset(directory, status=None)
+    out = {"directory": str(directory), "space_name": m.get("space_name"),
+           "space_hash": m["space_hash"], "seed": m["seed"], "n_parameters": space.d,
+           "n_designs": len(df), "n_ok": int((df["status"] == "ok").sum()),
+           "n_failed": int((df["status"] == "failed").sum()),
+           "n_batches": len(batch_files(directory)), "batches": m.get("batches", []),
+           "duplicates": int(df["sample_id"].duplicated().sum()),
+           "lock": lock_holder(directory), "in_progress": []}
+    failed = df.loc[df["status"] == "failed", "error"].map(failure_reason)
+    out["failures_by_reason"] = {str(k): int(v) for k, v in failed.value_counts().items()}
+    for w in Work.pending(directory):
+        plan = w.read_plan()
+        recs = w.records()
+        out["in_progress"].append({"batch": w.k, "planned": len(plan["sample_ids"]),
+                                   "journalled": len(set(recs) & set(plan["sample_ids"]))})
+    coverage = []
+    if len(df):
+        u = space.to_unit(df[list(space.names)].to_numpy())
+        out.update({f"all_{k}": v for k, v in space_filling(u).items()})
+        for j, p in enumerate(space.parameters):
+            filled = len(np.unique(np.clip((u[:, j] * bins).astype(int), 0, bins - 1)))
+            coverage.append({"name": p.name, "unit": p.unit, "lo": p.lo, "hi": p.hi,
+                             "min": float(df[p.name].min()), "max": float(df[p.name].max()),
+                             "bins_filled": filled, "bins": bins})
+    out["coverage"] = coverage
+    return out

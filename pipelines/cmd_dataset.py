@@ -1,0 +1,218 @@
+"""``hst dataset generate|status|show``: make, inspect and summarise a data set."""
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import sys
+from pathlib import Path
+
+DEFAULT_DIR = "data_store/dataset"
+LOCKED_EXIT = 75
+"""Exit code when another run holds the data set (EX_TEMPFAIL: try again later)."""
+_ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s:/]+(:\d{1,5})?$")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("dataset", help="Latin-hypercube data sets of high-fidelity CTQs",
+                       description="Generate, inspect and summarise data sets of "
+                       "high-fidelity CTQ runs (one Parquet file per batch + manifest).")
+    ds = p.add_subparsers(dest="dataset_command", metavar="ACTION")
+    ds.required = True
+
+    g = ds.add_parser("generate", help="label designs until the data set has --n of them",
+                      description="Bring data set DIR to N designs: resume a batch left "
+                      "by a killed run, then plan and label new Latin-hypercube batches "
+                      "on Dask. Failed designs are recorded, never fatal.")
+    add_dir(g)
+    g.add_argument("--n", type=int, default=16, metavar="N",
+                   help="total number of designs (ok + failed) the data set should end up "
+                   "with; a batch in progress is always finished (default 16)")
+    g.add_argument("--space", metavar="FILE", default=None,
+                   help="design-space TOML (default: the shipped dataset/space.toml; an "
+                   "existing data set keeps its own space)")
+    g.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="seed of a new data set (default 0); an existing data set keeps "
+                   "its seed")
+    g.add_argument("--batch-size", type=int, default=None, metavar="B",
+                   help="designs per batch file (default 16, or the data set's)")
+    g.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="worker processes of the local Dask cluster (default: one per "
+                   "core); ignored with --scheduler")
+    g.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="use the Dask cluster of this scheduler instead of a local one")
+    add_progress(g)
+    g.set_defaults(func=cmd_generate)
+
+    s = ds.add_parser("status", help="counts, failures by reason, batches and coverage",
+                      description="Counts, failures by reason, batches, the batch in "
+                      "progress, the lock holder and the coverage of the design space.")
+    add_dir(s)
+    s.add_argument("--json", action="store_true", help="print the status as JSON")
+    s.set_defaults(func=cmd_status)
+
+    w = ds.add_parser("show", help="pandas summary of the data set (and a pair plot)",
+                      description="pandas describe() of the design parameters and CTQs; "
+                      "--plot writes a pair plot of the designs coloured by a CTQ.")
+    add_dir(w)
+    w.add_argument("--status", choices=("ok", "failed", "all"), default="ok",
+                   help="rows to summarise (default ok)")
+    w.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
+                   help="write a pair plot of the designs (default file DIR/pairplot.png)")
+    w.add_argument("--color", default="starting_torque_nm", metavar="CTQ",
+                   help="CTQ that colours the pair plot (default starting_torque_nm)")
+    w.add_argument("--params", default=None, metavar="A,B,...",
+                   help="comma-separated design parameters of the pair plot (default all)")
+    w.set_defaults(func=cmd_show)
+
+
+def add_dir(p) -> None:
+    p.add_argument("--dir", default=DEFAULT_DIR, metavar="DIR",
+                   help=f"data-set directory (default {DEFAULT_DIR})")
+
+
+def add_progress(p) -> None:
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar with designs done, failures and ETA (default: on "
+                   "when stderr is a terminal)")
+    p.add_argument("-q", "--quiet", action="store_true", help="log warnings only")
+
+
+def check_scheduler(address: str | None) -> None:
+    if address is not None and not _ADDRESS.match(address):
+        raise ValueError(f"--scheduler = {address!r} is not a scheduler address; expected "
+                         "tcp://HOST:PORT")
+
+
+def setup_logging(quiet: bool) -> None:
+    logging.basicConfig(level=logging.WARNING if quiet else logging.INFO,
+                        format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+
+
+def locked(exc) -> int:
+    print(f"hst: error: {exc}", file=sys.stderr)
+    return LOCKED_EXIT
+
+
+def cmd_generate(args) -> int:
+    from dataset import store
+    from dataset.generate import generate
+    from dataset.space import DesignSpace
+
+    check_scheduler(args.scheduler)
+    space = DesignSpace.load(args.space) if args.space else None
+    setup_logging(args.quiet)
+    try:
+        r = generate(args.dir, args.n, space=space, seed=args.seed,
+                     batch_size=args.batch_size, scheduler=args.scheduler,
+                     n_workers=args.workers, progress=args.progress)
+    except store.LockedError as exc:
+        return locked(exc)
+    m = store.read_manifest(args.dir)
+    print(f"data set {args.dir}: {m['n_designs']} designs ({m['n_ok']} ok, "
+          f"{m['n_failed']} failed) in {len(m['batches'])} batches; this run evaluated "
+          f"{r.evaluated} ({r.failed} failed) in {r.wall_s:.1f} s")
+    return 0
+
+
+def cmd_status(args) -> int:
+    import json
+
+    from dataset import store
+    s = store.summary(args.dir)
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    print(f"data set {s['directory']}: space {s['space_name']} ({s['n_parameters']} "
+          f"parameters, hash {s['space_hash']}), seed {s['seed']}")
+    print(f"designs: {s['n_designs']} ({s['n_ok']} ok, {s['n_failed']} failed) in "
+          f"{s['n_batches']} batches; duplicate sample ids: {s['duplicates']}")
+    for w in s["in_progress"]:
+        print(f"in progress: batch {w['batch']:05d}, {w['journalled']}/{w['planned']} designs "
+              "journalled (the next generate resumes it)")
+    print(f"lock: {s['lock'] or 'free'}")
+    if s["failures_by_reason"]:
+        print("failures by reason:")
+        for reason, k in s["failures_by_reason"].items():
+            print(f"  {k:5d}  {reason}")
+    if s["batches"]:
+        print("batches:        n    ok  failed  CD-discrepancy  min-distance  finished")
+        for b in s["batches"]:
+            md = b.get("min_distance")
+            print(f"  {b['file']:<18}{b['n']:>3}{b['n_ok']:>6}{b['n_failed']:>8}"
+                  f"{b.get('discrepancy_cd') or float('nan'):>16.4g}"
+                  f"{md if md is not None else float('nan'):>14.3g}  {b.get('finished', '')}")
+    if s["coverage"]:
+        print(f"coverage of the space by all {s['n_designs']} designs: CD discrepancy "
+              f"{s['all_discrepancy_cd']:.4g}, min distance "
+              f"{s['all_min_distance'] if s['all_min_distance'] is not None else float('nan'):.3g}"
+              " (unit cube)")
+        print(f"  {'parameter':<24}{'lo':>11}{'hi':>11}{'min':>11}{'max':>11}  bins filled")
+        for c in s["coverage"]:
+            print(f"  {c['name']:<24}{c['lo']:>11.4g}{c['hi']:>11.4g}{c['min']:>11.4g}"
+                  f"{c['max']:>11.4g}  {c['bins_filled']}/{c['bins']}")
+    return 0
+
+
+def cmd_show(args) -> int:
+    import pandas as pd
+
+    from dataset import store
+    from highfid import CTQ_NAMES
+
+    m = store.read_manifest(args.dir)
+    names = [p["name"] for p in m["space"]]
+    df = store.load_dataset(args.dir, status=args.status)
+    print(f"data set {args.dir}: {len(df)} rows with status {args.status}")
+    cols = names + list(CTQ_NAMES) + ["wall_s"]
+    with pd.option_context("display.width", 200, "display.max_columns", 30):
+        print(df[cols].describe().T.to_string() if len(df) else "(no rows)")
+    if args.plot is not None:
+        plot_names = names
+        if args.params:
+            plot_names = [s.strip() for s in args.params.split(",") if s.strip()]
+            bad = [s for s in plot_names if s not in names]
+            if bad:
+                raise ValueError(f"--params: {', '.join(bad)} not in the design space "
+                                 f"(choices: {', '.join(names)})")
+        if args.color not in CTQ_NAMES:
+            raise ValueError(f"--color = {args.color!r} is not a CTQ (choices: "
+                             f"{', '.join(CTQ_NAMES)})")
+        out = Path(args.plot) if args.plot else Path(args.dir) / "pairplot.png"
+        pair_plot(store.load_dataset(args.dir, status=None), plot_names, args.color, out)
+        print(f"pair plot: {out}")
+    return 0
+
+
+def pair_plot(df, names: list[str], color: str, out: Path) -> None:
+    """Scatter of every pair of design parameters, ok designs coloured by ``color``,
+    failed designs as grey crosses; histograms on the diagonal."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = df[df["status"] == "ok"]
+    bad = df[df["status"] == "failed"]
+    k = len(names)
+    size = max(1.6 * k, 4.0)
+    fig, axes = plt.subplots(k, k, figsize=(size, size), squeeze=False)
+    sc = None
+    for i, yi in enumerate(names):
+        for j, xj in enumerate(names):
+            ax = axes[i][j]
+            if i == j:
+                ax.hist([ok[xj], bad[xj]], bins=10, stacked=True, color=["C0", "0.7"])
+            else:
+                ax.scatter(bad[xj], bad[yi], marker="x", s=10, c="0.6", linewidths=0.8)
+                sc = ax.scatter(ok[xj], ok[yi], c=ok[color], s=12, cmap="viridis")
+            ax.tick_params(labelsize=5)
+            if i == k - 1:
+                ax.set_xlabel(xj, fontsize=6)
+            if j == 0:
+                ax.set_ylabel(yi, fontsize=6)
+    if sc is not None and len(ok):
+        fig.colorbar(sc, ax=axes, shrink=0.6, label=color)
+    fig.suptitle(f"{len(ok)} ok designs coloured by {color}; {len(bad)} failed (grey x)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

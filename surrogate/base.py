@@ -1,0 +1,273 @@
+"""The one interface every CTQ model implements (reduced, learned or hybrid).
+
+Shape (scikit-learn's estimator contract, SMT's public/private predict):
+
+* ``__init__`` only stores hyper-parameters; ``fit(X, Y)`` learns, sets attributes that
+  end in ``_`` and returns ``self``; randomness comes through ``random_state``.
+* ``predict(X)`` is public and validates: X must be a DataFrame whose columns are
+  exactly the design space the model was trained on (missing or unknown columns raise
+  ``ValueError`` naming them), finite, and inside the trained box. Outside the box the
+  model raises ``ExtrapolationError``, unless ``extrapolate=True``, which predicts and
+  adds a boolean ``extrapolated`` column. Then it calls the private ``_predict`` on the
+  validated array. The result is a DataFrame of the four CTQ columns, plus
+  ``<ctq>_std`` when the model supports uncertainty and ``return_std=True``.
+* ``save(path)`` writes a directory: ``model.json`` (class, name, package version,
+  design space, hyper-parameters, learned state) plus array files where needed; no
+  pickle. ``load(path)`` (here, or ``surrogate.load``) reads it back and warns when the
+  package version differs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from importlib import metadata
+
+import numpy as np
+import pandas as pd
+
+from .data import CTQS, DesignSpace
+
+FORMAT_VERSION = 1
+
+
+def package_version() -> str:
+    """Version of the installed ``hst-surrogate`` package ('0+unknown' when not installed)."""
+    try:
+        return metadata.version("hst-surrogate")
+    except metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+class ExtrapolationError(ValueError):
+    """Inputs outside the design space the model was trained on."""
+
+
+class NotFittedError(RuntimeError):
+    """``predict`` or ``save`` before ``fit``."""
+
+
+def _frame_columns(X, what: str) -> pd.DataFrame:
+    if not isinstance(X, pd.DataFrame):
+        raise TypeError(f"{what} must be a pandas DataFrame with named columns, got "
+                        f"{type(X).__name__}")
+    return X
+
+
+class Surrogate:
+    """Base class: validation, persistence and the public API of every CTQ model."""
+
+    name: str = "base"
+    supports_std: bool = False
+    """Whether ``predict(X, return_std=True)`` gives ``<ctq>_std`` columns."""
+
+    # --- hyper-parameters (sklearn-style get_params from the __init__ signature) ------
+    def get_params(self) -> dict:
+        import inspect
+        sig = inspect.signature(type(self).__init__)
+        return {k: getattr(self, k) for k in sig.parameters if k != "self"}
+
+    def __repr__(self):
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    # --- fit ---------------------------------------------------------------------------
+    def fit(self, X: pd.DataFrame, Y: pd.DataFrame, space: DesignSpace | None = None):
+        """Learn from designs ``X`` (one column per design parameter) and CTQs ``Y``.
+
+        ``space`` is the design space the data were sampled from (the data set's
+        manifest); without it, the bounding box of ``X`` is the trained space.
+        """
+        X = _frame_columns(X, "X")
+        Y = _frame_columns(Y, "Y")
+        missing = [c for c in CTQS if c not in Y.columns]
+        if missing:
+            raise ValueError(f"Y lacks the CTQ columns {missing}; expected {list(CTQS)}")
+        if len(X) != len(Y):
+            raise ValueError(f"X has {len(X)} rows but Y has {len(Y)}")
+        if len(X) < 2:
+            raise ValueError(f"need at least 2 training designs, got {len(X)}")
+        space = space if space is not None else DesignSpace.from_frame(X)
+        extra = [c for c in X.columns if c not in space.names]
+        if extra:
+            raise ValueError(f"X has columns {extra} that are not in the design space "
+                             f"{space.names}")
+        Xa = self._check_array(X, space)
+        Ya = Y[list(CTQS)].to_numpy(float)
+        if not np.all(np.isfinite(Ya)):
+            raise ValueError("Y holds non-finite CTQ values; drop failed designs first")
+        self.space_ = space
+        self.version_ = package_version()
+        self._fit(Xa, Ya)
+        return self
+
+    def _fit(self, X: np.ndarray, Y: np.ndarray) -> None:
+        raise NotImplementedError
+
+    # --- predict -----------------------------------------------------------------------
+    def predict(self, X: pd.DataFrame, return_std: bool = False,
+                extrapolate: bool = False) -> pd.DataFrame:
+        """CTQ predictions for the designs ``X`` (validated; see the module docstring)."""
+        space = self._fitted_space()
+        X = _frame_columns(X, "X")
+        Xa = self._check_array(X, space)
+        out_mask = space.outside(Xa)
+        flagged = out_mask.any(axis=1)
+        if flagged.any() and not extrapolate:
+            i, j = np.argwhere(out_mask)[0]
+            d = space.dims[j]
+            raise ExtrapolationError(
+                f"{int(flagged.sum())} of {len(Xa)} designs lie outside the trained design "
+                f"space, e.g. row {i}: {d.name} = {Xa[i, j]:g} not in [{d.lo:g}, {d.hi:g}]"
+                f"{' ' + d.unit if d.unit else ''}; pass extrapolate=True to predict anyway "
+                "with an 'extrapolated' flag")
+        if return_std and not self.supports_std:
+            raise ValueError(f"model {self.name!r} gives no uncertainty (supports_std is "
+                             "False); call predict without return_std")
+        mean, std = self._predict(Xa, return_std)
+        out = pd.DataFrame(mean, columns=list(CTQS), index=X.index)
+        if return_std:
+            for k, c in enumerate(CTQS):
+                out[f"{c}_std"] = std[:, k]
+        if extrapolate:
+            out["extrapolated"] = flagged
+        return out
+
+    def predict_array(self, Xa: np.ndarray) -> np.ndarray:
+        """Means for a validated array in ``space_.names`` order (benchmarks' fast path)."""
+        return self._predict(np.ascontiguousarray(Xa, float), False)[0]
+
+    def _predict(self, X: np.ndarray, return_std: bool):
+        """(mean (n, 4), std (n, 4) or None) for a validated array."""
+        raise NotImplementedError
+
+    def _fitted_space(self) -> DesignSpace:
+        space = getattr(self, "space_", None)
+        if space is None:
+            raise NotFittedError(f"model {self.name!r} is not fitted; call fit(X, Y) first")
+        return space
+
+    @staticmethod
+    def _check_array(X: pd.DataFrame, space: DesignSpace) -> np.ndarray:
+        names = space.names
+        missing = [c for c in names if c not in X.columns]
+        unknown = [c for c in X.columns if c not in names]
+        if missing or unknown:
+            parts = []
+            if missing:
+                parts.append(f"missing columns {missing}")
+            if unknown:
+                parts.append(f"unknown columns {unknown}")
+            raise ValueError(f"X has {' and '.join(parts)}; the model takes exactly the "
+                             f"design parameters {names}")
+        try:
+            Xa = X[names].to_numpy(float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"X holds non-numeric values: {exc}") from None
+        bad = ~np.isfinite(Xa)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise ValueError(f"X holds non-finite values, e.g. row {i}: {names[j]} = "
+                             f"{Xa[i, j]}")
+        return Xa
+
+    # --- persistence -------------------------------------------------------------------
+    def save(self, path: str) -> str:
+        """Write the fitted model into directory ``path`` (created); returns ``path``."""
+        space = self._fitted_space()
+        os.makedirs(path, exist_ok=True)
+        doc = {"format": FORMAT_VERSION, "class": type(self).__name__, "name": self.name,
+               "version": self.version_, "space": space.to_dict(),
+               "params": self.get_params(), "state": self._save_state(path)}
+        with open(os.path.join(path, "model.json"), "w") as fh:
+            json.dump(doc, fh, indent=1, default=_json_default)
+        return path
+
+    def _save_state(self, path: str) -> dict:
+        """JSON-able learned state; may write array files into ``path``."""
+        raise NotImplementedError
+
+    def _load_state(self, state: dict, path: str) -> None:
+        raise NotImplementedError
+
+    @classmethod
+    def load(cls, path: str) -> "Surrogate":
+        """Read a model saved by ``save`` (any registered class when called on the base)."""
+        doc = read_model_json(path)
+        from .registry import model_class
+        klass = model_class(doc["name"])
+        if cls is not Surrogate and not issubclass(klass, cls):
+            raise ValueError(f"{path} holds a {doc['class']}, not a {cls.__name__}")
+        model = klass(**doc.get("params", {}))
+        model.space_ = DesignSpace.from_dict(doc["space"])
+        model.version_ = doc.get("version", "0+unknown")
+        if model.version_ != package_version():
+            warnings.warn(f"model {path} was saved by hst-surrogate {model.version_}, "
+                          f"loaded by {package_version()}", UserWarning, stacklevel=2)
+        model._load_state(doc["state"], path)
+        return model
+
+
+def read_model_json(path: str) -> dict:
+    fpath = os.path.join(path, "model.json")
+    if not os.path.isfile(fpath):
+        raise ValueError(f"{path!r} is not a saved model (no model.json)")
+    with open(fpath) as fh:
+        doc = json.load(fh)
+    if doc.get("format") != FORMAT_VERSION or "name" not in doc:
+        raise ValueError(f"{fpath}: unknown model format {doc.get('format')!r}")
+    return doc
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, tuple):
+        return list(o)
+    raise TypeError(f"cannot write {type(o).__name__} to JSON")
+
+
+class TargetTransform:
+    """Per-CTQ output transform: log for positive CTQs spanning a decade or more, then
+    standardisation. ``forward`` / ``inverse`` on (n, k) arrays; JSON round trip."""
+
+    def __init__(self, log: list[bool], mean: np.ndarray, scale: np.ndarray):
+        self.log = [bool(b) for b in log]
+        self.mean = np.asarray(mean, float)
+        self.scale = np.asarray(scale, float)
+
+    @classmethod
+    def fit(cls, Y: np.ndarray, mode: str = "auto") -> "TargetTransform":
+        Y = np.asarray(Y, float)
+        if mode == "auto":
+            log = [bool(np.all(y > 0) and y.max() / y.min() >= 10.0) for y in Y.T]
+        elif mode in ("log", "none"):
+            log = [mode == "log"] * Y.shape[1]
+        else:
+            raise ValueError(f"target transform {mode!r} is not 'auto', 'log' or 'none'")
+        Z = np.where(log, np.log(np.where(log, np.maximum(Y, 1e-300), 1.0)), Y)
+        scale = Z.std(axis=0)
+        return cls(log, Z.mean(axis=0), np.where(scale > 0, scale, 1.0))
+
+    def forward(self, Y: np.ndarray) -> np.ndarray:
+        Y = np.asarray(Y, float)
+        Z = np.where(self.log, np.log(np.where(self.log, np.maximum(Y, 1e-300), 1.0)), Y)
+        return (Z - self.mean) / self.scale
+
+    def inverse(self, Z: np.ndarray, Zstd: np.ndarray | None = None):
+        """Back to CTQ units; a std in transformed space maps by the delta method."""
+        U = Z * self.scale + self.mean
+        Y = np.where(self.log, np.exp(np.where(self.log, U, 0.0)), U)
+        if Zstd is None:
+            return Y, None
+        S = Zstd * self.scale
+        return Y, np.where(self.log, Y * S, S)
+
+    def to_dict(self) -> dict:
+        return {"log": self.log, "mean": self.mean.tolist(), "scale": self.scale.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TargetTransform":
+        return cls(d["log"], d["mean"], d["scale"])

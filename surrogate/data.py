@@ -1,0 +1,256 @@
+"""Design spaces, the data-set loader and the shared train/held-out split.
+
+A data-set directory (written by ``dataset``) holds ``manifest.json`` and
+``batch-*.parquet`` files. The manifest's ``"space"`` lists the sampled design
+parameters (name, unit, nominal, lo, hi, scale 'linear'/'log'); an optional
+``"derived"`` lists parameters set from a sampled one (``{"name", "source", "factor"}``,
+optional ``"floor"``), e.g. the breakaway friction as a multiple of the Coulomb friction.
+The parquet rows carry ``sample_id``, one column per design parameter, the four CTQs,
+``status`` ('ok'/'failed'), ``error``, ``wall_s`` and ``batch``. Models train on the
+rows with ``status == 'ok'``.
+
+The split is a pure function of the sample ids: ids are ordered by a keyed hash
+(``blake2b(seed:sample_id)``) and the first ``round(test_fraction * n)`` are held out,
+so every model, every command and every re-run holds out the same designs.
+"""
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from highfid.ctq import CTQ_NAMES
+
+CTQS: tuple[str, ...] = tuple(CTQ_NAMES)
+"""The four CTQ names every model predicts (``highfid.ctq.CTQ_NAMES``)."""
+
+META_COLUMNS = ("sample_id", "status", "error", "wall_s", "batch")
+
+
+@dataclass(frozen=True)
+class Dim:
+    """One design parameter: a ``highfid.Params`` field and its sampled range."""
+
+    name: str
+    lo: float
+    hi: float
+    scale: str = "linear"
+    unit: str = ""
+    nominal: float | None = None
+
+    def __post_init__(self):
+        if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.lo <= self.hi):
+            raise ValueError(f"design parameter {self.name}: bounds [{self.lo}, {self.hi}] "
+                             "must be finite with lo <= hi")
+        if self.scale not in ("linear", "log"):
+            raise ValueError(f"design parameter {self.name}: scale {self.scale!r} is not "
+                             "'linear' or 'log'")
+        if self.scale == "log" and self.lo <= 0:
+            raise ValueError(f"design parameter {self.name}: log scale needs lo > 0, "
+                             f"got {self.lo}")
+
+
+@dataclass(frozen=True)
+class DesignSpace:
+    """The box a model was trained on, plus the derived-parameter rules of the data set."""
+
+    dims: tuple[Dim, ...]
+    derived: tuple[dict, ...] = field(default_factory=tuple)
+
+    @property
+    def names(self) -> list[str]:
+        return [d.name for d in self.dims]
+
+    @property
+    def lo(self) -> np.ndarray:
+        return np.array([d.lo for d in self.dims])
+
+    @property
+    def hi(self) -> np.ndarray:
+        return np.array([d.hi for d in self.dims])
+
+    def to_unit(self, X: np.ndarray) -> np.ndarray:
+        """Map design values (columns in ``names`` order) into the unit cube [0, 1]^d."""
+        X = np.asarray(X, float)
+        out = np.empty_like(X)
+        for j, d in enumerate(self.dims):
+            x = X[:, j]
+            span_lo, span_hi = d.lo, d.hi
+            if d.scale == "log":
+                x, span_lo, span_hi = np.log(x), math.log(d.lo), math.log(d.hi)
+            width = span_hi - span_lo
+            out[:, j] = (x - span_lo) / width if width > 0 else 0.5
+        return out
+
+    def outside(self, X: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+        """Boolean mask (n, d): the values outside [lo, hi] (with a relative slack)."""
+        X = np.asarray(X, float)
+        slack = rtol * np.maximum(self.hi - self.lo, np.abs(self.hi))
+        return (X < self.lo - slack) | (X > self.hi + slack)
+
+    def to_dict(self) -> dict:
+        return {"space": [dict(name=d.name, lo=d.lo, hi=d.hi, scale=d.scale, unit=d.unit,
+                               nominal=d.nominal) for d in self.dims],
+                "derived": [dict(r) for r in self.derived]}
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> "DesignSpace":
+        """From a manifest-like dict: ``{"space": [...], "derived": [...]}``."""
+        try:
+            dims = tuple(Dim(name=str(e["name"]), lo=float(e["lo"]), hi=float(e["hi"]),
+                             scale=str(e.get("scale", "linear")), unit=str(e.get("unit", "")),
+                             nominal=None if e.get("nominal") is None else float(e["nominal"]))
+                         for e in doc["space"])
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"design space entries need name, lo and hi: {exc}") from None
+        if not dims:
+            raise ValueError("design space is empty")
+        return cls(dims, parse_derived(doc.get("derived")))
+
+    @classmethod
+    def from_frame(cls, X: pd.DataFrame) -> "DesignSpace":
+        """The bounding box of the training designs (when no manifest space is given)."""
+        return cls(tuple(Dim(name=str(c), lo=float(X[c].min()), hi=float(X[c].max()))
+                         for c in X.columns))
+
+
+def parse_derived(entries) -> tuple[dict, ...]:
+    """Derived-parameter rules ``{"name", "source", "factor"[, "floor"]}``; other forms
+    (free-text descriptions) are ignored."""
+    out = []
+    if isinstance(entries, list):
+        for e in entries:
+            if isinstance(e, dict) and {"name", "factor"} <= set(e) and \
+                    (e.get("source") or e.get("of")):
+                rule = {"name": str(e["name"]), "source": str(e.get("source") or e.get("of")),
+                        "factor": float(e["factor"])}
+                if e.get("floor") is not None:
+                    rule["floor"] = float(e["floor"])
+                out.append(rule)
+    return tuple(out)
+
+
+def infer_derived(frame: pd.DataFrame, space: DesignSpace) -> tuple[dict, ...]:
+    """Rules for extra Params-field columns that are a constant multiple of a design
+    parameter (e.g. ``swash_breakaway_force = 1.12 * swash_coulomb_force``)."""
+    from highfid.params import NAMES as PARAM_NAMES
+    known = {r["name"] for r in space.derived}
+    rules = []
+    for col in frame.columns:
+        if col in PARAM_NAMES and col not in space.names and col not in known:
+            y = frame[col].to_numpy(float)
+            for src in space.names:
+                x = frame[src].to_numpy(float)
+                if np.all(np.abs(x) > 0):
+                    ratio = y / x
+                    if np.ptp(ratio) <= 1e-9 * abs(ratio.mean()):
+                        rules.append({"name": col, "source": src, "factor": float(ratio.mean())})
+                        break
+    return tuple(rules)
+
+
+@dataclass
+class Dataset:
+    """The usable rows of a data-set directory: designs ``X``, CTQs ``Y`` and ids."""
+
+    X: pd.DataFrame
+    Y: pd.DataFrame
+    sample_id: pd.Series
+    space: DesignSpace
+    path: str
+    n_rows: int
+    n_failed: int
+    wall_s: pd.Series | None = None
+
+    def subset(self, mask) -> "Dataset":
+        mask = np.asarray(mask, bool)
+        return Dataset(self.X[mask].reset_index(drop=True), self.Y[mask].reset_index(drop=True),
+                       self.sample_id[mask].reset_index(drop=True), self.space, self.path,
+                       int(mask.sum()), 0,
+                       None if self.wall_s is None else self.wall_s[mask].reset_index(drop=True))
+
+
+def read_manifest(path: str) -> dict:
+    mpath = os.path.join(path, "manifest.json")
+    if not os.path.isfile(mpath):
+        raise ValueError(f"data set {path!r} has no manifest.json")
+    with open(mpath) as fh:
+        try:
+            return json.load(fh)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{mpath}: not valid JSON ({exc})") from None
+
+
+def read_rows(path: str) -> pd.DataFrame:
+    """All parquet rows of a data-set directory (``batch-*.parquet``, else ``*.parquet``)."""
+    files = sorted(glob.glob(os.path.join(path, "batch-*.parquet"))) or \
+        sorted(glob.glob(os.path.join(path, "*.parquet")))
+    if not files:
+        raise ValueError(f"data set {path!r} holds no batch-*.parquet files")
+    return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+
+
+def load_dataset(path: str, require_settled: bool = False) -> Dataset:
+    """Read a data-set directory: the manifest's space and the rows with status 'ok'.
+
+    ``require_settled`` also drops rows whose ``<ctq>_settled`` column (when present)
+    is False. Rows with a non-finite CTQ or design value are dropped with the failed ones.
+    """
+    if not os.path.isdir(path):
+        raise ValueError(f"data set directory {path!r} does not exist")
+    manifest = read_manifest(path)
+    if "space" not in manifest:
+        raise ValueError(f"{path}/manifest.json has no 'space'")
+    space = DesignSpace.from_dict(manifest)
+    rows = read_rows(path)
+    need = ["sample_id", "status", *space.names, *CTQS]
+    missing = [c for c in need if c not in rows.columns]
+    if missing:
+        raise ValueError(f"data set {path!r} lacks the columns {missing}")
+    if not space.derived:
+        space = DesignSpace(space.dims, infer_derived(rows, space))
+    ok = rows["status"].astype(str) == "ok"
+    if require_settled:
+        for c in CTQS:
+            if f"{c}_settled" in rows.columns:
+                ok &= rows[f"{c}_settled"].astype(bool)
+    vals = rows[[*space.names, *CTQS]].to_numpy(float)
+    ok &= np.all(np.isfinite(vals), axis=1)
+    good = rows[ok.to_numpy()].reset_index(drop=True)
+    if len(good) == 0:
+        raise ValueError(f"data set {path!r} has no usable rows (status 'ok', finite values) "
+                         f"among {len(rows)}")
+    if good["sample_id"].duplicated().any():
+        dup = good["sample_id"][good["sample_id"].duplicated()].iloc[0]
+        raise ValueError(f"data set {path!r}: sample_id {dup!r} appears more than once")
+    return Dataset(X=good[space.names].astype(float), Y=good[list(CTQS)].astype(float),
+                   sample_id=good["sample_id"].astype(str), space=space, path=path,
+                   n_rows=len(rows), n_failed=int((~ok).sum()),
+                   wall_s=good["wall_s"].astype(float) if "wall_s" in good else None)
+
+
+def hash_order(sample_ids, seed: int = 0) -> np.ndarray:
+    """Positions of ``sample_ids`` sorted by the keyed hash blake2b(f"{seed}:{id}")."""
+    keys = [hashlib.blake2b(f"{seed}:{s}".encode(), digest_size=8).hexdigest()
+            for s in sample_ids]
+    return np.argsort(np.array(keys), kind="stable")
+
+
+def split_mask(sample_ids, test_fraction: float = 0.2, seed: int = 0) -> np.ndarray:
+    """Boolean mask of the held-out designs: the first ``round(f n)`` in hash order."""
+    if not 0.0 < test_fraction < 1.0:
+        raise ValueError(f"test_fraction must lie in (0, 1), got {test_fraction}")
+    ids = list(sample_ids)
+    n_test = int(round(test_fraction * len(ids)))
+    if n_test < 1 or n_test >= len(ids):
+        raise ValueError(f"{len(ids)} designs are too few for a held-out fraction of "
+                         f"{test_fraction}")
+    mask = np.zeros(len(ids), bool)
+    mask[hash_order(ids, seed)[:n_test]] = True
+    return mask
