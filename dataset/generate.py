@@ -114,11 +114,20 @@ def pin_worker_threads() -> None:
         pass
 
 
+def quiet_distributed(level: int = logging.WARNING) -> None:
+    """Keep distributed's INFO chatter (scheduler, nanny, worker start/stop) out of our
+    log; its warnings and errors still show."""
+    for name in list(logging.root.manager.loggerDict):
+        if name.split(".")[0] in ("distributed", "tornado", "bokeh"):
+            logging.getLogger(name).setLevel(level)
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     """A ``distributed.Client``: on ``scheduler`` or on a new local cluster."""
     from distributed import Client, LocalCluster
 
+    quiet_distributed()
     if scheduler:
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
@@ -138,7 +147,8 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     pin_worker_threads()
     n = n_workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           host="127.0.0.1", dashboard_address=None,
+                           silence_logs=logging.ERROR)
     client = Client(cluster)
     try:
         yield client
@@ -335,7 +345,7 @@ class _NoBar:
     def update(self, k=1):
         pass
 
-    def set_postfix_str(self, s):
+    def set_postfix_str(self, s, refresh=True):
         pass
 
 
@@ -373,8 +383,8 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
             failed += 1
             result.failed += 1
             log.debug("batch %05d: design %s failed: %s", plan.batch, sid, rec["error"])
+        bar.set_postfix_str(f"batch {plan.batch}, failed {failed}", refresh=False)
         bar.update(1)
-        bar.set_postfix_str(f"batch {plan.batch}, failed {failed}")
         if on_result is not None:
             on_result(plan.batch, sid, rec)
 
