@@ -27,13 +27,18 @@ from .smooth import clamp01, smooth_abs, smooth_sign
 Z_BREAK = 0.7
 """Fraction of the sliding bristle deflection below which presliding is purely elastic."""
 
+G_FLOOR = 1e-3
+"""Smallest sliding friction level [N or N m]: keeps the bristle law defined when a
+design sets its friction to zero (the force is then at most this, negligible)."""
+
 
 @njit(**JIT)
 def stribeck_level(v, f_coulomb, f_static, v_s):
     """g(v) [N or N m] and dg/dv: the steady sliding friction without viscous part."""
     x = v / v_s
     ex = math.exp(-x * x)
-    return f_coulomb + (f_static - f_coulomb) * ex, (f_static - f_coulomb) * ex * (-2.0 * x / v_s)
+    g = G_FLOOR + f_coulomb + (f_static - f_coulomb) * ex
+    return g, (f_static - f_coulomb) * ex * (-2.0 * x / v_s)
 
 
 @njit(**JIT)

@@ -20,7 +20,7 @@ from numba import njit
 from ._jit import JIT
 
 from .circuit import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0,
-                      PS1, PS2, THM, THP, U_WP, V, WM, WR, X, ZM, ZS, evaluate)
+                      PS1, PS2, THM, THP, U_WP, V, WM, WR, X, ZM, ZS, K_EPS, evaluate)
 
 STATUS_OK = 0
 STATUS_NEWTON_FAILED = 1
@@ -34,7 +34,8 @@ component held at the bound does not count against convergence."""
 P_UNDERSHOOT = 1.0
 """A step that leaves an absolute pressure below -P_UNDERSHOOT [Pa] has overshot (exact
 solutions stay positive) and is retried smaller; above it, a negative value is round-off
-of a volume cavitated to vacuum and is set to zero."""
+of a volume cavitated to vacuum and is set to zero. Pure liquid (air_fraction = 0) has
+no cavitation model: its pressures may go negative and are left alone."""
 
 # stats layout
 S_STEPS, S_ITERS, S_MAX_ITERS, S_REJECTED, S_STATUS, S_T_FAIL, S_LTE_REJECTED = range(7)
@@ -275,7 +276,7 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
             # positivity: BDF2's history term can overshoot a fast decompression below
             # zero absolute pressure, which the exact solution never reaches; such a
             # step is retried smaller instead of being accepted (resolves cavitation)
-            for i in range(N_PRESSURE):
+            for i in range(N_PRESSURE if P[K_EPS] > 0.0 else 0):
                 if y[i] < -P_UNDERSHOOT:
                     lte_ok = False
                     fac = 0.5

@@ -1,0 +1,210 @@
+"""The checks of MODEL.md section 6 on full piston-resolved runs, plus sign conventions."""
+import dataclasses
+import glob
+import math
+import os
+
+import numpy as np
+import pytest
+
+import highfid
+from highfid import Params, SimulationError, SolverSettings, scenarios as S, simulate
+from highfid.ctq import whole_revolutions
+from highfid.fluid import bulk_modulus
+from highfid.params import CC, RPM
+from highfid.profiles import Inputs, Profile
+from highfid.scenarios import Scenario
+
+Z = 9
+KINEMATIC_RIPPLE = math.pi / (2 * Z) * math.tan(math.pi / (4 * Z))   # 1.527 %
+
+
+def _start(prm, direction=1, t_end=0.35):
+    i = Profile.points((0.0, 0.0), (0.02, 0.0), (0.03, prm.stroke_current))
+    zero = Profile.constant(0.0)
+    inp = Inputs(forward_current=i if direction > 0 else zero,
+                 reverse_current=i if direction < 0 else zero,
+                 pump_speed_rpm=Profile.constant(prm.pump_speed_rpm))
+    return Scenario("start", inp, t_end=t_end, output_dt=1e-4)
+
+
+REQUIRED = ("p1_bar", "p2_bar", "pc_bar", "alpha_deg", "omega_m_rpm", "motor_torque_nm",
+            "pump_flow_lpm", "ipor1_flow_lpm", "ipor2_flow_lpm", "charge_relief_flow_lpm",
+            "check1_flow_lpm", "check2_flow_lpm", "flush1_flow_lpm", "flush2_flow_lpm")
+
+
+@pytest.mark.parametrize("direction", [1, -1])
+def test_sign_conventions_forward_and_reverse(direction):
+    """MODEL.md 1: alpha > 0 -> port B delivers into side 1, side 1 high, motor turns +."""
+    prm = Params.nominal()
+    sig = simulate(prm, _start(prm, direction)).signals
+    for c in REQUIRED:
+        assert c in sig and np.isfinite(sig[c]).all(), c
+    end = sig.iloc[-200:]
+    assert np.sign(end.alpha_deg.mean()) == direction
+    assert np.sign(end.pump_flow_lpm.mean()) == direction
+    assert np.sign((end.p1_bar - end.p2_bar).mean()) == direction
+    assert np.sign(end.omega_m_rpm.mean()) == direction
+    assert np.sign(end.motor_torque_nm.mean()) == direction
+    # the charge pump feeds the low side through its check valve
+    low_check = end.check2_flow_lpm if direction > 0 else end.check1_flow_lpm
+    high_check = end.check1_flow_lpm if direction > 0 else end.check2_flow_lpm
+    assert low_check.mean() > 0.1 and abs(high_check).max() < 1e-6
+
+
+def _steady(prm, t_end=0.5):
+    sc = S.ripple(prm)
+    return dataclasses.replace(sc, t_end=t_end)
+
+
+@pytest.fixture(scope="module")
+def stiff_run():
+    """Stiff fluid, no air, tight clearances, light load: the kinematic limit."""
+    prm = Params.nominal().replace(bulk_modulus=3e9, air_fraction=1e-6,
+                                   pump_piston_clearance=4e-6, motor_piston_clearance=4e-6,
+                                   load_pressure_psi=150.0)
+    return prm, simulate(prm, _steady(prm)).signals
+
+
+def _window(sig, t0, angle="theta_p_rad"):
+    return whole_revolutions(sig.index.values, sig[angle].values, t0, sig.index[-1])
+
+
+def test_mean_pump_flow_is_the_displacement_law(stiff_run):
+    prm, sig = stiff_run
+    m = _window(sig, 0.3)
+    alpha = np.deg2rad(sig.alpha_deg[m].mean())
+    a_p = math.pi * prm.pump_piston_diameter ** 2 / 4
+    law = Z * a_p * 2 * prm.pump_pitch_radius * math.tan(alpha) * prm.pump_speed_rpm / 60
+    assert sig.pump_flow_lpm[m].mean() / 60000 == pytest.approx(law, rel=5e-3)
+
+
+def _order_amplitudes(sig, m, column, angle):
+    """Amplitudes of the shaft orders of ``column`` resampled on whole revolutions."""
+    th = np.abs(sig[angle].values[m] - sig[angle].values[m][0])
+    n_rev = int(round(th[-1] / (2 * np.pi)))
+    grid = np.linspace(0, n_rev * 2 * np.pi, n_rev * 720, endpoint=False)
+    x = np.interp(grid, th, sig[column].values[m])
+    spec = np.abs(np.fft.rfft(x - x.mean())) * 2 / x.size
+    return lambda order: spec[order * n_rev], x
+
+
+def test_flow_ripple_is_at_order_2z_in_the_stiff_limit(stiff_run):
+    """The kinematic law itself (1.527 %) is checked on the piston kinematics in
+    test_highfid_components; here the full run's delivery ripples at order 2z."""
+    prm, sig = stiff_run
+    m = _window(sig, 0.3)
+    amp, x = _order_amplitudes(sig, m, "pump_flow_lpm", "theta_p_rad")
+    orders = [amp(k) for k in range(1, 4 * Z + 1)]
+    assert int(np.argmax(orders)) + 1 == 2 * Z
+    assert amp(2 * Z) > 3 * amp(Z)
+    assert (x.max() - x.min()) / x.mean() > KINEMATIC_RIPPLE      # never below kinematics
+
+
+def test_order_z_appears_with_compressibility_and_load(stiff_run):
+    prm, sig = stiff_run
+    amp_s, _ = _order_amplitudes(sig, _window(sig, 0.3), "pump_flow_lpm", "theta_p_rad")
+    nom = Params.nominal()
+    sig_n = simulate(nom, _steady(nom)).signals
+    amp_n, _ = _order_amplitudes(sig_n, _window(sig_n, 0.3), "pump_flow_lpm", "theta_p_rad")
+    assert amp_n(Z) / amp_n(2 * Z) > 3 * amp_s(Z) / amp_s(2 * Z)
+
+
+def test_motor_mean_torque_without_friction_is_d_dp_over_2pi():
+    """With the pressure transitions close to the dead centres (short, wide notches and a
+    stiff fluid: the compression lag costs torque otherwise)."""
+    prm = Params.nominal().replace(motor_coulomb_torque=0.0, motor_breakaway_torque=0.0,
+                                   motor_viscous_friction=0.0, notch_length=np.deg2rad(2.0),
+                                   notch_area=20e-6, bulk_modulus=3e9, air_fraction=1e-6)
+    sig = simulate(prm, _steady(prm)).signals
+    m = _window(sig, 0.3, "theta_m_rad")
+    dp = (sig.p1_bar[m] - sig.p2_bar[m]).mean() * 1e5
+    w = sig.omega_m_rpm[m].mean() * RPM
+    from highfid.motor import slipper_drag_force
+    _, k = slipper_drag_force(prm.viscosity, 1.0, prm.motor_pitch_radius,
+                              prm.slipper_outer_radius, prm.slipper_inner_radius,
+                              prm.slipper_film)
+    expected = prm.motor_displacement * dp / (2 * math.pi) - Z * prm.motor_pitch_radius * k * w
+    assert sig.motor_torque_nm[m].mean() == pytest.approx(expected, rel=5e-3)
+
+
+def test_blocked_motor_drives_the_high_side_to_the_relief_setting():
+    prm = Params.nominal().replace(motor_inertia=10.0)
+    sig = simulate(prm, _start(prm, 1, t_end=0.3)).signals
+    end = sig.iloc[-100:]
+    relief_bar = prm.ipor_pressure / 1e5
+    q_relief = (end.pump_flow_lpm - end.motor_flow_lpm).mean() / 60000
+    over_bar = q_relief / prm.ipor_gradient / 1e5
+    assert relief_bar <= end.p1_bar.mean() <= relief_bar + over_bar + 2.0
+    assert end.ipor1_flow_lpm.mean() == pytest.approx(
+        (end.pump_flow_lpm - end.motor_flow_lpm).mean(), rel=0.05)
+
+
+@pytest.fixture(scope="module")
+def neutral_run():
+    prm = Params.nominal()
+    sc = S.forward_to_neutral(prm)
+    return prm, sc, simulate(prm, sc).signals
+
+
+def test_at_neutral_the_low_side_sits_near_charge_pressure(neutral_run):
+    prm, sc, sig = neutral_run
+    a, b = sc.meta["neutral_window"]
+    w = sig[(sig.index >= a) & (sig.index <= b)]
+    low = np.minimum(w.p1_bar, w.p2_bar)
+    assert np.all(np.abs(low - w.pc_bar) < 1.0)
+    assert abs(w.alpha_deg).max() < 0.05 * np.rad2deg(prm.pump_max_swash_angle)
+
+
+def test_side_volume_compression_matches_the_net_flow_into_it(neutral_run):
+    """Mass conservation over a run: V1 * integral(dp1 / B(p1)) = integral(net flow)."""
+    prm, sc, sig = neutral_run
+    s = sig[sig.index <= 2.5]
+    t = s.index.values
+    p = s.p1_bar.values * 1e5 + prm.case_pressure
+    b = np.array([bulk_modulus(0.5 * (x + y), prm.bulk_modulus, prm.air_fraction)[0]
+                  for x, y in zip(p[:-1], p[1:])])
+    stored = prm.line_volume * np.sum(np.diff(p) / b)
+    net = (s.pump_flow_lpm - s.motor_flow_lpm + s.check1_flow_lpm - s.ipor1_flow_lpm
+           + s.ipor2_flow_lpm - s.flush1_flow_lpm).values / 60000
+    inflow = np.trapezoid(net, t)
+    moved = np.trapezoid(np.abs(s.pump_flow_lpm.values) / 60000, t)
+    assert stored == pytest.approx(inflow, abs=1e-4 * moved)
+
+
+def test_agrees_with_radau_on_a_loaded_reversing_run():
+    """Issue 2: within 0.5% of solve_ivp(Radau, rtol=1e-8) on the same equations."""
+    from highfid.reference import reference_states
+    from highfid.simulate import signals_from_states
+    prm = Params.nominal()
+    sc = S.reversal(prm)
+    sig = simulate(prm, sc).signals
+    t, y, _ = reference_states(prm, sc, method="Radau", rtol=1e-8)
+    ref = signals_from_states(prm, sc.inputs.table(), t, y)
+    assert sig.p2_bar.max() > 150 and sig.p1_bar.iloc[0] > 50      # it does reverse
+    for c in ("p1_bar", "p2_bar", "omega_m_rpm", "motor_torque_nm"):
+        err = np.max(np.abs(sig[c].values - ref[c].values)) / np.max(np.abs(ref[c].values))
+        assert err < 5e-3, (c, err)
+
+
+def test_halving_the_step_moves_every_ctq_well_under_one_percent():
+    prm = Params.nominal()
+    a = highfid.evaluate_ctqs(prm)
+    b = highfid.evaluate_ctqs(prm, SolverSettings(dt=2.5e-5))
+    for k in highfid.CTQ_NAMES:
+        assert b[k] == pytest.approx(a[k], rel=5e-3), k
+
+
+def test_a_failed_run_raises_with_time_and_state():
+    prm = Params.nominal()
+    with pytest.raises(SimulationError) as exc:
+        simulate(prm, _start(prm, 1, t_end=0.05), SolverSettings(max_iter=1, dt_min=1e-5))
+    assert exc.value.t is not None and 0 <= exc.value.t <= 0.05
+    assert all(math.isfinite(v) for v in exc.value.state.values())
+    assert "t = " in str(exc.value)
+
+
+def test_compiled_kernels_are_cached_on_disk():
+    from highfid import _numba_cache
+    simulate(Params.nominal(), _start(Params.nominal(), 1, t_end=0.01))
+    assert glob.glob(os.path.join(_numba_cache.CACHE_DIR, "**", "*.nbi"), recursive=True)
