@@ -1,0 +1,128 @@
+"""Gaussian-process baseline (scikit-learn), one GP per CTQ, tuned fairly.
+
+Kernel: C * Matern(nu = 2.5, one length scale per design parameter: anisotropic)
++ White noise, on inputs mapped to the unit cube of the trained design space and on
+targets transformed like the MLP's (log where a CTQ spans a decade, standardised).
+Hyper-parameters maximise the log marginal likelihood from the default start plus
+``n_restarts`` random starts (``random_state`` seeds them).
+
+Prediction needs no refit and no pickle: the saved state is the fitted kernel's
+hyper-parameters (JSON) and the arrays ``X_train``, ``alpha = K^-1 y`` and the Cholesky
+factor ``L`` of K (``gp.npz``, read with ``allow_pickle=False``):
+mean = k(x, X) alpha, var = k(x, x) - |L^-1 k(X, x)|^2 (the latent function's variance).
+"""
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+from scipy.linalg import solve_triangular
+
+from .base import Surrogate, TargetTransform
+
+ARRAYS_FILE = "gp.npz"
+
+
+def _kernel(constant, length_scale, nu, noise=None, fixed=False):
+    from sklearn.gaussian_process.kernels import ConstantKernel, Matern, WhiteKernel
+    b = "fixed" if fixed else (1e-3, 1e3)
+    k = ConstantKernel(constant, b) * Matern(length_scale=np.asarray(length_scale, float),
+                                             length_scale_bounds="fixed" if fixed else (1e-2, 1e3),
+                                             nu=nu)
+    if noise is not None:
+        k = k + WhiteKernel(noise, "fixed" if fixed else (1e-10, 1e-1))
+    return k
+
+
+class GaussianProcess(Surrogate):
+    """Anisotropic Matern GP per CTQ.
+
+    Parameters
+    ----------
+    nu : Matern smoothness (0.5, 1.5, 2.5 or inf).
+    n_restarts : random restarts of the marginal-likelihood optimiser.
+    noise : initial white-noise level (standardised targets); None: no noise term
+        (only a jitter of 1e-10).
+    target_transform : 'auto', 'log' or 'none' (``base.TargetTransform``).
+    random_state : seed of the restarts.
+    """
+
+    name = "gp"
+    supports_std = True
+
+    def __init__(self, nu: float = 2.5, n_restarts: int = 5, noise: float | None = 1e-4,
+                 target_transform: str = "auto", random_state: int = 0):
+        self.nu = nu
+        self.n_restarts = n_restarts
+        self.noise = noise
+        self.target_transform = target_transform
+        self.random_state = random_state
+
+    def _fit(self, X, Y):
+        from sklearn.exceptions import ConvergenceWarning
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        U = self.space_.to_unit(X)
+        self.transform_ = TargetTransform.fit(Y, self.target_transform)
+        Z = self.transform_.forward(Y)
+        d = U.shape[1]
+        self.kernels_, self.alpha_, self.L_ = [], [], []
+        self.log_marginal_likelihood_ = []
+        for k in range(Z.shape[1]):
+            gpr = GaussianProcessRegressor(
+                kernel=_kernel(1.0, np.full(d, 0.5), self.nu, self.noise),
+                alpha=1e-10, normalize_y=False, n_restarts_optimizer=self.n_restarts,
+                random_state=self.random_state + k)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                gpr.fit(U, Z[:, k])
+            kp = gpr.kernel_.get_params()
+            if self.noise is not None:
+                hyper = {"constant": float(kp["k1__k1__constant_value"]),
+                         "length_scale": np.atleast_1d(kp["k1__k2__length_scale"]).tolist(),
+                         "noise": float(kp["k2__noise_level"])}
+            else:
+                hyper = {"constant": float(kp["k1__constant_value"]),
+                         "length_scale": np.atleast_1d(kp["k2__length_scale"]).tolist(),
+                         "noise": 0.0}
+            self.kernels_.append(hyper)
+            self.log_marginal_likelihood_.append(float(gpr.log_marginal_likelihood_value_))
+            self.alpha_.append(np.asarray(gpr.alpha_, float))
+            self.L_.append(np.asarray(gpr.L_, float))
+        self.X_train_ = U
+
+    def _predict(self, X, return_std):
+        U = self.space_.to_unit(X)
+        k_out = len(self.kernels_)
+        Zm = np.empty((len(U), k_out))
+        Zs = np.empty((len(U), k_out)) if return_std else None
+        for k, hyper in enumerate(self.kernels_):
+            kern = _kernel(hyper["constant"], hyper["length_scale"], self.nu, fixed=True)
+            Ks = kern(U, self.X_train_)
+            Zm[:, k] = Ks @ self.alpha_[k]
+            if return_std:
+                V = solve_triangular(self.L_[k], Ks.T, lower=True, check_finite=False)
+                var = hyper["constant"] - np.einsum("ij,ij->j", V, V)
+                Zs[:, k] = np.sqrt(np.maximum(var, 0.0))
+        return self.transform_.inverse(Zm, Zs)
+
+    def _save_state(self, path):
+        arrays = {"X_train": self.X_train_}
+        for k in range(len(self.kernels_)):
+            arrays[f"alpha_{k}"] = self.alpha_[k]
+            arrays[f"L_{k}"] = self.L_[k]
+        np.savez(os.path.join(path, ARRAYS_FILE), **arrays)
+        return {"kernels": self.kernels_, "transform": self.transform_.to_dict(),
+                "arrays_file": ARRAYS_FILE,
+                "log_marginal_likelihood": self.log_marginal_likelihood_,
+                "kernel_form": f"C * Matern(nu={self.nu}, anisotropic) + White"}
+
+    def _load_state(self, state, path):
+        with np.load(os.path.join(path, state["arrays_file"]), allow_pickle=False) as z:
+            self.X_train_ = z["X_train"]
+            n = len(state["kernels"])
+            self.alpha_ = [z[f"alpha_{k}"] for k in range(n)]
+            self.L_ = [z[f"L_{k}"] for k in range(n)]
+        self.kernels_ = state["kernels"]
+        self.transform_ = TargetTransform.from_dict(state["transform"])
+        self.log_marginal_likelihood_ = state.get("log_marginal_likelihood")

@@ -1,0 +1,32 @@
+"""Model names -> classes: the one place that lists every CTQ model of ``surrogate``."""
+from __future__ import annotations
+
+import importlib
+
+_MODELS = {
+    "rom": ("surrogate.rom", "MeanValueROM"),
+    "mlp": ("surrogate.mlp", "MLPEnsemble"),
+    "gp": ("surrogate.gp", "GaussianProcess"),
+    "hybrid": ("surrogate.hybrid", "HybridROM"),
+}
+MODEL_NAMES: tuple[str, ...] = tuple(_MODELS)
+
+
+def model_class(name: str):
+    """The class registered under ``name`` (ValueError listing the names otherwise)."""
+    try:
+        mod, cls = _MODELS[name]
+    except KeyError:
+        raise ValueError(f"unknown model {name!r}; choose from {', '.join(MODEL_NAMES)}") from None
+    return getattr(importlib.import_module(mod), cls)
+
+
+def make_model(name: str, **params):
+    """A new, unfitted model of kind ``name`` with hyper-parameters ``params``."""
+    return model_class(name)(**params)
+
+
+def load_model(path: str):
+    """Load any saved model (``Surrogate.load``)."""
+    from .base import Surrogate
+    return Surrogate.load(path)

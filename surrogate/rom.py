@@ -1,0 +1,467 @@
+"""Mean-value reduced model of the closed-loop HST: the CTQs of MODEL.md 4 in microseconds.
+
+The piston-resolved simulator is averaged over a shaft revolution: pump and motor
+become displacements with bore leakage, the loop becomes two lumped compressible sides
+fed by the charge circuit through check valves, the swash servo a spring, a friction
+and the mean swivel moment, the motor shaft a flywheel with breakaway friction. Per
+scenario of MODEL.md 4:
+
+* ``neutral_pressure_{fn,rn}_psi`` (steady balance at neutral): after the destroke the
+  swash creeps back under its spring until the restoring force falls to the holding
+  level of its friction, ``k_stick * F_breakaway`` (the elasto-plastic friction creeps
+  above a fraction of its breakaway force). At that residual angle
+
+      K x + F_pre + M_sw / arm - M_inertia / arm = k_stick F_s          (paper eq 19)
+
+  with the mean swivel moment of the pressure transitions (``swivel_moment``, paper
+  eq 14-15 averaged) and of the piston inertia. The residual pump flow (less bore
+  leakage) turns the motor at a creep speed, and the loop pressure is what the motor
+  friction at that speed needs (Coulomb + Stribeck + viscous + slipper drag, eq 24, 32):
+  dp = 2 pi T_f(omega_m) / D_m. Solved by fixed-point iteration (dp enters the moments
+  and the leakage).
+* ``starting_torque_nm`` (lumped ODE, fixed step, compiled): swash servo stroking at
+  the rate its 4-way valve's orifices allow against spring, friction and swivel
+  moment; two side volumes with bore leakage, IPOR reliefs (linear gradient) and check
+  valves holding them at charge pressure; motor shaft with flywheel and breakaway
+  friction. The CTQ is the peak |motor torque| = |D_m dp / 2 pi - slipper drag|.
+* ``torque_ripple_pct`` (analytic, ``ripple``): kinematic ripple of 9 pistons with the
+  compressibility lags of the port transitions, plus the high-side pressure pulsation
+  from the pump's pre-compression and kinematic flow ripple.
+
+Fitted coefficients (``COEFFICIENTS``; ``scipy.optimize.least_squares`` on the training
+designs, one group per scenario): ``k_stick`` and ``k_swivel`` (neutral),
+``k_servo`` and ``k_cap`` (start), ``k_lag`` and ``k_line`` (ripple). Unfitted values
+are the physical defaults (1, and 0.7 for k_stick: the elasto-plastic creep limit).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.optimize import least_squares
+
+from highfid.params import PSI, Params
+
+from . import ripple as R
+from .base import Surrogate
+from .data import CTQS
+
+Z = 9
+P_ATM = 1.01325e5
+
+# name: (unfitted value, lower bound, upper bound, meaning)
+COEFFICIENTS = {
+    "k_stick": (0.7, 0.1, 1.5, "swash holding force at neutral / breakaway force"),
+    "k_swivel": (1.0, 0.0, 10.0, "multiplier on the mean swivel moment of the port transitions"),
+    "k_servo": (1.0, 0.1, 5.0, "multiplier on the orifice-limited servo stroking rate"),
+    "k_cap": (1.0, 0.3, 3.0, "multiplier on the lumped side volume (compliance)"),
+    "k_lag": (1.0, 0.1, 10.0, "multiplier on the port-transition lag angles"),
+    "k_line": (1.0, 0.0, 10.0, "weight of the high-side pressure pulsation in the ripple"),
+}
+GROUPS = {
+    "neutral": (("k_stick", "k_swivel"), ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
+    "start": (("k_servo", "k_cap"), ("starting_torque_nm",)),
+    "ripple": (("k_lag", "k_line"), ("torque_ripple_pct",)),
+}
+START_RUN_S = 0.8
+"""Length of the start-from-rest run (highfid.scenarios.START_RUN_S)."""
+STROKE_STEP = (0.02, 0.03)
+"""The forward current ramps to the stroke current between these times [s]."""
+
+
+def default_coefficients() -> dict:
+    return {k: v[0] for k, v in COEFFICIENTS.items()}
+
+
+# --- parameters of a batch of designs ------------------------------------------------
+def design_params(names, X: np.ndarray, derived=()) -> dict:
+    """Every Params field as an array over the designs: nominal (calibrated) values,
+    overridden by the design columns, then the data set's derived rules."""
+    n = X.shape[0]
+    base = Params.nominal().to_dict()
+    p = {k: np.full(n, float(v)) for k, v in base.items()}
+    for j, name in enumerate(names):
+        p[name] = X[:, j].astype(float)
+    for rule in derived:
+        v = rule["factor"] * p[rule["source"]]
+        if "floor" in rule:
+            v = np.maximum(v, rule["floor"])
+        p[rule["name"]] = v
+    p["motor_breakaway_torque"] = np.maximum(p["motor_breakaway_torque"], p["motor_coulomb_torque"])
+    p["swash_breakaway_force"] = np.maximum(p["swash_breakaway_force"], p["swash_coulomb_force"])
+    return p
+
+
+def bulk_modulus(p_abs, b_liquid, eps0):
+    """Effective bulk modulus [Pa] of oil with free air (MODEL.md 2.8, Merritt 1967)."""
+    p = np.maximum(p_abs, 5e3)
+    g = eps0 * P_ATM / p
+    phi = g / (g + (1.0 - eps0))
+    return 1.0 / ((1.0 - phi) / b_liquid + phi / p)
+
+
+def derived_quantities(p: dict) -> dict:
+    """Geometry, conductances and loss coefficients the three models share (SI)."""
+    q = {}
+    q["a_p"] = math.pi * p["pump_piston_diameter"] ** 2 / 4.0
+    q["a_m"] = math.pi * p["motor_piston_diameter"] ** 2 / 4.0
+    q["tan_amax"] = np.tan(p["pump_max_swash_angle"])
+    q["tan_b"] = np.tan(p["motor_swash_angle"])
+    q["D_p"] = Z * q["a_p"] * 2.0 * p["pump_pitch_radius"] * q["tan_amax"]
+    q["d_m"] = Z * q["a_m"] * 2.0 * p["motor_pitch_radius"] * q["tan_b"] / (2.0 * math.pi)
+    q["omega_p"] = p["pump_speed_rpm"] * 2.0 * math.pi / 60.0
+    g = lambda d, h, L: math.pi * d * h ** 3 / (12.0 * p["viscosity"] * L)  # noqa: E731
+    q["g_leak"] = 0.5 * Z * (g(p["pump_piston_diameter"], p["pump_piston_clearance"],
+                                p["pump_piston_length"])
+                             + g(p["motor_piston_diameter"], p["motor_piston_clearance"],
+                                 p["motor_piston_length"]))   # one side's chambers to case
+    q["c_slip"] = Z * p["motor_pitch_radius"] * p["viscosity"] * p["motor_pitch_radius"] * \
+        math.pi * (p["slipper_outer_radius"] ** 2 - p["slipper_inner_radius"] ** 2) / \
+        p["slipper_film"]
+    q["p_charge"] = p["case_pressure"] + p["charge_relief_pressure"]
+    vp = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
+    vm = p["motor_dead_volume"] + q["a_m"] * p["motor_pitch_radius"] * q["tan_b"]
+    q["v_side"] = p["line_volume"] + 0.5 * Z * (vp + vm)
+    q["cq"] = p["orifice_cd"] * np.sqrt(2.0 / p["fluid_density"])
+    q["half_port"] = 0.5 * p["cylinder_port_width"]
+    return q
+
+
+def lag_k(p, q, volume, omega, p_mean):
+    """k = B Cd sqrt(2/rho) / (V omega) of a port transition (``ripple``)."""
+    b = bulk_modulus(p_mean, p["bulk_modulus"], p["air_fraction"])
+    return b * q["cq"] / (volume * np.maximum(np.abs(omega), 1e-6))
+
+
+def swivel_moment(p, q, dp, tan_a, k_lag=1.0):
+    """Mean swivel moment [N m] of the pressure transitions, toward the neutral angle.
+
+    Averaging eq (14-15) over a revolution with the high-pressure arc shifted by the lags
+    d_r, d_d of its compression and decompression (plus indexing and lap) gives
+    M = z A_p R dp (sin(d_r + s) + sin(d_d + s)) / (2 pi); a pivot offset e adds
+    -e z A_p (p_mean - p_case) in the sense of increasing angle (sign of stroke below).
+    """
+    start = p["pump_plate_index"] + p["plate_lap"]
+    a_p, r = q["a_p"], p["pump_pitch_radius"]
+    v_big = p["pump_dead_volume"] + a_p * r * (q["tan_amax"] + np.abs(tan_a))
+    v_small = p["pump_dead_volume"] + a_p * r * np.maximum(q["tan_amax"] - np.abs(tan_a), 0.0)
+    pm = q["p_charge"] + 0.5 * dp
+    args = (dp, p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
+    lag_r = k_lag * R.transition_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
+    lag_d = k_lag * R.transition_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
+    return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
+
+
+# --- neutral pressure: steady balance at neutral ----------------------------------------
+def motor_friction(p, omega):
+    """Steady motor friction torque [N m] at speed omega >= 0 (Stribeck curve, eq 32)."""
+    return p["motor_coulomb_torque"] + (p["motor_breakaway_torque"] - p["motor_coulomb_torque"]) \
+        * np.exp(-(omega / p["motor_stribeck_speed"]) ** 2) + p["motor_viscous_friction"] * omega
+
+
+PRELOAD_EPS = 2e-5
+"""Width [m] over which the centring pair's preload builds up around neutral
+(``highfid.circuit`` regularises the preload's sign function over the same width)."""
+
+_NEUTRAL_FIELDS = ("arm", "k_net", "F_s", "F_pre", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
+                   "x_max", "flow_per_tan", "g_leak", "d_m", "T_c", "T_s", "w_s", "b_tot")
+
+
+@njit(cache=True)
+def _neutral_kernel(P, direction, k_stick, k_swivel, out_dp, out_x, out_w):
+    """Steady neutral state per design (row of P, ``_NEUTRAL_FIELDS`` order)."""
+    for j in range(P.shape[0]):
+        (arm, k_net, F_s, F_pre, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak, d_m,
+         T_c, T_s, w_s, b_tot) = P[j]
+        hold = k_stick * F_s
+        dp = T_c / d_m
+        x = 0.0
+        w = 0.0
+        for _ in range(30):
+            moment = k_swivel * m_sw * dp + direction * m_e * (pg_charge + 0.5 * dp)
+            target = hold - moment / arm
+            # K x + F_pre x / sqrt(x^2 + eps^2) = target, monotonic in x >= 0 (Newton)
+            x = max(x, 0.0)
+            for _ in range(30):
+                r = math.sqrt(x * x + PRELOAD_EPS * PRELOAD_EPS)
+                g = k_net * x + F_pre * x / r - target
+                dg = k_net + F_pre * PRELOAD_EPS * PRELOAD_EPS / (r * r * r)
+                xn = max(x - g / dg, 0.5 * x)
+                if abs(xn - x) < 1e-13:
+                    x = xn
+                    break
+                x = xn
+            x = min(x, x_max)
+            q_pump = flow_per_tan * math.tan(x / arm)
+            leak_stall = g_leak * (pg_charge + T_s / d_m)
+            if q_pump > leak_stall:
+                # turning: dp from the friction at the creep speed (leakage at that dp)
+                w = max(q_pump - g_leak * (pg_charge + dp), 0.0) / d_m
+                dp_new = (T_c + (T_s - T_c) * math.exp(-(w / w_s) ** 2) + b_tot * w) / d_m
+            else:
+                # stalled: the residual flow only feeds leakage; dp below breakaway
+                w = 0.0
+                dp_new = max(q_pump / g_leak - pg_charge, 0.0)
+            if abs(dp_new - dp) < 1e-6 * dp_new:
+                dp = dp_new
+                break
+            dp = 0.5 * dp + 0.5 * dp_new
+        out_dp[j] = dp
+        out_x[j] = x
+        out_w[j] = w
+
+
+def neutral_inputs(p, q) -> np.ndarray:
+    arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
+    k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
+    dp0 = p["motor_coulomb_torque"] / q["d_m"]
+    cols = dict(
+        arm=arm, k_net=np.maximum(p["servo_spring_rate"] - k_inertia, 0.05 * p["servo_spring_rate"]),
+        F_s=p["swash_breakaway_force"], F_pre=p["servo_spring_preload"],
+        m_sw_per_dp=swivel_moment(p, q, dp0, 0.0) / dp0,
+        m_e_per_p=p["pump_pivot_offset"] * Z * q["a_p"],
+        p_gauge_charge=q["p_charge"] - p["case_pressure"],
+        x_max=arm * p["pump_max_swash_angle"],
+        flow_per_tan=Z * q["a_p"] * 2.0 * r * w / (2.0 * math.pi), g_leak=q["g_leak"],
+        d_m=q["d_m"], T_c=p["motor_coulomb_torque"], T_s=p["motor_breakaway_torque"],
+        w_s=p["motor_stribeck_speed"], b_tot=p["motor_viscous_friction"] + q["c_slip"])
+    return _rows(cols, _NEUTRAL_FIELDS, r.shape)
+
+
+def _rows(cols, fields, shape) -> np.ndarray:
+    return np.ascontiguousarray(np.column_stack([np.broadcast_to(cols[k], shape)
+                                                 for k in fields]), float)
+
+
+def neutral_balance(p, q, direction: int, coef: dict) -> dict:
+    """Steady state at neutral after a run in ``direction`` (+1 forward, -1 reverse):
+    residual swash angle [rad], motor creep speed [rad/s] and |p1 - p2| [Pa]."""
+    P = neutral_inputs(p, q)
+    n = P.shape[0]
+    dp, x, w = np.empty(n), np.empty(n), np.empty(n)
+    _neutral_kernel(P, float(direction), coef["k_stick"], coef["k_swivel"], dp, x, w)
+    return {"alpha": x / p["servo_arm"], "omega_m": w, "dp": dp}
+
+
+# --- starting torque: lumped ODE ---------------------------------------------------------
+_START_FIELDS = ("tan_scale", "x_max", "arm", "K", "F_pre", "F_c", "c_servo", "A_s", "dp_charge",
+                 "cq_av", "y_full", "a_p", "r_p", "omega_p", "d_m", "J", "T_c", "T_s", "w_s",
+                 "b_m", "c_slip", "g_leak", "p_case", "p_charge", "v_side", "b_liq", "eps",
+                 "p_ipor", "g_ipor", "m_sw_per_dp", "m_inertia_per_x")
+
+
+@njit(cache=True)
+def _bulk(p, b_liq, eps):
+    if eps <= 0.0:
+        return b_liq
+    pp = max(p, 5e3)
+    g = eps * 101325.0 / pp
+    phi = g / (g + 1.0 - eps)
+    return 1.0 / ((1.0 - phi) / b_liq + phi / pp)
+
+
+@njit(cache=True)
+def _start_kernel(P, k_servo, k_cap, k_swivel, t_end, t0, t1, out):
+    """Peak |motor torque| [N m] of the start from rest, one design per row of P."""
+    for j in range(P.shape[0]):
+        (tan_scale, x_max, arm, K, F_pre, F_c, c_servo, A_s, dp_charge, cq_av, y_full, a_p,
+         r_p, omega_p, d_m, J, T_c, T_s, w_s, b_m, c_slip, g_leak, p_case, p_charge, v_side,
+         b_liq, eps, p_ipor, g_ipor, m_sw_per_dp, m_in_per_x) = P[j]
+        vol = k_cap * v_side
+        wn = d_m * math.sqrt(2.0 * b_liq / (vol * J))
+        dt = min(2e-4, 0.25 / wn)
+        n = int(t_end / dt) + 1
+        x = 0.0
+        p1 = p_charge
+        p2 = p_charge
+        w = 0.0
+        stuck = True
+        peak = 0.0
+        a_quad0 = A_s * A_s * A_s / (cq_av * cq_av)
+        for s in range(n):
+            t = s * dt
+            y = y_full * min(max((t - t0) / (t1 - t0), 0.0), 1.0)
+            # servo: quasi-steady 4-way valve bridge, supply area A_v y, drain A_v
+            if y > 1e-6 and x < x_max:
+                dp12 = p1 - p2
+                f_res = K * x + F_pre + F_c + k_swivel * m_sw_per_dp * dp12 / arm \
+                    - m_in_per_x * x
+                drive = A_s * dp_charge - f_res
+                if drive > 0.0:
+                    a = a_quad0 * (1.0 + 1.0 / (y * y))
+                    v = (-c_servo + math.sqrt(c_servo * c_servo + 4.0 * a * drive)) / (2.0 * a)
+                    x = min(x + k_servo * v * dt, x_max)
+            q_pump = tan_scale * math.tan(x / arm)
+            # sides: leakage and IPOR implicit (piecewise linear), check valves clamp at charge
+            g1 = dt * _bulk(p1, b_liq, eps) / vol
+            rhs1 = p1 + g1 * (q_pump - d_m * w + g_leak * p_case)
+            p1n = rhs1 / (1.0 + g1 * g_leak)
+            if p1n - p2 - p_ipor > 0.0:   # vents into side 2
+                p1n = (rhs1 + g1 * g_ipor * (p2 + p_ipor)) / (1.0 + g1 * (g_leak + g_ipor))
+            g2 = dt * _bulk(p2, b_liq, eps) / vol
+            rhs2 = p2 + g2 * (-q_pump + d_m * w + g_leak * p_case)
+            p2n = rhs2 / (1.0 + g2 * g_leak)
+            if p2n - p1 - p_ipor > 0.0:
+                p2n = (rhs2 + g2 * g_ipor * (p1 + p_ipor)) / (1.0 + g2 * (g_leak + g_ipor))
+            p1 = max(p1n, p_charge)
+            p2 = max(p2n, p_charge)
+            t_h = d_m * (p1 - p2)
+            # shaft with breakaway (Karnopp stick)
+            if stuck:
+                if abs(t_h) > T_s:
+                    stuck = False
+                else:
+                    w = 0.0
+            if not stuck:
+                sgn = 1.0 if w > 0.0 else (-1.0 if w < 0.0 else (1.0 if t_h > 0 else -1.0))
+                fr = T_c + (T_s - T_c) * math.exp(-(w / w_s) ** 2)
+                wn_ = w + dt / J * (t_h - (c_slip + b_m) * w - sgn * fr)
+                if wn_ * sgn < 0.0:
+                    wn_ = 0.0
+                    stuck = abs(t_h) <= T_s
+                w = wn_
+            tq = abs(t_h - c_slip * w)
+            if tq > peak:
+                peak = tq
+        out[j] = peak
+
+
+def start_inputs(p, q) -> np.ndarray:
+    """The per-design rows of ``_start_kernel`` (``_START_FIELDS`` order)."""
+    r_p, a_p = p["pump_pitch_radius"], q["a_p"]
+    span = p["solenoid_full_current"] - p["solenoid_threshold_current"]
+    y_full = np.clip((p["stroke_current"] - p["solenoid_threshold_current"])
+                     / np.maximum(span, 1e-9), 0.0, 1.0)
+    # mean swivel moment per unit dp at full-stroke timing, toward neutral
+    unit = swivel_moment(p, q, np.full_like(r_p, 1e6), q["tan_amax"]) / 1e6
+    cols = dict(
+        tan_scale=Z * a_p * 2.0 * r_p * q["omega_p"] / (2.0 * math.pi),
+        x_max=p["servo_arm"] * p["pump_max_swash_angle"], arm=p["servo_arm"],
+        K=p["servo_spring_rate"], F_pre=p["servo_spring_preload"], F_c=p["swash_coulomb_force"],
+        c_servo=p["servo_damping"], A_s=p["servo_area"], dp_charge=p["charge_relief_pressure"],
+        cq_av=q["cq"] * p["control_orifice_area"], y_full=y_full, a_p=a_p, r_p=r_p,
+        omega_p=q["omega_p"], d_m=q["d_m"], J=p["motor_inertia"], T_c=p["motor_coulomb_torque"],
+        T_s=p["motor_breakaway_torque"], w_s=p["motor_stribeck_speed"],
+        b_m=p["motor_viscous_friction"], c_slip=q["c_slip"], g_leak=q["g_leak"],
+        p_case=p["case_pressure"], p_charge=q["p_charge"], v_side=q["v_side"],
+        b_liq=p["bulk_modulus"], eps=p["air_fraction"], p_ipor=p["ipor_pressure"],
+        g_ipor=p["ipor_gradient"], m_sw_per_dp=unit,
+        m_inertia_per_x=Z * p["pump_piston_mass"] * r_p * r_p * q["omega_p"] ** 2
+        / (2.0 * p["servo_arm"] ** 2))
+    return _rows(cols, _START_FIELDS, r_p.shape)
+
+
+def starting_torque(p, q, coef) -> np.ndarray:
+    P = start_inputs(p, q)
+    out = np.empty(P.shape[0])
+    _start_kernel(P, coef["k_servo"], coef["k_cap"], coef["k_swivel"], START_RUN_S,
+                  STROKE_STEP[0], STROKE_STEP[1], out)
+    return out
+
+
+# --- torque ripple -------------------------------------------------------------------------
+def torque_ripple(p, q, coef) -> np.ndarray:
+    """Torque ripple [%] at steady full stroke and the load pressure (``ripple``)."""
+    dp = p["load_pressure_psi"] * PSI
+    pm = q["p_charge"] + 0.5 * dp
+    omega_m = q["omega_p"] * q["D_p"] / (2.0 * math.pi * q["d_m"])
+    a_m, r_m, tb = q["a_m"], p["motor_pitch_radius"], q["tan_b"]
+    v_small = p["motor_dead_volume"]
+    v_big = p["motor_dead_volume"] + 2.0 * a_m * r_m * tb
+    geo = (p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
+    k_lag = coef["k_lag"]
+    k_c = lag_k(p, q, v_small, omega_m, pm) / k_lag ** 2
+    k_d = lag_k(p, q, v_big, omega_m, pm) / k_lag ** 2
+    start = p["motor_plate_index"] + p["plate_lap"]
+    motor = R.motor_torque_ripple(dp, k_c, k_d, start, *geo)
+    # high-side pulsation: pump pre-compression at BDC and kinematic flow ripple
+    v_bdc = p["pump_dead_volume"] + 2.0 * q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
+    b = bulk_modulus(pm, p["bulk_modulus"], p["air_fraction"])
+    lag_p = k_lag * R.transition_lag(lag_k(p, q, v_bdc, q["omega_p"], pm), dp, *geo)
+    pre = v_bdc * dp / b * np.clip(1.0 - Z * lag_p / (2.0 * math.pi), 0.0, 1.0)
+    q_mean = q["D_p"] * q["omega_p"] / (2.0 * math.pi)
+    kin = q_mean * R.kinematic_ripple(Z) / (2.0 * Z * q["omega_p"])
+    line = b / q["v_side"] * (pre + kin) / dp
+    return 100.0 * (motor + coef["k_line"] * line)
+
+
+class MeanValueROM(Surrogate):
+    """Mean-value reduced model with a handful of fitted physical coefficients.
+
+    Parameters
+    ----------
+    fit_coefficients : fit the coefficients of ``COEFFICIENTS`` with least squares
+        (False keeps the physical defaults).
+    coefficients : starting (or, unfitted, final) values; defaults from COEFFICIENTS.
+    """
+
+    name = "rom"
+    supports_std = False
+
+    def __init__(self, fit_coefficients: bool = True, coefficients: dict | None = None):
+        self.fit_coefficients = fit_coefficients
+        self.coefficients = coefficients
+
+    def _coef0(self) -> dict:
+        c = default_coefficients()
+        c.update(self.coefficients or {})
+        unknown = set(c) - set(COEFFICIENTS)
+        if unknown:
+            raise ValueError(f"unknown ROM coefficients {sorted(unknown)}; known: "
+                             f"{sorted(COEFFICIENTS)}")
+        return c
+
+    def _fit(self, X, Y):
+        coef = self._coef0()
+        self.fit_report_ = {}
+        if self.fit_coefficients:
+            p = design_params(self.space_.names, X, self.space_.derived)
+            q = derived_quantities(p)
+            for group, (names, targets) in GROUPS.items():
+                cols = [CTQS.index(t) for t in targets]
+                scale = np.maximum(Y[:, cols].std(axis=0), 1e-6 * np.abs(Y[:, cols]).mean(axis=0))
+
+                def resid(theta, names=names, cols=cols, scale=scale, group=group):
+                    c = dict(coef)
+                    c.update(zip(names, theta))
+                    pred = self._group(group, p, q, c)
+                    return ((pred - Y[:, cols]) / scale).ravel()
+
+                x0 = [coef[k] for k in names]
+                lo = [COEFFICIENTS[k][1] for k in names]
+                hi = [COEFFICIENTS[k][2] for k in names]
+                r0 = resid(np.array(x0))
+                sol = least_squares(resid, x0, bounds=(lo, hi), diff_step=1e-3, x_scale=1.0)
+                coef.update(zip(names, (float(v) for v in sol.x)))
+                self.fit_report_[group] = {
+                    "coefficients": {k: coef[k] for k in names},
+                    "rms_scaled_residual_unfitted": float(np.sqrt(np.mean(r0 ** 2))),
+                    "rms_scaled_residual_fitted": float(np.sqrt(np.mean(sol.fun ** 2))),
+                    "nfev": int(sol.nfev)}
+        self.coef_ = coef
+
+    @staticmethod
+    def _group(group, p, q, coef) -> np.ndarray:
+        if group == "neutral":
+            fn = neutral_balance(p, q, +1, coef)["dp"] / PSI
+            rn = neutral_balance(p, q, -1, coef)["dp"] / PSI
+            return np.column_stack([fn, rn])
+        if group == "start":
+            return starting_torque(p, q, coef)[:, None]
+        return torque_ripple(p, q, coef)[:, None]
+
+    def _predict(self, X, return_std):
+        p = design_params(self.space_.names, X, self.space_.derived)
+        q = derived_quantities(p)
+        out = np.column_stack([self._group(g, p, q, self.coef_) for g in GROUPS])
+        order = [t for g in GROUPS.values() for t in g[1]]
+        return out[:, [order.index(c) for c in CTQS]], None
+
+    def _save_state(self, path):
+        return {"coefficients": self.coef_, "fit_report": getattr(self, "fit_report_", {}),
+                "coefficient_meaning": {k: v[3] for k, v in COEFFICIENTS.items()}}
+
+    def _load_state(self, state, path):
+        self.coef_ = {k: float(v) for k, v in state["coefficients"].items()}
+        self.fit_report_ = state.get("fit_report", {})
