@@ -89,22 +89,23 @@ def transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
                     np.where(t2 <= 2.0 * half_port, phi_n + t2, phi_n + 2.0 * half_port + t3))
 
 
-def motor_torque_ripple(dp, k_comp, k_decomp, start, a_notch, phi_n, a_kidney, half_port,
-                        n_grid: int = 64, z: int = Z) -> np.ndarray:
-    """Peak-to-peak over mean [-] of the summed piston torque of a motor at constant speed.
+def motor_torque_waveform(dp, k_comp, k_decomp, start, a_notch, phi_n, a_kidney, half_port,
+                          piston_area=1.0, pitch_radius=1.0, tan_beta=1.0, n_grid: int = 64,
+                          z: int = Z) -> np.ndarray:
+    """Summed piston torque [N m] over one piston pitch, shape (n_designs, n_grid).
 
     dp: high minus low side [Pa]; k_comp / k_decomp: k of the compression (small chamber)
     and decompression (large chamber) transitions; start: angle [rad] past the dead
     centre where the notch tip is met (indexing plus lap). Each piston's pressure over
-    the low side is dp * f(psi) with psi the angle past the high kidney's start; its
-    torque is proportional to cos(phi) times that (paper eq 30-31).
+    the low side is dp * f(psi), psi the angle past the high kidney's start; its torque
+    is A_p R tan(beta) cos(phi) times that (paper eq 30-31, with the product of eq 22).
     """
-    dp = np.asarray(dp, float)[:, None, None]
-    k_c = np.asarray(k_comp, float)[:, None, None]
-    k_d = np.asarray(k_decomp, float)[:, None, None]
-    st = np.asarray(start, float)[:, None, None]
-    an, pn, ak, hc = (np.asarray(v, float)[:, None, None]
-                      for v in (a_notch, phi_n, a_kidney, half_port))
+    dp = np.atleast_1d(np.asarray(dp, float))
+    n = dp.shape[0]
+    col = lambda v: np.broadcast_to(np.asarray(v, float), (n,))[:, None, None]  # noqa: E731
+    k_c, k_d, st, an, pn, ak, hc = (col(v) for v in (k_comp, k_decomp, start, a_notch, phi_n,
+                                                     a_kidney, half_port))
+    dp = dp[:, None, None]
     grid = np.linspace(0.0, 2.0 * np.pi / z, n_grid, endpoint=False)[None, :, None]
     phi = grid + (2.0 * np.pi * np.arange(z) / z)[None, None, :]
     psi = np.mod(phi + 0.5 * np.pi - st, 2.0 * np.pi)      # 0 at the compression start
@@ -112,6 +113,11 @@ def motor_torque_ripple(dp, k_comp, k_decomp, start, a_notch, phi_n, a_kidney, h
     f_up = transition_fraction(psi, k_c, dp, an, pn, ak, hc)
     f_down = transition_fraction(psi - np.pi, k_d, dp, an, pn, ak, hc)
     frac = np.where(on_high, f_up, 1.0 - f_down)
-    torque = (np.cos(phi) * frac).sum(axis=2)                # per unit A R tan(beta) dp
-    mean = torque.mean(axis=1)
-    return np.ptp(torque, axis=1) / np.abs(mean)
+    arm = col(piston_area * pitch_radius * tan_beta)[:, :, 0]
+    return (np.cos(phi) * frac).sum(axis=2) * dp[:, :, 0] * arm
+
+
+def motor_torque_ripple(*args, **kw) -> np.ndarray:
+    """Peak-to-peak over mean [-] of ``motor_torque_waveform`` (same arguments)."""
+    torque = motor_torque_waveform(*args, **kw)
+    return np.ptp(torque, axis=1) / np.abs(torque.mean(axis=1))

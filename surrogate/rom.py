@@ -215,7 +215,7 @@ def _neutral_kernel(P, direction, k_stick, k_swivel, out_dp, out_x, out_w):
 def neutral_inputs(p, q) -> np.ndarray:
     arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
     k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
-    dp0 = p["motor_coulomb_torque"] / q["d_m"]
+    dp0 = np.maximum(p["motor_coulomb_torque"] / q["d_m"], 1e4)   # lag reference [Pa]
     cols = dict(
         arm=arm, k_net=np.maximum(p["servo_spring_rate"] - k_inertia, 0.05 * p["servo_spring_rate"]),
         F_s=p["swash_breakaway_force"], F_pre=p["servo_spring_preload"],

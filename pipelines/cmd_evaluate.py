@@ -1,0 +1,62 @@
+"""``hst evaluate``: the comparison table of every trained model on the held-out designs.
+
+Model x CTQ with R^2, RMSE, max |error| (CTQ units) and prediction time per design, on
+the designs ``hst train`` held out (``MODELDIR/split.json``).
+"""
+from __future__ import annotations
+
+import json
+import os
+
+
+def register(subparsers) -> None:
+    from surrogate.registry import MODEL_NAMES
+    p = subparsers.add_parser("evaluate", help="score trained models on the held-out designs",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--dataset", required=True, metavar="DIR", help="the data-set directory")
+    p.add_argument("--models", default="models", metavar="MODELDIR",
+                   help="directory written by `hst train` (default: models)")
+    p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
+                   help="which model to score (default: every one in MODELDIR)")
+    p.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
+    p.set_defaults(func=run)
+
+
+def held_out(dataset_dir: str, model_dir: str):
+    """(X, Y) of the held-out designs recorded in MODELDIR/split.json."""
+    from surrogate.data import load_dataset
+    from pipelines.cmd_train import SPLIT_FILE
+    path = os.path.join(model_dir, SPLIT_FILE)
+    if not os.path.isfile(path):
+        raise ValueError(f"{model_dir!r} has no {SPLIT_FILE}: run `hst train --out "
+                         f"{model_dir}` first")
+    with open(path) as fh:
+        split = json.load(fh)
+    ds = load_dataset(dataset_dir, require_settled=split.get("require_settled", False))
+    ids = set(split["test_ids"])
+    mask = ds.sample_id.isin(ids).to_numpy()
+    if mask.sum() != len(ids):
+        raise ValueError(f"data set {dataset_dir!r} holds {int(mask.sum())} of the "
+                         f"{len(ids)} held-out designs of {path} (trained on "
+                         f"{split['dataset']}); evaluate on the data set the models were "
+                         "trained on")
+    test = ds.subset(mask)
+    return test.X, test.Y
+
+
+def run(args) -> int:
+    from surrogate.metrics import comparison_table, format_table
+    from surrogate.registry import MODEL_NAMES, load_model
+
+    X, Y = held_out(args.dataset, args.models)
+    names = list(MODEL_NAMES) if args.model == "all" else [args.model]
+    present = [n for n in names if os.path.isfile(os.path.join(args.models, n, "model.json"))]
+    if not present:
+        raise ValueError(f"no trained model {'/'.join(names)} in {args.models!r}")
+    models = [load_model(os.path.join(args.models, n)) for n in present]
+    table = comparison_table(models, X, Y)
+    print(f"held-out designs: {len(X)}")
+    print(format_table(table))
+    if args.csv:
+        table.to_csv(args.csv, index=False)
+    return 0

@@ -1,0 +1,81 @@
+"""``hst train``: fit CTQ models on a data set's training designs and save them.
+
+The held-out 20% (``surrogate.data.split_mask``: a keyed hash of the sample ids) is
+never seen by any model; the split is written to ``MODELDIR/split.json`` so that
+``hst evaluate`` scores every model on exactly those designs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+SPLIT_FILE = "split.json"
+
+
+def register(subparsers) -> None:
+    from surrogate.registry import MODEL_NAMES
+    p = subparsers.add_parser("train", help="fit surrogate / reduced models on a data set",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--dataset", required=True, metavar="DIR",
+                   help="data-set directory (manifest.json + batch-*.parquet)")
+    p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
+                   help="which model to fit (default: all)")
+    p.add_argument("--out", default="models", metavar="MODELDIR",
+                   help="directory the models and the split are written to (default: models)")
+    p.add_argument("--test-fraction", type=float, default=0.2,
+                   help="held-out share of the designs (default 0.2)")
+    p.add_argument("--split-seed", type=int, default=0, help="key of the split hash")
+    p.add_argument("--seed", type=int, default=0, help="random_state of every model")
+    p.add_argument("--require-settled", action="store_true",
+                   help="drop rows whose <ctq>_settled column is False")
+    p.set_defaults(func=run)
+
+
+def model_names(choice: str) -> list[str]:
+    from surrogate.registry import MODEL_NAMES
+    return list(MODEL_NAMES) if choice == "all" else [choice]
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from surrogate.data import load_dataset, split_mask
+    from surrogate.registry import make_model
+
+    ds = load_dataset(args.dataset, require_settled=args.require_settled)
+    test = split_mask(ds.sample_id, args.test_fraction, args.split_seed)
+    train = ds.subset(~test)
+    os.makedirs(args.out, exist_ok=True)
+    split = {"dataset": os.path.abspath(args.dataset), "test_fraction": args.test_fraction,
+             "split_seed": args.split_seed, "require_settled": args.require_settled,
+             "n_usable": len(ds.X), "n_rows": ds.n_rows, "n_dropped": ds.n_failed,
+             "n_train": int((~test).sum()), "n_test": int(test.sum()),
+             "test_ids": sorted(ds.sample_id[test].tolist())}
+    with open(os.path.join(args.out, SPLIT_FILE), "w") as fh:
+        json.dump(split, fh, indent=1)
+    print(f"data set {args.dataset}: {ds.n_rows} rows, {len(ds.X)} usable, "
+          f"{split['n_train']} train / {split['n_test']} held out; "
+          f"{len(ds.space.names)} design parameters")
+    names = model_names(args.model)
+    report = {}
+    bar = tqdm(names, desc="train", unit="model")
+    for name in bar:
+        bar.set_postfix_str(name)
+        model = make_model(name, **({"random_state": args.seed} if name != "rom" else {}))
+        t0 = time.perf_counter()
+        model.fit(train.X, train.Y, space=ds.space)
+        fit_s = time.perf_counter() - t0
+        model.save(os.path.join(args.out, name))
+        report[name] = (fit_s, model)
+    bar.close()
+    for name, (fit_s, model) in report.items():
+        print(f"{name:<7} fitted in {fit_s:7.1f} s -> {os.path.join(args.out, name)}")
+        rom = model if name == "rom" else getattr(model, "rom_", None)
+        if rom is not None:
+            for group, rep in rom.fit_report_.items():
+                coefs = ", ".join(f"{k} = {v:.4g}" for k, v in rep["coefficients"].items())
+                print(f"        {group:<8} {coefs}   (rms scaled residual "
+                      f"{rep['rms_scaled_residual_unfitted']:.3f} -> "
+                      f"{rep['rms_scaled_residual_fitted']:.3f})")
+    return 0

@@ -1,0 +1,95 @@
+"""The one model interface (surrogate.base): validation, extrapolation, persistence."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from surrogate.base import ExtrapolationError, NotFittedError, Surrogate
+from surrogate.data import CTQS
+from surrogate.registry import MODEL_NAMES, make_model
+
+from _surrogate_synth import SPACE, analytic, design
+
+FAST = {"mlp": dict(n_members=3, max_epochs=60, hidden=(16, 16)),
+        "gp": dict(n_restarts=0),
+        "hybrid": dict(mlp_params=dict(n_members=2, max_epochs=40, hidden=(8,))),
+        "rom": dict(fit_coefficients=False)}
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    X = design(40, seed=3)
+    Y = analytic(X)
+    return {n: make_model(n, **FAST[n]).fit(X, Y, space=SPACE) for n in MODEL_NAMES}
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_predict_names_missing_and_unknown_columns(fitted, name):
+    X = design(5, seed=4)
+    with pytest.raises(ValueError, match="missing columns \\['viscosity'\\]"):
+        fitted[name].predict(X.drop(columns="viscosity"))
+    with pytest.raises(ValueError, match="unknown columns \\['colour'\\]"):
+        fitted[name].predict(X.assign(colour=1.0))
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_out_of_range_input_is_rejected_or_flagged(fitted, name):
+    X = design(4, seed=5)
+    X.loc[2, "pump_speed_rpm"] = 2500.0
+    with pytest.raises(ExtrapolationError, match="pump_speed_rpm = 2500"):
+        fitted[name].predict(X)
+    out = fitted[name].predict(X, extrapolate=True)
+    assert out["extrapolated"].tolist() == [False, False, True, False]
+    assert list(out.columns[:4]) == list(CTQS)
+
+
+def test_non_finite_and_non_frame_inputs_fail_clearly(fitted):
+    X = design(3, seed=6)
+    X.loc[1, "viscosity"] = np.nan
+    with pytest.raises(ValueError, match="non-finite.*viscosity"):
+        fitted["mlp"].predict(X)
+    with pytest.raises(TypeError, match="DataFrame"):
+        fitted["mlp"].predict(X.to_numpy())
+
+
+def test_unfitted_model_says_so():
+    with pytest.raises(NotFittedError, match="not fitted"):
+        make_model("mlp").predict(design(2))
+
+
+def test_std_only_from_models_that_have_it(fitted):
+    X = design(3, seed=7)
+    out = fitted["gp"].predict(X, return_std=True)
+    assert all(f"{c}_std" in out for c in CTQS) and (out.filter(like="_std") >= 0).all().all()
+    with pytest.raises(ValueError, match="no uncertainty"):
+        fitted["rom"].predict(X, return_std=True)
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_save_load_round_trip_reproduces_predictions_exactly(fitted, name, tmp_path):
+    model = fitted[name]
+    model.save(str(tmp_path / name))
+    doc = json.loads((tmp_path / name / "model.json").read_text())
+    assert doc["version"] and [d["name"] for d in doc["space"]["space"]] == SPACE.names
+    back = Surrogate.load(str(tmp_path / name))
+    X = design(25, seed=8)
+    kw = {"return_std": True} if model.supports_std else {}
+    pd.testing.assert_frame_equal(model.predict(X, **kw), back.predict(X, **kw), check_exact=True)
+
+
+def test_mlp_weights_load_without_pickle(fitted, tmp_path):
+    fitted["mlp"].save(str(tmp_path / "m"))
+    tensors = torch.load(tmp_path / "m" / "weights.pt", weights_only=True)
+    assert all(isinstance(t, torch.Tensor) for t in tensors.values())
+
+
+def test_loading_with_another_version_warns(fitted, tmp_path):
+    fitted["rom"].save(str(tmp_path / "r"))
+    path = tmp_path / "r" / "model.json"
+    doc = json.loads(path.read_text())
+    doc["version"] = "0.0.0-old"
+    path.write_text(json.dumps(doc))
+    with pytest.warns(UserWarning, match="0.0.0-old"):
+        Surrogate.load(str(tmp_path / "r"))

@@ -1,0 +1,68 @@
+"""The learned models recover known smooth functions; the ensemble knows where it is unsure."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from surrogate.data import CTQS, DesignSpace, Dim
+from surrogate.gp import GaussianProcess
+from surrogate.metrics import r2_score
+from surrogate.mlp import MLPEnsemble
+
+from _surrogate_synth import SPACE, analytic, design
+
+
+@pytest.fixture(scope="module")
+def data():
+    X, Xt = design(300, seed=0), design(200, seed=1)
+    return X, analytic(X), Xt, analytic(Xt)
+
+
+@pytest.fixture(scope="module")
+def mlp(data):
+    X, Y, _, _ = data
+    return MLPEnsemble(n_members=3, max_epochs=2500, random_state=0, threads=1).fit(X, Y, space=SPACE)
+
+
+def test_mlp_recovers_a_smooth_function(mlp, data):
+    _, _, Xt, Yt = data
+    pred = mlp.predict(Xt)
+    for c in CTQS:
+        assert r2_score(Yt[c], pred[c]) > 0.99, c
+
+
+def test_mlp_log_transforms_only_the_ctq_that_spans_decades(mlp):
+    assert mlp.transform_.log == [False, False, False, True]
+
+
+def test_gp_recovers_a_smooth_function_with_anisotropic_length_scales(data):
+    X, Y, Xt, Yt = data
+    gp = GaussianProcess(n_restarts=1).fit(X.iloc[:150], Y.iloc[:150], space=SPACE)
+    pred = gp.predict(Xt)
+    for c in CTQS:
+        assert r2_score(Yt[c], pred[c]) > 0.99, c
+    # CTQ 0 does not depend on the third input: its length scale is much longer there
+    ls = gp.kernels_[0]["length_scale"]
+    assert ls[2] > 5 * max(ls[0], ls[1])
+
+
+def test_mlp_training_is_reproducible(data):
+    X, Y, Xt, _ = data
+    a = MLPEnsemble(n_members=2, max_epochs=100, random_state=3).fit(X, Y, space=SPACE)
+    b = MLPEnsemble(n_members=2, max_epochs=100, random_state=3).fit(X, Y, space=SPACE)
+    pd.testing.assert_frame_equal(a.predict(Xt), b.predict(Xt), check_exact=True)
+
+
+def test_ensemble_spread_grows_away_from_the_data():
+    space = DesignSpace((Dim("pump_speed_rpm", 0.0, 1.0), Dim("load_pressure_psi", 0.0, 1.0)))
+    rng = np.random.default_rng(0)
+    X = pd.DataFrame({"pump_speed_rpm": rng.uniform(0.0, 0.4, 200),
+                      "load_pressure_psi": rng.uniform(0.0, 1.0, 200)})
+    f = np.sin(3 * X.pump_speed_rpm) + X.load_pressure_psi
+    Y = pd.DataFrame({c: f + k for k, c in enumerate(CTQS)})
+    m = MLPEnsemble(n_members=5, max_epochs=800, random_state=0).fit(X, Y, space=space)
+    grid = np.linspace(0.05, 0.95, 10)
+    near = pd.DataFrame({"pump_speed_rpm": 0.2, "load_pressure_psi": grid})
+    far = pd.DataFrame({"pump_speed_rpm": 0.95, "load_pressure_psi": grid})
+    s_near = m.predict(near, return_std=True).filter(like="_std").to_numpy().mean()
+    s_far = m.predict(far, return_std=True).filter(like="_std").to_numpy().mean()
+    assert s_far > 3 * s_near
