@@ -108,6 +108,46 @@ def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: 
     return v1, ok
 
 
+SETTLE_TRIES = (1.0, 2.5, 6.0)
+"""Multiples of NEUTRAL_SETTLE_S tried in turn until a neutral window has settled."""
+
+
+def settled_neutral(params: Params, direction: int, settings=None, strict: bool = True):
+    """Neutral pressure [psi] of one direction, the run lengthened until it has settled.
+
+    Returns (value, settled, result). The neutral phase is run for NEUTRAL_SETTLE_S and,
+    while doubling the window still moves the value by more than 1%, for longer
+    (SETTLE_TRIES); a run that never settles raises ``NotSettledError`` (``strict``) or
+    comes back flagged.
+    """
+    name = "neutral_pressure_fn_psi" if direction > 0 else "neutral_pressure_rn_psi"
+    for k, mult in enumerate(SETTLE_TRIES):
+        sc = S.to_neutral(params, direction, settle_s=S.NEUTRAL_SETTLE_S * mult)
+        res = simulate(params, sc, settings)
+        a, b = sc.meta["neutral_window"]
+        last = k == len(SETTLE_TRIES) - 1
+        try:
+            value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name, strict=True)
+            return value, ok, res
+        except NotSettledError:
+            if last:
+                if strict:
+                    raise
+                value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name,
+                                          strict=False)
+                return value, ok, res
+
+
+def neutral_pressure_fn_psi(params: Params, settings=None) -> float:
+    """Forward-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``)."""
+    return settled_neutral(params, 1, settings)[0]
+
+
+def neutral_pressure_rn_psi(params: Params, settings=None) -> float:
+    """Reverse-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``)."""
+    return settled_neutral(params, -1, settings)[0]
+
+
 def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
                   strict: bool = True) -> dict:
     """Run the CTQ scenarios on ``params`` and return the four CTQs plus ``wall_s``.
@@ -120,19 +160,13 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     t0 = time.perf_counter()
     out: dict = {}
     flags: dict = {}
-    fn_sc = S.forward_to_neutral(params)
-    fn = simulate(params, fn_sc, settings).signals
-    a, b = fn_sc.meta["neutral_window"]
-    out["neutral_pressure_fn_psi"], flags["neutral_pressure_fn_psi"] = settled_value(
-        neutral_pressure_psi, fn, a, b, "neutral_pressure_fn_psi", strict)
-    a, b = fn_sc.meta["ripple_window"]
+    fn_v, fn_ok, fn_res = settled_neutral(params, 1, settings, strict)
+    out["neutral_pressure_fn_psi"], flags["neutral_pressure_fn_psi"] = fn_v, fn_ok
+    a, b = fn_res.scenario.meta["ripple_window"]
     out["torque_ripple_pct"], flags["torque_ripple_pct"] = settled_value(
-        torque_ripple_pct, fn, a, b, "torque_ripple_pct", strict)
-    rn_sc = S.reverse_to_neutral(params)
-    rn = simulate(params, rn_sc, settings).signals
-    a, b = rn_sc.meta["neutral_window"]
-    out["neutral_pressure_rn_psi"], flags["neutral_pressure_rn_psi"] = settled_value(
-        neutral_pressure_psi, rn, a, b, "neutral_pressure_rn_psi", strict)
+        torque_ripple_pct, fn_res.signals, a, b, "torque_ripple_pct", strict)
+    rn_v, rn_ok, _ = settled_neutral(params, -1, settings, strict)
+    out["neutral_pressure_rn_psi"], flags["neutral_pressure_rn_psi"] = rn_v, rn_ok
     st = simulate(params, S.start_from_rest(params), settings).signals
     try:
         out["starting_torque_nm"] = starting_torque_nm(st)

@@ -95,7 +95,7 @@ SPECS: tuple[ParamSpec, ...] = (
     _S("servo_spring_preload", 100.0, "N", 0.0, 500.0, "centring spring preload K x_pre (eq 17)"),
     _S("servo_damping", 2000.0, "N s/m", 0.0, 1e4, "viscous damping c (eq 18)"),
     _S("servo_mass", 1.4, "kg", 0.1, 10.0, "servo piston plus swash inertia seen at the arm"),
-    _S("swash_coulomb_force", 170.0, "N", 0.0, 800.0, "servo/swash Coulomb friction"),
+    _S("swash_coulomb_force", 130.0, "N", 0.0, 800.0, "servo/swash Coulomb friction (<= 0.7 x breakaway: the swash sticks once it stops)"),
     _S("swash_breakaway_force", 190.0, "N", 0.0, 1000.0, "servo/swash static friction"),
     _S("swash_bristle_stiffness", 2.0e6, "N/m", 1e4, 1e8, "LuGre presliding stiffness"),
     _S("servo_dead_volume", 10e-6, "m^3", 1e-6, 1e-4, "servo chamber dead volume (at its end of travel)"),

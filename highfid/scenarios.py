@@ -105,7 +105,7 @@ def _matched_motor_speed_rpm(prm: Params) -> float:
     return prm.pump_speed_rpm * prm.pump_displacement / prm.motor_displacement
 
 
-def to_neutral(prm: Params, direction: int) -> Scenario:
+def to_neutral(prm: Params, direction: int, settle_s: float = None) -> Scenario:
     """Full stroke under load, then currents and load to zero (MODEL.md 4, paper 4).
 
     direction +1: forward to neutral (side 1 high); -1: reverse to neutral. The run starts
@@ -114,7 +114,9 @@ def to_neutral(prm: Params, direction: int) -> Scenario:
     the solenoid current, the load torque and the dyno gain ramp to zero over
     DESTROKE_S, and the loop settles at neutral with the motor free on its flywheel
     against its own friction (the flywheel is braked hydrostatically on the way).
+    ``settle_s`` (default NEUTRAL_SETTLE_S) is the time at neutral before the window.
     """
+    settle_s = NEUTRAL_SETTLE_S if settle_s is None else settle_s
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     dp = prm.load_pressure_psi * PSI
@@ -122,7 +124,7 @@ def to_neutral(prm: Params, direction: int) -> Scenario:
     t_load = load_torque_for_pressure(prm, dp, n_m * RPM) * direction
     t1 = LOADED_END_S
     t2 = t1 + DESTROKE_S
-    t_end = t2 + NEUTRAL_SETTLE_S + NEUTRAL_WINDOW_S
+    t_end = t2 + settle_s + NEUTRAL_WINDOW_S
     i_cmd = Profile.points((0.0, prm.stroke_current), (t1, prm.stroke_current), (t2, 0.0))
     zero = Profile.constant(0.0)
     inputs = Inputs(
