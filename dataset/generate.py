@@ -67,9 +67,20 @@ def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> 
         bad = [k for k, v in ctqs.items() if not math.isfinite(v)]
         if bad:
             raise hf.SimulationError(f"non-finite CTQ(s): {', '.join(bad)}")
-        return {"status": "ok", "error": "", **ctqs, "wall_s": float(r["wall_s"])}
+        rec = {"status": "ok", "error": "", **ctqs, "wall_s": float(r["wall_s"])}
     except Exception as exc:  # noqa: BLE001 - a failed design is data, never fatal
-        return failed_record(f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
+        rec = failed_record(f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
+    rec["worker"] = worker_address()
+    return rec
+
+
+def worker_address() -> str | None:
+    """Address of the Dask worker running this call (None outside a worker)."""
+    try:
+        from distributed import get_worker
+        return get_worker().address
+    except (ImportError, ValueError):
+        return None
 
 
 def failed_record(message: str, wall_s: float = 0.0) -> dict:
@@ -198,13 +209,7 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
             raise ValueError(f"--seed = {seed} differs from the seed {m['seed']} of data set "
                              f"{directory}; leave it out to extend the data set, or write "
                              "to a new directory")
-        for key, now_val in (("solver_settings", settings), ("base_params", base)):
-            old = m.get(key)
-            if old is not None and old != now_val:
-                diff = sorted(k for k in set(old) | set(now_val) if old.get(k) != now_val.get(k))
-                raise ValueError(f"{key} changed since data set {directory} was created "
-                                 f"({', '.join(diff[:6])}); its designs would not be "
-                                 "comparable: write to a new directory")
+        _check_pinned(m, directory, settings, base)
         if batch_size is not None:
             m["batch_size"] = batch_size
         return m, have
@@ -219,6 +224,25 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
          "created": store.now()}
     store.write_manifest(directory, m)
     return m, space
+
+
+def _check_pinned(m: dict, directory: Path, settings: dict, base: dict) -> None:
+    """A data set keeps the base design and solver settings it was created with, so all
+    its batches are comparable. Check the model still accepts them; log differences
+    from today's defaults."""
+    try:
+        highfid.Params(m["base_params"])
+        highfid.SolverSettings(**m["solver_settings"])
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"data set {directory} was made with base parameters or solver "
+                         f"settings this model no longer accepts ({exc}); write to a new "
+                         "directory") from None
+    for key, now_val in (("solver_settings", settings), ("base_params", base)):
+        old = m[key]
+        diff = sorted(k for k in set(old) | set(now_val) if old.get(k) != now_val.get(k))
+        if diff:
+            log.warning("%s of data set %s differ from the model's defaults in %s; the "
+                        "data set keeps its own", key, directory, ", ".join(diff[:8]))
 
 
 def reconcile(directory: Path, m: dict) -> dict:
@@ -369,6 +393,7 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
     t0 = time.perf_counter()
     started = store.now()
     base = m["base_params"]
+    settings = m["solver_settings"] if settings is None else settings
     done = work.records()
     todo = [i for i, sid in enumerate(plan.sample_ids) if sid not in done]
     failed = sum(1 for sid in plan.sample_ids if done.get(sid, {}).get("status") == "failed")
@@ -409,6 +434,9 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
            "n_ok": plan.n - n_failed, "n_failed": n_failed, "seed": plan.seed,
            "draw": plan.draw, **plan.figures, "started": started, "finished": store.now(),
            "wall_s": time.perf_counter() - t0, "solver_settings": m["solver_settings"],
+           "scheduler": None if client is None else client.scheduler.address,
+           "workers": sorted({w for sid in plan.sample_ids
+                              if (w := done[sid].get("worker")) is not None}),
            **provenance()}
     store.write_batch(directory, plan.batch, rows, space.names, rec)
     return rec

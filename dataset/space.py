@@ -298,6 +298,14 @@ def _parse_derived(e, i: int, where: str) -> Derived:
                          f"(allowed: {', '.join(sorted(_DERIVED_KEYS))})")
     s = _known_field(e, tag)
     source = _text(e, "source", tag)
+    if e.get("factor") == "nominal":
+        # keep the ratio of the model's nominal values (Params.nominal())
+        nominal = hp.Params.nominal()
+        src = _known_field({"name": source}, f"{tag}: source")
+        if getattr(nominal, src.name) <= 0.0:
+            raise ValueError(f"{tag}: factor = 'nominal' needs a positive nominal "
+                             f"{source}, got {getattr(nominal, src.name):g}")
+        e = dict(e, factor=getattr(nominal, s.name) / getattr(nominal, src.name))
     factor = _number(e, "factor", tag)
     if factor <= 0.0:
         raise ValueError(f"{tag}: factor = {factor:g} must be > 0")

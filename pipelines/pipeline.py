@@ -93,7 +93,7 @@ def load_pipeline(path: str | Path) -> Pipeline:
         if not isinstance(v, str) or not v.strip():
             raise ValueError(f"{t} {key} = {v!r} must be a non-empty path")
         p = Path(os.path.expanduser(v))
-        return p if p.is_absolute() else base / p
+        return Path(os.path.normpath(p if p.is_absolute() else base / p))
 
     if "dir" not in gen or "target" not in gen:
         raise ValueError(f"{tag} needs both dir and target")

@@ -1,0 +1,242 @@
+"""Parquet store, journal and resume logic, with a stand-in evaluator (no simulation).
+
+``assert_valid_dataset`` is shared with the cluster and pipeline tests.
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from highfid import CTQ_NAMES
+from dataset import store
+from dataset.generate import evaluate_design, failed_record, generate
+from dataset.sample import BatchPlan, plan_batch
+from dataset.space import DesignSpace
+
+ROOT = Path(__file__).resolve().parents[1]
+MANIFEST_KEYS = {"space", "space_hash", "seeds", "batches", "package_version", "git_commit",
+                 "solver_settings", "created"}
+TORQUE_LIMIT_NM = 49e-6 * 320e5 / (2 * math.pi)  # ideal torque of 49 cc at the 320 bar IPOR
+
+
+def assert_valid_dataset(directory, n_expected, ids_expected=None):
+    """Independent checks of a data-set directory against the format contract."""
+    directory = Path(directory)
+    m = json.loads((directory / "manifest.json").read_text())
+    assert MANIFEST_KEYS <= set(m)
+    names = [p["name"] for p in m["space"]]
+    for p in m["space"]:
+        assert {"name", "unit", "nominal", "lo", "hi", "scale", "description"} <= set(p)
+    files = sorted(directory.glob("batch-*.parquet"))
+    assert [f.name for f in files] == [f"batch-{k:05d}.parquet" for k in range(len(files))]
+    assert len(m["batches"]) == len(files)
+    frames = [pq.read_table(f).to_pandas() for f in files]  # every file readable
+    df = pd.concat(frames, ignore_index=True)
+    expected_cols = ["sample_id", *names, *CTQ_NAMES, "status", "error", "wall_s", "batch"]
+    assert list(df.columns) == expected_cols
+    assert len(df) == n_expected
+    assert df["sample_id"].is_unique
+    if ids_expected is not None:
+        assert set(df["sample_id"]) == set(ids_expected)
+    assert set(df["status"]) <= {"ok", "failed"}
+    for p in m["space"]:
+        assert df[p["name"]].between(p["lo"], p["hi"]).all(), p["name"]
+    ok = df[df["status"] == "ok"]
+    bad = df[df["status"] == "failed"]
+    assert (ok["error"] == "").all()
+    assert (bad["error"].str.len() > 0).all()
+    assert bad[list(CTQ_NAMES)].isna().all().all()
+    assert np.isfinite(ok[list(CTQ_NAMES)].to_numpy()).all()
+    assert (df["wall_s"] >= 0).all()
+    for k, f in enumerate(frames):
+        assert (f["batch"] == k).all()
+    # nothing half-written visible or left behind
+    leftovers = [p.name for p in directory.iterdir()
+                 if p.name.endswith(".tmp") or p.name.startswith(".batch")]
+    assert leftovers == []
+    return df, m
+
+
+def assert_plausible_ctqs(df):
+    ok = df[df["status"] == "ok"]
+    assert (ok["starting_torque_nm"] > 0).all()
+    assert (ok["starting_torque_nm"] < TORQUE_LIMIT_NM).all()
+    for c in ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi"):
+        assert ok[c].between(0.0, 1000.0).all()
+    assert ok["torque_ripple_pct"].between(0.0, 100.0, inclusive="neither").all()
+
+
+class Fake:
+    """Stand-in evaluator: deterministic CTQs from the design, fails fast pumps, and
+    counts calls by design."""
+
+    def __init__(self, fail_above_rpm=1700.0):
+        self.calls = []
+        self.fail_above = fail_above_rpm
+
+    def __call__(self, changes, base, settings):
+        self.calls.append(dict(changes))
+        if changes["pump_speed_rpm"] > self.fail_above:
+            return failed_record("NotSettledError: torque_ripple_pct has not settled: "
+                                 f"{changes['pump_speed_rpm']:.3g} over the window", 0.01)
+        return {"status": "ok", "error": "", "neutral_pressure_fn_psi": 30.0,
+                "neutral_pressure_rn_psi": 31.0,
+                "starting_torque_nm": changes["pump_speed_rpm"] / 10.0,
+                "torque_ripple_pct": 2.5, "wall_s": 0.01}
+
+
+def test_batches_rows_and_failures(tmp_path):
+    fake = Fake()
+    r = generate(tmp_path, 10, batch_size=4, inline=True, evaluator=fake, seed=5)
+    assert r.batches == [0, 1, 2] and r.n_after == 10 and len(fake.calls) == 10
+    df, m = assert_valid_dataset(tmp_path, 10)
+    assert [b["n"] for b in m["batches"]] == [4, 4, 2]
+    assert m["seed"] == 5 and len(m["seeds"]) == 3 and len(set(m["seeds"])) == 3
+    fast = df["pump_speed_rpm"] > 1700
+    assert (df.loc[fast, "status"] == "failed").all()
+    assert (df.loc[~fast, "status"] == "ok").all()
+    assert df.loc[fast, "error"].str.startswith("NotSettledError").all()
+    assert np.allclose(df.loc[~fast, "starting_torque_nm"], df.loc[~fast, "pump_speed_rpm"] / 10)
+    # load_dataset filters by status; pandas reads the directory with the prefixes
+    assert len(store.load_dataset(tmp_path)) == int((~fast).sum())
+    assert len(store.load_dataset(tmp_path, status="failed")) == int(fast.sum())
+    assert len(store.load_dataset(tmp_path, status="all")) == 10
+    every = pd.read_parquet(tmp_path, ignore_prefixes=[".", "_", "manifest"])
+    assert len(every) == 10
+    for b in m["batches"]:
+        assert b["discrepancy_cd"] > 0 and b["n_ok"] + b["n_failed"] == b["n"]
+
+
+def test_n_is_the_total_and_extending_never_repeats(tmp_path):
+    fake = Fake()
+    generate(tmp_path, 5, batch_size=3, inline=True, evaluator=fake)
+    first = set(store.load_dataset(tmp_path, status=None)["sample_id"])
+    assert len(first) == 5
+    r = generate(tmp_path, 4, inline=True, evaluator=fake)
+    assert r.nothing_to_do and len(fake.calls) == 5
+    generate(tmp_path, 12, inline=True, evaluator=fake)  # batch size kept from the manifest
+    df, m = assert_valid_dataset(tmp_path, 12)
+    assert first <= set(df["sample_id"])
+    assert [b["n"] for b in m["batches"]] == [3, 2, 3, 3, 1]
+    assert len(fake.calls) == 12
+    # max_batches caps a call
+    r = generate(tmp_path, 100, inline=True, evaluator=fake, max_batches=1)
+    assert r.batches == [5] and r.n_after == 15
+
+
+def test_existing_data_set_keeps_its_space_and_seed(tmp_path):
+    generate(tmp_path, 2, inline=True, evaluator=Fake())
+    with pytest.raises(ValueError, match="seed"):
+        generate(tmp_path, 4, seed=99, inline=True, evaluator=Fake())
+    d = DesignSpace.default().to_dict()
+    d["parameter"][0]["hi"] = 1700.0
+    with pytest.raises(ValueError, match="differs from the space"):
+        generate(tmp_path, 4, space=DesignSpace.from_dict(d), inline=True, evaluator=Fake())
+    with pytest.raises(ValueError, match="--n = 0"):
+        generate(tmp_path, 0, inline=True, evaluator=Fake())
+
+
+def _start_batch(directory, n, fake):
+    """Plan batch 0 as generate would, and journal ``fake`` results for some designs."""
+    generate(directory, 1, inline=True, evaluator=fake, max_batches=0)  # manifest only
+    space = DesignSpace.default()
+    plan = plan_batch(space, 0, 0, n)
+    work = store.Work(directory, 0)
+    work.write_plan(plan.to_dict())
+    return space, plan, work
+
+
+def test_resume_evaluates_only_missing_designs_and_ignores_a_torn_line(tmp_path):
+    fake = Fake()
+    space, plan, work = _start_batch(tmp_path, 6, fake)
+    base = store.read_manifest(tmp_path)["base_params"]
+    for i in range(2):
+        work.append(dict(fake(space.changes_for(plan.design(i)), base, None),
+                         sample_id=plan.sample_ids[i]))
+    with open(work.journal_path, "a") as f:  # killed in the middle of a journal write
+        f.write('{"sample_id": "%s", "status": "o' % plan.sample_ids[2])
+    fake.calls.clear()
+    r = generate(tmp_path, 6, inline=True, evaluator=fake)
+    assert r.batches == [0] and r.evaluated == 4
+    assert len(fake.calls) == 4  # designs 2..5; the torn record is evaluated again
+    df, _ = assert_valid_dataset(tmp_path, 6, plan.sample_ids)
+    assert list(df["sample_id"]) == plan.sample_ids  # rows in plan order
+    assert not (tmp_path / "_work").exists()
+
+
+def test_resume_finishes_a_planned_batch_even_past_n(tmp_path):
+    fake = Fake()
+    _, plan, _ = _start_batch(tmp_path, 4, fake)
+    r = generate(tmp_path, 2, inline=True, evaluator=fake)
+    assert r.batches == [0]
+    assert_valid_dataset(tmp_path, 4, plan.sample_ids)
+
+
+def test_recovery_after_a_kill_between_rename_and_manifest(tmp_path):
+    fake = Fake()
+    generate(tmp_path, 4, batch_size=2, inline=True, evaluator=fake)
+    m = store.read_manifest(tmp_path)
+    m["batches"] = m["batches"][:1]  # the manifest update of batch 1 never happened
+    store.write_manifest(tmp_path, m)
+    (tmp_path / ".batch-00002.parquet.123.tmp").write_bytes(b"PAR1 half a file")
+    # and a plan of batch 1 was still in _work
+    stale = store.Work(tmp_path, 1)
+    stale.write_plan(BatchPlan(1, 0, 0, "x", ["a"], ["id"], [[1.0]]).to_dict())
+    r = generate(tmp_path, 4, inline=True, evaluator=fake)
+    assert r.nothing_to_do and len(fake.calls) == 4
+    df, m = assert_valid_dataset(tmp_path, 4)
+    assert [b["batch"] for b in m["batches"]] == [0, 1]
+    assert not stale.plan_path.exists()
+
+
+def test_evaluate_design_records_an_invalid_design_as_failed():
+    rec = evaluate_design({"pump_speed_rpm": 1e6}, {}, None)
+    assert rec["status"] == "failed"
+    assert "pump_speed_rpm" in rec["error"] and "out of range" in rec["error"]
+    assert all(rec[k] is None for k in CTQ_NAMES)
+
+
+def test_lock_is_exclusive_across_processes_and_reentrant(tmp_path):
+    probe = ("import sys; from dataset import store\n"
+             "try:\n    with store.lock(sys.argv[1]): pass\n"
+             "except store.LockedError as e:\n    print(e); sys.exit(3)\n")
+    with store.lock(tmp_path, what="test holder"):
+        with store.lock(tmp_path):  # re-entrant in this process
+            assert store.lock_holder(tmp_path) is not None
+        p = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=ROOT,
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 3, p.stderr
+        assert "locked by another run" in p.stdout and str(os.getpid()) in p.stdout
+        assert "test holder" in p.stdout
+    assert store.lock_holder(tmp_path) is None
+    p = subprocess.run([sys.executable, "-c", probe, str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
+
+
+def test_data_set_keeps_its_base_design_and_solver_settings(tmp_path):
+    seen = []
+
+    def spy(changes, base, settings):
+        seen.append((dict(base), dict(settings)))
+        return Fake()(changes, base, settings)
+
+    generate(tmp_path, 1, inline=True, evaluator=spy)
+    m = store.read_manifest(tmp_path)
+    assert seen[0] == (m["base_params"], m["solver_settings"])
+    # the model's nominal moves on; the data set keeps the base it was made with
+    m["base_params"]["servo_mass"] = 2.0
+    store.write_manifest(tmp_path, m)
+    generate(tmp_path, 2, inline=True, evaluator=spy)
+    assert seen[1][0]["servo_mass"] == 2.0
+    m["base_params"]["servo_mass"] = -1.0  # no longer accepted by the model
+    store.write_manifest(tmp_path, m)
+    with pytest.raises(ValueError, match="servo_mass"):
+        generate(tmp_path, 3, inline=True, evaluator=spy)
