@@ -170,6 +170,15 @@ def pack(prm: Params) -> np.ndarray:
 
 
 @njit(**JIT)
+def port_flow(area, d_area, dp, cq, dp_t):
+    """Orifice flow through a valve-plate port; a closed port (no area, no slope) costs
+    nothing (most chambers face only one kidney at a time)."""
+    if area == 0.0 and d_area == 0.0:
+        return 0.0, 0.0, 0.0
+    return orifice_flow(area, dp, cq, dp_t)
+
+
+@njit(**JIT)
 def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     """Time derivative ``f`` of the state ``y`` under inputs ``u``; Jacobian blocks if ``jac``.
 
@@ -247,8 +256,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
         p = y[k]
         # pump port A is side 2, port B is side 1; flows are into the chamber
-        q_a, g_a, k_a = orifice_flow(a_a, p2 - p, cq, dpt)
-        q_b, g_b, k_b = orifice_flow(a_b, p1 - p, cq, dpt)
+        q_a, g_a, k_a = port_flow(a_a, da_a, p2 - p, cq, dpt)
+        q_b, g_b, k_b = port_flow(a_b, da_b, p1 - p, cq, dpt)
         q_l = gl * (p - pcase)
         vol = chamber_volume(P[K_PVD], a_p, rr, ee, tan_a, P[K_PTMAX], sin_t)
         dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
@@ -313,8 +322,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
         p = y[k]
         # motor port A is side 1, port B is side 2
-        q_a, g_a, k_a = orifice_flow(a_a, p1 - p, cq, dpt)
-        q_b, g_b, k_b = orifice_flow(a_b, p2 - p, cq, dpt)
+        q_a, g_a, k_a = port_flow(a_a, da_a, p1 - p, cq, dpt)
+        q_b, g_b, k_b = port_flow(a_b, da_b, p2 - p, cq, dpt)
         q_l = glm * (p - pcase)
         vol = chamber_volume(P[K_MVD], a_m, rm, 0.0, tb, tb, sin_t)
         dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
