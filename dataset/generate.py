@@ -285,7 +285,10 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
     passes ``n``). ``max_batches`` caps the batches written by this call. ``client``
     reuses a Dask client; ``inline`` evaluates in this process without Dask (debugging
     and tests). ``on_result(batch, sample_id, record)`` is called after each design.
-    Raises ``store.LockedError`` when another run holds the data set.
+    Every design is evaluated on the data set's own base parameters and solver settings
+    (``base_params`` and ``solver_settings`` of the manifest, pinned at its creation);
+    ``settings`` overrides the latter (benchmarks only). Raises ``store.LockedError``
+    when another run holds the data set.
     """
     t_start = time.perf_counter()
     directory = Path(directory)
@@ -310,7 +313,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                      directory, count, n)
             return result
         with contextlib.ExitStack() as stack:
-            if client is None and not inline:
+            if client is None and not inline and todo > 0:
                 client = stack.enter_context(dask_client(scheduler, n_workers))
             bar = stack.enter_context(_progress(todo, progress))
             while True:

@@ -254,15 +254,21 @@ def _known_field(entry: dict, tag: str) -> "hp.ParamSpec":
         raise ValueError(f"{tag}: {exc}") from None
 
 
-def _parse_parameter(e, i: int, where: str) -> Parameter:
-    tag = f"{where}: parameter[{i}]"
+def _entry(e, kind: str, i: int, where: str, allowed: set[str]) -> str:
+    """Check the shape of entry ``i`` of ``kind``; return its tag for messages."""
+    tag = f"{where}: {kind}[{i}]"
     if not isinstance(e, dict):
         raise ValueError(f"{tag}: expected a table, got {e!r}")
     tag = f"{tag} {e.get('name')!r}"
-    unknown = set(e) - _PARAM_KEYS
+    unknown = set(e) - allowed
     if unknown:
         raise ValueError(f"{tag}: unknown key(s) {sorted(unknown)} "
-                         f"(allowed: {', '.join(sorted(_PARAM_KEYS))})")
+                         f"(allowed: {', '.join(sorted(allowed))})")
+    return tag
+
+
+def _parse_parameter(e, i: int, where: str) -> Parameter:
+    tag = _entry(e, "parameter", i, where, _PARAM_KEYS)
     s = _known_field(e, tag)
     unit = _text(e, "unit", tag)
     if unit != s.unit:
@@ -288,14 +294,7 @@ def _parse_parameter(e, i: int, where: str) -> Parameter:
 
 
 def _parse_derived(e, i: int, where: str) -> Derived:
-    tag = f"{where}: derived[{i}]"
-    if not isinstance(e, dict):
-        raise ValueError(f"{tag}: expected a table, got {e!r}")
-    tag = f"{tag} {e.get('name')!r}"
-    unknown = set(e) - _DERIVED_KEYS
-    if unknown:
-        raise ValueError(f"{tag}: unknown key(s) {sorted(unknown)} "
-                         f"(allowed: {', '.join(sorted(_DERIVED_KEYS))})")
+    tag = _entry(e, "derived", i, where, _DERIVED_KEYS)
     s = _known_field(e, tag)
     source = _text(e, "source", tag)
     if e.get("factor") == "nominal":

@@ -96,7 +96,7 @@ def locked(exc) -> int:
 
 def cmd_generate(args) -> int:
     from dataset import store
-    from dataset.generate import generate
+    from dataset.generate import GenerationError, generate
     from dataset.space import DesignSpace
 
     check_scheduler(args.scheduler)
@@ -108,6 +108,9 @@ def cmd_generate(args) -> int:
                      n_workers=args.workers, progress=args.progress)
     except store.LockedError as exc:
         return locked(exc)
+    except GenerationError as exc:
+        print(f"hst: error: {exc}", file=sys.stderr)
+        return 1
     m = store.read_manifest(args.dir)
     print(f"data set {args.dir}: {m['n_designs']} designs ({m['n_ok']} ok, "
           f"{m['n_failed']} failed) in {len(m['batches'])} batches; this run evaluated "

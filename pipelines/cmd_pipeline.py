@@ -29,6 +29,7 @@ def register(sub) -> None:
 
 
 def cmd_run(args) -> int:
+    from dataset.generate import GenerationError
     from dataset.store import LockedError
 
     from .pipeline import load_pipeline, run_pipeline
@@ -40,6 +41,9 @@ def cmd_run(args) -> int:
     except LockedError as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return LOCKED_EXIT
+    except GenerationError as exc:  # logged with its traceback in the pipeline's log
+        print(f"hst: error: {exc}", file=sys.stderr)
+        return 1
     after = did.get("after") or did.get("before") or {}
     print(f"pipeline {pipeline.name}: data set {did['dir']} has {after.get('n', 0)} designs "
           f"({after.get('ok', 0)} ok, {after.get('failed', 0)} failed); this run evaluated "

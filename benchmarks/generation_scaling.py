@@ -1,0 +1,78 @@
+"""Data-set generation throughput with 1 and 2 Dask workers, and the scaling efficiency.
+
+Labels the same N designs (same space, seed and batch) once per worker count through
+``dataset.generate.generate`` on a local cluster, after each worker has run one warm-up
+design (numba loads its compiled kernels from the disk cache on the first call), and
+reports designs per minute and per hour and the efficiency rate(w) / (w * rate(1)).
+The load average is printed too: other processes on the machine lower the figures.
+
+    .venv/bin/python benchmarks/generation_scaling.py [--n 16] [--workers 1 2]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from dataset.generate import dask_client, evaluate_design, generate  # noqa: E402
+
+
+def warm_up() -> float:
+    """One nominal design on this worker (loads or compiles numba)."""
+    import highfid
+    t0 = time.perf_counter()
+    evaluate_design({}, highfid.Params.nominal().to_dict(), None)
+    return time.perf_counter() - t0
+
+
+def measure(n_designs: int, workers: int, seed: int) -> dict:
+    with dask_client(n_workers=workers) as client:
+        warm = client.run(warm_up)
+        with tempfile.TemporaryDirectory(prefix="hst-bench-") as tmp:
+            load0 = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            r = generate(Path(tmp) / "ds", n_designs, seed=seed, batch_size=n_designs,
+                         client=client, progress=False)
+            elapsed = time.perf_counter() - t0
+            load1 = os.getloadavg()[0]
+    return {"workers": workers, "designs": r.evaluated, "failed": r.failed,
+            "elapsed_s": elapsed, "designs_per_min": 60.0 * r.evaluated / elapsed,
+            "designs_per_hour": 3600.0 * r.evaluated / elapsed,
+            "warm_up_s": max(warm.values()), "load_avg_1min": [load0, load1]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=16, help="designs labelled per worker count")
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2],
+                    help="worker counts to measure (the first is the reference)")
+    ap.add_argument("--seed", type=int, default=2024, help="seed of the designs")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = ap.parse_args(argv)
+    if args.n < 1 or min(args.workers) < 1:
+        ap.error(f"--n = {args.n} and --workers = {args.workers} must be >= 1")
+    print(f"generation scaling: {args.n} designs per run, {os.cpu_count()} cores, "
+          f"load average {os.getloadavg()[0]:.2f}")
+    rows = [measure(args.n, w, args.seed) for w in args.workers]
+    ref = rows[0]
+    print(f"{'workers':>7} {'designs':>7} {'failed':>6} {'time s':>7} {'designs/min':>11} "
+          f"{'designs/h':>9} {'efficiency':>10} {'load avg':>11}")
+    for r in rows:
+        r["efficiency"] = (r["designs_per_min"] / (r["workers"] / ref["workers"])
+                           / ref["designs_per_min"])
+        print(f"{r['workers']:>7} {r['designs']:>7} {r['failed']:>6} {r['elapsed_s']:>7.1f} "
+              f"{r['designs_per_min']:>11.2f} {r['designs_per_hour']:>9.0f} "
+              f"{r['efficiency']:>10.1%} {r['load_avg_1min'][0]:>5.2f}-{r['load_avg_1min'][1]:.2f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
