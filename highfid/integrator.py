@@ -37,6 +37,12 @@ solutions stay positive) and is retried smaller; above it, a negative value is r
 of a volume cavitated to vacuum and is set to zero. Pure liquid (air_fraction = 0) has
 no cavitation model: its pressures may go negative and are left alone."""
 
+UNDERSHOOT_FRACTION = 0.2
+"""A chamber pressure below this fraction of min(its last value, the sides) is taken as an
+overshoot while the step is longer than UNDERSHOOT_MIN_STEP * h_max; shorter steps are
+trusted (a genuinely cavitating chamber is then resolved, not refused)."""
+UNDERSHOOT_MIN_STEP = 1.0 / 16.0
+
 # stats layout
 S_STEPS, S_ITERS, S_MAX_ITERS, S_REJECTED, S_STATUS, S_T_FAIL, S_LTE_REJECTED = range(7)
 N_STATS = 7
@@ -283,6 +289,16 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
                     break
                 if y[i] < 0.0:
                     y[i] = 0.0      # round-off of a volume cavitated to vacuum
+        if converged and lte_ok and h > h_max * UNDERSHOOT_MIN_STEP:
+            # a chamber that empties into a side cannot fall far below the lower of its
+            # last value and the side pressures within one step unless BDF2 overshoots
+            # (its history term extrapolates a fast decompression): retry shorter
+            low = min(y[P1], y[P2])
+            for i in range(N_CH):
+                if y[i] < UNDERSHOOT_FRACTION * min(y_n[i], low):
+                    lte_ok = False
+                    fac = 0.5
+                    break
         if converged and lte_ok:
             while j < n_out and t_out[j] <= t1 + 1e-14:
                 s = (t_out[j] - t) / h

@@ -45,9 +45,9 @@ class SolverSettings:
     atol_velocity: float = 1e-6
     atol_speed: float = 1e-4
     atol_angle: float = 1e-9
-    lte_rtol: float = 1e-4
-    lte_pressure_line: float = 1e3
-    lte_pressure_chamber: float = 2e3
+    lte_rtol: float = 3e-4
+    lte_pressure_line: float = 5e3
+    lte_pressure_chamber: float = 5e4
     lte_position: float = 1e-6
     lte_velocity: float = 1e-3
     lte_speed: float = 1e-2
