@@ -75,7 +75,22 @@ def load_tests(path: Path | None = None) -> list[TestCase]:
 
 
 def neutral_pressures(prm: Params) -> tuple[float, float]:
-    """(F-to-N, R-to-N) settled neutral pressures [psi] of ``prm`` at its operating point."""
+    """(F-to-N, R-to-N) neutral pressures [psi] of ``prm`` at its operating point.
+
+    A trial point of the fit whose run does not settle still gives its value (flagged on
+    stdout) so that the optimiser can move on; the final table is computed strictly.
+    """
+    out = []
+    for d in (1, -1):
+        v, ok, _ = ctq.settled_neutral(prm, d, strict=False)
+        if not ok:
+            print(f"    (not settled: {'F' if d > 0 else 'R'}-to-N at "
+                  f"{prm.pump_speed_rpm:g} rpm)", flush=True)
+        out.append(v)
+    return out[0], out[1]
+
+
+def strict_neutral_pressures(prm: Params) -> tuple[float, float]:
     return ctq.neutral_pressure_fn_psi(prm), ctq.neutral_pressure_rn_psi(prm)
 
 
@@ -85,8 +100,12 @@ def _params(base: Params, x) -> Params:
                         motor_stribeck_speed=ws)
 
 
-X0 = (1.2, 0.8, 0.5)
-"""Start of the fit: Coulomb torque, breakaway excess [N m], Stribeck speed [rad/s]."""
+X0 = (0.953, 0.573, 0.496)
+"""Start of the fit: Coulomb torque, breakaway excess [N m], Stribeck speed [rad/s].
+
+A first fit from (1.2, 0.8, 0.5) reached (0.953, 0.573, 0.496) in 40 evaluations with
+every residual under 0.1%; the fit restarts near it so that ``hst calibrate`` takes
+minutes, not tens of minutes, and still has to converge on its own."""
 
 
 def table(prm: Params, tests: list[TestCase]) -> list[dict]:
@@ -94,7 +113,7 @@ def table(prm: Params, tests: list[TestCase]) -> list[dict]:
     rows = []
     for tc in tests:
         p = prm.replace(pump_speed_rpm=tc.pump_speed_rpm, load_pressure_psi=tc.load_pressure_psi)
-        fn, rn = neutral_pressures(p)
+        fn, rn = strict_neutral_pressures(p)
         mean = 0.5 * (fn + rn)
         rows.append(dict(case=tc.case, pump_speed_rpm=tc.pump_speed_rpm,
                          test_avg_psi=tc.test_avg_psi, model_f_to_n_psi=fn,
@@ -131,14 +150,16 @@ def calibrate(tests: list[TestCase] | None = None, verbose: bool = True) -> dict
                   + ", ".join(f"{100 * v:+.2f}%" for v in r), flush=True)
         return np.array(r)
 
-    sol = least_squares(residuals, x0, bounds=(lo, hi), diff_step=0.02, xtol=1e-4,
-                        ftol=1e-5, max_nfev=40)
+    # the CTQs move in steps of ~0.05% with the friction (stick-slip windows), so the fit
+    # stops at a 1% change of the parameters (half its finite-difference step)
+    sol = least_squares(residuals, x0, bounds=(lo, hi), diff_step=0.02, xtol=1e-2,
+                        ftol=1e-4, max_nfev=30)
     fitted = _params(base, sol.x)
     rows = table(fitted, tests)
     return dict(
         schema=SCHEMA,
         created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        method="scipy.optimize.least_squares (trf, 2-point jacobian, diff_step 0.02) on "
+        method="scipy.optimize.least_squares (trf, 2-point jacobian, diff_step 0.02, xtol 0.01) on "
                "the relative errors of F-to-N and R-to-N against the test average",
         fitted={n: dict(value=float(getattr(fitted, n)), unit=spec(n).unit,
                         initial=float(getattr(base, n))) for n in FITTED},
