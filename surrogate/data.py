@@ -62,6 +62,9 @@ class DesignSpace:
 
     dims: tuple[Dim, ...]
     derived: tuple[dict, ...] = field(default_factory=tuple)
+    fixed: tuple[tuple[str, float], ...] = field(default_factory=tuple)
+    """Values of the parameters held fixed in the data set (manifest ``"fixed"``), when
+    the manifest records them; otherwise models assume ``Params.nominal()``."""
 
     @property
     def names(self) -> list[str]:
@@ -97,7 +100,8 @@ class DesignSpace:
     def to_dict(self) -> dict:
         return {"space": [dict(name=d.name, lo=d.lo, hi=d.hi, scale=d.scale, unit=d.unit,
                                nominal=d.nominal) for d in self.dims],
-                "derived": [dict(r) for r in self.derived]}
+                "derived": [dict(r) for r in self.derived],
+                "fixed": dict(self.fixed)}
 
     @classmethod
     def from_dict(cls, doc: dict) -> "DesignSpace":
@@ -111,7 +115,12 @@ class DesignSpace:
             raise ValueError(f"design space entries need name, lo and hi: {exc}") from None
         if not dims:
             raise ValueError("design space is empty")
-        return cls(dims, parse_derived(doc.get("derived")))
+        fixed = doc.get("fixed") or {}
+        if not isinstance(fixed, dict):
+            raise ValueError("manifest 'fixed' must map parameter names to values")
+        return cls(dims, parse_derived(doc.get("derived")),
+                   tuple((str(k), float(v)) for k, v in sorted(fixed.items())
+                         if isinstance(v, (int, float))))
 
     @classmethod
     def from_frame(cls, X: pd.DataFrame) -> "DesignSpace":
@@ -214,7 +223,7 @@ def load_dataset(path: str, require_settled: bool = False) -> Dataset:
     if missing:
         raise ValueError(f"data set {path!r} lacks the columns {missing}")
     if not space.derived:
-        space = DesignSpace(space.dims, infer_derived(rows, space))
+        space = DesignSpace(space.dims, infer_derived(rows, space), space.fixed)
     ok = rows["status"].astype(str) == "ok"
     if require_settled:
         for c in CTQS:

@@ -91,7 +91,11 @@ class GaussianProcess(Surrogate):
             self.L_.append(np.asarray(gpr.L_, float))
         self.X_train_ = U
 
-    def _predict(self, X, return_std):
+    def _predict(self, X, return_std, chunk: int = 4096):
+        if len(X) > chunk:    # bound the memory of k(x, X_train)
+            parts = [self._predict(X[i:i + chunk], return_std) for i in range(0, len(X), chunk)]
+            mean = np.concatenate([m for m, _ in parts])
+            return mean, (np.concatenate([s for _, s in parts]) if return_std else None)
         U = self.space_.to_unit(X)
         k_out = len(self.kernels_)
         Zm = np.empty((len(U), k_out))

@@ -56,8 +56,11 @@ class MLPEnsemble(Surrogate):
         better validation loss).
     val_fraction : share of the training designs held out for early stopping.
     target_transform : 'auto' (log where a CTQ spans a decade), 'log' or 'none'.
+    per_target : one network per CTQ and member (each stops early on its own CTQ's
+        validation loss), instead of one network with four outputs per member.
     random_state : seed of the validation split and of the members' initialisation.
-    threads : torch CPU threads while training (None: leave torch's setting).
+    threads : torch CPU threads while training (default 1: the batched tensors are
+        small, more threads only contend; None leaves torch's setting).
     """
 
     name = "mlp"
@@ -66,8 +69,8 @@ class MLPEnsemble(Surrogate):
     def __init__(self, hidden=(64, 64), n_members: int = 5, activation: str = "tanh",
                  lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
                  patience: int = 300, val_fraction: float = 0.15,
-                 target_transform: str = "auto", random_state: int = 0,
-                 threads: int | None = None):
+                 target_transform: str = "auto", per_target: bool = True,
+                 random_state: int = 0, threads: int | None = 1):
         self.hidden = hidden
         self.n_members = n_members
         self.activation = activation
@@ -77,6 +80,7 @@ class MLPEnsemble(Surrogate):
         self.patience = patience
         self.val_fraction = val_fraction
         self.target_transform = target_transform
+        self.per_target = per_target
         self.random_state = random_state
         self.threads = threads
 
@@ -107,8 +111,9 @@ class MLPEnsemble(Surrogate):
             perm = rng.permutation(n)
             val, tr = perm[:n_val], perm[n_val:]
             gen = torch.Generator().manual_seed(int(self.random_state))
-            M = self.n_members
-            sizes = [U.shape[1], *[int(h) for h in self.hidden], Z.shape[1]]
+            K = Z.shape[1]
+            M = self.n_members * (K if self.per_target else 1)
+            sizes = [U.shape[1], *[int(h) for h in self.hidden], 1 if self.per_target else K]
             params = []
             for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
                 bound = 1.0 / np.sqrt(a)          # torch.nn.Linear's default init
@@ -117,8 +122,13 @@ class MLPEnsemble(Surrogate):
                 params += [W.requires_grad_(), c.requires_grad_()]
             Ut = torch.as_tensor(U, dtype=torch.float64)
             Zt = torch.as_tensor(Z, dtype=torch.float64)
-            Xtr, Ztr = Ut[tr], Zt[tr]
-            Xva, Zva = (Ut[val], Zt[val]) if n_val else (Xtr, Ztr)
+            if self.per_target:   # net m learns CTQ m % K: targets (M, n, 1)
+                Zt = Zt.T.repeat(self.n_members, 1).unsqueeze(-1)
+                Ztr, Zva = Zt[:, tr], (Zt[:, val] if n_val else Zt[:, tr])
+            else:
+                Ztr, Zva = Zt[tr], (Zt[val] if n_val else Zt[tr])
+            Xtr = Ut[tr]
+            Xva = Ut[val] if n_val else Xtr
 
             def forward(x):
                 h = x.unsqueeze(0).expand(M, -1, -1)
@@ -163,7 +173,11 @@ class MLPEnsemble(Surrogate):
         W = self.weights_
         for i in range(0, len(W) - 2, 2):
             h = _np_activation(self.activation, np.matmul(h, W[i]) + W[i + 1])
-        return np.matmul(h, W[-2]) + W[-1]
+        out = np.matmul(h, W[-2]) + W[-1]
+        if out.shape[2] == 1:      # per-target nets: (members * K, n, 1) -> (members, n, K)
+            k = len(self.transform_.log)
+            out = out[:, :, 0].reshape(-1, k, out.shape[1]).transpose(0, 2, 1)
+        return out
 
     def _predict_scaled(self, U: np.ndarray, return_std: bool):
         out = self._forward_np(U).astype(np.float64)

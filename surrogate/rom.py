@@ -35,6 +35,7 @@ are the physical defaults (1, and 0.7 for k_stick: the elasto-plastic creep limi
 """
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -75,11 +76,11 @@ def default_coefficients() -> dict:
 
 
 # --- parameters of a batch of designs ------------------------------------------------
-def design_params(names, X: np.ndarray, derived=()) -> dict:
-    """Every Params field as an array over the designs: nominal (calibrated) values,
-    overridden by the design columns, then the data set's derived rules."""
+def design_params(names, X: np.ndarray, derived=(), base: dict | None = None) -> dict:
+    """Every Params field as an array over the designs: ``base`` values (default
+    ``Params.nominal()``), overridden by the design columns, then the derived rules."""
     n = X.shape[0]
-    base = Params.nominal().to_dict()
+    base = base if base is not None else Params.nominal().to_dict()
     p = {k: np.full(n, float(v)) for k, v in base.items()}
     for j, name in enumerate(names):
         p[name] = X[:, j].astype(float)
@@ -413,10 +414,12 @@ class MeanValueROM(Surrogate):
         return c
 
     def _fit(self, X, Y):
+        self.base_ = Params.nominal().to_dict()
+        self.base_.update(dict(self.space_.fixed))
         coef = self._coef0()
         self.fit_report_ = {}
         if self.fit_coefficients:
-            p = design_params(self.space_.names, X, self.space_.derived)
+            p = design_params(self.space_.names, X, self.space_.derived, self.base_)
             q = derived_quantities(p)
             for group, (names, targets) in GROUPS.items():
                 cols = [CTQS.index(t) for t in targets]
@@ -428,11 +431,16 @@ class MeanValueROM(Surrogate):
                     pred = self._group(group, p, q, c)
                     return ((pred - Y[:, cols]) / scale).ravel()
 
-                x0 = [coef[k] for k in names]
-                lo = [COEFFICIENTS[k][1] for k in names]
-                hi = [COEFFICIENTS[k][2] for k in names]
-                r0 = resid(np.array(x0))
-                sol = least_squares(resid, x0, bounds=(lo, hi), diff_step=1e-3, x_scale=1.0)
+                x0 = np.array([coef[k] for k in names])
+                lo = np.array([COEFFICIENTS[k][1] for k in names])
+                hi = np.array([COEFFICIENTS[k][2] for k in names])
+                r0 = resid(x0)
+                # the stall/creep switch makes the cost non-smooth: start least_squares
+                # from the best of a small grid around the physical defaults
+                grid = [np.clip(x0 * np.array(f), lo, hi)
+                        for f in itertools.product((0.5, 1.0, 2.0), repeat=len(names))]
+                start = min(grid, key=lambda th: float(np.sum(resid(th) ** 2)))
+                sol = least_squares(resid, start, bounds=(lo, hi), diff_step=1e-3, x_scale=1.0)
                 coef.update(zip(names, (float(v) for v in sol.x)))
                 self.fit_report_[group] = {
                     "coefficients": {k: coef[k] for k in names},
@@ -452,16 +460,17 @@ class MeanValueROM(Surrogate):
         return torque_ripple(p, q, coef)[:, None]
 
     def _predict(self, X, return_std):
-        p = design_params(self.space_.names, X, self.space_.derived)
+        p = design_params(self.space_.names, X, self.space_.derived, self.base_)
         q = derived_quantities(p)
         out = np.column_stack([self._group(g, p, q, self.coef_) for g in GROUPS])
         order = [t for g in GROUPS.values() for t in g[1]]
         return out[:, [order.index(c) for c in CTQS]], None
 
     def _save_state(self, path):
-        return {"coefficients": self.coef_, "fit_report": getattr(self, "fit_report_", {}),
+        return {"coefficients": self.coef_, "base": self.base_, "fit_report": getattr(self, "fit_report_", {}),
                 "coefficient_meaning": {k: v[3] for k, v in COEFFICIENTS.items()}}
 
     def _load_state(self, state, path):
         self.coef_ = {k: float(v) for k, v in state["coefficients"].items()}
+        self.base_ = {k: float(v) for k, v in state["base"].items()}
         self.fit_report_ = state.get("fit_report", {})

@@ -73,6 +73,7 @@ def test_neutral_pressure_rises_with_motor_coulomb_friction():
     m = RM.MeanValueROM(fit_coefficients=False)
     m.space_ = SPACE
     m.coef_ = RM.default_coefficients()
+    m.base_ = Params.nominal().to_dict()
     a, b = m.predict(lo), m.predict(hi)
     assert b["neutral_pressure_fn_psi"].iloc[0] > a["neutral_pressure_fn_psi"].iloc[0] + 5
 
