@@ -92,9 +92,9 @@ RIPPLE_WINDOW_S = 0.5
 """Ripple window [s] before LOADED_END_S (whole motor revolutions are taken inside)."""
 DESTROKE_S = 0.2
 """Duration [s] of the ramp of current, load and dyno speed to zero."""
-NEUTRAL_SETTLE_S = 3.0
+NEUTRAL_SETTLE_S = 4.0
 """Time [s] at neutral before the neutral-pressure window opens."""
-NEUTRAL_WINDOW_S = 1.0
+NEUTRAL_WINDOW_S = 2.0
 """Neutral-pressure window [s] at the end of the run (whole pump revolutions inside)."""
 START_RUN_S = 0.8
 """Length [s] of the start-from-rest run."""
