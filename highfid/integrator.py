@@ -96,8 +96,6 @@ _R_P1, _R_P2, _R_X, _R_V, _R_WM = 0, 1, 5, 6, 8
 _O_THM = THM - N_CH
 _PUMP_RC = np.array([_R_P1, _R_P2, _R_X, _R_V])       # reduced columns of bk[:, (0, 1, 3, 4)]
 _PUMP_BK = np.array([0, 1, 3, 4])
-_PUMP_RR = np.array([_R_P1, _R_P2, _R_V])
-_MOTOR_RR = np.array([_R_P1, _R_P2, _R_WM])
 
 
 @njit(**JIT)
@@ -116,27 +114,32 @@ def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
         s_mat[r, r] += 1.0
         ro[r] = -res[N_CH + orr]
     for k in range(N_CH):
-        dm = 1.0 - gamma * dg[k]
-        rc = -res[k] / dm
+        inv = 1.0 / (1.0 - gamma * dg[k])
+        rc = -res[k] * inv
+        c0 = -gamma * ck[k, 0]
+        c1 = -gamma * ck[k, 1]
+        c2 = -gamma * ck[k, 2]
+        gi = gamma * inv
+        g0 = gi * bk[k, 0]
+        g1 = gi * bk[k, 1]
         if k < PM0:
-            for r in range(3):
-                cr = -gamma * ck[k, r]
-                rr = _PUMP_RR[r]
+            r2 = _R_V
+            g3 = gi * bk[k, 3]
+            g4 = gi * bk[k, 4]
+            for rr, cr in ((_R_P1, c0), (_R_P2, c1), (r2, c2)):
                 ro[rr] -= cr * rc
-                for c in range(4):
-                    s_mat[rr, _PUMP_RC[c]] += cr * gamma * bk[k, _PUMP_BK[c]] / dm
+                s_mat[rr, _R_P1] += cr * g0
+                s_mat[rr, _R_P2] += cr * g1
+                s_mat[rr, _R_X] += cr * g3
+                s_mat[rr, _R_V] += cr * g4
         else:
-            b0 = bk[k, 0]
-            b1 = bk[k, 1]
-            b3 = bk[k, 3] + gamma * bk[k, 2]
-            for r in range(3):
-                cr = -gamma * ck[k, r]
-                rr = _MOTOR_RR[r]
+            r2 = _R_WM
+            g3 = gi * (bk[k, 3] + gamma * bk[k, 2])
+            for rr, cr in ((_R_P1, c0), (_R_P2, c1), (r2, c2)):
                 ro[rr] -= cr * rc
-                g = cr * gamma / dm
-                s_mat[rr, _R_P1] += g * b0
-                s_mat[rr, _R_P2] += g * b1
-                s_mat[rr, _R_WM] += g * b3
+                s_mat[rr, _R_P1] += cr * g0
+                s_mat[rr, _R_P2] += cr * g1
+                s_mat[rr, _R_WM] += cr * g3
     solve_dense(s_mat, ro)
     for r in range(N_OTHER):
         dy[N_CH + r] = 0.0
