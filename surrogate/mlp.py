@@ -11,8 +11,8 @@
   validation split of the training designs (each member keeps its best epoch). All
   members train together as one batched tensor program, so a 1000-design set trains in
   seconds on one core. ``random_state`` fixes the split and every member's seed.
-* Prediction runs in numpy on float32 copies of the weights (batched matrix products),
-  which is what makes 10^5 designs per second on one core possible; save/load stores
+* Prediction runs on float32 copies of the weights (torch batched matrix products, no
+  autograd), which is what makes 10^5 designs per second on one core possible; save/load stores
   the same float32 tensors, so a loaded model predicts bit-for-bit the same.
 
 Saved as ``model.json`` (hyper-parameters, scalers, design space, version) plus
@@ -35,12 +35,6 @@ def _activation(name: str):
         return {"tanh": torch.tanh, "silu": torch.nn.functional.silu}[name]
     except KeyError:
         raise ValueError(f"activation {name!r} is not 'tanh' or 'silu'") from None
-
-
-def _np_activation(name: str, a: np.ndarray) -> np.ndarray:
-    if name == "tanh":
-        return np.tanh(a, out=a)
-    return a / (1.0 + np.exp(-a))
 
 
 class MLPEnsemble(Surrogate):
@@ -66,7 +60,7 @@ class MLPEnsemble(Surrogate):
     name = "mlp"
     supports_std = True
 
-    def __init__(self, hidden=(64, 64), n_members: int = 5, activation: str = "tanh",
+    def __init__(self, hidden=(32, 32), n_members: int = 4, activation: str = "tanh",
                  lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
                  patience: int = 300, val_fraction: float = 0.15,
                  target_transform: str = "auto", per_target: bool = True,
@@ -169,15 +163,27 @@ class MLPEnsemble(Surrogate):
     # --- prediction ------------------------------------------------------------------
     def _forward_np(self, U: np.ndarray) -> np.ndarray:
         """(members, n, k) network outputs in the transformed target space."""
-        h = U.astype(np.float32)[None]
-        W = self.weights_
-        for i in range(0, len(W) - 2, 2):
-            h = _np_activation(self.activation, np.matmul(h, W[i]) + W[i + 1])
-        out = np.matmul(h, W[-2]) + W[-1]
+        import torch
+        W = self._torch_weights()
+        act = _activation(self.activation)
+        with torch.no_grad():
+            h = torch.from_numpy(np.ascontiguousarray(U, dtype=np.float32))
+            h = h.unsqueeze(0).expand(W[0].shape[0], -1, -1)
+            for i in range(0, len(W) - 2, 2):
+                h = act(torch.baddbmm(W[i + 1], h, W[i]))
+            out = torch.baddbmm(W[-1], h, W[-2]).numpy()
         if out.shape[2] == 1:      # per-target nets: (members * K, n, 1) -> (members, n, K)
             k = len(self.transform_.log)
             out = out[:, :, 0].reshape(-1, k, out.shape[1]).transpose(0, 2, 1)
         return out
+
+    def _torch_weights(self):
+        import torch
+        cache = getattr(self, "_tw", None)
+        if cache is None or cache[0] is not self.weights_:
+            cache = (self.weights_, [torch.from_numpy(w) for w in self.weights_])
+            self._tw = cache
+        return cache[1]
 
     def _predict_scaled(self, U: np.ndarray, return_std: bool):
         out = self._forward_np(U).astype(np.float64)
