@@ -138,6 +138,24 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
                 return value, ok, res
 
 
+def settled_ripple(params: Params, settings=None, strict: bool = True):
+    """Torque ripple [%] from a longer steady loaded run, for designs whose loaded phase
+    of the forward run has not settled (a slowly decaying line/flywheel oscillation).
+    Returns (value, settled)."""
+    for k, mult in enumerate(SETTLE_TRIES[1:]):
+        sc = S.ripple(params, loaded_s=S.LOADED_END_S * mult)
+        res = simulate(params, sc, settings)
+        a, b = sc.meta["ripple_window"]
+        value, ok = settled_value(torque_ripple_pct, res.signals, a, b, "torque_ripple_pct",
+                                  strict=False)
+        if ok:
+            return value, ok
+    if strict:
+        raise NotSettledError(f"torque_ripple_pct has not settled after a "
+                              f"{S.LOADED_END_S * SETTLE_TRIES[-1]:.1f} s loaded run")
+    return value, ok
+
+
 def neutral_pressure_fn_psi(params: Params, settings=None) -> float:
     """Forward-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``)."""
     return settled_neutral(params, 1, settings)[0]
@@ -163,8 +181,11 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     fn_v, fn_ok, fn_res = settled_neutral(params, 1, settings, strict)
     out["neutral_pressure_fn_psi"], flags["neutral_pressure_fn_psi"] = fn_v, fn_ok
     a, b = fn_res.scenario.meta["ripple_window"]
-    out["torque_ripple_pct"], flags["torque_ripple_pct"] = settled_value(
-        torque_ripple_pct, fn_res.signals, a, b, "torque_ripple_pct", strict)
+    rip, ok = settled_value(torque_ripple_pct, fn_res.signals, a, b, "torque_ripple_pct",
+                            strict=False)
+    if not ok:
+        rip, ok = settled_ripple(params, settings, strict)
+    out["torque_ripple_pct"], flags["torque_ripple_pct"] = rip, ok
     rn_v, rn_ok, _ = settled_neutral(params, -1, settings, strict)
     out["neutral_pressure_rn_psi"], flags["neutral_pressure_rn_psi"] = rn_v, rn_ok
     st = simulate(params, S.start_from_rest(params), settings).signals

@@ -166,14 +166,20 @@ def start_from_rest(prm: Params) -> Scenario:
                     description="start from rest: pump strokes to full, motor on its flywheel")
 
 
-def ripple(prm: Params) -> Scenario:
-    """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``)."""
+def ripple(prm: Params, loaded_s: float = None) -> Scenario:
+    """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``),
+    held for ``loaded_s`` (default LOADED_END_S); the ripple window closes at its end."""
+    loaded_s = LOADED_END_S if loaded_s is None else loaded_s
     full = forward_to_neutral(prm)
-    return Scenario("ripple", full.inputs, t_end=LOADED_END_S, output_dt=5e-5,
+    held = Inputs(forward_current=Profile.constant(prm.stroke_current),
+                  load_torque=Profile.constant(full.inputs.load_torque(0.0)),
+                  pump_speed_rpm=Profile.constant(prm.pump_speed_rpm),
+                  dyno_gain=Profile.constant(DYNO_GAIN))
+    return Scenario("ripple", held, t_end=loaded_s, output_dt=5e-5,
                     initial_motor_speed_rpm=full.initial_motor_speed_rpm,
                     initial_stroke=1.0, initial_side_dp=full.initial_side_dp,
                     description="steady forward full stroke at the load pressure",
-                    meta=dict(ripple_window=full.meta["ripple_window"]))
+                    meta=dict(ripple_window=(loaded_s - RIPPLE_WINDOW_S, loaded_s)))
 
 
 SCENARIOS = {"validation": validation, "forward_to_neutral": forward_to_neutral,
