@@ -6,7 +6,7 @@ design (numba loads its compiled kernels from the disk cache on the first call),
 reports designs per minute and per hour and the efficiency rate(w) / (w * rate(1)).
 The load average is printed too: other processes on the machine lower the figures.
 
-    .venv/bin/python benchmarks/generation_scaling.py [--n 16] [--workers 1 2]
+    .venv/bin/python benchmarks/generation_scaling.py [--n 24] [--workers 1 2]
 """
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def measure(n_designs: int, workers: int, seed: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--n", type=int, default=16, help="designs labelled per worker count")
+    ap.add_argument("--n", type=int, default=24, help="designs labelled per worker count")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2],
                     help="worker counts to measure (the first is the reference)")
     ap.add_argument("--seed", type=int, default=2024, help="seed of the designs")

@@ -115,6 +115,14 @@ def provenance() -> dict:
 
 
 # --- Dask ----------------------------------------------------------------------------------
+def cores() -> int:
+    """Cores this process may run on (the default number of local workers)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
 def pin_worker_threads() -> None:
     """One numba/BLAS thread per worker process (inherited by the workers we start)."""
     os.environ.update(WORKER_ENV)
@@ -156,7 +164,7 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
             client.close()
         return
     pin_worker_threads()
-    n = n_workers or os.cpu_count() or 1
+    n = n_workers or cores()
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                            host="127.0.0.1", dashboard_address=None,
                            silence_logs=logging.ERROR)
