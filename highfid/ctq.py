@@ -140,10 +140,12 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
 
 def settled_ripple(params: Params, settings=None, strict: bool = True):
     """Torque ripple [%] from a longer steady loaded run, for designs whose loaded phase
-    of the forward run has not settled (a slowly decaying line/flywheel oscillation).
-    Returns (value, settled)."""
+    of the forward run has not settled: a slowly decaying line/flywheel oscillation, or
+    a beat of pump and motor ripple that a short window averages poorly. Run and window
+    grow together (SETTLE_TRIES). Returns (value, settled)."""
     for k, mult in enumerate(SETTLE_TRIES[1:]):
-        sc = S.ripple(params, loaded_s=S.LOADED_END_S * mult)
+        sc = S.ripple(params, loaded_s=S.LOADED_END_S * mult,
+                      window_s=S.RIPPLE_WINDOW_S * mult)
         res = simulate(params, sc, settings)
         a, b = sc.meta["ripple_window"]
         value, ok = settled_value(torque_ripple_pct, res.signals, a, b, "torque_ripple_pct",

@@ -166,10 +166,12 @@ def start_from_rest(prm: Params) -> Scenario:
                     description="start from rest: pump strokes to full, motor on its flywheel")
 
 
-def ripple(prm: Params, loaded_s: float = None) -> Scenario:
+def ripple(prm: Params, loaded_s: float = None, window_s: float = None) -> Scenario:
     """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``),
-    held for ``loaded_s`` (default LOADED_END_S); the ripple window closes at its end."""
+    held for ``loaded_s`` (default LOADED_END_S); the ripple window (default
+    RIPPLE_WINDOW_S) closes at its end."""
     loaded_s = LOADED_END_S if loaded_s is None else loaded_s
+    window_s = RIPPLE_WINDOW_S if window_s is None else window_s
     full = forward_to_neutral(prm)
     held = Inputs(forward_current=Profile.constant(prm.stroke_current),
                   load_torque=Profile.constant(full.inputs.load_torque(0.0)),
@@ -179,7 +181,7 @@ def ripple(prm: Params, loaded_s: float = None) -> Scenario:
                     initial_motor_speed_rpm=full.initial_motor_speed_rpm,
                     initial_stroke=1.0, initial_side_dp=full.initial_side_dp,
                     description="steady forward full stroke at the load pressure",
-                    meta=dict(ripple_window=(loaded_s - RIPPLE_WINDOW_S, loaded_s)))
+                    meta=dict(ripple_window=(loaded_s - window_s, loaded_s)))
 
 
 SCENARIOS = {"validation": validation, "forward_to_neutral": forward_to_neutral,
