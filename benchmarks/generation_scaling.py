@@ -4,9 +4,11 @@ Labels the same N designs (same space, seed and batch) once per worker count thr
 ``dataset.generate.generate`` on a local cluster, after each worker has run one warm-up
 design (numba loads its compiled kernels from the disk cache on the first call), and
 reports designs per minute and per hour and the efficiency rate(w) / (w * rate(1)).
-The load average is printed too: other processes on the machine lower the figures.
+With ``--repeat R`` the worker counts are measured R times, interleaved, and the best
+rate of each is kept (other processes on the machine only ever lower a rate); the
+load average around each measurement is printed too.
 
-    .venv/bin/python benchmarks/generation_scaling.py [--n 24] [--workers 1 2]
+    .venv/bin/python benchmarks/generation_scaling.py [--n 24] [--workers 1 2] [--repeat 1]
 """
 from __future__ import annotations
 
@@ -53,25 +55,41 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2],
                     help="worker counts to measure (the first is the reference)")
     ap.add_argument("--seed", type=int, default=2024, help="seed of the designs")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="measurements per worker count, interleaved; the best is kept")
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     args = ap.parse_args(argv)
-    if args.n < 1 or min(args.workers) < 1:
-        ap.error(f"--n = {args.n} and --workers = {args.workers} must be >= 1")
+    if args.n < 1 or min(args.workers) < 1 or args.repeat < 1:
+        ap.error(f"--n = {args.n}, --workers = {args.workers} and --repeat = {args.repeat} "
+                 "must be >= 1")
     print(f"generation scaling: {args.n} designs per run, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f}")
-    rows = [measure(args.n, w, args.seed) for w in args.workers]
-    ref = rows[0]
-    print(f"{'workers':>7} {'designs':>7} {'failed':>6} {'time s':>7} {'designs/min':>11} "
-          f"{'designs/h':>9} {'efficiency':>10} {'load avg':>11}")
-    for r in rows:
+    header = (f"{'workers':>7} {'designs':>7} {'failed':>6} {'time s':>7} {'designs/min':>11} "
+              f"{'designs/h':>9} {'efficiency':>10} {'load avg':>11}")
+    runs = []
+    print("measurements:\n" + header)
+    for _ in range(args.repeat):
+        for w in args.workers:
+            runs.append(measure(args.n, w, args.seed))
+            show(runs[-1])
+    best = [max((r for r in runs if r["workers"] == w), key=lambda r: r["designs_per_min"])
+            for w in args.workers]
+    ref = best[0]
+    print(f"best of {args.repeat}:\n" + header)
+    for r in best:
         r["efficiency"] = (r["designs_per_min"] / (r["workers"] / ref["workers"])
                            / ref["designs_per_min"])
-        print(f"{r['workers']:>7} {r['designs']:>7} {r['failed']:>6} {r['elapsed_s']:>7.1f} "
-              f"{r['designs_per_min']:>11.2f} {r['designs_per_hour']:>9.0f} "
-              f"{r['efficiency']:>10.1%} {r['load_avg_1min'][0]:>5.2f}-{r['load_avg_1min'][1]:.2f}")
+        show(r)
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps({"runs": runs, "best": best}, indent=2) + "\n")
     return 0
+
+
+def show(r: dict) -> None:
+    eff = f"{r['efficiency']:.1%}" if "efficiency" in r else "-"
+    print(f"{r['workers']:>7} {r['designs']:>7} {r['failed']:>6} {r['elapsed_s']:>7.1f} "
+          f"{r['designs_per_min']:>11.2f} {r['designs_per_hour']:>9.0f} {eff:>10} "
+          f"{r['load_avg_1min'][0]:>5.2f}-{r['load_avg_1min'][1]:.2f}")
 
 
 if __name__ == "__main__":

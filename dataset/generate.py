@@ -166,7 +166,7 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     pin_worker_threads()
     n = n_workers or cores()
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None,
+                           host="127.0.0.1", dashboard_address=":0",
                            silence_logs=logging.ERROR)
     client = Client(cluster)
     try:

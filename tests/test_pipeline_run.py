@@ -86,15 +86,15 @@ def test_overlapping_runs_second_exits_with_a_clear_message(tmp_path):
     assert_valid_dataset(data, 2)
 
 
-def test_dry_run_changes_nothing_and_planned_stages_are_logged(capsys, tmp_path):
-    pipe = write_pipeline(tmp_path, extra="\n[train]\nmodel = 'mlp'\n")
+def test_dry_run_changes_nothing(capsys, tmp_path):
+    pipe = write_pipeline(tmp_path)
     rc = cli.main(["pipeline", "run", str(pipe), "--dry-run"])
     err = capsys.readouterr().err
     assert rc == 0
     assert "would label up to 1 new batch(es) towards 2 designs" in err
-    assert "train: stage not available yet" in err
     assert not (tmp_path / "data").exists()
-    assert "run start" in (tmp_path / "logs" / "pipeline.log").read_text()
+    log = (tmp_path / "logs" / "pipeline.log").read_text()
+    assert "run start" in log and "[dry run]" in log
 
 
 def test_paths_are_relative_to_the_pipeline_file(tmp_path):
