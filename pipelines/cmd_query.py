@@ -1,0 +1,188 @@
+"""``hst query`` / ``hst optimize`` / ``hst sensitivity``: the design space through a surrogate.
+
+    hst query --set pump_speed_rpm=1500 --set load_pressure_psi=1200 [--model champion] [--json]
+    hst query --grid designs.csv --out results.parquet
+    hst optimize --minimize torque_ripple_pct --constraint "starting_torque_nm>=150" \\
+        --fix pump_speed_rpm=1525
+    hst sensitivity --n 512 --plot sobol.png --out sobol.csv
+
+``--model`` is ``champion`` (default), ``@ALIAS``, a registry version, ``models:/...`` or a
+directory written by ``hst train``. Bad input (an unknown parameter, a value outside
+the trained range) is reported with the parameter, its value and the allowed range,
+exit code 2.
+"""
+from __future__ import annotations
+
+import json
+import os
+
+
+def _common(p) -> None:
+    p.add_argument("--model", default="champion", metavar="REF",
+                   help="champion (default), @ALIAS, VERSION, models:/..., or a saved model "
+                   "directory")
+    from .tracking import add_cli_options
+    add_cli_options(p, no_tracking=False)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def register(sub) -> None:
+    q = sub.add_parser("query", help="CTQs of designs from a surrogate (point or grid)",
+                       description="Predict the four CTQs of one design (--set, with "
+                       "uncertainty where the model gives it) or of a grid of designs "
+                       "(--grid CSV/Parquet --out FILE). Parameters left out take the "
+                       "space's nominal value.")
+    q.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a design parameter's value (repeat)")
+    q.add_argument("--grid", metavar="FILE", help="designs, one per row (.csv or .parquet)")
+    q.add_argument("--out", metavar="FILE", help="with --grid: results (.parquet or .csv)")
+    q.add_argument("--extrapolate", action="store_true",
+                   help="predict outside the trained space too (rows flagged)")
+    _common(q)
+    q.set_defaults(func=run_query)
+
+    o = sub.add_parser("optimize", help="optimise a CTQ on the surrogate, check it with the "
+                       "full model",
+                       description="Minimise or maximise one CTQ over the design space on "
+                       "the surrogate, subject to constraints on CTQs, then run the full "
+                       "model at the optimum and report both.")
+    g = o.add_mutually_exclusive_group(required=True)
+    g.add_argument("--minimize", metavar="CTQ")
+    g.add_argument("--maximize", metavar="CTQ")
+    o.add_argument("--constraint", action="append", default=[], metavar="CTQ<=VALUE",
+                   help="a constraint on a CTQ, e.g. 'starting_torque_nm>=150' (repeat)")
+    o.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
+                   help="hold a design parameter (repeat)")
+    o.add_argument("--no-verify", action="store_true",
+                   help="skip the full-model check of the optimum")
+    o.add_argument("--seed", type=int, default=0)
+    o.add_argument("--maxiter", type=int, default=150, help="differential-evolution generations")
+    _common(o)
+    o.set_defaults(func=run_optimize)
+
+    s = sub.add_parser("sensitivity", help="Sobol indices of the design parameters "
+                       "(SALib, on the surrogate)",
+                       description="First-order and total Sobol indices of every design "
+                       "parameter for each CTQ, from n*(d+2) surrogate evaluations over "
+                       "the trained space, with a bar chart.")
+    s.add_argument("--n", type=int, default=512, help="base sample size (power of two)")
+    s.add_argument("--ctq", action="append", default=None, help="only these CTQs (repeat)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--plot", default="sobol.png", metavar="PNG", help="bar chart (default "
+                   "sobol.png; '' for none)")
+    s.add_argument("--out", metavar="FILE", help="the indices as CSV")
+    _common(s)
+    s.set_defaults(func=run_sensitivity)
+
+
+def _load(args):
+    from .queries import load
+    return load(args.model, args.tracking_uri)
+
+
+def run_query(args) -> int:
+    import pandas as pd
+    from .queries import grid, parse_assignments, point
+    if args.grid and args.set:
+        raise ValueError("give either --set NAME=VALUE ... or --grid FILE, not both")
+    if args.out and not args.grid:
+        raise ValueError("--out needs --grid FILE")
+    if args.grid:
+        if not os.path.isfile(args.grid):
+            raise ValueError(f"--grid {args.grid!r}: no such file")
+        designs = (pd.read_parquet(args.grid) if args.grid.endswith(".parquet")
+                   else pd.read_csv(args.grid))
+        values = None
+    else:
+        values = parse_assignments(args.set)
+    lm = _load(args)
+    if args.grid:
+        res = grid(lm, designs, extrapolate=args.extrapolate)
+        out = args.out or os.path.splitext(args.grid)[0] + "_results.parquet"
+        if out.endswith(".csv"):
+            res.to_csv(out, index=False)
+        else:
+            res.to_parquet(out, index=False)
+        if args.json:
+            print(json.dumps({"model": lm.label, "rows": len(res), "out": out}))
+        else:
+            print(f"{len(res)} designs predicted by {lm.label} -> {out}")
+        return 0
+    res = point(lm, values, extrapolate=args.extrapolate)
+    if args.json:
+        print(json.dumps(res, indent=1))
+        return 0
+    from .report import UNITS
+    print(f"model: {res['model']}")
+    print("design:" + ("" if res["set"] else " (nominal)"))
+    for k, v in res["design"].items():
+        print(f"  {k:<24} {v:12.6g}{'' if k in res['set'] else '   (nominal)'}")
+    print("CTQs:")
+    for c, v in res["ctqs"].items():
+        unc = f" +- {v['std']:.3g}" if v["std"] is not None else ""
+        print(f"  {c:<26} {v['value']:10.4g}{unc} {UNITS.get(c, '')}")
+    return 0
+
+
+def run_optimize(args) -> int:
+    from .queries import optimize, parse_assignments, parse_constraint
+    cons = [parse_constraint(c) for c in args.constraint]
+    fixed = parse_assignments(args.fix, "--fix")
+    objective = args.minimize or args.maximize
+    lm = _load(args)
+    res = optimize(lm, objective, maximize=bool(args.maximize), constraints=cons,
+                   fixed=fixed, verify=not args.no_verify, seed=args.seed,
+                   maxiter=args.maxiter)
+    if args.json:
+        print(json.dumps(res, indent=1, default=str))
+        return 0
+    from .report import UNITS
+    print(f"{res['sense']}imise {objective} on {res['model']} ({res['evaluations']} surrogate "
+          "evaluations)")
+    for c in res["constraints"]:
+        print(f"  subject to {c['ctq']} {c['op']} {c['value']:g}")
+    print("optimum design:")
+    for k, v in res["design"].items():
+        print(f"  {k:<24} {v:12.6g}{'   (fixed)' if k in res['fixed'] else ''}")
+    full = res.get("full_model")
+    print(f"  {'CTQ':<26} {'surrogate':>12} {'full model':>12} {'difference':>11}")
+    for c, v in res["surrogate"].items():
+        fv = full.get(c) if full and full.get("status") == "ok" else None
+        std = res["surrogate_std"][c] if res["surrogate_std"] else None
+        sv = f"{v:.4g}" + (f"+-{std:.2g}" if std is not None else "")
+        print(f"  {c:<26} {sv:>12} {('n/a' if fv is None else f'{fv:.4g}'):>12} "
+              f"{('' if fv is None else f'{fv - v:+.3g}'):>11} {UNITS.get(c, '')}")
+    if full is None:
+        print("full model: not run (--no-verify)")
+    elif full.get("status") != "ok":
+        print(f"full model: failed at the optimum: {full.get('error')}")
+    else:
+        feas = res.get("feasible_full_model")
+        if res["constraints"]:
+            print(f"constraints hold on the surrogate: {res['feasible_surrogate']}, on the "
+                  f"full model: {feas}")
+    return 0
+
+
+def run_sensitivity(args) -> int:
+    from .queries import sensitivity
+    from .report import records
+    lm = _load(args)
+    t = sensitivity(lm, n=args.n, seed=args.seed, ctqs=args.ctq, plot=args.plot or None)
+    if args.out:
+        t.to_csv(args.out, index=False)
+    if args.json:
+        print(json.dumps({"model": lm.label, "n_designs": t.attrs.get("n_designs"),
+                          "indices": records(t)}, indent=1))
+        return 0
+    print(f"Sobol indices on {lm.label} ({t.attrs.get('n_designs')} surrogate evaluations)")
+    for c in dict.fromkeys(t.ctq):
+        print(f"{c}:")
+        for r in t[t.ctq == c].head(6).itertuples():
+            print(f"  {r.parameter:<24} ST {r.ST:6.3f} +- {r.ST_conf:5.3f}   "
+                  f"S1 {r.S1:6.3f} +- {r.S1_conf:5.3f}")
+    if args.plot:
+        print(f"bar chart: {args.plot}")
+    if args.out:
+        print(f"indices: {args.out}")
+    return 0
