@@ -19,6 +19,8 @@ def register(subparsers) -> None:
     p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
                    help="which model to score (default: every one in MODELDIR)")
     p.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
+    from pipelines.tracking import add_cli_options
+    add_cli_options(p)            # --tracking-uri / --no-tracking
     p.set_defaults(func=run)
 
 
@@ -59,4 +61,7 @@ def run(args) -> int:
     print(format_table(table))
     if args.csv:
         table.to_csv(args.csv, index=False)
+    if not args.no_tracking:   # metrics into each model's run, registry (pipelines.stages)
+        from pipelines.stages import track_evaluation
+        track_evaluation(args, present)
     return 0

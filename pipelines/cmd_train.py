@@ -29,6 +29,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="random_state of every model")
     p.add_argument("--require-settled", action="store_true",
                    help="drop rows whose <ctq>_settled column is False")
+    from pipelines.tracking import add_cli_options
+    add_cli_options(p)            # --tracking-uri / --no-tracking
     p.set_defaults(func=run)
 
 
@@ -69,6 +71,9 @@ def run(args) -> int:
         model.save(os.path.join(args.out, name))
         report[name] = (fit_s, model)
     bar.close()
+    if not args.no_tracking:   # one MLflow run per model (pipelines.stages)
+        from pipelines.stages import track_training
+        track_training(args, ds, test, report)
     for name, (fit_s, model) in report.items():
         print(f"{name:<7} fitted in {fit_s:7.1f} s -> {os.path.join(args.out, name)}")
         rom = model if name == "rom" else getattr(model, "rom_", None)
