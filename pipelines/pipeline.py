@@ -7,8 +7,10 @@ batches until the data set holds ``target`` designs, and logs what it did. Runni
 again when there is nothing left to do changes nothing (idempotent), so it can be
 scheduled as often as wanted (cron, systemd timer, CI).
 
-Stages after generation (``[train]``, ``[evaluate]``, ``[report]``) are accepted in
-the file and logged as not yet available until the surrogate issues provide them.
+Stages after generation (``[train]``, ``[evaluate]``, ``[report]``; keys in
+``pipelines.stages.parse_stage_tables``) then run through ``pipelines.stages``: every
+model is trained, evaluated and logged to MLflow, and the report written; when the data
+set has not changed since the last completed run they are skipped.
 
 Relative paths in the file are relative to the file's directory.
 """
@@ -54,6 +56,7 @@ class Pipeline:
     generate: GenerateStage
     log_file: Path | None = None
     planned: list[str] = field(default_factory=list)
+    stages: object | None = None    # pipelines.stages.JobConfig of the planned stages
 
 
 def load_pipeline(path: str | Path) -> Pipeline:
@@ -109,9 +112,14 @@ def load_pipeline(path: str | Path) -> Pipeline:
     name = head.get("name", path.stem)
     if not isinstance(name, str):
         raise ValueError(f"{where}: [pipeline] name = {name!r} must be a string")
+    planned = [s for s in PLANNED_STAGES if s in data]
+    jobs = None
+    if planned:   # validated now, so that a bad key stops the run before generation
+        from .stages import parse_stage_tables
+        jobs = parse_stage_tables({s: data[s] for s in planned}, base, where, stage.dir)
     return Pipeline(name=name, path=path, generate=stage,
                     log_file=opt_path(head, "log_file", f"{where}: [pipeline]"),
-                    planned=[s for s in PLANNED_STAGES if s in data])
+                    planned=planned, stages=jobs)
 
 
 def _table(data: dict, key: str, where: str, allowed: set[str]) -> dict:
@@ -213,9 +221,16 @@ def run_pipeline(pipeline: Pipeline, dry_run: bool = False, progress: bool | Non
                                  "(%d failed); data set now %d designs (%d ok, %d failed)",
                                  ", ".join(f"{k:05d}" for k in r.batches), r.evaluated,
                                  r.failed, after["n"], after["ok"], after["failed"])
-                for stage in pipeline.planned:
-                    log.info("%s: stage not available yet (needs the surrogate issues); "
-                             "skipped", stage)
+                if pipeline.planned and dry_run:
+                    log.info("%s: would run after generation (dry run)",
+                             ", ".join(pipeline.planned))
+                elif pipeline.planned:
+                    from .stages import run_planned
+                    did["stages"] = run_planned(pipeline.stages, pipeline.planned,
+                                                workers=st.workers, scheduler=st.scheduler)
+                    log.info("%s: %s", ", ".join(pipeline.planned),
+                             "up to date, skipped" if did["stages"].get("skipped") else
+                             f"done; report {did['stages'].get('report', {}).get('html')}")
         except store.LockedError as exc:
             log.error("not run: %s", exc.args[0].split(";")[0])
             raise
