@@ -1,0 +1,116 @@
+"""Tracking through a real ``mlflow server`` that this test starts on loopback."""
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_main_job import job, no_mlflow_env_leak  # noqa: F401  (fixtures)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_http(url: str, proc, timeout: float = 120.0) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited with code {proc.returncode}")
+        try:
+            with urllib.request.urlopen(url, timeout=2) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            time.sleep(0.5)
+    raise TimeoutError(f"{url} did not answer in {timeout} s")
+
+
+def venv_env(**extra) -> dict:
+    """The environment of a subprocess: our venv first on PATH, no MLflow URI inherited
+    from this process (MLflow exports the last one it used)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI",
+                                                            "MLFLOW_REGISTRY_URI")}
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env.update(extra)
+    return env
+
+
+@pytest.fixture()
+def server(tmp_path):
+    port = free_port()
+    mlflow_bin = str(Path(sys.executable).parent / "mlflow")
+    log = open(tmp_path / "server.log", "w")
+    proc = subprocess.Popen([mlflow_bin, "server", "--host", "127.0.0.1", "--port", str(port),
+                             "--backend-store-uri", f"sqlite:///{tmp_path}/s.db",
+                             "--artifacts-destination", str(tmp_path / "art"),
+                             "--workers", "1"],
+                            stdout=log, stderr=subprocess.STDOUT, env=venv_env(),
+                            start_new_session=True)
+    try:
+        wait_http(f"http://127.0.0.1:{port}/health", proc)
+        yield {"uri": f"http://127.0.0.1:{port}", "art": tmp_path / "art", "proc": proc}
+    finally:
+        stop(proc)
+        log.close()
+
+
+def stop(proc) -> None:
+    """Terminate a server we started (its whole session if it does not stop)."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, 9)
+        proc.wait()
+
+
+def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
+    from mlflow import MlflowClient
+    from pipelines import stages, tracking
+    tk = tracking.setup(server["uri"])
+    assert tk.uri.startswith("http://127.0.0.1:")
+    cfg = stages.JobConfig(dataset_dir=job["dataset"], models_dir=tmp_path / "models",
+                           report_dir=tmp_path / "report", models=("rom", "gp"),
+                           hyper={"rom": {}, "gp": {"n_restarts": 0}}, learning_curve=())
+    data = stages.load_data(cfg.dataset_dir)
+    with tk.run("server test", "pipeline") as parent:
+        trained = stages.train_stage(cfg, data, tk, parent.info.run_id)
+        ev = stages.evaluate_stage(cfg, trained, data, tk)
+    c = MlflowClient(server["uri"])
+    runs = tk.model_runs(parent.info.run_id)
+    assert sorted(r.data.tags["hst.model"] for r in runs) == ["gp", "rom"]
+    for r in runs:
+        assert np.isfinite(r.data.metrics["heldout.starting_torque_nm.r2"])
+        assert np.isfinite(r.data.metrics["table4.710rpm.fn_error_pct"])
+    versions = c.search_model_versions("name = 'hst-surrogate'")
+    assert len(versions) == 2
+    champ = c.get_model_version_by_alias("hst-surrogate", "champion")
+    scores = {n: stages.mean_nrmse(ev.metrics[ev.metrics.model == n]) for n in ("rom", "gp")}
+    assert str(champ.version) == ev.models[min(scores, key=scores.get)]["version"]
+    # artifacts went through the server into its artifact store
+    stored = [p for p in server["art"].rglob("model.json")]
+    assert len(stored) >= 2
+    # and come back through it
+    model, info = tracking.load_surrogate("champion", tk, dst=str(tmp_path / "dl"))
+    X = data.test.X
+    name = min(scores, key=scores.get)
+    np.testing.assert_allclose(model.predict(X).to_numpy(),
+                               trained[name].model.predict(X).to_numpy(), rtol=1e-12)
+    assert info["manifest"]["space_hash"] == data.manifest["space_hash"]
+
+
+def test_an_unreachable_server_is_a_usage_error(capsys):
+    from pipelines.cli import main
+    port = free_port()
+    rc = main(["query", "--tracking-uri", f"http://127.0.0.1:{port}", "--set",
+               "pump_speed_rpm=1500"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "cannot reach" in err and "Traceback" not in err
