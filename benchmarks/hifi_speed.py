@@ -13,7 +13,9 @@ runs) for ``--t-end`` simulated seconds, on one core after compilation:
    at equal accuracy; its real-time factor and the ratio to ours.
 
 Only ratios measured in this one run are printed as results; absolute times depend on
-the machine and on what else runs on it.
+the machine. Times are the CPU time of this process (``time.process_time``), which is
+what one dedicated core would take even when other work shares the machine; the wall-
+clock real-time factor is printed beside it.
 """
 from __future__ import annotations
 
@@ -50,16 +52,21 @@ def main() -> None:
     table = sc.inputs.table()
     st = highfid.SolverSettings()
     highfid.simulate(prm, sc, st)                       # compile / load the cache
-    best = min((highfid.simulate(prm, sc, st) for _ in range(args.repeat)),
-               key=lambda r: r.wall_s)
-    rtf = sc.t_end / best.wall_s
+    runs = []
+    for _ in range(args.repeat):
+        c0 = time.process_time()
+        r = highfid.simulate(prm, sc, st)
+        runs.append((time.process_time() - c0, r))
+    cpu, best = min(runs, key=lambda cr: cr[0])
+    rtf = sc.t_end / cpu
     tight = dataclasses.replace(st, dt=st.dt / 10, lte_rtol=st.lte_rtol / 100,
                                 lte_pressure_line=st.lte_pressure_line / 100,
                                 lte_pressure_chamber=st.lte_pressure_chamber / 100)
     ref = highfid.simulate(prm, sc, tight).signals
     ours = error(best.signals, ref)
     print(f"scenario: {sc.description}, {sc.t_end:g} s simulated, 18 piston chambers")
-    print(f"compiled BDF2-Newton : real-time factor {rtf:7.2f}   error {ours:.2e}   "
+    print(f"compiled BDF2-Newton : real-time factor {rtf:7.2f} (wall clock "
+          f"{sc.t_end / best.wall_s:.2f})   error {ours:.2e}   "
           f"steps {best.stats['steps']}, Newton iterations/step "
           f"{best.stats['newton_iterations'] / best.stats['steps']:.2f}, "
           f"max {best.stats['max_newton_iterations']}, unconverged steps accepted: 0")
@@ -67,10 +74,10 @@ def main() -> None:
     for method in ("BDF", "LSODA"):
         chosen = None
         for rtol in (1e-3, 1e-4, 1e-5, 1e-6, 1e-7):
-            t0 = time.perf_counter()
+            c0 = time.process_time()
             t, y, info = reference_states(prm, sc, method=method, rtol=rtol,
                                           atol=_atol())
-            wall = time.perf_counter() - t0
+            wall = time.process_time() - c0
             err = error(signals_from_states(prm, table, t, y), ref)
             print(f"  solve_ivp {method:5s} rtol {rtol:.0e}: real-time factor "
                   f"{sc.t_end / wall:7.3f}   error {err:.2e}")
@@ -87,7 +94,7 @@ def main() -> None:
             continue
         rtol, wall, err = chosen
         print(f"{method:5s} at equal accuracy (rtol {rtol:.0e}): real-time factor "
-              f"{sc.t_end / wall:.3f}; compiled BDF2 is {wall / best.wall_s:.1f}x faster")
+              f"{sc.t_end / wall:.3f}; compiled BDF2 is {wall / cpu:.1f}x faster")
     print(f"real-time factor of the full piston-resolved model: {rtf:.2f}")
 
 
