@@ -86,3 +86,16 @@ def test_hst_ctq_json_and_bad_input():
     bad = subprocess.run([sys.executable, "-m", "pipelines.cli", "ctq", "--set",
                           "pump_speed_rpm=12"], capture_output=True, text=True)
     assert bad.returncode == 2 and "pump_speed_rpm" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("corner", ["lo", "hi"])
+def test_ctqs_finite_and_physical_at_the_corners_of_the_design_space(corner):
+    """Issue 3: every parameter of the shipped design space at its lower (upper) bound."""
+    from dataset.space import DesignSpace
+    space = DesignSpace.default()
+    values = {n: getattr(space.parameter(n), corner) for n in space.names}
+    r = highfid.evaluate_ctqs(space.params_for(values), strict=False)
+    assert all(math.isfinite(r[k]) for k in highfid.CTQ_NAMES)
+    assert 0 < r["neutral_pressure_fn_psi"] < 300 and 0 < r["neutral_pressure_rn_psi"] < 300
+    assert 0 < r["starting_torque_nm"] <= MAX_TORQUE_320BAR
+    assert 1.527 < r["torque_ripple_pct"] < 50
