@@ -86,6 +86,7 @@ def test_spot_check_designs_are_new_and_inside_the_space(job):
         assert not np.any(np.all(np.isclose(have, v, rtol=1e-12, atol=0), axis=1))
 
 
+@pytest.mark.slow
 def test_spot_check_numbers_are_the_full_models(job):
     """One spot design run again through highfid gives the report's CTQs."""
     import highfid
