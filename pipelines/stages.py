@@ -509,6 +509,18 @@ def model_metrics(ev: Evaluation, name: str) -> dict[str, float]:
     return {k: v for k, v in out.items() if np.isfinite(v)}
 
 
+NOT_REGISTRABLE = ("its data set has no generator manifest (format hst-dataset: space "
+                   "hash, seed, base design, solver settings, commit)")
+
+
+def registrable(manifest: dict) -> bool:
+    """Only models of generated data sets enter the registry: its users (the report,
+    ``hst optimize``'s full-model check) need the base design and solver settings the
+    manifest pins, and the champion must be traceable to its data."""
+    return manifest.get("format") == "hst-dataset" and "base_params" in manifest \
+        and "space_hash" in manifest
+
+
 def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
                    plots_dir: Path | None = None) -> None:
     """Metrics, plots and learning curve into every model's run; register the models
@@ -537,7 +549,11 @@ def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
             client.log_batch(run_id, metrics=metrics[i:i + 500])
         for path in report.model_plots(ev, name, plots_dir):
             client.log_artifact(run_id, str(path), "plots")
-        if register and info.get("model_uri"):
+        if register and info.get("model_uri") and not registrable(data.manifest):
+            client.set_tag(run_id, "hst.registered", "no: " + NOT_REGISTRABLE)
+            log.info("registry: %s not registered: %s", name, NOT_REGISTRABLE)
+            info.update(decision=f"not registered: {NOT_REGISTRABLE}")
+        elif register and info.get("model_uri"):
             score = mean_nrmse(ev.metrics[ev.metrics.model == name])
             heldout_digest = tracking.digest_of(ev.heldout)
 

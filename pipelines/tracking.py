@@ -13,7 +13,8 @@ What: one run per model (``hst.stage = model``) with its hyper-parameters, the d
 and test-data metrics, timings, plots and the pyfunc model (``pipelines/pyfunc_model.py``,
 logged from code with the saved model directory as its artifact).
 
-Which: every logged model is registered as a version of ``hst-surrogate``. The alias
+Which: every model evaluated on a generated data set (one with the generator's
+manifest) is registered as a version of ``hst-surrogate``. The alias
 ``champion`` moves to a new version only when it beats the current champion on the
 held-out designs: its score ``heldout.mean_nrmse`` (the mean over the four CTQs of the
 held-out RMSE divided by the standard deviation of that CTQ over the held-out designs;

@@ -56,3 +56,24 @@ def test_no_tracking_leaves_no_store(job, tmp_path, monkeypatch):
     assert rc == 0, err
     assert not (tmp_path / "mlruns.db").exists()
     assert not (tmp_path / "m" / "tracking.json").exists()
+
+
+def test_models_of_a_data_set_without_its_manifest_are_tracked_not_registered(job, tmp_path):
+    import shutil
+    ds = tmp_path / "ds"
+    shutil.copytree(job["dataset"], ds)
+    m = json.loads((ds / "manifest.json").read_text())
+    (ds / "manifest.json").write_text(json.dumps({"space": m["space"],
+                                                  "derived": m["derived"]}))
+    uri = f"sqlite:///{tmp_path}/bare.db"
+    for argv in (["train", "--dataset", str(ds), "--model", "rom", "--out", str(tmp_path / "m")],
+                 ["evaluate", "--dataset", str(ds), "--models", str(tmp_path / "m")]):
+        rc, out, err = run_hst(argv + ["--tracking-uri", uri])
+        assert rc == 0, err
+    assert "not registered" in out
+    c = MlflowClient(uri, registry_uri=uri)
+    run_id = json.loads((tmp_path / "m" / "tracking.json").read_text())["rom"]["run_id"]
+    r = c.get_run(run_id)
+    assert np.isfinite(r.data.metrics["heldout.starting_torque_nm.rmse"])
+    assert r.data.tags["hst.registered"].startswith("no:")
+    assert c.search_model_versions("name = 'hst-surrogate'") == []
