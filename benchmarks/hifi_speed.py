@@ -13,9 +13,9 @@ runs) for ``--t-end`` simulated seconds, on one core after compilation:
    at equal accuracy; its real-time factor and the ratio to ours.
 
 Only ratios measured in this one run are printed as results; absolute times depend on
-the machine. Times are the CPU time of this process (``time.process_time``), which is
-what one dedicated core would take even when other work shares the machine; the wall-
-clock real-time factor is printed beside it.
+the machine. Speed-ups are ratios of the CPU time of this process
+(``time.process_time``), fair when other work shares the machine; the real-time factor
+is given both by the best of ``--repeat`` wall-clock runs and by CPU time.
 """
 from __future__ import annotations
 
@@ -59,14 +59,15 @@ def main() -> None:
         runs.append((time.process_time() - c0, r))
     cpu, best = min(runs, key=lambda cr: cr[0])
     rtf = sc.t_end / cpu
+    rtf_wall = sc.t_end / min(r.wall_s for _, r in runs)
     tight = dataclasses.replace(st, dt=st.dt / 10, lte_rtol=st.lte_rtol / 100,
                                 lte_pressure_line=st.lte_pressure_line / 100,
                                 lte_pressure_chamber=st.lte_pressure_chamber / 100)
     ref = highfid.simulate(prm, sc, tight).signals
     ours = error(best.signals, ref)
     print(f"scenario: {sc.description}, {sc.t_end:g} s simulated, 18 piston chambers")
-    print(f"compiled BDF2-Newton : real-time factor {rtf:7.2f} (wall clock "
-          f"{sc.t_end / best.wall_s:.2f})   error {ours:.2e}   "
+    print(f"compiled BDF2-Newton : real-time factor {rtf:7.2f} by CPU time, {rtf_wall:.2f} "
+          f"by the best wall clock   error {ours:.2e}   "
           f"steps {best.stats['steps']}, Newton iterations/step "
           f"{best.stats['newton_iterations'] / best.stats['steps']:.2f}, "
           f"max {best.stats['max_newton_iterations']}, unconverged steps accepted: 0")
@@ -95,7 +96,9 @@ def main() -> None:
         rtol, wall, err = chosen
         print(f"{method:5s} at equal accuracy (rtol {rtol:.0e}): real-time factor "
               f"{sc.t_end / wall:.3f}; compiled BDF2 is {wall / cpu:.1f}x faster")
-    print(f"real-time factor of the full piston-resolved model: {rtf:.2f}")
+    print(f"real-time factor of the full piston-resolved model: {rtf_wall:.2f} (best of "
+          f"{args.repeat} wall-clock runs, one core), {rtf:.2f} (process CPU time, which "
+          "also counts library threads); speed-ups above are CPU-time ratios")
 
 
 def _atol():
