@@ -245,15 +245,16 @@ def load_dataset(directory: str | Path, status: str | None = "ok",
     m = read_manifest(directory)
     names = [p["name"] for p in m["space"]]
     files = list(batch_files(directory).values())
+    read = None if columns is None else list(dict.fromkeys([*columns, "status"]))
     if files:
-        frame = pq.read_table(files, schema=schema(names), columns=columns).to_pandas()
+        frame = pq.read_table(files, schema=schema(names), columns=read).to_pandas()
     else:
         frame = pd.DataFrame({c: pd.Series(dtype=t.to_pandas_dtype()) for c, t in
                               zip(schema(names).names, schema(names).types)})
-        if columns:
-            frame = frame[columns]
     if status in STATUSES:
         frame = frame[frame["status"] == status]
+    if columns is not None:
+        frame = frame[list(columns)]
     return frame.reset_index(drop=True)
 
 

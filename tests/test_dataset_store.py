@@ -240,3 +240,16 @@ def test_data_set_keeps_its_base_design_and_solver_settings(tmp_path):
     store.write_manifest(tmp_path, m)
     with pytest.raises(ValueError, match="servo_mass"):
         generate(tmp_path, 3, inline=True, evaluator=spy)
+
+
+def test_load_dataset_columns_and_empty_data_set(tmp_path):
+    generate(tmp_path, 6, inline=True, evaluator=Fake(fail_above_rpm=1500.0))
+    df = store.load_dataset(tmp_path, columns=["sample_id", "torque_ripple_pct"])
+    assert list(df.columns) == ["sample_id", "torque_ripple_pct"]
+    assert df["torque_ripple_pct"].notna().all()
+    empty = tmp_path / "empty"
+    generate(empty, 1, inline=True, evaluator=Fake(), max_batches=0)
+    e = store.load_dataset(empty)
+    assert len(e) == 0 and "sample_id" in e.columns
+    with pytest.raises(ValueError, match="status"):
+        store.load_dataset(tmp_path, status="good")
