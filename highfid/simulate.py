@@ -119,7 +119,7 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
     y_out = np.zeros((t_out.size, C.N_STATE))
     stats = np.zeros(I.N_STATS)
     y_fail = np.zeros(C.N_STATE)
-    I.integrate(np.asarray(y0, float), float(t_out[0] if t_out.size else 0.0) * 0 + 0.0,
+    I.integrate(np.asarray(y0, float), 0.0,
                 float(t_end), P, table, t_out, settings.dt, settings.dt_min,
                 settings.max_iter, settings.atol(), settings.rtol, settings.lte_atol(),
                 settings.lte_rtol, y_out, stats, y_fail)
@@ -188,7 +188,6 @@ def signals_from_states(prm: Params, table: np.ndarray, t_out: np.ndarray,
 
 
 def _aux_rows(y_out, t_out, table, P, aux):
-    from numba import njit  # noqa: F401  (kernel below is compiled once, cached)
     _aux_kernel(y_out, t_out, table, P, aux)
 
 
