@@ -146,3 +146,11 @@ def test_space_filling_figures_are_reported():
     rnd = [space_filling(np.random.default_rng(s).random((8, space.d)))["discrepancy_cd"]
            for s in range(20)]
     assert p.figures["discrepancy_cd"] < np.mean(rnd)
+
+
+def test_default_space_is_centred_on_the_models_nominal_design():
+    """Fails when highfid's nominal (or calibration) moves out of the default space:
+    re-centre dataset/space.toml then."""
+    nominal = highfid.Params.nominal()
+    for p in DesignSpace.default().parameters:
+        assert p.lo <= getattr(nominal, p.name) <= p.hi, (p.name, getattr(nominal, p.name))
