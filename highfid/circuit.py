@@ -84,6 +84,21 @@ The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/d
 (omega_m - omega_ref) / DYNO_WASHOUT_S: the gain G damps the line/flywheel resonance
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
 
+SWASH_SIGN_EPS = 1e-7
+"""Velocity scale [m/s] of the smoothed |v| and sign(v) of the swash friction.
+
+It must lie far below every velocity of a sticking body: in the bristle law
+(``friction.bristle_friction``) the plastic term that caps the stuck force at the
+breakaway level is multiplied by the smoothed |v| and switched by the smoothed
+sign(v), so a body loaded slower than this scale never breaks away (a scale of 1e-3
+rad/s let the stuck motor hold 1.9 N m against a 1.51 N m breakaway torque, a spurious
+second neutral state). The Jacobian stays bounded however small it is (the switch is
+multiplied by |v|); 1e-5 and 1e-6 rad/s for the motor gave the same neutral pressure
+within 0.1 psi at the same step count."""
+MOTOR_SIGN_EPS = 1e-6
+"""Speed scale [rad/s] of the smoothed |omega| and sign(omega) of the motor friction
+(see SWASH_SIGN_EPS)."""
+
 # --- auxiliary outputs ----------------------------------------------------------------
 AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
              "q_check1", "q_check2", "q_ipor1", "q_ipor2", "q_charge_relief",
@@ -160,7 +175,8 @@ def pack(prm: Params) -> np.ndarray:
         acv=p.check_area, pip=p.ipor_pressure, gip=p.ipor_gradient,
         psh=p.shuttle_shift_pressure, bsh=p.shuttle_band, af=p.flushing_area,
         vl=p.line_volume, mu=p.viscosity,
-        v_eps_s=1e-5, v_str_s=SWASH_STRIBECK_SPEED, w_eps_m=1e-3, x_eps=2e-5,
+        v_eps_s=SWASH_SIGN_EPS, v_str_s=SWASH_STRIBECK_SPEED, w_eps_m=MOTOR_SIGN_EPS,
+        x_eps=2e-5,
         w_stop=2e-6, w_relief=0.2 * BAR)
     vals["as"] = p.servo_area
     out = np.empty(len(_PACK))
