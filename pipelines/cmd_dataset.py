@@ -1,4 +1,5 @@
-"""``hst dataset generate|status|show``: make, inspect and summarise a data set."""
+"""``hst dataset generate|status|show|repeat``: make, inspect, summarise a data set and
+measure how repeatable its labels are."""
 from __future__ import annotations
 
 import argparse
@@ -64,6 +65,30 @@ def register(sub) -> None:
     w.add_argument("--params", default=None, metavar="A,B,...",
                    help="comma-separated design parameters of the pair plot (default all)")
     w.set_defaults(func=cmd_show)
+
+    r = ds.add_parser("repeat", help="re-label random designs with tighter solver settings: "
+                      "label noise and the R^2 ceiling of every CTQ",
+                      description="Re-run N random ok designs of DIR with the step and the "
+                      "local-error tolerances divided by --tighten and print, per CTQ, the "
+                      "label noise (rms difference / sqrt 2), the data set's spread and "
+                      "the R^2 ceiling 1 - noise^2 / spread^2 that no surrogate can beat "
+                      "(dataset/repeat.py).")
+    add_dir(r)
+    r.add_argument("--n", type=int, default=40, metavar="N",
+                   help="designs to re-run (default 40)")
+    r.add_argument("--tighten", type=float, default=2.0, metavar="F",
+                   help="divide the step and tolerances by F >= 1 (default 2)")
+    r.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="seed of the choice of designs (default 0)")
+    r.add_argument("--out", metavar="CSV", default=None,
+                   help="also write the pairs (design, stored and re-run CTQs) here")
+    r.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="worker processes of the local Dask cluster (default: one per core)")
+    r.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="use the Dask cluster of this scheduler instead of a local one")
+    r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar (default: on when stderr is a terminal)")
+    r.set_defaults(func=cmd_repeat)
 
 
 def add_dir(p) -> None:
@@ -154,6 +179,34 @@ def cmd_status(args) -> int:
         for c in s["coverage"]:
             print(f"  {c['name']:<24}{c['lo']:>11.4g}{c['hi']:>11.4g}{c['min']:>11.4g}"
                   f"{c['max']:>11.4g}  {c['bins_filled']}/{c['bins']}")
+    return 0
+
+
+def cmd_repeat(args) -> int:
+    from tqdm import tqdm
+
+    from dataset import repeat, store
+
+    check_scheduler(args.scheduler)
+    if not store.manifest_path(args.dir).exists():
+        raise ValueError(f"--dir = {args.dir!r}: no data set there (no {store.MANIFEST})")
+    show = sys.stderr.isatty() if args.progress is None else args.progress
+    try:
+        repeat.tightened_settings(dict.fromkeys(repeat.TIGHTENED, 1.0), args.tighten)
+        repeat.pick(store.load_dataset(args.dir), args.n, args.seed)
+    except ValueError as exc:     # name the option as the user typed it
+        raise ValueError(f"--{exc}") from None
+    with tqdm(total=args.n, desc="re-run", unit="design", disable=not show) as bar:
+        pairs = repeat.relabel(args.dir, n=args.n, tighten=args.tighten, seed=args.seed,
+                               workers=args.workers, scheduler=args.scheduler,
+                               progress=bar.update)
+    rows = repeat.summarise(pairs, store.load_dataset(args.dir))
+    print(f"data set {args.dir}: {len(pairs)} designs re-run (seed {args.seed}), "
+          f"{int((pairs['status_tight'] != 'ok').sum())} failed")
+    print(repeat.format_summary(rows, args.tighten))
+    if args.out:
+        pairs.to_csv(args.out, index=False)
+        print(f"pairs: {args.out}")
     return 0
 
 

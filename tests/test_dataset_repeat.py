@@ -1,0 +1,61 @@
+"""`hst dataset repeat`: label noise and R^2 ceiling from re-run designs."""
+import numpy as np
+import pandas as pd
+import pytest
+
+from dataset import repeat
+from dataset.generate import generate
+from pipelines import cli
+
+from test_dataset_store import Fake
+
+NOISE_PSI = 0.5
+
+
+class Noisy(Fake):
+    """Neutral pressure = a smooth function of the design + N(0, NOISE_PSI) drawn from the
+    solver step (a stand-in for a chaotic trajectory); the other CTQs are exact."""
+
+    def __call__(self, changes, base, settings):
+        rec = super().__call__(changes, base, settings)
+        seed = abs(hash((round(changes["pump_speed_rpm"], 9), settings["dt"]))) % 2**32
+        e = np.random.default_rng(seed).normal(0.0, NOISE_PSI, 2)
+        smooth = changes["pump_speed_rpm"] / 100.0
+        rec["neutral_pressure_fn_psi"] = smooth + e[0]
+        rec["neutral_pressure_rn_psi"] = smooth + e[1]
+        return rec
+
+
+@pytest.fixture(scope="module")
+def noisy_dataset(tmp_path_factory):
+    d = tmp_path_factory.mktemp("repeat") / "ds"
+    generate(d, 150, batch_size=50, inline=True, evaluator=Noisy(fail_above_rpm=1e9))
+    return d
+
+
+def test_noise_and_ceiling_recover_the_known_label_noise(noisy_dataset):
+    pairs = repeat.relabel(noisy_dataset, n=120, tighten=2.0, inline=True,
+                           evaluator=Noisy(fail_above_rpm=1e9))
+    frame = pd.read_parquet(sorted(noisy_dataset.glob("batch-*.parquet")))
+    rows = {r.ctq: r for r in repeat.summarise(pairs, frame)}
+    for c in ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi"):
+        r = rows[c]
+        assert r.noise_sd == pytest.approx(NOISE_PSI, rel=0.15)
+        # the ceiling is 1 - noise var / total var, total var = smooth var + noise var
+        smooth_var = (frame["pump_speed_rpm"] / 100.0).var()
+        expected = 1.0 - NOISE_PSI ** 2 / (smooth_var + NOISE_PSI ** 2)
+        assert r.r2_ceiling == pytest.approx(expected, abs=0.01)
+    exact = rows["starting_torque_nm"]
+    assert exact.noise_sd == 0.0 and exact.r2_ceiling == 1.0
+
+
+def test_settings_are_tightened_and_bad_input_exits_2(capsys, noisy_dataset):
+    s = repeat.tightened_settings({k: 1.0 for k in repeat.TIGHTENED}, 4.0)
+    assert all(v == 0.25 for v in s.values())
+    for argv, words in ((["--n", "1"], ["--n = 1", "[2, 150]"]),
+                        (["--tighten", "0.5"], ["--tighten = 0.5", ">= 1"])):
+        rc = cli.main(["dataset", "repeat", "--dir", str(noisy_dataset), *argv])
+        err = capsys.readouterr().err
+        assert rc == 2 and all(w in err for w in words) and "Traceback" not in err
+    rc = cli.main(["dataset", "repeat", "--dir", str(noisy_dataset.parent / "none")])
+    assert rc == 2 and "no data set there" in capsys.readouterr().err
