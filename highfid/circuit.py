@@ -99,6 +99,21 @@ MOTOR_SIGN_EPS = 1e-6
 """Speed scale [rad/s] of the smoothed |omega| and sign(omega) of the motor friction
 (see SWASH_SIGN_EPS)."""
 
+PRELOAD_EPS = 2e-5
+"""Null band [m] of the preloaded centring pair: the servo stroke over which its force
+builds up from 0 to the preload (play and compliance of the spring retainers and the
+linkage; 20 um, 0.08% of the servo stroke). F = -K x - F_pre x / sqrt(x^2 + b^2).
+
+This is physics, not a numerical smoothing, and the neutral CTQs depend on it: a swash
+that the preload (with the vibration of the loop) walks back to neutral comes to rest
+inside this band, and the residual flow of that angle (0.01-0.02 deg) is what holds
+the calibrated nominal's 28 psi. In the limit of a rigid cage (b -> 0: 2e-6 m, 2e-7 m
+tried) the swash returns to neutral exactly and those neutral pressures fall to
+0.03 / 0.006 psi, below table 4 by two orders of magnitude. Where the swash sticks
+inside the band is history-dependent: for about one design in ten of the default space
+a halved solver step moves the neutral pressure by several psi
+(``hst dataset repeat`` measures it)."""
+
 # --- auxiliary outputs ----------------------------------------------------------------
 AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
              "q_check1", "q_check2", "q_ipor1", "q_ipor2", "q_charge_relief",
@@ -176,7 +191,7 @@ def pack(prm: Params) -> np.ndarray:
         psh=p.shuttle_shift_pressure, bsh=p.shuttle_band, af=p.flushing_area,
         vl=p.line_volume, mu=p.viscosity,
         v_eps_s=SWASH_SIGN_EPS, v_str_s=SWASH_STRIBECK_SPEED, w_eps_m=MOTOR_SIGN_EPS,
-        x_eps=2e-5,
+        x_eps=PRELOAD_EPS,
         w_stop=2e-6, w_relief=0.2 * BAR)
     vals["as"] = p.servo_area
     out = np.empty(len(_PACK))
