@@ -4,7 +4,11 @@ Kernel: C * Matern(nu = 2.5, one length scale per design parameter: anisotropic)
 + White noise, on inputs mapped to the unit cube of the trained design space and on
 targets transformed like the MLP's (log where a CTQ spans a decade, standardised).
 Hyper-parameters maximise the log marginal likelihood from the default start plus
-``n_restarts`` random starts (``random_state`` seeds them).
+``n_restarts`` random starts (``random_state`` seeds them). Above ``max_hyper``
+training designs the likelihood is maximised on a seeded random subset of that size
+and the GP is then conditioned on every training design with those hyper-parameters
+(each likelihood evaluation costs O(n^3): 800 designs would take ~10x the time of 400
+for hyper-parameters that move little).
 
 Prediction needs no refit and no pickle: the saved state is the fitted kernel's
 hyper-parameters (JSON) and the arrays ``X_train``, ``alpha = K^-1 y`` and the Cholesky
@@ -45,14 +49,18 @@ class GaussianProcess(Surrogate):
     noise : initial white-noise level (standardised targets); None: no noise term
         (only a jitter of 1e-10).
     target_transform : 'auto', 'log' or 'none' (``base.TargetTransform``).
-    random_state : seed of the restarts.
+    random_state : seed of the restarts (and of the hyper-parameter subset).
+    max_hyper : largest number of designs the marginal likelihood is maximised on
+        (None: all of them).
     """
 
     name = "gp"
     supports_std = True
 
     def __init__(self, nu: float = 2.5, n_restarts: int = 5, noise: float | None = 1e-4,
-                 target_transform: str = "auto", random_state: int = 0):
+                 target_transform: str = "auto", random_state: int = 0,
+                 max_hyper: int | None = 400):
+        self.max_hyper = max_hyper
         self.nu = nu
         self.n_restarts = n_restarts
         self.noise = noise
@@ -68,6 +76,11 @@ class GaussianProcess(Surrogate):
         d = U.shape[1]
         self.kernels_, self.alpha_, self.L_ = [], [], []
         self.log_marginal_likelihood_ = []
+        n = len(U)
+        sub = np.arange(n)
+        if self.max_hyper is not None and n > self.max_hyper:
+            rng = np.random.default_rng(self.random_state)
+            sub = np.sort(rng.choice(n, size=int(self.max_hyper), replace=False))
         for k in range(Z.shape[1]):
             gpr = GaussianProcessRegressor(
                 kernel=_kernel(1.0, np.full(d, 0.5), self.nu, self.noise),
@@ -75,7 +88,11 @@ class GaussianProcess(Surrogate):
                 random_state=self.random_state + k)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
-                gpr.fit(U, Z[:, k])
+                gpr.fit(U[sub], Z[sub, k])
+                if len(sub) < n:   # condition on every design, hyper-parameters kept
+                    gpr = GaussianProcessRegressor(kernel=gpr.kernel_, alpha=1e-10,
+                                                   normalize_y=False, optimizer=None)
+                    gpr.fit(U, Z[:, k])
             kp = gpr.kernel_.get_params()
             if self.noise is not None:
                 hyper = {"constant": float(kp["k1__k1__constant_value"]),

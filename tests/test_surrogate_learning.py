@@ -45,6 +45,19 @@ def test_gp_recovers_a_smooth_function_with_anisotropic_length_scales(data):
     assert ls[2] > 5 * max(ls[0], ls[1])
 
 
+def test_gp_tuned_on_a_subset_is_conditioned_on_every_training_design(data):
+    """Hyper-parameters from 60 of 150 designs, then the GP through all 150: with a
+    negligible noise level it interpolates the designs outside the subset as well."""
+    X, Y, _, _ = data
+    gp = GaussianProcess(n_restarts=0, max_hyper=60).fit(X.iloc[:150], Y.iloc[:150],
+                                                         space=SPACE)
+    assert gp.X_train_.shape[0] == 150
+    pred = gp.predict(X.iloc[:150])
+    for c in CTQS:
+        scale = Y[c].iloc[:150].std()
+        assert np.abs(pred[c] - Y[c].iloc[:150]).max() < 0.02 * scale, c
+
+
 def test_mlp_training_is_reproducible(data):
     X, Y, Xt, _ = data
     a = MLPEnsemble(n_members=2, max_epochs=100, random_state=3).fit(X, Y, space=SPACE)
