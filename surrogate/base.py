@@ -229,9 +229,24 @@ def _json_default(o):
     raise TypeError(f"cannot write {type(o).__name__} to JSON")
 
 
+def spans_decades(y: np.ndarray) -> bool:
+    """A positive CTQ whose central 90% (5th to 95th percentile) spans a decade or more.
+
+    The bulk, not the extremes: the neutral pressures of the default space lie between
+    15 and 35 psi for 95% of the designs, but a few designs that the centring preload
+    returns to neutral hold 0.1 psi. A max/min rule took their log, and those few
+    designs then dominated the standardised targets of every model."""
+    y = np.asarray(y, float)
+    if not np.all(y > 0):
+        return False
+    lo, hi = np.quantile(y, [0.05, 0.95])
+    return bool(hi / lo >= 10.0)
+
+
 class TargetTransform:
-    """Per-CTQ output transform: log for positive CTQs spanning a decade or more, then
-    standardisation. ``forward`` / ``inverse`` on (n, k) arrays; JSON round trip."""
+    """Per-CTQ output transform: log for positive CTQs spanning a decade or more
+    (``spans_decades``), then standardisation. ``forward`` / ``inverse`` on (n, k)
+    arrays; JSON round trip."""
 
     def __init__(self, log: list[bool], mean: np.ndarray, scale: np.ndarray):
         self.log = [bool(b) for b in log]
@@ -242,7 +257,7 @@ class TargetTransform:
     def fit(cls, Y: np.ndarray, mode: str = "auto") -> "TargetTransform":
         Y = np.asarray(Y, float)
         if mode == "auto":
-            log = [bool(np.all(y > 0) and y.max() / y.min() >= 10.0) for y in Y.T]
+            log = [spans_decades(y) for y in Y.T]
         elif mode in ("log", "none"):
             log = [mode == "log"] * Y.shape[1]
         else:

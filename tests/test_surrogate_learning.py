@@ -3,6 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from surrogate.base import TargetTransform
 from surrogate.data import CTQS, DesignSpace, Dim
 from surrogate.gp import GaussianProcess
 from surrogate.metrics import r2_score
@@ -56,6 +57,15 @@ def test_gp_tuned_on_a_subset_is_conditioned_on_every_training_design(data):
     for c in CTQS:
         scale = Y[c].iloc[:150].std()
         assert np.abs(pred[c] - Y[c].iloc[:150]).max() < 0.02 * scale, c
+
+
+def test_log_transform_follows_the_bulk_of_a_ctq_not_its_extremes():
+    """Within a factor 2.3 but three designs near zero (max / min = 350): no log; two
+    decades throughout: log."""
+    rng = np.random.default_rng(0)
+    bulk = np.r_[rng.uniform(15.0, 35.0, 500), 0.1, 0.2, 0.5]
+    decades = np.exp(rng.uniform(np.log(0.1), np.log(10.0), 503))
+    assert TargetTransform.fit(np.column_stack([bulk, decades])).log == [False, True]
 
 
 def test_mlp_training_is_reproducible(data):
