@@ -1,7 +1,9 @@
 """``hst evaluate``: the comparison table of every trained model on the held-out designs.
 
 Model x CTQ with R^2, RMSE, max |error| (CTQ units) and prediction time per design, on
-the designs ``hst train`` held out (``MODELDIR/split.json``).
+the designs ``hst train`` held out (``MODELDIR/split.json``). With ``--repeat PAIRS``
+(the CSV of ``hst dataset repeat --out``) a last column gives each CTQ's R^2 ceiling on
+these held-out designs: 1 - label noise^2 / their variance, the R^2 no model can beat.
 """
 from __future__ import annotations
 
@@ -19,6 +21,9 @@ def register(subparsers) -> None:
     p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
                    help="which model to score (default: every one in MODELDIR)")
     p.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
+    p.add_argument("--repeat", metavar="PAIRS",
+                   help="CSV written by `hst dataset repeat --out`: add each CTQ's R^2 "
+                   "ceiling from its label noise")
     from pipelines.tracking import add_cli_options
     add_cli_options(p)            # --tracking-uri / --no-tracking
     p.set_defaults(func=run)
@@ -46,6 +51,22 @@ def held_out(dataset_dir: str, model_dir: str):
     return test.X, test.Y
 
 
+def ceilings(pairs_csv: str, Y) -> dict:
+    """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
+    import pandas as pd
+
+    from dataset.repeat import summarise
+    if not os.path.isfile(pairs_csv):
+        raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
+                         "`hst dataset repeat --out`)")
+    pairs = pd.read_csv(pairs_csv)
+    missing = [c for c in Y.columns if c not in pairs or f"{c}_tight" not in pairs]
+    if missing:
+        raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
+                         f"no {missing[0]} / {missing[0]}_tight columns")
+    return {r.ctq: r.r2_ceiling for r in summarise(pairs, Y)}
+
+
 def run(args) -> int:
     from surrogate.metrics import comparison_table, format_table
     from surrogate.registry import MODEL_NAMES, load_model
@@ -57,6 +78,8 @@ def run(args) -> int:
         raise ValueError(f"no trained model {'/'.join(names)} in {args.models!r}")
     models = [load_model(os.path.join(args.models, n)) for n in present]
     table = comparison_table(models, X, Y)
+    if args.repeat:
+        table["r2_ceiling"] = table["ctq"].map(ceilings(args.repeat, Y))
     print(f"held-out designs: {len(X)}")
     print(format_table(table))
     if args.csv:

@@ -51,11 +51,14 @@ def comparison_table(models, X: pd.DataFrame, Y: pd.DataFrame) -> pd.DataFrame:
 
 
 def format_table(table: pd.DataFrame) -> str:
-    """Plain-text table: model x CTQ with R^2, RMSE, max error, time per design."""
+    """Plain-text table: model x CTQ with R^2, RMSE, max error, time per design (and the
+    R^2 ceiling when the table has an ``r2_ceiling`` column)."""
     t = table.copy()
+    ceiling = "r2_ceiling" in t
     lines = [f"{'model':<8} {'ctq':<26} {'R^2':>8} {'RMSE':>10} {'max err':>10} "
-             f"{'us/design':>10}"]
+             f"{'us/design':>10}" + (f" {'R^2 ceiling':>11}" if ceiling else "")]
     for _, r in t.iterrows():
         lines.append(f"{r['model']:<8} {r['ctq']:<26} {r['r2']:>8.4f} {r['rmse']:>10.4g} "
-                     f"{r['max_error']:>10.4g} {r['us_per_design']:>10.3g}")
+                     f"{r['max_error']:>10.4g} {r['us_per_design']:>10.3g}"
+                     + (f" {r['r2_ceiling']:>11.4f}" if ceiling else ""))
     return "\n".join(lines)

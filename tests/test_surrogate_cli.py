@@ -39,6 +39,34 @@ def test_evaluate_prints_one_row_per_model_and_ctq(trained, capsys):
     assert (trained / "t.csv").read_text().count("\n") == 9
 
 
+def test_evaluate_adds_the_r2_ceiling_of_the_label_noise(trained, capsys, tmp_path):
+    """Pairs whose first neutral pressure differs by +-d (rms d): noise d / sqrt 2, so the
+    ceiling is 1 - d^2 / (2 var) of the held-out labels; identical pairs give 1."""
+    import numpy as np
+    import pandas as pd
+    from surrogate.data import CTQS
+    from pipelines.cmd_evaluate import held_out
+    _, Y = held_out(str(trained / "ds"), str(trained / "models"))
+    d = 0.5
+    pairs = pd.DataFrame({c: np.ones(20) for c in CTQS})
+    for c in CTQS:
+        pairs[f"{c}_tight"] = pairs[c]
+    pairs[f"{CTQS[0]}_tight"] += d * np.where(np.arange(20) % 2, 1.0, -1.0)
+    pairs.to_csv(tmp_path / "pairs.csv", index=False)
+    rc = main(["evaluate", "--dataset", str(trained / "ds"), "--models",
+               str(trained / "models"), "--repeat", str(tmp_path / "pairs.csv"),
+               "--csv", str(tmp_path / "t.csv"), "--no-tracking"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "R^2 ceiling" in out
+    t = pd.read_csv(tmp_path / "t.csv").drop_duplicates("ctq").set_index("ctq")
+    expected = 1.0 - d ** 2 / 2.0 / Y[CTQS[0]].var()
+    assert t.loc[CTQS[0], "r2_ceiling"] == pytest.approx(expected, rel=1e-9)
+    assert (t.loc[list(CTQS[1:]), "r2_ceiling"] == 1.0).all()
+    assert main(["evaluate", "--dataset", str(trained / "ds"), "--models",
+                 str(trained / "models"), "--repeat", str(tmp_path / "none.csv")]) == 2
+    assert "--repeat" in capsys.readouterr().err
+
+
 def test_bad_dataset_is_a_usage_error(tmp_path, capsys):
     assert main(["train", "--dataset", str(tmp_path / "nope"), "--out", str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
