@@ -27,6 +27,9 @@ def register(sub) -> None:
     p.add_argument("--spot-seed", type=int, default=None, help="seed of the spot-check designs")
     p.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
+    p.add_argument("--repeat", metavar="PAIRS",
+                   help="CSV written by `hst dataset repeat --out`: add each CTQ's R^2 "
+                   "ceiling from its label noise to the accuracy table")
     from .tracking import add_cli_options
     add_cli_options(p)
     p.set_defaults(func=run)
@@ -65,6 +68,9 @@ def run(args) -> int:
     if not trained:
         raise ValueError(f"no trained model in {args.models!r}: run `hst train` first")
     ev = stages.evaluate_models(trained, data)
+    if args.repeat:
+        from .cmd_evaluate import ceilings
+        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(ceilings(args.repeat, ev.heldout))
     if tracker is not None:
         for name, t in trained.items():
             if t.run_id:

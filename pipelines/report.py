@@ -53,7 +53,7 @@ def fmt(v, kind: str = "g") -> str:
 def main_table(ev) -> pd.DataFrame:
     t = ev.metrics.copy()
     t["unit"] = t["ctq"].map(UNITS)
-    return t[MAIN_COLUMNS]
+    return t[MAIN_COLUMNS + (["r2_ceiling"] if "r2_ceiling" in t else [])]
 
 
 def _md_cell(s: str) -> str:
@@ -79,6 +79,10 @@ def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     rows = [[r.model, r.ctq, UNITS.get(r.ctq, ""), fmt(int(r.n)), fmt(r.r2, "r2"),
              fmt(r.rmse), fmt(r.mae), fmt(r.max_error), fmt(r.nrmse)]
             for r in t.itertuples()]
+    if "r2_ceiling" in t:    # hst report --repeat: the R^2 the label noise allows
+        headers.append("R^2 ceiling")
+        for row, v in zip(rows, t["r2_ceiling"]):
+            row.append(fmt(v, "r2"))
     return headers, rows
 
 
@@ -295,7 +299,11 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
             f"Every model on the same {d['n_heldout']} held-out high-fidelity designs of the "
             "data set (never seen in training). RMSE, MAE and max |err| in the CTQ's unit; "
             "RMSE/sd is the RMSE over the spread of the CTQ on these designs (the champion "
-            "score is its mean over the CTQs).",
+            "score is its mean over the CTQs)."
+            + (" R^2 ceiling: 1 - label noise^2 / variance of the CTQ on these designs, "
+               "the label noise measured by re-running designs with a halved solver step "
+               "(`hst dataset repeat`); no model can beat it."
+               if "r2_ceiling" in ev.metrics else ""),
             metric_rows(main_table(ev)))]
     if ev.spot is not None:
         sp = ev.spot

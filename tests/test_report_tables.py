@@ -169,3 +169,13 @@ def test_report_names_its_data_set_models_and_commits(job):
     assert html.count('src="data:image/png;base64,') >= 4 * 2 + 1   # parity, residuals, errors
     for name in ("rom", "mlp", "gp", "hybrid"):
         assert (job["report"] / "plots" / f"parity_{name}.png").stat().st_size > 5000
+
+
+def test_accuracy_table_shows_the_r2_ceiling_when_the_label_noise_is_known():
+    from pipelines.report import metric_rows
+    t = pd.DataFrame([dict(model="mlp", ctq="neutral_pressure_fn_psi", n=200, r2=0.68,
+                           rmse=3.8, mae=2.0, max_error=19.0, nrmse=0.57, r2_ceiling=0.9266)])
+    headers, rows = metric_rows(t)
+    assert headers[-1] == "R^2 ceiling" and rows[0][-1] == "0.9266"
+    headers, rows = metric_rows(t.drop(columns="r2_ceiling"))
+    assert "R^2 ceiling" not in headers and len(rows[0]) == len(headers)
