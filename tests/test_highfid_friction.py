@@ -25,12 +25,18 @@ def _run(prm, torque, t_end, max_step=np.inf):
     """Shaft of inertia J under ``torque(t)`` [N m] against its friction, from rest."""
     args = _friction_args(prm)
 
+    J = prm.motor_inertia
+
     def f(t, y):
         w, z, _ = y
         zr, _, _, tf, _, _ = bristle_friction(w, z, *args)
-        return [(torque(t) - tf) / prm.motor_inertia, zr, w]
+        return [(torque(t) - tf) / J, zr, w]
 
-    return solve_ivp(f, (0.0, t_end), [0.0, 0.0, 0.0], method="Radau", rtol=1e-8,
+    def jac(t, y):     # the law's own derivatives (the ones the simulator uses)
+        _, dzr_dw, dzr_dz, _, dtf_dw, dtf_dz = bristle_friction(y[0], y[1], *args)
+        return [[-dtf_dw / J, -dtf_dz / J, 0.0], [dzr_dw, dzr_dz, 0.0], [1.0, 0.0, 0.0]]
+
+    return solve_ivp(f, (0.0, t_end), [0.0, 0.0, 0.0], method="Radau", jac=jac, rtol=1e-8,
                      atol=[1e-9, 1e-12, 1e-12], max_step=max_step, dense_output=True)
 
 
