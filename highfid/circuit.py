@@ -110,9 +110,9 @@ inside this band, and the residual flow of that angle (0.01-0.02 deg) is what ho
 the calibrated nominal's 28 psi. In the limit of a rigid cage (b -> 0: 2e-6 m, 2e-7 m
 tried) the swash returns to neutral exactly and those neutral pressures fall to
 0.03 / 0.006 psi, below table 4 by two orders of magnitude. Where the swash sticks
-inside the band is history-dependent: for about one design in ten of the default space
-a halved solver step moves the neutral pressure by several psi
-(``hst dataset repeat`` measures it)."""
+inside the band is history-dependent: for 8-10% of the designs of the default space a
+halved solver step moves a neutral pressure by more than 1 psi (up to 28 psi; median
+0.04 psi; ``hst dataset repeat`` measures it)."""
 
 # --- auxiliary outputs ----------------------------------------------------------------
 AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
