@@ -19,19 +19,6 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-
-
-def random_designs(space, n, seed=0):
-    rng = np.random.default_rng(seed)
-    u = rng.uniform(size=(n, len(space.dims)))
-    cols = {}
-    for j, d in enumerate(space.dims):
-        if d.scale == "log":
-            cols[d.name] = np.exp(np.log(d.lo) + u[:, j] * (np.log(d.hi) - np.log(d.lo)))
-        else:
-            cols[d.name] = d.lo + u[:, j] * (d.hi - d.lo)
-    return pd.DataFrame(cols)
 
 
 def full_model_seconds(dataset):
@@ -57,6 +44,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import torch
     torch.set_num_threads(1)
+    from pipelines.stages import uniform_designs
     from surrogate.registry import MODEL_NAMES, load_model
     present = [n for n in MODEL_NAMES if os.path.isfile(os.path.join(args.models, n, "model.json"))]
     if not present:
@@ -70,7 +58,7 @@ def main(argv=None):
     for name in present:
         model = load_model(os.path.join(args.models, name))
         n = args.n_rom if name in ("rom", "hybrid") else args.n
-        X = random_designs(model.space_, n)
+        X = uniform_designs(model.space_, n)
         model.predict(X.iloc[:10])
         t0 = time.perf_counter()
         model.predict(X)

@@ -206,9 +206,7 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
     base = highfid.Params.nominal().to_dict()
     if store.manifest_path(directory).exists():
         m = store.read_manifest(directory)
-        have = DesignSpace.from_dict({"name": m.get("space_name", "custom"),
-                                      "parameter": m["space"], "derived": m.get("derived", [])},
-                                     source=f"{directory}/{store.MANIFEST}")
+        have = DesignSpace.from_manifest(m, source=f"{directory}/{store.MANIFEST}")
         if space is not None and space.hash != m["space_hash"]:
             raise ValueError(f"design space {space.source} (hash {space.hash}) differs from "
                              f"the space of data set {directory} (hash {m['space_hash']}); "

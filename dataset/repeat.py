@@ -24,12 +24,12 @@ import math
 import numpy as np
 import pandas as pd
 
+from highfid import CTQ_NAMES
+
 from . import store
 from .generate import dask_client, evaluate_design
 from .space import DesignSpace
 
-CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
-             "torque_ripple_pct")
 TIGHTENED = ("dt", "lte_rtol", "lte_pressure_line", "lte_pressure_chamber", "lte_position",
              "lte_velocity", "lte_speed")
 """SolverSettings fields divided by ``tighten``."""
@@ -43,13 +43,6 @@ def tightened_settings(settings: dict, tighten: float) -> dict:
     for k in TIGHTENED:
         out[k] = settings[k] / tighten
     return out
-
-
-def space_of(manifest: dict, directory) -> DesignSpace:
-    return DesignSpace.from_dict({"name": manifest.get("space_name", "custom"),
-                                  "parameter": manifest["space"],
-                                  "derived": manifest.get("derived", [])},
-                                 source=f"{directory}/{store.MANIFEST}")
 
 
 def pick(frame: pd.DataFrame, n: int, seed: int) -> pd.DataFrame:
@@ -72,7 +65,7 @@ def relabel(directory, n: int = 40, tighten: float = 2.0, seed: int = 0,
     (tests).
     """
     m = store.read_manifest(directory)
-    space = space_of(m, directory)
+    space = DesignSpace.from_manifest(m, source=f"{directory}/{store.MANIFEST}")
     chosen = pick(store.load_dataset(directory), n, seed)
     settings = tightened_settings(m["solver_settings"], tighten)
     base = m["base_params"]

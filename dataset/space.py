@@ -103,6 +103,13 @@ class DesignSpace:
         return cls.from_dict(data, source=str(p))
 
     @classmethod
+    def from_manifest(cls, manifest: dict, source: str = "manifest") -> "DesignSpace":
+        """The space recorded in a data set's manifest (``space``, ``derived``)."""
+        return cls.from_dict({"name": manifest.get("space_name", "custom"),
+                              "parameter": manifest["space"],
+                              "derived": manifest.get("derived", [])}, source=source)
+
+    @classmethod
     def from_dict(cls, data: dict, source: str = "<dict>") -> "DesignSpace":
         """Build and validate a space from the TOML layout (or a manifest's ``space``)."""
         where = f"design space {source}"

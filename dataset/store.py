@@ -362,8 +362,7 @@ def summary(directory: str | Path, bins: int = 10) -> dict:
     from .space import DesignSpace
 
     m = read_manifest(directory)
-    space = DesignSpace.from_dict({"parameter": m["space"], "derived": m.get("derived", [])},
-                                  source=f"{directory}/{MANIFEST}")
+    space = DesignSpace.from_manifest(m, source=f"{directory}/{MANIFEST}")
     df = load_dataset(directory, status=None)
     out = {"directory": str(directory), "space_name": m.get("space_name"),
            "space_hash": m["space_hash"], "seed": m["seed"], "n_parameters": space.d,

@@ -143,7 +143,7 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
     of the forward run has not settled: a slowly decaying line/flywheel oscillation, or
     a beat of pump and motor ripple that a short window averages poorly. Run and window
     grow together (SETTLE_TRIES). Returns (value, settled)."""
-    for k, mult in enumerate(SETTLE_TRIES[1:]):
+    for mult in SETTLE_TRIES[1:]:
         sc = S.ripple(params, loaded_s=S.LOADED_END_S * mult,
                       window_s=S.RIPPLE_WINDOW_S * mult)
         res = simulate(params, sc, settings)

@@ -15,18 +15,23 @@ def register(subparsers) -> None:
     from surrogate.registry import MODEL_NAMES
     p = subparsers.add_parser("evaluate", help="score trained models on the held-out designs",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("--dataset", required=True, metavar="DIR", help="the data-set directory")
-    p.add_argument("--models", default="models", metavar="MODELDIR",
-                   help="directory written by `hst train` (default: models)")
+    add_scoring_options(p)
     p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
                    help="which model to score (default: every one in MODELDIR)")
     p.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
-    p.add_argument("--repeat", metavar="PAIRS",
-                   help="CSV written by `hst dataset repeat --out`: add each CTQ's R^2 "
-                   "ceiling from its label noise")
     from pipelines.tracking import add_cli_options
     add_cli_options(p)            # --tracking-uri / --no-tracking
     p.set_defaults(func=run)
+
+
+def add_scoring_options(p) -> None:
+    """--dataset, --models and --repeat of the commands that score trained models."""
+    p.add_argument("--dataset", required=True, metavar="DIR", help="the data-set directory")
+    p.add_argument("--models", default="models", metavar="MODELDIR",
+                   help="directory written by `hst train` (default: models)")
+    p.add_argument("--repeat", metavar="PAIRS",
+                   help="CSV written by `hst dataset repeat --out`: add each CTQ's R^2 "
+                   "ceiling from its label noise")
 
 
 def held_out(dataset_dir: str, model_dir: str):

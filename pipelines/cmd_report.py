@@ -17,9 +17,8 @@ from pathlib import Path
 def register(sub) -> None:
     p = sub.add_parser("report", help="HTML + Markdown accuracy report of trained models",
                        description=__doc__.split("\n\n")[1])
-    p.add_argument("--dataset", required=True, metavar="DIR", help="the data-set directory")
-    p.add_argument("--models", default="models", metavar="MODELDIR",
-                   help="directory written by `hst train` (default: models)")
+    from .cmd_evaluate import add_scoring_options
+    add_scoring_options(p)
     p.add_argument("--out", default="report", metavar="DIR",
                    help="report directory (default: report)")
     p.add_argument("--spot-check", type=int, default=4, metavar="K",
@@ -27,9 +26,6 @@ def register(sub) -> None:
     p.add_argument("--spot-seed", type=int, default=None, help="seed of the spot-check designs")
     p.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
-    p.add_argument("--repeat", metavar="PAIRS",
-                   help="CSV written by `hst dataset repeat --out`: add each CTQ's R^2 "
-                   "ceiling from its label noise to the accuracy table")
     from .tracking import add_cli_options
     add_cli_options(p)
     p.set_defaults(func=run)

@@ -211,7 +211,7 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
     constraints as a penalty scaled by each CTQ's spread, a final local polish.
     """
     from scipy.optimize import differential_evolution
-    from .stages import from_unit, uniform_designs
+    from .stages import uniform_designs
     lm = _as_loaded(model)
     m = lm.model
     space = m.space_
@@ -235,7 +235,7 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
     def designs_of(Uf: np.ndarray) -> np.ndarray:
         U = np.tile(base_u, (Uf.shape[0], 1))
         U[:, free] = Uf
-        X = from_unit(space, U)
+        X = space.from_unit(U)
         for j, n in enumerate(space.names):
             if n in fixed:
                 X[:, j] = fixed[n]
@@ -287,11 +287,13 @@ def full_model_at(design: dict, model, workers: int | None = None) -> dict:
     design and solver settings (from the model's manifest; the nominal design otherwise).
     Returns the record of ``dataset.generate.evaluate_design``."""
     from dataset.generate import evaluate_design
-    from .stages import base_params, design_space
+    from dataset.space import DesignSpace
+
+    from .stages import base_params
     lm = _as_loaded(model)
     manifest = lm.info.get("manifest")
     if manifest and "space" in manifest:
-        changes = design_space(manifest).changes_for(design)
+        changes = DesignSpace.from_manifest(manifest).changes_for(design)
         base, settings = base_params(manifest), manifest.get("solver_settings")
     else:
         import highfid
@@ -314,7 +316,6 @@ def sensitivity(model, n: int = 512, seed: int = 0, ctqs=None, plot: str | None 
     ST_conf, sorted by ST within each CTQ. ``plot`` writes a bar chart."""
     from SALib.analyze import sobol as sobol_analyze
     from SALib.sample import sobol as sobol_sample
-    from .stages import from_unit
     lm = _as_loaded(model)
     m = lm.model
     space = m.space_
@@ -328,7 +329,7 @@ def sensitivity(model, n: int = 512, seed: int = 0, ctqs=None, plot: str | None 
     problem = {"num_vars": len(space.names), "names": list(space.names),
                "bounds": [[0.0, 1.0]] * len(space.names)}
     U = sobol_sample.sample(problem, n, calc_second_order=False, seed=seed)
-    Y = m.predict_array(from_unit(space, U))
+    Y = m.predict_array(space.from_unit(U))
     rows = []
     for c in ctqs:
         S = sobol_analyze.analyze(problem, Y[:, C.index(c)], calc_second_order=False,

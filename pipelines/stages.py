@@ -169,14 +169,6 @@ def base_params(manifest: dict) -> dict:
     return dict(manifest.get("base_params") or highfid.Params.nominal().to_dict())
 
 
-def design_space(manifest: dict, where: str = "manifest"):
-    """The ``dataset.space.DesignSpace`` of a data set's manifest."""
-    from dataset.space import DesignSpace
-    return DesignSpace.from_dict({"name": manifest.get("space_name", "custom"),
-                                  "parameter": manifest["space"],
-                                  "derived": manifest.get("derived", [])}, source=where)
-
-
 def write_split(data: Data, models_dir: Path, cfg: JobConfig) -> dict:
     """``MODELDIR/split.json`` in the layout of ``hst train`` (read by ``hst evaluate``)."""
     from .cmd_train import SPLIT_FILE
@@ -406,19 +398,7 @@ def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
     """``n`` random designs inside a model's space (``surrogate.data.DesignSpace``),
     uniform on each dimension's scale."""
     u = np.random.default_rng(seed).random((n, len(space.dims)))
-    return pd.DataFrame(from_unit(space, u), columns=space.names)
-
-
-def from_unit(space, u: np.ndarray) -> np.ndarray:
-    """Unit-cube points to design values of a ``surrogate.data.DesignSpace`` (through
-    ``dataset.space.Parameter.from_unit``, which knows the log scale)."""
-    from dataset.space import Parameter
-    cols = []
-    for j, d in enumerate(space.dims):
-        p = Parameter(d.name, d.unit, d.nominal if d.nominal is not None else d.lo,
-                      d.lo, d.hi, d.scale, "")
-        cols.append(p.from_unit(u[:, j]))
-    return np.column_stack(cols)
+    return pd.DataFrame(space.from_unit(u), columns=space.names)
 
 
 def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
@@ -600,7 +580,8 @@ def spot_designs(dataset_dir, manifest: dict, k: int, seed: int | None = None):
     repeat none of its designs (``dataset.sample.plan_batch`` against the store)."""
     from dataset import store
     from dataset.sample import plan_batch
-    space = design_space(manifest, f"{dataset_dir}/manifest.json")
+    from dataset.space import DesignSpace
+    space = DesignSpace.from_manifest(manifest, f"{dataset_dir}/manifest.json")
     ids, values = store.existing_designs(dataset_dir, space.names)
     seed = manifest.get("seed", 0) if seed is None else seed
     batch = 1_000_000 + len(ids)     # never one of the data set's own batch indices

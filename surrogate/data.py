@@ -91,6 +91,19 @@ class DesignSpace:
             out[:, j] = (x - span_lo) / width if width > 0 else 0.5
         return out
 
+    def from_unit(self, U: np.ndarray) -> np.ndarray:
+        """Unit-cube points (n, d) to design values, the inverse of ``to_unit`` (clipped
+        to [lo, hi]: exp(log) round-off would put u = 0 an ulp outside the space)."""
+        U = np.asarray(U, float)
+        out = np.empty_like(U)
+        for j, d in enumerate(self.dims):
+            if d.scale == "log":
+                x = np.exp(math.log(d.lo) + U[:, j] * (math.log(d.hi) - math.log(d.lo)))
+            else:
+                x = d.lo + U[:, j] * (d.hi - d.lo)
+            out[:, j] = np.clip(x, d.lo, d.hi)
+        return out
+
     def outside(self, X: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
         """Boolean mask (n, d): the values outside [lo, hi] (with a relative slack)."""
         X = np.asarray(X, float)

@@ -19,13 +19,7 @@ SPACE = DesignSpace((Dim("pump_speed_rpm", 700.0, 1800.0, unit="rpm"),
 def design(n, seed=0, space=SPACE):
     from scipy.stats import qmc
     u = qmc.LatinHypercube(d=len(space.dims), seed=seed).random(n)
-    cols = {}
-    for j, d in enumerate(space.dims):
-        if d.scale == "log":
-            cols[d.name] = np.exp(np.log(d.lo) + u[:, j] * (np.log(d.hi) - np.log(d.lo)))
-        else:
-            cols[d.name] = d.lo + u[:, j] * (d.hi - d.lo)
-    return pd.DataFrame(cols)
+    return pd.DataFrame(space.from_unit(u), columns=space.names)
 
 
 def analytic(X):
