@@ -2,7 +2,7 @@
 
 A space is a list of design parameters (each a ``Params`` field with its unit, nominal,
 bounds, scale and a line of description) plus *derived* parameters set from a design
-parameter by a fixed factor (``swash_breakaway_force = 1.12 * swash_coulomb_force``, so
+parameter by a fixed factor (``motor_breakaway_torque = 1.667 * motor_coulomb_torque``, so
 that a friction pair stays consistent). Every other field keeps its ``Params.nominal()``
 value. Values are in the unit of the ``Params`` field (SI unless the name says
 ``_rpm``/``_psi``; angles in rad).

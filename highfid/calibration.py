@@ -1,26 +1,27 @@
 """Calibration of the nominal design to the paper's neutral-pressure tests (table 4).
 
-Which unknowns, and why: the neutral pressure of a free motor on its flywheel is the
-loop pressure difference that holds the motor's own friction while it creeps (or
-sticks and slips) on the residual flow of a swash plate that its friction kept a hair
-off centre (``ctq``): dp ~ 2 pi T_friction(omega_creep) / D. Of the quantities MODEL.md
-section 3 leaves to calibration, the motor friction sets that level, and its Stribeck
-part (breakaway above Coulomb, fading over the Stribeck speed) sets how it changes with
-the creep speed, i.e. with pump speed (table 4: 28.6 psi at 710 rpm, 27.5 psi at 1525
-rpm). So three parameters are fitted:
+Which unknowns, and why. At neutral the swash settles where its centring spring and the
+mean swivel moment balance (``swash_control``); the residual displacement of that angle
+turns the free motor at a creep speed, and the loop holds what the motor friction needs
+there, dp = 2 pi T_f(omega_creep) / D_m (MODEL.md 4). Of the quantities MODEL.md section
+3 leaves to calibration, two set that pressure:
 
-* ``motor_coulomb_torque``   (the sliding level),
-* ``motor_breakaway_torque`` (fitted as its excess over the Coulomb torque),
-* ``motor_stribeck_speed``   (how fast the breakaway excess fades with creep speed),
+* ``servo_null_offset``    (the mechanical null of the centring spring): the residual
+  angle, hence the creep speed and how it grows with pump speed, i.e. where each speed of
+  table 4 sits on the Stribeck curve (28.6 psi at 710 rpm falling to 27.5 at 1525);
+* ``motor_coulomb_torque`` (the friction level), with the breakaway torque at the fixed
+  ratio BREAKAWAY_RATIO and the Stribeck speed at its MODEL.md nominal.
 
-with ``scipy.optimize.least_squares`` on the relative errors of the forward-to-neutral
-and reverse-to-neutral pressures against the test average at both speeds (four
-residuals). Everything else stays at MODEL.md's nominal values. The fitted values and
-the residuals go to ``data/calibration.json``, which ``Params.nominal()`` reads. The
-CTQs come out of the simulation; the test values only enter the residuals.
+Two unknowns for the two speeds of table 4: F-to-N and R-to-N settle in the same
+equilibrium (they differ by a few hundredths of a psi), so the four residuals hold two
+numbers, and a third unknown would be a fit without information. The fit is
+``scipy.optimize.least_squares`` on the relative errors of F-to-N and R-to-N against the
+test average at both speeds. Then it is validated (``cross_validate``): the level alone
+is calibrated on one speed, with the null offset at its prior (the ``Params`` nominal),
+and the other speed is predicted. The fitted values, the residuals and the validation go
+to ``data/calibration.json``, which ``Params.nominal()`` reads. The CTQs come out of the
+simulation; the test values only enter the residuals.
 """
-from __future__ import annotations
-
 import csv
 import datetime as _dt
 import json
@@ -35,8 +36,18 @@ from scipy.optimize import least_squares
 from . import ctq
 from .params import CALIBRATION_FILE, Params, spec
 
-FITTED = ("motor_coulomb_torque", "motor_breakaway_torque", "motor_stribeck_speed")
-SCHEMA = 1
+FITTED = ("servo_null_offset", "motor_coulomb_torque")
+LEVEL = ("motor_coulomb_torque",)
+"""The unknown a single test case can determine (cross-validation)."""
+BREAKAWAY_RATIO = spec("motor_breakaway_torque").nominal / spec("motor_coulomb_torque").nominal
+"""Breakaway over Coulomb torque of the motor (MODEL.md nominal values, 2.5 / 1.5)."""
+SCALE = {"servo_null_offset": 1e-6, "motor_coulomb_torque": 1.0}
+"""Unit of each unknown as the optimiser sees it (um, N m)."""
+BOUNDS = {"servo_null_offset": (2e-6, 4e-4), "motor_coulomb_torque": (0.2, 5.0)}
+X0 = {"servo_null_offset": 85e-6, "motor_coulomb_torque": 0.93}
+"""Start of the fit, near an earlier solution so that ``hst calibrate`` takes a minute; it
+still has to converge on its own."""
+SCHEMA = 2
 
 
 @dataclass(frozen=True)
@@ -94,26 +105,24 @@ def strict_neutral_pressures(prm: Params) -> tuple[float, float]:
     return ctq.neutral_pressure_fn_psi(prm), ctq.neutral_pressure_rn_psi(prm)
 
 
-def _params(base: Params, x) -> Params:
-    tc, excess, ws = (float(v) for v in x)
-    return base.replace(motor_coulomb_torque=tc, motor_breakaway_torque=tc + excess,
-                        motor_stribeck_speed=ws)
+def with_values(base: Params, values: dict) -> Params:
+    """``base`` with calibration ``values``; the breakaway torque follows the Coulomb
+    torque at BREAKAWAY_RATIO."""
+    changes = dict(values)
+    if "motor_coulomb_torque" in changes:
+        changes["motor_breakaway_torque"] = BREAKAWAY_RATIO * changes["motor_coulomb_torque"]
+    return base.replace(**changes)
 
 
-X0 = (0.953, 0.573, 0.496)
-"""Start of the fit: Coulomb torque, breakaway excess [N m], Stribeck speed [rad/s].
-
-A first fit from (1.2, 0.8, 0.5) reached (0.953, 0.573, 0.496) in 40 evaluations with
-every residual under 0.1%; the fit restarts near it so that ``hst calibrate`` takes
-minutes, not tens of minutes, and still has to converge on its own."""
+def at_case(prm: Params, tc: "TestCase") -> Params:
+    return prm.replace(pump_speed_rpm=tc.pump_speed_rpm, load_pressure_psi=tc.load_pressure_psi)
 
 
 def table(prm: Params, tests: list[TestCase]) -> list[dict]:
     """Model against test for every case of table 4."""
     rows = []
     for tc in tests:
-        p = prm.replace(pump_speed_rpm=tc.pump_speed_rpm, load_pressure_psi=tc.load_pressure_psi)
-        fn, rn = strict_neutral_pressures(p)
+        fn, rn = strict_neutral_pressures(at_case(prm, tc))
         mean = 0.5 * (fn + rn)
         rows.append(dict(case=tc.case, pump_speed_rpm=tc.pump_speed_rpm,
                          test_avg_psi=tc.test_avg_psi, model_f_to_n_psi=fn,
@@ -126,46 +135,83 @@ def table(prm: Params, tests: list[TestCase]) -> list[dict]:
     return rows
 
 
-def calibrate(tests: list[TestCase] | None = None, verbose: bool = True) -> dict:
-    """Fit ``FITTED`` to table 4; returns the calibration record (see ``write``)."""
-    tests = tests or load_tests()
-    base = Params.nominal(calibrated=False)
-    x0 = np.array(X0)
-    lo = np.array([0.2, 0.0, 0.02])
-    hi = np.array([5.0, 5.0, 5.0])
+def fit(tests: list[TestCase], unknowns=FITTED, base: Params | None = None,
+        verbose: bool = True):
+    """Least-squares fit of ``unknowns`` to ``tests``; returns (values, solution, evals)."""
+    base = base or Params.nominal(calibrated=False)
+    names = tuple(unknowns)
+    sc = np.array([SCALE[n] for n in names])
+    x0 = np.array([X0[n] for n in names]) / sc
+    lo = np.array([BOUNDS[n][0] for n in names]) / sc
+    hi = np.array([BOUNDS[n][1] for n in names]) / sc
     evals = []
 
     def residuals(x):
-        prm = _params(base, x)
+        values = dict(zip(names, (float(v) for v in x * sc)))
+        prm = with_values(base, values)
         r = []
         for tc in tests:
-            p = prm.replace(pump_speed_rpm=tc.pump_speed_rpm,
-                            load_pressure_psi=tc.load_pressure_psi)
-            fn, rn = neutral_pressures(p)
+            fn, rn = neutral_pressures(at_case(prm, tc))
             r += [fn / tc.test_avg_psi - 1.0, rn / tc.test_avg_psi - 1.0]
-        evals.append((x.copy(), r))
+        evals.append((values, r))
         if verbose:
-            print(f"  T_c = {x[0]:.4f} N m, T_s - T_c = {x[1]:.4f} N m, w_s = {x[2]:.4f} "
-                  "rad/s -> errors "
-                  + ", ".join(f"{100 * v:+.2f}%" for v in r), flush=True)
+            shown = ", ".join(f"{n} = {v / SCALE[n]:.4f}" for n, v in values.items())
+            print(f"  {shown} -> errors " + ", ".join(f"{100 * v:+.2f}%" for v in r),
+                  flush=True)
         return np.array(r)
 
-    # the CTQs move in steps of ~0.05% with the friction (stick-slip windows), so the fit
-    # stops at a 1% change of the parameters (half its finite-difference step)
-    sol = least_squares(residuals, x0, bounds=(lo, hi), diff_step=0.02, xtol=1e-2,
-                        ftol=1e-4, max_nfev=30)
-    fitted = _params(base, sol.x)
+    # the window of whole motor pitches moves the CTQ by a few hundredths of a psi as a
+    # parameter changes, so the finite-difference step is a percent of each unknown
+    sol = least_squares(residuals, x0, bounds=(lo, hi), diff_step=0.01, xtol=1e-3,
+                        ftol=1e-5, max_nfev=40)
+    return dict(zip(names, (float(v) for v in sol.x * sc))), sol, evals
+
+
+def cross_validate(tests: list[TestCase], verbose: bool = False) -> list[dict]:
+    """Calibrate the level (LEVEL) on each case alone, the null offset at its prior, and
+    predict every other case: model mean of F-to-N and R-to-N against the test average."""
+    base = Params.nominal(calibrated=False)
+    rows = []
+    for tc in tests:
+        values, _, _ = fit([tc], LEVEL, base, verbose=verbose)
+        prm = with_values(base, values)
+        for other in tests:
+            if other is tc:
+                continue
+            fn, rn = strict_neutral_pressures(at_case(prm, other))
+            mean = 0.5 * (fn + rn)
+            rows.append(dict(calibrated_on_rpm=tc.pump_speed_rpm,
+                             predicted_rpm=other.pump_speed_rpm,
+                             fitted={n: v for n, v in values.items()},
+                             test_avg_psi=other.test_avg_psi, model_mean_psi=mean,
+                             error_mean_pct=100 * (mean / other.test_avg_psi - 1)))
+    return rows
+
+
+def calibrate(tests: list[TestCase] | None = None, verbose: bool = True,
+              validate: bool = True) -> dict:
+    """Fit ``FITTED`` to table 4 (and cross-validate); returns the calibration record."""
+    tests = tests or load_tests()
+    base = Params.nominal(calibrated=False)
+    values, sol, evals = fit(tests, FITTED, base, verbose)
+    fitted = with_values(base, values)
     rows = table(fitted, tests)
+    record_fitted = {n: dict(value=float(getattr(fitted, n)), unit=spec(n).unit,
+                             initial=float(getattr(base, n))) for n in FITTED}
+    record_fitted["motor_breakaway_torque"] = dict(
+        value=float(fitted.motor_breakaway_torque), unit=spec("motor_breakaway_torque").unit,
+        initial=float(base.motor_breakaway_torque),
+        derived=f"{BREAKAWAY_RATIO:.6g} x motor_coulomb_torque")
     return dict(
         schema=SCHEMA,
         created=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        method="scipy.optimize.least_squares (trf, 2-point jacobian, diff_step 0.02, xtol 0.01) on "
-               "the relative errors of F-to-N and R-to-N against the test average",
-        fitted={n: dict(value=float(getattr(fitted, n)), unit=spec(n).unit,
-                        initial=float(getattr(base, n))) for n in FITTED},
+        method="scipy.optimize.least_squares (trf, 2-point jacobian, diff_step 0.01) on the "
+               "relative errors of F-to-N and R-to-N against the test average",
+        fitted=record_fitted,
         cost=float(sol.cost), evaluations=len(evals), success=bool(sol.success),
         residuals_pct=[float(100 * v) for v in sol.fun],
-        table=rows)
+        table=rows,
+        cross_validation=cross_validate(tests) if validate else [])
 
 
 def write(record: dict, path: Path | None = None) -> Path:
@@ -189,4 +235,17 @@ def format_table(rows: list[dict]) -> str:
                      f"{r['paper_model_f_to_n_psi']:>9.1f} {r['paper_model_r_to_n_psi']:>9.1f} "
                      f"{r['error_f_to_n_pct']:>+7.2f}% {r['error_r_to_n_pct']:>+7.2f}% "
                      f"{r['error_mean_pct']:>+7.2f}%")
+    return "\n".join(lines)
+
+
+def format_cross_validation(rows: list[dict]) -> str:
+    head = (f"{'calibrated on':>13} {'predicted':>9} {'fitted':>28} {'test':>6} "
+            f"{'model':>7} {'error':>7}")
+    lines = ["cross-validation: the level fitted on one speed (null offset at its prior), "
+             "the other speed predicted", head, "-" * len(head)]
+    for r in rows:
+        fitted = ", ".join(f"{n.replace('motor_', '')} {v:.4f}" for n, v in r["fitted"].items())
+        lines.append(f"{r['calibrated_on_rpm']:>9.0f} rpm {r['predicted_rpm']:>5.0f} rpm "
+                     f"{fitted:>28} {r['test_avg_psi']:>6.1f} {r['model_mean_psi']:>7.2f} "
+                     f"{r['error_mean_pct']:>+6.2f}%")
     return "\n".join(lines)

@@ -9,14 +9,17 @@ from numba import njit
 from ._jit import JIT
 
 from .orifice import orifice_flow
-from .smooth import clamp01
+from .smooth import closing_clamp01
 
 
 @njit(**JIT)
-def check_valve_flow(p_up, p_down, p_crack, band, area_max, cq, dp_t):
-    """Flow [m^3/s] from ``p_up`` to ``p_down`` and (dQ/dp_up, dQ/dp_down)."""
+def check_valve_flow(p_up, p_down, p_crack, band, area_max, cq, dp_t, w):
+    """Flow [m^3/s] from ``p_up`` to ``p_down`` and (dQ/dp_up, dQ/dp_down).
+
+    Shut below the cracking pressure; ``w`` blends the corners (fraction of ``band``).
+    """
     dp = p_up - p_down
-    s, ds = clamp01((dp - p_crack) / band, 0.1)
+    s, ds = closing_clamp01((dp - p_crack) / band, w)
     a = area_max * s
     q, dq, k = orifice_flow(a, dp, cq, dp_t)
     dq_ddp = dq + k * area_max * ds / band

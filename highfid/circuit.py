@@ -30,10 +30,11 @@ from .friction import bristle_friction
 from .lines import pressure_rate
 from .motor import piston_torque_arm, slipper_drag_force
 from .orifice import orifice_flow
-from .params import BAR, DEG, Params, Z_PISTONS
+from .params import Params, Z_PISTONS
 from .piston import (bore_leakage_conductance, chamber_volume, chamber_volume_rate)
 from .pump import piston_axial_force, swash_moment_arm
 from .relief import relief_flow
+from .smooth import SMOOTHING, SmoothingScales
 from .swash_control import (centring_spring_force, end_stop_force, spool_command,
                             valve_openings)
 from .valve_plate import kidney_area, kidney_half_span, wrap_pi
@@ -53,13 +54,12 @@ PS1 = N_CH + 3     # servo chamber 1 pressure [Pa]
 PS2 = N_CH + 4     # servo chamber 2 pressure [Pa]
 X = N_CH + 5       # servo piston position [m]; swash angle alpha = x / arm
 V = N_CH + 6       # servo piston velocity [m/s]
-ZS = N_CH + 7      # swash friction bristle deflection [m]
-WM = N_CH + 8      # motor speed [rad/s]
-ZM = N_CH + 9      # motor friction bristle deflection [rad]
-WR = N_CH + 10     # dynamometer reference speed [rad/s] (washout of the motor speed)
-THM = N_CH + 11    # motor shaft angle [rad]
-THP = N_CH + 12    # pump shaft angle [rad]
-N_STATE = N_CH + 13
+WM = N_CH + 7      # motor speed [rad/s]
+ZM = N_CH + 8      # motor friction bristle deflection [rad]
+WR = N_CH + 9      # dynamometer reference speed [rad/s] (washout of the motor speed)
+THM = N_CH + 10    # motor shaft angle [rad]
+THP = N_CH + 11    # pump shaft angle [rad]
+N_STATE = N_CH + 12
 N_OTHER = N_STATE - N_CH
 N_PRESSURE = PS2 + 1   # states 0 .. PS2 are absolute pressures
 
@@ -70,7 +70,7 @@ PUMP_ROWS = np.array([P1, P2, V]) - N_CH
 MOTOR_ROWS = np.array([P1, P2, WM]) - N_CH
 
 STATE_NAMES = tuple([f"pp{i}" for i in range(Z)] + [f"pm{i}" for i in range(Z)]
-                    + ["p1", "p2", "pc", "ps1", "ps2", "x", "v", "zs", "wm", "zm", "w_ref",
+                    + ["p1", "p2", "pc", "ps1", "ps2", "x", "v", "wm", "zm", "w_ref",
                        "theta_m", "theta_p"])
 
 # --- inputs (time profiles evaluated at each step) -------------------------------------
@@ -83,36 +83,6 @@ DYNO_WASHOUT_S = 0.1
 The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/dt =
 (omega_m - omega_ref) / DYNO_WASHOUT_S: the gain G damps the line/flywheel resonance
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
-
-SWASH_SIGN_EPS = 1e-7
-"""Velocity scale [m/s] of the smoothed |v| and sign(v) of the swash friction.
-
-It must lie far below every velocity of a sticking body: in the bristle law
-(``friction.bristle_friction``) the plastic term that caps the stuck force at the
-breakaway level is multiplied by the smoothed |v| and switched by the smoothed
-sign(v), so a body loaded slower than this scale never breaks away (a scale of 1e-3
-rad/s let the stuck motor hold 1.9 N m against a 1.51 N m breakaway torque, a spurious
-second neutral state). The Jacobian stays bounded however small it is (the switch is
-multiplied by |v|); 1e-5 and 1e-6 rad/s for the motor gave the same neutral pressure
-within 0.1 psi at the same step count."""
-MOTOR_SIGN_EPS = 1e-6
-"""Speed scale [rad/s] of the smoothed |omega| and sign(omega) of the motor friction
-(see SWASH_SIGN_EPS)."""
-
-PRELOAD_EPS = 2e-5
-"""Null band [m] of the preloaded centring pair: the servo stroke over which its force
-builds up from 0 to the preload (play and compliance of the spring retainers and the
-linkage; 20 um, 0.08% of the servo stroke). F = -K x - F_pre x / sqrt(x^2 + b^2).
-
-This is physics, not a numerical smoothing, and the neutral CTQs depend on it: a swash
-that the preload (with the vibration of the loop) walks back to neutral comes to rest
-inside this band, and the residual flow of that angle (0.01-0.02 deg) is what holds
-the calibrated nominal's 28 psi. In the limit of a rigid cage (b -> 0: 2e-6 m, 2e-7 m
-tried) the swash returns to neutral exactly and those neutral pressures fall to
-0.03 / 0.006 psi, below table 4 by two orders of magnitude. Where the swash sticks
-inside the band is history-dependent: for 8-10% of the designs of the default space a
-halved solver step moves a neutral pressure by more than 1 psi (up to 28 psi; median
-0.04 psi; ``hst dataset repeat`` measures it)."""
 
 # --- auxiliary outputs ----------------------------------------------------------------
 AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
@@ -129,26 +99,27 @@ _PACK = ("bl", "eps", "cq", "dpt", "pcase",
          "p_ap", "p_r", "p_tmax", "p_vd", "p_gl", "p_m", "p_e", "p_idx",
          "m_ap", "m_r", "m_tb", "m_vd", "m_gl", "m_m", "m_idx", "slip_k", "j",
          "m_tc", "m_ts", "m_ws", "m_b", "m_s0", "m_s1",
-         "ak", "c", "h", "an", "phn", "w",
-         "as", "arm", "ks", "fpre", "cs", "ms", "fc", "fs", "s_s0", "s_s1", "vs0", "av",
+         "ak", "c", "h", "an", "phn",
+         "as", "arm", "ks", "xnull", "cs", "ms", "vs0", "av",
          "i0", "i1", "xmax", "kstop", "cstop",
          "dc", "pcr", "gcr", "vc", "pcv", "bcv", "acv", "pip", "gip", "psh", "bsh", "af",
          "vl", "mu",
-         "v_eps_s", "v_str_s", "w_eps_m", "x_eps", "w_stop", "w_relief")
+         # smoothing scales (smooth.SmoothingScales)
+         "w_edge", "w_speed_m", "w_onset", "w_spool", "w_check", "w_shuttle", "w_relief",
+         "w_stop", "p_floor")
 K = {name: i for i, name in enumerate(_PACK)}
 (K_BL, K_EPS, K_CQ, K_DPT, K_PCASE, K_PAP, K_PR, K_PTMAX, K_PVD, K_PGL, K_PM, K_PE, K_PIDX,
  K_MAP, K_MR, K_MTB, K_MVD, K_MGL, K_MM, K_MIDX, K_SLIPK, K_J, K_MTC, K_MTS, K_MWS, K_MB,
- K_MS0, K_MS1, K_AK, K_C, K_H, K_AN, K_PHN, K_W, K_AS, K_ARM, K_KS, K_FPRE, K_CS, K_MSRV,
- K_FC, K_FS, K_SS0, K_SS1, K_VS0, K_AV, K_I0, K_I1, K_XMAX, K_KSTOP, K_CSTOP, K_DC, K_PCR,
+ K_MS0, K_MS1, K_AK, K_C, K_H, K_AN, K_PHN, K_AS, K_ARM, K_KS, K_XNULL, K_CS, K_MSRV,
+ K_VS0, K_AV, K_I0, K_I1, K_XMAX, K_KSTOP, K_CSTOP, K_DC, K_PCR,
  K_GCR, K_VC, K_PCV, K_BCV, K_ACV, K_PIP, K_GIP, K_PSH, K_BSH, K_AF, K_VL, K_MU,
- K_VEPS_S, K_VSTR_S, K_WEPS_M, K_XEPS, K_WSTOP, K_WRELIEF) = range(len(_PACK))
-
-SWASH_STRIBECK_SPEED = 1e-3
-"""Stribeck velocity [m/s] of the swash friction (fixed; the breakaway level is a parameter)."""
+ K_WEDGE, K_WSPEED_M, K_WONSET, K_WSPOOL, K_WCHECK, K_WSHUTTLE, K_WRELIEF, K_WSTOP,
+ K_PFLOOR) = range(len(_PACK))
 
 
-def pack(prm: Params) -> np.ndarray:
-    """Flatten ``Params`` into the array the compiled kernels read (SI, derived values)."""
+def pack(prm: Params, smoothing: SmoothingScales = SMOOTHING) -> np.ndarray:
+    """Flatten ``Params`` into the array the compiled kernels read (SI, derived values),
+    with the numerical ``smoothing`` scales (``smooth.SMOOTHING`` unless given)."""
     p = prm
     a_p = math.pi * p.pump_piston_diameter ** 2 / 4.0
     a_m = math.pi * p.motor_piston_diameter ** 2 / 4.0
@@ -176,11 +147,9 @@ def pack(prm: Params) -> np.ndarray:
         m_b=p.motor_viscous_friction, m_s0=p.motor_bristle_stiffness,
         m_s1=p.motor_bristle_damping,
         ak=p.kidney_area, c=c, h=kidney_half_span(c, p.notch_length, p.plate_lap),
-        an=p.notch_area, phn=p.notch_length, w=p.port_edge_smoothing,
-        arm=p.servo_arm, ks=p.servo_spring_rate, fpre=p.servo_spring_preload,
-        cs=p.servo_damping, ms=ms, fc=p.swash_coulomb_force,
-        fs=max(p.swash_breakaway_force, 1e-6), s_s0=p.swash_bristle_stiffness,
-        s_s1=2.0 * 0.7 * math.sqrt(p.swash_bristle_stiffness * ms),
+        an=p.notch_area, phn=p.notch_length,
+        arm=p.servo_arm, ks=p.servo_spring_rate, xnull=p.servo_null_offset,
+        cs=p.servo_damping, ms=ms,
         vs0=p.servo_dead_volume, av=p.control_orifice_area,
         i0=p.solenoid_threshold_current, i1=p.solenoid_full_current,
         xmax=p.servo_arm * p.pump_max_swash_angle, kstop=p.end_stop_stiffness,
@@ -190,9 +159,11 @@ def pack(prm: Params) -> np.ndarray:
         acv=p.check_area, pip=p.ipor_pressure, gip=p.ipor_gradient,
         psh=p.shuttle_shift_pressure, bsh=p.shuttle_band, af=p.flushing_area,
         vl=p.line_volume, mu=p.viscosity,
-        v_eps_s=SWASH_SIGN_EPS, v_str_s=SWASH_STRIBECK_SPEED, w_eps_m=MOTOR_SIGN_EPS,
-        x_eps=PRELOAD_EPS,
-        w_stop=2e-6, w_relief=0.2 * BAR)
+        w_edge=smoothing.port_edge_rad, w_speed_m=smoothing.motor_speed_rad_s,
+        w_onset=smoothing.bristle_onset, w_spool=smoothing.spool,
+        w_check=smoothing.check_band, w_shuttle=smoothing.shuttle_band,
+        w_relief=smoothing.relief_pa, w_stop=smoothing.end_stop_m,
+        p_floor=smoothing.vacuum_floor_pa)
     vals["as"] = p.servo_area
     out = np.empty(len(_PACK))
     for name, i in K.items():
@@ -227,7 +198,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     hh = P[K_H]
     an = P[K_AN]
     phn = P[K_PHN]
-    ww = P[K_W]
+    ww = P[K_WEDGE]
+    pfl = P[K_PFLOOR]
     p1 = y[P1]
     p2 = y[P2]
     pc = y[PC]
@@ -293,7 +265,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         vol = chamber_volume(P[K_PVD], a_p, rr, ee, tan_a, P[K_PTMAX], sin_t)
         dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
         net = q_a + q_b - q_l - dvol
-        b, db = fluid.bulk_modulus(p, bl, eps)
+        b, db = fluid.bulk_modulus(p, bl, eps, pfl)
         f[k] = b / vol * net
         net1 -= q_b
         net2 -= q_a
@@ -359,7 +331,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         vol = chamber_volume(P[K_MVD], a_m, rm, 0.0, tb, tb, sin_t)
         dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
         net = q_a + q_b - q_l - dvol
-        b, db = fluid.bulk_modulus(p, bl, eps)
+        b, db = fluid.bulk_modulus(p, bl, eps, pfl)
         f[k] = b / vol * net
         net1 -= q_a
         net2 -= q_b
@@ -393,18 +365,24 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     dt_dw -= Z * rm * P[K_SLIPK]
 
     # ---------------- valves on the sides ---------------------------------------------
-    q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt)
-    q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt)
+    wck = P[K_WCHECK]
+    q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt,
+                                               wck)
+    q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt,
+                                               wck)
     q_r1, dr1 = relief_flow(p1 - pcase, P[K_PIP], P[K_GIP], P[K_WRELIEF])
     q_r2, dr2 = relief_flow(p2 - pcase, P[K_PIP], P[K_GIP], P[K_WRELIEF])
     # flushing: side 2 drains when p1 - p2 exceeds the shift, side 1 when p2 - p1 does
-    q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt)
-    q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt)
+    wsh = P[K_WSHUTTLE]
+    q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt,
+                                         wsh)
+    q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt,
+                                         wsh)
     net1 += q_cv1 - q_r1 + q_r2 - q_f1
     net2 += q_cv2 + q_r1 - q_r2 - q_f2
     vl = P[K_VL]
-    b1, db1 = fluid.bulk_modulus(p1, bl, eps)
-    b2, db2 = fluid.bulk_modulus(p2, bl, eps)
+    b1, db1 = fluid.bulk_modulus(p1, bl, eps, pfl)
+    b2, db2 = fluid.bulk_modulus(p2, bl, eps, pfl)
     f[P1] = b1 / vl * net1
     f[P2] = b2 / vl * net2
     comp += net1 + net2
@@ -412,14 +390,14 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     # ---------------- charge circuit and swash control ---------------------------------
     q_cp = charge_pump_flow(P[K_DC], wp)
     q_cr, dcr = relief_flow(pc - pcase, P[K_PCR], P[K_GCR], P[K_WRELIEF])
-    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_I0], P[K_I1])
-    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_AV])
+    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_I0], P[K_I1], P[K_WSPOOL])
+    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_AV], P[K_WSPOOL])
     q_s1, g_s1, _ = orifice_flow(a_s1, pc - ps1, cq, dpt)
     q_d1, g_d1, _ = orifice_flow(a_d1, ps1 - pcase, cq, dpt)
     q_s2, g_s2, _ = orifice_flow(a_s2, pc - ps2, cq, dpt)
     q_d2, g_d2, _ = orifice_flow(a_d2, ps2 - pcase, cq, dpt)
     netc = q_cp - q_cr - q_cv1 - q_cv2 - q_s1 - q_s2
-    bc, dbc = fluid.bulk_modulus(pc, bl, eps)
+    bc, dbc = fluid.bulk_modulus(pc, bl, eps, pfl)
     f[PC] = bc / P[K_VC] * netc
     comp += netc
     a_s = P[K_AS]
@@ -427,24 +405,23 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     vs2 = P[K_VS0] + a_s * (P[K_XMAX] - x)
     nets1 = q_s1 - q_d1 - a_s * v
     nets2 = q_s2 - q_d2 + a_s * v
-    bs1, dbs1 = fluid.bulk_modulus(ps1, bl, eps)
-    bs2, dbs2 = fluid.bulk_modulus(ps2, bl, eps)
+    bs1, dbs1 = fluid.bulk_modulus(ps1, bl, eps, pfl)
+    bs2, dbs2 = fluid.bulk_modulus(ps2, bl, eps, pfl)
     f[PS1] = bs1 / vs1 * nets1
     f[PS2] = bs2 / vs2 * nets2
     comp += nets1 + nets2
 
     msrv = P[K_MSRV]
-    f_spring, dfs_dx = centring_spring_force(x, P[K_KS], P[K_FPRE], P[K_XEPS])
+    f_spring, dfs_dx = centring_spring_force(x, P[K_KS], P[K_XNULL])
     f_stop, dst_dx, dst_dv = end_stop_force(x, v, P[K_XMAX], P[K_KSTOP], P[K_CSTOP], P[K_WSTOP])
-    zr_s, dzs_dv, dzs_dz, f_fr, dfr_dv, dfr_dz = bristle_friction(
-        v, y[ZS], P[K_FC], P[K_FS], P[K_VSTR_S], P[K_SS0], P[K_SS1], 0.0, P[K_VEPS_S])
-    force = (a_s * (ps1 - ps2) + f_spring - P[K_CS] * v - f_fr + moment / arm + f_stop)
+    # eq 19: M x'' = A_s (p_s1 - p_s2) - K (x - x_null) - c x' + M_x / arm (+ end stops)
+    force = a_s * (ps1 - ps2) + f_spring - P[K_CS] * v + moment / arm + f_stop
     f[X] = v
     f[V] = force / msrv
-    f[ZS] = zr_s
 
     zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = bristle_friction(
-        wm, y[ZM], P[K_MTC], P[K_MTS], P[K_MWS], P[K_MS0], P[K_MS1], P[K_MB], P[K_WEPS_M])
+        wm, y[ZM], P[K_MTC], P[K_MTS], P[K_MWS], P[K_MS0], P[K_MS1], P[K_MB], P[K_WSPEED_M],
+        P[K_WONSET])
     jm = P[K_J]
     t_load = u[U_TLOAD] + u[U_DYNO_GAIN] * (wm - y[WR])
     f[WM] = (torque - t_fr - t_load) / jm
@@ -484,7 +461,6 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     os2 = PS2 - N_CH
     ox = X - N_CH
     ov = V - N_CH
-    ozs = ZS - N_CH
     ow = WM - N_CH
     ozm = ZM - N_CH
     otm = THM - N_CH
@@ -525,11 +501,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[ov, os1] = a_s / msrv
     e[ov, os2] = -a_s / msrv
     e[ov, ox] = (dfs_dx + dst_dx + dm_da / (arm * arm)) / msrv
-    e[ov, ov] = (-P[K_CS] - dfr_dv + dst_dv) / msrv
-    e[ov, ozs] = -dfr_dz / msrv
+    e[ov, ov] = (-P[K_CS] + dst_dv) / msrv
     e[ov, otp] = dm_dth / arm / msrv
-    e[ozs, ov] = dzs_dv
-    e[ozs, ozs] = dzs_dz
     # motor shaft
     owr = WR - N_CH
     e[ow, ow] = (dt_dw - dtf_dw - u[U_DYNO_GAIN]) / jm

@@ -3,8 +3,9 @@
 Every model of the project predicts these four numbers under these definitions:
 
 * ``neutral_pressure_fn_psi`` / ``neutral_pressure_rn_psi``: mean of |p1 - p2| over
-  whole pump-shaft revolutions of the settled neutral window at the end of the
-  forward- / reverse-to-neutral run.
+  whole cycles of the settled neutral state at the end of the forward- /
+  reverse-to-neutral run (``neutral_pressure_psi``): whole motor pitches while the
+  motor creeps, whole pump revolutions while it is stalled.
 * ``starting_torque_nm``: peak |motor shaft torque| of the start from rest.
 * ``torque_ripple_pct``: motor torque peak-to-peak over its mean, in percent, over whole
   motor revolutions of the steady loaded window (the loaded phase of the forward run);
@@ -24,8 +25,8 @@ import numpy as np
 import pandas as pd
 
 from . import scenarios as S
-from .params import PSI, Params
-from .simulate import SimulationError, SolverSettings, simulate
+from .params import PSI, Params, Z_PISTONS
+from .simulate import SimulationError, SolverSettings, extend, simulate
 
 CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
              "torque_ripple_pct")
@@ -33,35 +34,142 @@ SETTLE_TOL = 0.01
 """Largest relative change of a CTQ when its window is doubled (MODEL.md 4: under 1%)."""
 
 
+NEUTRAL_SETTLE_ABS_PSI = 0.05
+"""Absolute floor [psi] of the neutral settling guard: a neutral pressure near zero (a
+stalled design with almost no residual flow) has settled when doubling its window
+moves it by less than this, even if that is more than SETTLE_TOL of its value."""
+
+MOTOR_PITCH_RAD = math.pi / Z_PISTONS
+"""Period [rad] of a creeping motor's neutral pressure: the motor's kinematic torque
+ripple has order 2z for odd z (MODEL.md 6), so the pressure that holds its friction
+repeats every pi / z of shaft angle (+-0.8 % of the neutral pressure, +-0.2 psi)."""
+
+MIN_PITCHES = 1
+"""Whole motor pitches a creeping motor's neutral window holds at least."""
+
+STALLED_PITCH_FRACTION = 0.02
+"""A motor that turns by less than this fraction of MOTOR_PITCH_RAD over the neutral
+window is stalled (its bristle deflects elastically, 1e-3 rad at most); a stalled loop
+repeats with the pump shaft."""
+
+MAX_NEUTRAL_WINDOW_S = 30.0
+"""Longest neutral window [s]: a motor that creeps by less than MIN_PITCHES in it (it is
+within a hair of stalling) never settles (``NotSettledError``)."""
+
+
 class NotSettledError(SimulationError):
     """A CTQ window that has not settled: doubling it moves the value by more than 1%."""
 
 
-def whole_revolutions(t: np.ndarray, theta: np.ndarray, t_start: float, t_end: float):
+class CreepTooSlowError(NotSettledError):
+    """The motor creeps but turns by less than MIN_PITCHES in the window; ``needed_s`` is
+    the window [s] that holds them at the measured creep speed."""
+
+    def __init__(self, message, needed_s):
+        super().__init__(message)
+        self.needed_s = needed_s
+
+
+def hann_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
+    """Mean of ``x`` over [t0, t1] weighted by a Hann window, sin^2(pi (t - t0) / (t1 - t0)).
+
+    For a signal made of a constant and periodic parts, the plain mean over a fixed span
+    carries an error of the order of each part's amplitude times its period over the
+    span (the partial cycle at the ends); the Hann weight brings it down by the window's
+    sidelobes (-31 dB, falling as (period / span)^3), and makes it vanish for a part that
+    repeats a whole number (>= 2) of times in the span. So the neutral pressure of a loop
+    whose motor creeps (its pitch), whose pump turns (its revolution) and whose loop may
+    hunt at its own frequency is its mean over whole cycles of all of them, without
+    having to know the cycles of each. ``t`` need not be uniform (trapezoidal weights).
+
+    A mean of 3 with a unit sine of 7.3 cycles in the span: the plain mean is off by 3 %
+    of the amplitude, the Hann mean by 0.05 %, and by nothing at 7 whole cycles:
+
+    >>> t = np.linspace(0.0, 1.0, 20001)
+    >>> x = 3.0 + np.sin(2 * np.pi * 7.3 * t)
+    >>> round(float(np.mean(x)), 4), round(hann_mean(t, x, 0.0, 1.0), 4)
+    (3.0286, 2.9995)
+    >>> round(hann_mean(t, 3.0 + np.sin(2 * np.pi * 7.0 * t), 0.0, 1.0), 6)
+    3.0
+    """
+    m = (t >= t0) & (t <= t1)
+    ts, xs = t[m], x[m]
+    w = np.sin(np.pi * (ts - t0) / (t1 - t0)) ** 2
+    dt = np.gradient(ts)
+    return float(np.sum(w * xs * dt) / np.sum(w * dt))
+
+
+def whole_cycles(t: np.ndarray, theta: np.ndarray, t_start: float, t_end: float,
+                 period: float = 2.0 * math.pi, min_cycles: int = 1):
     """Mask of the samples in the longest span ending at ``t_end`` that starts at or after
-    ``t_start`` and covers a whole number (>= 1) of revolutions of ``theta`` [rad]."""
+    ``t_start`` and covers a whole number (>= ``min_cycles``) of ``period`` [rad] of
+    ``theta``."""
     t = np.asarray(t)
     theta = np.asarray(theta)
     th_end = np.interp(t_end, t, theta)
     th_start = np.interp(t_start, t, theta)
-    turns = math.floor(abs(th_end - th_start) / (2.0 * math.pi))
-    if turns < 1:
-        raise NotSettledError(f"window {t_start:.3f}-{t_end:.3f} s holds less than one "
-                              "revolution")
-    target = th_end - math.copysign(turns * 2.0 * math.pi, th_end - th_start)
-    # theta is monotonic over the window (constant speed sign)
-    seg = (t >= t_start) & (t <= t_end)
-    ts, ths = t[seg], theta[seg]
-    order = np.argsort(ths)
-    t0 = float(np.interp(target, ths[order], ts[order]))
+    turns = math.floor(abs(th_end - th_start) / period)
+    if turns < min_cycles:
+        raise NotSettledError(f"window {t_start:.3f}-{t_end:.3f} s holds less than "
+                              f"{min_cycles} cycle(s) of {period:.4g} rad")
+    target = th_end - math.copysign(turns * period, th_end - th_start)
+    # the span starts where theta last crosses the target (theta need not be monotonic)
+    seg = np.flatnonzero((t >= t_start) & (t <= t_end))
+    d = theta[seg] - target
+    cross = np.flatnonzero(np.sign(d[:-1]) != np.sign(d[1:]))
+    if cross.size == 0:
+        t0 = float(t[seg[0]])
+    else:
+        i = cross[-1]
+        ta, tb = t[seg[i]], t[seg[i + 1]]
+        t0 = float(ta + (tb - ta) * d[i] / (d[i] - d[i + 1]))
     return (t >= t0) & (t <= t_end)
 
 
+def whole_revolutions(t: np.ndarray, theta: np.ndarray, t_start: float, t_end: float):
+    """``whole_cycles`` of one revolution of ``theta`` [rad]."""
+    return whole_cycles(t, theta, t_start, t_end, 2.0 * math.pi)
+
+
+def neutral_regime(signals: pd.DataFrame, t_start: float, t_end: float) -> tuple[str, float]:
+    """('creeping' | 'stalled', mean motor speed [rad/s]) over [t_start, t_end].
+
+    Raises ``CreepTooSlowError`` for a motor that creeps by less than one pitch."""
+    t = signals.index.values
+    thm = signals["theta_m_rad"].values
+    advance = abs(np.interp(t_end, t, thm) - np.interp(t_start, t, thm))
+    speed = advance / (t_end - t_start)
+    if advance >= MIN_PITCHES * MOTOR_PITCH_RAD:
+        return "creeping", speed
+    if advance <= STALLED_PITCH_FRACTION * MOTOR_PITCH_RAD:
+        return "stalled", speed
+    raise CreepTooSlowError(f"the motor creeps {advance:.3g} rad in the neutral window "
+                            f"{t_start:.2f}-{t_end:.2f} s, less than {MIN_PITCHES} pitches",
+                            needed_s=1.1 * MIN_PITCHES * MOTOR_PITCH_RAD / speed)
+
+
 def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float) -> float:
-    """Mean |p1 - p2| [psi] over whole pump revolutions of [t_start, t_end]."""
-    m = whole_revolutions(signals.index.values, signals["theta_p_rad"].values, t_start, t_end)
-    dp_bar = (signals["p1_bar"].values - signals["p2_bar"].values)[m]
-    return float(np.mean(np.abs(dp_bar)) * 1e5 / PSI)
+    """Mean |p1 - p2| [psi] over whole cycles of the neutral state within [t_start, t_end].
+
+    A creeping motor (it turns by at least MIN_PITCHES in the window) holds a pressure
+    that repeats with its shaft angle (MOTOR_PITCH_RAD): the span is a whole number of
+    pitches, not a fixed time. A stalled loop repeats with the pump. Over a span of two
+    or more cycles the mean is Hann-weighted (``hann_mean``): exact for the pattern that
+    repeats in it, and it also takes whole cycles of the pump ripple and of any
+    oscillation of the loop (a loop that hunts at neutral). A span of a single pitch (a
+    motor creeping slowly, which does not hunt) takes the plain mean, exact for it.
+    """
+    t = signals.index.values
+    dp = np.abs(signals["p1_bar"].values - signals["p2_bar"].values)
+    regime, _ = neutral_regime(signals, t_start, t_end)
+    if regime == "creeping":
+        thm = signals["theta_m_rad"].values
+        m = whole_cycles(t, thm, t_start, t_end, MOTOR_PITCH_RAD, MIN_PITCHES)
+        pitches = round(abs(thm[m][-1] - thm[m][0]) / MOTOR_PITCH_RAD)
+        if pitches < 2:
+            return float(np.mean(dp[m])) * 1e5 / PSI
+        return hann_mean(t, dp, float(t[m][0]), t_end) * 1e5 / PSI
+    return hann_mean(t, dp, t_start, t_end) * 1e5 / PSI
 
 
 def torque_ripple_pct(signals: pd.DataFrame, t_start: float, t_end: float) -> float:
@@ -97,11 +205,13 @@ def starting_torque_nm(signals: pd.DataFrame) -> float:
     return peak
 
 
-def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: bool):
-    """``fn`` over the window and over the doubled window; guard the difference."""
+def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: bool,
+                  abs_tol: float = 0.0):
+    """``fn`` over the window and over the doubled window; guard the difference (SETTLE_TOL
+    of the value, or ``abs_tol`` in the CTQ's unit if that is larger)."""
     v1 = fn(signals, t_start, t_end)
     v2 = fn(signals, t_end - 2.0 * (t_end - t_start), t_end)
-    ok = abs(v1 - v2) <= SETTLE_TOL * max(abs(v1), 1e-12)
+    ok = abs(v1 - v2) <= max(SETTLE_TOL * abs(v1), abs_tol, 1e-12)
     if not ok and strict:
         raise NotSettledError(f"{name} has not settled: {v1:.4g} over the window, {v2:.4g} "
                               f"over the doubled window (limit {SETTLE_TOL:.0%})")
@@ -109,33 +219,45 @@ def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: 
 
 
 SETTLE_TRIES = (1.0, 2.5, 6.0)
-"""Multiples of NEUTRAL_SETTLE_S tried in turn until a neutral window has settled."""
+"""Multiples of the loaded phase tried in turn until a ripple window has settled."""
+
+NEUTRAL_WINDOW_GROWTH = 2.5
+"""Factor by which a neutral window that has not settled is lengthened."""
 
 
 def settled_neutral(params: Params, direction: int, settings=None, strict: bool = True):
     """Neutral pressure [psi] of one direction, the run lengthened until it has settled.
 
-    Returns (value, settled, result). The neutral phase is run for NEUTRAL_SETTLE_S and,
-    while doubling the window still moves the value by more than 1%, for longer
-    (SETTLE_TRIES); a run that never settles raises ``NotSettledError`` (``strict``) or
-    comes back flagged.
+    Returns (value, settled, result). The neutral phase holds NEUTRAL_SETTLE_S and twice
+    the window. The run is continued (``simulate.extend``) with a longer window while the
+    motor creeps by less than a pitch in it (to one pitch at the measured creep speed)
+    or while doubling the window moves the value by more than SETTLE_TOL (by
+    NEUTRAL_WINDOW_GROWTH), up to MAX_NEUTRAL_WINDOW_S; a run that never settles raises
+    ``NotSettledError`` (``strict``) or comes back flagged.
     """
     name = "neutral_pressure_fn_psi" if direction > 0 else "neutral_pressure_rn_psi"
-    for k, mult in enumerate(SETTLE_TRIES):
-        sc = S.to_neutral(params, direction, settle_s=S.NEUTRAL_SETTLE_S * mult)
-        res = simulate(params, sc, settings)
+    window = S.NEUTRAL_WINDOW_S
+    sc = S.to_neutral(params, direction, window)
+    res = simulate(params, sc, settings)
+    while True:
         a, b = sc.meta["neutral_window"]
-        last = k == len(SETTLE_TRIES) - 1
         try:
-            value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name, strict=True)
-            return value, ok, res
-        except NotSettledError:
-            if last:
-                if strict:
-                    raise
-                value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name,
-                                          strict=False)
+            value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name,
+                                      strict=False, abs_tol=NEUTRAL_SETTLE_ABS_PSI)
+            if ok:
                 return value, ok, res
+            why = f"{name} has not settled: {value:.4g} psi over the {window:.3g} s window"
+            grow = NEUTRAL_WINDOW_GROWTH * window
+        except CreepTooSlowError as exc:
+            value, ok, why = math.nan, False, f"{name}: {exc}"
+            grow = max(exc.needed_s, 1.5 * window)
+        if window >= MAX_NEUTRAL_WINDOW_S:
+            if strict:
+                raise NotSettledError(f"{why} (longest window {MAX_NEUTRAL_WINDOW_S:g} s)")
+            return value, False, res
+        window = min(grow, MAX_NEUTRAL_WINDOW_S)
+        sc = S.to_neutral(params, direction, window)
+        res = extend(res, sc)
 
 
 def settled_ripple(params: Params, settings=None, strict: bool = True):

@@ -21,28 +21,26 @@ from ._jit import JIT
 P_ATM = 1.01325e5
 """Atmospheric pressure [Pa], the reference state of the entrained air."""
 
-P_FLOOR = 10.0
-"""Width [Pa] of the smooth floor at zero absolute pressure: the law is evaluated at
-p_s = (p + sqrt(p^2 + P_FLOOR^2)) / 2 > 0, so a Newton iterate below zero stays
-defined. Exact solutions never reach zero (B_eff ~ p as p -> 0: a cavitating volume's
-pressure decays towards zero but cannot cross it); the integrator rejects steps that
-overshoot below it."""
-
 
 @njit(**JIT)
-def bulk_modulus(p, b_liquid, eps0):
+def bulk_modulus(p, b_liquid, eps0, p_floor):
     """Effective bulk modulus [Pa] and its pressure derivative of oil with air.
 
     p: absolute pressure [Pa]; b_liquid: liquid bulk modulus [Pa]; eps0: free-air
-    volume fraction at atmospheric pressure [-].
+    volume fraction at atmospheric pressure [-]; p_floor: width [Pa] of the smooth floor
+    at zero absolute pressure (``smooth.SmoothingScales.vacuum_floor_pa``): the law is
+    evaluated at p_s = (p + sqrt(p^2 + p_floor^2)) / 2 > 0, so a Newton iterate below
+    zero stays defined. Exact solutions never reach zero (B_eff ~ p as p -> 0: a
+    cavitating volume's pressure decays towards zero but cannot cross it); the
+    integrator rejects steps that overshoot below it.
 
-    >>> round(bulk_modulus(1e7, 1.5e9, 0.0)[0] / 1e9, 3)
+    >>> round(bulk_modulus(1e7, 1.5e9, 0.0, 10.0)[0] / 1e9, 3)
     1.5
     """
     if eps0 <= 0.0:
         return b_liquid, 0.0
-    # smooth floor p_s > 0 (see P_FLOOR): no kink for Newton to trip on
-    root = math.sqrt(p * p + P_FLOOR * P_FLOOR)
+    # smooth floor p_s > 0: no kink for Newton to trip on
+    root = math.sqrt(p * p + p_floor * p_floor)
     dpdp = 0.5 * (1.0 + p / root)
     p = 0.5 * (p + root)
     g = eps0 * P_ATM / p

@@ -11,17 +11,18 @@ from numba import njit
 from ._jit import JIT
 
 from .orifice import orifice_flow
-from .smooth import clamp01
+from .smooth import closing_clamp01
 
 
 @njit(**JIT)
-def flushing_flow(p_high, p_low, p_case, p_shift, band, area_max, cq, dp_t):
+def flushing_flow(p_high, p_low, p_case, p_shift, band, area_max, cq, dp_t, w):
     """Flow [m^3/s] from the low side to case while ``p_high - p_low`` exceeds the shift.
 
     Returns (Q, dQ/dp_high, dQ/dp_low); p_high / p_low are the two sides as seen by one
-    half of the spool (call it once for each direction).
+    half of the spool (call it once for each direction). Shut below the shift pressure;
+    ``w`` blends the corners (fraction of ``band``).
     """
-    s, ds = clamp01((p_high - p_low - p_shift) / band, 0.05)
+    s, ds = closing_clamp01((p_high - p_low - p_shift) / band, w)
     q, dq, k = orifice_flow(area_max * s, p_low - p_case, cq, dp_t)
     dq_ds = k * area_max * ds / band
     return q, dq_ds, dq - dq_ds

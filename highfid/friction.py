@@ -1,7 +1,7 @@
 """Friction with true stiction: the elasto-plastic bristle model.
 
-Used for the swash servo's Coulomb friction (MODEL.md 2.3) and for the motor shaft's
-breakaway friction (MODEL.md 2.4). It is the LuGre model (Canudas de Wit et al., IEEE
+Used for the motor shaft's breakaway friction (MODEL.md 2.4; the swash has none, MODEL.md
+2.3). It is the LuGre model (Canudas de Wit et al., IEEE
 TAC 40(3), 1995) with the elasto-plastic correction of Dupont, Hayward, Armstrong and
 Altpeter (IEEE TAC 47(5), 2002): a bristle state ``z`` deflects under sliding,
 
@@ -10,11 +10,13 @@ Altpeter (IEEE TAC 47(5), 2002): a bristle state ``z`` deflects under sliding,
 
 where a = 0 while the bristle is unloading or deflected less than a fraction Z_BREAK of
 its sliding deflection g / sigma0 (purely elastic presliding), rising to 1 at full
-deflection. Plain LuGre (a = 1) drifts under a vibrating load: the swash-moment ripple
-of the pistons would let a swash plate creep back through its friction, which real
-stiction prevents. With the correction, a body loaded below Z_BREAK * F_s under such a
-vibration does not move. Above breakaway the force falls to the Coulomb level F_c plus
-viscous b v (Stribeck curve). |v| and sign(v) are smoothed so the Jacobian is finite.
+deflection. Plain LuGre (a = 1) drifts under a vibrating load (the torque ripple of the
+pistons), which real stiction prevents. With the correction, a body loaded below
+Z_BREAK * F_s under such a vibration does not move, and under a constant load below
+F_s it holds (steady sliding needs a = 1, i.e. the full deflection g / sigma0). Above
+breakaway the force falls to the Coulomb level F_c plus viscous b v (Stribeck curve).
+|v| and sign(v) are smoothed over ``v_eps`` and the onset of ``a`` over ``w_onset``
+(``smooth.SmoothingScales``), so the Jacobian is finite.
 """
 import math
 
@@ -22,7 +24,7 @@ from numba import njit
 
 from ._jit import JIT
 
-from .smooth import clamp01, smooth_abs, smooth_sign
+from .smooth import closing_clamp01, smooth_abs, smooth_sign
 
 Z_BREAK = 0.7
 """Fraction of the sliding bristle deflection below which presliding is purely elastic."""
@@ -42,7 +44,7 @@ def stribeck_level(v, f_coulomb, f_static, v_s):
 
 
 @njit(**JIT)
-def bristle_friction(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps):
+def bristle_friction(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps, w_onset):
     """Elasto-plastic bristle rate and friction force.
 
     Returns (dz/dt, d(dz/dt)/dv, d(dz/dt)/dz, F, dF/dv, dF/dz).
@@ -54,7 +56,7 @@ def bristle_friction(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps):
     dzn_dz = sigma0 / g
     dzn_dv = -sigma0 * z * dg / (g * g)
     span = 1.0 - Z_BREAK
-    a, da = clamp01((zn * sv - Z_BREAK) / span, 0.05)
+    a, da = closing_clamp01((zn * sv - Z_BREAK) / span, w_onset)
     da_dz = da * sv * dzn_dz / span
     da_dv = da * (dzn_dv * sv + zn * dsv) / span
     zr = v - a * av * zn

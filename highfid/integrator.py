@@ -9,7 +9,8 @@ variable-step form (ratio w = h_n / h_{n-1}, Hairer-Wanner II, III.5) is
 Each step is solved by Newton's method with the analytic Jacobian, which is refreshed
 at every iteration (the orifice law is too nonlinear for a frozen one, MODEL.md 7).
 The linear system is solved by block elimination: the 18 chamber equations have a
-diagonal block, so a Schur complement reduces every solve to a dense 12 x 12 system
+diagonal block, so a Schur complement reduces every solve to a dense 10 x 10 system (the 12 other
+states less the two shaft angles, which the BDF relation eliminates)
 (``circuit`` module docstring). A step whose Newton iteration has not converged within
 ``max_iter`` is never accepted: it is retried with a quarter of the step, and below
 ``h_min`` the run stops with an error status that ``simulate`` turns into an exception.
@@ -20,7 +21,7 @@ from numba import njit
 from ._jit import JIT
 
 from .circuit import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0,
-                      PS1, PS2, THM, THP, U_WP, V, WM, WR, X, ZM, ZS, K_EPS, evaluate)
+                      PS1, PS2, THM, THP, U_WP, V, WM, WR, X, ZM, K_EPS, evaluate)
 
 STATUS_OK = 0
 STATUS_NEWTON_FAILED = 1
@@ -90,9 +91,9 @@ def solve_dense(a, b):
 
 # Newton unknowns of the "other" block: the shaft angles are eliminated (theta_p is
 # fixed by the speed profile, theta_m = psi + gamma * omega_m is linear in omega_m).
-_RED = np.array([P1, P2, PC, PS1, PS2, X, V, ZS, WM, ZM, WR]) - N_CH
-N_RED = 11
-_R_P1, _R_P2, _R_X, _R_V, _R_WM = 0, 1, 5, 6, 8
+_RED = np.array([P1, P2, PC, PS1, PS2, X, V, WM, ZM, WR]) - N_CH
+N_RED = _RED.size
+_R_P1, _R_P2, _R_X, _R_V, _R_WM = 0, 1, 5, 6, 7
 _O_THM = THM - N_CH
 _PUMP_RC = np.array([_R_P1, _R_P2, _R_X, _R_V])       # reduced columns of bk[:, (0, 1, 3, 4)]
 _PUMP_BK = np.array([0, 1, 3, 4])
@@ -104,7 +105,7 @@ def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
 
     The angle rows must have zero residual (the caller sets theta_p and theta_m from
     the BDF relation), so d theta_p = 0 and d theta_m = gamma * d omega_m. The diagonal
-    chamber block is eliminated by its Schur complement, leaving a dense 11 x 11 solve.
+    chamber block is eliminated by its Schur complement, leaving a dense 10 x 10 solve.
     """
     for r in range(N_RED):
         orr = _RED[r]

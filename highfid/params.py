@@ -87,17 +87,16 @@ SPECS: tuple[ParamSpec, ...] = (
     _S("notch_area", 4e-6, "m^2", 0.5e-6, 20e-6, "relief notch area at its root"),
     _S("plate_lap", 0.0, "rad", -3.0 * DEG, 6.0 * DEG,
        "extra lap at the dead centres (0: ideal timing, > 0 trapped, < 0 underlap)"),
-    _S("port_edge_smoothing", 0.5 * DEG, "rad", 0.05 * DEG, 2.0 * DEG, "port edge smoothing"),
     # --- swash control (2.1.3) --------------------------------------------------------
     _S("servo_area", 1.59e-3, "m^2", 3e-4, 4e-3, "servo piston area A_s (eq 16), 45 mm bore"),
     _S("servo_arm", 0.08, "m", 0.03, 0.15, "linkage arm: alpha = x / arm"),
     _S("servo_spring_rate", 6.0e4, "N/m", 5e3, 2e5, "centring spring rate K (eq 17)"),
-    _S("servo_spring_preload", 100.0, "N", 0.0, 500.0, "centring spring preload K x_pre (eq 17)"),
+    _S("servo_null_offset", 50e-6, "m", -1e-3, 1e-3,
+       "mechanical null of the centring spring: the servo position where its force "
+       "vanishes, from the zero-displacement swash position (eq 17: -x_preload); an "
+       "assembly tolerance (50 um, 0.2 % of the servo stroke, before calibration)"),
     _S("servo_damping", 2000.0, "N s/m", 0.0, 1e4, "viscous damping c (eq 18)"),
     _S("servo_mass", 1.4, "kg", 0.1, 10.0, "servo piston plus swash inertia seen at the arm"),
-    _S("swash_coulomb_force", 130.0, "N", 0.0, 800.0, "servo/swash Coulomb friction (<= 0.7 x breakaway: the swash sticks once it stops)"),
-    _S("swash_breakaway_force", 190.0, "N", 0.0, 1000.0, "servo/swash static friction"),
-    _S("swash_bristle_stiffness", 2.0e6, "N/m", 1e4, 1e8, "LuGre presliding stiffness"),
     _S("servo_dead_volume", 10e-6, "m^3", 1e-6, 1e-4, "servo chamber dead volume (at its end of travel)"),
     _S("control_orifice_area", 6.0e-6, "m^2", 0.2e-6, 10e-6, "4-way valve metering area"),
     _S("solenoid_threshold_current", 0.4, "A", 0.0, 1.0, "current where the spool starts"),
@@ -248,7 +247,6 @@ def displacement(d_p: float, r: float, angle: float, z: int = Z_PISTONS) -> floa
 def _check_consistency(v: dict) -> None:
     """Relations between parameters that single ranges cannot express."""
     pairs = (("motor_coulomb_torque", "motor_breakaway_torque"),
-             ("swash_coulomb_force", "swash_breakaway_force"),
              ("slipper_inner_radius", "slipper_outer_radius"),
              ("solenoid_threshold_current", "solenoid_full_current"))
     for lo, hi in pairs:

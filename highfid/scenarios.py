@@ -23,6 +23,9 @@ class Scenario:
     inputs: Inputs
     t_end: float
     output_dt: float = 1e-3
+    coarse_after: float | None = None
+    """Time [s] after which the output grid is ``coarse_dt`` (a long, slow phase)."""
+    coarse_dt: float = 2e-4
     initial_motor_speed_rpm: float = 0.0
     initial_stroke: float = 0.0
     """Initial swash angle as a signed fraction of the maximum angle."""
@@ -32,8 +35,15 @@ class Scenario:
     meta: dict = field(default_factory=dict)
 
     def output_times(self) -> np.ndarray:
-        n = int(round(self.t_end / self.output_dt))
-        return np.linspace(0.0, n * self.output_dt, n + 1)
+        """The output grid: ``output_dt`` up to ``coarse_after``, ``coarse_dt`` beyond."""
+        fine_end = self.t_end if self.coarse_after is None else min(self.coarse_after,
+                                                                    self.t_end)
+        n = int(round(fine_end / self.output_dt))
+        fine = np.linspace(0.0, n * self.output_dt, n + 1)
+        if self.coarse_after is None or fine[-1] >= self.t_end - 1e-12:
+            return fine
+        m = max(int(round((self.t_end - fine[-1]) / self.coarse_dt)), 1)
+        return np.concatenate([fine, np.linspace(fine[-1], self.t_end, m + 1)[1:]])
 
 
 VALIDATION_PUMP_SPEED_RPM = 3100.0
@@ -92,10 +102,14 @@ RIPPLE_WINDOW_S = 0.5
 """Ripple window [s] before LOADED_END_S (whole motor revolutions are taken inside)."""
 DESTROKE_S = 0.2
 """Duration [s] of the ramp of current, load and dyno speed to zero."""
-NEUTRAL_SETTLE_S = 4.0
-"""Time [s] at neutral before the neutral-pressure window opens."""
+NEUTRAL_SETTLE_S = 2.0
+"""Time [s] at neutral before the doubled neutral-pressure window opens: the loop and
+flywheel transient of the destroke has decayed by then (the swash returns within
+tens of ms; the motor is creeping or stalled after about 1.5 s)."""
 NEUTRAL_WINDOW_S = 2.0
-"""Neutral-pressure window [s] at the end of the run (whole pump revolutions inside)."""
+"""Shortest neutral-pressure window [s], at the end of the run; the run holds twice this
+window after NEUTRAL_SETTLE_S (the settling guard compares the window with the doubled
+one). ``ctq`` lengthens it to whole cycles of a slowly creeping motor."""
 START_RUN_S = 0.8
 """Length [s] of the start-from-rest run."""
 
@@ -105,7 +119,7 @@ def _matched_motor_speed_rpm(prm: Params) -> float:
     return prm.pump_speed_rpm * prm.pump_displacement / prm.motor_displacement
 
 
-def to_neutral(prm: Params, direction: int, settle_s: float = None) -> Scenario:
+def to_neutral(prm: Params, direction: int, window_s: float = None) -> Scenario:
     """Full stroke under load, then currents and load to zero (MODEL.md 4, paper 4).
 
     direction +1: forward to neutral (side 1 high); -1: reverse to neutral. The run starts
@@ -113,10 +127,15 @@ def to_neutral(prm: Params, direction: int, settle_s: float = None) -> Scenario:
     high side at ``load_pressure_psi``); the dynamometer holds it for LOADED_END_S, then
     the solenoid current, the load torque and the dyno gain ramp to zero over
     DESTROKE_S, and the loop settles at neutral with the motor free on its flywheel
-    against its own friction (the flywheel is braked hydrostatically on the way).
-    ``settle_s`` (default NEUTRAL_SETTLE_S) is the time at neutral before the window.
+    against its own friction (the flywheel is braked hydrostatically on the way). The
+    neutral phase is NEUTRAL_SETTLE_S plus twice ``window_s`` (default
+    NEUTRAL_WINDOW_S); the neutral window is its last ``window_s``. The output grid is
+    coarse (``coarse_dt``) once the destroke is over: nothing at neutral needs the fine
+    grid of the ripple window.
     """
-    settle_s = NEUTRAL_SETTLE_S if settle_s is None else settle_s
+    window_s = NEUTRAL_WINDOW_S if window_s is None else window_s
+    if not (window_s > 0 and math.isfinite(window_s)):
+        raise ValueError(f"window_s = {window_s!r} is out of range: a time > 0 s")
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     dp = prm.load_pressure_psi * PSI
@@ -124,7 +143,7 @@ def to_neutral(prm: Params, direction: int, settle_s: float = None) -> Scenario:
     t_load = load_torque_for_pressure(prm, dp, n_m * RPM) * direction
     t1 = LOADED_END_S
     t2 = t1 + DESTROKE_S
-    t_end = t2 + settle_s + NEUTRAL_WINDOW_S
+    t_end = t2 + NEUTRAL_SETTLE_S + 2.0 * window_s
     i_cmd = Profile.points((0.0, prm.stroke_current), (t1, prm.stroke_current), (t2, 0.0))
     zero = Profile.constant(0.0)
     inputs = Inputs(
@@ -134,14 +153,14 @@ def to_neutral(prm: Params, direction: int, settle_s: float = None) -> Scenario:
         pump_speed_rpm=Profile.constant(prm.pump_speed_rpm),
         dyno_gain=Profile.points((0.0, DYNO_GAIN), (t1, DYNO_GAIN), (t2, 0.0)))
     name = "forward_to_neutral" if direction > 0 else "reverse_to_neutral"
-    return Scenario(name, inputs, t_end=t_end, output_dt=5e-5,
+    return Scenario(name, inputs, t_end=t_end, output_dt=5e-5, coarse_after=t2,
                     initial_motor_speed_rpm=n_m, initial_stroke=float(direction),
                     initial_side_dp=dp * direction,
                     description=f"{'forward' if direction > 0 else 'reverse'} full stroke at "
                     f"{prm.load_pressure_psi:g} psi, {prm.pump_speed_rpm:g} rpm, then to neutral",
                     meta=dict(ripple_window=(t1 - RIPPLE_WINDOW_S, t1),
-                              neutral_window=(t_end - NEUTRAL_WINDOW_S, t_end),
-                              loaded_end=t1))
+                              neutral_window=(t_end - window_s, t_end),
+                              neutral_start=t2, loaded_end=t1))
 
 
 def forward_to_neutral(prm: Params) -> Scenario:

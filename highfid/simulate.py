@@ -15,6 +15,7 @@ import pandas as pd
 from . import circuit as C
 from . import integrator as I
 from .params import BAR, DEG, Params, RPM
+from .smooth import SMOOTHING
 
 
 class SimulationError(RuntimeError):
@@ -33,7 +34,13 @@ class SolverSettings:
     dt is the largest step: 5e-5 s, where MODEL.md 7 finds Newton still converging at
     the port openings; the local-error control (``lte_*``) shortens it through fast
     events (port transitions under pressure, cavitation, valve openings). Newton
-    tolerances are ``atol_*`` / ``rtol`` (``integrator.integrate``).
+    tolerances are ``atol_*`` / ``rtol`` (``integrator.integrate``). ``smoothing``
+    multiplies every numerical smoothing scale of the model (``smooth.SMOOTHING``): a
+    well-posed CTQ does not move when it is halved or doubled (MODEL.md 6).
+
+    ``lte_pressure_chamber`` (0.1 bar) resolves the chamber pressures through the port
+    transitions well enough for the torque ripple, a peak-to-peak: halving the step and
+    every tolerance moves the nominal ripple by 0.09 % (0.45 % at 0.5 bar).
     """
 
     dt: float = 5e-5
@@ -47,17 +54,21 @@ class SolverSettings:
     atol_angle: float = 1e-9
     lte_rtol: float = 3e-4
     lte_pressure_line: float = 5e3
-    lte_pressure_chamber: float = 5e4
+    lte_pressure_chamber: float = 1e4
     lte_position: float = 1e-6
     lte_velocity: float = 1e-3
     lte_speed: float = 1e-2
+    smoothing: float = 1.0
+
+    def packed(self, prm: Params) -> np.ndarray:
+        """``prm`` packed for the kernels with this run's smoothing scales."""
+        return C.pack(prm, SMOOTHING.scaled(self.smoothing))
 
     def lte_atol(self) -> np.ndarray:
         """Per-state absolute local-error tolerances (SI)."""
         a = np.full(C.N_STATE, self.lte_pressure_line)
         a[:C.N_CH] = self.lte_pressure_chamber
         a[C.X] = self.lte_position
-        a[C.ZS] = self.lte_position
         a[C.V] = self.lte_velocity
         a[C.WM] = a[C.WR] = self.lte_speed
         a[C.ZM] = a[C.THM] = a[C.THP] = self.lte_position
@@ -66,7 +77,6 @@ class SolverSettings:
     def atol(self) -> np.ndarray:
         a = np.full(C.N_STATE, self.atol_pressure)
         a[C.X] = self.atol_position
-        a[C.ZS] = self.atol_position * 0.1
         a[C.V] = self.atol_velocity
         a[C.WM] = self.atol_speed
         a[C.WR] = self.atol_speed
@@ -89,6 +99,7 @@ class Result:
     stats: dict = field(default_factory=dict)
     wall_s: float = 0.0
     states: np.ndarray | None = None
+    settings: SolverSettings | None = None
 
 
 def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
@@ -113,13 +124,14 @@ def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
 
 
 def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
-               y0: np.ndarray, settings: SolverSettings = SolverSettings()):
-    """Integrate and return (states at t_out, stats dict); raise SimulationError on failure."""
-    P = C.pack(prm)
+               y0: np.ndarray, settings: SolverSettings = SolverSettings(), t0: float = 0.0):
+    """Integrate from ``y0`` at ``t0`` and return (states at t_out, stats dict); raise
+    SimulationError on failure."""
+    P = settings.packed(prm)
     y_out = np.zeros((t_out.size, C.N_STATE))
     stats = np.zeros(I.N_STATS)
     y_fail = np.zeros(C.N_STATE)
-    I.integrate(np.asarray(y0, float), 0.0,
+    I.integrate(np.asarray(y0, float), float(t0),
                 float(t_end), P, table, t_out, settings.dt, settings.dt_min,
                 settings.max_iter, settings.atol(), settings.rtol, settings.lte_atol(),
                 settings.lte_rtol, y_out, stats, y_fail)
@@ -140,9 +152,10 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
 
 
 def signals_from_states(prm: Params, table: np.ndarray, t_out: np.ndarray,
-                        y_out: np.ndarray, per_piston: bool = False) -> pd.DataFrame:
+                        y_out: np.ndarray, per_piston: bool = False,
+                        settings: SolverSettings = SolverSettings()) -> pd.DataFrame:
     """Signals with units in their names, recomputed from the states at ``t_out``."""
-    P = C.pack(prm)
+    P = settings.packed(prm)
     n = t_out.size
     aux = np.zeros((n, C.N_AUX))
     _aux_rows(y_out, t_out, table, P, aux)
@@ -226,7 +239,39 @@ def simulate(params: Params, scenario, settings: SolverSettings | None = None,
     t0 = time.perf_counter()
     y_out, st = run_states(params, table, scenario.t_end, t_out, y0, settings)
     wall = time.perf_counter() - t0
-    sig = signals_from_states(params, table, t_out, y_out, per_piston)
+    sig = signals_from_states(params, table, t_out, y_out, per_piston, settings)
     st["realtime_factor"] = scenario.t_end / wall if wall > 0 else float("inf")
     return Result(signals=sig, params=params, scenario=scenario, stats=st, wall_s=wall,
-                  states=y_out)
+                  states=y_out, settings=settings)
+
+
+def extend(result: Result, scenario) -> Result:
+    """Continue ``result`` to the end of ``scenario``: the same run made longer.
+
+    ``scenario`` must have the inputs of ``result.scenario`` and a later ``t_end`` (for
+    instance a neutral phase held longer). The integration restarts from the last state
+    (its first step is BDF1, as at any start), so the signals up to the old end are kept
+    as they were and the new ones follow; solver statistics add up.
+    """
+    old = result.scenario
+    if scenario.t_end <= old.t_end:
+        raise ValueError(f"extend: t_end {scenario.t_end:g} s is not beyond {old.t_end:g} s")
+    settings = result.settings or SolverSettings()
+    table = scenario.inputs.table()
+    t_all = scenario.output_times()
+    t_out = t_all[t_all > old.t_end + 1e-12]
+    t0 = time.perf_counter()
+    y_out, st = run_states(result.params, table, scenario.t_end, t_out, result.states[-1],
+                           settings, t0=old.t_end)
+    wall = time.perf_counter() - t0
+    sig = signals_from_states(result.params, table, t_out, y_out,
+                              any(c.startswith("pump_piston") for c in result.signals),
+                              settings)
+    stats = {k: result.stats.get(k, 0) + v for k, v in st.items()}
+    stats["max_newton_iterations"] = max(result.stats.get("max_newton_iterations", 0),
+                                         st["max_newton_iterations"])
+    total = result.wall_s + wall
+    stats["realtime_factor"] = scenario.t_end / total if total > 0 else float("inf")
+    return Result(signals=pd.concat([result.signals, sig]), params=result.params,
+                  scenario=scenario, stats=stats, wall_s=total,
+                  states=np.concatenate([result.states, y_out]), settings=settings)

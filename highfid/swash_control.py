@@ -10,48 +10,62 @@ Chain: solenoid currents -> 4-way directional valve spool -> servo chamber press
   through an opening A_v*y (y > 0) and drained to case through A_v*(1 - y); chamber 2
   mirrors it with -y. At y = 0 both chambers drain, so a de-energised pump returns to
   neutral on its springs. The control flow is taken from the charge node (section 2.1.3).
-* Servo piston (eq 19): M x'' = A_s (p_s1 - p_s2) - K x - F_pre sign(x) - c x'
-  - F_friction + F_swivel - F_stop, with a pair of centring springs of rate K and
-  preload F_pre, the swivel force F_swivel = M_x / arm from ``pump``, the LuGre friction
-  from ``friction`` and stiff end stops at +-x_max = arm * alpha_max.
+* Servo piston (eq 19): M x'' + c x' + K (x - x_null) = A_s (p_s1 - p_s2) + F_swivel
+  + F_stop, with the centring spring of rate K whose force vanishes at its mechanical
+  null x_null (the paper's eq 17 writes K (x + x_preload): x_null = -x_preload), the
+  viscous damping c (eq 18), the swivel force F_swivel = M_x / arm from ``pump`` and
+  stiff end stops at +-x_max = arm * alpha_max.
+
+Nothing else acts on the servo piston: no dry friction, so at neutral (solenoids off,
+both servo chambers drained to case) the swash settles at the one angle where the spring
+and the mean swivel force balance, K (x - x_null) = M_x(x) / arm, and that angle is a
+property of the design (x_null, the pivot offset e, the valve-plate timing and the loop
+pressures through M_x), not of the path that led there (MODEL.md 2.3).
 """
 from numba import njit
 
 from ._jit import JIT
 
-from .smooth import clamp01, ramp, smooth_sign
+from .smooth import closing_clamp01, closing_ramp
 
 
 @njit(**JIT)
-def spool_command(i_fwd, i_rev, i_threshold, i_full):
-    """Normalised spool position y in [-1, 1] from the solenoid currents [A]."""
+def spool_command(i_fwd, i_rev, i_threshold, i_full, w):
+    """Normalised spool position y in [-1, 1] from the solenoid currents [A]; ``w`` is
+    the blend of the threshold and saturation corners (fraction of the current span)."""
     span = i_full - i_threshold
-    yf, _ = clamp01((i_fwd - i_threshold) / span, 0.02)
-    yr, _ = clamp01((i_rev - i_threshold) / span, 0.02)
+    yf, _ = closing_clamp01((i_fwd - i_threshold) / span, w)
+    yr, _ = closing_clamp01((i_rev - i_threshold) / span, w)
     return yf - yr
 
 
 @njit(**JIT)
-def valve_openings(y, area_max):
-    """Areas [m^2] of the four metering edges: (supply->S1, S1->case, supply->S2, S2->case)."""
-    a_s1, _ = clamp01(y, 0.02)
-    a_d1, _ = clamp01(1.0 - y, 0.02)
-    a_s2, _ = clamp01(-y, 0.02)
-    a_d2, _ = clamp01(1.0 + y, 0.02)
+def valve_openings(y, area_max, w):
+    """Areas [m^2] of the four metering edges: (supply->S1, S1->case, supply->S2, S2->case).
+
+    A covered edge is shut (``closing_clamp01``, blend ``w`` of the spool travel)."""
+    a_s1, _ = closing_clamp01(y, w)
+    a_d1, _ = closing_clamp01(1.0 - y, w)
+    a_s2, _ = closing_clamp01(-y, w)
+    a_d2, _ = closing_clamp01(1.0 + y, w)
     return area_max * a_s1, area_max * a_d1, area_max * a_s2, area_max * a_d2
 
 
 @njit(**JIT)
-def centring_spring_force(x, k, preload, x_eps):
-    """Restoring force [N] of the preloaded centring spring pair and dF/dx."""
-    s, ds = smooth_sign(x, x_eps)
-    return -k * x - preload * s, -k - preload * ds
+def centring_spring_force(x, k, x_null):
+    """Restoring force [N] of the centring spring (eq 17, F = -K (x - x_null)) and dF/dx.
+
+    >>> centring_spring_force(4e-5, 6e4, 4e-5)
+    (0.0, -60000.0)
+    """
+    return -k * (x - x_null), -k
 
 
 @njit(**JIT)
 def end_stop_force(x, v, x_max, k_stop, c_stop, w):
-    """Force [N] of the stiff, damped end stops at +-x_max, with dF/dx and dF/dv."""
-    rp, drp = ramp(x - x_max, w)
-    rn, drn = ramp(-x - x_max, w)
+    """Force [N] of the stiff, damped end stops at +-x_max, with dF/dx and dF/dv; ``w`` is
+    the contact blend [m] (no force before contact)."""
+    rp, drp = closing_ramp(x - x_max, w)
+    rn, drn = closing_ramp(-x - x_max, w)
     f = -k_stop * (rp - rn) - c_stop * v * (drp + drn)
     return f, -k_stop * (drp + drn), -c_stop * (drp + drn)

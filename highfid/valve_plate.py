@@ -12,12 +12,14 @@ Geometry (angles in rad, measured in the rotating group's frame, MODEL.md sectio
   centre where it reaches the next: h = pi/2 - c - phi_n - lap. A positive lap traps
   the chamber around each dead centre; a negative lap (underlap) connects both kidneys.
 
-Area seen by a port centred at ``psi`` from the kidney centre:
+Area seen by a port centred at ``psi`` from the kidney centre (the overlap of two arcs
+is a trapezoid in ``psi``; the notch fraction grows linearly along the notch):
 
-    A = A_k * overlap(psi) + A_n * notch(psi)
+    A = A_k * clamp((h + c - |psi|) / (2 c)) + A_n * clamp((h + phi_n + c - |psi|) / phi_n)
 
-where ``overlap`` is the exact overlap fraction of two arcs (sum of four ramps) and
-``notch`` the fraction of each notch covered; both smoothed over ``w`` (see ``smooth``).
+Both corners at zero are blended inside the opening only (``smooth.closing_clamp01``,
+over the edge scale ``w``): a port that has geometrically left a kidney sees no area,
+so at ideal timing a port at the dead centre is shut from both kidneys, whatever ``w``.
 """
 import math
 
@@ -25,9 +27,13 @@ from numba import njit
 
 from ._jit import JIT
 
-from .smooth import clamp01, ramp
+from .smooth import closing_clamp01
 
 TWO_PI = 2.0 * math.pi
+
+MAX_BLEND_FRACTION = 0.2
+"""Largest blend width of an edge as a fraction of the span it blends over (the clamp
+needs <= 1/4): keeps a short notch well defined under a coarse edge scale."""
 
 
 @njit(**JIT)
@@ -51,27 +57,21 @@ def kidney_area(psi, a_kidney, c, h, a_notch, phi_n, w):
     a_notch: notch area at its root [m^2]; phi_n: notch length [rad]; w: edge
     smoothing [rad]. Returns (A, dA/dpsi).
 
-    A port in the middle of the kidney sees the full area:
+    A port in the middle of the kidney sees the full area, one past the notch tip none:
 
     >>> round(kidney_area(0.0, 119e-6, 0.26, 1.1, 3e-6, 0.14, 0.005)[0] * 1e6, 6)
     122.0
+    >>> kidney_area(1.1 + 0.14 + 0.26, 119e-6, 0.26, 1.1, 3e-6, 0.14, 0.005)
+    (0.0, 0.0)
     """
-    reach = h + phi_n + c + w
-    if psi > reach or psi < -reach:
+    d = abs(psi)
+    if d >= h + phi_n + c:
         return 0.0, 0.0
-    inside = h - c - w
-    if -inside < psi < inside:       # port wholly over the kidney, both notches behind it
+    if d <= h - c:                   # port wholly over the kidney, both notches behind it
         return a_kidney + a_notch, 0.0
-    r1, d1 = ramp(psi + c + h, w)
-    r2, d2 = ramp(psi - c + h, w)
-    r3, d3 = ramp(psi + c - h, w)
-    r4, d4 = ramp(psi - c - h, w)
-    inv = 1.0 / (2.0 * c)
-    ov = (r1 - r2 - r3 + r4) * inv
-    dov = (d1 - d2 - d3 + d4) * inv
-    wn = w / phi_n
-    n1, e1 = clamp01((psi + c + h + phi_n) / phi_n, wn)
-    n2, e2 = clamp01((h + phi_n + c - psi) / phi_n, wn)
-    nt = n1 + n2 - 1.0
-    dnt = (e1 - e2) / phi_n
-    return a_kidney * ov + a_notch * nt, a_kidney * dov + a_notch * dnt
+    sgn = 1.0 if psi >= 0.0 else -1.0
+    span = 2.0 * c
+    ov, dov = closing_clamp01((h + c - d) / span, min(w / span, MAX_BLEND_FRACTION))
+    nt, dnt = closing_clamp01((h + phi_n + c - d) / phi_n, min(w / phi_n, MAX_BLEND_FRACTION))
+    area = a_kidney * ov + a_notch * nt
+    return area, -sgn * (a_kidney * dov / span + a_notch * dnt / phi_n)

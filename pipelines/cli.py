@@ -45,4 +45,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run the imported module's main, so that ``python -m pipelines.cli`` catches the same
+    # UsageError class the commands raise (this file runs as __main__, a second copy)
+    from pipelines.cli import main as _main
+    sys.exit(_main())

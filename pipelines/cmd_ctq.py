@@ -24,11 +24,12 @@ def register(sub) -> None:
     p.set_defaults(func=run_ctq)
     c = sub.add_parser(
         "calibrate", help="fit the nominal design to the paper's table 4",
-        description="Fit motor_coulomb_torque, motor_breakaway_torque and motor_stribeck_speed "
-        "to the averaged "
-        "neutral-pressure tests (shared/data/neutral_pressure_tests.csv, or "
-        "$HST_SHARED_DATA) and write highfid/data/calibration.json, which "
-        "Params.nominal() reads. Prints the calibration table.")
+        description="Fit the centring spring's mechanical null (servo_null_offset) and the "
+        "motor friction level (motor_coulomb_torque, the breakaway torque at its fixed "
+        "ratio) to the averaged neutral-pressure tests (shared/data/"
+        "neutral_pressure_tests.csv, or $HST_SHARED_DATA), cross-validate (the level "
+        "fitted on one speed predicts the other) and write highfid/data/calibration.json, "
+        "which Params.nominal() reads. Prints both tables.")
     c.add_argument("--tests", help="path of neutral_pressure_tests.csv")
     c.add_argument("--check", action="store_true",
                    help="do not fit: print the table of the current calibrated nominal")
@@ -61,13 +62,17 @@ def run_calibrate(args) -> int:
     tests = K.load_tests(args.tests) if args.tests else K.load_tests()
     if args.check:
         print(K.format_table(K.table(highfid.Params.nominal(), tests)))
+        print()
+        print(K.format_cross_validation(K.cross_validate(tests)))
         return 0
     print("fitting", ", ".join(K.FITTED), "to table 4 ...", flush=True)
     rec = K.calibrate(tests)
     path = K.write(rec, args.out)
     print()
     for n, v in rec["fitted"].items():
-        print(f"{n:<24} {v['value']:.4f} {v['unit']}   (start {v['initial']:.4f})")
+        print(f"{n:<24} {v['value']:.6g} {v['unit']}   (start {v['initial']:.6g})")
     print(K.format_table(rec["table"]))
+    print()
+    print(K.format_cross_validation(rec["cross_validation"]))
     print(f"written to {path}")
     return 0

@@ -66,18 +66,25 @@ def register(sub) -> None:
                    help="comma-separated design parameters of the pair plot (default all)")
     w.set_defaults(func=cmd_show)
 
-    r = ds.add_parser("repeat", help="re-label random designs with tighter solver settings: "
-                      "label noise and the R^2 ceiling of every CTQ",
-                      description="Re-run N random ok designs of DIR with the step and the "
-                      "local-error tolerances divided by --tighten and print, per CTQ, the "
-                      "label noise (rms difference / sqrt 2), the data set's spread and "
-                      "the R^2 ceiling 1 - noise^2 / spread^2 that no surrogate can beat "
-                      "(dataset/repeat.py).")
+    r = ds.add_parser("repeat", help="re-label random designs under perturbations that must "
+                      "not move a CTQ: label noise and the R^2 ceiling of every CTQ",
+                      description="Re-run N random ok designs of DIR under each perturbation "
+                      "(step: the step and the local-error tolerances divided by --tighten; "
+                      "smoothing: every smoothing scale divided by --tighten; load600 / "
+                      "load1500: the loaded phase before the destroke at 600 / 1500 psi, "
+                      "neutral pressures only) and print, per perturbation and CTQ, the "
+                      "label noise (rms difference / sqrt 2), the data set's spread, the "
+                      "share of designs within 0.2 and 0.5 (psi) and the R^2 ceiling "
+                      "1 - noise^2 / spread^2 that no surrogate can beat (dataset/repeat.py).")
     add_dir(r)
     r.add_argument("--n", type=int, default=40, metavar="N",
                    help="designs to re-run (default 40)")
     r.add_argument("--tighten", type=float, default=2.0, metavar="F",
-                   help="divide the step and tolerances by F >= 1 (default 2)")
+                   help="divide the step and tolerances, or the smoothing scales, by F >= 1 "
+                   "(default 2)")
+    r.add_argument("--perturb", default="all", metavar="P,...",
+                   help="comma-separated perturbations: step, smoothing, load600, load1500 "
+                   "or all (default all)")
     r.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the choice of designs (default 0)")
     r.add_argument("--out", metavar="CSV", default=None,
@@ -191,18 +198,22 @@ def cmd_repeat(args) -> int:
     if not store.manifest_path(args.dir).exists():
         raise ValueError(f"--dir = {args.dir!r}: no data set there (no {store.MANIFEST})")
     show = sys.stderr.isatty() if args.progress is None else args.progress
+    kinds = tuple(repeat.PERTURBATIONS) if args.perturb.strip() == "all" else tuple(
+        k.strip() for k in args.perturb.split(",") if k.strip())
     try:
         repeat.tightened_settings(dict.fromkeys(repeat.TIGHTENED, 1.0), args.tighten)
         repeat.pick(store.load_dataset(args.dir), args.n, args.seed)
+        repeat.check_perturbations(kinds)
     except ValueError as exc:     # name the option as the user typed it
         raise ValueError(f"--{exc}") from None
-    with tqdm(total=args.n, desc="re-run", unit="design", disable=not show) as bar:
+    with tqdm(total=args.n * len(kinds), desc="re-run", unit="run", disable=not show) as bar:
         pairs = repeat.relabel(args.dir, n=args.n, tighten=args.tighten, seed=args.seed,
                                workers=args.workers, scheduler=args.scheduler,
-                               progress=bar.update)
+                               progress=bar.update, perturbations=kinds)
     rows = repeat.summarise(pairs, store.load_dataset(args.dir))
-    print(f"data set {args.dir}: {len(pairs)} designs re-run (seed {args.seed}), "
-          f"{int((pairs['status_tight'] != 'ok').sum())} failed")
+    print(f"data set {args.dir}: {args.n} designs re-run (seed {args.seed}) under "
+          f"{', '.join(kinds)}; {int((pairs['status_tight'] != 'ok').sum())} of "
+          f"{len(pairs)} runs failed")
     print(repeat.format_summary(rows, args.tighten))
     if args.out:
         pairs.to_csv(args.out, index=False)

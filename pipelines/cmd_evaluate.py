@@ -60,7 +60,7 @@ def ceilings(pairs_csv: str, Y) -> dict:
     """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
     import pandas as pd
 
-    from dataset.repeat import summarise
+    from dataset.repeat import ceiling_by_ctq, summarise
     if not os.path.isfile(pairs_csv):
         raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
                          "`hst dataset repeat --out`)")
@@ -69,7 +69,7 @@ def ceilings(pairs_csv: str, Y) -> dict:
     if missing:
         raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
                          f"no {missing[0]} / {missing[0]}_tight columns")
-    return {r.ctq: r.r2_ceiling for r in summarise(pairs, Y)}
+    return ceiling_by_ctq(summarise(pairs, Y))
 
 
 def run(args) -> int:

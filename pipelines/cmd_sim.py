@@ -70,7 +70,12 @@ def run(args) -> int:
     extra = {}
     if sc.name in ("forward_to_neutral", "reverse_to_neutral"):
         a, b = sc.meta["neutral_window"]
-        extra["neutral_pressure_psi"] = ctq.neutral_pressure_psi(sig, a, b)
+        try:
+            extra["neutral_pressure_psi"] = ctq.neutral_pressure_psi(sig, a, b)
+            extra["neutral_regime"], extra["motor_creep_rad_s"] = ctq.neutral_regime(sig, a, b)
+        except ctq.NotSettledError as exc:    # a slow creep: hst ctq lengthens the window
+            extra["neutral_pressure_psi"] = float("nan")
+            extra["neutral_note"] = f"{exc}; `hst ctq` lengthens the neutral window"
     if sc.name in ("forward_to_neutral", "ripple"):
         a, b = sc.meta["ripple_window"]
         extra["torque_ripple_pct"] = ctq.torque_ripple_pct(sig, a, b)

@@ -232,10 +232,11 @@ def _json_default(o):
 def spans_decades(y: np.ndarray) -> bool:
     """A positive CTQ whose central 90% (5th to 95th percentile) spans a decade or more.
 
-    The bulk, not the extremes: the neutral pressures of the default space lie between
-    15 and 35 psi for 95% of the designs, but a few designs that the centring preload
-    returns to neutral hold 0.1 psi. A max/min rule took their log, and those few
-    designs then dominated the standardised targets of every model."""
+    The bulk, not the extremes: a CTQ whose designs mostly lie between 15 and 35 psi,
+    with a few near 0.1 psi (data sets of an earlier model, whose centring preload
+    returned some swashes exactly to neutral), is not log-scaled: a max/min rule took
+    its log, and those few designs then dominated the standardised targets of every
+    model."""
     y = np.asarray(y, float)
     if not np.all(y > 0):
         return False

@@ -160,7 +160,7 @@ def parse_derived(entries) -> tuple[dict, ...]:
 
 def infer_derived(frame: pd.DataFrame, space: DesignSpace) -> tuple[dict, ...]:
     """Rules for extra Params-field columns that are a constant multiple of a design
-    parameter (e.g. ``swash_breakaway_force = 1.12 * swash_coulomb_force``)."""
+    parameter (e.g. ``motor_breakaway_torque = 1.667 * motor_coulomb_torque``)."""
     from highfid.params import NAMES as PARAM_NAMES
     known = {r["name"] for r in space.derived}
     rules = []

@@ -7,11 +7,10 @@ and the mean swivel moment, the motor shaft a flywheel with breakaway friction. 
 scenario of MODEL.md 4:
 
 * ``neutral_pressure_{fn,rn}_psi`` (steady balance at neutral): after the destroke the
-  swash creeps back under its spring until the restoring force falls to the holding
-  level of its friction, ``k_stick * F_breakaway`` (the elasto-plastic friction creeps
-  above a fraction of its breakaway force). At that residual angle
+  swash settles where its centring spring balances the mean swivel moment (no dry
+  friction on the swash, ``highfid.swash_control``):
 
-      K x + F_pre + M_sw / arm - M_inertia / arm = k_stick F_s          (paper eq 19)
+      K (x - k_null x_null) + M_sw / arm - M_inertia / arm = 0          (paper eq 19)
 
   with the mean swivel moment of the pressure transitions (``swivel_moment``, paper
   eq 14-15 averaged) and of the piston inertia. The residual pump flow (less bore
@@ -29,9 +28,9 @@ scenario of MODEL.md 4:
   from the pump's pre-compression and kinematic flow ripple.
 
 Fitted coefficients (``COEFFICIENTS``; ``scipy.optimize.least_squares`` on the training
-designs, one group per scenario): ``k_stick`` and ``k_swivel`` (neutral),
+designs, one group per scenario): ``k_null`` and ``k_swivel`` (neutral),
 ``k_servo`` and ``k_cap`` (start), ``k_lag`` and ``k_line`` (ripple). Unfitted values
-are the physical defaults (1, and 0.7 for k_stick: the elasto-plastic creep limit).
+are the physical defaults (1).
 """
 from __future__ import annotations
 
@@ -53,7 +52,7 @@ P_ATM = 1.01325e5
 
 # name: (unfitted value, lower bound, upper bound, meaning)
 COEFFICIENTS = {
-    "k_stick": (0.7, 0.1, 1.5, "swash holding force at neutral / breakaway force"),
+    "k_null": (1.0, 0.1, 3.0, "multiplier on the centring spring's mechanical null offset"),
     "k_swivel": (1.0, 0.0, 10.0, "multiplier on the mean swivel moment of the port transitions"),
     "k_servo": (1.0, 0.1, 5.0, "multiplier on the orifice-limited servo stroking rate"),
     "k_cap": (1.0, 0.3, 3.0, "multiplier on the lumped side volume (compliance)"),
@@ -61,7 +60,7 @@ COEFFICIENTS = {
     "k_line": (1.0, 0.0, 10.0, "weight of the high-side pressure pulsation in the ripple"),
 }
 GROUPS = {
-    "neutral": (("k_stick", "k_swivel"), ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
+    "neutral": (("k_null", "k_swivel"), ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
     "start": (("k_servo", "k_cap"), ("starting_torque_nm",)),
     "ripple": (("k_lag", "k_line"), ("torque_ripple_pct",)),
 }
@@ -90,7 +89,6 @@ def design_params(names, X: np.ndarray, derived=(), base: dict | None = None) ->
             v = np.maximum(v, rule["floor"])
         p[rule["name"]] = v
     p["motor_breakaway_torque"] = np.maximum(p["motor_breakaway_torque"], p["motor_coulomb_torque"])
-    p["swash_breakaway_force"] = np.maximum(p["swash_breakaway_force"], p["swash_coulomb_force"])
     return p
 
 
@@ -161,56 +159,64 @@ def motor_friction(p, omega):
         * np.exp(-(omega / p["motor_stribeck_speed"]) ** 2) + p["motor_viscous_friction"] * omega
 
 
-PRELOAD_EPS = 2e-5
-"""Width [m] over which the centring pair's preload builds up around neutral
-(``highfid.circuit`` regularises the preload's sign function over the same width)."""
-
-_NEUTRAL_FIELDS = ("arm", "k_net", "F_s", "F_pre", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
+_NEUTRAL_FIELDS = ("arm", "k_net", "K", "x_null", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
                    "x_max", "flow_per_tan", "g_leak", "d_m", "T_c", "T_s", "w_s", "b_tot")
 
 
 @njit(cache=True)
-def _neutral_kernel(P, direction, k_stick, k_swivel, out_dp, out_x, out_w):
-    """Steady neutral state per design (row of P, ``_NEUTRAL_FIELDS`` order)."""
+def _residual_flow(dp, arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan,
+                   g_leak, k_null, k_swivel):
+    """(swash position [m], residual pump flow less leakage [m^3/s]) at loop pressure dp:
+    the spring about its null against the mean swivel moment (linear in x)."""
+    moment = k_swivel * m_sw * dp + m_e * (pg_charge + 0.5 * dp)
+    x = min(max((K * k_null * x_null - moment / arm) / k_net, 0.0), x_max)
+    return x, flow_per_tan * math.tan(x / arm) - g_leak * (pg_charge + dp)
+
+
+@njit(cache=True)
+def _neutral_kernel(P, direction, k_null, k_swivel, out_dp, out_x, out_w):
+    """Steady neutral state per design (row of P, ``_NEUTRAL_FIELDS`` order).
+
+    g(dp) = residual flow - leakage falls with dp (the swivel moment destrokes). The
+    motor is stalled at the root dp0 of g if its torque there is below breakaway;
+    otherwise it creeps at omega = g(dp) / d_m and dp solves d_m dp = T_f(omega) in
+    (0, dp0) (bisection: the creeping branch). The equilibrium is unique, so
+    ``direction`` does not enter (kept for the interface)."""
     for j in range(P.shape[0]):
-        (arm, k_net, F_s, F_pre, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak, d_m,
+        (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak, d_m,
          T_c, T_s, w_s, b_tot) = P[j]
-        hold = k_stick * F_s
-        dp = T_c / d_m
-        x = 0.0
-        w = 0.0
-        for _ in range(30):
-            moment = k_swivel * m_sw * dp + direction * m_e * (pg_charge + 0.5 * dp)
-            target = hold - moment / arm
-            # K x + F_pre x / sqrt(x^2 + eps^2) = target, monotonic in x >= 0 (Newton)
-            x = max(x, 0.0)
-            for _ in range(30):
-                r = math.sqrt(x * x + PRELOAD_EPS * PRELOAD_EPS)
-                g = k_net * x + F_pre * x / r - target
-                dg = k_net + F_pre * PRELOAD_EPS * PRELOAD_EPS / (r * r * r)
-                xn = max(x - g / dg, 0.5 * x)
-                if abs(xn - x) < 1e-13:
-                    x = xn
-                    break
-                x = xn
-            x = min(x, x_max)
-            q_pump = flow_per_tan * math.tan(x / arm)
-            leak_stall = g_leak * (pg_charge + T_s / d_m)
-            if q_pump > leak_stall:
-                # turning: dp from the friction at the creep speed (leakage at that dp)
-                w = max(q_pump - g_leak * (pg_charge + dp), 0.0) / d_m
-                dp_new = (T_c + (T_s - T_c) * math.exp(-(w / w_s) ** 2) + b_tot * w) / d_m
+        args = (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak,
+                k_null, k_swivel)
+        lo, hi = 0.0, 1e7
+        if _residual_flow(lo, *args)[1] <= 0.0:
+            hi = 0.0
+        elif _residual_flow(hi, *args)[1] < 0.0:
+            for _ in range(80):                  # stall pressure dp0: g(dp0) = 0
+                mid = 0.5 * (lo + hi)
+                if _residual_flow(mid, *args)[1] > 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+        dp0 = hi
+        if d_m * dp0 <= T_s:
+            out_dp[j] = dp0
+            out_x[j] = _residual_flow(dp0, *args)[0]
+            out_w[j] = 0.0
+            continue
+        lo, hi = 0.0, dp0
+        for _ in range(80):                      # creeping: d_m dp = T_f(g(dp) / d_m)
+            mid = 0.5 * (lo + hi)
+            w = max(_residual_flow(mid, *args)[1], 0.0) / d_m
+            t_f = T_c + (T_s - T_c) * math.exp(-(w / w_s) ** 2) + b_tot * w
+            if d_m * mid < t_f:
+                lo = mid
             else:
-                # stalled: the residual flow only feeds leakage; dp below breakaway
-                w = 0.0
-                dp_new = max(q_pump / g_leak - pg_charge, 0.0)
-            if abs(dp_new - dp) < 1e-6 * dp_new:
-                dp = dp_new
-                break
-            dp = 0.5 * dp + 0.5 * dp_new
+                hi = mid
+        dp = 0.5 * (lo + hi)
+        x, g = _residual_flow(dp, *args)
         out_dp[j] = dp
         out_x[j] = x
-        out_w[j] = w
+        out_w[j] = max(g, 0.0) / d_m
 
 
 def neutral_inputs(p, q) -> np.ndarray:
@@ -219,7 +225,7 @@ def neutral_inputs(p, q) -> np.ndarray:
     dp0 = np.maximum(p["motor_coulomb_torque"] / q["d_m"], 1e4)   # lag reference [Pa]
     cols = dict(
         arm=arm, k_net=np.maximum(p["servo_spring_rate"] - k_inertia, 0.05 * p["servo_spring_rate"]),
-        F_s=p["swash_breakaway_force"], F_pre=p["servo_spring_preload"],
+        K=p["servo_spring_rate"], x_null=p["servo_null_offset"],
         m_sw_per_dp=swivel_moment(p, q, dp0, 0.0) / dp0,
         m_e_per_p=p["pump_pivot_offset"] * Z * q["a_p"],
         p_gauge_charge=q["p_charge"] - p["case_pressure"],
@@ -241,12 +247,12 @@ def neutral_balance(p, q, direction: int, coef: dict) -> dict:
     P = neutral_inputs(p, q)
     n = P.shape[0]
     dp, x, w = np.empty(n), np.empty(n), np.empty(n)
-    _neutral_kernel(P, float(direction), coef["k_stick"], coef["k_swivel"], dp, x, w)
+    _neutral_kernel(P, float(direction), coef["k_null"], coef["k_swivel"], dp, x, w)
     return {"alpha": x / p["servo_arm"], "omega_m": w, "dp": dp}
 
 
 # --- starting torque: lumped ODE ---------------------------------------------------------
-_START_FIELDS = ("tan_scale", "x_max", "arm", "K", "F_pre", "F_c", "c_servo", "A_s", "dp_charge",
+_START_FIELDS = ("tan_scale", "x_max", "arm", "K", "x_null", "c_servo", "A_s", "dp_charge",
                  "cq_av", "y_full", "a_p", "r_p", "omega_p", "d_m", "J", "T_c", "T_s", "w_s",
                  "b_m", "c_slip", "g_leak", "p_case", "p_charge", "v_side", "b_liq", "eps",
                  "p_ipor", "g_ipor", "m_sw_per_dp", "m_inertia_per_x")
@@ -266,7 +272,7 @@ def _bulk(p, b_liq, eps):
 def _start_kernel(P, k_servo, k_cap, k_swivel, t_end, t0, t1, out):
     """Peak |motor torque| [N m] of the start from rest, one design per row of P."""
     for j in range(P.shape[0]):
-        (tan_scale, x_max, arm, K, F_pre, F_c, c_servo, A_s, dp_charge, cq_av, y_full, a_p,
+        (tan_scale, x_max, arm, K, x_null, c_servo, A_s, dp_charge, cq_av, y_full, a_p,
          r_p, omega_p, d_m, J, T_c, T_s, w_s, b_m, c_slip, g_leak, p_case, p_charge, v_side,
          b_liq, eps, p_ipor, g_ipor, m_sw_per_dp, m_in_per_x) = P[j]
         vol = k_cap * v_side
@@ -286,7 +292,7 @@ def _start_kernel(P, k_servo, k_cap, k_swivel, t_end, t0, t1, out):
             # servo: quasi-steady 4-way valve bridge, supply area A_v y, drain A_v
             if y > 1e-6 and x < x_max:
                 dp12 = p1 - p2
-                f_res = K * x + F_pre + F_c + k_swivel * m_sw_per_dp * dp12 / arm \
+                f_res = K * (x - x_null) + k_swivel * m_sw_per_dp * dp12 / arm \
                     - m_in_per_x * x
                 drive = A_s * dp_charge - f_res
                 if drive > 0.0:
@@ -339,7 +345,7 @@ def start_inputs(p, q) -> np.ndarray:
     cols = dict(
         tan_scale=Z * a_p * 2.0 * r_p * q["omega_p"] / (2.0 * math.pi),
         x_max=p["servo_arm"] * p["pump_max_swash_angle"], arm=p["servo_arm"],
-        K=p["servo_spring_rate"], F_pre=p["servo_spring_preload"], F_c=p["swash_coulomb_force"],
+        K=p["servo_spring_rate"], x_null=p["servo_null_offset"],
         c_servo=p["servo_damping"], A_s=p["servo_area"], dp_charge=p["charge_relief_pressure"],
         cq_av=q["cq"] * p["control_orifice_area"], y_full=y_full, a_p=a_p, r_p=r_p,
         omega_p=q["omega_p"], d_m=q["d_m"], J=p["motor_inertia"], T_c=p["motor_coulomb_torque"],

@@ -59,3 +59,37 @@ def test_settings_are_tightened_and_bad_input_exits_2(capsys, noisy_dataset):
         assert rc == 2 and all(w in err for w in words) and "Traceback" not in err
     rc = cli.main(["dataset", "repeat", "--dir", str(noisy_dataset.parent / "none")])
     assert rc == 2 and "no data set there" in capsys.readouterr().err
+
+
+class Recorder(Fake):
+    """Exact CTQs from the design; remembers the settings and load of every call."""
+
+    def __call__(self, changes, base, settings):
+        rec = super().__call__(changes, base, settings)
+        self.calls[-1]["smoothing"] = settings.get("smoothing", 1.0)
+        self.calls[-1]["dt"] = settings["dt"]
+        return rec
+
+
+def test_every_perturbation_reruns_every_design_and_compares_what_it_should(noisy_dataset):
+    rec = Recorder(fail_above_rpm=1e9)
+    pairs = repeat.relabel(noisy_dataset, n=10, tighten=2.0, inline=True, evaluator=rec,
+                           perturbations=tuple(repeat.PERTURBATIONS))
+    assert len(rec.calls) == 40 and list(pairs["perturbation"].value_counts()) == [10] * 4
+    kinds = pairs["perturbation"].to_numpy()
+    calls = pd.DataFrame(rec.calls)
+    m = repeat.store.read_manifest(noisy_dataset)["solver_settings"]
+    assert (calls.loc[kinds == "step", "dt"] == m["dt"] / 2).all()
+    assert (calls.loc[kinds == "smoothing", "smoothing"] == 0.5).all()
+    assert (calls.loc[kinds == "load600", "load_pressure_psi"] == 600.0).all()
+    assert (calls.loc[kinds == "load1500", "load_pressure_psi"] == 1500.0).all()
+    load = pairs[kinds == "load600"]
+    assert load["torque_ripple_pct_tight"].isna().all()          # the load sets the ripple
+    assert load["neutral_pressure_fn_psi_tight"].notna().all()
+    frame = pd.read_parquet(sorted(noisy_dataset.glob("batch-*.parquet")))
+    rows = repeat.summarise(pairs, frame)
+    assert {(r.perturbation, r.ctq) for r in rows if r.perturbation.startswith("load")} == {
+        (k, c) for k in ("load600", "load1500") for c in repeat.NEUTRAL}
+    assert "loaded phase at 600 psi" in repeat.format_summary(rows, 2.0)
+    with pytest.raises(ValueError, match="not a perturbation"):
+        repeat.check_perturbations(["stepp"])

@@ -33,7 +33,6 @@ def test_default_space_has_ten_physical_parameters_inside_model_ranges():
     # the model accepts the corners and the centre of the space
     for u in (0.0, 0.5, 1.0):
         prm = space.params_for(dict(zip(space.names, space.from_unit(np.full(space.d, u))[0])))
-        assert prm.swash_coulomb_force <= prm.swash_breakaway_force
         assert prm.motor_coulomb_torque <= prm.motor_breakaway_torque
 
 
@@ -42,8 +41,6 @@ def test_derived_parameters_follow_their_source():
     values = dict(zip(space.names, space.from_unit(np.full(space.d, 0.25))[0]))
     prm = space.params_for(values)
     nominal = highfid.Params.nominal()
-    ratio = nominal.swash_breakaway_force / nominal.swash_coulomb_force
-    assert prm.swash_breakaway_force == pytest.approx(ratio * values["swash_coulomb_force"])
     ratio = nominal.motor_breakaway_torque / nominal.motor_coulomb_torque
     assert prm.motor_breakaway_torque == pytest.approx(ratio * values["motor_coulomb_torque"])
     # every field not in the space keeps the nominal value
@@ -77,13 +74,13 @@ def test_hash_ignores_descriptions_but_not_bounds():
     (lambda d: d["parameter"][0].update(hi=5000.0), ["pump_speed_rpm", "hi = 5000",
                                                      "[300, 3600]"]),
     (lambda d: d["parameter"][0].update(scale="cubic"), ["pump_speed_rpm", "scale", "cubic"]),
-    (lambda d: d["parameter"][7].update(scale="log"), ["pump_plate_index", "lo > 0"]),
+    (lambda d: d["parameter"][6].update(scale="log"), ["pump_plate_index", "lo > 0"]),
     (lambda d: d["parameter"][0].update(unit="rad/s"), ["pump_speed_rpm", "rad/s", "rpm"]),
     (lambda d: d["parameter"][0].update(lo="fast"), ["pump_speed_rpm", "lo", "'fast'"]),
     (lambda d: d["parameter"].append(dict(d["parameter"][0])), ["pump_speed_rpm", "twice"]),
-    (lambda d: d["derived"][0].update(source="servo_mass"), ["swash_breakaway_force",
+    (lambda d: d["derived"][0].update(source="servo_mass"), ["motor_breakaway_torque",
                                                             "servo_mass"]),
-    (lambda d: d["derived"][0].update(factor=0.5), ["swash_coulomb_force",
+    (lambda d: d["derived"][0].update(factor=0.5), ["motor_coulomb_torque",
                                                     "must not exceed"]),
     (lambda d: d["parameter"][0].update(colour="red"), ["pump_speed_rpm", "colour"]),
 ])

@@ -12,10 +12,13 @@ from highfid.orifice import orifice_flow
 from highfid.piston import chamber_volume_rate
 from highfid.relief import relief_flow
 from highfid.simulate import initial_state
+from highfid.smooth import SMOOTHING
 
 RHO = 870.0
 CQ = 0.7 * math.sqrt(2 / RHO)
 Z = 9
+W_CHECK = SMOOTHING.check_band
+FLOOR = SMOOTHING.vacuum_floor_pa
 
 
 def test_orifice_is_eq3_when_turbulent_and_linear_near_zero():
@@ -34,10 +37,12 @@ def test_orifice_is_eq3_when_turbulent_and_linear_near_zero():
 
 def test_check_valve_cracks_and_only_passes_forward():
     crack, band, area = 0.3e5, 0.5e5, 50e-6
-    assert check_valve_flow(17e5, 17e5 - 0.2e5, crack, band, area, CQ, 1e4)[0] == 0.0
-    assert check_valve_flow(17e5, 100e5, crack, band, area, CQ, 1e4)[0] == 0.0
-    q_mid = check_valve_flow(17e5, 17e5 - 0.55e5, crack, band, area, CQ, 1e4)[0]
-    q_full = check_valve_flow(17e5, 15e5, crack, band, area, CQ, 1e4)[0]
+    # shut at the cracking pressure itself, not only below the blend
+    assert check_valve_flow(17e5, 17e5 - crack, crack, band, area, CQ, 1e4, W_CHECK)[0] == 0.0
+    assert check_valve_flow(17e5, 17e5 - 0.2e5, crack, band, area, CQ, 1e4, W_CHECK)[0] == 0.0
+    assert check_valve_flow(17e5, 100e5, crack, band, area, CQ, 1e4, W_CHECK)[0] == 0.0
+    q_mid = check_valve_flow(17e5, 17e5 - 0.55e5, crack, band, area, CQ, 1e4, W_CHECK)[0]
+    q_full = check_valve_flow(17e5, 15e5, crack, band, area, CQ, 1e4, W_CHECK)[0]
     assert 0 < q_mid < q_full
     assert q_full == pytest.approx(0.7 * area * math.sqrt(2 * 2e5 / RHO), rel=0.01)
 
@@ -45,6 +50,7 @@ def test_check_valve_cracks_and_only_passes_forward():
 def test_relief_has_a_cracking_point_and_a_linear_gradient():
     crack, k = 320e5, 1e-9
     assert relief_flow(315e5, crack, k, 0.2e5)[0] == 0.0
+    assert relief_flow(crack, crack, k, 0.2e5)[0] == 0.0        # shut up to cracking
     q1 = relief_flow(325e5, crack, k, 0.2e5)[0]
     q2 = relief_flow(330e5, crack, k, 0.2e5)[0]
     assert q1 == pytest.approx(k * 5e5, rel=1e-9)
@@ -52,20 +58,21 @@ def test_relief_has_a_cracking_point_and_a_linear_gradient():
 
 
 def test_shuttle_shifts_at_10_bar_and_drains_the_low_side():
-    args = (1e5, 10e5, 2e5, 2.8e-6, CQ, 1e4)
+    args = (1e5, 10e5, 2e5, 2.8e-6, CQ, 1e4, SMOOTHING.shuttle_band)
     assert flushing_flow(100e5, 95e5, *args)[0] == 0.0       # 5 bar apart: centred
     q = flushing_flow(100e5, 17e5, *args)[0]                  # shifted: low side to case
     assert q == pytest.approx(0.7 * 2.8e-6 * math.sqrt(2 * 16e5 / RHO), rel=0.01)
 
 
 def test_bulk_modulus_pure_liquid_and_with_air():
-    assert bulk_modulus(1e7, 1.5e9, 0.0)[0] == 1.5e9
-    b = [bulk_modulus(p, 1.5e9, 0.002)[0] for p in (1e5, 1e6, 1e7, 3e7)]
+    assert bulk_modulus(1e7, 1.5e9, 0.0, FLOOR)[0] == 1.5e9
+    b = [bulk_modulus(p, 1.5e9, 0.002, FLOOR)[0] for p in (1e5, 1e6, 1e7, 3e7)]
     assert all(x < y for x, y in zip(b, b[1:])) and b[-1] < 1.5e9
-    assert bulk_modulus(1e5, 1.5e9, 0.002)[0] < 1e8            # air dominates near 1 atm
+    assert bulk_modulus(1e5, 1.5e9, 0.002, FLOOR)[0] < 1e8            # air dominates near 1 atm
     p, h = 2e6, 10.0
-    fd = (bulk_modulus(p + h, 1.5e9, 0.002)[0] - bulk_modulus(p - h, 1.5e9, 0.002)[0]) / (2 * h)
-    assert bulk_modulus(p, 1.5e9, 0.002)[1] == pytest.approx(fd, rel=1e-5)
+    fd = (bulk_modulus(p + h, 1.5e9, 0.002, FLOOR)[0]
+          - bulk_modulus(p - h, 1.5e9, 0.002, FLOOR)[0]) / (2 * h)
+    assert bulk_modulus(p, 1.5e9, 0.002, FLOOR)[1] == pytest.approx(fd, rel=1e-5)
 
 
 def _arc_flow(theta, a_p=1.0, r=1.0, tan_a=math.tan(0.3), omega=1.0):
@@ -158,7 +165,6 @@ def _random_state(prm, rng):
     y[C.PS1], y[C.PS2] = rng.uniform(1e3, 2e6, 2)
     y[C.X] = rng.uniform(-0.026, 0.026)
     y[C.V] = rng.uniform(-0.2, 0.2)
-    y[C.ZS] = rng.uniform(-1e-4, 1e-4)
     y[C.WM] = rng.uniform(-300, 300)
     y[C.ZM] = rng.uniform(-1e-3, 1e-3)
     y[C.WR] = y[C.WM] + rng.uniform(-5, 5)
@@ -201,3 +207,49 @@ def test_every_volume_balance_closes_on_the_boundary_flows():
                     - aux[C.A_QF2] - aux[C.A_QDRAIN] - aux[C.A_VRATE])
         scale = abs(aux[C.A_QCP]) + abs(aux[C.A_VRATE]) + abs(aux[C.A_QR1]) + 1e-6
         assert aux[C.A_COMP] == pytest.approx(boundary, abs=1e-9 * scale)
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.0, 2.0])
+def test_a_port_at_the_dead_centre_is_shut_from_both_kidneys_whatever_the_edge_scale(factor):
+    """Ideal timing (lap 0): the cylinder port leaves one notch exactly where it reaches the
+    next, so at the dead centre it sees no area from either kidney. A blend of the edge
+    that reaches outside the geometric opening would leave it bridging both, and a motor
+    stalled there would leak the loop across by an amount set by the blend."""
+    from highfid.valve_plate import kidney_area, kidney_half_span
+    prm = Params.nominal()
+    c = 0.5 * prm.cylinder_port_width
+    h = kidney_half_span(c, prm.notch_length, 0.0)
+    w = SMOOTHING.port_edge_rad * factor
+    args = (prm.kidney_area, c, h, prm.notch_area, prm.notch_length, w)
+    for psi in (math.pi / 2, -math.pi / 2):
+        assert kidney_area(psi, *args) == (0.0, 0.0)
+    # shut wherever the geometry is, never above the full area, exact away from the edges
+    for psi in np.linspace(-math.pi / 2, math.pi / 2, 2001):
+        d = abs(psi)
+        exact = (prm.kidney_area * min(max((h + c - d) / (2 * c), 0.0), 1.0)
+                 + prm.notch_area * min(max((h + prm.notch_length + c - d)
+                                            / prm.notch_length, 0.0), 1.0))
+        a, _ = kidney_area(psi, *args)
+        assert a <= prm.kidney_area + prm.notch_area
+        if exact == 0.0:
+            assert a == 0.0
+        edges = (h + c, h - c, h + c + prm.notch_length)
+        if min(abs(d - e) for e in edges) > 2.5 * w:
+            assert a == pytest.approx(exact, rel=1e-12, abs=1e-18)
+
+
+def test_closing_blends_are_c1_and_exact_outside_their_band():
+    from highfid.smooth import closing_clamp01, closing_ramp
+    w = 0.1
+    for f, exact in ((closing_ramp, lambda u: max(u, 0.0)),
+                     (closing_clamp01, lambda u: min(max(u, 0.0), 1.0))):
+        u = np.linspace(-0.5, 1.5, 4001)
+        v = np.array([f(x, w)[0] for x in u])
+        dv = np.array([f(x, w)[1] for x in u])
+        assert np.all(v[u <= 0] == 0.0)
+        far = (u >= 2 * w) & ((u <= 1 - 2 * w) | (u >= 1.0) | (f is closing_ramp))
+        assert np.allclose(v[far], [exact(x) for x in u[far]], rtol=0, atol=1e-15)
+        assert np.all(np.diff(v) >= -1e-15)                         # monotonic
+        fd = np.gradient(v, u)
+        assert np.allclose(fd[1:-1], dv[1:-1], atol=2e-2)           # slope is the derivative
+        assert np.max(np.abs(np.diff(dv))) < 0.05                  # and continuous

@@ -1,4 +1,5 @@
 """CTQs (MODEL.md 4): definitions, settling guard, table 4, physical directions."""
+import dataclasses
 import json
 import math
 import subprocess
@@ -17,35 +18,78 @@ MAX_TORQUE_320BAR = 49e-6 * 320e5 / (2 * math.pi)     # 249.6 N m (paper table 3
 
 def test_guard_rejects_a_window_that_has_not_settled():
     prm = Params.nominal()
-    sc = S.to_neutral(prm, 1, settle_s=0.05)        # window right after the destroke
+    sc = S.to_neutral(prm, 1, window_s=0.05)        # windows right after the destroke
+    sc = dataclasses.replace(sc, t_end=sc.meta["neutral_start"] + 0.1,
+                             meta=dict(sc.meta, neutral_window=(sc.meta["neutral_start"] + 0.05,
+                                                                sc.meta["neutral_start"] + 0.1)))
     sig = simulate(prm, sc).signals
     a, b = sc.meta["neutral_window"]
-    with pytest.raises(ctq.NotSettledError, match="not settled"):
+    with pytest.raises(ctq.NotSettledError):
         ctq.settled_value(ctq.neutral_pressure_psi, sig, a, b, "neutral", strict=True)
-    v, ok = ctq.settled_value(ctq.neutral_pressure_psi, sig, a, b, "neutral", strict=False)
-    assert not ok and math.isfinite(v)
 
 
 def test_guard_accepts_a_steady_signal_and_counts_whole_revolutions():
     t = np.linspace(0, 2, 20001)
     theta = 2 * np.pi * 10 * t                        # 10 rev/s
     sig = pd.DataFrame({"p1_bar": 20 + 0.1 * np.sin(2 * np.pi * 90 * t), "p2_bar": 18.0,
-                        "theta_p_rad": theta}, index=t)
+                        "theta_p_rad": theta, "theta_m_rad": 0.0}, index=t)
     v, ok = ctq.settled_value(ctq.neutral_pressure_psi, sig, 1.5, 2.0, "n", strict=True)
     assert ok and v == pytest.approx(2e5 / 6894.757, rel=1e-3)
     m = ctq.whole_revolutions(t, theta, 1.43, 2.0)
     assert (theta[m][-1] - theta[m][0]) / (2 * np.pi) == pytest.approx(5.0, abs=1e-3)
 
 
+def test_neutral_mean_of_a_creeping_motor_is_over_whole_pitches():
+    """A motor creeping at 0.4 rad/s whose loop pressure repeats with its pitch (pi / z of
+    shaft angle) and hunts at an unrelated 4.37 Hz: the CTQ is the mean over whole
+    cycles (2 bar), not the partial-cycle mean of a fixed 2 s window."""
+    t = np.linspace(0, 6, 60001)
+    thm = 0.4 * t
+    dp = 2.0 + 0.05 * np.sin(2 * np.pi * thm / ctq.MOTOR_PITCH_RAD) \
+        + 0.3 * np.sin(2 * np.pi * 4.37 * t)
+    sig = pd.DataFrame({"p1_bar": 18.0 + dp, "p2_bar": 18.0, "theta_p_rad": 160.0 * t,
+                        "theta_m_rad": thm}, index=t)
+    regime, speed = ctq.neutral_regime(sig, 4.0, 6.0)
+    assert regime == "creeping" and speed == pytest.approx(0.4)
+    plain = float(np.mean(dp[t >= 4.0])) * 1e5 / 6894.757
+    exact = 2e5 / 6894.757
+    assert abs(plain - exact) > 0.01                  # a fixed window is off
+    assert ctq.neutral_pressure_psi(sig, 4.0, 6.0) == pytest.approx(exact, abs=0.005)
+    # a motor that creeps but turns by less than a pitch asks for a longer window
+    slow = sig.assign(theta_m_rad=0.02 * t)
+    with pytest.raises(ctq.CreepTooSlowError) as err:
+        ctq.neutral_pressure_psi(slow, 4.0, 6.0)
+    assert err.value.needed_s == pytest.approx(1.1 * ctq.MOTOR_PITCH_RAD / 0.02)
+
+
 def test_calibrated_nominal_reproduces_table_4():
-    """Issue 3: the mean of F-to-N and R-to-N within 2% of the test average, each within 5%."""
+    """Issue 7: every case of table 4 within 3 %, each speed's mean within 2 %, and the
+    neutral pressure falls from 710 to 1525 rpm as in the test."""
+    means = []
     for tc in load_tests():
         prm = Params.nominal().replace(pump_speed_rpm=tc.pump_speed_rpm,
                                        load_pressure_psi=tc.load_pressure_psi)
         fn, rn = strict_neutral_pressures(prm)
         assert 0.5 * (fn + rn) == pytest.approx(tc.test_avg_psi, rel=0.02)
-        assert fn == pytest.approx(tc.test_avg_psi, rel=0.05)
-        assert rn == pytest.approx(tc.test_avg_psi, rel=0.05)
+        assert fn == pytest.approx(tc.test_avg_psi, rel=0.03)
+        assert rn == pytest.approx(tc.test_avg_psi, rel=0.03)
+        means.append((tc.pump_speed_rpm, 0.5 * (fn + rn)))
+    means.sort()
+    assert means[0][1] > means[-1][1]
+
+
+def test_forward_and_reverse_settle_in_the_same_equilibrium():
+    """The neutral state is a property of the design (MODEL.md 2.3): from full forward and
+    from full reverse the loop settles at the same pressure, on the same side."""
+    prm = Params.nominal()
+    fn, ok_f, res_f = ctq.settled_neutral(prm, 1)
+    rn, ok_r, res_r = ctq.settled_neutral(prm, -1)
+    assert fn == pytest.approx(rn, abs=0.05)
+    a, b = res_f.scenario.meta["neutral_window"]
+    side_f = np.sign((res_f.signals.p1_bar - res_f.signals.p2_bar).loc[a:b].mean())
+    a, b = res_r.scenario.meta["neutral_window"]
+    side_r = np.sign((res_r.signals.p1_bar - res_r.signals.p2_bar).loc[a:b].mean())
+    assert side_f == side_r == np.sign(prm.servo_null_offset)
 
 
 def _start_torque(prm):
@@ -99,3 +143,35 @@ def test_ctqs_finite_and_physical_at_the_corners_of_the_design_space(corner):
     assert 0 < r["neutral_pressure_fn_psi"] < 300 and 0 < r["neutral_pressure_rn_psi"] < 300
     assert 0 < r["starting_torque_nm"] <= MAX_TORQUE_320BAR
     assert 1.527 < r["torque_ripple_pct"] < 50
+
+
+def test_no_ctq_moves_with_the_smoothing_scales():
+    """MODEL.md 6 / issue 7: halving or doubling every smoothing scale moves no CTQ by more
+    than 0.1 psi or 0.5 % (the scales are numerical, ``smooth.SmoothingScales``)."""
+    prm = Params.nominal()
+    ref = highfid.evaluate_ctqs(prm)
+    for factor in (0.5, 2.0):
+        r = highfid.evaluate_ctqs(prm, highfid.SolverSettings(smoothing=factor))
+        for k in highfid.CTQ_NAMES:
+            tol = 0.1 if k.startswith("neutral") else 5e-3 * abs(ref[k])
+            assert abs(r[k] - ref[k]) <= tol, (factor, k, ref[k], r[k])
+
+
+@pytest.mark.parametrize("speed_rpm", [710.0, 1525.0])
+def test_the_neutral_pressure_forgets_the_loaded_phase(speed_rpm):
+    """A unique equilibrium forgets where it came from: 600 or 1500 psi before the
+    destroke give the same neutral pressure within 0.2 psi (issue 7)."""
+    prm = Params.nominal().replace(pump_speed_rpm=speed_rpm)
+    values = [ctq.neutral_pressure_fn_psi(prm.replace(load_pressure_psi=load))
+              for load in (600.0, 1500.0)]
+    assert abs(values[0] - values[1]) <= 0.2, values
+
+
+def test_calibration_cross_validates_within_five_percent():
+    """Issue 7: the friction level calibrated on one speed of table 4 alone (the null
+    offset at its prior) predicts the other speed within 5 %."""
+    from highfid.calibration import cross_validate
+    rows = cross_validate(load_tests())
+    assert len(rows) == 2
+    for r in rows:
+        assert abs(r["error_mean_pct"]) < 5.0, r

@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from scipy.optimize import brentq
+
 from highfid import Params
-from highfid.circuit import MOTOR_SIGN_EPS
-from highfid.friction import bristle_friction
+from highfid.friction import bristle_friction, stribeck_level
+from highfid.smooth import SMOOTHING
 
 
 @pytest.fixture(scope="module")
@@ -15,10 +17,10 @@ def motor():
     return Params.nominal()
 
 
-def _friction_args(prm):
+def _friction_args(prm, smoothing=SMOOTHING):
     return (prm.motor_coulomb_torque, prm.motor_breakaway_torque, prm.motor_stribeck_speed,
             prm.motor_bristle_stiffness, prm.motor_bristle_damping,
-            prm.motor_viscous_friction, MOTOR_SIGN_EPS)
+            prm.motor_viscous_friction, smoothing.motor_speed_rad_s, smoothing.bristle_onset)
 
 
 def _run(prm, torque, t_end, max_step=np.inf):
@@ -83,3 +85,21 @@ def test_a_vibrating_load_below_the_elastic_limit_does_not_walk(motor):
     presliding = t_s / motor.motor_bristle_stiffness
     first, last = theta[t < 1.5].mean(), theta[t > 4.5].mean()
     assert abs(last - first) < 0.01 * presliding
+
+
+@pytest.mark.parametrize("factor", [0.5, 1.0, 2.0])
+@pytest.mark.parametrize("speed", [0.05, 0.3, 1.0, 5.0])
+def test_steady_sliding_friction_is_the_stribeck_curve_whatever_the_smoothing(motor, speed,
+                                                                            factor):
+    """Sliding at a constant speed, the bristle settles (dz/dt = 0) where the friction is
+    exactly g(v) + b v, the Stribeck curve: the blends of |v|, sign(v) and of the plastic
+    onset must not shift the level a creeping motor holds at neutral (MODEL.md 6: no CTQ
+    may move with a smoothing scale). What remains is the |v| blend, eps / v (4e-5 at
+    0.05 rad/s); a plastic onset blended across full sliding lowered it by about 0.4 of
+    its width (2 %)."""
+    args = _friction_args(motor, SMOOTHING.scaled(factor))
+    g, _ = stribeck_level(speed, *args[:3])
+    z_ss = brentq(lambda z: bristle_friction(speed, z, *args)[0], 0.0, 2.0 * g / args[3],
+                  xtol=1e-16, rtol=1e-14)
+    force = bristle_friction(speed, z_ss, *args)[3]
+    assert force == pytest.approx(g + motor.motor_viscous_friction * speed, rel=1e-4)

@@ -14,6 +14,7 @@ from highfid.fluid import bulk_modulus
 from highfid.params import CC, RPM
 from highfid.profiles import Inputs, Profile
 from highfid.scenarios import Scenario
+from highfid.smooth import SMOOTHING
 
 Z = 9
 KINEMATIC_RIPPLE = math.pi / (2 * Z) * math.tan(math.pi / (4 * Z))   # 1.527 %
@@ -162,7 +163,8 @@ def test_side_volume_compression_matches_the_net_flow_into_it(neutral_run):
     s = sig[sig.index <= 2.5]
     t = s.index.values
     p = s.p1_bar.values * 1e5 + prm.case_pressure
-    b = np.array([bulk_modulus(0.5 * (x + y), prm.bulk_modulus, prm.air_fraction)[0]
+    b = np.array([bulk_modulus(0.5 * (x + y), prm.bulk_modulus, prm.air_fraction,
+                               SMOOTHING.vacuum_floor_pa)[0]
                   for x, y in zip(p[:-1], p[1:])])
     stored = prm.line_volume * np.sum(np.diff(p) / b)
     net = (s.pump_flow_lpm - s.motor_flow_lpm + s.check1_flow_lpm - s.ipor1_flow_lpm
@@ -188,11 +190,19 @@ def test_agrees_with_radau_on_a_loaded_reversing_run():
 
 
 def test_halving_the_step_moves_every_ctq_well_under_one_percent():
+    """MODEL.md 6, and issue 7: the step and every tolerance halved move a neutral
+    pressure by at most 0.2 psi."""
     prm = Params.nominal()
     a = highfid.evaluate_ctqs(prm)
-    b = highfid.evaluate_ctqs(prm, SolverSettings(dt=2.5e-5))
+    s = SolverSettings()
+    half = dataclasses.replace(s, **{f.name: getattr(s, f.name) / 2
+                                     for f in dataclasses.fields(s)
+                                     if f.name == "dt" or f.name.startswith("lte_")})
+    b = highfid.evaluate_ctqs(prm, half)
     for k in highfid.CTQ_NAMES:
         assert b[k] == pytest.approx(a[k], rel=5e-3), k
+        if k.startswith("neutral"):
+            assert abs(b[k] - a[k]) <= 0.2, k
 
 
 def test_a_failed_run_raises_with_time_and_state():

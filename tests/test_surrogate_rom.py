@@ -14,12 +14,11 @@ from surrogate.data import CTQS, DesignSpace, Dim
 
 SPACE = DesignSpace((
     Dim("pump_speed_rpm", 700.0, 1800.0), Dim("load_pressure_psi", 600.0, 1500.0),
-    Dim("servo_spring_preload", 70.0, 130.0), Dim("swash_coulomb_force", 120.0, 220.0),
+    Dim("servo_null_offset", 55e-6, 115e-6), Dim("servo_spring_rate", 5e4, 7.5e4),
     Dim("motor_coulomb_torque", 1.05, 1.95), Dim("line_volume", 0.35e-3, 0.65e-3),
     Dim("notch_length", math.radians(7), math.radians(13))),
-    derived=({"name": "swash_breakaway_force", "source": "swash_coulomb_force", "factor": 1.12},
-             {"name": "motor_breakaway_torque", "source": "motor_coulomb_torque",
-              "factor": 1.67, "floor": 2.5}))
+    derived=({"name": "motor_breakaway_torque", "source": "motor_coulomb_torque",
+              "factor": 1.67, "floor": 2.5},))
 
 
 def designs(n, seed=0):
@@ -91,13 +90,13 @@ def test_starting_torque_is_capped_by_the_ipor_relief():
 def test_least_squares_recovers_known_coefficients():
     """Targets made by the ROM itself with other coefficients: the fit finds them."""
     X = designs(80, 4)
-    truth = dict(RM.default_coefficients(), k_stick=0.6, k_swivel=2.0, k_servo=0.7,
+    truth = dict(RM.default_coefficients(), k_null=0.6, k_swivel=2.0, k_servo=0.7,
                  k_cap=1.5, k_lag=0.5, k_line=0.6)
     gen = RM.MeanValueROM(fit_coefficients=False, coefficients=truth).fit(
         X, pd.DataFrame(np.ones((80, 4)), columns=list(CTQS)), space=SPACE)
     Y = gen.predict(X)
     fit = RM.MeanValueROM().fit(X, Y, space=SPACE)
-    for k in ("k_stick", "k_servo", "k_lag", "k_line"):
+    for k in ("k_null", "k_servo", "k_lag", "k_line"):
         assert fit.coef_[k] == pytest.approx(truth[k], rel=0.05), k
     for g in fit.fit_report_.values():
         assert g["rms_scaled_residual_fitted"] < 0.1 * g["rms_scaled_residual_unfitted"]
