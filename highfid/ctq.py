@@ -18,6 +18,7 @@ reported with ``<name>_settled = False``): a wrong number is never returned quie
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -25,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from . import scenarios as S
-from .params import PSI, Params, Z_PISTONS
+from .params import PSI, RPM, Params, Z_PISTONS
 from .simulate import SimulationError, SolverSettings, extend, simulate
 
 CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
@@ -172,22 +173,54 @@ def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float) ->
     return hann_mean(t, dp, t_start, t_end) * 1e5 / PSI
 
 
-def torque_ripple_pct(signals: pd.DataFrame, t_start: float, t_end: float) -> float:
-    """Motor torque peak-to-peak over |mean| [%], over whole motor revolutions.
+BEAT_PERIOD_RAD = math.pi / Z_PISTONS
+"""Period [rad] of the beat of the pump's and the motor's ripple, in the angle the pump
+shaft gains on the motor shaft: both ripple at order 2z of their own shaft (MODEL.md
+6), so the torque pattern of a motor revolution repeats when the pump has gained pi / z.
+The motor runs slower than the pump by its leakage slip (0.5 % at nominal), so a beat
+takes a few tenths of a second, and the peak-to-peak of single revolutions swings by a
+fifth of the ripple over it."""
 
-    The peak-to-peak is taken within each whole motor revolution of the window and
-    averaged over them, then divided by the mean torque of the window. (A single
-    peak-to-peak over many revolutions would be the extreme of the beat between the
-    pump's and the motor's ripple, a statistic that never settles.)
+
+def torque_ripple_pct(signals: pd.DataFrame, t_start: float, t_end: float) -> float:
+    """Motor torque peak-to-peak over |mean| [%], over whole motor revolutions and whole
+    beats.
+
+    The peak-to-peak is taken within each motor revolution and averaged, then divided by
+    the mean torque. (A single peak-to-peak over many revolutions would be the extreme of
+    the beat between the pump's and the motor's ripple, a statistic that never settles.)
+    The revolutions average over the longest span ending at ``t_end`` that holds a whole
+    number of beats (BEAT_PERIOD_RAD): revolutions counted back from ``t_end``, the first
+    one weighted by the fraction of it inside the span (it may begin up to one
+    revolution before ``t_start``). A window holding less than one beat (a motor without
+    slip) takes the whole revolutions inside it.
     """
     t = signals.index.values
-    th = signals["theta_m_rad"].values
-    m = whole_revolutions(t, th, t_start, t_end)
-    tq = signals["motor_torque_nm"].values[m]
-    rev = np.floor(np.abs(th[m] - th[m][0]) / (2.0 * math.pi) + 1e-9).astype(int)
-    n_rev = int(rev.max())
-    pp = [np.ptp(tq[rev == k]) for k in range(max(n_rev, 1))]
-    return float(np.mean(pp) / abs(tq.mean()) * 100.0)
+    thm = signals["theta_m_rad"].values
+    tq_all = signals["motor_torque_nm"].values
+    rel = signals["theta_p_rad"].values - thm
+    r0, r1 = np.interp(t_start, t, rel), np.interp(t_end, t, rel)
+    beats = math.floor(abs(r1 - r0) / BEAT_PERIOD_RAD)
+    if beats < 1:
+        m = whole_revolutions(t, thm, t_start, t_end)
+        tq = tq_all[m]
+        rev = np.floor(np.abs(thm[m] - thm[m][0]) / (2.0 * math.pi) + 1e-9).astype(int)
+        pp = [np.ptp(tq[rev == k]) for k in range(max(int(rev.max()), 1))]
+        return float(np.mean(pp) / abs(tq.mean()) * 100.0)
+    span = whole_cycles(t, rel, t_start, t_end, BEAT_PERIOD_RAD)
+    t_a = float(t[span][0])
+    th_a, th_b = np.interp(t_a, t, thm), np.interp(t_end, t, thm)
+    sense = 1.0 if th_b >= th_a else -1.0
+    turns = abs(th_b - th_a) / (2.0 * math.pi)
+    total = weight = 0.0
+    for j in range(math.ceil(turns - 1e-9)):
+        hi = th_b - sense * 2.0 * math.pi * j
+        lo = hi - sense * 2.0 * math.pi
+        inside = (sense * (thm - lo) >= 0.0) & (sense * (hi - thm) >= 0.0) & (t <= t_end)
+        w = min(1.0, turns - j)
+        total += w * np.ptp(tq_all[inside])
+        weight += w
+    return float(total / weight / abs(tq_all[span].mean()) * 100.0)
 
 
 def starting_torque_nm(signals: pd.DataFrame) -> float:
@@ -221,11 +254,42 @@ def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: 
 SETTLE_TRIES = (1.0, 2.5, 6.0)
 """Multiples of the loaded phase tried in turn until a ripple window has settled."""
 
+RIPPLE_LTE_FACTOR = 1.0 / 3.0
+"""Factor on the chamber pressures' local-error tolerance inside the ripple window.
+
+The ripple is a peak-to-peak of the torque, set by the chamber pressures through the
+port transitions: at the run's tolerance (``SolverSettings.lte_pressure_chamber``, 0.3
+bar) halving the step and tolerances moves it by 0.4 %, at a third of it by 0.1 %. The
+tighter tolerance is spent only where the CTQ is taken (a fifth more steps over half a
+second), not over the whole run."""
+
+
+def ripple_settings(settings: SolverSettings | None) -> SolverSettings:
+    """``settings`` with the chamber tolerance of the ripple window (RIPPLE_LTE_FACTOR)."""
+    s = settings or SolverSettings()
+    return dataclasses.replace(s, lte_pressure_chamber=s.lte_pressure_chamber
+                               * RIPPLE_LTE_FACTOR)
+
+
+def run_with_ripple_window(params: Params, scenario, settings=None):
+    """Run ``scenario`` with the ripple window (``meta['ripple_window']``) integrated at
+    the ripple's tolerance (``ripple_settings``) and the rest at ``settings``."""
+    a, b = scenario.meta["ripple_window"]
+    # the first revolution of the ripple may begin one motor revolution before the window
+    rev_s = 2.0 * math.pi / max(abs(scenario.initial_motor_speed_rpm) * RPM, 1.0)
+    a = max(a - 1.2 * rev_s, 0.5 * a)
+    res = simulate(params, dataclasses.replace(scenario, t_end=a), settings)
+    res = extend(res, dataclasses.replace(scenario, t_end=b), ripple_settings(settings))
+    if scenario.t_end > b + 1e-12:
+        res = extend(res, scenario, settings or SolverSettings())
+    return res
+
 NEUTRAL_WINDOW_GROWTH = 2.5
 """Factor by which a neutral window that has not settled is lengthened."""
 
 
-def settled_neutral(params: Params, direction: int, settings=None, strict: bool = True):
+def settled_neutral(params: Params, direction: int, settings=None, strict: bool = True,
+                    ripple: bool = False):
     """Neutral pressure [psi] of one direction, the run lengthened until it has settled.
 
     Returns (value, settled, result). The neutral phase holds NEUTRAL_SETTLE_S and twice
@@ -233,12 +297,15 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
     motor creeps by less than a pitch in it (to one pitch at the measured creep speed)
     or while doubling the window moves the value by more than SETTLE_TOL (by
     NEUTRAL_WINDOW_GROWTH), up to MAX_NEUTRAL_WINDOW_S; a run that never settles raises
-    ``NotSettledError`` (``strict``) or comes back flagged.
+    ``NotSettledError`` (``strict``) or comes back flagged. With ``ripple`` the ripple
+    window of the loaded phase is integrated at the ripple's tolerance
+    (``run_with_ripple_window``), so that the result also gives the torque ripple.
     """
     name = "neutral_pressure_fn_psi" if direction > 0 else "neutral_pressure_rn_psi"
     window = S.NEUTRAL_WINDOW_S
     sc = S.to_neutral(params, direction, window)
-    res = simulate(params, sc, settings)
+    res = (run_with_ripple_window(params, sc, settings) if ripple
+           else simulate(params, sc, settings))
     while True:
         a, b = sc.meta["neutral_window"]
         try:
@@ -268,7 +335,7 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
     for mult in SETTLE_TRIES[1:]:
         sc = S.ripple(params, loaded_s=S.LOADED_END_S * mult,
                       window_s=S.RIPPLE_WINDOW_S * mult)
-        res = simulate(params, sc, settings)
+        res = run_with_ripple_window(params, sc, settings)
         a, b = sc.meta["ripple_window"]
         value, ok = settled_value(torque_ripple_pct, res.signals, a, b, "torque_ripple_pct",
                                   strict=False)
@@ -302,7 +369,7 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     t0 = time.perf_counter()
     out: dict = {}
     flags: dict = {}
-    fn_v, fn_ok, fn_res = settled_neutral(params, 1, settings, strict)
+    fn_v, fn_ok, fn_res = settled_neutral(params, 1, settings, strict, ripple=True)
     out["neutral_pressure_fn_psi"], flags["neutral_pressure_fn_psi"] = fn_v, fn_ok
     a, b = fn_res.scenario.meta["ripple_window"]
     rip, ok = settled_value(torque_ripple_pct, fn_res.signals, a, b, "torque_ripple_pct",

@@ -38,9 +38,10 @@ class SolverSettings:
     multiplies every numerical smoothing scale of the model (``smooth.SMOOTHING``): a
     well-posed CTQ does not move when it is halved or doubled (MODEL.md 6).
 
-    ``lte_pressure_chamber`` (0.1 bar) resolves the chamber pressures through the port
+    ``lte_pressure_chamber`` (0.3 bar) resolves the chamber pressures through the port
     transitions well enough for the torque ripple, a peak-to-peak: halving the step and
-    every tolerance moves the nominal ripple by 0.09 % (0.45 % at 0.5 bar).
+    every tolerance moves the nominal ripple by 0.3 % (0.1 % at 0.1 bar, which costs a
+    fifth more steps of a loaded run; 0.5 bar, the earlier value, 0.45 %).
     """
 
     dt: float = 5e-5
@@ -54,7 +55,7 @@ class SolverSettings:
     atol_angle: float = 1e-9
     lte_rtol: float = 3e-4
     lte_pressure_line: float = 5e3
-    lte_pressure_chamber: float = 1e4
+    lte_pressure_chamber: float = 3e4
     lte_position: float = 1e-6
     lte_velocity: float = 1e-3
     lte_speed: float = 1e-2
@@ -245,18 +246,19 @@ def simulate(params: Params, scenario, settings: SolverSettings | None = None,
                   states=y_out, settings=settings)
 
 
-def extend(result: Result, scenario) -> Result:
+def extend(result: Result, scenario, settings: SolverSettings | None = None) -> Result:
     """Continue ``result`` to the end of ``scenario``: the same run made longer.
 
     ``scenario`` must have the inputs of ``result.scenario`` and a later ``t_end`` (for
     instance a neutral phase held longer). The integration restarts from the last state
     (its first step is BDF1, as at any start), so the signals up to the old end are kept
-    as they were and the new ones follow; solver statistics add up.
+    as they were and the new ones follow; solver statistics add up. ``settings`` (default
+    the run's own) apply to the new part and become the result's.
     """
     old = result.scenario
     if scenario.t_end <= old.t_end:
         raise ValueError(f"extend: t_end {scenario.t_end:g} s is not beyond {old.t_end:g} s")
-    settings = result.settings or SolverSettings()
+    settings = settings or result.settings or SolverSettings()
     table = scenario.inputs.table()
     t_all = scenario.output_times()
     t_out = t_all[t_all > old.t_end + 1e-12]

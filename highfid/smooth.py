@@ -39,7 +39,7 @@ class SmoothingScales:
     of them, and ``SolverSettings.smoothing`` passes such a factor to a run.
     """
 
-    port_edge_rad: float = 0.125 * math.pi / 180.0
+    port_edge_rad: float = 0.25 * math.pi / 180.0
     """Valve-plate port and notch edges, angle of rotation [rad] (``valve_plate``)."""
     motor_speed_rad_s: float = 1e-6
     """|omega| and sign(omega) of the motor friction [rad/s] (``friction``). Far below
