@@ -196,14 +196,14 @@ def ceiling_by_ctq(rows: list[Repeatability]) -> dict:
 
 
 def format_summary(rows: list[Repeatability], tighten: float) -> str:
-    head = (f"{'perturbation':<34} {'ctq':<24} {'pairs':>5} {'mean shift':>10} "
+    head = (f"{'perturbation':<44} {'ctq':<24} {'pairs':>5} {'mean shift':>10} "
             f"{'noise sd':>9} {'data sd':>8} {'max |diff|':>10} "
             + " ".join(f"{'<=' + format(w, 'g'):>6}" for w in WITHIN) + f" {'R^2 ceiling':>11}")
     lines = [head, "-" * len(head)]
     for r in rows:
         what = PERTURBATIONS.get(r.perturbation, r.perturbation).replace("F", f"{tighten:g}")
         cells = " ".join(f"{100 * r.within.get(w, math.nan):>5.0f}%" for w in WITHIN)
-        lines.append(f"{what:<34} {r.ctq:<24} {r.n_pairs:>5d} {r.mean_shift:>10.3g} "
+        lines.append(f"{what:<44} {r.ctq:<24} {r.n_pairs:>5d} {r.mean_shift:>10.3g} "
                      f"{r.noise_sd:>9.3g} {r.data_sd:>8.3g} {r.worst:>10.3g} {cells} "
                      f"{r.r2_ceiling:>11.5f}")
     return "\n".join(lines)

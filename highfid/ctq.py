@@ -252,7 +252,7 @@ def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: 
 
 
 SETTLE_TRIES = (1.0, 2.5, 6.0)
-"""Multiples of the loaded phase tried in turn until a ripple window has settled."""
+"""Multiples of the ripple window tried in turn until it has settled."""
 
 RIPPLE_LTE_FACTOR = 1.0 / 3.0
 """Factor on the chamber pressures' local-error tolerance inside the ripple window.
@@ -260,8 +260,8 @@ RIPPLE_LTE_FACTOR = 1.0 / 3.0
 The ripple is a peak-to-peak of the torque, set by the chamber pressures through the
 port transitions: at the run's tolerance (``SolverSettings.lte_pressure_chamber``, 0.3
 bar) halving the step and tolerances moves it by 0.4 %, at a third of it by 0.1 %. The
-tighter tolerance is spent only where the CTQ is taken (a fifth more steps over half a
-second), not over the whole run."""
+tighter tolerance is spent only where the CTQ is taken (a fifth more steps over the
+window), not over the whole run."""
 
 
 def ripple_settings(settings: SolverSettings | None) -> SolverSettings:
@@ -302,8 +302,9 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
     (``run_with_ripple_window``), so that the result also gives the torque ripple.
     """
     name = "neutral_pressure_fn_psi" if direction > 0 else "neutral_pressure_rn_psi"
+    loaded = S.RIPPLE_LOADED_S if ripple else S.LOADED_END_S
     window = S.NEUTRAL_WINDOW_S
-    sc = S.to_neutral(params, direction, window)
+    sc = S.to_neutral(params, direction, window, loaded)
     res = (run_with_ripple_window(params, sc, settings) if ripple
            else simulate(params, sc, settings))
     while True:
@@ -323,7 +324,7 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
                 raise NotSettledError(f"{why} (longest window {MAX_NEUTRAL_WINDOW_S:g} s)")
             return value, False, res
         window = min(grow, MAX_NEUTRAL_WINDOW_S)
-        sc = S.to_neutral(params, direction, window)
+        sc = S.to_neutral(params, direction, window, loaded)
         res = extend(res, sc)
 
 
@@ -333,8 +334,7 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
     a beat of pump and motor ripple that a short window averages poorly. Run and window
     grow together (SETTLE_TRIES). Returns (value, settled)."""
     for mult in SETTLE_TRIES[1:]:
-        sc = S.ripple(params, loaded_s=S.LOADED_END_S * mult,
-                      window_s=S.RIPPLE_WINDOW_S * mult)
+        sc = S.ripple(params, window_s=S.RIPPLE_WINDOW_S * mult)
         res = run_with_ripple_window(params, sc, settings)
         a, b = sc.meta["ripple_window"]
         value, ok = settled_value(torque_ripple_pct, res.signals, a, b, "torque_ripple_pct",
@@ -342,8 +342,8 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
         if ok:
             return value, ok
     if strict:
-        raise NotSettledError(f"torque_ripple_pct has not settled after a "
-                              f"{S.LOADED_END_S * SETTLE_TRIES[-1]:.1f} s loaded run")
+        raise NotSettledError(f"torque_ripple_pct has not settled over a "
+                              f"{S.RIPPLE_WINDOW_S * SETTLE_TRIES[-1]:.1f} s window")
     return value, ok
 
 

@@ -97,9 +97,18 @@ pressure, and damps the line/flywheel resonance (damping ratio ~0.5 at nominal v
 so that a loaded window settles within a few tenths of a second."""
 
 LOADED_END_S = 1.6
-"""End of the loaded full-stroke phase [s]; the ripple window closes here."""
-RIPPLE_WINDOW_S = 0.5
-"""Ripple window [s] before LOADED_END_S (whole motor revolutions are taken inside)."""
+"""End of the loaded full-stroke phase [s] of a neutral-pressure run (the neutral
+equilibrium forgets it; the line/flywheel transient of the start has decayed)."""
+RIPPLE_WINDOW_S = 2.0
+"""Ripple window [s] at the end of a loaded phase (whole motor revolutions inside). The
+peak-to-peak of single revolutions swings with the beat of the pump's and the motor's
+ripple (a few tenths of a second, ``ctq.BEAT_PERIOD_RAD``): over 0.5 s the window's
+value moves by up to 4 % with where it cuts the beat, over 2 s by 0.2 %."""
+RIPPLE_SETTLE_S = 0.6
+"""Time [s] of the loaded phase before the doubled ripple window opens."""
+RIPPLE_LOADED_S = RIPPLE_SETTLE_S + 2.0 * RIPPLE_WINDOW_S
+"""Loaded phase [s] of a run that gives the torque ripple (the forward-to-neutral CTQ
+run): the settling guard compares the window with the doubled one."""
 DESTROKE_S = 0.2
 """Duration [s] of the ramp of current, load and dyno speed to zero."""
 NEUTRAL_SETTLE_S = 2.0
@@ -119,12 +128,14 @@ def _matched_motor_speed_rpm(prm: Params) -> float:
     return prm.pump_speed_rpm * prm.pump_displacement / prm.motor_displacement
 
 
-def to_neutral(prm: Params, direction: int, window_s: float = None) -> Scenario:
+def to_neutral(prm: Params, direction: int, window_s: float = None,
+               loaded_s: float = None) -> Scenario:
     """Full stroke under load, then currents and load to zero (MODEL.md 4, paper 4).
 
     direction +1: forward to neutral (side 1 high); -1: reverse to neutral. The run starts
     at the loaded operating point (swash at full stroke, motor at the flow-matched speed,
-    high side at ``load_pressure_psi``); the dynamometer holds it for LOADED_END_S, then
+    high side at ``load_pressure_psi``); the dynamometer holds it for ``loaded_s``
+    (default LOADED_END_S; the ripple window is its last RIPPLE_WINDOW_S), then
     the solenoid current, the load torque and the dyno gain ramp to zero over
     DESTROKE_S, and the loop settles at neutral with the motor free on its flywheel
     against its own friction (the flywheel is braked hydrostatically on the way). The
@@ -141,7 +152,7 @@ def to_neutral(prm: Params, direction: int, window_s: float = None) -> Scenario:
     dp = prm.load_pressure_psi * PSI
     n_m = _matched_motor_speed_rpm(prm) * direction
     t_load = load_torque_for_pressure(prm, dp, n_m * RPM) * direction
-    t1 = LOADED_END_S
+    t1 = LOADED_END_S if loaded_s is None else loaded_s
     t2 = t1 + DESTROKE_S
     t_end = t2 + NEUTRAL_SETTLE_S + 2.0 * window_s
     i_cmd = Profile.points((0.0, prm.stroke_current), (t1, prm.stroke_current), (t2, 0.0))
@@ -158,14 +169,15 @@ def to_neutral(prm: Params, direction: int, window_s: float = None) -> Scenario:
                     initial_side_dp=dp * direction,
                     description=f"{'forward' if direction > 0 else 'reverse'} full stroke at "
                     f"{prm.load_pressure_psi:g} psi, {prm.pump_speed_rpm:g} rpm, then to neutral",
-                    meta=dict(ripple_window=(t1 - RIPPLE_WINDOW_S, t1),
+                    meta=dict(ripple_window=(max(t1 - RIPPLE_WINDOW_S, 0.5 * t1), t1),
                               neutral_window=(t_end - window_s, t_end),
                               neutral_start=t2, loaded_end=t1))
 
 
 def forward_to_neutral(prm: Params) -> Scenario:
-    """Forward full stroke at the load pressure, then to neutral (``to_neutral``)."""
-    return to_neutral(prm, 1)
+    """Forward full stroke at the load pressure, then to neutral (``to_neutral``); its
+    loaded phase (RIPPLE_LOADED_S) also gives the torque ripple."""
+    return to_neutral(prm, 1, loaded_s=RIPPLE_LOADED_S)
 
 
 def reverse_to_neutral(prm: Params) -> Scenario:
@@ -186,11 +198,11 @@ def start_from_rest(prm: Params) -> Scenario:
 
 
 def ripple(prm: Params, loaded_s: float = None, window_s: float = None) -> Scenario:
-    """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``),
-    held for ``loaded_s`` (default LOADED_END_S); the ripple window (default
-    RIPPLE_WINDOW_S) closes at its end."""
-    loaded_s = LOADED_END_S if loaded_s is None else loaded_s
+    """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``);
+    the ripple window (default RIPPLE_WINDOW_S) closes at its end, held for ``loaded_s``
+    (default RIPPLE_SETTLE_S plus twice the window)."""
     window_s = RIPPLE_WINDOW_S if window_s is None else window_s
+    loaded_s = RIPPLE_SETTLE_S + 2.0 * window_s if loaded_s is None else loaded_s
     full = forward_to_neutral(prm)
     held = Inputs(forward_current=Profile.constant(prm.stroke_current),
                   load_torque=Profile.constant(full.inputs.load_torque(0.0)),
