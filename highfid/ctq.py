@@ -173,13 +173,15 @@ def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float) ->
     return hann_mean(t, dp, t_start, t_end) * 1e5 / PSI
 
 
-BEAT_PERIOD_RAD = math.pi / Z_PISTONS
+BEAT_PERIOD_RAD = 2.0 * math.pi / Z_PISTONS
 """Period [rad] of the beat of the pump's and the motor's ripple, in the angle the pump
-shaft gains on the motor shaft: both ripple at order 2z of their own shaft (MODEL.md
-6), so the torque pattern of a motor revolution repeats when the pump has gained pi / z.
-The motor runs slower than the pump by its leakage slip (0.5 % at nominal), so a beat
-takes a few tenths of a second, and the peak-to-peak of single revolutions swings by a
-fifth of the ripple over it."""
+shaft gains on the motor shaft. Both ripple at orders z and 2z of their own shaft
+(MODEL.md 6: order z once compressibility matters), so the torque pattern of a motor
+revolution repeats when the pump has gained 2 pi / z. (Measured on a 7 s loaded run at
+1000 rpm: binned by this phase the single revolutions' peak-to-peak scatter by 0.06 N m
+around their pattern, by 0.075 with pi / z and 0.16 unbinned.) The motor runs slower than
+the pump by its leakage slip (about 1 %), so a beat takes half a second to a second,
+and the peak-to-peak of single revolutions swings by a tenth of the ripple over it."""
 
 
 def torque_ripple_pct(signals: pd.DataFrame, t_start: float, t_end: float) -> float:

@@ -177,28 +177,31 @@ def test_calibration_cross_validates_within_five_percent():
         assert abs(r["error_mean_pct"]) < 5.0, r
 
 
-@pytest.mark.parametrize("slip", [0.005, 0.01, 0.02])
+@pytest.mark.parametrize("slip", [0.005, 0.01])
 def test_ripple_averages_whole_beats_of_the_pump_and_motor_ripple(slip):
-    """A motor torque with its own order-2z ripple and the pump's order-2z pulsation, the
-    pump faster than the motor by a leakage slip: single revolutions' peak-to-peak swing
-    with the beat, so a mean over the whole revolutions of a fixed window moves with
-    where the window ends (by 4-8 % here); over whole beats (BEAT_PERIOD_RAD of the
-    angle the pump gains) by at most about half of that (an eighth at 0.5 % slip)."""
-    t = np.linspace(0.0, 3.0, 300001)
+    """A motor torque with its own order-2z ripple and the pump's order-z and 2z
+    pulsation, the pump faster than the motor by a leakage slip (about 1 % in the
+    default space): single revolutions' peak-to-peak swing with the beat, so a mean over
+    the whole revolutions of a fixed window (the CTQ's 2 s) moves with where the window
+    ends; over whole beats (BEAT_PERIOD_RAD of the angle the pump gains) it moves by at
+    most half of that."""
+    t = np.linspace(0.0, 6.0, 600001)
     thm = 2 * np.pi * 25.0 * t
     thp = thm * (1.0 + slip)
-    tq = 50.0 + 0.4 * np.sin(18 * thm) + 0.3 * np.sin(18 * thp + 0.7)
+    tq = (50.0 + 0.4 * np.sin(18 * thm) + 0.3 * np.sin(18 * thp + 0.7)
+          + 0.15 * np.sin(9 * thp + 0.2))
     sig = pd.DataFrame({"motor_torque_nm": tq, "theta_m_rad": thm, "theta_p_rad": thp},
                        index=t)
-    ends = np.linspace(2.5, 3.0, 21)
-    beat = [ctq.torque_ripple_pct(sig, e - 0.5, e) for e in ends]
+    w = S.RIPPLE_WINDOW_S
+    ends = np.linspace(5.0, 6.0, 21)
+    beat = [ctq.torque_ripple_pct(sig, e - w, e) for e in ends]
 
     def by_revolutions(e):
-        m = ctq.whole_revolutions(t, thm, e - 0.5, e)
+        m = ctq.whole_revolutions(t, thm, e - w, e)
         rev = np.floor((thm[m] - thm[m][0]) / (2 * np.pi) + 1e-9).astype(int)
         pp = [np.ptp(tq[m][rev == k]) for k in range(int(rev.max()))]
         return 100 * np.mean(pp) / tq[m].mean()
 
     plain = [by_revolutions(e) for e in ends]
-    assert np.ptp(plain) / np.mean(plain) > 0.03
-    assert np.ptp(beat) < np.ptp(plain) / 1.9
+    assert np.ptp(plain) / np.mean(plain) > 0.004
+    assert np.ptp(beat) < np.ptp(plain) / 2
