@@ -79,8 +79,14 @@ def run(args) -> int:
         rom = model if name == "rom" else getattr(model, "rom_", None)
         if rom is not None:
             for group, rep in rom.fit_report_.items():
-                coefs = ", ".join(f"{k} = {v:.4g}" for k, v in rep["coefficients"].items())
+                ci = rep.get("ci95", {})
+                coefs = ", ".join(
+                    f"{k} = {v:.4g}" + (f" [{ci[k][0]:.4g}, {ci[k][1]:.4g}]" if k in ci else "")
+                    for k, v in rep["coefficients"].items())
                 print(f"        {group:<8} {coefs}   (rms scaled residual "
                       f"{rep['rms_scaled_residual_unfitted']:.3f} -> "
                       f"{rep['rms_scaled_residual_fitted']:.3f})")
+                for k in rep.get("at_bound", []):
+                    print(f"        WARNING: {k} ended at its bound: the data want a value "
+                          "outside its physical range")
     return 0

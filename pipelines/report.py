@@ -79,6 +79,10 @@ def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     rows = [[r.model, r.ctq, UNITS.get(r.ctq, ""), fmt(int(r.n)), fmt(r.r2, "r2"),
              fmt(r.rmse), fmt(r.mae), fmt(r.max_error), fmt(r.nrmse)]
             for r in t.itertuples()]
+    if "coverage95" in t and np.isfinite(t["coverage95"].to_numpy(float)).any():
+        headers.append("95% band coverage")
+        for row, v in zip(rows, t["coverage95"]):
+            row.append(fmt(v, "r2") if np.isfinite(v) else "-")
     if "r2_ceiling" in t:    # hst report --repeat: the R^2 the label noise allows
         headers.append("R^2 ceiling")
         for row, v in zip(rows, t["r2_ceiling"]):
@@ -335,7 +339,27 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
     out.append(("Speed", "Prediction time of each model, and its speed-up over one "
                 "full-model evaluation of a design (the data set's mean wall time).",
                 timing_rows(ev.timing)))
+    coef = coefficient_rows(ev.models)
+    if coef[1]:
+        out.append(("Reduced model: fitted coefficients",
+                    "The reduced model's physical coefficients (each group fitted by least "
+                    "squares to its CTQs on the training designs), with 95 % intervals from "
+                    "the least-squares Jacobian. A coefficient at its bound means the data "
+                    "want a value the physics range excludes: the reduced model's "
+                    "structure, not its coefficient, is then what is missing.", coef))
     return out
+
+
+def coefficient_rows(models: dict) -> tuple[list[str], list[list[str]]]:
+    headers = ["model", "group", "coefficient", "value", "95 % interval", "at bound"]
+    rows = []
+    for name, m in models.items():
+        for group, rep in (m.get("rom_fit") or {}).items():
+            for k, v in rep["coefficients"].items():
+                lo, hi = rep.get("ci95", {}).get(k, (float("nan"), float("nan")))
+                rows.append([name, group, k, fmt(v), f"[{fmt(lo)}, {fmt(hi)}]",
+                             "WARNING: yes" if k in rep.get("at_bound", []) else "no"])
+    return headers, rows
 
 
 def _provenance_lines(ev) -> list[str]:

@@ -96,15 +96,16 @@ def score_frame(model_name: str, Y: pd.DataFrame, P: pd.DataFrame) -> pd.DataFra
     """Rows (model, ctq, n, r2, rmse, mae, max_error, nrmse) of predictions P against Y.
 
     ``nrmse`` is the RMSE over the standard deviation of the CTQ over these designs."""
-    from surrogate.metrics import max_error, r2_score, rmse
+    from surrogate.metrics import coverage, max_error, r2_score, rmse
     rows = []
     for c in ctqs():
         y, p = Y[c].to_numpy(float), P[c].to_numpy(float)
         sd = float(np.std(y))
         e = rmse(y, p)
+        cov = coverage(y, p, P[f"{c}_std"]) if f"{c}_std" in P else float("nan")
         rows.append({"model": model_name, "ctq": c, "n": len(y), "r2": r2_score(y, p),
                      "rmse": e, "mae": mae(y, p), "max_error": max_error(y, p),
-                     "nrmse": e / sd if sd > 0 else float("nan")})
+                     "nrmse": e / sd if sd > 0 else float("nan"), "coverage95": cov})
     return pd.DataFrame(rows)
 
 
@@ -304,13 +305,36 @@ def _log_training_inputs(name: str, cfg_or_split, data: Data, run) -> None:
                          name=f"{os.path.basename(os.path.normpath(data.ds.path))}-heldout")
 
 
+def rom_fit_report(model) -> dict | None:
+    """The fitted coefficients of a reduced model (itself, or the prior of a hybrid):
+    group -> {coefficients, stderr, ci95, at_bound, ...}; None for other models."""
+    rom = model if getattr(model, "name", "") == "rom" else getattr(model, "rom_", None)
+    return getattr(rom, "fit_report_", None) if rom is not None else None
+
+
+def rom_coefficient_metrics(report: dict | None) -> dict[str, float]:
+    """MLflow metrics of a reduced model's fit: rom.<k>, rom.<k>.ci95_lo / _hi, at_bound."""
+    out = {}
+    for rep in (report or {}).values():
+        for k, v in rep["coefficients"].items():
+            out[f"rom.{k}"] = float(v)
+            lo, hi = rep.get("ci95", {}).get(k, (float("nan"), float("nan")))
+            out[f"rom.{k}.ci95_lo"], out[f"rom.{k}.ci95_hi"] = float(lo), float(hi)
+            out[f"rom.{k}.at_bound"] = float(k in rep.get("at_bound", []))
+    return {k: v for k, v in out.items() if np.isfinite(v)}
+
+
 def log_trained(t: Trained, data: Data) -> None:
-    """Hyper-parameters, fit time and the pyfunc model into the active run."""
+    """Hyper-parameters, fit time, the reduced model's coefficients and the pyfunc model
+    into the active run."""
     import mlflow
     from . import tracking
     mlflow.log_params({"class": type(t.model).__name__,
                        **tracking.flat_params("hp.", t.model.get_params())})
     mlflow.log_metric("fit_s", t.fit_s)
+    coefs = rom_coefficient_metrics(rom_fit_report(t.model))
+    if coefs:
+        mlflow.log_metrics(coefs)
     info = tracking.log_pyfunc(t.model, t.dir, data.test.X.iloc[:2])
     t.run_id = mlflow.active_run().info.run_id
     t.model_uri = info.model_uri
@@ -455,7 +479,8 @@ def evaluate_models(trained: dict[str, Trained], data: Data,
                   pd.DataFrame(columns=["model", "n_train", "ctq", "r2", "rmse"])),
         models={n: {"class": type(t.model).__name__, "params": t.model.get_params(),
                     "dir": t.dir, "run_id": t.run_id, "model_uri": t.model_uri,
-                    "version": None, "champion": False}
+                    "version": None, "champion": False,
+                    "rom_fit": rom_fit_report(t.model)}
                 for n, t in trained.items()},
         commit=git_info())
 
@@ -466,8 +491,9 @@ def model_metrics(ev: Evaluation, name: str) -> dict[str, float]:
     out: dict[str, float] = {}
     mt = ev.metrics[ev.metrics.model == name]
     for _, r in mt.iterrows():
-        for k in ("r2", "rmse", "mae", "max_error", "nrmse"):
-            out[f"heldout.{r.ctq}.{k}"] = float(r[k])
+        for k in ("r2", "rmse", "mae", "max_error", "nrmse", "coverage95"):
+            if k in r:
+                out[f"heldout.{r.ctq}.{k}"] = float(r[k])
     out[tracking.SCORE] = mean_nrmse(mt)
     out["heldout.mean_r2"] = float(mt["r2"].mean())
     for _, r in ev.table4[ev.table4.model == name].iterrows():

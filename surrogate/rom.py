@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 
 import numpy as np
 from numba import njit
@@ -393,6 +394,32 @@ def torque_ripple(p, q, coef) -> np.ndarray:
     return 100.0 * (motor + coef["k_line"] * line)
 
 
+Z95 = 1.959963984540054
+"""Half-width of a two-sided 95 % normal interval, in standard errors."""
+
+
+def coefficient_stderr(jac: np.ndarray, residuals: np.ndarray) -> np.ndarray:
+    """Standard errors of least-squares coefficients from the Jacobian at the solution:
+    cov = s^2 (J^T J)^-1 with s^2 = |r|^2 / (m - n) (Gauss-Newton; a pseudo-inverse for
+    a coefficient the data do not determine, which then gets an infinite error).
+
+    >>> J = np.array([[1.0], [1.0], [1.0], [1.0]])
+    >>> round(float(coefficient_stderr(J, np.array([1.0, -1.0, 1.0, -1.0]))[0]), 4)
+    0.5774
+    """
+    m, n = jac.shape
+    s2 = float(residuals @ residuals) / max(m - n, 1)
+    jtj = jac.T @ jac
+    out = np.full(n, np.inf)
+    if not np.all(np.isfinite(jtj)):
+        return out
+    u, sv, _ = np.linalg.svd(jtj)
+    ok = sv > sv.max() * 1e-12 if sv.size and sv.max() > 0 else np.zeros(n, bool)
+    if ok.all():
+        out = np.sqrt(np.clip(np.diag(np.linalg.inv(jtj)) * s2, 0.0, None))
+    return out
+
+
 class MeanValueROM(Surrogate):
     """Mean-value reduced model with a handful of fitted physical coefficients.
 
@@ -448,8 +475,19 @@ class MeanValueROM(Surrogate):
                 start = min(grid, key=lambda th: float(np.sum(resid(th) ** 2)))
                 sol = least_squares(resid, start, bounds=(lo, hi), diff_step=1e-3, x_scale=1.0)
                 coef.update(zip(names, (float(v) for v in sol.x)))
+                se = coefficient_stderr(sol.jac, sol.fun)
+                at_bound = [k for k, a in zip(names, sol.active_mask) if a != 0]
+                for k in at_bound:
+                    warnings.warn(f"ROM coefficient {k} ({group}) = {coef[k]:.4g} ended at its "
+                                  f"bound [{COEFFICIENTS[k][1]:g}, {COEFFICIENTS[k][2]:g}]: "
+                                  "the data want a value the physics range excludes",
+                                  RuntimeWarning, stacklevel=2)
                 self.fit_report_[group] = {
                     "coefficients": {k: coef[k] for k in names},
+                    "stderr": {k: float(e) for k, e in zip(names, se)},
+                    "ci95": {k: [coef[k] - Z95 * float(e), coef[k] + Z95 * float(e)]
+                             for k, e in zip(names, se)},
+                    "at_bound": at_bound,
                     "rms_scaled_residual_unfitted": float(np.sqrt(np.mean(r0 ** 2))),
                     "rms_scaled_residual_fitted": float(np.sqrt(np.mean(sol.fun ** 2))),
                     "nfev": int(sol.nfev)}
