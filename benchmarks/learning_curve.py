@@ -1,7 +1,7 @@
 """Held-out error against training-set size for every model, with a plot.
 
     python benchmarks/learning_curve.py --dataset DIR [--models rom,mlp,gp,hybrid]
-        [--fractions 0.25,0.5,0.75,1] [--out out/learning_curve]
+        [--sizes 100,200,400,800 | --fractions 0.25,0.5,0.75,1] [--out out/learning_curve]
 
 The held-out 20% is the split of ``hst train`` (``surrogate.data.split_mask``, seed 0);
 the training subsets are nested (the first k training designs in a second hash order),
@@ -21,7 +21,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", default=os.environ.get("HST_DATASET"))
     ap.add_argument("--models", default="rom,mlp,gp,hybrid")
-    ap.add_argument("--fractions", default="0.25,0.5,0.75,1")
+    ap.add_argument("--fractions", default="0.25,0.5,0.75,1",
+                    help="training-set sizes as fractions of the training designs")
+    ap.add_argument("--sizes", default=None,
+                    help="training-set sizes in designs, e.g. 100,200,400,800 (instead of "
+                    "--fractions; a size above the training designs is dropped)")
     ap.add_argument("--test-fraction", type=float, default=0.2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out/learning_curve")
@@ -42,12 +46,14 @@ def main(argv=None):
     test_mask = split_mask(ds.sample_id, args.test_fraction, seed=0)
     train, test = ds.subset(~test_mask), ds.subset(test_mask)
     order = hash_order(train.sample_id, seed=1)
-    fractions = [float(f) for f in args.fractions.split(",")]
+    if args.sizes:
+        sizes = [int(s) for s in args.sizes.split(",") if int(s) <= len(order)]
+    else:
+        sizes = [max(int(round(float(f) * len(order))), 8) for f in args.fractions.split(",")]
     names = args.models.split(",")
     rows = []
-    jobs = [(f, n) for f in fractions for n in names]
-    for frac, name in tqdm(jobs, desc="learning curve", unit="fit"):
-        k = max(int(round(frac * len(order))), 8)
+    jobs = [(k, n) for k in sizes for n in names]
+    for k, name in tqdm(jobs, desc="learning curve", unit="fit"):
         sub = train.subset(np.isin(np.arange(len(order)), order[:k]))
         model = make_model(name, **({"random_state": args.seed} if name != "rom" else {}))
         model.fit(sub.X, sub.Y, space=ds.space)
