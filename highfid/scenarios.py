@@ -121,6 +121,9 @@ window after NEUTRAL_SETTLE_S (the settling guard compares the window with the d
 one). ``ctq`` lengthens it to whole cycles of a slowly creeping motor."""
 START_RUN_S = 0.8
 """Length [s] of the start-from-rest run."""
+STROKE_STEP_S = (0.02, 0.03)
+"""The start's forward current ramps from zero to the stroke current between these times
+[s] (a step over 10 ms)."""
 
 
 def _matched_motor_speed_rpm(prm: Params) -> float:
@@ -191,7 +194,7 @@ def start_from_rest(prm: Params) -> Scenario:
     The forward current steps (over 10 ms) to ``stroke_current`` at 20 ms; the high side
     rises until the motor breaks away and accelerates the flywheel (paper figures 15-16).
     """
-    i = Profile.points((0.0, 0.0), (0.02, 0.0), (0.03, prm.stroke_current))
+    i = Profile.points((0.0, 0.0), (STROKE_STEP_S[0], 0.0), (STROKE_STEP_S[1], prm.stroke_current))
     inputs = Inputs(forward_current=i, pump_speed_rpm=Profile.constant(prm.pump_speed_rpm))
     return Scenario("start", inputs, t_end=START_RUN_S, output_dt=2e-4,
                     description="start from rest: pump strokes to full, motor on its flywheel")

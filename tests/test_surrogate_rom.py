@@ -113,8 +113,14 @@ def test_rom_is_over_1000_times_faster_than_two_seconds_per_design():
 
 
 def test_surrogate_does_not_import_the_simulator():
-    """Only highfid.params and highfid.ctq.CTQ_NAMES may be imported (STYLE.md)."""
+    """The surrogates know data frames, not the simulator (STYLE.md): they may import the
+    simulator's parameters, component laws and constants (issue 8: the reduced model uses
+    the same laws, imported, not copied), never the model that runs them."""
     import ast
+    allowed = {"highfid.params": None, "highfid.fluid": {"bulk_modulus"},
+               "highfid.smooth": {"SMOOTHING"},
+               "highfid.scenarios": {"START_RUN_S", "STROKE_STEP_S"},
+               "highfid.ctq": {"CTQ_NAMES"}}
     src = pathlib.Path(RM.__file__).parent
     for f in src.glob("*.py"):
         for node in ast.walk(ast.parse(f.read_text())):
@@ -124,6 +130,6 @@ def test_surrogate_does_not_import_the_simulator():
                         f"{f.name} imports {a.name}"
             elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("highfid"):
                 names = {a.name for a in node.names}
-                ok = node.module == "highfid.params" or \
-                    (node.module == "highfid.ctq" and names == {"CTQ_NAMES"})
+                assert node.module in allowed, f"{f.name} imports from {node.module}"
+                ok = allowed[node.module] is None or names <= allowed[node.module]
                 assert ok, f"{f.name} imports {names} from {node.module}"
