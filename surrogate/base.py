@@ -244,6 +244,24 @@ def spans_decades(y: np.ndarray) -> bool:
     return bool(hi / lo >= 10.0)
 
 
+def std_scale(residuals: np.ndarray, std: np.ndarray, floor: float = 1e-12) -> np.ndarray:
+    """Per-output factor s by which a model's std must grow to describe out-of-sample
+    errors: the larger of the root-mean-square of residual / std (the variance scaling
+    that maximises the Gaussian likelihood of the residuals) and the 95 % quantile of
+    |residual| / std over 1.96 (what a band of mean +- 1.96 s std must hold when the
+    errors have heavier tails than a normal law). A raw ensemble spread or a GP's latent
+    variance understates the error of a new design.
+
+    >>> r = np.array([[1.0], [-2.0], [3.0], [-4.0]])
+    >>> round(float(std_scale(r, np.ones((4, 1)))[0]), 3)     # sqrt(30 / 4) > 3.85 / 1.96
+    2.739
+    """
+    z = np.asarray(residuals, float) / np.maximum(np.asarray(std, float), floor)
+    rms = np.sqrt(np.mean(z * z, axis=0))
+    q95 = np.quantile(np.abs(z), 0.95, axis=0) / 1.959963984540054
+    return np.maximum(np.maximum(rms, q95), 1e-6)
+
+
 class TargetTransform:
     """Per-CTQ output transform: log for positive CTQs spanning a decade or more
     (``spans_decades``), then standardisation. ``forward`` / ``inverse`` on (n, k)

@@ -13,7 +13,11 @@ for hyper-parameters that move little).
 Prediction needs no refit and no pickle: the saved state is the fitted kernel's
 hyper-parameters (JSON) and the arrays ``X_train``, ``alpha = K^-1 y`` and the Cholesky
 factor ``L`` of K (``gp.npz``, read with ``allow_pickle=False``):
-mean = k(x, X) alpha, var = k(x, x) - |L^-1 k(X, x)|^2 (the latent function's variance).
+mean = k(x, X) alpha, var = k(x, x) - |L^-1 k(X, x)|^2 + noise (the variance of a new
+label). The reported ``<ctq>_std`` is that std times a per-CTQ factor calibrated on the
+closed-form leave-one-out residuals (Rasmussen & Williams 2006, sec. 5.4.2: r_i =
+alpha_i / [K^-1]_ii, var_i = 1 / [K^-1]_ii), so that mean +- 1.96 std holds 95 % of
+designs the GP did not see (``base.std_scale``).
 """
 from __future__ import annotations
 
@@ -23,7 +27,7 @@ import warnings
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from .base import Surrogate, TargetTransform
+from .base import Surrogate, TargetTransform, std_scale
 
 ARRAYS_FILE = "gp.npz"
 
@@ -107,6 +111,14 @@ class GaussianProcess(Surrogate):
             self.alpha_.append(np.asarray(gpr.alpha_, float))
             self.L_.append(np.asarray(gpr.L_, float))
         self.X_train_ = U
+        # leave-one-out calibration of the predictive std (module docstring)
+        scales = []
+        for k in range(Z.shape[1]):
+            Linv = solve_triangular(self.L_[k], np.eye(n), lower=True, check_finite=False)
+            kinv_diag = np.einsum("ij,ij->j", Linv, Linv)
+            scales.append(float(std_scale((self.alpha_[k] / kinv_diag)[:, None],
+                                          (1.0 / np.sqrt(kinv_diag))[:, None])[0]))
+        self.std_scale_ = np.array(scales)
 
     def _predict(self, X, return_std, chunk: int = 4096):
         if len(X) > chunk:    # bound the memory of k(x, X_train)
@@ -123,8 +135,8 @@ class GaussianProcess(Surrogate):
             Zm[:, k] = Ks @ self.alpha_[k]
             if return_std:
                 V = solve_triangular(self.L_[k], Ks.T, lower=True, check_finite=False)
-                var = hyper["constant"] - np.einsum("ij,ij->j", V, V)
-                Zs[:, k] = np.sqrt(np.maximum(var, 0.0))
+                var = hyper["constant"] - np.einsum("ij,ij->j", V, V) + hyper["noise"]
+                Zs[:, k] = np.sqrt(np.maximum(var, 0.0)) * self.std_scale_[k]
         return self.transform_.inverse(Zm, Zs)
 
     def _save_state(self, path):
@@ -136,6 +148,7 @@ class GaussianProcess(Surrogate):
         return {"kernels": self.kernels_, "transform": self.transform_.to_dict(),
                 "arrays_file": ARRAYS_FILE,
                 "log_marginal_likelihood": self.log_marginal_likelihood_,
+                "std_scale": np.asarray(self.std_scale_).tolist(),
                 "kernel_form": f"C * Matern(nu={self.nu}, anisotropic) + White"}
 
     def _load_state(self, state, path):
@@ -147,3 +160,4 @@ class GaussianProcess(Surrogate):
         self.kernels_ = state["kernels"]
         self.transform_ = TargetTransform.from_dict(state["transform"])
         self.log_marginal_likelihood_ = state.get("log_marginal_likelihood")
+        self.std_scale_ = np.asarray(state.get("std_scale", [1.0] * len(self.kernels_)))

@@ -5,8 +5,10 @@
 * Outputs: the four CTQs, log-transformed where a CTQ is positive and spans a decade or
   more, then standardised (``base.TargetTransform``); one network predicts all four.
 * Ensemble: ``n_members`` networks that differ only in their initialisation seed
-  (Lakshminarayanan et al., NeurIPS 2017); the members' spread is the reported
-  uncertainty (``<ctq>_std``), mapped back to CTQ units by the delta method.
+  (Lakshminarayanan et al., NeurIPS 2017); the members' spread, scaled per CTQ so that
+  mean +- 1.96 std holds 95 % of the validation designs (``base.std_scale``; a raw
+  spread of a few members understates the error), is the reported uncertainty
+  (``<ctq>_std``), mapped back to CTQ units by the delta method.
 * Training: Adam on the mean squared error, full batch, early stopping on a seeded
   validation split of the training designs (each member keeps its best epoch). All
   members train together as one batched tensor program, so a 1000-design set trains in
@@ -24,7 +26,7 @@ import os
 
 import numpy as np
 
-from .base import Surrogate, TargetTransform
+from .base import Surrogate, TargetTransform, std_scale
 
 WEIGHTS_FILE = "weights.pt"
 
@@ -157,6 +159,10 @@ class MLPEnsemble(Surrogate):
             self.val_loss_ = best.tolist()
             self.n_epochs_ = epochs
             self.n_val_ = int(n_val)
+            self.std_scale_ = np.ones(K)
+            if n_val >= 10:   # calibrate the spread on the designs no member trained on
+                out = self._forward_np(U[val]).astype(np.float64)
+                self.std_scale_ = std_scale(out.mean(axis=0) - Z[val], out.std(axis=0))
         finally:
             torch.set_num_threads(old_threads)
 
@@ -188,7 +194,7 @@ class MLPEnsemble(Surrogate):
     def _predict_scaled(self, U: np.ndarray, return_std: bool):
         out = self._forward_np(U).astype(np.float64)
         zmean = out.mean(axis=0)
-        zstd = out.std(axis=0) if return_std else None
+        zstd = out.std(axis=0) * getattr(self, "std_scale_", 1.0) if return_std else None
         return self.transform_.inverse(zmean, zstd)
 
     def _predict(self, X, return_std):
@@ -201,7 +207,8 @@ class MLPEnsemble(Surrogate):
         torch.save(tensors, os.path.join(path, WEIGHTS_FILE))
         return {"transform": self.transform_.to_dict(), "weights_file": WEIGHTS_FILE,
                 "n_weights": len(self.weights_), "val_loss": self.val_loss_,
-                "n_epochs": self.n_epochs_, "n_val": self.n_val_}
+                "n_epochs": self.n_epochs_, "n_val": self.n_val_,
+                "std_scale": np.asarray(self.std_scale_).tolist()}
 
     def _load_state(self, state, path):
         import torch
@@ -212,3 +219,4 @@ class MLPEnsemble(Surrogate):
         self.val_loss_ = state.get("val_loss")
         self.n_epochs_ = state.get("n_epochs")
         self.n_val_ = state.get("n_val")
+        self.std_scale_ = np.asarray(state.get("std_scale", [1.0] * len(self.transform_.log)))

@@ -8,6 +8,7 @@ from surrogate.data import CTQS, DesignSpace, Dim
 from surrogate.gp import GaussianProcess
 from surrogate.metrics import r2_score
 from surrogate.mlp import MLPEnsemble
+from surrogate.registry import make_model
 
 from _surrogate_synth import SPACE, analytic, design
 
@@ -89,3 +90,21 @@ def test_ensemble_spread_grows_away_from_the_data():
     s_near = m.predict(near, return_std=True).filter(like="_std").to_numpy().mean()
     s_far = m.predict(far, return_std=True).filter(like="_std").to_numpy().mean()
     assert s_far > 3 * s_near
+
+
+@pytest.mark.parametrize("name", ["mlp", "gp"])
+def test_the_95_percent_band_covers_about_95_percent_of_new_noisy_designs(name):
+    """Labels with a known noise (sd 0.3 on every CTQ): after calibration (the MLP on
+    its validation designs, the GP on its leave-one-out residuals) mean +- 1.96 std holds
+    90-99 % of 400 designs the model never saw; the uncalibrated spread held far less."""
+    from surrogate.metrics import coverage
+    rng = np.random.default_rng(5)
+    X, Xt = design(200, 1), design(400, 2)
+    noisy = lambda X: analytic(X).assign(**{c: analytic(X)[c] + rng.normal(0, 0.3, len(X))  # noqa: E731
+                                            for c in CTQS[:3]})
+    Y, Yt = noisy(X), noisy(Xt)
+    model = make_model(name, random_state=0).fit(X, Y, space=SPACE)
+    P = model.predict(Xt, return_std=True)
+    for c in CTQS[:3]:
+        cov = coverage(Yt[c], P[c], P[f"{c}_std"])
+        assert 0.90 <= cov <= 0.99, (c, cov)
