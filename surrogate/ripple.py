@@ -1,38 +1,44 @@
-"""Analytic torque ripple of a 9-piston swash-plate motor (MODEL.md 6, paper eq 22-31).
+"""Torque ripple of a 9-piston swash-plate motor fed by a 9-piston pump (MODEL.md 6,
+paper eq 1-8, 22-31).
 
-Three parts, each a closed-form function of the design:
+The piston-resolved simulator is reduced to one chamber per machine and the loop's
+high side:
 
-1. Kinematic ripple. With every chamber at the pressure of its kidney and the pressure
-   switching exactly at the dead centres, the torque of z pistons is a sum of z
-   half-wave-rectified cosines, whose peak-to-peak over mean is (e.g. Ivantysyn &
-   Ivantysynova, Hydrostatic Pumps and Motors, 2001, sec. 2.3)
+1. Port transitions, resolved (``chamber_cycle``). Every piston of a machine sees the
+   same pressure history, shifted by its pitch 2 pi / z. One chamber is carried through
+   a revolution between two kidneys held at the loop pressures, with the simulator's own
+   laws (``highfid.valve_plate.kidney_area`` for the notch and port areas,
+   ``highfid.orifice.orifice_flow``, ``highfid.piston`` for the volume and its rate,
+   ``highfid.fluid.bulk_modulus``): ``V / B dp/dt = Q_A + Q_B - Q_leak - dV/dt``
+   (eq 8), integrated by implicit Euler in the shaft angle. This carries both the
+   compressibility lag of a transition and the throttling of the displacement flow
+   through the notch (which grows with speed and notch length and shortens the torque
+   dips), which a closed-form lag misses.
+2. Motor torque: the sum over the z pistons of A (p_i - p_case) R tan(beta) cos(phi_i)
+   (eq 22, 30-31); for an ideal fluid its peak-to-peak over mean is the kinematic ripple
+   (``kinematic_ripple``).
+3. Line pulsation: the high side's pressure follows the pump's delivered and the
+   motor's drawn flow waveforms (sums over the pistons of the chamber's port flow) as
+   dp_1 = (B / V_side) * integral of (Q - mean Q) dt. The pump turns faster than the motor
+   by its slip, so the pump's part arrives at every phase; the CTQ's per-revolution
+   peak-to-peak is averaged over the relative phase.
 
-       odd z:  (pi / 2z) tan(pi / 4z)          (1.527 % for z = 9, at order 2z)
-       even z: (pi / z) tan(pi / 2z)
-
-2. Compressibility at the port transitions. A chamber of volume V meeting the other
-   kidney through a relief notch whose area grows linearly to A_n over the notch
-   length phi_n (then the full kidney A_k opens over the port width 2c) changes its
-   pressure by the orifice law (eq 3) and mass conservation:
-
-       d u / d theta = -(B / (V omega)) Cd A(theta) sqrt(2 u / rho),   u = |p - p_kidney|
-
-   so sqrt(u(theta)) = sqrt(dp) - (k / 2) I(theta), k = B Cd sqrt(2/rho) / (V omega),
-   I = integral of A. The compression at one dead centre (small V) and the
-   decompression at the other (large V) lag by different angles: the torque loses its
-   symmetry and order z appears (MODEL.md 6).
-3. Line pulsation. Each pump piston that meets the high side at its bottom dead centre
-   draws V_bdc dp / B from it (pre-compression through the notch), z times per pump
-   revolution; with the pump's kinematic flow ripple this makes the high-side pressure,
-   and with it the motor torque, pulse by about (B / V_side) dV.
-
-Everything is vectorised over designs (numpy arrays of shape (n,)).
+Two coefficients are fitted (``surrogate.rom``): the weight of the line pulsation
+(``k_line``: the low side held by the charge circuit, the line's distributed dynamics)
+and a factor on the motor's own ripple (``k_motor``: its coupling to the shaft and the
+kidneys, which this reduction holds at fixed pressure).
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from numba import njit
+
+from highfid.fluid import bulk_modulus
+from highfid.orifice import orifice_flow
+from highfid.piston import chamber_volume, chamber_volume_rate
+from highfid.valve_plate import kidney_area, wrap_pi
 
 Z = 9
 
@@ -49,6 +55,15 @@ def kinematic_ripple(z: int = Z) -> float:
         return math.pi / (2 * z) * math.tan(math.pi / (4 * z))
     return math.pi / z * math.tan(math.pi / (2 * z))
 
+
+# --- closed-form transition lag (the mean swivel moment of ``rom``) ----------------------
+# A chamber of volume V meeting the other kidney through a relief notch whose area grows
+# linearly to A_n over the notch length phi_n (then the kidney A_k opens over the port
+# width 2c) changes its pressure by the orifice law (eq 3) and mass conservation,
+# ignoring the piston's own motion: d u / d theta = -(B / (V omega)) Cd A(theta)
+# sqrt(2 u / rho), u = |p - p_kidney|, so sqrt(u(theta)) = sqrt(dp) - (k / 2) I(theta),
+# k = B Cd sqrt(2/rho) / (V omega), I = integral of A. Good for the mean moment a lag
+# gives; the ripple needs the resolved transition below (``chamber_cycle``).
 
 def notch_area_integral(theta, a_notch, phi_n, a_kidney, half_port):
     """I(theta) = integral of the opening area [m^2 rad] from the notch tip to ``theta``.
@@ -67,7 +82,7 @@ def notch_area_integral(theta, a_notch, phi_n, a_kidney, half_port):
 
 def transition_fraction(theta, k, dp, a_notch, phi_n, a_kidney, half_port):
     """Completed fraction (0..1) of a chamber's pressure step ``dp`` [Pa] at ``theta``
-    [rad] past the notch tip, with k = B Cd sqrt(2/rho) / (V omega) (module docstring)."""
+    [rad] past the notch tip, with k = B Cd sqrt(2/rho) / (V omega) (see above)."""
     root = 1.0 - k * notch_area_integral(theta, a_notch, phi_n, a_kidney, half_port) \
         / (2.0 * np.sqrt(np.maximum(dp, 1.0)))
     root = np.maximum(root, 0.0)
@@ -89,35 +104,182 @@ def transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
                     np.where(t2 <= 2.0 * half_port, phi_n + t2, phi_n + 2.0 * half_port + t3))
 
 
-def motor_torque_waveform(dp, k_comp, k_decomp, start, a_notch, phi_n, a_kidney, half_port,
-                          piston_area=1.0, pitch_radius=1.0, tan_beta=1.0, n_grid: int = 64,
-                          z: int = Z) -> np.ndarray:
-    """Summed piston torque [N m] over one piston pitch, shape (n_designs, n_grid).
+# --- resolved port transitions (one chamber per machine) ----------------------------------
+N_STEPS = 360
+"""Implicit-Euler steps per revolution of ``chamber_cycle`` (1 deg). First order: the
+motor's own ripple at a nominal design is 1.489 % at 360 steps, 1.526 at 720, 1.563 at
+2880, 1.570 at 5760; the 5 % bias is a factor that ``k_motor`` takes up (fitted R^2 on
+the 995 designs of the issue-7 data set 0.959 at 360 and 0.957 at 720 steps), at half
+the cost."""
+N_PHASE = 8
+"""Relative phases of the pump's pulsation averaged over (``beat_ripple``)."""
 
-    dp: high minus low side [Pa]; k_comp / k_decomp: k of the compression (small chamber)
-    and decompression (large chamber) transitions; start: angle [rad] past the dead
-    centre where the notch tip is met (indexing plus lap). Each piston's pressure over
-    the low side is dp * f(psi), psi the angle past the high kidney's start; its torque
-    is A_p R tan(beta) cos(phi) times that (paper eq 30-31, with the product of eq 22).
+# columns of the per-design rows of ``ripple_kernel``
+RIPPLE_FIELDS = ("dp", "p_low", "p_case", "b_liquid", "air_fraction", "cq", "dp_t",
+                 "a_kidney", "half_port", "half_span", "a_notch", "notch_length", "edge",
+                 "b_line", "v_side",
+                 "p_omega", "p_vd", "p_area", "p_r", "p_tan", "p_idx", "p_gl",
+                 "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl")
+
+
+@njit(cache=True)
+def chamber_cycle(n, omega, v_dead, area, r, tan_a, idx, p_a, p_b, p_case, g_leak, b_liquid,
+                  eps0, p_floor, cq, dp_t, a_kidney, c, h, a_notch, phi_n, edge, out_p,
+                  out_qa, out_qb):
+    """One revolution of one chamber at full stroke between kidney A (pressure p_a) and
+    kidney B (p_b), integrated by implicit Euler in the angle from the middle of kidney A.
+
+    Fills, at theta_k = idx + 2 pi (k + 1) / n: the chamber pressure ``out_p`` [Pa] and
+    the flows into the chamber from A and B [m^3/s] (``highfid.circuit`` conventions:
+    kidney A centred at theta = idx, cos(theta) > 0). Pump and motor differ only in
+    which kidney is high.
     """
-    dp = np.atleast_1d(np.asarray(dp, float))
-    n = dp.shape[0]
-    col = lambda v: np.broadcast_to(np.asarray(v, float), (n,))[:, None, None]  # noqa: E731
-    k_c, k_d, st, an, pn, ak, hc = (col(v) for v in (k_comp, k_decomp, start, a_notch, phi_n,
-                                                     a_kidney, half_port))
-    dp = dp[:, None, None]
-    grid = np.linspace(0.0, 2.0 * np.pi / z, n_grid, endpoint=False)[None, :, None]
-    phi = grid + (2.0 * np.pi * np.arange(z) / z)[None, None, :]
-    psi = np.mod(phi + 0.5 * np.pi - st, 2.0 * np.pi)      # 0 at the compression start
-    on_high = psi < np.pi
-    f_up = transition_fraction(psi, k_c, dp, an, pn, ak, hc)
-    f_down = transition_fraction(psi - np.pi, k_d, dp, an, pn, ak, hc)
-    frac = np.where(on_high, f_up, 1.0 - f_down)
-    arm = col(piston_area * pitch_radius * tan_beta)[:, :, 0]
-    return (np.cos(phi) * frac).sum(axis=2) * dp[:, :, 0] * arm
+    dth = 2.0 * math.pi / n
+    dt = dth / abs(omega)
+    sec2 = 1.0 + tan_a * tan_a
+    p = p_a
+    for k in range(n):
+        th = idx + dth * (k + 1)
+        s, co = math.sin(th), math.cos(th)
+        a_a = kidney_area(wrap_pi(th - idx), a_kidney, c, h, a_notch, phi_n, edge)[0]
+        a_b = kidney_area(wrap_pi(th - math.pi - idx), a_kidney, c, h, a_notch, phi_n, edge)[0]
+        dv = chamber_volume_rate(area, r, 0.0, tan_a, sec2, 0.0, s, co, omega)
+        full = a_kidney + a_notch
+        if (a_a == full and a_b == 0.0) or (a_b == full and a_a == 0.0):
+            # wholly over one kidney's full opening: the chamber is at its pressure (the
+            # throttling of the displacement flow there is below 1e-4 of dp) and passes
+            # the displacement and leakage flow
+            p = p_a if a_a == full else p_b
+            q = dv + g_leak * (p - p_case)
+            out_p[k] = p
+            out_qa[k] = q if a_a == full else 0.0
+            out_qb[k] = q if a_b == full else 0.0
+            continue
+        vol = chamber_volume(v_dead, area, r, 0.0, tan_a, tan_a, s)
+        # g(x) = 0 rises with x: Newton, kept inside a bracket by bisection (a stiff
+        # liquid and the square-root law of the orifice make plain Newton overshoot)
+        reach = dt * bulk_modulus(max(p_a, p_b, p), b_liquid, eps0, p_floor)[0] / vol \
+            * (abs(dv) + g_leak * abs(p - p_case)) + 1.0
+        lo = min(p_a, p_b, p) - reach
+        hi = max(p_a, p_b, p) + reach
+        x = p
+        g_last = 1e300
+        for _ in range(80):
+            qa, ga, _ka = orifice_flow(a_a, p_a - x, cq, dp_t)
+            qb, gb, _kb = orifice_flow(a_b, p_b - x, cq, dp_t)
+            bv = bulk_modulus(x, b_liquid, eps0, p_floor)[0] * dt / vol
+            g = x - p - bv * (qa + qb - g_leak * (x - p_case) - dv)
+            if g > 0.0:
+                hi = x
+            else:
+                lo = x
+            nxt = x - g / (1.0 + bv * (ga + gb + g_leak))
+            if not lo < nxt < hi or abs(g) > 0.5 * g_last:     # no progress: bisect
+                nxt = 0.5 * (lo + hi)
+            g_last = abs(g)
+            if abs(nxt - x) < 1.0:
+                x = nxt
+                break
+            x = nxt
+        p = x
+        out_p[k] = p
+        out_qa[k] = orifice_flow(a_a, p_a - p, cq, dp_t)[0]
+        out_qb[k] = orifice_flow(a_b, p_b - p, cq, dp_t)[0]
 
 
-def motor_torque_ripple(*args, **kw) -> np.ndarray:
-    """Peak-to-peak over mean [-] of ``motor_torque_waveform`` (same arguments)."""
-    torque = motor_torque_waveform(*args, **kw)
-    return np.ptp(torque, axis=1) / np.abs(torque.mean(axis=1))
+@njit(cache=True)
+def ring_sum(x, z, pitch, out):
+    """out[k] = sum over the z pistons of x[k + i * pitch] (one pitch of the machine)."""
+    n = x.size
+    for k in range(pitch):
+        acc = 0.0
+        for i in range(z):
+            acc += x[(k + i * pitch) % n]
+        out[k] = acc
+
+
+@njit(cache=True)
+def pulsation(flow, dth, omega, gain, out):
+    """Pressure [Pa] of a volume fed by ``flow`` [m^3/s] over one pitch (samples dth
+    [rad] apart at shaft speed omega): gain * integral of (Q - mean Q) dt, zero mean;
+    gain = B / V_side."""
+    m = flow.size
+    mean = flow.mean()
+    acc = 0.0
+    for k in range(m):
+        acc += (flow[k] - mean) * dth / omega
+        out[k] = acc
+    out -= out.mean()
+    out *= gain
+
+
+@njit(cache=True)
+def beat_ripple(torque, sens, own, pump, ratio, k_line, k_motor, z, n_phase):
+    """Per-revolution peak-to-peak over mean of the motor torque [-], averaged over the
+    relative phase of the pump.
+
+    torque: the motor's torque over one of its pitches [N m]; sens: its sensitivity to
+    the high-side pressure [m^3]; own / pump: the high side's pulsation [Pa] from the
+    motor's and the pump's flows over one pitch of each; ratio: pump angle per motor
+    angle. T = mean + k_motor (torque - mean) + k_line sens (own + pump(ratio phi + s)).
+    """
+    m = torque.size
+    mean = torque.mean()
+    total = 0.0
+    for j in range(n_phase):
+        lo, hi = 1e300, -1e300
+        x = j * m / n_phase                  # pump sample index, advancing by ratio
+        i = 0
+        for _ in range(m * z):
+            i0 = int(x)
+            w = x - i0
+            i1 = i0 + 1 if i0 + 1 < m else 0
+            t = mean + k_motor * (torque[i] - mean) \
+                + k_line * sens[i] * (own[i] + pump[i0] * (1.0 - w) + pump[i1] * w)
+            lo = min(lo, t)
+            hi = max(hi, t)
+            x += ratio
+            while x >= m:
+                x -= m
+            i += 1
+            if i == m:
+                i = 0
+        total += hi - lo
+    return total / n_phase / abs(mean)
+
+
+@njit(cache=True)
+def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
+    """Torque ripple [-] per design (rows of P in ``RIPPLE_FIELDS`` order): the resolved
+    chamber of pump and motor (``chamber_cycle``), the motor torque and the flows summed
+    over the pistons, the high side's pulsation, the phase average (``beat_ripple``)."""
+    m = n // z
+    dth = 2.0 * math.pi / n
+    pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
+    tq_i, tq = np.empty(n), np.empty(m)
+    flow, own, pump, sens = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    for j in range(P.shape[0]):
+        (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
+         wp, p_vd, p_area, p_r, p_tan, p_idx, p_gl,
+         wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl) = P[j]
+        p_high = p_low + dp
+        gain = b_line / v_side
+        # motor: kidney A high (its intake), torque of every piston, flow drawn from side 1
+        chamber_cycle(n, wm, m_vd, m_area, m_r, m_tan, m_idx, p_high, p_low, p_case, m_gl,
+                      bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
+        for k in range(n):
+            th = m_idx + dth * (k + 1)
+            tq_i[k] = m_area * (pr[k] - p_case) * m_r * m_tan * math.cos(th)
+        ring_sum(tq_i, z, m, tq)
+        for k in range(m):
+            sens[k] = tq[k] / dp
+        ring_sum(qa, z, m, flow)
+        flow *= -1.0
+        pulsation(flow, dth, wm, gain, own)
+        # pump: kidney B high (its delivery), flow delivered into side 1
+        chamber_cycle(n, wp, p_vd, p_area, p_r, p_tan, p_idx, p_low, p_high, p_case, p_gl,
+                      bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
+        ring_sum(qb, z, m, flow)
+        flow *= -1.0
+        pulsation(flow, dth, wp, gain, pump)
+        out[j] = beat_ripple(tq, sens, own, pump, wp / wm, k_line, k_motor, z, n_phase)

@@ -23,13 +23,15 @@ scenario of MODEL.md 4:
   moment; two side volumes with bore leakage, IPOR reliefs (linear gradient) and check
   valves holding them at charge pressure; motor shaft with flywheel and breakaway
   friction. The CTQ is the peak |motor torque| = |D_m dp / 2 pi - slipper drag|.
-* ``torque_ripple_pct`` (analytic, ``ripple``): kinematic ripple of 9 pistons with the
-  compressibility lags of the port transitions, plus the high-side pressure pulsation
-  from the pump's pre-compression and kinematic flow ripple.
+* ``torque_ripple_pct`` (``ripple``, compiled): one chamber per machine carried through
+  its port transitions between kidneys at the loop pressures (the simulator's area,
+  orifice, volume and fluid laws), the motor torque and the flows summed over the 9
+  pistons, the high side's pulsation from the pump's and the motor's flow waveforms,
+  and the per-revolution peak-to-peak averaged over the pump's relative phase.
 
 Fitted coefficients (``COEFFICIENTS``; ``scipy.optimize.least_squares`` on the training
 designs, one group per scenario): ``k_null`` and ``k_swivel`` (neutral),
-``k_servo`` and ``k_cap`` (start), ``k_lag`` and ``k_line`` (ripple). Unfitted values
+``k_servo`` and ``k_cap`` (start), ``k_line`` and ``k_motor`` (ripple). Unfitted values
 are the physical defaults (1).
 """
 from __future__ import annotations
@@ -44,8 +46,10 @@ from scipy.optimize import least_squares
 
 from highfid.fluid import bulk_modulus as fluid_bulk_modulus
 from highfid.params import PSI, Params
+from highfid.piston import bore_leakage_conductance
 from highfid.scenarios import START_RUN_S, STROKE_STEP_S
 from highfid.smooth import SMOOTHING
+from highfid.valve_plate import kidney_half_span
 
 from . import ripple as R
 from .base import Surrogate
@@ -60,13 +64,14 @@ COEFFICIENTS = {
     "k_swivel": (1.0, 0.0, 10.0, "multiplier on the mean swivel moment of the port transitions"),
     "k_servo": (1.0, 0.1, 5.0, "multiplier on the orifice-limited servo stroking rate"),
     "k_cap": (1.0, 0.3, 3.0, "multiplier on the lumped side volume (compliance)"),
-    "k_lag": (1.0, 0.1, 10.0, "multiplier on the port-transition lag angles"),
     "k_line": (1.0, 0.0, 10.0, "weight of the high-side pressure pulsation in the ripple"),
+    "k_motor": (1.0, 0.3, 3.0, "factor on the motor's own torque ripple (its resolved port "
+                "transitions at fixed kidney pressures)"),
 }
 GROUPS = {
     "neutral": (("k_null", "k_swivel"), ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
     "start": (("k_servo", "k_cap"), ("starting_torque_nm",)),
-    "ripple": (("k_lag", "k_line"), ("torque_ripple_pct",)),
+    "ripple": (("k_line", "k_motor"), ("torque_ripple_pct",)),
 }
 
 
@@ -143,7 +148,7 @@ def lag_k(p, q, volume, omega, p_mean):
     return b * q["cq"] / (volume * np.maximum(np.abs(omega), 1e-6))
 
 
-def swivel_moment(p, q, dp, tan_a, k_lag=1.0):
+def swivel_moment(p, q, dp, tan_a):
     """Mean swivel moment [N m] of the pressure transitions, toward the neutral angle.
 
     Averaging eq (14-15) over a revolution with the high-pressure arc shifted by the lags
@@ -157,8 +162,8 @@ def swivel_moment(p, q, dp, tan_a, k_lag=1.0):
     v_small = p["pump_dead_volume"] + a_p * r * np.maximum(q["tan_amax"] - np.abs(tan_a), 0.0)
     pm = q["p_charge"] + 0.5 * dp
     args = (dp, p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
-    lag_r = k_lag * R.transition_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
-    lag_d = k_lag * R.transition_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
+    lag_r = R.transition_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
+    lag_d = R.transition_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
     return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
 
 
@@ -460,29 +465,44 @@ def starting_torque(p, q, coef) -> np.ndarray:
 
 
 # --- torque ripple -------------------------------------------------------------------------
+def ripple_inputs(p, q) -> np.ndarray:
+    """Per-design rows of ``ripple.RIPPLE_FIELDS`` at steady full stroke and the load
+    pressure: the low side at charge pressure, the motor at the speed the pump's flow
+    less the bore leakage gives it."""
+    dp = p["load_pressure_psi"] * PSI
+    p_low = q["p_charge"]
+    b_line = bulk_modulus(p_low + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
+    q_pump = q["D_p"] * q["omega_p"] / (2.0 * math.pi)
+    leak = q["g_leak"] * (p_low + dp - p["case_pressure"])
+    omega_m = np.maximum(q_pump - leak, 1e-3 * q_pump) / q["d_m"]
+    gl = lambda m: bore_leakage_conductance(p[m + "_piston_diameter"],  # noqa: E731
+                                            p[m + "_piston_clearance"],
+                                            p[m + "_piston_length"], p["viscosity"])
+    cols = dict(
+        dp=dp, p_low=p_low, p_case=p["case_pressure"], b_liquid=p["bulk_modulus"],
+        air_fraction=p["air_fraction"], cq=q["cq"], dp_t=p["orifice_transition_pressure"],
+        a_kidney=p["kidney_area"], half_port=q["half_port"],
+        half_span=kidney_half_span(q["half_port"], p["notch_length"], p["plate_lap"]),
+        a_notch=p["notch_area"], notch_length=p["notch_length"],
+        edge=SMOOTHING.port_edge_rad, b_line=b_line, v_side=q["v_side"],
+        p_omega=q["omega_p"], p_vd=p["pump_dead_volume"], p_area=q["a_p"],
+        p_r=p["pump_pitch_radius"], p_tan=q["tan_amax"], p_idx=p["pump_plate_index"],
+        p_gl=gl("pump"),
+        m_omega=omega_m, m_vd=p["motor_dead_volume"], m_area=q["a_m"],
+        m_r=p["motor_pitch_radius"], m_tan=q["tan_b"], m_idx=p["motor_plate_index"],
+        m_gl=gl("motor"))
+    n = len(dp)
+    return np.ascontiguousarray(np.column_stack(
+        [np.broadcast_to(np.asarray(cols[f], float), (n,)) for f in R.RIPPLE_FIELDS]))
+
+
 def torque_ripple(p, q, coef) -> np.ndarray:
     """Torque ripple [%] at steady full stroke and the load pressure (``ripple``)."""
-    dp = p["load_pressure_psi"] * PSI
-    pm = q["p_charge"] + 0.5 * dp
-    omega_m = q["omega_p"] * q["D_p"] / (2.0 * math.pi * q["d_m"])
-    a_m, r_m, tb = q["a_m"], p["motor_pitch_radius"], q["tan_b"]
-    v_small = p["motor_dead_volume"]
-    v_big = p["motor_dead_volume"] + 2.0 * a_m * r_m * tb
-    geo = (p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
-    k_lag = coef["k_lag"]
-    k_c = lag_k(p, q, v_small, omega_m, pm) / k_lag ** 2
-    k_d = lag_k(p, q, v_big, omega_m, pm) / k_lag ** 2
-    start = p["motor_plate_index"] + p["plate_lap"]
-    motor = R.motor_torque_ripple(dp, k_c, k_d, start, *geo)
-    # high-side pulsation: pump pre-compression at BDC and kinematic flow ripple
-    v_bdc = p["pump_dead_volume"] + 2.0 * q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
-    b = bulk_modulus(pm, p["bulk_modulus"], p["air_fraction"])
-    lag_p = k_lag * R.transition_lag(lag_k(p, q, v_bdc, q["omega_p"], pm), dp, *geo)
-    pre = v_bdc * dp / b * np.clip(1.0 - Z * lag_p / (2.0 * math.pi), 0.0, 1.0)
-    q_mean = q["D_p"] * q["omega_p"] / (2.0 * math.pi)
-    kin = q_mean * R.kinematic_ripple(Z) / (2.0 * Z * q["omega_p"])
-    line = b / q["v_side"] * (pre + kin) / dp
-    return 100.0 * (motor + coef["k_line"] * line)
+    P = ripple_inputs(p, q)
+    out = np.empty(P.shape[0])
+    R.ripple_kernel(P, coef["k_line"], coef["k_motor"], R.N_STEPS, R.N_PHASE,
+                    SMOOTHING.vacuum_floor_pa, Z, out)
+    return 100.0 * out
 
 
 Z95 = 1.959963984540054

@@ -34,20 +34,81 @@ def test_kinematic_ripple_of_nine_pistons_is_1p527_percent():
     assert np.ptp(t) / t.mean() == pytest.approx(R.kinematic_ripple(9), rel=1e-5)
 
 
+def ripple_rows(**changes):
+    """``rom.ripple_inputs`` of the nominal design with ``changes`` to the packed row."""
+    X = designs(1, 0)
+    p = RM.design_params(SPACE.names, X.to_numpy())
+    P = RM.ripple_inputs(p, RM.derived_quantities(p))
+    for k, v in changes.items():
+        P[:, R.RIPPLE_FIELDS.index(k)] = v
+    col = lambda k: P[:, R.RIPPLE_FIELDS.index(k)]  # noqa: E731
+    P[:, R.RIPPLE_FIELDS.index("half_span")] = np.pi / 2 - col("half_port") - col("notch_length")
+    return P
+
+
+def motor_cycle(P, n=3600):
+    """The motor chamber's pressure over a revolution and the summed torque of the
+    rotating group [N m] over one pitch, from ``ripple.chamber_cycle``."""
+    f = dict(zip(R.RIPPLE_FIELDS, P[0]))
+    pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
+    R.chamber_cycle(n, f["m_omega"], f["m_vd"], f["m_area"], f["m_r"], f["m_tan"], f["m_idx"],
+                    f["p_low"] + f["dp"], f["p_low"], f["p_case"], f["m_gl"], f["b_liquid"],
+                    f["air_fraction"], 10.0, f["cq"], f["dp_t"], f["a_kidney"], f["half_port"],
+                    f["half_span"], f["a_notch"], f["notch_length"], f["edge"], pr, qa, qb)
+    th = f["m_idx"] + 2 * np.pi * (np.arange(n) + 1) / n
+    t = f["m_area"] * (pr - f["p_case"]) * f["m_r"] * f["m_tan"] * np.cos(th)
+    out = np.empty(n // 9)
+    R.ring_sum(t, 9, n // 9, out)
+    return out, f
+
+
 def test_stiff_fluid_torque_has_kinematic_ripple_and_mean_d_dp_over_2pi():
-    prm = Params.nominal()
-    a_m = math.pi * prm.motor_piston_diameter ** 2 / 4
-    dp = 1e7
-    t = R.motor_torque_waveform(np.array([dp]), 1e30, 1e30, 0.0, 4e-6, 0.17, 1.19e-4, 0.26,
-                                a_m, prm.motor_pitch_radius, math.tan(prm.motor_swash_angle),
-                                n_grid=2000)[0]
-    assert t.mean() == pytest.approx(prm.motor_displacement * dp / (2 * math.pi), rel=1e-4)
-    assert np.ptp(t) / t.mean() == pytest.approx(0.01527, abs=2e-5)
+    """With a stiff liquid, no leakage and wide notches the chamber switches at the dead
+    centres: the rotating group's torque has mean D dp / 2 pi and the kinematic ripple."""
+    P = ripple_rows(b_liquid=1e13, air_fraction=0.0, m_gl=0.0, a_notch=1e-4, notch_length=0.02)
+    t, f = motor_cycle(P)
+    d_m = 9 * f["m_area"] * 2 * f["m_r"] * f["m_tan"]
+    assert t.mean() == pytest.approx(d_m * f["dp"] / (2 * math.pi), rel=2e-3)
+    assert np.ptp(t) / t.mean() == pytest.approx(R.kinematic_ripple(9), rel=0.03)
 
 
-def test_compressibility_lag_makes_ripple_exceed_the_kinematic_value():
-    args = (np.array([1e7]), 1e9, 1e8, 0.0, 4e-6, 0.17, 1.19e-4, 0.26)
-    assert R.motor_torque_ripple(*args)[0] > 1.2 * R.kinematic_ripple(9)
+def test_softer_oil_lags_the_transitions_and_raises_the_motor_ripple():
+    """The compression of a chamber takes V dp / B from the kidney through the notch: the
+    softer the oil, the later the chamber reaches the kidney pressure and the deeper the
+    torque dips (MODEL.md 6)."""
+    def own(b):
+        t, _ = motor_cycle(ripple_rows(b_liquid=b))
+        return np.ptp(t) / t.mean()
+    soft, oil, stiff = own(1.0e9), own(1.5e9), own(1e13)
+    assert soft > oil > stiff
+
+
+def test_chamber_returns_to_its_kidney_pressure_after_a_revolution():
+    """The cycle starts in the middle of kidney A at its pressure; one revolution later,
+    back over the full opening, it is there again (the transitions are complete)."""
+    P = ripple_rows()
+    f = dict(zip(R.RIPPLE_FIELDS, P[0]))
+    n = 720
+    pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
+    R.chamber_cycle(n, f["p_omega"], f["p_vd"], f["p_area"], f["p_r"], f["p_tan"], f["p_idx"],
+                    f["p_low"], f["p_low"] + f["dp"], f["p_case"], f["p_gl"], f["b_liquid"],
+                    f["air_fraction"], 10.0, f["cq"], f["dp_t"], f["a_kidney"], f["half_port"],
+                    f["half_span"], f["a_notch"], f["notch_length"], f["edge"], pr, qa, qb)
+    assert abs(pr[-1] - f["p_low"]) < 1e-3 * f["dp"]
+    assert abs(pr[n // 2 - 1] - f["p_low"] - f["dp"]) < 1e-2 * f["dp"]     # mid kidney B
+
+
+def test_line_pulsation_falls_with_the_line_volume():
+    m = RM.MeanValueROM(fit_coefficients=False)
+    m.space_ = SPACE
+    m.coef_ = RM.default_coefficients()
+    m.base_ = Params.nominal().to_dict()
+    X = designs(1, 3)
+    small, big = X.copy(), X.copy()
+    small["line_volume"], big["line_volume"] = 0.35e-3, 0.65e-3
+    a = m.predict(small)["torque_ripple_pct"].iloc[0]
+    b = m.predict(big)["torque_ripple_pct"].iloc[0]
+    assert a > b + 0.1
 
 
 def test_neutral_torque_balance_without_coulomb_friction_is_d_dp_over_2pi():
@@ -91,12 +152,12 @@ def test_least_squares_recovers_known_coefficients():
     """Targets made by the ROM itself with other coefficients: the fit finds them."""
     X = designs(80, 4)
     truth = dict(RM.default_coefficients(), k_null=0.6, k_swivel=2.0, k_servo=0.7,
-                 k_cap=1.5, k_lag=0.5, k_line=0.6)
+                 k_cap=1.5, k_line=0.6, k_motor=1.3)
     gen = RM.MeanValueROM(fit_coefficients=False, coefficients=truth).fit(
         X, pd.DataFrame(np.ones((80, 4)), columns=list(CTQS)), space=SPACE)
     Y = gen.predict(X)
     fit = RM.MeanValueROM().fit(X, Y, space=SPACE)
-    for k in ("k_null", "k_servo", "k_lag", "k_line"):
+    for k in ("k_null", "k_servo", "k_line", "k_motor"):
         assert fit.coef_[k] == pytest.approx(truth[k], rel=0.05), k
     for g in fit.fit_report_.values():
         assert g["rms_scaled_residual_fitted"] < 0.1 * g["rms_scaled_residual_unfitted"]
@@ -119,6 +180,10 @@ def test_surrogate_does_not_import_the_simulator():
     import ast
     allowed = {"highfid.params": None, "highfid.fluid": {"bulk_modulus"},
                "highfid.smooth": {"SMOOTHING"},
+               "highfid.orifice": {"orifice_flow"},
+               "highfid.piston": {"chamber_volume", "chamber_volume_rate",
+                                  "bore_leakage_conductance"},
+               "highfid.valve_plate": {"kidney_area", "kidney_half_span", "wrap_pi"},
                "highfid.scenarios": {"START_RUN_S", "STROKE_STEP_S"},
                "highfid.ctq": {"CTQ_NAMES"}}
     src = pathlib.Path(RM.__file__).parent
