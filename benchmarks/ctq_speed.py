@@ -195,7 +195,8 @@ def phase_rows(prm, SIM, ctq):
 
     fw = S.forward_to_neutral(prm)
     ra, t1 = fw.meta["ripple_window"][0], fw.meta["loaded_end"]
-    ra = t1 - 2.0 * (t1 - ra)                     # the doubled window of the guard
+    rev_s = 2.0 * np.pi / max(abs(fw.initial_motor_speed_rpm) * np.pi / 30.0, 1.0)
+    ra = max(ra - 1.2 * rev_s, 0.5 * ra)          # as ctq.run_with_ripple_window
     t2 = fw.meta["neutral_start"]
     na = fw.meta["neutral_window"][0] - (fw.t_end - fw.meta["neutral_window"][0])
     rows = pieces(fw, [ra, t1, t2, na],
@@ -206,7 +207,11 @@ def phase_rows(prm, SIM, ctq):
     na = rv.meta["neutral_window"][0] - (rv.t_end - rv.meta["neutral_window"][0])
     rows += pieces(rv, [t1, t2, na], ["loaded", "destroke", "neutral settle",
                                       "neutral window"], lambda name: base)
-    rows += pieces(S.start_from_rest(prm), [], ["start"], lambda name: base)
+    c0 = time.process_time()
+    res = ctq.run_start(prm, base)                # ended after its peak, as evaluate_ctqs
+    rows.append(("start", "to after the peak", res.scenario.t_end, time.process_time() - c0,
+                 {k: res.stats[k] for k in ("steps", "newton_iterations",
+                                            "error_rejected_steps")}))
     return rows
 
 

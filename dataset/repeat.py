@@ -34,8 +34,8 @@ from . import store
 from .generate import dask_client, evaluate_design
 from .space import DesignSpace
 
-TIGHTENED = ("dt", "lte_rtol", "lte_pressure_line", "lte_pressure_chamber", "lte_position",
-             "lte_velocity", "lte_speed")
+TIGHTENED = ("dt", "step_angle", "lte_rtol", "lte_pressure_line", "lte_pressure_chamber",
+             "lte_position", "lte_velocity", "lte_speed")
 """SolverSettings fields divided by ``tighten`` (perturbation ``step``)."""
 
 NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")

@@ -240,6 +240,39 @@ def starting_torque_nm(signals: pd.DataFrame) -> float:
     return peak
 
 
+START_CHUNK_S = 0.1
+"""The start from rest is run in pieces of this length [s] until its peak has passed."""
+START_AFTER_PEAK_S = 0.15
+"""Time [s] after the torque peak that the start is followed at least."""
+START_BELOW_PEAK = 0.8
+"""Fraction of the peak that the torque must stay below after it, over the last
+START_AFTER_PEAK_S, for the start to end early. Past its peak (0.12-0.14 s after the
+stroke step over the default space) the torque rings down with the line/flywheel
+resonance at 0.3-0.6 of the peak and never returns to it; the guard of
+``starting_torque_nm`` still checks the tail of the run."""
+
+
+def run_start(params: Params, settings=None):
+    """The start from rest (``scenarios.start_from_rest``), ended once its peak has passed:
+    continued (``simulate.extend``) in START_CHUNK_S pieces until the torque has stayed
+    below START_BELOW_PEAK of its peak for START_AFTER_PEAK_S, at most to the scenario's
+    end (START_RUN_S)."""
+    sc = S.start_from_rest(params)
+    t = min(S.STROKE_STEP_S[1] + START_CHUNK_S, sc.t_end)
+    res = simulate(params, dataclasses.replace(sc, t_end=t), settings)
+    while t < sc.t_end - 1e-12:
+        sig = res.signals
+        tq = np.abs(sig["motor_torque_nm"].values)
+        times = sig.index.values
+        k = int(np.argmax(tq))
+        recent = times >= t - START_AFTER_PEAK_S
+        if times[k] <= t - START_AFTER_PEAK_S and tq[recent].max() < START_BELOW_PEAK * tq[k]:
+            break
+        t = min(t + START_CHUNK_S, sc.t_end)
+        res = extend(res, dataclasses.replace(sc, t_end=t), settings)
+    return res
+
+
 def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: bool,
                   abs_tol: float = 0.0):
     """``fn`` over the window and over the doubled window; guard the difference (SETTLE_TOL
@@ -381,7 +414,7 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     out["torque_ripple_pct"], flags["torque_ripple_pct"] = rip, ok
     rn_v, rn_ok, _ = settled_neutral(params, -1, settings, strict)
     out["neutral_pressure_rn_psi"], flags["neutral_pressure_rn_psi"] = rn_v, rn_ok
-    st = simulate(params, S.start_from_rest(params), settings).signals
+    st = run_start(params, settings).signals
     try:
         out["starting_torque_nm"] = starting_torque_nm(st)
         flags["starting_torque_nm"] = True

@@ -40,9 +40,23 @@ no cavitation model: its pressures may go negative and are left alone."""
 
 UNDERSHOOT_FRACTION = 0.2
 """A chamber pressure below this fraction of min(its last value, the sides) is taken as an
-overshoot while the step is longer than UNDERSHOOT_MIN_STEP * h_max; shorter steps are
+overshoot while the step is longer than UNDERSHOOT_MIN_STEP_S; shorter steps are
 trusted (a genuinely cavitating chamber is then resolved, not refused)."""
-UNDERSHOOT_MIN_STEP = 1.0 / 16.0
+UNDERSHOOT_MIN_STEP_S = 5e-5 / 16.0
+"""Steps [s] up to which such a pressure is trusted (a sixteenth of the 5e-5 s step
+limit the check was written for)."""
+
+
+@njit(**JIT)
+def step_limit(h_max, step_angle, omega_p, omega_m):
+    """Largest step [s]: ``h_max``, and the time the faster shaft takes to turn through
+    ``step_angle`` [rad] (the valve-plate timing: the port transitions, the fastest
+    events of the model, pass at the shaft speed). ``step_angle`` <= 0: h_max."""
+    w = max(abs(omega_p), abs(omega_m))
+    if step_angle <= 0.0 or w <= 0.0:
+        return h_max
+    return min(h_max, step_angle / w)
+
 
 # stats layout
 S_STEPS, S_ITERS, S_MAX_ITERS, S_REJECTED, S_STATUS, S_T_FAIL, S_LTE_REJECTED = range(7)
@@ -51,9 +65,26 @@ N_STATS = 7
 
 @njit(**JIT)
 def inputs_at(prof, t, u):
-    """Interpolate the input profiles (row 0 times, rows 1.. values) at time t."""
+    """Interpolate the input profiles (row 0 times, rows 1.. values) at time t, held
+    constant outside (``np.interp``'s rule). The profiles have a handful of points: a
+    linear search costs a tenth of ``np.interp``'s checks, once per step."""
+    times = prof[0]
+    m = times.size
+    if t <= times[0]:
+        for j in range(N_INPUT):
+            u[j] = prof[j + 1, 0]
+        return
+    if t >= times[m - 1]:
+        for j in range(N_INPUT):
+            u[j] = prof[j + 1, m - 1]
+        return
+    k = 1
+    while times[k] < t:
+        k += 1
+    span = times[k] - times[k - 1]
+    w = (t - times[k - 1]) / span if span > 0.0 else 1.0
     for j in range(N_INPUT):
-        u[j] = np.interp(t, prof[0], prof[j + 1])
+        u[j] = prof[j + 1, k - 1] + w * (prof[j + 1, k] - prof[j + 1, k - 1])
 
 
 @njit(**JIT)
@@ -160,15 +191,16 @@ def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
 
 
 @njit(**JIT)
-def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
-              lte_atol, lte_rtol, y_out, stats, y_fail):
+def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, step_angle, max_iter, atol,
+              rtol, lte_atol, lte_rtol, y_out, stats, y_fail):
     """Integrate from ``y0`` at ``t0`` to ``t_end``; states at ``t_out`` go to ``y_out``.
 
     atol: per-state absolute Newton tolerance; rtol: relative tolerance. A step is
     converged when max_i |dy_i| / (atol_i + rtol |y_i|) <= 1. The step size follows the
     local error: LTE ~ 2/11 |y - p| with p the quadratic extrapolation through the last
     three points (Milne's device for BDF2, whose error constant is 2/9), accepted when
-    max_i LTE_i / (lte_atol_i + lte_rtol |y_i|) <= 1, with the step at most ``h_max``.
+    max_i LTE_i / (lte_atol_i + lte_rtol |y_i|) <= 1, with the step at most
+    ``step_limit(h_max, step_angle, ...)``: the valve-plate timing of the faster shaft.
     ``stats`` receives the counters (S_*); on failure ``y_fail`` holds the last state.
     """
     n = N_STATE
@@ -192,7 +224,9 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
     psi = np.zeros(n)
     t = t0
     h_prev = 0.0
-    h = h_max * 0.25
+    inputs_at(prof, t0, u)
+    h_lim = step_limit(h_max, step_angle, u[U_WP], y0[WM])
+    h = h_lim * 0.25
     first = True
     j = 0
     n_out = t_out.size
@@ -202,6 +236,9 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
     for q in range(N_STATS):
         stats[q] = 0.0
     while t < t_end - 1e-14:
+        h_lim = step_limit(h_max, step_angle, u[U_WP], y_n[WM])
+        if h > h_lim:
+            h = h_lim
         if h > t_end - t:
             h = t_end - t
         if first:
@@ -293,7 +330,7 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
                     break
                 if y[i] < 0.0:
                     y[i] = 0.0      # round-off of a volume cavitated to vacuum
-        if converged and lte_ok and h > h_max * UNDERSHOOT_MIN_STEP:
+        if converged and lte_ok and h > UNDERSHOOT_MIN_STEP_S:
             # a chamber that empties into a side cannot fall far below the lower of its
             # last value and the side pressures within one step unless BDF2 overshoots
             # (its history term extrapolates a fast decompression): retry shorter
@@ -319,7 +356,7 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, max_iter, atol, rtol,
             t = t1
             first = False
             stats[S_STEPS] += 1
-            h = min(fac * h, h_max)
+            h = min(fac * h, h_lim)
         elif converged:
             stats[S_LTE_REJECTED] += 1
             h *= fac

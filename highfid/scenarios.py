@@ -26,6 +26,10 @@ class Scenario:
     coarse_after: float | None = None
     """Time [s] after which the output grid is ``coarse_dt`` (a long, slow phase)."""
     coarse_dt: float = 2e-4
+    fine_span: tuple[float, float] | None = None
+    """(start, end) [s]: the output grid is ``output_dt`` only inside, ``coarse_dt``
+    outside (instead of ``coarse_after``): the signals of a long run are re-evaluated
+    finely only where a CTQ reads them. The integration does not depend on the grid."""
     initial_motor_speed_rpm: float = 0.0
     initial_stroke: float = 0.0
     """Initial swash angle as a signed fraction of the maximum angle."""
@@ -35,15 +39,25 @@ class Scenario:
     meta: dict = field(default_factory=dict)
 
     def output_times(self) -> np.ndarray:
-        """The output grid: ``output_dt`` up to ``coarse_after``, ``coarse_dt`` beyond."""
-        fine_end = self.t_end if self.coarse_after is None else min(self.coarse_after,
-                                                                    self.t_end)
-        n = int(round(fine_end / self.output_dt))
-        fine = np.linspace(0.0, n * self.output_dt, n + 1)
-        if self.coarse_after is None or fine[-1] >= self.t_end - 1e-12:
-            return fine
-        m = max(int(round((self.t_end - fine[-1]) / self.coarse_dt)), 1)
-        return np.concatenate([fine, np.linspace(fine[-1], self.t_end, m + 1)[1:]])
+        """The output grid: ``output_dt`` over ``fine_span`` (default: up to
+        ``coarse_after``, or all of the run), ``coarse_dt`` elsewhere."""
+        if self.fine_span is not None:
+            a, b = (min(max(v, 0.0), self.t_end) for v in self.fine_span)
+        else:
+            a, b = 0.0, self.t_end if self.coarse_after is None else min(self.coarse_after,
+                                                                          self.t_end)
+        parts = [_grid(0.0, a, self.coarse_dt), _grid(a, b, self.output_dt),
+                 _grid(b, self.t_end, self.coarse_dt)]
+        t = np.concatenate([p for p in parts if p.size])
+        return np.unique(t)
+
+
+def _grid(a: float, b: float, dt: float) -> np.ndarray:
+    """a, a + dt, ..., b (the last interval shortened or lengthened to end at b)."""
+    if b <= a + 1e-12:
+        return np.array([a])
+    m = max(int(round((b - a) / dt)), 1)
+    return np.linspace(a, b, m + 1)
 
 
 VALIDATION_PUMP_SPEED_RPM = 3100.0
@@ -97,8 +111,11 @@ pressure, and damps the line/flywheel resonance (damping ratio ~0.5 at nominal v
 so that a loaded window settles within a few tenths of a second."""
 
 LOADED_END_S = 1.6
-"""End of the loaded full-stroke phase [s] of a neutral-pressure run (the neutral
-equilibrium forgets it; the line/flywheel transient of the start has decayed)."""
+"""End of the loaded full-stroke phase [s] of a neutral-pressure run that gives no ripple
+(the reverse run): the line/flywheel transient of the start has decayed. Not shorter:
+at 0.4 s the reverse neutral pressure of 8 of 9 designs of the default space moved by
+at most 0.04 psi, but one (55 um null offset, +1.5 deg plate index) by 0.33 psi, far
+outside its repeatability (0.073 psi, ``hst dataset repeat``)."""
 RIPPLE_WINDOW_S = 2.0
 """Ripple window [s] at the end of a loaded phase (whole motor revolutions inside). The
 peak-to-peak of single revolutions swings with the beat of the pump's and the motor's
@@ -144,8 +161,8 @@ def to_neutral(prm: Params, direction: int, window_s: float = None,
     against its own friction (the flywheel is braked hydrostatically on the way). The
     neutral phase is NEUTRAL_SETTLE_S plus twice ``window_s`` (default
     NEUTRAL_WINDOW_S); the neutral window is its last ``window_s``. The output grid is
-    coarse (``coarse_dt``) once the destroke is over: nothing at neutral needs the fine
-    grid of the ripple window.
+    fine (``output_dt``) only over the doubled ripple window of a run long enough to hold
+    it, coarse (``coarse_dt``) elsewhere: nothing else needs the fine grid.
     """
     window_s = NEUTRAL_WINDOW_S if window_s is None else window_s
     if not (window_s > 0 and math.isfinite(window_s)):
@@ -167,7 +184,12 @@ def to_neutral(prm: Params, direction: int, window_s: float = None,
         pump_speed_rpm=Profile.constant(prm.pump_speed_rpm),
         dyno_gain=Profile.points((0.0, DYNO_GAIN), (t1, DYNO_GAIN), (t2, 0.0)))
     name = "forward_to_neutral" if direction > 0 else "reverse_to_neutral"
-    return Scenario(name, inputs, t_end=t_end, output_dt=5e-5, coarse_after=t2,
+    # fine output where the ripple (and its settling guard) reads the torque: the
+    # doubled ripple window and one motor revolution before it; none in a shorter run
+    rev_s = 2.0 * math.pi / max(abs(n_m) * RPM, 1.0)
+    fine = (t1 - 2.0 * RIPPLE_WINDOW_S - 1.2 * rev_s, t1) \
+        if t1 >= RIPPLE_SETTLE_S + 2.0 * RIPPLE_WINDOW_S else (t1, t1)
+    return Scenario(name, inputs, t_end=t_end, output_dt=5e-5, fine_span=fine,
                     initial_motor_speed_rpm=n_m, initial_stroke=float(direction),
                     initial_side_dp=dp * direction,
                     description=f"{'forward' if direction > 0 else 'reverse'} full stroke at "

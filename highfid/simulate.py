@@ -33,7 +33,17 @@ class SolverSettings:
 
     dt is the largest step: 5e-5 s, where MODEL.md 7 finds Newton still converging at
     the port openings; the local-error control (``lte_*``) shortens it through fast
-    events (port transitions under pressure, cavitation, valve openings). Newton
+    events (port transitions under pressure, cavitation, valve openings).
+    ``step_angle`` > 0 also caps a step at the time the faster shaft takes to turn
+    through that angle (the valve-plate timing). It is off: with 0.46 deg (5e-5 s at
+    1525 rpm) and a 2e-4 s cap, low-speed designs took up to 2.2x longer steps (about
+    10 % less CPU per design) and 3 of 33 designs of the default space moved by more
+    than their repeatability (neutral pressure 0.25 psi at 700 rpm and 0.09 psi at
+    1228 rpm, ripple 0.026 % at 831 rpm): the transitions' compressibility, not only
+    the angle, sets the step the CTQs need. At 1525 rpm doubling the step of the
+    neutral window moves its pressure by 0.05 psi, quadrupling by 0.35 psi (the chamber
+    transitions set the mean swivel moment: a step that lags
+    them shifts the swash's equilibrium and the creep speed). Newton
     tolerances are ``atol_*`` / ``rtol`` (``integrator.integrate``). ``smoothing``
     multiplies every numerical smoothing scale of the model (``smooth.SMOOTHING``): a
     well-posed CTQ does not move when it is halved or doubled (MODEL.md 6).
@@ -46,6 +56,7 @@ class SolverSettings:
 
     dt: float = 5e-5
     dt_min: float = 1e-9
+    step_angle: float = 0.0
     max_iter: int = 30
     rtol: float = 1e-5
     atol_pressure: float = 500.0
@@ -134,8 +145,8 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
     y_fail = np.zeros(C.N_STATE)
     I.integrate(np.asarray(y0, float), float(t0),
                 float(t_end), P, table, t_out, settings.dt, settings.dt_min,
-                settings.max_iter, settings.atol(), settings.rtol, settings.lte_atol(),
-                settings.lte_rtol, y_out, stats, y_fail)
+                settings.step_angle, settings.max_iter, settings.atol(), settings.rtol,
+                settings.lte_atol(), settings.lte_rtol, y_out, stats, y_fail)
     st = dict(steps=int(stats[I.S_STEPS]), newton_iterations=int(stats[I.S_ITERS]),
               max_newton_iterations=int(stats[I.S_MAX_ITERS]),
               rejected_steps=int(stats[I.S_REJECTED]),

@@ -205,3 +205,15 @@ def test_ripple_averages_whole_beats_of_the_pump_and_motor_ripple(slip):
     plain = [by_revolutions(e) for e in ends]
     assert np.ptp(plain) / np.mean(plain) > 0.004
     assert np.ptp(beat) < np.ptp(plain) / 2
+
+
+def test_the_start_ends_after_its_peak_with_the_peak_of_the_full_run():
+    """``ctq.run_start`` stops once the torque has rung down below its peak; the start's
+    peak is the one of the full START_RUN_S run (it never comes back)."""
+    for kw in ({}, {"pump_speed_rpm": 700.0}):
+        prm = Params.nominal().replace(**kw)
+        short = ctq.run_start(prm)
+        full = simulate(prm, S.start_from_rest(prm))
+        assert short.scenario.t_end < 0.6 * full.scenario.t_end
+        assert ctq.starting_torque_nm(short.signals) == pytest.approx(
+            ctq.starting_torque_nm(full.signals), rel=1e-4)

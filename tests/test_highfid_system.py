@@ -218,3 +218,49 @@ def test_compiled_kernels_are_cached_on_disk():
     from highfid import _numba_cache
     simulate(Params.nominal(), _start(Params.nominal(), 1, t_end=0.01))
     assert glob.glob(os.path.join(_numba_cache.CACHE_DIR, "**", "*.nbi"), recursive=True)
+
+
+def test_input_profiles_interpolate_as_np_interp_and_hold_outside():
+    """``integrator.inputs_at`` (a linear search, once per step) is ``np.interp``: linear
+    between the profile points, held at the first and last value outside them."""
+    from highfid.integrator import inputs_at
+    prm = Params.nominal()
+    for sc in (S.forward_to_neutral(prm), S.start_from_rest(prm), S.validation(prm)):
+        tab = sc.inputs.table()
+        u = np.zeros(tab.shape[0] - 1)
+        for t in np.concatenate([np.linspace(-1.0, sc.t_end + 1.0, 997), tab[0]]):
+            inputs_at(tab, t, u)
+            np.testing.assert_allclose(u, [np.interp(t, tab[0], row) for row in tab[1:]],
+                                       rtol=0, atol=1e-12 * (1 + np.abs(tab[1:]).max()))
+
+
+def test_output_grid_does_not_change_the_integration():
+    """A fine output span (``Scenario.fine_span``) only changes where the states are
+    written: the states at the common times are the same run's (linear interpolation
+    within the same steps) and the grid covers the run from 0 to t_end."""
+    prm = Params.nominal()
+    sc = dataclasses.replace(S.ripple(prm), t_end=0.06, fine_span=None, output_dt=5e-5)
+    sub = dataclasses.replace(sc, fine_span=(0.02, 0.04), coarse_dt=1e-3)
+    t = sub.output_times()
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.06)
+    inside = (t > 0.02 + 1e-9) & (t < 0.04 - 1e-9)
+    assert np.diff(t)[inside[1:]].max() == pytest.approx(5e-5, rel=1e-6)
+    assert np.diff(t).max() == pytest.approx(1e-3, rel=1e-6)
+    a = simulate(prm, sc).signals
+    b = simulate(prm, sub).signals
+    common = np.intersect1d(np.round(a.index.values, 9), np.round(b.index.values, 9))
+    assert common.size > 40
+    for col in ("p1_bar", "motor_torque_nm", "alpha_deg"):
+        np.testing.assert_allclose(a[col].values[np.isin(np.round(a.index.values, 9), common)],
+                                   b[col].values[np.isin(np.round(b.index.values, 9), common)],
+                                   rtol=1e-12, atol=1e-9)
+
+
+def test_step_limit_follows_the_faster_shaft():
+    """``integrator.step_limit``: h_max, or the time to turn through step_angle at the
+    faster of the two shaft speeds; off at step_angle = 0 or shafts at rest."""
+    from highfid.integrator import step_limit
+    assert step_limit(5e-4, 0.01, 100.0, -250.0) == pytest.approx(0.01 / 250.0)
+    assert step_limit(1e-5, 0.01, 100.0, 0.0) == 1e-5
+    assert step_limit(5e-4, 0.0, 100.0, 0.0) == 5e-4
+    assert step_limit(5e-4, 0.01, 0.0, 0.0) == 5e-4
