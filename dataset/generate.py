@@ -30,8 +30,8 @@ import highfid
 from highfid import CTQ_NAMES
 
 from . import store
-from .sample import BatchPlan, plan_batch
-from .space import DesignSpace
+from .sample import BatchPlan, latin_hypercube, plan_batch
+from .space import DesignSpace, sample_id
 
 log = logging.getLogger("dataset.generate")
 
@@ -262,8 +262,9 @@ def reconcile(directory: Path, m: dict) -> dict:
     known = {b["batch"]: b for b in m["batches"]}
     batches = []
     for k, path in files.items():
-        rec = known.get(k) or store.read_batch_record(path)
-        if k not in known:
+        rec = known.get(k)
+        if rec is None:
+            rec = dict(store.read_batch_record(path), sha256=store.file_sha256(path))
             log.warning("batch %05d: file present but missing from the manifest; restored "
                         "from the file's metadata", k)
         batches.append(rec)
@@ -309,6 +310,11 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
         max_batches = _check_int("max_batches", max_batches, 0, MAX_DESIGNS)
     with store.lock(directory, what=f"generate --n {n} into {directory}"):
         m, space = open_dataset(directory, space, seed, batch_size)
+        damaged = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
+        if damaged:
+            raise GenerationError("damaged or missing batch files: " + "; ".join(
+                f"{p['file']} ({p['problem']})" for p in damaged)
+                + f"; run `hst dataset repair --dir {directory}` first")
         m = reconcile(directory, m)
         count = m["n_designs"]
         result = GenerateResult(directory, count, count)
@@ -356,6 +362,68 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
         result.n_after = count
         result.wall_s = time.perf_counter() - t_start
         return result
+
+
+FIGURES = ("discrepancy_cd", "min_distance", "min_distance_to_existing",
+           "dataset_discrepancy_cd", "dataset_min_distance")
+"""Space-filling figures of a batch record (``sample.plan_batch``)."""
+
+
+def replan(space: DesignSpace, rec: dict) -> BatchPlan:
+    """The designs of a written batch drawn again from its record: ``plan_batch`` drew
+    them as ``latin_hypercube(d, n, seed)`` with the batch seed it records. The ids are
+    checked against the ones the manifest kept (a different scipy could draw others)."""
+    x = space.from_unit(latin_hypercube(space.d, int(rec["n"]), int(rec["seed"])))
+    ids = [sample_id(dict(zip(space.names, row)), space.names) for row in x]
+    if rec.get("sample_ids") is not None and list(rec["sample_ids"]) != ids:
+        raise GenerationError(f"batch {rec['batch']:05d}: its seed no longer draws the designs "
+                              "the manifest lists (another scipy?); it cannot be repaired here")
+    return BatchPlan(int(rec["batch"]), int(rec["seed"]), int(rec.get("draw", 0)), space.hash,
+                     list(space.names), ids, [[float(v) for v in row] for row in x],
+                     {k: rec[k] for k in FIGURES if k in rec})
+
+
+def repair(directory: str | Path, scheduler: str | None = None, n_workers: int | None = None,
+           progress: bool | None = None, client=None, inline: bool = False,
+           evaluator=evaluate_design) -> list[dict]:
+    """Re-label exactly the designs of every damaged or missing batch file of
+    ``directory`` (``store.verify``): the batch's designs are drawn again from its seed
+    (``replan``) and labelled on the data set's pinned base parameters and solver
+    settings, so a repeatable label comes back as it was. The damaged file is moved to
+    ``_damaged-<name>`` (invisible to readers) and deleted once the batch is re-written;
+    a killed repair resumes from its journal. Returns the problems repaired."""
+    directory = Path(directory)
+    with store.lock(directory, what=f"repair {directory}"):
+        m = store.read_manifest(directory)
+        space = DesignSpace.from_manifest(m, source=str(store.manifest_path(directory)))
+        bad = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
+        if not bad:
+            return []
+        recs = {b["batch"]: b for b in m["batches"]}
+        plans = [(p, replan(space, recs[p["batch"]])) for p in bad]
+        result = GenerateResult(directory, m["n_designs"], m["n_designs"])
+        with contextlib.ExitStack() as stack:
+            if client is None and not inline:
+                client = stack.enter_context(dask_client(scheduler, n_workers))
+            bar = stack.enter_context(_progress(sum(pl.n for _, pl in plans), progress))
+            for p, plan in plans:
+                path = Path(p["file"])
+                aside = directory / f"_damaged-{path.name}"
+                if path.exists():
+                    os.replace(path, aside)
+                work = store.Work(directory, plan.batch)
+                if not work.plan_path.exists():
+                    work.write_plan(plan.to_dict())
+                log.info("batch %05d: %s; re-labelling its %d designs", plan.batch,
+                         p["problem"], plan.n)
+                rec = _run_batch(directory, space, m, plan, work, client, evaluator, None,
+                                 bar, None, result)
+                m["batches"] = [rec if b["batch"] == plan.batch else b for b in m["batches"]]
+                store.write_manifest(directory, m)
+                work.remove()
+                aside.unlink(missing_ok=True)
+        reconcile(directory, m)
+        return bad
 
 
 def _work_ahead(pending, count, n, batch_size, max_batches) -> tuple[int, int]:
@@ -447,8 +515,10 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
            "workers": sorted({w for sid in plan.sample_ids
                               if (w := done[sid].get("worker")) is not None}),
            **provenance()}
-    store.write_batch(directory, plan.batch, rows, space.names, rec)
-    return rec
+    path = store.write_batch(directory, plan.batch, rows, space.names, rec)
+    # the manifest's copy also holds the file's checksum (``store.verify``) and the
+    # designs' ids (``repair`` re-draws exactly these)
+    return dict(rec, sample_ids=list(plan.sample_ids), sha256=store.file_sha256(path))
 
 
 def _run_on_dask(client, plan, space, todo, base, settings, evaluator, record) -> None:

@@ -2,7 +2,8 @@
 
 Layout of a data-set directory ``DIR`` (the format other tools rely on)::
 
-    DIR/manifest.json          space, space hash, seeds and batches, versions, settings
+    DIR/_manifest.json         space, space hash, seeds and batches (with the SHA-256 of
+                               each batch file), versions, settings
     DIR/batch-00000.parquet    one file per completed batch
     DIR/batch-00001.parquet
     DIR/.lock                  advisory lock of the run that writes DIR (flock)
@@ -18,14 +19,22 @@ versions) in its Parquet metadata, so the manifest can always be rebuilt from th
 
 Rows: ``sample_id``, one column per design parameter (named as the ``Params`` field),
 the four CTQs (NaN when failed), ``status`` ('ok' or 'failed'), ``error`` ('' when ok),
-``wall_s``, ``batch``. Read them with ``load_dataset``. (``pandas.read_parquet(DIR)``
-alone trips over ``manifest.json``; pass ``ignore_prefixes=['.', '_', 'manifest']``.)
+``wall_s``, ``batch``. Read them with ``load_dataset``, or with any Parquet reader of a
+directory: ``pandas.read_parquet(DIR)``, ``pyarrow.dataset.dataset(DIR)`` and
+``dask.dataframe.read_parquet(DIR)`` skip the '.'/'_'-prefixed metadata and return the
+same rows. Data sets written before the manifest was renamed (``manifest.json``) are
+read as they are; the next write of their manifest renames it.
+
+``verify`` checks every batch file against the manifest (present, its SHA-256, readable
+with the schema); ``hst dataset status`` reports what it finds, ``hst dataset repair``
+re-labels the designs of a damaged or missing batch (``dataset.generate.repair``).
 """
 from __future__ import annotations
 
 import contextlib
 import datetime as _dt
 import fcntl
+import hashlib
 import json
 import os
 import re
@@ -40,7 +49,9 @@ import pyarrow.parquet as pq
 
 from highfid import CTQ_NAMES
 
-MANIFEST = "manifest.json"
+MANIFEST = "_manifest.json"
+LEGACY_MANIFEST = "manifest.json"
+"""The manifest's name before it was made invisible to Parquet readers: still read."""
 LOCK_FILE = ".lock"
 WORK_DIR = "_work"
 FORMAT = "hst-dataset"
@@ -158,7 +169,12 @@ def lock_holder(directory: str | Path) -> str | None:
 
 # --- manifest ----------------------------------------------------------------------
 def manifest_path(directory: str | Path) -> Path:
-    return Path(directory) / MANIFEST
+    """The manifest of ``directory``: ``_manifest.json``, or the legacy ``manifest.json``
+    of an older data set that has only that."""
+    d = Path(directory)
+    if not (d / MANIFEST).exists() and (d / LEGACY_MANIFEST).exists():
+        return d / LEGACY_MANIFEST
+    return d / MANIFEST
 
 
 def read_manifest(directory: str | Path) -> dict:
@@ -177,8 +193,14 @@ def read_manifest(directory: str | Path) -> dict:
 
 
 def write_manifest(directory: str | Path, manifest: dict) -> None:
+    """Write the manifest atomically as ``_manifest.json`` (and drop a legacy
+    ``manifest.json``, which Parquet readers of the directory would trip over)."""
     manifest = dict(manifest, updated=now())
-    atomic_write_text(manifest_path(directory), json.dumps(manifest, indent=2) + "\n")
+    atomic_write_text(Path(directory) / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+    legacy = Path(directory) / LEGACY_MANIFEST
+    if legacy.exists():
+        legacy.unlink()
+        _fsync_dir(Path(directory))
 
 
 # --- batch files -------------------------------------------------------------------
@@ -227,6 +249,49 @@ def write_batch(directory: str | Path, k: int, rows: list[dict], names, record: 
     return final
 
 
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def verify(directory: str | Path, manifest: dict | None = None) -> list[dict]:
+    """Problems of the batch files against the manifest, one dict per bad batch:
+    ``{"batch", "file", "problem"}`` with problem 'missing' (in the manifest, no file),
+    'checksum' (its SHA-256 differs from the manifest's), 'unreadable: ...' (not Parquet
+    with the data set's schema) or 'unlisted' (a batch file the manifest lacks). Empty
+    when every file is whole. Batches recorded before checksums are only read."""
+    m = read_manifest(directory) if manifest is None else manifest
+    names = [p["name"] for p in m["space"]]
+    files = batch_files(directory)
+    out = []
+    listed = set()
+    for rec in m.get("batches", []):
+        k = rec["batch"]
+        listed.add(k)
+        path = Path(directory) / rec.get("file", batch_name(k))
+        if k not in files:
+            out.append({"batch": k, "file": str(path), "problem": "missing"})
+            continue
+        if rec.get("sha256") and file_sha256(files[k]) != rec["sha256"]:
+            out.append({"batch": k, "file": str(files[k]), "problem": "checksum"})
+            continue
+        try:
+            t = pq.read_table(files[k], schema=schema(names))
+            if t.num_rows != rec.get("n", t.num_rows):
+                raise ValueError(f"{t.num_rows} rows, the manifest says {rec['n']}")
+        except Exception as exc:                     # noqa: BLE001 (any reader error)
+            out.append({"batch": k, "file": str(files[k]),
+                        "problem": f"unreadable: {type(exc).__name__}: {exc}"[:200]})
+    for k, path in files.items():
+        if k not in listed:
+            out.append({"batch": k, "file": str(path), "problem": "unlisted"})
+    return out
+
+
 def read_batch_record(path: str | Path) -> dict:
     """The batch record stored in a batch file's Parquet metadata."""
     meta = pq.read_schema(path).metadata or {}
@@ -234,20 +299,27 @@ def read_batch_record(path: str | Path) -> dict:
 
 
 def load_dataset(directory: str | Path, status: str | None = "ok",
-                 columns: list[str] | None = None) -> pd.DataFrame:
+                 columns: list[str] | None = None, skip=()) -> pd.DataFrame:
     """All rows of the completed batches of ``directory``, in batch order.
 
     ``status``: 'ok' (default) keeps the labelled designs, 'failed' the failures, None
-    or 'all' every row.
+    or 'all' every row. ``skip``: batch indices left out. A damaged batch file is a
+    ValueError that names it (``verify``).
     """
     if status not in (None, "all", *STATUSES):
         raise ValueError(f"status = {status!r} must be one of ok, failed, all")
     m = read_manifest(directory)
     names = [p["name"] for p in m["space"]]
-    files = list(batch_files(directory).values())
+    files = [f for k, f in batch_files(directory).items() if k not in set(skip)]
     read = None if columns is None else list(dict.fromkeys([*columns, "status"]))
     if files:
-        frame = pq.read_table(files, schema=schema(names), columns=read).to_pandas()
+        try:
+            frame = pq.read_table(files, schema=schema(names), columns=read).to_pandas()
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            bad = [p for p in verify(directory, m) if p["problem"] != "missing"]
+            what = "; ".join(f"{p['file']}: {p['problem']}" for p in bad) or str(exc)
+            raise ValueError(f"data set {directory} has a damaged batch file ({what}); "
+                             "`hst dataset repair --dir` re-labels its designs") from None
     else:
         frame = pd.DataFrame({c: pd.Series(dtype=t.to_pandas_dtype()) for c, t in
                               zip(schema(names).names, schema(names).types)})
@@ -337,7 +409,7 @@ class Work:
 
 
 def remove_temporaries(directory: str | Path) -> list[Path]:
-    """Delete '.batch-*.tmp' / '.manifest.json.*.tmp' files left by a killed writer."""
+    """Delete '.batch-*.tmp' / '._manifest.json.*.tmp' files left by a killed writer."""
     gone = []
     for d in (Path(directory), Path(directory) / WORK_DIR):
         if d.is_dir():
@@ -362,15 +434,17 @@ def summary(directory: str | Path, bins: int = 10) -> dict:
     from .space import DesignSpace
 
     m = read_manifest(directory)
-    space = DesignSpace.from_manifest(m, source=f"{directory}/{MANIFEST}")
-    df = load_dataset(directory, status=None)
+    space = DesignSpace.from_manifest(m, source=str(manifest_path(directory)))
+    problems = verify(directory, m)
+    df = load_dataset(directory, status=None,
+                      skip=[p["batch"] for p in problems if p["problem"] != "unlisted"])
     out = {"directory": str(directory), "space_name": m.get("space_name"),
            "space_hash": m["space_hash"], "seed": m["seed"], "n_parameters": space.d,
            "n_designs": len(df), "n_ok": int((df["status"] == "ok").sum()),
            "n_failed": int((df["status"] == "failed").sum()),
            "n_batches": len(batch_files(directory)), "batches": m.get("batches", []),
            "duplicates": int(df["sample_id"].duplicated().sum()),
-           "lock": lock_holder(directory), "in_progress": []}
+           "lock": lock_holder(directory), "in_progress": [], "problems": problems}
     failed = df.loc[df["status"] == "failed", "error"].map(failure_reason)
     out["failures_by_reason"] = {str(k): int(v) for k, v in failed.value_counts().items()}
     for w in Work.pending(directory):

@@ -1,5 +1,5 @@
-"""``hst dataset generate|status|show|repeat``: make, inspect, summarise a data set and
-measure how repeatable its labels are."""
+"""``hst dataset generate|status|repair|show|repeat``: make, inspect, repair and summarise a
+data set and measure how repeatable its labels are."""
 from __future__ import annotations
 
 import argparse
@@ -51,6 +51,19 @@ def register(sub) -> None:
     add_dir(s)
     s.add_argument("--json", action="store_true", help="print the status as JSON")
     s.set_defaults(func=cmd_status)
+
+    f = ds.add_parser("repair", help="re-label the designs of damaged or missing batch files",
+                      description="Check every batch file against the manifest (present, "
+                      "its SHA-256, readable) and re-label exactly the designs of each bad "
+                      "one, drawn again from its batch seed, on the data set's pinned base "
+                      "parameters and solver settings. Exit 0 when nothing needed repair.")
+    add_dir(f)
+    f.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="worker processes of the local Dask cluster (default: one per core)")
+    f.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="use the Dask cluster of this scheduler instead of a local one")
+    add_progress(f)
+    f.set_defaults(func=cmd_repair)
 
     w = ds.add_parser("show", help="pandas summary of the data set (and a pair plot)",
                       description="pandas describe() of the design parameters and CTQs; "
@@ -150,6 +163,35 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def cmd_repair(args) -> int:
+    from dataset import store
+    from dataset.generate import GenerationError, repair
+
+    check_scheduler(args.scheduler)
+    if not store.manifest_path(args.dir).exists():
+        raise ValueError(f"--dir = {args.dir!r}: no data set there (no {store.MANIFEST})")
+    setup_logging(args.quiet)
+    try:
+        fixed = repair(args.dir, scheduler=args.scheduler, n_workers=args.workers,
+                       progress=args.progress)
+    except store.LockedError as exc:
+        return locked(exc)
+    except GenerationError as exc:
+        print(f"hst: error: {exc}", file=sys.stderr)
+        return 1
+    if not fixed:
+        print(f"data set {args.dir}: every batch file is whole; nothing to repair")
+        return 0
+    for p in fixed:
+        print(f"repaired batch {p['batch']:05d} ({p['problem']}): {p['file']}")
+    left = [p for p in store.verify(args.dir) if p["problem"] != "unlisted"]
+    if left:
+        print("hst: error: still damaged: " + "; ".join(f"{p['file']} ({p['problem']})"
+                                                       for p in left), file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_status(args) -> int:
     import json
 
@@ -157,7 +199,7 @@ def cmd_status(args) -> int:
     s = store.summary(args.dir)
     if args.json:
         print(json.dumps(s, indent=2))
-        return 0
+        return 1 if s["problems"] else 0
     print(f"data set {s['directory']}: space {s['space_name']} ({s['n_parameters']} "
           f"parameters, hash {s['space_hash']}), seed {s['seed']}")
     print(f"designs: {s['n_designs']} ({s['n_ok']} ok, {s['n_failed']} failed) in "
@@ -186,6 +228,13 @@ def cmd_status(args) -> int:
         for c in s["coverage"]:
             print(f"  {c['name']:<24}{c['lo']:>11.4g}{c['hi']:>11.4g}{c['min']:>11.4g}"
                   f"{c['max']:>11.4g}  {c['bins_filled']}/{c['bins']}")
+    if s["problems"]:
+        print("PROBLEMS (the rows of missing, damaged or unreadable batches are left out above):")
+        for p in s["problems"]:
+            print(f"  batch {p['batch']:05d}  {p['problem']}: {p['file']}")
+        print(f"run `hst dataset repair --dir {args.dir}` to re-label their designs")
+        return 1
+    print("batch files: all present and whole (SHA-256 as in the manifest)")
     return 0
 
 

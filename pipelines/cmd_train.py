@@ -18,7 +18,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("train", help="fit surrogate / reduced models on a data set",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("--dataset", required=True, metavar="DIR",
-                   help="data-set directory (manifest.json + batch-*.parquet)")
+                   help="data-set directory (_manifest.json + batch-*.parquet)")
     p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
                    help="which model to fit (default: all)")
     p.add_argument("--out", default="models", metavar="MODELDIR",

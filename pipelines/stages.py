@@ -607,7 +607,7 @@ def spot_designs(dataset_dir, manifest: dict, k: int, seed: int | None = None):
     from dataset import store
     from dataset.sample import plan_batch
     from dataset.space import DesignSpace
-    space = DesignSpace.from_manifest(manifest, f"{dataset_dir}/manifest.json")
+    space = DesignSpace.from_manifest(manifest, f"{dataset_dir}/_manifest.json")
     ids, values = store.existing_designs(dataset_dir, space.names)
     seed = manifest.get("seed", 0) if seed is None else seed
     batch = 1_000_000 + len(ids)     # never one of the data set's own batch indices

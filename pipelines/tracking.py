@@ -9,7 +9,7 @@ artifacts in ``mlartifacts/`` beside the database file; a tracking server
 (``http://HOST:PORT``) decides itself where artifacts go.
 
 What: one run per model (``hst.stage = model``) with its hyper-parameters, the data set
-(``mlflow.data``, with its digest and the generator's ``manifest.json``), the held-out
+(``mlflow.data``, with its digest and the generator's ``_manifest.json``), the held-out
 and test-data metrics, timings, plots and the pyfunc model (``pipelines/pyfunc_model.py``,
 logged from code with the saved model directory as its artifact).
 

@@ -1,6 +1,6 @@
 """Design spaces, the data-set loader and the shared train/held-out split.
 
-A data-set directory (written by ``dataset``) holds ``manifest.json`` and
+A data-set directory (written by ``dataset``) holds ``_manifest.json`` and
 ``batch-*.parquet`` files. The manifest's ``"space"`` lists the sampled design
 parameters (name, unit, nominal, lo, hi, scale 'linear'/'log'); an optional
 ``"derived"`` lists parameters set from a sampled one (``{"name", "source", "factor"}``,
@@ -198,10 +198,18 @@ class Dataset:
                        None if self.wall_s is None else self.wall_s[mask].reset_index(drop=True))
 
 
+MANIFEST_NAMES = ("_manifest.json", "manifest.json")
+"""The manifest of a data-set directory: ``_manifest.json`` (which Parquet readers of the
+directory skip), or ``manifest.json`` of a data set written before that name."""
+
+
 def read_manifest(path: str) -> dict:
-    mpath = os.path.join(path, "manifest.json")
-    if not os.path.isfile(mpath):
-        raise ValueError(f"data set {path!r} has no manifest.json")
+    for name in MANIFEST_NAMES:
+        mpath = os.path.join(path, name)
+        if os.path.isfile(mpath):
+            break
+    else:
+        raise ValueError(f"data set {path!r} has no _manifest.json (or manifest.json)")
     with open(mpath) as fh:
         try:
             return json.load(fh)
@@ -228,7 +236,7 @@ def load_dataset(path: str, require_settled: bool = False) -> Dataset:
         raise ValueError(f"data set directory {path!r} does not exist")
     manifest = read_manifest(path)
     if "space" not in manifest:
-        raise ValueError(f"{path}/manifest.json has no 'space'")
+        raise ValueError(f"the manifest of {path} has no 'space'")
     space = DesignSpace.from_dict(manifest)
     rows = read_rows(path)
     need = ["sample_id", "status", *space.names, *CTQS]

@@ -42,7 +42,7 @@ def test_bad_generate_input_exits_2_with_the_parameter_value_and_range(
     assert "Traceback" not in err + out
     for w in words:
         assert w in err, (w, err)
-    assert not (tmp_path / "x" / "manifest.json").exists()
+    assert not (tmp_path / "x" / "_manifest.json").exists()
 
 
 def test_bad_space_file_names_the_entry(capsys, tmp_path):

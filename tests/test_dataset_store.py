@@ -29,7 +29,7 @@ TORQUE_LIMIT_NM = 49e-6 * 320e5 / (2 * math.pi)  # ideal torque of 49 cc at the 
 def assert_valid_dataset(directory, n_expected, ids_expected=None):
     """Independent checks of a data-set directory against the format contract."""
     directory = Path(directory)
-    m = json.loads((directory / "manifest.json").read_text())
+    m = json.loads((directory / "_manifest.json").read_text())
     assert MANIFEST_KEYS <= set(m)
     names = [p["name"] for p in m["space"]]
     for p in m["space"]:

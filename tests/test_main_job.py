@@ -93,7 +93,7 @@ def test_the_job_prints_the_report_the_ui_and_the_main_table(job):
 
 def test_the_data_set_is_real_and_complete(job):
     import pandas as pd
-    m = json.loads((job["dataset"] / "manifest.json").read_text())
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
     assert m["n_designs"] == N_DESIGNS
     rows = pd.concat([pd.read_parquet(p) for p in sorted(job["dataset"].glob("batch-*.parquet"))])
     assert len(rows) == N_DESIGNS and rows["sample_id"].is_unique
@@ -112,7 +112,7 @@ def test_a_second_run_reuses_everything(job):
     assert rc == 0 and "nothing changed" in out
     assert len(client.search_runs([exp.experiment_id], max_results=1000)) == before
     assert {p: p.stat().st_mtime for p in job["dataset"].glob("batch-*.parquet")} == files
-    assert json.loads((job["dataset"] / "manifest.json").read_text())["n_designs"] == N_DESIGNS
+    assert json.loads((job["dataset"] / "_manifest.json").read_text())["n_designs"] == N_DESIGNS
 
 
 def test_bad_options_are_usage_errors(tmp_path, capsys):

@@ -12,7 +12,7 @@ CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_n
 
 
 def space_of(job) -> dict:
-    m = json.loads((job["dataset"] / "manifest.json").read_text())
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
     return {p["name"]: p for p in m["space"]}
 
 

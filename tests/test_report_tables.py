@@ -72,7 +72,7 @@ def test_main_table_equals_metrics_recomputed_from_the_data(job):
 
 def test_spot_check_designs_are_new_and_inside_the_space(job):
     rep = json.loads((job["report"] / "report.json").read_text())
-    m = json.loads((job["dataset"] / "manifest.json").read_text())
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
     designs = pd.DataFrame(rep["spot_check"]["designs"])
     assert len(designs) == 2
     rows = dataset_rows(job)
@@ -91,7 +91,7 @@ def test_spot_check_numbers_are_the_full_models(job):
     """One spot design run again through highfid gives the report's CTQs."""
     import highfid
     rep = json.loads((job["report"] / "report.json").read_text())
-    m = json.loads((job["dataset"] / "manifest.json").read_text())
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
     res = pd.DataFrame(rep["spot_check"]["results"])
     designs = pd.DataFrame(rep["spot_check"]["designs"])
     ok = res[res.status == "ok"]
@@ -133,7 +133,7 @@ def test_test_data_table_holds_both_speeds_for_the_full_model_and_every_model(jo
     headers, rows = md_table(job, "Paper's test data (table 4)")
     sources = [r[0] for r in rows]
     assert sources.count("full model") == len(tests) == 2
-    m = json.loads((job["dataset"] / "manifest.json").read_text())
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
     base = m["base_params"]
     for r in rows:
         case = tests[tests.case == int(r[1])].iloc[0]
@@ -156,7 +156,7 @@ def test_test_data_table_holds_both_speeds_for_the_full_model_and_every_model(jo
 def test_report_names_its_data_set_models_and_commits(job):
     import subprocess
     md = (job["report"] / "report.md").read_text()
-    m = json.loads((job["dataset"] / "manifest.json").read_text())
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
     assert str(job["dataset"].resolve()) in md
     assert m["git_commit"] in md
     head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,

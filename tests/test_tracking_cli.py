@@ -62,8 +62,8 @@ def test_models_of_a_data_set_without_its_manifest_are_tracked_not_registered(jo
     import shutil
     ds = tmp_path / "ds"
     shutil.copytree(job["dataset"], ds)
-    m = json.loads((ds / "manifest.json").read_text())
-    (ds / "manifest.json").write_text(json.dumps({"space": m["space"],
+    m = json.loads((ds / "_manifest.json").read_text())
+    (ds / "_manifest.json").write_text(json.dumps({"space": m["space"],
                                                   "derived": m["derived"]}))
     uri = f"sqlite:///{tmp_path}/bare.db"
     for argv in (["train", "--dataset", str(ds), "--model", "rom", "--out", str(tmp_path / "m")],

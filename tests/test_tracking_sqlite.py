@@ -73,7 +73,7 @@ def test_the_heldout_metrics_in_mlflow_are_the_models_on_the_heldout_designs(job
 
 def test_runs_record_hyper_parameters_and_the_data_set(job):
     c, runs = model_runs(job)
-    manifest = json.loads((job["dataset"] / "manifest.json").read_text())
+    manifest = json.loads((job["dataset"] / "_manifest.json").read_text())
     for r in runs:
         name = r.data.tags["hst.model"]
         doc = json.loads((job["models"] / name / "model.json").read_text())
