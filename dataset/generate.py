@@ -41,6 +41,18 @@ MAX_BATCH_SIZE = 100_000
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "OPENBLAS_NUM_THREADS": "1"}
 CONNECT_TIMEOUT_S = 20.0
+TIMEOUT_FACTOR = 20.0
+"""Default per-design wall-clock limit: this many times the median wall time of the data
+set's labelled designs (``default_design_timeout``)."""
+CTQ_BUDGET_S = 3.0
+"""Wall time [s] per design that the CTQ runs are held to (issue 3): the cost the default
+limit assumes before the data set has measured its own."""
+POLL_S = 0.5
+"""Interval [s] at which a run with a design timeout looks at what its workers run."""
+FAULT_HANG_ENV = "HST_FAULT_HANG_ABOVE_RPM"
+"""Fault injection for the tests: in a process with this variable set, a design whose
+pump speed exceeds its value hangs (sleeps) instead of running, as a stuck simulation
+would."""
 
 
 class GenerationError(RuntimeError):
@@ -58,6 +70,10 @@ def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> 
     """
     import highfid as hf  # outside the try: a missing package is not a design failure
 
+    hang = os.environ.get(FAULT_HANG_ENV)
+    if hang and float(changes.get("pump_speed_rpm", base.get("pump_speed_rpm", 0.0))) \
+            > float(hang):
+        time.sleep(86400.0)
     t0 = time.perf_counter()
     try:
         prm = hf.Params(base).replace(**changes)
@@ -280,13 +296,30 @@ def reconcile(directory: Path, m: dict) -> dict:
     return m
 
 
+def default_design_timeout(directory: str | Path) -> float:
+    """TIMEOUT_FACTOR times the median wall time of the labelled designs of ``directory``
+    (at least 5 of them), else times CTQ_BUDGET_S."""
+    try:
+        wall = store.load_dataset(directory, columns=["wall_s"])["wall_s"]
+    except (ValueError, OSError):
+        wall = []
+    typical = float(np.median(wall)) if len(wall) >= 5 else CTQ_BUDGET_S
+    return TIMEOUT_FACTOR * max(typical, 0.1)
+
+
 def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
              seed: int | None = None, batch_size: int | None = None,
              scheduler: str | None = None, n_workers: int | None = None,
              max_batches: int | None = None, progress: bool | None = None,
              client=None, inline: bool = False, evaluator=evaluate_design,
-             settings: dict | None = None, on_result=None) -> GenerateResult:
+             settings: dict | None = None, on_result=None,
+             design_timeout: float | None = None) -> GenerateResult:
     """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch.
+
+    ``design_timeout`` [s] limits the wall time of one design on Dask (default
+    ``default_design_timeout``; 0 turns it off): a design that runs longer is recorded
+    ``failed`` with a 'timeout' error, its worker process is restarted and the batch goes
+    on. (An inline run cannot interrupt compiled code and has no limit.)
 
     A batch left in progress is completed first (as it was planned, even if that
     passes ``n``). ``max_batches`` caps the batches written by this call. ``client``
@@ -308,6 +341,9 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
         n_workers = _check_int("--workers", n_workers, 1, 4096)
     if max_batches is not None:
         max_batches = _check_int("max_batches", max_batches, 0, MAX_DESIGNS)
+    if design_timeout is not None and not (0.0 <= float(design_timeout) <= 86400.0):
+        raise ValueError(f"--design-timeout = {design_timeout!r} is out of range: 0 (off) "
+                         "to 86400 s")
     with store.lock(directory, what=f"generate --n {n} into {directory}"):
         m, space = open_dataset(directory, space, seed, batch_size)
         damaged = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
@@ -324,6 +360,8 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
             log.info("data set %s has %d designs (requested %d): nothing to do",
                      directory, count, n)
             return result
+        if design_timeout is None:
+            design_timeout = default_design_timeout(directory)
         with contextlib.ExitStack() as stack:
             if client is None and not inline and todo > 0:
                 client = stack.enter_context(dask_client(scheduler, n_workers))
@@ -351,7 +389,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                              plan.figures["discrepancy_cd"],
                              plan.figures["min_distance"] or float("nan"))
                 rec = _run_batch(directory, space, m, plan, work, client, evaluator,
-                                 settings, bar, on_result, result)
+                                 settings, bar, on_result, result, design_timeout)
                 m["batches"].append(rec)
                 m = reconcile(directory, m)
                 work.remove()
@@ -465,7 +503,7 @@ def _progress(total: int, enabled: bool | None):
 
 
 def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar,
-               on_result, result) -> dict:
+               on_result, result, design_timeout: float | None = None) -> dict:
     """Evaluate the designs of ``plan`` the journal lacks, then write the batch file."""
     t0 = time.perf_counter()
     started = store.now()
@@ -495,7 +533,8 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
             record(plan.sample_ids[i],
                    evaluator(space.changes_for(plan.design(i)), base, settings))
     elif todo:
-        _run_on_dask(client, plan, space, todo, base, settings, evaluator, record)
+        _run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
+                     design_timeout or None)
     missing = [sid for sid in plan.sample_ids if sid not in done]
     if missing:
         raise GenerationError(f"batch {plan.batch}: {len(missing)} designs have no result")
@@ -512,6 +551,7 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
            "draw": plan.draw, **plan.figures, "started": started, "finished": store.now(),
            "wall_s": time.perf_counter() - t0, "solver_settings": m["solver_settings"],
            "scheduler": None if client is None else client.scheduler.address,
+           "design_timeout_s": design_timeout if client is not None else None,
            "workers": sorted({w for sid in plan.sample_ids
                               if (w := done[sid].get("worker")) is not None}),
            **provenance()}
@@ -521,8 +561,16 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
     return dict(rec, sample_ids=list(plan.sample_ids), sha256=store.file_sha256(path))
 
 
-def _run_on_dask(client, plan, space, todo, base, settings, evaluator, record) -> None:
-    from distributed import as_completed
+def _run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
+                 timeout: float | None = None) -> None:
+    """Evaluate the designs ``todo`` of ``plan`` on the cluster of ``client``.
+
+    With ``timeout`` [s], every POLL_S the scheduler's view of what each worker processes
+    gives the time a design started (the first of a worker's designs it saw: a worker
+    runs one at a time); a design past the limit is cancelled, recorded 'failed' with a
+    timeout error, and its worker process restarted by its nanny (a hung simulation
+    cannot be interrupted otherwise); the other designs go on."""
+    from distributed import wait
     from distributed.scheduler import KilledWorker
 
     futures = {}
@@ -530,19 +578,70 @@ def _run_on_dask(client, plan, space, todo, base, settings, evaluator, record) -
         f = client.submit(evaluator, space.changes_for(plan.design(i)), base, settings,
                           pure=False, retries=0)
         futures[f] = plan.sample_ids[i]
+    pending = set(futures)
+    started: dict = {}                                # key -> (first seen running, worker)
     try:
-        for fut in as_completed(futures):
-            sid = futures[fut]
-            if fut.status == "finished":
-                record(sid, fut.result())
-                continue
-            exc = fut.exception()
-            if isinstance(exc, KilledWorker):
-                # the design killed every worker that tried it (a crash of the model)
-                record(sid, failed_record(f"KilledWorker: {exc}"))
-                continue
-            raise GenerationError(f"batch {plan.batch}: design {sid} could not be "
-                                  f"evaluated ({type(exc).__name__}: {exc}); the journal "
-                                  "keeps every finished design, run again to resume")
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=POLL_S if timeout else None,
+                                     return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for fut in done:
+                sid = futures[fut]
+                if fut.status == "finished":
+                    record(sid, fut.result())
+                    continue
+                if fut.status == "cancelled":
+                    continue
+                exc = fut.exception()
+                if isinstance(exc, KilledWorker):
+                    # the design killed every worker that tried it (a crash of the model)
+                    record(sid, failed_record(f"KilledWorker: {exc}"))
+                    continue
+                raise GenerationError(f"batch {plan.batch}: design {sid} could not be "
+                                      f"evaluated ({type(exc).__name__}: {exc}); the journal "
+                                      "keeps every finished design, run again to resume")
+            if timeout and pending:
+                _enforce_timeout(client, futures, pending, started, timeout, record)
     finally:
         client.cancel(list(futures))
+
+
+def _enforce_timeout(client, futures, pending, started, timeout, record) -> None:
+    """One look at the workers (``_run_on_dask``): time out the design a worker has run
+    for longer than ``timeout``, restart that worker."""
+    now = time.monotonic()
+    running = {}
+    for addr, keys in client.processing().items():
+        for key in keys:
+            running[key] = addr
+    for key in list(started):                         # moved or finished: forget
+        if running.get(key) != started[key][1]:
+            del started[key]
+    for key, addr in running.items():
+        started.setdefault(key, (now, addr))
+    by_key = {f.key: f for f in pending}
+    first = {}                                        # the design each worker runs now
+    for key, (t, addr) in started.items():
+        if key in by_key and (addr not in first or t < started[first[addr]][0]):
+            first[addr] = key
+    for addr, key in first.items():
+        ran = now - started[key][0]
+        if ran <= timeout:
+            continue
+        fut = by_key[key]
+        pending.discard(fut)
+        client.cancel(fut)
+        record(futures[fut], failed_record(
+            f"timeout: the design ran for more than the {timeout:g} s limit "
+            f"(--design-timeout) on {addr}; its worker process was restarted", ran))
+        log.warning("design %s: timed out after %.1f s on %s; restarting that worker",
+                    futures[fut], ran, addr)
+        try:
+            client.restart_workers([addr], timeout=max(60.0, timeout))
+        except Exception as exc:                      # noqa: BLE001 - keep the batch going
+            log.warning("restarting worker %s failed (%s: %s); the cluster goes on "
+                        "without it", addr, type(exc).__name__, exc)
+        for k in [k for k, (_, a) in started.items() if a == addr]:
+            del started[k]

@@ -99,7 +99,7 @@ _HELD: dict[str, list] = {}
 
 
 @contextlib.contextmanager
-def lock(directory: str | Path, what: str = ""):
+def lock(directory: str | Path, what: str = "", kind: str = "data set"):
     """Hold the exclusive lock of a data set (re-entrant within this process).
 
     A non-blocking ``flock`` on ``DIR/.lock``: a second run on the same directory gets
@@ -122,8 +122,8 @@ def lock(directory: str | Path, what: str = ""):
     except BlockingIOError:
         holder = _read_holder(fd)
         os.close(fd)
-        raise LockedError(f"data set {directory} is locked by another run ({holder}); "
-                          "it is still writing this data set, so this run stops here. "
+        raise LockedError(f"{kind} {directory} is locked by another run ({holder}); "
+                          f"it is still writing this {kind}, so this run stops here. "
                           "Try again when it has finished.") from None
     info = {"pid": os.getpid(), "host": socket.gethostname(), "since": now(),
             "what": what or " ".join(sys.argv)}

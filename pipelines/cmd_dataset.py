@@ -42,6 +42,11 @@ def register(sub) -> None:
                    "core); ignored with --scheduler")
     g.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="use the Dask cluster of this scheduler instead of a local one")
+    g.add_argument("--design-timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of one design [s]: a design that runs longer is "
+                   "recorded failed (timeout), its worker process restarted, the batch goes "
+                   "on (default 20x the median time of the data set's designs, 60 s before "
+                   "it has five; 0: no limit)")
     add_progress(g)
     g.set_defaults(func=cmd_generate)
 
@@ -150,7 +155,8 @@ def cmd_generate(args) -> int:
     try:
         r = generate(args.dir, args.n, space=space, seed=args.seed,
                      batch_size=args.batch_size, scheduler=args.scheduler,
-                     n_workers=args.workers, progress=args.progress)
+                     n_workers=args.workers, progress=args.progress,
+                     design_timeout=args.design_timeout)
     except store.LockedError as exc:
         return locked(exc)
     except GenerationError as exc:

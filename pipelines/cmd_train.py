@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 
 SPLIT_FILE = "split.json"
@@ -45,8 +46,24 @@ def run(args) -> int:
     from surrogate.data import load_dataset, split_mask
     from surrogate.registry import make_model
 
+    from dataset import store
+
     ds = load_dataset(args.dataset, require_settled=args.require_settled)
     test = split_mask(ds.sample_id, args.test_fraction, args.split_seed)
+    try:
+        # one writer per model directory: a second `hst train` into it refuses at once
+        with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory"):
+            return _train(args, ds, test)
+    except store.LockedError as exc:
+        print(f"hst: error: {exc}", file=sys.stderr)
+        return 75
+
+
+def _train(args, ds, test) -> int:
+    from tqdm import tqdm
+
+    from surrogate.registry import make_model
+
     train = ds.subset(~test)
     os.makedirs(args.out, exist_ok=True)
     split = {"dataset": os.path.abspath(args.dataset), "test_fraction": args.test_fraction,

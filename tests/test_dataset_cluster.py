@@ -143,3 +143,118 @@ def test_generate_16_with_defaults_from_a_clean_directory(tmp_path):
     df, m = assert_valid_dataset(tmp_path / "data_store" / "dataset", 16)
     assert_plausible_ctqs(df)
     assert m["space_hash"] and m["git_commit"]
+
+
+HANG_RPM = 1433.4
+"""With 3 designs, the Latin hypercube puts one pump speed in each third of 700-1800 rpm:
+exactly one design lies above this value and hangs (``generate.FAULT_HANG_ENV``)."""
+TIMEOUT_S = 6.0
+
+
+def assert_hang_recorded(d):
+    from dataset import store
+    df = store.load_dataset(d, status="all")
+    assert len(df) == 3 and df["sample_id"].is_unique
+    hung = df[df["pump_speed_rpm"] > HANG_RPM]
+    assert len(hung) == 1
+    assert (hung["status"] == "failed").all()
+    assert hung["error"].iloc[0].startswith("timeout: ")
+    assert TIMEOUT_S <= hung["wall_s"].iloc[0] < TIMEOUT_S + 5.0
+    rest = df[df["pump_speed_rpm"] <= HANG_RPM]
+    assert (rest["status"] == "ok").all()
+    assert_plausible_ctqs(rest)
+
+
+def processes_with_fault_env():
+    """Live processes that carry the fault-injection variable in their environment: the
+    ones this test started (the command, its workers and the restarted workers)."""
+    mine = []
+    for env in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if b"HST_FAULT_HANG_ABOVE_RPM=" in env.read_bytes():
+                mine.append(env.parent.name)
+        except OSError:
+            continue
+    return mine
+
+
+def wait_gone(seconds=15.0):
+    t0 = time.time()
+    while processes_with_fault_env() and time.time() - t0 < seconds:
+        time.sleep(0.2)
+    return processes_with_fault_env()
+
+
+def test_a_hung_design_times_out_on_a_local_cluster_and_the_batch_goes_on(tmp_path):
+    d = tmp_path / "ds"
+    env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": str(HANG_RPM)}
+    t0 = time.time()
+    r = subprocess.run(hst("dataset", "generate", "--n", "3", "--batch-size", "3", "--workers",
+                           "2", "--dir", str(d), "--design-timeout", str(TIMEOUT_S),
+                           "--no-progress", "-q"),
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=WAIT_S)
+    wall = time.time() - t0
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "timed out" in r.stderr
+    assert_hang_recorded(d)
+    print(f"local cluster: batch of 3 with one hung design in {wall:.1f} s "
+          f"(limit {TIMEOUT_S:g} s)")
+    assert wait_gone() == [], "a worker of the run is still alive"
+
+
+def test_a_hung_design_times_out_on_a_scheduler_and_worker_pair(tmp_path):
+    d = tmp_path / "ds"
+    port = 18000 + os.getpid() % 1000
+    sched = start([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                   "--no-dashboard"])
+    env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": str(HANG_RPM)}
+    worker = subprocess.Popen([DASK, "worker", f"tcp://127.0.0.1:{port}", "--nworkers", "1",
+                               "--nthreads", "1", "--no-dashboard", "--local-directory",
+                               str(tmp_path / "wd")], cwd=ROOT, env=env,
+                              start_new_session=True, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    try:
+        t0 = time.time()
+        r = subprocess.run(hst("dataset", "generate", "--n", "3", "--batch-size", "3",
+                               "--scheduler", f"tcp://127.0.0.1:{port}", "--dir", str(d),
+                               "--design-timeout", str(TIMEOUT_S), "--no-progress", "-q"),
+                           cwd=ROOT, env=ENV, capture_output=True, text=True,
+                           timeout=WAIT_S)
+        wall = time.time() - t0
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert_hang_recorded(d)
+        print(f"scheduler + worker: batch of 3 with one hung design in {wall:.1f} s "
+              f"(limit {TIMEOUT_S:g} s)")
+    finally:
+        stop(worker)
+        stop(sched)
+    assert wait_gone() == [], "a worker of the run is still alive"
+
+
+def test_a_second_generate_on_the_same_directory_refuses_while_the_first_runs(tmp_path):
+    """One writer per data set: the second command exits 75 at once, naming the holder;
+    the first is not disturbed."""
+    d = tmp_path / "ds"
+    env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": "0"}          # the first one hangs: busy
+    first = subprocess.Popen(hst("dataset", "generate", "--n", "2", "--workers", "1",
+                                 "--dir", str(d), "--design-timeout", "0", "--no-progress"),
+                             cwd=ROOT, env=env, start_new_session=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        t0 = time.time()
+        while not (d / "_work").exists():
+            assert first.poll() is None, first.stdout.read()
+            assert time.time() - t0 < WAIT_S
+            time.sleep(0.1)
+        t1 = time.time()
+        second = subprocess.run(hst("dataset", "generate", "--n", "2", "--dir", str(d),
+                                    "--no-progress"), cwd=ROOT, env=ENV, capture_output=True,
+                                text=True, timeout=120)
+        assert second.returncode == 75
+        assert "locked by another run" in second.stderr and str(first.pid) in second.stderr
+        assert "Traceback" not in second.stderr
+        assert time.time() - t1 < 60
+        assert first.poll() is None
+    finally:
+        stop(first, signal.SIGKILL)
+    assert wait_gone() == []

@@ -76,3 +76,38 @@ def test_evaluate_without_training_says_what_to_do(trained, tmp_path, capsys):
     assert main(["evaluate", "--dataset", str(trained / "ds"), "--models",
                  str(tmp_path)]) == 2
     assert "run `hst train" in capsys.readouterr().err
+
+
+def test_a_second_train_into_the_same_model_directory_refuses(tmp_path):
+    """One writer per model directory (no mix of two runs' files): while another process
+    trains into it (here: holds its lock), `hst train --out` exits 75 and writes nothing."""
+    import contextlib
+    import io
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from _surrogate_synth import write_dataset
+    from pipelines.cli import main
+    write_dataset(tmp_path / "ds", n=40)
+    out = tmp_path / "models"
+    hold = ("import sys, time; from dataset import store\n"
+            "with store.lock(sys.argv[1], what='another hst train', kind='model directory'):\n"
+            "    print('held', flush=True); time.sleep(60)\n")
+    root = Path(__file__).resolve().parents[1]
+    holder = subprocess.Popen([sys.executable, "-c", hold, str(out)], cwd=root,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        err = io.StringIO()
+        t0 = time.time()
+        with contextlib.redirect_stderr(err):
+            rc = main(["train", "--dataset", str(tmp_path / "ds"), "--model", "rom",
+                       "--out", str(out), "--no-tracking"])
+        assert rc == 75 and time.time() - t0 < 30
+        assert "model directory" in err.getvalue() and "another hst train" in err.getvalue()
+        assert sorted(p.name for p in out.iterdir()) == [".lock"]
+    finally:
+        holder.kill()
+        holder.wait()
