@@ -76,13 +76,33 @@ def find_test_data() -> Path:
                             "the folder that holds it (shared/data)")
 
 
+TEST_COLUMNS = ("case", "pump_speed_rpm", "load_pressure_psi", "test_avg_psi",
+                "paper_model_f_to_n_psi", "paper_model_r_to_n_psi")
+"""Columns of the paper's neutral-pressure tests (``data/neutral_pressure_tests.csv``)."""
+
+
 def load_tests(path: Path | None = None) -> list[TestCase]:
+    """The test cases of table 4 from ``path`` (default: the shipped copy); ValueError
+    naming the file for missing columns, non-numbers or no rows."""
     path = Path(path) if path else find_test_data()
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a CSV of the paper's tests")
     with open(path, newline="") as fh:
-        return [TestCase(int(r["case"]), float(r["pump_speed_rpm"]),
-                         float(r["load_pressure_psi"]), float(r["test_avg_psi"]),
-                         float(r["paper_model_f_to_n_psi"]), float(r["paper_model_r_to_n_psi"]))
-                for r in csv.DictReader(fh)]
+        reader = csv.DictReader(fh)
+        missing = [c for c in TEST_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: not a table of neutral-pressure tests (missing "
+                             f"columns {missing}; expected {list(TEST_COLUMNS)})")
+        out = []
+        for line, r in enumerate(reader, start=2):
+            try:
+                out.append(TestCase(int(r["case"]), *(float(r[c]) for c in TEST_COLUMNS[1:])))
+            except (TypeError, ValueError):
+                raise ValueError(f"{path}, line {line}: a value is not a number: "
+                                 f"{dict(r)}") from None
+    if not out:
+        raise ValueError(f"{path}: no test cases")
+    return out
 
 
 def neutral_pressures(prm: Params) -> tuple[float, float]:

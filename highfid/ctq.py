@@ -27,7 +27,7 @@ import pandas as pd
 
 from . import scenarios as S
 from .params import PSI, RPM, Params, Z_PISTONS
-from .simulate import SimulationError, SolverSettings, extend, simulate
+from .simulate import SimulationError, SolverSettings, check_run_arguments, extend, simulate
 
 CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
              "torque_ripple_pct")
@@ -401,6 +401,7 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     fails and ``NotSettledError`` when a window has not settled (unless ``strict`` is
     False, which adds ``<ctq>_settled`` flags instead).
     """
+    check_run_arguments(params, None, settings)
     t0 = time.perf_counter()
     out: dict = {}
     flags: dict = {}

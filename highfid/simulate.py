@@ -6,6 +6,7 @@ re-evaluated from them, converted to the units in the column names.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -71,6 +72,23 @@ class SolverSettings:
     lte_velocity: float = 1e-3
     lte_speed: float = 1e-2
     smoothing: float = 1.0
+
+    def __post_init__(self):
+        for name, value in self.__dict__.items():
+            if name == "max_iter":
+                if not (isinstance(value, int) and 1 <= value <= 1000):
+                    raise ValueError(f"SolverSettings.max_iter = {value!r} is out of range: "
+                                     "an integer in [1, 1000]")
+                continue
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise TypeError(f"SolverSettings.{name} = {value!r} is not a number")
+            low_ok = value >= 0.0 if name == "step_angle" else value > 0.0
+            if not (math.isfinite(value) and low_ok):
+                raise ValueError(f"SolverSettings.{name} = {value!r} is out of range: a finite "
+                                 f"number {'>= 0' if name == 'step_angle' else '> 0'}")
+        if self.dt_min > self.dt:
+            raise ValueError(f"SolverSettings.dt_min = {self.dt_min:g} s exceeds dt = "
+                             f"{self.dt:g} s")
 
     def packed(self, prm: Params) -> np.ndarray:
         """``prm`` packed for the kernels with this run's smoothing scales."""
@@ -236,12 +254,29 @@ def _aux_kernel(y_out, t_out, table, P, aux):
         aux[j, :] = row
 
 
+def check_run_arguments(params, scenario=None, settings=None) -> None:
+    """TypeError naming the argument when ``simulate`` / ``evaluate_ctqs`` get something
+    that is not a Params, a scenario (``scenarios.Scenario``) or SolverSettings."""
+    if not isinstance(params, Params):
+        raise TypeError(f"params must be a highfid.Params, got {type(params).__name__} "
+                        f"({params!r:.60}); e.g. Params.nominal().replace(...)")
+    if scenario is not None and not (hasattr(scenario, "inputs") and hasattr(scenario, "t_end")
+                                     and hasattr(scenario, "output_times")):
+        raise TypeError(f"scenario must be a highfid.scenarios.Scenario, got "
+                        f"{type(scenario).__name__} ({scenario!r:.60}); e.g. "
+                        "scenarios.start_from_rest(params)")
+    if settings is not None and not isinstance(settings, SolverSettings):
+        raise TypeError(f"settings must be a highfid.SolverSettings, got "
+                        f"{type(settings).__name__}")
+
+
 def simulate(params: Params, scenario, settings: SolverSettings | None = None,
              per_piston: bool = False) -> Result:
     """Run ``scenario`` (see ``scenarios``) on ``params`` and return its ``Result``.
 
     Raises SimulationError with the time and state when the integration fails.
     """
+    check_run_arguments(params, scenario, settings)
     settings = settings or SolverSettings()
     table = scenario.inputs.table()
     t_out = scenario.output_times()

@@ -30,13 +30,62 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+OUTPUTS = {
+    "sim": (("out", "--out", "file"), ("plot", "--plot", "file")),
+    "sweep": (("out", "--out", "file"), ("plot", "--plot", "file")),
+    "calibrate": (("out", "--out", "file"),),
+    "train": (("out", "--out", "dir"),),
+    "evaluate": (("csv", "--csv", "file"),),
+    "report": (("out", "--out", "dir"),),
+    "query": (("out", "--out", "file"),),
+    "sensitivity": (("out", "--out", "file"), ("plot", "--plot", "file")),
+    "dataset repeat": (("out", "--out", "file"),),
+    "dataset show": (("plot", "--plot", "file"),),
+}
+"""Output paths of each command (attribute, flag, file or directory), checked before the
+command runs (``check_output``): bad output is found before the work, not after it."""
+
+
+def check_output(path: str, flag: str, kind: str) -> None:
+    """UsageError when ``path`` cannot be written as a ``kind`` ('file' or 'dir'): a file
+    where a directory goes or the reverse, a file as a parent, no permission to write."""
+    import os
+    import tempfile
+    from pathlib import Path
+    p = Path(path)
+    if kind == "dir" and p.exists() and not p.is_dir():
+        raise UsageError(f"{flag} = {path}: a file is there; a directory is written there")
+    if kind == "file" and p.is_dir():
+        raise UsageError(f"{flag} = {path} is a directory; give a file name")
+    anc = p if kind == "dir" and p.is_dir() else p.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise UsageError(f"{flag} = {path}: {anc} is a file, not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(dir=anc, prefix=".hst-write-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise UsageError(f"{flag} = {path}: cannot write in {anc} ({exc.strerror})") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        command = " ".join(filter(None, (args.command, getattr(args, "dataset_command", None))))
+        for attr, flag, kind in OUTPUTS.get(command, OUTPUTS.get(args.command, ())):
+            value = getattr(args, attr, None)
+            if isinstance(value, str) and value:
+                check_output(value, flag, kind)
         rc = args.func(args)
-    except (UsageError, ValueError) as exc:
+    except (UsageError, ValueError, TypeError) as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:       # a path that cannot be read or written: named in exc
+        print(f"hst: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("hst: interrupted", file=sys.stderr)

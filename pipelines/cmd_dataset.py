@@ -150,6 +150,8 @@ def cmd_generate(args) -> int:
     from dataset.space import DesignSpace
 
     check_scheduler(args.scheduler)
+    if Path(args.dir).exists() and not Path(args.dir).is_dir():
+        raise ValueError(f"--dir = {args.dir}: a file is there, not a data-set directory")
     space = DesignSpace.load(args.space) if args.space else None
     setup_logging(args.quiet)
     try:
@@ -284,22 +286,22 @@ def cmd_show(args) -> int:
 
     m = store.read_manifest(args.dir)
     names = [p["name"] for p in m["space"]]
+    plot_names = names
+    if args.params:
+        plot_names = [s.strip() for s in args.params.split(",") if s.strip()]
+        bad = [s for s in plot_names if s not in names]
+        if bad:
+            raise ValueError(f"--params: {', '.join(bad)} not in the design space "
+                             f"(choices: {', '.join(names)})")
+    if args.color not in CTQ_NAMES:
+        raise ValueError(f"--color = {args.color!r} is not a CTQ (choices: "
+                         f"{', '.join(CTQ_NAMES)})")
     df = store.load_dataset(args.dir, status=args.status)
     print(f"data set {args.dir}: {len(df)} rows with status {args.status}")
     cols = names + list(CTQ_NAMES) + ["wall_s"]
     with pd.option_context("display.width", 200, "display.max_columns", 30):
         print(df[cols].describe().T.to_string() if len(df) else "(no rows)")
     if args.plot is not None:
-        plot_names = names
-        if args.params:
-            plot_names = [s.strip() for s in args.params.split(",") if s.strip()]
-            bad = [s for s in plot_names if s not in names]
-            if bad:
-                raise ValueError(f"--params: {', '.join(bad)} not in the design space "
-                                 f"(choices: {', '.join(names)})")
-        if args.color not in CTQ_NAMES:
-            raise ValueError(f"--color = {args.color!r} is not a CTQ (choices: "
-                             f"{', '.join(CTQ_NAMES)})")
         out = Path(args.plot) if args.plot else Path(args.dir) / "pairplot.png"
         pair_plot(store.load_dataset(args.dir, status=None), plot_names, args.color, out)
         print(f"pair plot: {out}")

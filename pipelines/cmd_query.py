@@ -97,7 +97,10 @@ def run_query(args) -> int:
         values = parse_assignments(args.set)
     lm = _load(args)
     if args.grid:
-        res = grid(lm, designs, extrapolate=args.extrapolate)
+        try:
+            res = grid(lm, designs, extrapolate=args.extrapolate)
+        except ValueError as exc:
+            raise ValueError(f"--grid {args.grid}: {exc}") from None
         out = args.out or os.path.splitext(args.grid)[0] + "_results.parquet"
         if out.endswith(".csv"):
             res.to_csv(out, index=False)
@@ -129,6 +132,8 @@ def run_optimize(args) -> int:
     cons = [parse_constraint(c) for c in args.constraint]
     fixed = parse_assignments(args.fix, "--fix")
     objective = args.minimize or args.maximize
+    if not 1 <= args.maxiter <= 100000:
+        raise ValueError(f"--maxiter = {args.maxiter} is out of range: [1, 100000] generations")
     lm = _load(args)
     res = optimize(lm, objective, maximize=bool(args.maximize), constraints=cons,
                    fixed=fixed, verify=not args.no_verify, seed=args.seed,
@@ -167,6 +172,9 @@ def run_optimize(args) -> int:
 def run_sensitivity(args) -> int:
     from .queries import sensitivity
     from .report import records
+    if args.n < 8 or args.n & (args.n - 1):
+        raise ValueError(f"--n = {args.n} must be a power of two >= 8 (the Sobol' sequence's "
+                         "base sample size)")
     lm = _load(args)
     t = sensitivity(lm, n=args.n, seed=args.seed, ctqs=args.ctq, plot=args.plot or None)
     if args.out:

@@ -49,7 +49,10 @@ def run(args) -> int:
     from dataset import store
 
     ds = load_dataset(args.dataset, require_settled=args.require_settled)
-    test = split_mask(ds.sample_id, args.test_fraction, args.split_seed)
+    try:
+        test = split_mask(ds.sample_id, args.test_fraction, args.split_seed)
+    except ValueError as exc:
+        raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
     try:
         # one writer per model directory: a second `hst train` into it refuses at once
         with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory"):

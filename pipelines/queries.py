@@ -142,6 +142,32 @@ def point(model, values: dict | None = None, extrapolate: bool = False, **kw) ->
     return res
 
 
+def _check_grid_columns(columns, space) -> None:
+    """A grid column that is not a design parameter passes through, unless it looks like
+    a mistake: a CTQ column (it would be overwritten), a Params field this model does not
+    take, or a near-miss of a parameter's name (it would silently stay nominal)."""
+    import difflib
+
+    from highfid.params import Params
+    names = list(space.names)
+    out_cols = {*_ctqs(), *(f"{c}_std" for c in _ctqs()), "extrapolated"}
+    clash = [c for c in columns if c in out_cols]
+    if clash:
+        raise ValueError(f"the grid has the output columns {clash}; give design parameters "
+                         "(and any id columns) only")
+    fields = set(Params.nominal().to_dict())
+    for c in columns:
+        if c in names:
+            continue
+        if c in fields:
+            raise ValueError(f"column {c!r} is a parameter this model was not trained on "
+                             f"(it takes {', '.join(names)})")
+        near = difflib.get_close_matches(str(c), names, n=1, cutoff=0.85)
+        if near:
+            raise ValueError(f"column {c!r} is not a design parameter; did you mean "
+                             f"{near[0]!r}? (the model takes {', '.join(names)})")
+
+
 def grid(model, designs: pd.DataFrame, extrapolate: bool = False) -> pd.DataFrame:
     """CTQs of many designs: the columns of ``designs`` that are design parameters (the
     others are kept and passed through), missing parameters at their nominal value."""
@@ -151,13 +177,14 @@ def grid(model, designs: pd.DataFrame, extrapolate: bool = False) -> pd.DataFram
     if len(designs) == 0:
         raise ValueError("the grid has no rows")
     names = set(space.names)
+    _check_grid_columns(designs.columns, space)
     X = pd.DataFrame({n: np.full(len(designs), v) for n, v in nominal_design(space).items()})
     for c in designs.columns:
         if c in names:
             col = pd.to_numeric(designs[c], errors="coerce").to_numpy(float)
             bad = np.flatnonzero(~np.isfinite(col))
             if len(bad):
-                raise ValueError(f"grid row {int(bad[0])}: {c} = {designs[c].iloc[bad[0]]!r} "
+                raise ValueError(f"grid row {int(bad[0])}: {c} = {designs[c].iloc[bad[0]]} "
                                  "is not a number")
             X[c] = col
     for j, d in enumerate(space.dims):

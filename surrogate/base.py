@@ -19,6 +19,7 @@ Shape (scikit-learn's estimator contract, SMT's public/private predict):
 from __future__ import annotations
 
 import json
+import pickle
 import os
 import warnings
 from importlib import metadata
@@ -95,7 +96,9 @@ class Surrogate:
         Xa = self._check_array(X, space)
         Ya = Y[list(CTQS)].to_numpy(float)
         if not np.all(np.isfinite(Ya)):
-            raise ValueError("Y holds non-finite CTQ values; drop failed designs first")
+            i, j = np.argwhere(~np.isfinite(Ya))[0]
+            raise ValueError(f"Y holds non-finite CTQ values, e.g. row {i}: {CTQS[j]} = "
+                             f"{Ya[i, j]}; drop failed designs first")
         self.space_ = space
         self.version_ = package_version()
         self._fit(Xa, Ya)
@@ -160,10 +163,14 @@ class Surrogate:
                 parts.append(f"unknown columns {unknown}")
             raise ValueError(f"X has {' and '.join(parts)}; the model takes exactly the "
                              f"design parameters {names}")
-        try:
-            Xa = X[names].to_numpy(float)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"X holds non-numeric values: {exc}") from None
+        if len(X) == 0:
+            raise ValueError("X holds no designs (0 rows)")
+        for c in names:
+            try:
+                X[c].to_numpy(float)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"X column {c} holds non-numeric values ({exc})") from None
+        Xa = X[names].to_numpy(float)
         bad = ~np.isfinite(Xa)
         if bad.any():
             i, j = np.argwhere(bad)[0]
@@ -192,7 +199,19 @@ class Surrogate:
 
     @classmethod
     def load(cls, path: str) -> "Surrogate":
-        """Read a model saved by ``save`` (any registered class when called on the base)."""
+        """Read a model saved by ``save`` (any registered class when called on the base).
+        A missing, truncated or foreign file is a ValueError that names ``path``."""
+        try:
+            return cls._load(path)
+        except (ValueError, KeyError, TypeError, OSError, EOFError, RuntimeError,
+                pickle.UnpicklingError) as exc:
+            if str(path) in str(exc):
+                raise
+            raise ValueError(f"{path}: not a readable saved model ({type(exc).__name__}: "
+                             f"{exc})") from None
+
+    @classmethod
+    def _load(cls, path: str) -> "Surrogate":
         doc = read_model_json(path)
         from .registry import model_class
         klass = model_class(doc["name"])
@@ -213,9 +232,14 @@ def read_model_json(path: str) -> dict:
     if not os.path.isfile(fpath):
         raise ValueError(f"{path!r} is not a saved model (no model.json)")
     with open(fpath) as fh:
-        doc = json.load(fh)
-    if doc.get("format") != FORMAT_VERSION or "name" not in doc:
-        raise ValueError(f"{fpath}: unknown model format {doc.get('format')!r}")
+        try:
+            doc = json.load(fh)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{fpath}: not a readable saved model (truncated or not JSON: "
+                             f"{exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT_VERSION or "name" not in doc:
+        raise ValueError(f"{fpath}: unknown model format "
+                         f"{doc.get('format') if isinstance(doc, dict) else type(doc).__name__!r}")
     return doc
 
 

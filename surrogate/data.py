@@ -66,6 +66,12 @@ class DesignSpace:
     """Values of the parameters held fixed in the data set (manifest ``"fixed"``), when
     the manifest records them; otherwise models assume ``Params.nominal()``."""
 
+    def __post_init__(self):
+        names = [d.name for d in self.dims]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"design space: parameter(s) {dup} listed more than once")
+
     @property
     def names(self) -> list[str]:
         return [d.name for d in self.dims]
