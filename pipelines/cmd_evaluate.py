@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 
 def register(subparsers) -> None:
@@ -91,5 +92,15 @@ def run(args) -> int:
         table.to_csv(args.csv, index=False)
     if not args.no_tracking:   # metrics into each model's run, registry (pipelines.stages)
         from pipelines.stages import track_evaluation
-        track_evaluation(args, present)
+        try:
+            track_evaluation(args, present)
+        except ValueError:
+            raise                           # the store cannot be reached: a usage error
+        except Exception as exc:  # noqa: BLE001 - the store failed on the way
+            print(f"hst: error: the scores above are computed, but logging them to MLflow "
+                  f"failed ({type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''}); "
+                  "each version registered so far is complete and the champion moved only "
+                  "on whole scores; run `hst evaluate` again once the store answers",
+                  file=sys.stderr)
+            return 1
     return 0

@@ -91,9 +91,13 @@ def _train(args, ds, test) -> int:
         model.save(os.path.join(args.out, name))
         report[name] = (fit_s, model)
     bar.close()
+    not_logged = None
     if not args.no_tracking:   # one MLflow run per model (pipelines.stages)
-        from pipelines.stages import track_training
-        track_training(args, ds, test, report)
+        from pipelines.stages import NotLogged, track_training
+        try:
+            track_training(args, ds, test, report)
+        except NotLogged as exc:
+            not_logged = exc
     for name, (fit_s, model) in report.items():
         print(f"{name:<7} fitted in {fit_s:7.1f} s -> {os.path.join(args.out, name)}")
         rom = model if name == "rom" else getattr(model, "rom_", None)
@@ -109,4 +113,10 @@ def _train(args, ds, test) -> int:
                 for k in rep.get("at_bound", []):
                     print(f"        WARNING: {k} ended at its bound: the data want a value "
                           "outside its physical range")
+    if not_logged is not None:
+        print(f"hst: error: the models are saved in {args.out}, but {', '.join(not_logged.names)} "
+              f"{'was' if len(not_logged.names) == 1 else 'were'} not logged to MLflow: "
+              f"{not_logged.why}. Once the store answers, `hst evaluate --dataset "
+              f"{args.dataset} --models {args.out}` logs and registers them.", file=sys.stderr)
+        return 1
     return 0

@@ -940,23 +940,44 @@ def run_planned(cfg: JobConfig, planned: list[str], workers=None, scheduler=None
 
 
 # --- hooks of `hst train` and `hst evaluate` ----------------------------------------------------
+class NotLogged(RuntimeError):
+    """Models were saved but (some) not logged to MLflow: ``names`` and why."""
+
+    def __init__(self, names: list[str], why: str):
+        super().__init__(why)
+        self.names = list(names)
+        self.why = why
+
+
 def track_training(args, ds, test_mask, fitted: dict) -> dict:
     """Log what ``hst train`` fitted: one MLflow run per model (``fitted``: name ->
     (fit seconds, model)), its parameters, the data set and the pyfunc model; the runs
-    go to ``MODELDIR/tracking.json`` for ``hst evaluate``."""
+    go to ``MODELDIR/tracking.json`` for ``hst evaluate``, after each model (so a store
+    that goes away mid-way keeps what was logged). Raises ``NotLogged`` with the models
+    not logged when the store cannot be reached at the start or fails on the way; a
+    later ``hst evaluate`` logs them (it makes the runs ``tracking.json`` lacks)."""
     from surrogate.data import read_manifest
     from . import tracking
-    tracker = tracking.setup(getattr(args, "tracking_uri", None))
+    try:
+        tracker = tracking.setup(getattr(args, "tracking_uri", None))
+    except ValueError as exc:
+        raise NotLogged(list(fitted), str(exc)) from None
     data = Data(ds, read_manifest(args.dataset), np.asarray(test_mask, bool),
                 tracking.digest_of(tracking.dataset_frame(ds)))
     runs = read_tracking_file(args.out)
-    for name, (fit_s, model) in fitted.items():
+    names = list(fitted)
+    for i, (name, (fit_s, model)) in enumerate(fitted.items()):
         t = Trained(name, model, fit_s, os.path.join(args.out, name))
-        with tracker.run(f"model:{name}", "model", tags=_model_tags(name)) as r:
-            _log_training_inputs(name, args, data, r)
-            log_trained(t, data)
+        try:
+            with tracker.run(f"model:{name}", "model", tags=_model_tags(name)) as r:
+                _log_training_inputs(name, args, data, r)
+                log_trained(t, data)
+        except Exception as exc:  # noqa: BLE001 - the store failed: keep what was logged
+            raise NotLogged(names[i:], f"the MLflow store {tracker.uri} failed while "
+                            f"logging {name} ({type(exc).__name__}: "
+                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
         runs[name] = {"run_id": t.run_id, "model_uri": t.model_uri, "tracking_uri": tracker.uri}
-    write_tracking_file(args.out, runs)
+        write_tracking_file(args.out, runs)
     print(f"MLflow: {len(fitted)} run(s) in {tracker.uri} ({tracking.ui_command(tracker.uri)})")
     return runs
 

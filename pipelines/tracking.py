@@ -164,6 +164,12 @@ def activate(tracker: Tracker) -> None:
     mlflow.set_registry_uri(tracker.uri)
 
 
+HTTP_RETRIES = "2"
+"""Retries of an MLflow HTTP request (MLflow's default, 7 with exponential backoff, keeps
+a command waiting for minutes on a server that went away)."""
+HTTP_TIMEOUT_S = "30"
+
+
 def setup(uri: str | None = None, experiment: str = EXPERIMENT,
           root: str | os.PathLike | None = None) -> Tracker:
     """Point MLflow at the store (see ``resolve_uri``) and make sure ``experiment``
@@ -171,6 +177,8 @@ def setup(uri: str | None = None, experiment: str = EXPERIMENT,
     import mlflow
     from mlflow import MlflowClient
     quiet_mlflow()
+    os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", HTTP_RETRIES)
+    os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", HTTP_TIMEOUT_S)
     uri = resolve_uri(uri, root)
     db = sqlite_path(uri)
     if db is not None:

@@ -46,6 +46,15 @@ def journal_lines(directory):
     return j.read_text().splitlines() if j.exists() else []
 
 
+def wait_for_journal(proc, d):
+    """Until the first design of the run ``proc`` is journalled in data set ``d``."""
+    t0 = time.time()
+    while not journal_lines(d):
+        assert proc.poll() is None, proc.stdout.read()
+        assert time.time() - t0 < WAIT_S, "no design journalled in time"
+        time.sleep(0.05)
+
+
 def test_sigkill_mid_batch_then_resume_completes_exactly_the_batch(tmp_path):
     d = tmp_path / "ds"
     n = 3
@@ -53,11 +62,7 @@ def test_sigkill_mid_batch_then_resume_completes_exactly_the_batch(tmp_path):
               "--dir", str(d), "--no-progress")
     proc = start(cmd)
     try:
-        t0 = time.time()
-        while not journal_lines(d):
-            assert proc.poll() is None, proc.stdout.read()
-            assert time.time() - t0 < WAIT_S, "no design journalled in time"
-            time.sleep(0.05)
+        wait_for_journal(proc, d)
         os.kill(proc.pid, signal.SIGKILL)  # the generator itself, mid-batch
         proc.wait(timeout=30)
     finally:
@@ -258,3 +263,38 @@ def test_a_second_generate_on_the_same_directory_refuses_while_the_first_runs(tm
     finally:
         stop(first, signal.SIGKILL)
     assert wait_gone() == []
+
+
+def test_a_worker_killed_mid_batch_loses_and_doubles_no_design(tmp_path):
+    """SIGKILL one of the two workers of a local cluster while the batch runs: the
+    scheduler moves its design to the other worker (its nanny restarts it); the batch
+    holds every design exactly once, all labelled."""
+    d = tmp_path / "ds"
+    mark = f"HST_TEST_RUN={os.getpid()}-{time.time_ns()}"
+    env = {**ENV, mark.split("=")[0]: mark.split("=")[1]}
+    proc = subprocess.Popen(hst("dataset", "generate", "--n", "4", "--batch-size", "4",
+                                "--workers", "2", "--dir", str(d), "--no-progress"),
+                            cwd=ROOT, env=env, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for_journal(proc, d)
+        workers = []
+        for env_file in Path("/proc").glob("[0-9]*/environ"):
+            try:
+                if mark.encode() in env_file.read_bytes():
+                    cmd = (env_file.parent / "cmdline").read_bytes()
+                    if b"spawn_main" in cmd or b"multiprocessing" in cmd:
+                        workers.append(int(env_file.parent.name))
+            except OSError:
+                continue
+        assert workers, "no worker process found"
+        os.kill(workers[0], signal.SIGKILL)
+        out, _ = proc.communicate(timeout=WAIT_S)
+        assert proc.returncode == 0, out
+    finally:
+        stop(proc, signal.SIGKILL)
+    df, m = assert_valid_dataset(d, 4)
+    assert (df["status"] == "ok").all(), df[["status", "error"]]
+    assert_plausible_ctqs(df)
+    recs = [json.loads(x) for x in journal_lines(d)] if journal_lines(d) else []
+    assert recs == []                       # the batch was written, its journal removed

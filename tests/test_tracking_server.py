@@ -46,20 +46,11 @@ def venv_env(**extra) -> dict:
 @pytest.fixture()
 def server(tmp_path):
     port = free_port()
-    mlflow_bin = str(Path(sys.executable).parent / "mlflow")
-    log = open(tmp_path / "server.log", "w")
-    proc = subprocess.Popen([mlflow_bin, "server", "--host", "127.0.0.1", "--port", str(port),
-                             "--backend-store-uri", f"sqlite:///{tmp_path}/s.db",
-                             "--artifacts-destination", str(tmp_path / "art"),
-                             "--workers", "1"],
-                            stdout=log, stderr=subprocess.STDOUT, env=venv_env(),
-                            start_new_session=True)
+    proc = start_server(tmp_path, port, db="s.db", art="art")
     try:
-        wait_http(f"http://127.0.0.1:{port}/health", proc)
         yield {"uri": f"http://127.0.0.1:{port}", "art": tmp_path / "art", "proc": proc}
     finally:
         stop(proc)
-        log.close()
 
 
 def stop(proc) -> None:
@@ -114,3 +105,120 @@ def test_an_unreachable_server_is_a_usage_error(capsys):
                "pump_speed_rpm=1500"])
     err = capsys.readouterr().err
     assert rc == 2 and "cannot reach" in err and "Traceback" not in err
+
+
+def start_server(tmp_path, port, db="faults.db", art="fault_art"):
+    """A real ``mlflow server`` on loopback with a SQLite store under ``tmp_path`` (the
+    same ``db`` again: the store comes back with what it held)."""
+    mlflow_bin = str(Path(sys.executable).parent / "mlflow")
+    log = open(tmp_path / f"server-{port}-{time.time_ns()}.log", "w")
+    proc = subprocess.Popen([mlflow_bin, "server", "--host", "127.0.0.1", "--port", str(port),
+                             "--backend-store-uri", f"sqlite:///{tmp_path}/{db}",
+                             "--artifacts-destination", str(tmp_path / art),
+                             "--workers", "1"],
+                            stdout=log, stderr=subprocess.STDOUT, env=venv_env(),
+                            start_new_session=True)
+    log.close()
+    wait_http(f"http://127.0.0.1:{port}/health", proc)
+    return proc
+
+
+def run_hst(argv):
+    import contextlib
+    import io
+    from pipelines.cli import main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+def registered(uri):
+    from mlflow import MlflowClient
+    c = MlflowClient(uri, registry_uri=uri)
+    versions = c.search_model_versions("name = 'hst-surrogate'")
+    for v in versions:                      # no half-registered version
+        assert v.status == "READY" and v.run_id
+        c.get_run(v.run_id)
+    return c, versions
+
+
+def test_server_down_at_the_start_saves_the_models_and_evaluate_logs_them_later(job,
+                                                                                tmp_path):
+    ds, models = job["dataset"], tmp_path / "m"
+    port = free_port()
+    uri = f"http://127.0.0.1:{port}"
+    rc, out, err = run_hst(["train", "--dataset", ds, "--model", "rom", "--out", models,
+                            "--tracking-uri", uri])
+    assert rc == 1, err
+    assert "not logged to MLflow" in err and "rom" in err and "hst evaluate" in err
+    assert "Traceback" not in err
+    assert (models / "rom" / "model.json").exists()
+    proc = start_server(tmp_path, port)
+    try:
+        rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
+                                "--tracking-uri", uri])
+        assert rc == 0, err
+        c, versions = registered(uri)
+        assert len(versions) == 1
+        assert c.get_model_version_by_alias("hst-surrogate", "champion").version == \
+            versions[0].version
+        run = c.get_run(versions[0].run_id)
+        assert run.data.tags["hst.model"] == "rom"
+        assert "heldout.starting_torque_nm.r2" in run.data.metrics
+    finally:
+        stop(proc)
+
+
+def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_the_rest(
+        job, tmp_path):
+    import json
+    import threading
+    ds, models = job["dataset"], tmp_path / "m"
+    port = free_port()
+    uri = f"http://127.0.0.1:{port}"
+    proc = start_server(tmp_path, port)
+    tracking_file = models / "tracking.json"
+
+    def kill_after_the_first_run():
+        t0 = time.time()
+        while time.time() - t0 < 300:
+            try:
+                if json.loads(tracking_file.read_text()):
+                    break
+            except (OSError, ValueError):
+                pass
+            time.sleep(0.05)
+        stop(proc)
+
+    watcher = threading.Thread(target=kill_after_the_first_run, daemon=True)
+    watcher.start()
+    try:
+        rc, out, err = run_hst(["train", "--dataset", ds, "--model", "all", "--out", models,
+                                "--tracking-uri", uri])
+        watcher.join(timeout=60)
+        assert rc == 1, err
+        assert "not logged to MLflow" in err and "Traceback" not in err
+        logged = set(json.loads(tracking_file.read_text()))
+        import re
+        m = re.search(r", but (.+?) (?:was|were) not logged to MLflow", err)
+        assert m, err
+        missed = set(m.group(1).split(", "))
+        assert logged and missed and not logged & missed
+        assert logged | missed == {"rom", "mlp", "gp", "hybrid"}
+        for n in ("rom", "mlp", "gp", "hybrid"):
+            assert (models / n / "model.json").exists()
+    finally:
+        stop(proc)
+    proc = start_server(tmp_path, port)     # the store is back (same database)
+    try:
+        rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
+                                "--tracking-uri", uri])
+        assert rc == 0, err
+        c, versions = registered(uri)
+        assert sorted(c.get_run(v.run_id).data.tags["hst.model"] for v in versions) == \
+            ["gp", "hybrid", "mlp", "rom"]
+        runs = json.loads(tracking_file.read_text())
+        assert set(runs) == {"rom", "mlp", "gp", "hybrid"}
+    finally:
+        stop(proc)
