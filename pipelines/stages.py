@@ -527,6 +527,20 @@ def registrable(manifest: dict) -> bool:
         and "space_hash" in manifest
 
 
+def _registered_version(client, run_id: str) -> str | None:
+    """The registry version ``run_id``'s model was registered as (its tag), if that
+    version still exists."""
+    from . import tracking
+    v = client.get_run(run_id).data.tags.get("hst.registered_version")
+    if not v:
+        return None
+    try:
+        client.get_model_version(tracking.REGISTERED_MODEL, v)
+    except Exception:  # noqa: BLE001 - deleted by hand: register again
+        return None
+    return v
+
+
 def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
                    plots_dir: Path | None = None) -> None:
     """Metrics, plots and learning curve into every model's run; register the models
@@ -559,6 +573,12 @@ def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
             client.set_tag(run_id, "hst.registered", "no: " + NOT_REGISTRABLE)
             log.info("registry: %s not registered: %s", name, NOT_REGISTRABLE)
             info.update(decision=f"not registered: {NOT_REGISTRABLE}")
+        elif register and info.get("model_uri") and (done := _registered_version(client,
+                                                                               run_id)):
+            # this run's model is in the registry already (an earlier evaluate, perhaps
+            # one the store failed in after it): no second version of the same model
+            info.update(version=done, champion=False,
+                        decision=f"already registered as version {done}")
         elif register and info.get("model_uri"):
             score = mean_nrmse(ev.metrics[ev.metrics.model == name])
             heldout_digest = tracking.digest_of(ev.heldout)

@@ -63,6 +63,8 @@ def files(tmp_path_factory):
         "wrong_unit": '[[parameter]]\nname = "pump_speed_rpm"\nunit = "rad/s"\nlo = 700.0\n'
                       'hi = 1800.0\n',
         "not_toml": "this is [not toml\n",
+        "other_space": '[[parameter]]\nname = "pump_speed_rpm"\nunit = "rpm"\nlo = 800.0\n'
+                       'hi = 1700.0\n',
     }
     tomls = {}
     for k, text in bad_toml.items():
@@ -198,6 +200,13 @@ CLI_CASES = [
      ["corrupt_models"], None),
     ("evaluate", ["evaluate", "--dataset", "{missing}", "--models", "{models}",
                   "--no-tracking"], ["does_not_exist"], None),
+    ("evaluate", ["evaluate", "--dataset", "{sds}", "--models", "{models}", "--no-tracking"],
+     ["store_ds"], None),
+    ("report", ["report", "--dataset", "{sds}", "--models", "{models}", "--out", "{base}/r3",
+                "--spot-check", "0", "--no-tracking"], ["store_ds"], "{base}/r3"),
+    ("dataset generate", ["dataset", "generate", "--dir", "{sds}", "--n", "9", "--space",
+                          "{toml[other_space]}", "--workers", "1"], ["other_space.toml"],
+     "{sds}/batch-00002.parquet"),
     ("evaluate", ["evaluate", "--dataset", "{ds}", "--models", "{models}", "--repeat",
                   "{missing}.csv", "--no-tracking"], ["does_not_exist.csv"], None),
     ("evaluate", ["evaluate", "--dataset", "{ds}", "--models", "{models}", "--csv",

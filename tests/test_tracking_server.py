@@ -220,5 +220,11 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
             ["gp", "hybrid", "mlp", "rom"]
         runs = json.loads(tracking_file.read_text())
         assert set(runs) == {"rom", "mlp", "gp", "hybrid"}
+        # evaluating again registers no second version of the same models
+        rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
+                                "--tracking-uri", uri])
+        assert rc == 0, err
+        assert len(registered(uri)[1]) == 4
+        assert "already registered as version" in out
     finally:
         stop(proc)
