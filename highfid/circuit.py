@@ -103,7 +103,7 @@ _PACK = ("bl", "eps", "cq", "dpt", "pcase",
          "as", "arm", "ks", "xnull", "cs", "ms", "vs0", "av",
          "i0", "i1", "xmax", "kstop", "cstop",
          "dc", "pcr", "gcr", "vc", "pcv", "bcv", "acv", "pip", "gip", "psh", "bsh", "af",
-         "vl", "mu",
+         "vl",
          # smoothing scales (smooth.SmoothingScales)
          "w_edge", "w_speed_m", "w_onset", "w_spool", "w_check", "w_shuttle", "w_relief",
          "w_stop", "p_floor")
@@ -112,7 +112,7 @@ K = {name: i for i, name in enumerate(_PACK)}
  K_MAP, K_MR, K_MTB, K_MVD, K_MGL, K_MM, K_MIDX, K_SLIPK, K_J, K_MTC, K_MTS, K_MWS, K_MB,
  K_MS0, K_MS1, K_AK, K_C, K_H, K_AN, K_PHN, K_AS, K_ARM, K_KS, K_XNULL, K_CS, K_MSRV,
  K_VS0, K_AV, K_I0, K_I1, K_XMAX, K_KSTOP, K_CSTOP, K_DC, K_PCR,
- K_GCR, K_VC, K_PCV, K_BCV, K_ACV, K_PIP, K_GIP, K_PSH, K_BSH, K_AF, K_VL, K_MU,
+ K_GCR, K_VC, K_PCV, K_BCV, K_ACV, K_PIP, K_GIP, K_PSH, K_BSH, K_AF, K_VL,
  K_WEDGE, K_WSPEED_M, K_WONSET, K_WSPOOL, K_WCHECK, K_WSHUTTLE, K_WRELIEF, K_WSTOP,
  K_PFLOOR) = range(len(_PACK))
 
@@ -158,7 +158,7 @@ def pack(prm: Params, smoothing: SmoothingScales = SMOOTHING) -> np.ndarray:
         vc=p.charge_volume, pcv=p.check_cracking_pressure, bcv=p.check_open_band,
         acv=p.check_area, pip=p.ipor_pressure, gip=p.ipor_gradient,
         psh=p.shuttle_shift_pressure, bsh=p.shuttle_band, af=p.flushing_area,
-        vl=p.line_volume, mu=p.viscosity,
+        vl=p.line_volume,
         w_edge=smoothing.port_edge_rad, w_speed_m=smoothing.motor_speed_rad_s,
         w_onset=smoothing.bristle_onset, w_spool=smoothing.spool,
         w_check=smoothing.check_band, w_shuttle=smoothing.shuttle_band,

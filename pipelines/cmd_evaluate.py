@@ -38,7 +38,7 @@ def add_scoring_options(p) -> None:
 def held_out(dataset_dir: str, model_dir: str):
     """(X, Y) of the held-out designs recorded in MODELDIR/split.json."""
     from surrogate.data import load_dataset
-    from pipelines.cmd_train import SPLIT_FILE
+    from pipelines.model_dir import SPLIT_FILE
     path = os.path.join(model_dir, SPLIT_FILE)
     if not os.path.isfile(path):
         raise ValueError(f"{model_dir!r} has no {SPLIT_FILE}: run `hst train --out "

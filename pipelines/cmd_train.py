@@ -11,7 +11,7 @@ import os
 import sys
 import time
 
-SPLIT_FILE = "split.json"
+from .model_dir import SPLIT_FILE
 
 
 def register(subparsers) -> None:

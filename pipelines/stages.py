@@ -34,10 +34,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .model_dir import (SPLIT_FILE, TRACKING_FILE, read_tracking_file,  # noqa: F401
+                        write_tracking_file)
+
 log = logging.getLogger("pipelines.stages")
 
 STATE_FILE = "state.json"
-TRACKING_FILE = "tracking.json"
 """``MODELDIR/tracking.json``: per model, the MLflow run, logged model and version."""
 
 FAST_HYPER: dict[str, dict] = {
@@ -172,7 +174,6 @@ def base_params(manifest: dict) -> dict:
 
 def write_split(data: Data, models_dir: Path, cfg: JobConfig) -> dict:
     """``MODELDIR/split.json`` in the layout of ``hst train`` (read by ``hst evaluate``)."""
-    from .cmd_train import SPLIT_FILE
     ds = data.ds
     split = {"dataset": os.path.abspath(ds.path), "test_fraction": cfg.test_fraction,
              "split_seed": cfg.split_seed, "require_settled": cfg.require_settled,
@@ -182,15 +183,6 @@ def write_split(data: Data, models_dir: Path, cfg: JobConfig) -> dict:
     models_dir.mkdir(parents=True, exist_ok=True)
     (models_dir / SPLIT_FILE).write_text(json.dumps(split, indent=1))
     return split
-
-
-def read_tracking_file(models_dir) -> dict:
-    p = Path(models_dir) / TRACKING_FILE
-    return json.loads(p.read_text()) if p.is_file() else {}
-
-
-def write_tracking_file(models_dir, doc: dict) -> None:
-    Path(models_dir, TRACKING_FILE).write_text(json.dumps(doc, indent=1))
 
 
 # --- generate ------------------------------------------------------------------------------
@@ -262,7 +254,7 @@ def train_stage(cfg: JobConfig, data: Data, tracker=None,
         with (tracker.run(f"model:{name}", "model", parent_run_id,
                           tags=_model_tags(name)) if tracker else contextlib.nullcontext()) as r:
             if tracker is not None:
-                _log_training_inputs(name, cfg, data, r)
+                _log_training_inputs(name, cfg, data)
             model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
                                      train.X, train.Y, data.ds.space)
             mdir = str(cfg.models_dir / name)
@@ -284,7 +276,7 @@ def _model_tags(name: str) -> dict:
     return {tracking.TAG_MODEL: name}
 
 
-def _log_training_inputs(name: str, cfg_or_split, data: Data, run) -> None:
+def _log_training_inputs(name: str, cfg_or_split, data: Data) -> None:
     """Parameters and data sets of the active model run."""
     import mlflow
     from . import tracking
@@ -990,7 +982,7 @@ def track_training(args, ds, test_mask, fitted: dict) -> dict:
         t = Trained(name, model, fit_s, os.path.join(args.out, name))
         try:
             with tracker.run(f"model:{name}", "model", tags=_model_tags(name)) as r:
-                _log_training_inputs(name, args, data, r)
+                _log_training_inputs(name, args, data)
                 log_trained(t, data)
         except Exception as exc:  # noqa: BLE001 - the store failed: keep what was logged
             raise NotLogged(names[i:], f"the MLflow store {tracker.uri} failed while "
@@ -1007,7 +999,6 @@ def track_evaluation(args, names: list[str]) -> Evaluation:
     made in this store, else a new one), register the models and apply the champion
     rule; prints the registry's decisions."""
     from surrogate.registry import load_model
-    from .cmd_train import SPLIT_FILE
     from . import tracking
     tracker = tracking.setup(getattr(args, "tracking_uri", None))
     split = json.loads(Path(args.models, SPLIT_FILE).read_text())
@@ -1029,7 +1020,7 @@ def track_evaluation(args, names: list[str]) -> Evaluation:
             t.fit_s = run.data.metrics.get("fit_s", fit_s)
         else:
             with tracker.run(f"model:{name}", "model", tags=_model_tags(name)) as new:
-                _log_training_inputs(name, argparse_like(split), data, new)
+                _log_training_inputs(name, argparse_like(split), data)
                 log_trained(t, data)
             runs[name] = {"run_id": t.run_id, "model_uri": t.model_uri,
                           "tracking_uri": tracker.uri}

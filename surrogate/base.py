@@ -55,6 +55,12 @@ def _frame_columns(X, what: str) -> pd.DataFrame:
     return X
 
 
+_CLASSES: dict[str, type] = {}
+"""Model classes by ``name``, filled as their modules are imported (``__init_subclass__``):
+``Surrogate.load`` on the base class finds the class a file names without importing
+``registry`` (which imports every model module, and so this one)."""
+
+
 class Surrogate:
     """Base class: validation, persistence and the public API of every CTQ model."""
 
@@ -210,11 +216,17 @@ class Surrogate:
             raise ValueError(f"{path}: not a readable saved model ({type(exc).__name__}: "
                              f"{exc})") from None
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        _CLASSES[cls.name] = cls
+
     @classmethod
     def _load(cls, path: str) -> "Surrogate":
         doc = read_model_json(path)
-        from .registry import model_class
-        klass = model_class(doc["name"])
+        klass = _CLASSES.get(doc["name"])
+        if klass is None:
+            raise ValueError(f"{path}: a {doc['name']!r} model, whose module is not imported; "
+                             "load it with surrogate.registry.load_model")
         if cls is not Surrogate and not issubclass(klass, cls):
             raise ValueError(f"{path} holds a {doc['class']}, not a {cls.__name__}")
         model = klass(**doc.get("params", {}))

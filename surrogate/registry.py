@@ -27,6 +27,10 @@ def make_model(name: str, **params):
 
 
 def load_model(path: str):
-    """Load any saved model (``Surrogate.load``)."""
-    from .base import Surrogate
+    """Load any saved model: its class's module imported, then ``Surrogate.load``."""
+    from .base import Surrogate, read_model_json
+    try:
+        model_class(read_model_json(path)["name"])
+    except ValueError:
+        pass                      # Surrogate.load names what is wrong with the file
     return Surrogate.load(path)

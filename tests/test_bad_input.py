@@ -76,6 +76,9 @@ def files(tmp_path_factory):
                  ).to_csv(grid_nan, index=False)
     grid_unknown = base / "grid_unknown.csv"
     pd.DataFrame({"pump_sped_rpm": [1000.0]}).to_csv(grid_unknown, index=False)
+    header_only = base / "header_only.csv"
+    header_only.write_text("case,pump_speed_rpm,load_pressure_psi,test_avg_psi,"
+                           "paper_model_f_to_n_psi,paper_model_r_to_n_psi\n")
     grid_ok = base / "grid_ok.csv"
     pd.DataFrame({"pump_speed_rpm": [1000.0], "load_pressure_psi": [1000.0]}
                  ).to_csv(grid_ok, index=False)
@@ -87,7 +90,8 @@ def files(tmp_path_factory):
     # (nothing can be created in it)
     yield dict(base=base, ds=ds, sds=sds, models=models, corrupt=corrupt, file=a_file,
                empty=empty, one=one, toml=tomls, grid_nan=grid_nan, grid_unknown=grid_unknown,
-               grid_ok=grid_ok, readonly="/proc/hst-not-writable", missing=base / "does_not_exist")
+               grid_ok=grid_ok, header_only=header_only, readonly="/proc/hst-not-writable",
+               missing=base / "does_not_exist")
 
 
 def run(argv):
@@ -126,8 +130,15 @@ CLI_CASES = [
      ["lo_above_hi.toml"], None),
     ("sweep", ["sweep", "--param", "pump_speed_rpm", "--workers", "0"], ["--workers"], None),
     # --- hst calibrate
-    ("calibrate", ["calibrate", "--tests", "{missing}.csv"], ["does_not_exist.csv"], None),
-    ("calibrate", ["calibrate", "--tests", "{file}"], ["a_file.txt"], None),
+    # (--out: a case that wrongly succeeded would otherwise rewrite the package's record)
+    ("calibrate", ["calibrate", "--tests", "{missing}.csv", "--out", "{base}/c1.json"],
+     ["does_not_exist.csv"], "{base}/c1.json"),
+    ("calibrate", ["calibrate", "--tests", "{file}", "--out", "{base}/c2.json"],
+     ["a_file.txt"], "{base}/c2.json"),
+    ("calibrate", ["calibrate", "--tests", "{empty}", "--out", "{base}/c3.json"],
+     ["empty"], "{base}/c3.json"),
+    ("calibrate", ["calibrate", "--tests", "{header_only}", "--out", "{base}/c4.json"],
+     ["header_only.csv", "no test cases"], "{base}/c4.json"),
     # --- hst dataset
     ("dataset generate", ["dataset", "generate", "--dir", "{base}/g1", "--n", "0"],
      ["--n = 0"], "{base}/g1/_manifest.json"),

@@ -1,0 +1,99 @@
+"""The packages depend one way: no import cycle anywhere in highfid, dataset, surrogate
+and pipelines, counting the imports inside functions too (issue 14)."""
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("highfid", "dataset", "surrogate", "pipelines")
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path, name: str, files) -> set[str]:
+    """What ``path`` imports (absolute or relative, at any depth of the file): for
+    ``from M import x`` the module M.x when it is one, else M."""
+    pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")
+                base = base[:len(base) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            for a in node.names:
+                out.add(f"{mod}.{a.name}" if f"{mod}.{a.name}" in files else mod)
+    return out
+
+
+def graph() -> dict[str, set[str]]:
+    files = {module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+    g = {}
+    for name, path in files.items():
+        deps = set()
+        for mod in imports_of(path, name, files):
+            while mod and mod not in files:
+                mod = mod.rpartition(".")[0]
+            if mod and mod != name and mod.split(".")[0] in PACKAGES:
+                deps.add(mod)
+        g[name] = deps
+    return g
+
+
+def cycles(g: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in g.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycle_in_the_four_packages():
+    found = cycles(graph())
+    assert found == [], "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def test_packages_depend_one_way():
+    """highfid imports none of the others; dataset and surrogate only highfid; pipelines
+    any (the layers of STYLE.md)."""
+    allowed = {"highfid": {"highfid"}, "dataset": {"dataset", "highfid"},
+               "surrogate": {"surrogate", "highfid"}, "pipelines": set(PACKAGES)}
+    bad = [(m, d) for m, deps in graph().items() for d in deps
+           if d.split(".")[0] not in allowed[m.split(".")[0]]]
+    assert bad == []
