@@ -84,7 +84,7 @@ def files(tmp_path_factory):
                  ).to_csv(grid_ok, index=False)
     sds = base / "store_ds"                 # a data set of the store (manifest and all)
     from dataset.generate import generate
-    from test_dataset_store import Fake
+    from helpers import Fake
     generate(sds, 6, batch_size=3, inline=True, evaluator=Fake())
     # tests may run as root, for whom no mode bit makes a directory read-only: /proc is
     # (nothing can be created in it)

@@ -9,7 +9,7 @@ from pipelines import cli
 from dataset.generate import generate
 from dataset.space import DesignSpace
 
-from test_dataset_store import Fake
+from helpers import Fake
 
 ROOT = Path(__file__).resolve().parents[1]
 

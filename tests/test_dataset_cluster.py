@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from test_dataset_store import assert_plausible_ctqs, assert_valid_dataset
+from helpers import assert_plausible_ctqs, assert_valid_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 DASK = str(Path(sys.executable).with_name("dask"))

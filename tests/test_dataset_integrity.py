@@ -12,7 +12,7 @@ from dataset import store
 from dataset.generate import GenerationError, generate, repair
 from pipelines import cli
 
-from test_dataset_store import Fake
+from helpers import Fake
 
 
 def run(capsys, *argv):

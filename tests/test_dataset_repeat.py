@@ -7,7 +7,7 @@ from dataset import repeat
 from dataset.generate import generate
 from pipelines import cli
 
-from test_dataset_store import Fake
+from helpers import Fake
 
 NOISE_PSI = 0.5
 

@@ -20,78 +20,9 @@ from dataset.generate import evaluate_design, failed_record, generate
 from dataset.sample import BatchPlan, plan_batch
 from dataset.space import DesignSpace
 
+from helpers import ROOT, Fake, assert_valid_dataset  # noqa: F401
+
 ROOT = Path(__file__).resolve().parents[1]
-MANIFEST_KEYS = {"space", "space_hash", "seeds", "batches", "package_version", "git_commit",
-                 "solver_settings", "created"}
-TORQUE_LIMIT_NM = 49e-6 * 320e5 / (2 * math.pi)  # ideal torque of 49 cc at the 320 bar IPOR
-
-
-def assert_valid_dataset(directory, n_expected, ids_expected=None):
-    """Independent checks of a data-set directory against the format contract."""
-    directory = Path(directory)
-    m = json.loads((directory / "_manifest.json").read_text())
-    assert MANIFEST_KEYS <= set(m)
-    names = [p["name"] for p in m["space"]]
-    for p in m["space"]:
-        assert {"name", "unit", "nominal", "lo", "hi", "scale", "description"} <= set(p)
-    files = sorted(directory.glob("batch-*.parquet"))
-    assert [f.name for f in files] == [f"batch-{k:05d}.parquet" for k in range(len(files))]
-    assert len(m["batches"]) == len(files)
-    frames = [pq.read_table(f).to_pandas() for f in files]  # every file readable
-    df = pd.concat(frames, ignore_index=True)
-    expected_cols = ["sample_id", *names, *CTQ_NAMES, "status", "error", "wall_s", "batch"]
-    assert list(df.columns) == expected_cols
-    assert len(df) == n_expected
-    assert df["sample_id"].is_unique
-    if ids_expected is not None:
-        assert set(df["sample_id"]) == set(ids_expected)
-    assert set(df["status"]) <= {"ok", "failed"}
-    for p in m["space"]:
-        assert df[p["name"]].between(p["lo"], p["hi"]).all(), p["name"]
-    ok = df[df["status"] == "ok"]
-    bad = df[df["status"] == "failed"]
-    assert (ok["error"] == "").all()
-    assert (bad["error"].str.len() > 0).all()
-    assert bad[list(CTQ_NAMES)].isna().all().all()
-    assert np.isfinite(ok[list(CTQ_NAMES)].to_numpy()).all()
-    assert (df["wall_s"] >= 0).all()
-    for k, f in enumerate(frames):
-        assert (f["batch"] == k).all()
-    # nothing half-written visible or left behind
-    leftovers = [p.name for p in directory.iterdir()
-                 if p.name.endswith(".tmp") or p.name.startswith(".batch")]
-    assert leftovers == []
-    return df, m
-
-
-def assert_plausible_ctqs(df):
-    ok = df[df["status"] == "ok"]
-    assert (ok["starting_torque_nm"] > 0).all()
-    assert (ok["starting_torque_nm"] < TORQUE_LIMIT_NM).all()
-    for c in ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi"):
-        assert ok[c].between(0.0, 1000.0).all()
-    assert ok["torque_ripple_pct"].between(0.0, 100.0, inclusive="neither").all()
-
-
-class Fake:
-    """Stand-in evaluator: deterministic CTQs from the design, fails fast pumps, and
-    counts calls by design."""
-
-    def __init__(self, fail_above_rpm=1700.0):
-        self.calls = []
-        self.fail_above = fail_above_rpm
-
-    def __call__(self, changes, base, settings):
-        self.calls.append(dict(changes))
-        if changes["pump_speed_rpm"] > self.fail_above:
-            return failed_record("NotSettledError: torque_ripple_pct has not settled: "
-                                 f"{changes['pump_speed_rpm']:.3g} over the window", 0.01)
-        return {"status": "ok", "error": "", "neutral_pressure_fn_psi": 30.0,
-                "neutral_pressure_rn_psi": 31.0,
-                "starting_torque_nm": changes["pump_speed_rpm"] / 10.0,
-                "torque_ripple_pct": 2.5, "wall_s": 0.01}
-
-
 def test_batches_rows_and_failures(tmp_path):
     fake = Fake()
     r = generate(tmp_path, 10, batch_size=4, inline=True, evaluator=fake, seed=5)

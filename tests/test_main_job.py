@@ -3,7 +3,7 @@
 The session fixture ``job`` runs ``hst run`` once: 16 real high-fidelity designs on a
 local Dask cluster of 2 workers, every model trained with small hyper-parameters,
 MLflow on a SQLite store in tmp, a 2-design spot check and the report. The tracking,
-report, query and serving tests read what it made (``from test_main_job import job``).
+report, query and serving tests read what it made (the ``job`` fixture of ``conftest.py``).
 """
 import contextlib
 import io
@@ -17,67 +17,7 @@ import pytest
 
 from pipelines.cli import main
 
-N_DESIGNS = 12
-TINY_HYPER = {"mlp": {"n_members": 2, "max_epochs": 300, "patience": 100, "hidden": [16, 16]},
-              "gp": {"n_restarts": 0},
-              "hybrid": {"mlp_params": {"n_members": 2, "max_epochs": 200, "patience": 100,
-                                        "hidden": [8]}}}
-_CACHE: dict = {}
-
-
-MLFLOW_ENV = ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI")
-
-
-@contextlib.contextmanager
-def mlflow_env_restored():
-    """MLflow exports the URIs it is pointed at to os.environ (for its subprocesses);
-    keep that from leaking out of a test."""
-    saved = {k: os.environ.get(k) for k in MLFLOW_ENV}
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-@pytest.fixture(autouse=True)
-def no_mlflow_env_leak():
-    with mlflow_env_restored():
-        yield
-
-
-def run_hst(argv):
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    return rc, out.getvalue(), err.getvalue()
-
-
-@pytest.fixture(scope="session")
-def job(tmp_path_factory):
-    """Everything one ``hst run`` made: paths, the store's URI, its output and state."""
-    if "job" in _CACHE:
-        return _CACHE["job"]
-    base = tmp_path_factory.mktemp("main_job")
-    root = base / "run"
-    uri = f"sqlite:///{base}/mlruns.db"
-    argv = ["run", "--root", str(root), "--n", str(N_DESIGNS), "--workers", "2",
-            "--spot-check", "2", "--tracking-uri", uri, "--hyper", json.dumps(TINY_HYPER)]
-    t0 = time.perf_counter()
-    with mlflow_env_restored():
-        rc, out, err = run_hst(argv)
-    assert rc == 0, f"hst run failed:\n{out}\n{err}"
-    state = json.loads((root / "state.json").read_text())
-    info = {"base": base, "root": root, "uri": uri, "argv": argv, "stdout": out,
-            "stderr": err, "state": state, "wall_s": time.perf_counter() - t0,
-            "dataset": root / "dataset", "models": root / "models",
-            "report": root / "report"}
-    _CACHE["job"] = info
-    return info
-
+from helpers import N_DESIGNS, run_hst
 
 def test_the_job_prints_the_report_the_ui_and_the_main_table(job):
     out = job["stdout"]
@@ -125,17 +65,3 @@ def test_bad_options_are_usage_errors(tmp_path, capsys):
     assert not (tmp_path / "dataset").exists()
 
 
-def copy_job_models(job, dst: Path) -> Path:
-    """A copy of the job's model directory (tests that must not touch the original)."""
-    shutil.copytree(job["models"], dst)
-    return dst
-
-
-def champion_name(job) -> str:
-    (name,) = job["state"]["champion"]
-    return name
-
-
-def load_local(job, name):
-    from surrogate.registry import load_model
-    return load_model(os.path.join(job["models"], name))

@@ -12,7 +12,7 @@ from dataset import store
 from pipelines import cli
 from pipelines.pipeline import load_pipeline
 
-from test_dataset_store import assert_plausible_ctqs, assert_valid_dataset
+from helpers import assert_plausible_ctqs, assert_valid_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",

@@ -4,7 +4,7 @@ import shutil
 
 from mlflow import MlflowClient
 
-from test_main_job import N_DESIGNS, job, run_hst, no_mlflow_env_leak  # noqa: F401
+from helpers import N_DESIGNS, run_hst
 
 
 def write_pipeline(tmp_path, job, uri):

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
 
-from test_main_job import job, load_local, no_mlflow_env_leak  # noqa: F401  (fixtures)
+from helpers import load_local
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]

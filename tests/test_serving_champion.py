@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from test_main_job import champion_name, job, load_local, no_mlflow_env_leak  # noqa: F401  (fixtures)
+from helpers import champion_name, load_local
 from test_tracking_server import free_port, stop, venv_env, wait_http
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",

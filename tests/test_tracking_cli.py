@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 from mlflow import MlflowClient
 
-from test_main_job import job, run_hst, no_mlflow_env_leak  # noqa: F401  (fixtures)
+from helpers import run_hst
 
 
 def test_train_evaluate_report_share_one_run_per_model(job, tmp_path):

@@ -10,8 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_main_job import job, no_mlflow_env_leak  # noqa: F401  (fixtures)
-
 
 def free_port() -> int:
     with socket.socket() as s:
