@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from surrogate.metrics import score_frame  # noqa: F401  (re-exported: the one scoring)
 
 from .model_dir import (SPLIT_FILE, TRACKING_FILE, read_tracking_file,  # noqa: F401
                         write_tracking_file)
@@ -88,27 +89,6 @@ class JobConfig:
 def ctqs() -> tuple[str, ...]:
     from surrogate.data import CTQS
     return CTQS
-
-
-def mae(y, yhat) -> float:
-    return float(np.mean(np.abs(np.asarray(y, float) - np.asarray(yhat, float))))
-
-
-def score_frame(model_name: str, Y: pd.DataFrame, P: pd.DataFrame) -> pd.DataFrame:
-    """Rows (model, ctq, n, r2, rmse, mae, max_error, nrmse) of predictions P against Y.
-
-    ``nrmse`` is the RMSE over the standard deviation of the CTQ over these designs."""
-    from surrogate.metrics import coverage, max_error, r2_score, rmse
-    rows = []
-    for c in ctqs():
-        y, p = Y[c].to_numpy(float), P[c].to_numpy(float)
-        sd = float(np.std(y))
-        e = rmse(y, p)
-        cov = coverage(y, p, P[f"{c}_std"]) if f"{c}_std" in P else float("nan")
-        rows.append({"model": model_name, "ctq": c, "n": len(y), "r2": r2_score(y, p),
-                     "rmse": e, "mae": mae(y, p), "max_error": max_error(y, p),
-                     "nrmse": e / sd if sd > 0 else float("nan"), "coverage95": cov})
-    return pd.DataFrame(rows)
 
 
 def mean_nrmse(table: pd.DataFrame) -> float:
@@ -393,21 +373,11 @@ def surrogate_table4(name: str, model, manifest: dict) -> list[dict]:
 
 
 def timing_of(model, space, n: int = 1024, seed: int = 0, repeats: int = 3) -> dict:
-    """Prediction time: per design in a batch of ``n`` designs spread over the space, and
-    the latency of one design."""
-    X = uniform_designs(space, n, seed)
-    model.predict(X.iloc[:1])
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        model.predict(X)
-        best = min(best, time.perf_counter() - t0)
-    one = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        model.predict(X.iloc[:1])
-        one = min(one, time.perf_counter() - t0)
-    return {"predict_us_per_design": best / n * 1e6, "predict_ms_one_design": one * 1e3}
+    """Prediction time (``surrogate.metrics.predict_time``): per design in a batch of
+    ``n`` designs spread over the space, and the latency of one design."""
+    from surrogate.metrics import predict_time
+    per_design, one = predict_time(model, uniform_designs(space, n, seed), repeats)
+    return {"predict_us_per_design": per_design * 1e6, "predict_ms_one_design": one * 1e3}
 
 
 def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:

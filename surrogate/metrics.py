@@ -48,23 +48,52 @@ def coverage(y, mean, std, z: float = Z95) -> float:
     return float(np.mean(np.abs(y - mean) <= z * std))
 
 
-def score_model(model, X: pd.DataFrame, Y: pd.DataFrame, repeats: int = 3) -> pd.DataFrame:
-    """Rows (model, ctq, r2, rmse, max_error, us_per_design) of one model on (X, Y)."""
-    model.predict(X.iloc[:1])          # warm-up (compiled kernels, caches)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        pred = model.predict(X)
-        best = min(best, time.perf_counter() - t0)
-    with_std = model.predict(X, return_std=True) if model.supports_std else None
+def mae(y, yhat) -> float:
+    return float(np.mean(np.abs(np.asarray(y, float) - np.asarray(yhat, float))))
+
+
+def score_frame(model_name: str, Y: pd.DataFrame, P: pd.DataFrame) -> pd.DataFrame:
+    """Rows (model, ctq, n, r2, rmse, mae, max_error, nrmse, coverage95) of predictions
+    ``P`` against ``Y``: the one scoring of the toolkit (``hst evaluate``, the pipeline's
+    evaluate stage, the report, the spot check, the registry's champion rule and the
+    benchmarks). ``nrmse`` is the RMSE over the CTQ's standard deviation on these
+    designs; ``coverage95`` needs ``<ctq>_std`` columns in ``P``."""
     rows = []
     for c in CTQS:
-        cov = (coverage(Y[c], with_std[c], with_std[f"{c}_std"]) if with_std is not None
-               else float("nan"))
-        rows.append({"model": model.name, "ctq": c, "r2": r2_score(Y[c], pred[c]),
-                     "rmse": rmse(Y[c], pred[c]), "max_error": max_error(Y[c], pred[c]),
-                     "us_per_design": best / len(X) * 1e6, "coverage95": cov})
+        y, p = Y[c].to_numpy(float), P[c].to_numpy(float)
+        sd = float(np.std(y))
+        e = rmse(y, p)
+        cov = coverage(y, p, P[f"{c}_std"]) if f"{c}_std" in P else float("nan")
+        rows.append({"model": model_name, "ctq": c, "n": len(y), "r2": r2_score(y, p),
+                     "rmse": e, "mae": mae(y, p), "max_error": max_error(y, p),
+                     "nrmse": e / sd if sd > 0 else float("nan"), "coverage95": cov})
     return pd.DataFrame(rows)
+
+
+def predict_time(model, X: pd.DataFrame, repeats: int = 3) -> tuple[float, float]:
+    """(seconds per design of one batched ``predict`` of ``X``, seconds of a one-design
+    ``predict``): the best of ``repeats`` after a warm-up (compiled kernels, caches)."""
+    model.predict(X.iloc[:1])
+    batch = one = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.predict(X)
+        batch = min(batch, time.perf_counter() - t0)
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.predict(X.iloc[:1])
+        one = min(one, time.perf_counter() - t0)
+    return batch / len(X), one
+
+
+def score_model(model, X: pd.DataFrame, Y: pd.DataFrame, repeats: int = 3) -> pd.DataFrame:
+    """``score_frame`` of one model on (X, Y), its predictions with their std where the
+    model gives one, plus ``us_per_design`` (``predict_time`` on X)."""
+    per_design, _ = predict_time(model, X, repeats)
+    P = model.predict(X, return_std=model.supports_std)
+    t = score_frame(model.name, Y, P)
+    t["us_per_design"] = per_design * 1e6
+    return t
 
 
 def comparison_table(models, X: pd.DataFrame, Y: pd.DataFrame) -> pd.DataFrame:
