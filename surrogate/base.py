@@ -27,7 +27,7 @@ from importlib import metadata
 import numpy as np
 import pandas as pd
 
-from .data import CTQS, DesignSpace
+from .data import CTQS, InputSpace
 
 FORMAT_VERSION = 1
 
@@ -79,7 +79,7 @@ class Surrogate:
         return f"{type(self).__name__}({args})"
 
     # --- fit ---------------------------------------------------------------------------
-    def fit(self, X: pd.DataFrame, Y: pd.DataFrame, space: DesignSpace | None = None):
+    def fit(self, X: pd.DataFrame, Y: pd.DataFrame, space: InputSpace | None = None):
         """Learn from designs ``X`` (one column per design parameter) and CTQs ``Y``.
 
         ``space`` is the design space the data were sampled from (the data set's
@@ -94,7 +94,7 @@ class Surrogate:
             raise ValueError(f"X has {len(X)} rows but Y has {len(Y)}")
         if len(X) < 2:
             raise ValueError(f"need at least 2 training designs, got {len(X)}")
-        space = space if space is not None else DesignSpace.from_frame(X)
+        space = space if space is not None else InputSpace.from_frame(X)
         extra = [c for c in X.columns if c not in space.names]
         if extra:
             raise ValueError(f"X has columns {extra} that are not in the design space "
@@ -150,14 +150,14 @@ class Surrogate:
         """(mean (n, 4), std (n, 4) or None) for a validated array."""
         raise NotImplementedError
 
-    def _fitted_space(self) -> DesignSpace:
+    def _fitted_space(self) -> InputSpace:
         space = getattr(self, "space_", None)
         if space is None:
             raise NotFittedError(f"model {self.name!r} is not fitted; call fit(X, Y) first")
         return space
 
     @staticmethod
-    def _check_array(X: pd.DataFrame, space: DesignSpace) -> np.ndarray:
+    def _check_array(X: pd.DataFrame, space: InputSpace) -> np.ndarray:
         names = space.names
         missing = [c for c in names if c not in X.columns]
         unknown = [c for c in X.columns if c not in names]
@@ -230,7 +230,7 @@ class Surrogate:
         if cls is not Surrogate and not issubclass(klass, cls):
             raise ValueError(f"{path} holds a {doc['class']}, not a {cls.__name__}")
         model = klass(**doc.get("params", {}))
-        model.space_ = DesignSpace.from_dict(doc["space"])
+        model.space_ = InputSpace.from_dict(doc["space"])
         model.version_ = doc.get("version", "0+unknown")
         if model.version_ != package_version():
             warnings.warn(f"model {path} was saved by hst-surrogate {model.version_}, "

@@ -57,8 +57,10 @@ class Dim:
 
 
 @dataclass(frozen=True)
-class DesignSpace:
-    """The box a model was trained on, plus the derived-parameter rules of the data set."""
+class InputSpace:
+    """The box a model was trained on, plus the derived-parameter rules of the data set:
+    the model side's input space (the generator's design space, with its TOML, sampling
+    and units checks, is ``dataset.space.DesignSpace``)."""
 
     dims: tuple[Dim, ...]
     derived: tuple[dict, ...] = field(default_factory=tuple)
@@ -123,7 +125,7 @@ class DesignSpace:
                 "fixed": dict(self.fixed)}
 
     @classmethod
-    def from_dict(cls, doc: dict) -> "DesignSpace":
+    def from_dict(cls, doc: dict) -> "InputSpace":
         """From a manifest-like dict: ``{"space": [...], "derived": [...]}``."""
         try:
             dims = tuple(Dim(name=str(e["name"]), lo=float(e["lo"]), hi=float(e["hi"]),
@@ -142,7 +144,7 @@ class DesignSpace:
                          if isinstance(v, (int, float))))
 
     @classmethod
-    def from_frame(cls, X: pd.DataFrame) -> "DesignSpace":
+    def from_frame(cls, X: pd.DataFrame) -> "InputSpace":
         """The bounding box of the training designs (when no manifest space is given)."""
         return cls(tuple(Dim(name=str(c), lo=float(X[c].min()), hi=float(X[c].max()))
                          for c in X.columns))
@@ -164,7 +166,7 @@ def parse_derived(entries) -> tuple[dict, ...]:
     return tuple(out)
 
 
-def infer_derived(frame: pd.DataFrame, space: DesignSpace) -> tuple[dict, ...]:
+def infer_derived(frame: pd.DataFrame, space: InputSpace) -> tuple[dict, ...]:
     """Rules for extra Params-field columns that are a constant multiple of a design
     parameter (e.g. ``motor_breakaway_torque = 1.667 * motor_coulomb_torque``)."""
     from highfid.params import NAMES as PARAM_NAMES
@@ -190,7 +192,7 @@ class Dataset:
     X: pd.DataFrame
     Y: pd.DataFrame
     sample_id: pd.Series
-    space: DesignSpace
+    space: InputSpace
     path: str
     n_rows: int
     n_failed: int
@@ -243,14 +245,14 @@ def load_dataset(path: str, require_settled: bool = False) -> Dataset:
     manifest = read_manifest(path)
     if "space" not in manifest:
         raise ValueError(f"the manifest of {path} has no 'space'")
-    space = DesignSpace.from_dict(manifest)
+    space = InputSpace.from_dict(manifest)
     rows = read_rows(path)
     need = ["sample_id", "status", *space.names, *CTQS]
     missing = [c for c in need if c not in rows.columns]
     if missing:
         raise ValueError(f"data set {path!r} lacks the columns {missing}")
     if not space.derived:
-        space = DesignSpace(space.dims, infer_derived(rows, space), space.fixed)
+        space = InputSpace(space.dims, infer_derived(rows, space), space.fixed)
     ok = rows["status"].astype(str) == "ok"
     if require_settled:
         for c in CTQS:

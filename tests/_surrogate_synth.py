@@ -9,9 +9,9 @@ import os
 import numpy as np
 import pandas as pd
 
-from surrogate.data import CTQS, DesignSpace, Dim
+from surrogate.data import CTQS, InputSpace, Dim
 
-SPACE = DesignSpace((Dim("pump_speed_rpm", 700.0, 1800.0, unit="rpm"),
+SPACE = InputSpace((Dim("pump_speed_rpm", 700.0, 1800.0, unit="rpm"),
                      Dim("load_pressure_psi", 600.0, 1500.0, unit="psi"),
                      Dim("viscosity", 0.018, 0.034, scale="log", unit="Pa s")))
 

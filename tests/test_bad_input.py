@@ -23,7 +23,7 @@ import pytest
 import highfid
 from highfid import Params, scenarios as S
 from pipelines.cli import main
-from surrogate.data import CTQS, DesignSpace as InputSpace, Dim
+from surrogate.data import CTQS, InputSpace, Dim
 from surrogate.registry import load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design, write_dataset
@@ -323,14 +323,14 @@ API_CASES = [
     ("scenarios", lambda: S.to_neutral(Params.nominal(), 2), ValueError, "direction"),
     ("scenarios", lambda: S.to_neutral(Params.nominal(), 1, window_s=float("nan")), ValueError,
      "window_s"),
-    ("DesignSpace", lambda: InputSpace((Dim("pump_speed_rpm", 1800.0, 700.0),)), ValueError,
+    ("InputSpace", lambda: InputSpace((Dim("pump_speed_rpm", 1800.0, 700.0),)), ValueError,
      "pump_speed_rpm"),
-    ("DesignSpace", lambda: InputSpace((Dim("pump_speed_rpm", 700.0, 1800.0),
+    ("InputSpace", lambda: InputSpace((Dim("pump_speed_rpm", 700.0, 1800.0),
                                         Dim("pump_speed_rpm", 800.0, 1700.0))), ValueError,
      "pump_speed_rpm"),
-    ("DesignSpace", lambda: InputSpace((Dim("viscosity", 0.0, 0.03, scale="log"),)),
+    ("InputSpace", lambda: InputSpace((Dim("viscosity", 0.0, 0.03, scale="log"),)),
      ValueError, "viscosity"),
-    ("DesignSpace", lambda: InputSpace((Dim("pump_speed_rpm", float("nan"), 1800.0),)),
+    ("InputSpace", lambda: InputSpace((Dim("pump_speed_rpm", float("nan"), 1800.0),)),
      ValueError, "pump_speed_rpm"),
     ("Surrogate.fit", lambda: make_model("mlp").fit(design(0), analytic(design(0)),
                                                     space=SPACE), ValueError, "design"),

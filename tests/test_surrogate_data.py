@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from surrogate.data import DesignSpace, load_dataset, split_mask
+from surrogate.data import InputSpace, load_dataset, split_mask
 
 from _surrogate_synth import write_dataset
 
@@ -46,6 +46,6 @@ def test_split_is_a_function_of_the_ids_only():
 
 
 def test_unit_cube_mapping_respects_log_scale():
-    space = DesignSpace.from_dict({"space": [{"name": "a", "lo": 1.0, "hi": 100.0,
+    space = InputSpace.from_dict({"space": [{"name": "a", "lo": 1.0, "hi": 100.0,
                                               "scale": "log"}]})
     assert space.to_unit(np.array([[10.0]]))[0, 0] == pytest.approx(0.5)

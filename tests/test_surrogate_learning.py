@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 
 from surrogate.base import TargetTransform
-from surrogate.data import CTQS, DesignSpace, Dim
+from surrogate.data import CTQS, InputSpace, Dim
 from surrogate.gp import GaussianProcess
 from surrogate.metrics import r2_score
 from surrogate.mlp import MLPEnsemble
@@ -77,7 +77,7 @@ def test_mlp_training_is_reproducible(data):
 
 
 def test_ensemble_spread_grows_away_from_the_data():
-    space = DesignSpace((Dim("pump_speed_rpm", 0.0, 1.0), Dim("load_pressure_psi", 0.0, 1.0)))
+    space = InputSpace((Dim("pump_speed_rpm", 0.0, 1.0), Dim("load_pressure_psi", 0.0, 1.0)))
     rng = np.random.default_rng(0)
     X = pd.DataFrame({"pump_speed_rpm": rng.uniform(0.0, 0.4, 200),
                       "load_pressure_psi": rng.uniform(0.0, 1.0, 200)})

@@ -10,9 +10,9 @@ import pytest
 from highfid.params import PSI, Params
 from surrogate import ripple as R
 from surrogate import rom as RM
-from surrogate.data import CTQS, DesignSpace, Dim
+from surrogate.data import CTQS, InputSpace, Dim
 
-SPACE = DesignSpace((
+SPACE = InputSpace((
     Dim("pump_speed_rpm", 700.0, 1800.0), Dim("load_pressure_psi", 600.0, 1500.0),
     Dim("servo_null_offset", 55e-6, 115e-6), Dim("servo_spring_rate", 5e4, 7.5e4),
     Dim("motor_coulomb_torque", 1.05, 1.95), Dim("line_volume", 0.35e-3, 0.65e-3),
