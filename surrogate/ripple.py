@@ -37,10 +37,11 @@ from numba import njit
 
 from highfid.fluid import bulk_modulus
 from highfid.orifice import orifice_flow
+from highfid.params import Z_PISTONS
 from highfid.piston import chamber_volume, chamber_volume_rate
 from highfid.valve_plate import kidney_area, wrap_pi
 
-Z = 9
+Z = Z_PISTONS
 
 
 def kinematic_ripple(z: int = Z) -> float:

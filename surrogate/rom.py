@@ -45,7 +45,7 @@ from numba import njit
 from scipy.optimize import least_squares
 
 from highfid.fluid import bulk_modulus as fluid_bulk_modulus
-from highfid.params import PSI, Params
+from highfid.params import PSI, Z_PISTONS, Params
 from highfid.piston import bore_leakage_conductance
 from highfid.scenarios import START_RUN_S, STROKE_STEP_S
 from highfid.smooth import SMOOTHING
@@ -55,8 +55,7 @@ from . import ripple as R
 from .base import Surrogate
 from .data import CTQS
 
-Z = 9
-P_ATM = 1.01325e5
+Z = Z_PISTONS
 
 # name: (unfitted value, lower bound, upper bound, meaning)
 COEFFICIENTS = {

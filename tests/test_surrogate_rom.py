@@ -198,3 +198,26 @@ def test_surrogate_does_not_import_the_simulator():
                 assert node.module in allowed, f"{f.name} imports from {node.module}"
                 ok = allowed[node.module] is None or names <= allowed[node.module]
                 assert ok, f"{f.name} imports {names} from {node.module}"
+
+
+def test_the_rom_shares_the_simulators_constants_and_laws_not_copies():
+    """What the reduced model takes from the simulator is the simulator's own object:
+    a change there reaches the ROM, no copy can drift (issue 14)."""
+    import highfid.fluid
+    import highfid.orifice
+    import highfid.params
+    import highfid.piston
+    import highfid.scenarios
+    import highfid.smooth
+    import highfid.valve_plate
+    assert RM.Z == R.Z == highfid.params.Z_PISTONS
+    assert RM.START_RUN_S is highfid.scenarios.START_RUN_S
+    assert RM.STROKE_STEP_S is highfid.scenarios.STROKE_STEP_S
+    assert RM.SMOOTHING is highfid.smooth.SMOOTHING
+    assert RM.fluid_bulk_modulus is highfid.fluid.bulk_modulus
+    assert R.bulk_modulus is highfid.fluid.bulk_modulus
+    assert R.orifice_flow is highfid.orifice.orifice_flow
+    assert R.kidney_area is highfid.valve_plate.kidney_area
+    assert R.chamber_volume is highfid.piston.chamber_volume
+    assert RM.bore_leakage_conductance is highfid.piston.bore_leakage_conductance
+    assert not hasattr(RM, "P_ATM") and not hasattr(RM, "PRELOAD_EPS")
