@@ -78,7 +78,8 @@ def tightened_settings(settings: dict, tighten: float) -> dict:
         raise ValueError(f"tighten = {tighten!r} is out of range: a number >= 1")
     out = dict(settings)
     for k in TIGHTENED:
-        out[k] = settings[k] / tighten
+        if k in settings:     # a data set pinned before a field existed runs its default
+            out[k] = settings[k] / tighten
     return out
 
 

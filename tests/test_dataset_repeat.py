@@ -93,3 +93,13 @@ def test_every_perturbation_reruns_every_design_and_compares_what_it_should(nois
     assert "loaded phase at 600 psi" in repeat.format_summary(rows, 2.0)
     with pytest.raises(ValueError, match="not a perturbation"):
         repeat.check_perturbations(["stepp"])
+
+
+def test_tightening_the_settings_of_a_data_set_pinned_before_a_field_existed():
+    """A manifest's solver settings from before ``step_angle`` existed: the fields it has
+    are tightened, the missing one keeps its default (it once raised KeyError)."""
+    import highfid
+    old = {k: v for k, v in highfid.SolverSettings().to_dict().items() if k != "step_angle"}
+    s = repeat.tightened_settings(old, 2.0)
+    assert "step_angle" not in s and s["dt"] == old["dt"] / 2.0
+    highfid.SolverSettings(**s)          # a valid run configuration
