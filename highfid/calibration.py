@@ -187,10 +187,12 @@ def fit(tests: list[TestCase], unknowns=FITTED, base: Params | None = None,
     return dict(zip(names, (float(v) for v in sol.x * sc))), sol, evals
 
 
-def cross_validate(tests: list[TestCase], verbose: bool = False) -> list[dict]:
+def cross_validate(tests: list[TestCase], verbose: bool = False,
+                   base: Params | None = None) -> list[dict]:
     """Calibrate the level (LEVEL) on each case alone, the null offset at its prior, and
-    predict every other case: model mean of F-to-N and R-to-N against the test average."""
-    base = Params.nominal(calibrated=False)
+    predict every other case: model mean of F-to-N and R-to-N against the test average
+    (on ``base``, default the uncalibrated nominal)."""
+    base = base or Params.nominal(calibrated=False)
     rows = []
     for tc in tests:
         values, _, _ = fit([tc], LEVEL, base, verbose=verbose)
@@ -209,10 +211,12 @@ def cross_validate(tests: list[TestCase], verbose: bool = False) -> list[dict]:
 
 
 def calibrate(tests: list[TestCase] | None = None, verbose: bool = True,
-              validate: bool = True) -> dict:
-    """Fit ``FITTED`` to table 4 (and cross-validate); returns the calibration record."""
+              validate: bool = True, base: Params | None = None) -> dict:
+    """Fit ``FITTED`` to table 4 (and cross-validate) on ``base`` (default the
+    uncalibrated nominal; a designer's own unit with ``hst calibrate --design``); returns
+    the calibration record."""
     tests = tests or load_tests()
-    base = Params.nominal(calibrated=False)
+    base = base or Params.nominal(calibrated=False)
     values, sol, evals = fit(tests, FITTED, base, verbose)
     fitted = with_values(base, values)
     rows = table(fitted, tests)
@@ -231,7 +235,7 @@ def calibrate(tests: list[TestCase] | None = None, verbose: bool = True,
         cost=float(sol.cost), evaluations=len(evals), success=bool(sol.success),
         residuals_pct=[float(100 * v) for v in sol.fun],
         table=rows,
-        cross_validation=cross_validate(tests) if validate else [])
+        cross_validation=cross_validate(tests, base=base) if validate else [])
 
 
 def write(record: dict, path: Path | None = None) -> Path:

@@ -125,6 +125,12 @@ SPECS: tuple[ParamSpec, ...] = (
     _S("pump_speed_rpm", 1525.0, "rpm", 300.0, 3600.0, "pump shaft speed"),
     _S("load_pressure_psi", 1000.0, "psi", 0.0, 4500.0, "loop pressure set by the motor load"),
 )
+GROUPS: tuple[tuple[str, str], ...] = (
+    ("fluid", "fluid_density"), ("pump", "pump_piston_diameter"),
+    ("motor", "motor_piston_diameter"), ("valve_plate", "kidney_area"),
+    ("swash_control", "servo_area"), ("charge_and_valves", "charge_displacement"),
+    ("operating_point", "pump_speed_rpm"))
+"""The sections of the table above: (group, its first field), in the table's order."""
 _BY_NAME = {s.name: s for s in SPECS}
 NAMES: tuple[str, ...] = tuple(s.name for s in SPECS)
 
@@ -137,6 +143,16 @@ def spec(name: str) -> ParamSpec:
         close = [n for n in NAMES if name.split("_")[0] in n][:6]
         hint = f"; similar: {', '.join(close)}" if close else ""
         raise ValueError(f"unknown parameter {name!r}{hint}") from None
+
+
+def group_of(name: str) -> str:
+    """The section of ``GROUPS`` that holds ``name`` (``fluid``, ``pump``, ...).
+
+    >>> group_of("notch_length"), group_of("pump_speed_rpm")
+    ('valve_plate', 'operating_point')
+    """
+    index = NAMES.index(spec(name).name)
+    return [g for g, first in GROUPS if NAMES.index(first) <= index][-1]
 
 
 def check_value(name: str, value) -> float:
@@ -187,6 +203,18 @@ class Params:
         """MODEL.md section 3 nominal design, with the calibrated values if present."""
         fitted = load_calibration().get("fitted", {}) if calibrated else {}
         return cls({k: v["value"] for k, v in fitted.items()})
+
+    @classmethod
+    def from_toml(cls, path, base: "Params | None" = None) -> "Params":
+        """The design of a TOML design file (``highfid.design_file``): ``base`` (default
+        the calibrated nominal) with the file's fields."""
+        from . import design_file
+        return design_file.load(path, base)
+
+    def to_toml(self, path, name: str = "design") -> None:
+        """Write this design as a commented design file (reads back identical)."""
+        from . import design_file
+        design_file.write(self, path, name)
 
     def replace(self, **changes) -> "Params":
         """A copy with ``changes`` applied (validated)."""

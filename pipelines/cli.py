@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -49,7 +50,6 @@ command runs (``check_output``): bad output is found before the work, not after 
 def check_output(path: str, flag: str, kind: str) -> None:
     """UsageError when ``path`` cannot be written as a ``kind`` ('file' or 'dir'): a file
     where a directory goes or the reverse, a file as a parent, no permission to write."""
-    import os
     import tempfile
     from pathlib import Path
     p = Path(path)
@@ -83,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError, TypeError) as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:      # `hst ... | head`: the reader has all it wanted
+        sys.stdout = open(os.devnull, "w")
+        return 0
     except OSError as exc:       # a path that cannot be read or written: named in exc
         print(f"hst: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
               file=sys.stderr)

@@ -5,7 +5,7 @@ import argparse
 import json
 import sys
 
-from pipelines.cmd_sim import parse_sets
+from pipelines.design_args import add_design_arguments, design_params
 
 
 def register(sub) -> None:
@@ -15,8 +15,8 @@ def register(sub) -> None:
         "design with the given changes and print neutral_pressure_fn_psi, "
         "neutral_pressure_rn_psi, starting_torque_nm and torque_ripple_pct.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
-                   help="override a Params field, e.g. --set pump_speed_rpm=710; repeatable")
+    add_design_arguments(p, "override a Params field, e.g. --set pump_speed_rpm=710; "
+                         "repeatable")
     p.add_argument("--json", action="store_true",
                    help="print JSON: the four CTQ names, params and wall_s")
     p.add_argument("--no-strict", action="store_true",
@@ -33,14 +33,16 @@ def register(sub) -> None:
     c.add_argument("--tests", help="path of neutral_pressure_tests.csv")
     c.add_argument("--check", action="store_true",
                    help="do not fit: print the table of the current calibrated nominal")
-    c.add_argument("--out", help="write the record here instead of the package file")
+    c.add_argument("--design", metavar="FILE.toml", help="fit this design (a design file; "
+                   "its values of the fitted fields are the start); needs --out")
+    c.add_argument("--out", help="write the record here instead of the package file; with "
+                   "--design, a .toml name writes the calibrated design file")
     c.set_defaults(func=run_calibrate)
 
 
 def run_ctq(args) -> int:
     import highfid
-    changes = parse_sets(args.set)
-    prm = highfid.Params.nominal().replace(**changes)
+    prm = design_params(args)
     res = highfid.evaluate_ctqs(prm, strict=not args.no_strict)
     if args.json:
         out = {k: res[k] for k in res if k != "wall_s"}
@@ -59,15 +61,25 @@ def run_ctq(args) -> int:
 def run_calibrate(args) -> int:
     from highfid import calibration as K
     import highfid
+    from highfid import design_file
+    if args.design and not args.check and not args.out:
+        raise ValueError("--design: give --out FILE (.toml for the calibrated design file); "
+                         "the package calibration belongs to the nominal design")
     tests = K.load_tests(args.tests) if args.tests else K.load_tests()
+    base = design_file.load(args.design, highfid.Params.nominal(calibrated=False)) \
+        if args.design else None
     if args.check:
-        print(K.format_table(K.table(highfid.Params.nominal(), tests)))
+        print(K.format_table(K.table(base or highfid.Params.nominal(), tests)))
         print()
-        print(K.format_cross_validation(K.cross_validate(tests)))
+        print(K.format_cross_validation(K.cross_validate(tests, base=base)))
         return 0
     print("fitting", ", ".join(K.FITTED), "to table 4 ...", flush=True)
-    rec = K.calibrate(tests)
-    path = K.write(rec, args.out)
+    rec = K.calibrate(tests, base=base)
+    if args.design and args.out.endswith(".toml"):
+        fitted = (base.replace(**{n: v["value"] for n, v in rec["fitted"].items()}))
+        path = design_file.write(fitted, args.out, name=f"{args.design} calibrated")
+    else:
+        path = K.write(rec, args.out)
     print()
     for n, v in rec["fitted"].items():
         print(f"{n:<24} {v['value']:.6g} {v['unit']}   (start {v['initial']:.6g})")

@@ -34,6 +34,9 @@ def register(sub) -> None:
                        "space's nominal value.")
     q.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="a design parameter's value (repeat)")
+    q.add_argument("--design", metavar="FILE.toml", help="a design file (its design "
+                   "parameters are predicted; every other field must be the model's base "
+                   "design); --set changes apply on top")
     q.add_argument("--grid", metavar="FILE", help="designs, one per row (.csv or .parquet)")
     q.add_argument("--out", metavar="FILE", help="with --grid: results (.parquet or .csv)")
     q.add_argument("--extrapolate", action="store_true",
@@ -93,9 +96,15 @@ def run_query(args) -> int:
         designs = (pd.read_parquet(args.grid) if args.grid.endswith(".parquet")
                    else pd.read_csv(args.grid))
         values = None
-    else:
+    elif not args.design:
         values = parse_assignments(args.set)
+    if args.grid and args.design:
+        raise ValueError("give either --design FILE or --grid FILE, not both")
     lm = _load(args)
+    if args.design:
+        from .design_args import design_params
+        from .queries import values_of_design
+        values = values_of_design(lm, design_params(args))
     if args.grid:
         try:
             res = grid(lm, designs, extrapolate=args.extrapolate)

@@ -6,20 +6,7 @@ import json
 import sys
 
 from pipelines.cli import UsageError
-
-
-def parse_sets(items: list[str] | None) -> dict:
-    """``NAME=VALUE`` pairs into a dict of floats (names are checked by ``Params``)."""
-    out = {}
-    for item in items or []:
-        if "=" not in item:
-            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        try:
-            out[k.strip()] = float(v)
-        except ValueError:
-            raise UsageError(f"--set {k.strip()}: value {v!r} is not a number") from None
-    return out
+from pipelines.design_args import add_design_arguments, design_params
 
 
 def register(sub) -> None:
@@ -33,9 +20,8 @@ def register(sub) -> None:
                    help="scenario: validation (paper sec 3, figs 13-14), forward_to_neutral "
                    "and reverse_to_neutral (figs 18-19), start (fig 16), ripple (fig 17), "
                    "reversal (loaded reversing run)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
-                   help="override a parameter of Params (SI unless the name says), "
-                   "e.g. --set pump_speed_rpm=710; repeatable")
+    add_design_arguments(p, "override a parameter of Params (SI unless the name says), "
+                         "e.g. --set pump_speed_rpm=710; repeatable")
     p.add_argument("--out", metavar="FILE.parquet", help="write the signals to this file")
     p.add_argument("--plot", metavar="FILE.png", help="draw the scenario's figure here")
     p.add_argument("--per-piston", action="store_true",
@@ -51,7 +37,7 @@ def run(args) -> int:
     from highfid import ctq, plots
     from highfid.scenarios import SCENARIOS
 
-    prm = highfid.Params.nominal().replace(**parse_sets(args.set))
+    prm = design_params(args)
     if args.dt is not None and not (1e-7 <= args.dt <= 2e-4):
         raise UsageError(f"--dt = {args.dt:g} s is out of range [1e-07, 0.0002] s")
     settings = highfid.SolverSettings(dt=args.dt) if args.dt else highfid.SolverSettings()

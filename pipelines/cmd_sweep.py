@@ -7,7 +7,7 @@ import math
 import sys
 
 from pipelines.cli import UsageError
-from pipelines.cmd_sim import parse_sets
+from pipelines.design_args import add_design_arguments, design_params, parse_sets
 
 
 def register(sub) -> None:
@@ -27,8 +27,8 @@ def register(sub) -> None:
     p.add_argument("--space", metavar="FILE", default=None,
                    help="design-space TOML whose bounds and derived rules apply (default: "
                    "the shipped dataset/space.toml)")
-    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[],
-                   help="change the base design, e.g. --set pump_speed_rpm=710; repeatable")
+    add_design_arguments(p, "change the base design, e.g. --set pump_speed_rpm=710; "
+                         "repeatable")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: one per core)")
     p.add_argument("--plot", metavar="FILE.png", help="draw the four curves here")
@@ -54,7 +54,7 @@ def run(args) -> int:
     s = spec(args.param)
     if args.param in {k for k in parse_sets(args.set)}:
         raise UsageError(f"--set {args.param} conflicts with --param {args.param}")
-    base = highfid.Params.nominal().replace(**parse_sets(args.set))
+    base = design_params(args)
     space = DesignSpace.load(args.space)
     lo, hi = SW.sweep_range(args.param, base, space, args.lo, args.hi)
     values = np.linspace(lo, hi, args.points)

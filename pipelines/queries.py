@@ -112,6 +112,39 @@ def parse_assignments(items, what: str = "--set") -> dict[str, str]:
     return out
 
 
+def model_base(model) -> dict[str, float]:
+    """The base design a model was trained around: its data set's pinned ``base_params``
+    (the calibrated nominal for a model whose manifest is not known)."""
+    manifest = _as_loaded(model).info.get("manifest") or {}
+    if manifest.get("base_params"):
+        return dict(manifest["base_params"])
+    import highfid
+    return highfid.Params.nominal().to_dict()
+
+
+def values_of_design(model, prm) -> dict[str, float]:
+    """The model's design-parameter values of a whole design (a ``highfid.Params``, from a
+    design file), after checking that every field the model does not take as an input
+    equals the base design it was trained around: a surrogate only knows designs drawn
+    around that base, so another unit is refused with the fields that differ."""
+    lm = _as_loaded(model)
+    space = lm.model.space_
+    inputs = set(space.names) | {r["name"] for r in getattr(space, "derived", ())}
+    base = model_base(lm)
+    differ = [(k, float(getattr(prm, k)), float(v)) for k, v in base.items()
+              if k not in inputs and not math.isclose(getattr(prm, k), v, rel_tol=1e-12,
+                                                      abs_tol=1e-300)]
+    if differ:
+        shown = "; ".join(f"{k} = {a:g} (the model's base: {b:g})" for k, a, b in differ[:5])
+        more = f" and {len(differ) - 5} more" if len(differ) > 5 else ""
+        raise ValueError(
+            f"this design is not of the base design {lm.label} was trained around: "
+            f"{len(differ)} field(s) that are not its design parameters differ: {shown}{more}. "
+            "Generate a data set around this design (a space file with base = \"FILE\") "
+            "and train on it")
+    return {n: float(getattr(prm, n)) for n in space.names}
+
+
 def design_frame(space, values: dict | None = None, extrapolate: bool = False) -> pd.DataFrame:
     """One design as a one-row frame: ``values`` (checked) over the nominal design."""
     d = nominal_design(space)
