@@ -104,6 +104,9 @@ def test_paths_are_relative_to_the_pipeline_file(tmp_path):
     assert (p.generate.target, p.generate.batch_size, p.generate.workers) == (5, 5, 1)
     example = load_pipeline(ROOT / "pipelines" / "example_pipeline.toml")
     assert example.generate.dir == ROOT / "data_store" / "nightly"
+    assert example.planned == ["train", "evaluate", "report"], "the example runs every stage"
+    assert example.stages.models_dir == ROOT / "data_store" / "nightly" / "models"
+    assert example.stages.report_dir == ROOT / "data_store" / "nightly" / "report"
 
 
 @pytest.mark.parametrize("extra, words", [
