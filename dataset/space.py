@@ -70,13 +70,48 @@ class Derived:
 
 
 @dataclass(frozen=True)
+class BaseDesign:
+    """The design a space is drawn around (``base = "FILE.toml"``, a design file of
+    ``highfid.design_file``): where it came from, its name and every field's value."""
+
+    source: str
+    name: str
+    values: tuple[tuple[str, float], ...]
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.values)
+
+    @property
+    def sha256(self) -> str:
+        from highfid.design_file import digest
+        return digest(self.as_dict())
+
+    def record(self) -> dict:
+        """What a manifest keeps of it (beside the values in ``base_params``)."""
+        return {"source": self.source, "name": self.name, "sha256": self.sha256}
+
+    @classmethod
+    def load(cls, path: Path, where: str) -> "BaseDesign":
+        from highfid import design_file
+        try:
+            prm = hp.Params.from_toml(path)
+            _, meta, _ = design_file.read(path)
+        except ValueError as exc:
+            raise ValueError(f"{where}: base = {str(path)!r}: {exc}") from None
+        return cls(str(path), str(meta.get("name", path.stem)),
+                   tuple((n, float(getattr(prm, n))) for n in hp.NAMES))
+
+
+@dataclass(frozen=True)
 class DesignSpace:
-    """Design parameters, derived parameters, and where the definition came from."""
+    """Design parameters, derived parameters, the base design every other field keeps
+    (``None``: the calibrated nominal), and where the definition came from."""
 
     parameters: tuple[Parameter, ...]
     derived: tuple[Derived, ...] = ()
     name: str = "custom"
     source: str = "<dict>"
+    base: BaseDesign | None = None
 
     # --- construction -------------------------------------------------------------
     @classmethod
@@ -100,34 +135,48 @@ class DesignSpace:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"design space file {str(p)!r}: not valid TOML ({exc})") from None
-        return cls.from_dict(data, source=str(p))
+        return cls.from_dict(data, source=str(p), relative_to=p.parent)
 
     @classmethod
     def from_manifest(cls, manifest: dict, source: str = "manifest") -> "DesignSpace":
-        """The space recorded in a data set's manifest (``space``, ``derived``)."""
-        return cls.from_dict({"name": manifest.get("space_name", "custom"),
-                              "parameter": manifest["space"],
-                              "derived": manifest.get("derived", [])}, source=source)
+        """The space recorded in a data set's manifest (``space``, ``derived`` and, for a
+        space drawn around a design file, ``base_design`` with the pinned ``base_params``)."""
+        space = cls.from_dict({"name": manifest.get("space_name", "custom"),
+                               "parameter": manifest["space"],
+                               "derived": manifest.get("derived", [])}, source=source,
+                              base=_pinned_base(manifest))
+        return space
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "<dict>") -> "DesignSpace":
-        """Build and validate a space from the TOML layout (or a manifest's ``space``)."""
+    def from_dict(cls, data: dict, source: str = "<dict>", relative_to: Path | None = None,
+                  base: BaseDesign | None = None) -> "DesignSpace":
+        """Build and validate a space from the TOML layout (or a manifest's ``space``);
+        ``base = "FILE.toml"`` names the base design (relative to ``relative_to``)."""
         where = f"design space {source}"
         if not isinstance(data, dict):
             raise ValueError(f"{where}: expected a table, got {type(data).__name__}")
-        unknown = set(data) - {"name", "parameter", "derived"}
+        unknown = set(data) - {"name", "parameter", "derived", "base"}
         if unknown:
             raise ValueError(f"{where}: unknown top-level key(s) {sorted(unknown)} "
-                             "(allowed: name, parameter, derived)")
+                             "(allowed: name, base, parameter, derived)")
+        if "base" in data:
+            path = data["base"]
+            if not isinstance(path, str) or not path.strip():
+                raise ValueError(f"{where}: base = {path!r} must be a design file's path")
+            path = Path(path).expanduser()
+            path = path if path.is_absolute() else (relative_to or Path.cwd()) / path
+            base = BaseDesign.load(path, where)
         raw_params = data.get("parameter", [])
         raw_derived = data.get("derived", [])
         if not isinstance(raw_params, list) or not raw_params:
             raise ValueError(f"{where}: needs at least one [[parameter]] entry")
         if not isinstance(raw_derived, list):
             raise ValueError(f"{where}: 'derived' must be a list of [[derived]] entries")
-        params = tuple(_parse_parameter(e, i, where) for i, e in enumerate(raw_params))
-        derived = tuple(_parse_derived(e, i, where) for i, e in enumerate(raw_derived))
-        space = cls(params, derived, name=str(data.get("name", "custom")), source=source)
+        values = base.as_dict() if base is not None else None
+        params = tuple(_parse_parameter(e, i, where, values) for i, e in enumerate(raw_params))
+        derived = tuple(_parse_derived(e, i, where, values) for i, e in enumerate(raw_derived))
+        space = cls(params, derived, name=str(data.get("name", "custom")), source=source,
+                    base=base)
         space.validate()
         return space
 
@@ -200,9 +249,14 @@ class DesignSpace:
             ch[d.name] = d.factor * ch[d.source]
         return ch
 
+    def base_params(self) -> "hp.Params":
+        """The design every field outside the space keeps: the base design file's, else
+        the calibrated nominal."""
+        return hp.Params(self.base.as_dict()) if self.base is not None else hp.Params.nominal()
+
     def params_for(self, values: dict, base: "hp.Params | None" = None) -> "hp.Params":
-        """The validated ``Params`` of one design (on ``base``, default the nominal)."""
-        base = base if base is not None else hp.Params.nominal()
+        """The validated ``Params`` of one design (on ``base``, default the space's)."""
+        base = base if base is not None else self.base_params()
         return base.replace(**self.changes_for(values))
 
     # --- serialisation ------------------------------------------------------------
@@ -215,8 +269,11 @@ class DesignSpace:
 
     def to_dict(self) -> dict:
         """The TOML layout (``from_dict`` reads it back)."""
-        return {"name": self.name, "parameter": self.parameters_list(),
-                "derived": self.derived_list()}
+        out = {"name": self.name, "parameter": self.parameters_list(),
+               "derived": self.derived_list()}
+        if self.base is not None:
+            out["base"] = self.base.source
+        return out
 
     @property
     def hash(self) -> str:
@@ -274,7 +331,17 @@ def _entry(e, kind: str, i: int, where: str, allowed: set[str]) -> str:
     return tag
 
 
-def _parse_parameter(e, i: int, where: str) -> Parameter:
+def _pinned_base(manifest: dict) -> BaseDesign | None:
+    """The base design a manifest pinned (None for a space around the nominal)."""
+    rec = manifest.get("base_design")
+    if not rec:
+        return None
+    values = manifest["base_params"]
+    return BaseDesign(rec["source"], rec.get("name", ""),
+                      tuple((n, float(values[n])) for n in hp.NAMES))
+
+
+def _parse_parameter(e, i: int, where: str, base: dict | None = None) -> Parameter:
     tag = _entry(e, "parameter", i, where, _PARAM_KEYS)
     s = _known_field(e, tag)
     unit = _text(e, "unit", tag)
@@ -282,7 +349,8 @@ def _parse_parameter(e, i: int, where: str) -> Parameter:
         raise ValueError(f"{tag}: unit = {unit!r} differs from the model's unit {s.unit!r} "
                          "(values are in the unit of the Params field)")
     lo, hi = _number(e, "lo", tag), _number(e, "hi", tag)
-    nominal = _number(e, "nominal", tag) if "nominal" in e else float(s.nominal)
+    nominal = _number(e, "nominal", tag) if "nominal" in e else \
+        float(base[s.name] if base is not None else s.nominal)
     scale = e.get("scale", "linear")
     if scale not in SCALES:
         raise ValueError(f"{tag}: scale = {scale!r} must be one of {', '.join(SCALES)}")
@@ -300,13 +368,13 @@ def _parse_parameter(e, i: int, where: str) -> Parameter:
     return Parameter(s.name, unit, nominal, lo, hi, scale, _text(e, "description", tag))
 
 
-def _parse_derived(e, i: int, where: str) -> Derived:
+def _parse_derived(e, i: int, where: str, base: dict | None = None) -> Derived:
     tag = _entry(e, "derived", i, where, _DERIVED_KEYS)
     s = _known_field(e, tag)
     source = _text(e, "source", tag)
     if e.get("factor") == "nominal":
-        # keep the ratio of the model's nominal values (Params.nominal())
-        nominal = hp.Params.nominal()
+        # keep the ratio of the base design's values (default Params.nominal())
+        nominal = hp.Params(base) if base is not None else hp.Params.nominal()
         src = _known_field({"name": source}, f"{tag}: source")
         if getattr(nominal, src.name) <= 0.0:
             raise ValueError(f"{tag}: factor = 'nominal' needs a positive nominal "

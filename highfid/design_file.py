@@ -22,7 +22,7 @@ import re
 import tomllib
 from pathlib import Path
 
-from . import params as hp
+from . import specs as hp
 
 UNITS: dict[str, dict[str, float]] = {
     "Pa": {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9, "bar": hp.BAR, "psi": hp.PSI},
@@ -187,18 +187,12 @@ def read(path: str | Path) -> tuple[dict[str, float], dict, dict]:
     return parse(text, str(p))
 
 
-def load(path: str | Path, base: hp.Params | None = None) -> hp.Params:
-    """The ``Params`` of a design file: ``base`` (default the calibrated nominal) with the
-    file's fields. A relation between fields that fails (a Coulomb torque above its
-    breakaway torque, say) names the file too."""
-    values, _, lines = read(path)
-    base = base if base is not None else hp.Params.nominal()
-    try:
-        return base.replace(**values)
-    except ValueError as exc:
-        named = sorted({lines[n] for n in values if n in str(exc) and lines.get(n)})
-        at = f", line {', '.join(map(str, named))}" if named else ""
-        raise DesignFileError(f"design file {path}{at}: {exc}") from None
+def located(exc: ValueError, path, values: dict, lines: dict) -> DesignFileError:
+    """A relation between fields that failed (``Params`` raised ``exc``), with the file
+    and the lines of the fields it names."""
+    named = sorted({lines[n] for n in values if n in str(exc) and lines.get(n)})
+    at = f", line {', '.join(map(str, named))}" if named else ""
+    return DesignFileError(f"design file {path}{at}: {exc}")
 
 
 def digest(values: dict[str, float]) -> str:
@@ -216,11 +210,10 @@ def _friendly(value: float, unit: str) -> str:
     return f" = {value / f:.6g} {u}"
 
 
-def dumps(params: hp.Params, name: str = "nominal", only_changed_from=None) -> str:
+def dumps(params, name: str = "nominal", only_changed_from=None) -> str:
     """A commented design file of ``params``: every field in its own unit (``repr``
     floats, so the file reads back to the identical design), a comment with its unit,
     range, description and equation, one section per group."""
-    from .catalogue import EQUATIONS
     out = ["# HST design file: highfid.Params fields, each in its own unit (SI unless the",
            "# name says). Leave a field out to keep the calibrated nominal; give another",
            "# unit as name_<unit> = v (notch_length_deg = 12) or { value = v, unit = \"u\" }.",
@@ -235,14 +228,14 @@ def dumps(params: hp.Params, name: str = "nominal", only_changed_from=None) -> s
         out.append(f"[{group}]")
         for n in names:
             s, v = hp.spec(n), getattr(params, n)
-            out.append(f"# {s.doc}; {EQUATIONS[n]}")
+            out.append(f"# {s.doc}; {hp.EQUATIONS[n]}")
             out.append(f"{f'{n} = {v!r}':<48} # {s.unit}{_friendly(v, s.unit)}, "
                        f"allowed [{s.lo:g}, {s.hi:g}]")
         out.append("")
     return "\n".join(out)
 
 
-def write(params: hp.Params, path: str | Path, name: str = "nominal") -> Path:
+def write(params, path: str | Path, name: str = "nominal") -> Path:
     """Write ``dumps(params)`` to ``path`` (atomically: a temporary file, then renamed)."""
     p = Path(path)
     tmp = p.with_name(f".{p.name}.tmp")

@@ -34,9 +34,9 @@ def register(sub) -> None:
 
 def _design(args):
     import highfid
-    from highfid import design_file
     nominal = highfid.Params.nominal()
-    return nominal, (design_file.load(args.design, nominal) if args.design else nominal)
+    return nominal, (highfid.Params.from_toml(args.design, nominal) if args.design
+                     else nominal)
 
 
 def run_show(args) -> int:

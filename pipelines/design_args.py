@@ -31,8 +31,7 @@ def add_design_arguments(p, set_help: str) -> None:
 def design_params(args, calibrated: bool = True):
     """The ``Params`` of ``--design`` (default the nominal) with the ``--set`` changes."""
     import highfid
-    from highfid import design_file
     base = highfid.Params.nominal(calibrated)
     if getattr(args, "design", None):
-        base = design_file.load(args.design, base)
+        base = highfid.Params.from_toml(args.design, base)
     return base.replace(**parse_sets(args.set))

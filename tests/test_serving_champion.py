@@ -1,6 +1,8 @@
-"""``mlflow models serve -m models:/hst-surrogate@champion`` answers a real HTTP request
-with the champion's own predictions."""
+"""The registered champion answers a real HTTP request with its own predictions, served
+both ways the README shows: ``hst serve`` from a shell with no activated environment, and
+``mlflow models serve -m models:/hst-surrogate@champion`` from an activated one."""
 import json
+import os
 import subprocess
 import sys
 import urllib.error
@@ -11,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from helpers import champion_name, load_local
+from helpers import champion_name, load_local, run_hst
 from test_tracking_server import free_port, stop, venv_env, wait_http
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
@@ -28,16 +30,28 @@ def post(url: str, doc: dict):
         return e.code, json.loads(e.read() or b"{}")
 
 
-@pytest.fixture(scope="module")
-def served(job, tmp_path_factory):
+def serve_argv(how: str, port: int, uri: str) -> tuple[list[str], dict]:
+    """The two ways the README shows: ``hst serve`` from a shell with no activated
+    environment (PATH without the venv), and ``mlflow models serve`` from an activated one."""
+    if how == "hst serve":
+        env = {k: v for k, v in os.environ.items() if not k.startswith("MLFLOW_")}
+        env["PATH"] = "/usr/bin:/bin"
+        return [sys.executable, "-m", "pipelines.cli", "serve", "--port", str(port),
+                "--tracking-uri", uri], env
+    return ([str(Path(sys.executable).parent / "mlflow"), "models", "serve", "-m",
+             "models:/hst-surrogate@champion", "--env-manager", "local", "--host",
+             "127.0.0.1", "-p", str(port)],
+            venv_env(MLFLOW_TRACKING_URI=uri, MLFLOW_REGISTRY_URI=uri))
+
+
+@pytest.fixture(scope="module", params=["hst serve", "mlflow models serve"])
+def served(job, tmp_path_factory, request):
     tmp_path = tmp_path_factory.mktemp("serve")
     port = free_port()
     log = open(tmp_path / "serve.log", "w")
-    proc = subprocess.Popen([str(Path(sys.executable).parent / "mlflow"), "models", "serve",
-                             "-m", "models:/hst-surrogate@champion", "--env-manager", "local",
-                             "--host", "127.0.0.1", "-p", str(port)],
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
-                            env=venv_env(MLFLOW_TRACKING_URI=job["uri"], MLFLOW_REGISTRY_URI=job["uri"]), cwd=str(tmp_path))
+    argv, env = serve_argv(request.param, port, job["uri"])
+    proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
+                            start_new_session=True, env=env, cwd=str(tmp_path))
     try:
         wait_http(f"http://127.0.0.1:{port}/ping", proc, timeout=180)
         yield f"http://127.0.0.1:{port}"
@@ -70,3 +84,10 @@ def test_served_champion_refuses_designs_outside_its_space(job, served):
                        {"dataframe_split": {"columns": list(x), "data": [list(x.values())]}})
     assert status >= 400
     assert d.name in doc.get("message", "") and f"{d.hi:g}" in doc["message"]
+
+
+def test_serve_names_a_missing_model_and_a_bad_port(job):
+    rc, _, err = run_hst(["serve", "--model", "@nosuchalias", "--tracking-uri", job["uri"]])
+    assert rc == 2 and "@nosuchalias" in err and "not in the registry" in err
+    rc, _, err = run_hst(["serve", "--port", "70000", "--tracking-uri", job["uri"]])
+    assert rc == 2 and "--port = 70000 is out of range" in err
