@@ -66,7 +66,9 @@ def run(args) -> int:
     ev = stages.evaluate_models(trained, data)
     if args.repeat:
         from .cmd_evaluate import ceilings
-        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(ceilings(args.repeat, ev.heldout))
+        from surrogate.data import CTQS
+        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(
+            ceilings(args.repeat, ev.heldout[list(CTQS)]))
     if tracker is not None:
         for name, t in trained.items():
             if t.run_id:

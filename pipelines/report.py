@@ -45,6 +45,8 @@ def fmt(v, kind: str = "g") -> str:
         return str(int(v))
     if kind == "r2":
         return f"{float(v):.4f}"
+    if kind == "r2fine":     # R^2 beside a ceiling close to 1: enough digits to differ
+        return f"{float(v):.6f}"
     if kind == "pct":
         return f"{float(v):+.2f}"
     return f"{float(v):.4g}"
@@ -88,6 +90,24 @@ def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
         for row, v in zip(rows, t["r2_ceiling"]):
             row.append(fmt(v, "r2"))
     return headers, rows
+
+
+def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
+    """The summary table (``pipelines.summary``): one row per CTQ."""
+    from .summary import TARGET_R2
+    headers = ["CTQ", "recommended", "held-out R^2", "max abs err", "spot-check R^2",
+               "spot max abs err", "target R^2", "R^2 ceiling (repeat)",
+               "table 4 max err model / full [%]", "verdict"]
+    out = []
+    for r in rows:
+        unit = f" {UNITS.get(r.ctq, '')}"
+        t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
+              if np.isfinite(r.table4_full_pct) else "-")
+        out.append([r.ctq, r.model, fmt(r.r2, "r2fine"), fmt(r.max_error) + unit,
+                    fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
+                    fmt(r.ceiling, "r2fine") if np.isfinite(r.ceiling) else "not measured",
+                    t4, r.verdict])
+    return headers, out
 
 
 def table4_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -388,9 +408,26 @@ def _provenance_lines(ev) -> list[str]:
     return lines
 
 
+SUMMARY_TITLE = "Summary: which model to trust for which CTQ"
+SUMMARY_TEXT = ("The recommended model of each CTQ is the one with the highest held-out R^2. "
+                "R^2 ceiling: the R^2 the labels' own noise allows (`hst dataset repeat`, "
+                "`hst report --repeat`); a model at it cannot be improved by more data. "
+                "Table 4: the largest error over the paper's test cases, the model beside "
+                "the full model it learnt from.")
+
+
+def _summary(ev):
+    from .summary import headline, summarise
+    rows = summarise(ev)
+    return headline(rows), summary_rows(rows)
+
+
 def _markdown(ev, sections, figs, out: Path) -> str:
     when = _dt.datetime.now().isoformat(timespec="seconds")
-    parts = ["# HST surrogate accuracy report", "", f"Made {when} from:", ""]
+    head, (sh, sr) = _summary(ev)
+    parts = ["# HST surrogate accuracy report", "", f"**{head}**", "",
+             f"## {SUMMARY_TITLE}", "", SUMMARY_TEXT, "", _md_table(sh, sr), "",
+             "## What it was made from", "", f"Made {when} from:", ""]
     parts += [f"- {ln}" for ln in _provenance_lines(ev)]
     for title, text, (headers, rows) in sections:
         parts += ["", f"## {title}", ""]
@@ -408,7 +445,12 @@ _CSS = ("body{font-family:sans-serif;max-width:1200px;margin:1em auto;padding:0 
         "table{border-collapse:collapse;margin:0.5em 0 1.5em}"
         "th,td{border:1px solid #bbb;padding:3px 8px;text-align:right;font-size:13px}"
         "th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
-        "img{max-width:100%;border:1px solid #ddd;margin:0.5em 0}code{background:#f4f4f4}")
+        "img{max-width:100%;border:1px solid #ddd;margin:0.5em 0}code{background:#f4f4f4}"
+        ".headline{font-size:17px;font-weight:bold;padding:8px 12px;background:#eef6ee;"
+        "border-left:5px solid #3a7d3a}.headline.short{background:#fdf3e3;"
+        "border-left-color:#c77f00}.note{font-size:12px;color:#555}"
+        "table.summary td:last-child{text-align:left;max-width:380px}"
+        "table.summary td:nth-child(2){font-weight:bold}")
 
 
 def _html(ev, sections, figs) -> str:
@@ -418,7 +460,13 @@ def _html(ev, sections, figs) -> str:
         parts = html.escape(s).split("`")
         return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
 
-    body = [f"<h1>HST surrogate accuracy report</h1><p>Made {when} from:</p><ul>"]
+    head, (sh, sr) = _summary(ev)
+    body = ["<h1>HST surrogate accuracy report</h1>",
+            f'<p class="headline{"" if head.startswith("All") else " short"}">'
+            f'{html.escape(head)}</p>',
+            f"<h2>{html.escape(SUMMARY_TITLE)}</h2>", _html_table(sh, sr, "summary"),
+            f'<p class="note">{code(SUMMARY_TEXT)}</p>',
+            f"<h2>What it was made from</h2><p>Made {when} from:</p><ul>"]
     body += [f"<li>{code(ln)}</li>" for ln in _provenance_lines(ev)]
     body.append("</ul>")
     for title, text, (headers, rows) in sections:

@@ -1,0 +1,81 @@
+"""The report answers first (issue 16): its opening is the summary, which names per CTQ
+the model with the best held-out R^2, that model's numbers, the target, the labels'
+repeatability ceiling and a verdict that follows from them."""
+import math
+
+import pandas as pd
+import pytest
+
+from pipelines.report import markdown_table
+from pipelines.summary import TARGET_R2, CtqSummary, verdict
+
+from helpers import run_hst
+
+TITLE = "Summary: which model to trust for which CTQ"
+
+
+def report_md(job) -> str:
+    return (job["report"] / "report.md").read_text()
+
+
+def test_report_opens_with_the_summary(job):
+    md = report_md(job)
+    headings = [ln for ln in md.splitlines() if ln.startswith("## ")]
+    assert headings[0] == f"## {TITLE}"
+    first = md.split("## ")[0]
+    assert "CTQs meet the held-out target" in first, "the headline stands above everything"
+    html = (job["report"] / "report.html").read_text()
+    assert html.index(TITLE) < html.index("What it was made from") < html.index(
+        "Held-out accuracy")
+
+
+def test_recommended_model_is_the_best_on_the_held_out_table(job):
+    md = report_md(job)
+    sh, srows = markdown_table(md, TITLE)
+    mh, mrows = markdown_table(md, "Held-out accuracy: models x CTQs")
+    held = pd.DataFrame(mrows, columns=mh).astype({"R^2": float})
+    assert len(srows) == 4
+    for row in srows:
+        s = dict(zip(sh, row))
+        t = held[held.CTQ == s["CTQ"]]
+        assert s["recommended"] == t.loc[t["R^2"].idxmax(), "model"], s
+        # the held-out table shows 4 decimals
+        assert float(s["held-out R^2"]) == pytest.approx(t["R^2"].max(), abs=5e-5)
+        meets = float(s["held-out R^2"]) >= TARGET_R2
+        assert s["verdict"].startswith(f"use {s['recommended']}:" if meets else
+                                       f"{s['recommended']} is the best, but check it")
+
+
+def _summary(**kw):
+    base = dict(ctq="neutral_pressure_fn_psi", model="gp", r2=0.999, max_error=1.0,
+                spot_r2=0.998, spot_max_error=1.5, ceiling=math.nan,
+                table4_model_pct=0.5, table4_full_pct=0.6, verdict="")
+    base.update(kw)
+    return CtqSummary(**base)
+
+
+def test_verdict_says_below_target_at_the_limit_and_a_missed_spot_check():
+    assert "BELOW the R^2 >= 0.995 target" in verdict(_summary(r2=0.99))
+    assert "meets" in verdict(_summary(r2=0.9951))
+    # 1 - R^2 = 2e-4 against the labels' 1.5e-4: the label noise is nearly all of it
+    assert "at the repeatability limit" in verdict(_summary(r2=0.9998, ceiling=0.99985))
+    far = verdict(_summary(r2=0.999, ceiling=0.9999))
+    assert "10 x the label noise's" in far
+    assert "SPOT CHECK MISSES" in verdict(_summary(spot_max_error=2.5))
+    assert "spot check agrees" in verdict(_summary(spot_max_error=2.0))
+
+
+def test_report_with_measured_label_noise_shows_the_ceiling(job, tmp_path):
+    from dataset import repeat
+    pairs = repeat.relabel(job["dataset"], n=2, tighten=2.0, inline=True)
+    csv = tmp_path / "pairs.csv"
+    pairs.to_csv(csv, index=False)
+    out = tmp_path / "report"
+    rc, stdout, err = run_hst(["report", "--dataset", str(job["dataset"]), "--models",
+                               str(job["models"]), "--repeat", str(csv), "--out", str(out),
+                               "--spot-check", "0", "--no-tracking"])
+    assert rc == 0, err
+    sh, srows = markdown_table((out / "report.md").read_text(), TITLE)
+    for row in srows:
+        ceiling = dict(zip(sh, row))["R^2 ceiling (repeat)"]
+        assert 0.0 <= float(ceiling) <= 1.0, row
