@@ -90,8 +90,8 @@ def run(args) -> int:
     print(format_table(table))
     if args.csv:
         table.to_csv(args.csv, index=False)
-    if not args.no_tracking:   # metrics into each model's run, registry (pipelines.stages)
-        from pipelines.stages import track_evaluation
+    if not args.no_tracking:   # metrics into each model's run, registry (pipelines.mlflow_log)
+        from pipelines.mlflow_log import track_evaluation
         try:
             track_evaluation(args, present)
         except ValueError:

@@ -34,7 +34,10 @@ def register(sub) -> None:
 def run(args) -> int:
     from surrogate.registry import MODEL_NAMES, load_model
 
-    from . import stages, tracking
+    from . import model_registry, stages, tracking
+    from .evaluation import Trained, evaluate_models, load_data
+    from .job import JobConfig
+    from .model_dir import read_tracking_file
     from .cmd_evaluate import held_out
 
     if args.spot_check < 0 or args.spot_check > 1000:
@@ -42,9 +45,9 @@ def run(args) -> int:
     held_out(args.dataset, args.models)   # checks the split belongs to this data set
     import json
     split = json.loads(Path(args.models, "split.json").read_text())
-    data = stages.load_data(args.dataset, split["test_fraction"], split["split_seed"],
-                            split.get("require_settled", False))
-    runs = stages.read_tracking_file(args.models)
+    data = load_data(args.dataset, split["test_fraction"], split["split_seed"],
+                     split.get("require_settled", False))
+    runs = read_tracking_file(args.models)
     tracker = None if args.no_tracking else tracking.setup(args.tracking_uri)
     trained = {}
     for name in MODEL_NAMES:
@@ -58,12 +61,11 @@ def run(args) -> int:
                 fit_s = tracker.client.get_run(r["run_id"]).data.metrics.get("fit_s", math.nan)
             except Exception:  # noqa: BLE001 - a run of another store
                 r = {}
-        trained[name] = stages.Trained(name, load_model(d), fit_s, d,
-                                       r.get("run_id") if tracker else None,
-                                       r.get("model_uri"))
+        trained[name] = Trained(name, load_model(d), fit_s, d,
+                                r.get("run_id") if tracker else None, r.get("model_uri"))
     if not trained:
         raise ValueError(f"no trained model in {args.models!r}: run `hst train` first")
-    ev = stages.evaluate_models(trained, data)
+    ev = evaluate_models(trained, data)
     if args.repeat:
         from .cmd_evaluate import ceilings
         ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(ceilings(args.repeat, ev.heldout))
@@ -74,13 +76,12 @@ def run(args) -> int:
                     mv = tracker.client.get_run(t.run_id).data.tags.get("hst.registered_version")
                 except Exception:  # noqa: BLE001
                     mv = None
-                champ = tracking.champion_version(tracker)
+                champ = model_registry.champion_version(tracker)
                 ev.models[name].update(version=mv, champion=bool(
                     mv and champ is not None and str(champ.version) == mv))
-    cfg = stages.JobConfig(dataset_dir=Path(args.dataset), models_dir=Path(args.models),
-                           report_dir=Path(args.out), spot_check=args.spot_check,
-                           spot_seed=args.spot_seed, workers=args.workers,
-                           scheduler=args.scheduler)
+    cfg = JobConfig(dataset_dir=Path(args.dataset), models_dir=Path(args.models),
+                    report_dir=Path(args.out), spot_check=args.spot_check,
+                    spot_seed=args.spot_seed, workers=args.workers, scheduler=args.scheduler)
     paths = stages.report_stage(cfg, ev, trained, tracker)
     print(f"report: {paths['html']}")
     print(f"        {paths['md']}")

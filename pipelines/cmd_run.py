@@ -67,6 +67,7 @@ def run(args) -> int:
     from surrogate.registry import MODEL_NAMES
 
     from . import stages, tracking
+    from .job import FAST_HYPER, STATE_FILE, JobConfig
     from .report import markdown_table
 
     t0 = time.perf_counter()
@@ -76,7 +77,7 @@ def run(args) -> int:
     bad = [m for m in models if m not in MODEL_NAMES]
     if bad:
         raise ValueError(f"--models: {bad} are not models; choose from {', '.join(MODEL_NAMES)}")
-    hyper = json.loads(json.dumps(stages.FAST_HYPER))
+    hyper = json.loads(json.dumps(FAST_HYPER))
     if args.hyper:
         try:
             extra = json.loads(args.hyper)
@@ -89,13 +90,13 @@ def run(args) -> int:
         for k, v in extra.items():
             hyper[k] = {**hyper.get(k, {}), **v}
     root = Path(args.root)
-    cfg = stages.JobConfig(dataset_dir=root / "dataset", models_dir=root / "models",
-                           report_dir=root / "report", n_designs=args.n, seed=args.seed,
-                           workers=args.workers, models=tuple(models), hyper=hyper,
-                           spot_check=args.spot_check, tracking_uri=args.tracking_uri)
+    cfg = JobConfig(dataset_dir=root / "dataset", models_dir=root / "models",
+                    report_dir=root / "report", n_designs=args.n, seed=args.seed,
+                    workers=args.workers, models=tuple(models), hyper=hyper,
+                    spot_check=args.spot_check, tracking_uri=args.tracking_uri)
     tracking.resolve_uri(args.tracking_uri)           # a bad URI fails before any work
     with _log_to_stderr():
-        did = stages.run_job(cfg, root / stages.STATE_FILE, force=args.force)
+        did = stages.run_job(cfg, root / STATE_FILE, force=args.force)
         if args.validation_plot:
             _validation(root)
     tracker = did["tracker"]

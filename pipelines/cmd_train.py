@@ -92,8 +92,8 @@ def _train(args, ds, test) -> int:
         report[name] = (fit_s, model)
     bar.close()
     not_logged = None
-    if not args.no_tracking:   # one MLflow run per model (pipelines.stages)
-        from pipelines.stages import NotLogged, track_training
+    if not args.no_tracking:   # one MLflow run per model (pipelines.mlflow_log)
+        from pipelines.mlflow_log import NotLogged, track_training
         try:
             track_training(args, ds, test, report)
         except NotLogged as exc:

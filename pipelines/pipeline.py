@@ -8,7 +8,7 @@ again when there is nothing left to do changes nothing (idempotent), so it can b
 scheduled as often as wanted (cron, systemd timer, CI).
 
 Stages after generation (``[train]``, ``[evaluate]``, ``[report]``; keys in
-``pipelines.stages.parse_stage_tables``) then run through ``pipelines.stages``: every
+``pipelines.job.parse_stage_tables``) then run through ``pipelines.stages``: every
 model is trained, evaluated and logged to MLflow, and the report written; when the data
 set has not changed since the last completed run they are skipped.
 
@@ -56,7 +56,7 @@ class Pipeline:
     generate: GenerateStage
     log_file: Path | None = None
     planned: list[str] = field(default_factory=list)
-    stages: object | None = None    # pipelines.stages.JobConfig of the planned stages
+    stages: object | None = None    # pipelines.job.JobConfig of the planned stages
 
 
 def load_pipeline(path: str | Path) -> Pipeline:
@@ -115,7 +115,7 @@ def load_pipeline(path: str | Path) -> Pipeline:
     planned = [s for s in PLANNED_STAGES if s in data]
     jobs = None
     if planned:   # validated now, so that a bad key stops the run before generation
-        from .stages import parse_stage_tables
+        from .job import parse_stage_tables
         jobs = parse_stage_tables({s: data[s] for s in planned}, base, where, stage.dir)
     return Pipeline(name=name, path=path, generate=stage,
                     log_file=opt_path(head, "log_file", f"{where}: [pipeline]"),

@@ -44,10 +44,10 @@ class Loaded:
 
 def load(ref: str = "champion", tracking_uri: str | None = None) -> Loaded:
     """The model ``ref`` names: a saved model directory or a registry reference."""
-    from . import tracking
+    from . import model_registry, tracking
     import os
     tracker = None if os.path.isdir(ref) else tracking.setup(tracking_uri)
-    model, info = tracking.load_surrogate(ref, tracker)
+    model, info = model_registry.load_surrogate(ref, tracker)
     return Loaded(model, info)
 
 
@@ -238,7 +238,7 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
     constraints as a penalty scaled by each CTQ's spread, a final local polish.
     """
     from scipy.optimize import differential_evolution
-    from .stages import uniform_designs
+    from .evaluation import uniform_designs
     lm = _as_loaded(model)
     m = lm.model
     space = m.space_
@@ -316,7 +316,7 @@ def full_model_at(design: dict, model, workers: int | None = None) -> dict:
     from dataset.generate import evaluate_design
     from dataset.space import DesignSpace
 
-    from .stages import base_params
+    from .evaluation import base_params
     lm = _as_loaded(model)
     manifest = lm.info.get("manifest")
     if manifest and "space" in manifest:

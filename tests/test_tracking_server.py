@@ -63,13 +63,15 @@ def stop(proc) -> None:
 
 def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
     from mlflow import MlflowClient
-    from pipelines import stages, tracking
+    from pipelines import model_registry, stages, tracking
+    from pipelines.evaluation import load_data, mean_nrmse
+    from pipelines.job import JobConfig
     tk = tracking.setup(server["uri"])
     assert tk.uri.startswith("http://127.0.0.1:")
-    cfg = stages.JobConfig(dataset_dir=job["dataset"], models_dir=tmp_path / "models",
-                           report_dir=tmp_path / "report", models=("rom", "gp"),
-                           hyper={"rom": {}, "gp": {"n_restarts": 0}}, learning_curve=())
-    data = stages.load_data(cfg.dataset_dir)
+    cfg = JobConfig(dataset_dir=job["dataset"], models_dir=tmp_path / "models",
+                    report_dir=tmp_path / "report", models=("rom", "gp"),
+                    hyper={"rom": {}, "gp": {"n_restarts": 0}}, learning_curve=())
+    data = load_data(cfg.dataset_dir)
     with tk.run("server test", "pipeline") as parent:
         trained = stages.train_stage(cfg, data, tk, parent.info.run_id)
         ev = stages.evaluate_stage(cfg, trained, data, tk)
@@ -82,13 +84,13 @@ def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_
     versions = c.search_model_versions("name = 'hst-surrogate'")
     assert len(versions) == 2
     champ = c.get_model_version_by_alias("hst-surrogate", "champion")
-    scores = {n: stages.mean_nrmse(ev.metrics[ev.metrics.model == n]) for n in ("rom", "gp")}
+    scores = {n: mean_nrmse(ev.metrics[ev.metrics.model == n]) for n in ("rom", "gp")}
     assert str(champ.version) == ev.models[min(scores, key=scores.get)]["version"]
     # artifacts went through the server into its artifact store
     stored = [p for p in server["art"].rglob("model.json")]
     assert len(stored) >= 2
     # and come back through it
-    model, info = tracking.load_surrogate("champion", tk, dst=str(tmp_path / "dl"))
+    model, info = model_registry.load_surrogate("champion", tk, dst=str(tmp_path / "dl"))
     X = data.test.X
     name = min(scores, key=scores.get)
     np.testing.assert_allclose(model.predict(X).to_numpy(),

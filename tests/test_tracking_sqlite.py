@@ -133,7 +133,7 @@ def test_champion_is_the_best_held_out_model_of_the_first_job(job):
 def test_alias_moves_only_on_improvement(job, tmp_path):
     """A worse version leaves the champion; a tie leaves it; a better one takes it."""
     import mlflow
-    from pipelines import tracking
+    from pipelines import model_registry, tracking
     tk = tracking.setup(f"sqlite:///{tmp_path}/alias.db")
     _, runs = model_runs(job)
     score = {r.data.tags["hst.model"]: r.data.metrics["heldout.mean_nrmse"] for r in runs}
@@ -150,18 +150,18 @@ def test_alias_moves_only_on_improvement(job, tmp_path):
         with tk.run(f"model:{name}", "model"):
             info = tracking.log_pyfunc(model, str(job["models"] / name), ex)
             mlflow.log_metric(tracking.SCORE, s)
-        return tracking.register(tk, info.model_uri, s, digest)
+        return model_registry.register(tk, info.model_uri, s, digest)
 
     d1 = log_and_register(mid, score[mid])
     assert d1.promoted and d1.champion_before is None
     d2 = log_and_register(worst, score[worst])
     assert not d2.promoted
-    assert str(tracking.champion_version(tk).version) == d1.version
+    assert str(model_registry.champion_version(tk).version) == d1.version
     d3 = log_and_register(mid, score[mid])               # a tie is no improvement
-    assert not d3.promoted and str(tracking.champion_version(tk).version) == d1.version
+    assert not d3.promoted and str(model_registry.champion_version(tk).version) == d1.version
     d4 = log_and_register(best, score[best])
     assert d4.promoted and d4.champion_before == d1.version
-    assert str(tracking.champion_version(tk).version) == d4.version
+    assert str(model_registry.champion_version(tk).version) == d4.version
     tags = MlflowClient(tk.uri).get_model_version("hst-surrogate", d2.version).tags
     assert "does not beat" in tags["hst.champion_decision"]
 
@@ -170,7 +170,9 @@ def test_champion_rescored_when_heldout_designs_differ(job, tmp_path):
     """Scores on other held-out designs are not compared as they are: the champion is
     scored again on the candidate's designs."""
     import mlflow
-    from pipelines import stages, tracking
+    from pipelines import model_registry, tracking
+    from pipelines.evaluation import mean_nrmse
+    from surrogate.metrics import score_frame
     tk = tracking.setup(f"sqlite:///{tmp_path}/rescore.db")
     rows = pd.concat([pd.read_parquet(f) for f in sorted(job["dataset"].glob("batch-*.parquet"))])
     ok = rows[rows.status == "ok"]
@@ -179,17 +181,17 @@ def test_champion_rescored_when_heldout_designs_differ(job, tmp_path):
     with tk.run("model:rom", "model"):
         info = tracking.log_pyfunc(rom, str(job["models"] / "rom"), ok[names].iloc[:2])
         mlflow.log_metric(tracking.SCORE, 1e-6)        # claimed on other designs
-    tracking.register(tk, info.model_uri, 1e-6, "other-heldout")
+    model_registry.register(tk, info.model_uri, 1e-6, "other-heldout")
     seen = {}
 
     def rescore(champ):
         seen["n"] = len(ok)
-        return stages.mean_nrmse(stages.score_frame("c", ok, champ.predict(ok[names])))
+        return mean_nrmse(score_frame("c", ok, champ.predict(ok[names])))
 
     with tk.run("model:rom", "model"):
         info = tracking.log_pyfunc(rom, str(job["models"] / "rom"), ok[names].iloc[:2])
         mlflow.log_metric(tracking.SCORE, 1e-3)
-    d = tracking.register(tk, info.model_uri, 1e-3, "candidate-heldout", rescore=rescore)
+    d = model_registry.register(tk, info.model_uri, 1e-3, "candidate-heldout", rescore=rescore)
     assert seen and "re-scored" in d.basis
     # the same model re-scored on real designs is far worse than the candidate's claim
     assert d.champion_score > 1e-3 and d.promoted

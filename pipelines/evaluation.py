@@ -1,0 +1,211 @@
+"""The numbers of an evaluation, computed once: the loaded data set and its split
+(``Data``, ``load_data``), the trained models (``Trained``), and per model the held-out
+metrics (``surrogate.metrics.score_frame``), the errors against the paper's test data
+(table 4), prediction times and learning curves (``evaluate_models`` -> ``Evaluation``,
+what the report shows)."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+import highfid
+from dataset.generate import provenance
+from highfid.calibration import load_tests
+from surrogate.data import hash_order, load_dataset, read_manifest, split_mask
+from surrogate.metrics import predict_time, score_frame
+from surrogate.registry import make_model
+
+from . import tracking
+
+
+def mean_nrmse(table: pd.DataFrame) -> float:
+    """The champion score (``tracking.SCORE``): mean of ``nrmse`` over the CTQs."""
+    return float(table["nrmse"].mean())
+
+
+# --- data ----------------------------------------------------------------------------------
+@dataclass
+class Data:
+    """A loaded data set, its manifest and the shared split."""
+
+    ds: object                   # surrogate.data.Dataset (usable rows)
+    manifest: dict
+    test_mask: np.ndarray
+    digest: str
+
+    @property
+    def train(self):
+        return self.ds.subset(~self.test_mask)
+
+    @property
+    def test(self):
+        return self.ds.subset(self.test_mask)
+
+    def describe(self) -> dict:
+        m = self.manifest
+        return {"path": os.path.abspath(self.ds.path), "digest": self.digest,
+                "n_rows": int(self.ds.n_rows), "n_usable": int(len(self.ds.X)),
+                "n_failed": int(self.ds.n_failed), "n_train": int((~self.test_mask).sum()),
+                "n_heldout": int(self.test_mask.sum()), "space_name": m.get("space_name"),
+                "space_hash": m.get("space_hash"), "seed": m.get("seed"),
+                "n_parameters": len(self.ds.space.names),
+                "git_commit": m.get("git_commit"), "git_dirty": m.get("git_dirty"),
+                "created": m.get("created"), "updated": m.get("updated"),
+                "full_model_s_per_design": self.full_model_s()}
+
+    def full_model_s(self) -> float | None:
+        w = self.ds.wall_s
+        return None if w is None or not len(w) else float(w.mean())
+
+def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
+              require_settled: bool = False) -> Data:
+    ds = load_dataset(str(dataset_dir), require_settled=require_settled)
+    mask = split_mask(ds.sample_id, test_fraction, split_seed)
+    return Data(ds, read_manifest(str(dataset_dir)), mask,
+                tracking.digest_of(tracking.dataset_frame(ds)))
+
+def base_params(manifest: dict) -> dict:
+    """The data set's base design (pinned in its manifest; the nominal one otherwise)."""
+    return dict(manifest.get("base_params") or highfid.Params.nominal().to_dict())
+
+@dataclass
+class Trained:
+    name: str
+    model: object
+    fit_s: float
+    dir: str
+    run_id: str | None = None
+    model_uri: str | None = None
+
+def rom_fit_report(model) -> dict | None:
+    """The fitted coefficients of a reduced model (itself, or the prior of a hybrid):
+    group -> {coefficients, stderr, ci95, at_bound, ...}; None for other models."""
+    rom = model if getattr(model, "name", "") == "rom" else getattr(model, "rom_", None)
+    return getattr(rom, "fit_report_", None) if rom is not None else None
+
+
+# --- evaluate ------------------------------------------------------------------------------
+@dataclass
+class Evaluation:
+    """Everything the report shows, computed once."""
+
+    dataset: dict
+    heldout: pd.DataFrame                      # sample_id, X, Y of the held-out designs
+    predictions: dict[str, pd.DataFrame]       # model -> held-out predictions
+    metrics: pd.DataFrame                      # model, ctq, n, r2, rmse, mae, max_error, nrmse
+    table4: pd.DataFrame                       # model rows on the paper's test data
+    timing: pd.DataFrame                       # model, fit_s, predict_us_per_design, ...
+    learning: pd.DataFrame                     # model, n_train, ctq, r2, rmse
+    models: dict[str, dict] = field(default_factory=dict)   # model -> run, version, params
+    spot: object | None = None                 # pipelines.spot.SpotCheck
+    full_table4: pd.DataFrame | None = None    # the full model on the paper's test data
+    commit: dict = field(default_factory=dict)
+
+def table4_designs(space_names, manifest: dict) -> tuple[list, pd.DataFrame]:
+    """(test cases, designs): the data set's base design at each table-4 pump speed and
+    load pressure, in the model's design parameters."""
+    base = base_params(manifest)
+    tests = load_tests()
+    rows = []
+    for tc in tests:
+        d = {n: float(base[n]) for n in space_names}
+        d["pump_speed_rpm"], d["load_pressure_psi"] = tc.pump_speed_rpm, tc.load_pressure_psi
+        rows.append(d)
+    return tests, pd.DataFrame(rows, columns=list(space_names))
+
+def table4_rows(label: str, tests, fn, rn, outside=None) -> list[dict]:
+    """Rows of the test-data table; ``outside[i]`` lists the design parameters of case
+    ``i`` that lie outside the model's trained space (extrapolated when not empty)."""
+    rows = []
+    for i, tc in enumerate(tests):
+        f, r = float(fn[i]), float(rn[i])
+        rows.append({"model": label, "case": tc.case, "pump_speed_rpm": tc.pump_speed_rpm,
+                     "load_pressure_psi": tc.load_pressure_psi, "test_avg_psi": tc.test_avg_psi,
+                     "fn_psi": f, "rn_psi": r,
+                     "fn_error_pct": 100.0 * (f / tc.test_avg_psi - 1.0),
+                     "rn_error_pct": 100.0 * (r / tc.test_avg_psi - 1.0),
+                     "extrapolated": bool(outside[i]) if outside is not None else False,
+                     "outside": ", ".join(outside[i]) if outside is not None else ""})
+    return rows
+
+def surrogate_table4(name: str, model, manifest: dict) -> list[dict]:
+    """A model's neutral pressures at the table-4 designs (extrapolating where a pump
+    speed lies outside the trained space, flagged)."""
+    space = model.space_
+    tests, X = table4_designs(space.names, manifest)
+    P = model.predict(X, extrapolate=True)
+    mask = space.outside(X[space.names].to_numpy())
+    outside = [[n for n, o in zip(space.names, row) if o] for row in mask]
+    return table4_rows(name, tests, P["neutral_pressure_fn_psi"], P["neutral_pressure_rn_psi"],
+                       outside)
+
+def timing_of(model, space, n: int = 1024, seed: int = 0, repeats: int = 3) -> dict:
+    """Prediction time (``surrogate.metrics.predict_time``): per design in a batch of
+    ``n`` designs spread over the space, and the latency of one design."""
+    per_design, one = predict_time(model, uniform_designs(space, n, seed), repeats)
+    return {"predict_us_per_design": per_design * 1e6, "predict_ms_one_design": one * 1e3}
+
+def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
+    """``n`` random designs inside a model's space (``surrogate.data.InputSpace``),
+    uniform on each dimension's scale."""
+    u = np.random.default_rng(seed).random((n, len(space.dims)))
+    return pd.DataFrame(space.from_unit(u), columns=space.names)
+
+def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
+    """Held-out error of the model refitted (same hyper-parameters) on nested subsets of
+    the training designs (the first k in a second hash order), and of the model itself."""
+    train, test = data.train, data.test
+    order = hash_order(train.sample_id, seed=1)
+    rows = []
+    for frac in sorted(f for f in fractions if 0 < f < 1):
+        k = max(int(round(frac * len(order))), 3)
+        if k >= len(order):
+            continue
+        sub = train.subset(np.isin(np.arange(len(order)), order[:k]))
+        params = model.get_params()
+        m = make_model(name, **params).fit(sub.X, sub.Y, space=data.ds.space)
+        t = score_frame(name, test.Y, m.predict(test.X))
+        t["n_train"] = k
+        rows.append(t)
+    t = score_frame(name, test.Y, model.predict(test.X))
+    t["n_train"] = len(train.X)
+    rows.append(t)
+    return pd.concat(rows, ignore_index=True)[["model", "n_train", "ctq", "r2", "rmse"]]
+
+def evaluate_models(trained: dict[str, Trained], data: Data,
+                    fractions=()) -> Evaluation:
+    """Held-out metrics, table-4 errors, timings and learning curves of every model."""
+    test = data.test
+    heldout = pd.concat([test.sample_id.rename("sample_id"), test.X, test.Y], axis=1)
+    preds, metrics, t4, timing, learning = {}, [], [], [], []
+    full_s = data.full_model_s()
+    for name, t in trained.items():
+        m = t.model
+        P = m.predict(test.X, return_std=m.supports_std)
+        preds[name] = P
+        metrics.append(score_frame(name, test.Y, P))
+        t4 += surrogate_table4(name, m, data.manifest)
+        tm = timing_of(m, m.space_)
+        tm.update(model=name, fit_s=t.fit_s, full_model_s_per_design=full_s,
+                  speedup=(full_s / (tm["predict_us_per_design"] * 1e-6)) if full_s else None)
+        timing.append(tm)
+        if fractions:
+            learning.append(learning_curve(name, m, data, fractions))
+    timing_df = pd.DataFrame(timing)[["model", "fit_s", "predict_us_per_design",
+                                      "predict_ms_one_design", "full_model_s_per_design",
+                                      "speedup"]]
+    return Evaluation(
+        dataset=data.describe(), heldout=heldout, predictions=preds,
+        metrics=pd.concat(metrics, ignore_index=True), table4=pd.DataFrame(t4),
+        timing=timing_df,
+        learning=(pd.concat(learning, ignore_index=True) if learning else
+                  pd.DataFrame(columns=["model", "n_train", "ctq", "r2", "rmse"])),
+        models={n: {"class": type(t.model).__name__, "params": t.model.get_params(),
+                    "dir": t.dir, "run_id": t.run_id, "model_uri": t.model_uri,
+                    "version": None, "champion": False,
+                    "rom_fit": rom_fit_report(t.model)}
+                for n, t in trained.items()},
+        commit=provenance())

@@ -1,0 +1,131 @@
+"""A job's configuration: ``JobConfig`` (what the stages do and where they write), the
+hyper-parameters of the main job, the tables of a pipeline file that make one
+(``parse_stage_tables``), and the state file of the last completed job."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from surrogate.registry import MODEL_NAMES
+
+STATE_FILE = "state.json"
+"""``ROOT/state.json`` (``MODELDIR/state.json`` for a pipeline file): what the last
+completed job ran on; ``stages.run_job`` skips the work when nothing changed."""
+
+FAST_HYPER: dict[str, dict] = {
+    "rom": {},
+    "mlp": {"n_members": 3, "max_epochs": 1500, "patience": 200},
+    "gp": {"n_restarts": 2},
+    "hybrid": {"mlp_params": {"n_members": 3, "max_epochs": 1500, "patience": 200}},
+}
+"""Hyper-parameters of the main job (``hst run``): sized for a small data set on two cores."""
+
+@dataclass
+class JobConfig:
+    """What the stages do and where they write."""
+
+    dataset_dir: Path
+    models_dir: Path
+    report_dir: Path
+    n_designs: int = 48
+    seed: int = 0
+    batch_size: int | None = None
+    workers: int | None = 2
+    scheduler: str | None = None
+    space: Path | None = None
+    models: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
+    hyper: dict = field(default_factory=lambda: json.loads(json.dumps(FAST_HYPER)))
+    test_fraction: float = 0.2
+    split_seed: int = 0
+    model_seed: int = 0
+    require_settled: bool = False
+    learning_curve: tuple[float, ...] = (0.5,)
+    spot_check: int = 4
+    spot_seed: int | None = None
+    tracking_uri: str | None = None
+    progress: bool | None = None
+
+    def key(self) -> str:
+        """Hash of what decides the models and the report (not where they go)."""
+        d = {k: v for k, v in asdict(self).items()
+             if k not in ("dataset_dir", "models_dir", "report_dir", "workers", "scheduler",
+                          "progress", "tracking_uri", "n_designs", "batch_size", "space")}
+        return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def read_state(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+# --- the stages of a pipeline file ----------------------------------------------------------------
+_STAGE_KEYS = {
+    "train": {"out", "models", "model", "test_fraction", "split_seed", "seed", "require_settled",
+              "hyper", "tracking_uri"},
+    "evaluate": {"learning_curve"},
+    "report": {"dir", "spot_check", "spot_seed"},
+}
+
+def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) -> JobConfig:
+    """A ``JobConfig`` from a pipeline file's ``[train]``, ``[evaluate]`` and ``[report]``
+    tables (relative paths against ``base``); errors name the file, key and value."""
+    for sec, t in tables.items():
+        if not isinstance(t, dict):
+            raise ValueError(f"{where}: [{sec}] must be a table")
+        unknown = set(t) - _STAGE_KEYS[sec]
+        if unknown:
+            raise ValueError(f"{where}: [{sec}] unknown key(s) {sorted(unknown)} "
+                             f"(allowed: {', '.join(sorted(_STAGE_KEYS[sec]))})")
+    tr, ev, rp = (tables.get(s, {}) for s in ("train", "evaluate", "report"))
+
+    def path(t, key, default):
+        v = t.get(key, default)
+        if not isinstance(v, str) or not v.strip():
+            raise ValueError(f"{where}: {key} = {v!r} must be a non-empty path")
+        p = Path(os.path.expanduser(v))
+        return Path(os.path.normpath(p if p.is_absolute() else base / p))
+
+    if "model" in tr and "models" in tr:
+        raise ValueError(f"{where}: [train] give models or model, not both")
+    models = tr.get("models", tr.get("model", list(MODEL_NAMES)))
+    if isinstance(models, str):
+        models = list(MODEL_NAMES) if models == "all" else [models]
+    bad = [m for m in models if m not in MODEL_NAMES]
+    if bad or not models:
+        raise ValueError(f"{where}: [train] models = {models!r}: choose from "
+                         f"{', '.join(MODEL_NAMES)}")
+    hyper = json.loads(json.dumps(FAST_HYPER))
+    for k, v in (tr.get("hyper") or {}).items():
+        if k not in MODEL_NAMES or not isinstance(v, dict):
+            raise ValueError(f"{where}: [train.hyper] {k} = {v!r}: a table per model "
+                             f"({', '.join(MODEL_NAMES)})")
+        hyper[k] = v
+
+    def num(t, key, default, lo, hi, kind=float):
+        v = t.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+            raise ValueError(f"{where}: {key} = {v!r} is out of range: a number in "
+                             f"[{lo}, {hi}]")
+        return kind(v)
+
+    fractions = ev.get("learning_curve", [0.5])
+    if not isinstance(fractions, list) or not all(
+            isinstance(f, (int, float)) and 0 < f <= 1 for f in fractions):
+        raise ValueError(f"{where}: [evaluate] learning_curve = {fractions!r} must be a list "
+                         "of training fractions in (0, 1]")
+    rdir = path(rp, "dir", str(dataset_dir.parent / "report"))
+    return JobConfig(
+        dataset_dir=dataset_dir, models_dir=path(tr, "out", str(dataset_dir.parent / "models")),
+        report_dir=rdir, models=tuple(models), hyper=hyper,
+        test_fraction=num(tr, "test_fraction", 0.2, 0.01, 0.9),
+        split_seed=num(tr, "split_seed", 0, 0, 2**31, int),
+        model_seed=num(tr, "seed", 0, 0, 2**31, int),
+        require_settled=bool(tr.get("require_settled", False)),
+        learning_curve=tuple(float(f) for f in fractions),
+        spot_check=num(rp, "spot_check", 4, 0, 1000, int) if "report" in tables else 0,
+        spot_seed=rp.get("spot_seed"), tracking_uri=tr.get("tracking_uri"))
