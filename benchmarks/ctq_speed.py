@@ -221,23 +221,24 @@ def kernel_costs(prm, n: int = 20000) -> dict:
     from numba import njit
 
     from highfid import circuit as C
+    from highfid import layout as L
     from highfid import integrator as I
     SIM = importlib.import_module("highfid.simulate")
 
     @njit(cache=False)
     def loop(y, u, P, n, jac, solve):
-        f = np.zeros(C.N_STATE)
-        dg = np.zeros(C.N_CH)
-        bk = np.zeros((C.N_CH, 5))
-        ck = np.zeros((C.N_CH, 3))
-        e = np.zeros((C.N_OTHER, C.N_OTHER))
-        aux = np.zeros(C.N_AUX)
-        dy = np.zeros(C.N_STATE)
+        f = np.zeros(L.N_STATE)
+        dg = np.zeros(L.N_CH)
+        bk = np.zeros((L.N_CH, 5))
+        ck = np.zeros((L.N_CH, 3))
+        e = np.zeros((L.N_OTHER, L.N_OTHER))
+        aux = np.zeros(L.N_AUX)
+        dy = np.zeros(L.N_STATE)
         s_mat = np.zeros((I.N_RED, I.N_RED))
         ro = np.zeros(I.N_RED)
         acc = 0.0
         for k in range(n):
-            y[C.THP] += 1e-4
+            y[L.THP] += 1e-4
             C.evaluate(y, u, P, f, dg, bk, ck, e, jac, aux)
             if solve:
                 I.newton_solve(2e-5, f, dg, bk, ck, e, dy, s_mat, ro)
@@ -249,7 +250,7 @@ def kernel_costs(prm, n: int = 20000) -> dict:
     res = SIM.simulate(prm, sc)
     y = res.states[-1].copy()
     P = highfid.SolverSettings().packed(prm)
-    u = np.zeros(C.N_INPUT)
+    u = np.zeros(L.N_INPUT)
     I.inputs_at(sc.inputs.table(), sc.t_end, u)
     out = {}
     for key, jac, solve in (("rhs", False, False), ("rhs_jac", True, False),

@@ -102,9 +102,9 @@ def main() -> None:
 
 
 def _atol():
-    from highfid import circuit as C
-    a = np.full(C.N_STATE, 10.0)
-    a[C.X:] = 1e-9
+    from highfid import layout as L
+    a = np.full(L.N_STATE, 10.0)
+    a[L.X:] = 1e-9
     return a
 
 

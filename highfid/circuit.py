@@ -1,7 +1,8 @@
-"""The closed-loop circuit: state layout, parameter packing and the assembled equations.
+"""The closed-loop circuit: the assembled equations, the one compiled kernel (``evaluate``).
 
-This module alone owns the state layout (paper section 2.4: "each component either
-supplies or extracts fluid from both hydraulic lines"). Components (one module each)
+The state, input and aux layout is ``layout`` (paper section 2.4: "each component either
+supplies or extracts fluid from both hydraulic lines"), the packed parameters ``pack``
+(``P[K_<NAME>]``). Components (one module each)
 return the flows and forces they add to the nodes they touch; ``evaluate`` sums them
 into the time derivative of every state and, for the implicit integrator, into the
 Jacobian in the block form the integrator exploits:
@@ -27,55 +28,45 @@ from .charge import charge_pump_flow
 from .check_valve import check_valve_flow
 from .flushing import flushing_flow
 from .friction import bristle_friction
+from .layout import (A_COMP, A_MSWASH, A_QCP, A_QCR, A_QCTRL, A_QCV1, A_QCV2, A_QDRAIN, A_QF1,
+                     A_QF2, A_QLEAK, A_QMOTOR, A_QPUMP, A_QR1, A_QR2, A_SPOOL, A_TFRIC, A_TLOAD,
+                     A_TORQUE, A_VRATE, MOTOR_COLS, MOTOR_ROWS, N_AUX, N_CH, N_OTHER, N_STATE,
+                     P1, P2, PC, PM0, PP0, PS1, PS2, PUMP_COLS, PUMP_ROWS, THM, THP, U_DYNO_GAIN,
+                     U_IFWD, U_IREV, U_TLOAD, U_WP, V, WM, WR, X, Z, ZM)
 from .lines import pressure_rate
-from .motor import piston_torque_arm, slipper_drag_force
+from .motor import piston_torque_arm
 from .orifice import orifice_flow
-from .params import Params, Z_PISTONS
-from .piston import (bore_leakage_conductance, chamber_volume, chamber_volume_rate)
+from .piston import chamber_volume, chamber_volume_rate
+from .pack import (K_AIR_FRACTION, K_BULK_MODULUS, K_CASE_PRESSURE, K_CHARGE_DISPLACEMENT,
+                   K_CHARGE_RELIEF_GRADIENT, K_CHARGE_RELIEF_PRESSURE, K_CHARGE_VOLUME,
+                   K_CHECK_AREA, K_CHECK_CRACKING_PRESSURE, K_CHECK_OPEN_BAND,
+                   K_CONTROL_ORIFICE_AREA, K_END_STOP_DAMPING, K_END_STOP_STIFFNESS,
+                   K_FLUSHING_AREA, K_IPOR_GRADIENT, K_IPOR_PRESSURE, K_KIDNEY_AREA,
+                   K_KIDNEY_HALF_SPAN, K_LINE_VOLUME, K_MOTOR_BORE_CONDUCTANCE,
+                   K_MOTOR_BREAKAWAY_TORQUE, K_MOTOR_BRISTLE_DAMPING, K_MOTOR_BRISTLE_STIFFNESS,
+                   K_MOTOR_COULOMB_TORQUE, K_MOTOR_DEAD_VOLUME, K_MOTOR_INERTIA,
+                   K_MOTOR_PISTON_AREA, K_MOTOR_PISTON_MASS, K_MOTOR_PITCH_RADIUS,
+                   K_MOTOR_PLATE_INDEX, K_MOTOR_STRIBECK_SPEED, K_MOTOR_TAN_SWASH,
+                   K_MOTOR_VISCOUS_FRICTION, K_NOTCH_AREA, K_NOTCH_LENGTH,
+                   K_ORIFICE_FLOW_COEFFICIENT, K_ORIFICE_TRANSITION_PRESSURE, K_PORT_HALF_WIDTH,
+                   K_PUMP_BORE_CONDUCTANCE, K_PUMP_DEAD_VOLUME, K_PUMP_PISTON_AREA,
+                   K_PUMP_PISTON_MASS, K_PUMP_PITCH_RADIUS, K_PUMP_PIVOT_OFFSET,
+                   K_PUMP_PLATE_INDEX, K_PUMP_TAN_MAX_SWASH, K_SERVO_AREA, K_SERVO_ARM,
+                   K_SERVO_DAMPING, K_SERVO_DEAD_VOLUME, K_SERVO_MASS, K_SERVO_MAX_STROKE,
+                   K_SERVO_NULL_OFFSET, K_SERVO_SPRING_RATE, K_SHUTTLE_BAND,
+                   K_SHUTTLE_SHIFT_PRESSURE, K_SLIPPER_DRAG_PER_SPEED, K_SMOOTH_BRISTLE_ONSET,
+                   K_SMOOTH_CHECK_BAND, K_SMOOTH_END_STOP_M, K_SMOOTH_MOTOR_SPEED_RAD_S,
+                   K_SMOOTH_PORT_EDGE_RAD, K_SMOOTH_RELIEF_PA, K_SMOOTH_SHUTTLE_BAND,
+                   K_SMOOTH_SPOOL, K_SMOOTH_VACUUM_FLOOR_PA, K_SOLENOID_FULL_CURRENT,
+                   K_SOLENOID_THRESHOLD_CURRENT)
 from .pump import piston_axial_force, swash_moment_arm
 from .relief import relief_flow
-from .smooth import SMOOTHING, SmoothingScales
 from .swash_control import (centring_spring_force, end_stop_force, spool_command,
                             valve_openings)
-from .valve_plate import kidney_area, kidney_half_span, wrap_pi
+from .valve_plate import kidney_area, wrap_pi
 
-Z = Z_PISTONS
 _SIN_I = np.sin(2.0 * np.pi * np.arange(Z) / Z)   # piston i sits at theta + 2 pi i / z
 _COS_I = np.cos(2.0 * np.pi * np.arange(Z) / Z)
-
-# --- state layout --------------------------------------------------------------------
-PP0 = 0            # pump chamber pressures PP0 .. PP0 + 8 [Pa]
-PM0 = Z            # motor chamber pressures [Pa]
-N_CH = 2 * Z       # chamber states (the diagonal block)
-P1 = N_CH + 0      # side 1 pressure [Pa]
-P2 = N_CH + 1      # side 2 pressure [Pa]
-PC = N_CH + 2      # charge node pressure [Pa]
-PS1 = N_CH + 3     # servo chamber 1 pressure [Pa]
-PS2 = N_CH + 4     # servo chamber 2 pressure [Pa]
-X = N_CH + 5       # servo piston position [m]; swash angle alpha = x / arm
-V = N_CH + 6       # servo piston velocity [m/s]
-WM = N_CH + 7      # motor speed [rad/s]
-ZM = N_CH + 8      # motor friction bristle deflection [rad]
-WR = N_CH + 9      # dynamometer reference speed [rad/s] (washout of the motor speed)
-THM = N_CH + 10    # motor shaft angle [rad]
-THP = N_CH + 11    # pump shaft angle [rad]
-N_STATE = N_CH + 12
-N_OTHER = N_STATE - N_CH
-N_PRESSURE = PS2 + 1   # states 0 .. PS2 are absolute pressures
-
-# chamber coupling columns / rows, as indices into the "other" block
-PUMP_COLS = np.array([P1, P2, THP, X, V]) - N_CH
-MOTOR_COLS = np.array([P1, P2, THM, WM, WM]) - N_CH    # 5th entry unused (zero)
-PUMP_ROWS = np.array([P1, P2, V]) - N_CH
-MOTOR_ROWS = np.array([P1, P2, WM]) - N_CH
-
-STATE_NAMES = tuple([f"pp{i}" for i in range(Z)] + [f"pm{i}" for i in range(Z)]
-                    + ["p1", "p2", "pc", "ps1", "ps2", "x", "v", "wm", "zm", "w_ref",
-                       "theta_m", "theta_p"])
-
-# --- inputs (time profiles evaluated at each step) -------------------------------------
-U_IFWD, U_IREV, U_TLOAD, U_WP, U_DYNO_GAIN = 0, 1, 2, 3, 4
-N_INPUT = 5
 
 DYNO_WASHOUT_S = 0.1
 """Time constant [s] with which the dynamometer's reference follows the motor speed.
@@ -83,92 +74,6 @@ DYNO_WASHOUT_S = 0.1
 The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/dt =
 (omega_m - omega_ref) / DYNO_WASHOUT_S: the gain G damps the line/flywheel resonance
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
-
-# --- auxiliary outputs ----------------------------------------------------------------
-AUX_NAMES = ("q_pump", "q_motor", "motor_torque", "friction_torque", "swash_moment",
-             "q_check1", "q_check2", "q_ipor1", "q_ipor2", "q_charge_relief",
-             "q_flush1", "q_flush2", "q_leak", "q_control", "q_control_drain",
-             "q_charge_pump", "compression", "volume_rate", "spool", "load_torque")
-(A_QPUMP, A_QMOTOR, A_TORQUE, A_TFRIC, A_MSWASH, A_QCV1, A_QCV2, A_QR1, A_QR2, A_QCR,
- A_QF1, A_QF2, A_QLEAK, A_QCTRL, A_QDRAIN, A_QCP, A_COMP, A_VRATE, A_SPOOL,
- A_TLOAD) = range(20)
-N_AUX = len(AUX_NAMES)
-
-# --- packed parameters ----------------------------------------------------------------
-_PACK = ("bl", "eps", "cq", "dpt", "pcase",
-         "p_ap", "p_r", "p_tmax", "p_vd", "p_gl", "p_m", "p_e", "p_idx",
-         "m_ap", "m_r", "m_tb", "m_vd", "m_gl", "m_m", "m_idx", "slip_k", "j",
-         "m_tc", "m_ts", "m_ws", "m_b", "m_s0", "m_s1",
-         "ak", "c", "h", "an", "phn",
-         "as", "arm", "ks", "xnull", "cs", "ms", "vs0", "av",
-         "i0", "i1", "xmax", "kstop", "cstop",
-         "dc", "pcr", "gcr", "vc", "pcv", "bcv", "acv", "pip", "gip", "psh", "bsh", "af",
-         "vl",
-         # smoothing scales (smooth.SmoothingScales)
-         "w_edge", "w_speed_m", "w_onset", "w_spool", "w_check", "w_shuttle", "w_relief",
-         "w_stop", "p_floor")
-K = {name: i for i, name in enumerate(_PACK)}
-(K_BL, K_EPS, K_CQ, K_DPT, K_PCASE, K_PAP, K_PR, K_PTMAX, K_PVD, K_PGL, K_PM, K_PE, K_PIDX,
- K_MAP, K_MR, K_MTB, K_MVD, K_MGL, K_MM, K_MIDX, K_SLIPK, K_J, K_MTC, K_MTS, K_MWS, K_MB,
- K_MS0, K_MS1, K_AK, K_C, K_H, K_AN, K_PHN, K_AS, K_ARM, K_KS, K_XNULL, K_CS, K_MSRV,
- K_VS0, K_AV, K_I0, K_I1, K_XMAX, K_KSTOP, K_CSTOP, K_DC, K_PCR,
- K_GCR, K_VC, K_PCV, K_BCV, K_ACV, K_PIP, K_GIP, K_PSH, K_BSH, K_AF, K_VL,
- K_WEDGE, K_WSPEED_M, K_WONSET, K_WSPOOL, K_WCHECK, K_WSHUTTLE, K_WRELIEF, K_WSTOP,
- K_PFLOOR) = range(len(_PACK))
-
-
-def pack(prm: Params, smoothing: SmoothingScales = SMOOTHING) -> np.ndarray:
-    """Flatten ``Params`` into the array the compiled kernels read (SI, derived values),
-    with the numerical ``smoothing`` scales (``smooth.SMOOTHING`` unless given)."""
-    p = prm
-    a_p = math.pi * p.pump_piston_diameter ** 2 / 4.0
-    a_m = math.pi * p.motor_piston_diameter ** 2 / 4.0
-    c = 0.5 * p.cylinder_port_width
-    ms = p.servo_mass
-    vals = dict(
-        bl=p.bulk_modulus, eps=p.air_fraction,
-        cq=p.orifice_cd * math.sqrt(2.0 / p.fluid_density),
-        dpt=p.orifice_transition_pressure, pcase=p.case_pressure,
-        p_ap=a_p, p_r=p.pump_pitch_radius, p_tmax=math.tan(p.pump_max_swash_angle),
-        p_vd=p.pump_dead_volume,
-        p_gl=bore_leakage_conductance(p.pump_piston_diameter, p.pump_piston_clearance,
-                                      p.pump_piston_length, p.viscosity),
-        p_m=p.pump_piston_mass, p_e=p.pump_pivot_offset, p_idx=p.pump_plate_index,
-        m_ap=a_m, m_r=p.motor_pitch_radius, m_tb=math.tan(p.motor_swash_angle),
-        m_vd=p.motor_dead_volume,
-        m_gl=bore_leakage_conductance(p.motor_piston_diameter, p.motor_piston_clearance,
-                                      p.motor_piston_length, p.viscosity),
-        m_m=p.motor_piston_mass, m_idx=p.motor_plate_index,
-        slip_k=slipper_drag_force(p.viscosity, 1.0, p.motor_pitch_radius,
-                                  p.slipper_outer_radius, p.slipper_inner_radius,
-                                  p.slipper_film)[1],
-        j=p.motor_inertia, m_tc=p.motor_coulomb_torque,
-        m_ts=max(p.motor_breakaway_torque, 1e-6), m_ws=p.motor_stribeck_speed,
-        m_b=p.motor_viscous_friction, m_s0=p.motor_bristle_stiffness,
-        m_s1=p.motor_bristle_damping,
-        ak=p.kidney_area, c=c, h=kidney_half_span(c, p.notch_length, p.plate_lap),
-        an=p.notch_area, phn=p.notch_length,
-        arm=p.servo_arm, ks=p.servo_spring_rate, xnull=p.servo_null_offset,
-        cs=p.servo_damping, ms=ms,
-        vs0=p.servo_dead_volume, av=p.control_orifice_area,
-        i0=p.solenoid_threshold_current, i1=p.solenoid_full_current,
-        xmax=p.servo_arm * p.pump_max_swash_angle, kstop=p.end_stop_stiffness,
-        cstop=p.end_stop_damping,
-        dc=p.charge_displacement, pcr=p.charge_relief_pressure, gcr=p.charge_relief_gradient,
-        vc=p.charge_volume, pcv=p.check_cracking_pressure, bcv=p.check_open_band,
-        acv=p.check_area, pip=p.ipor_pressure, gip=p.ipor_gradient,
-        psh=p.shuttle_shift_pressure, bsh=p.shuttle_band, af=p.flushing_area,
-        vl=p.line_volume,
-        w_edge=smoothing.port_edge_rad, w_speed_m=smoothing.motor_speed_rad_s,
-        w_onset=smoothing.bristle_onset, w_spool=smoothing.spool,
-        w_check=smoothing.check_band, w_shuttle=smoothing.shuttle_band,
-        w_relief=smoothing.relief_pa, w_stop=smoothing.end_stop_m,
-        p_floor=smoothing.vacuum_floor_pa)
-    vals["as"] = p.servo_area
-    out = np.empty(len(_PACK))
-    for name, i in K.items():
-        out[i] = vals[name]
-    return out
 
 
 @njit(**JIT)
@@ -188,18 +93,18 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     f: out, dy/dt. dg, bk, ck, e: out, Jacobian blocks (see module docstring).
     aux: out, auxiliary outputs (AUX_NAMES), always filled.
     """
-    pcase = P[K_PCASE]
-    bl = P[K_BL]
-    eps = P[K_EPS]
-    cq = P[K_CQ]
-    dpt = P[K_DPT]
-    ak = P[K_AK]
-    cc = P[K_C]
-    hh = P[K_H]
-    an = P[K_AN]
-    phn = P[K_PHN]
-    ww = P[K_WEDGE]
-    pfl = P[K_PFLOOR]
+    pcase = P[K_CASE_PRESSURE]
+    bl = P[K_BULK_MODULUS]
+    eps = P[K_AIR_FRACTION]
+    cq = P[K_ORIFICE_FLOW_COEFFICIENT]
+    dpt = P[K_ORIFICE_TRANSITION_PRESSURE]
+    ak = P[K_KIDNEY_AREA]
+    cc = P[K_PORT_HALF_WIDTH]
+    hh = P[K_KIDNEY_HALF_SPAN]
+    an = P[K_NOTCH_AREA]
+    phn = P[K_NOTCH_LENGTH]
+    ww = P[K_SMOOTH_PORT_EDGE_RAD]
+    pfl = P[K_SMOOTH_VACUUM_FLOOR_PA]
     p1 = y[P1]
     p2 = y[P2]
     pc = y[PC]
@@ -229,16 +134,16 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     vrate = 0.0
 
     # ---------------- pump rotating group (9 chambers) --------------------------------
-    arm = P[K_ARM]
+    arm = P[K_SERVO_ARM]
     alpha = x / arm
     tan_a = math.tan(alpha)
     sec2 = 1.0 + tan_a * tan_a
     adot = v / arm
-    a_p = P[K_PAP]
-    rr = P[K_PR]
-    ee = P[K_PE]
-    gl = P[K_PGL]
-    mp = P[K_PM]
+    a_p = P[K_PUMP_PISTON_AREA]
+    rr = P[K_PUMP_PITCH_RADIUS]
+    ee = P[K_PUMP_PIVOT_OFFSET]
+    gl = P[K_PUMP_BORE_CONDUCTANCE]
+    mp = P[K_PUMP_PISTON_MASS]
     thp = y[THP]
     s0 = math.sin(thp)
     c0 = math.cos(thp)
@@ -253,8 +158,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         sin_t = s0 * ci + c0 * si
         cos_t = c0 * ci - s0 * si
         th_i = thp + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K_PIDX])
-        psi_b = wrap_pi(th_i - math.pi - P[K_PIDX])
+        psi_a = wrap_pi(th_i - P[K_PUMP_PLATE_INDEX])
+        psi_b = wrap_pi(th_i - math.pi - P[K_PUMP_PLATE_INDEX])
         a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
         a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
         p = y[k]
@@ -262,7 +167,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         q_a, g_a, k_a = port_flow(a_a, da_a, p2 - p, cq, dpt)
         q_b, g_b, k_b = port_flow(a_b, da_b, p1 - p, cq, dpt)
         q_l = gl * (p - pcase)
-        vol = chamber_volume(P[K_PVD], a_p, rr, ee, tan_a, P[K_PTMAX], sin_t)
+        vol = chamber_volume(P[K_PUMP_DEAD_VOLUME], a_p, rr, ee, tan_a, P[K_PUMP_TAN_MAX_SWASH],
+                             sin_t)
         dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
         net = q_a + q_b - q_l - dvol
         b, db = fluid.bulk_modulus(p, bl, eps, pfl)
@@ -300,11 +206,11 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
             dm_dth += mp * rr * tan_a * wp * wp * cos_t * marm + fz * rr * cos_t * sec2
 
     # ---------------- motor rotating group (9 chambers) -------------------------------
-    a_m = P[K_MAP]
-    rm = P[K_MR]
-    tb = P[K_MTB]
-    glm = P[K_MGL]
-    mm = P[K_MM]
+    a_m = P[K_MOTOR_PISTON_AREA]
+    rm = P[K_MOTOR_PITCH_RADIUS]
+    tb = P[K_MOTOR_TAN_SWASH]
+    glm = P[K_MOTOR_BORE_CONDUCTANCE]
+    mm = P[K_MOTOR_PISTON_MASS]
     thm = y[THM]
     s0 = math.sin(thm)
     c0 = math.cos(thm)
@@ -319,8 +225,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         sin_t = s0 * ci + c0 * si
         cos_t = c0 * ci - s0 * si
         th_i = thm + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K_MIDX])
-        psi_b = wrap_pi(th_i - math.pi - P[K_MIDX])
+        psi_a = wrap_pi(th_i - P[K_MOTOR_PLATE_INDEX])
+        psi_b = wrap_pi(th_i - math.pi - P[K_MOTOR_PLATE_INDEX])
         a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
         a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
         p = y[k]
@@ -328,7 +234,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         q_a, g_a, k_a = port_flow(a_a, da_a, p1 - p, cq, dpt)
         q_b, g_b, k_b = port_flow(a_b, da_b, p2 - p, cq, dpt)
         q_l = glm * (p - pcase)
-        vol = chamber_volume(P[K_MVD], a_m, rm, 0.0, tb, tb, sin_t)
+        vol = chamber_volume(P[K_MOTOR_DEAD_VOLUME], a_m, rm, 0.0, tb, tb, sin_t)
         dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
         net = q_a + q_b - q_l - dvol
         b, db = fluid.bulk_modulus(p, bl, eps, pfl)
@@ -361,26 +267,31 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
             dn2_dthm -= k_b * da_b
             dt_dw += 2.0 * mm * rm * tb * wm * sin_t * tarm
             dt_dth += mm * rm * tb * wm * wm * cos_t * tarm - fz * rm * tb * sin_t
-    torque -= Z * rm * P[K_SLIPK] * wm
-    dt_dw -= Z * rm * P[K_SLIPK]
+    torque -= Z * rm * P[K_SLIPPER_DRAG_PER_SPEED] * wm
+    dt_dw -= Z * rm * P[K_SLIPPER_DRAG_PER_SPEED]
 
     # ---------------- valves on the sides ---------------------------------------------
-    wck = P[K_WCHECK]
-    q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt,
-                                               wck)
-    q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, P[K_PCV], P[K_BCV], P[K_ACV], cq, dpt,
-                                               wck)
-    q_r1, dr1 = relief_flow(p1 - pcase, P[K_PIP], P[K_GIP], P[K_WRELIEF])
-    q_r2, dr2 = relief_flow(p2 - pcase, P[K_PIP], P[K_GIP], P[K_WRELIEF])
+    wck = P[K_SMOOTH_CHECK_BAND]
+    pcv = P[K_CHECK_CRACKING_PRESSURE]
+    bcv = P[K_CHECK_OPEN_BAND]
+    acv = P[K_CHECK_AREA]
+    q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, pcv, bcv, acv, cq, dpt, wck)
+    q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, pcv, bcv, acv, cq, dpt, wck)
+    pip = P[K_IPOR_PRESSURE]
+    gip = P[K_IPOR_GRADIENT]
+    wrl = P[K_SMOOTH_RELIEF_PA]
+    q_r1, dr1 = relief_flow(p1 - pcase, pip, gip, wrl)
+    q_r2, dr2 = relief_flow(p2 - pcase, pip, gip, wrl)
     # flushing: side 2 drains when p1 - p2 exceeds the shift, side 1 when p2 - p1 does
-    wsh = P[K_WSHUTTLE]
-    q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt,
-                                         wsh)
-    q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, P[K_PSH], P[K_BSH], P[K_AF], cq, dpt,
-                                         wsh)
+    wsh = P[K_SMOOTH_SHUTTLE_BAND]
+    psh = P[K_SHUTTLE_SHIFT_PRESSURE]
+    bsh = P[K_SHUTTLE_BAND]
+    af = P[K_FLUSHING_AREA]
+    q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, psh, bsh, af, cq, dpt, wsh)
+    q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, psh, bsh, af, cq, dpt, wsh)
     net1 += q_cv1 - q_r1 + q_r2 - q_f1
     net2 += q_cv2 + q_r1 - q_r2 - q_f2
-    vl = P[K_VL]
+    vl = P[K_LINE_VOLUME]
     b1, db1 = fluid.bulk_modulus(p1, bl, eps, pfl)
     b2, db2 = fluid.bulk_modulus(p2, bl, eps, pfl)
     f[P1] = b1 / vl * net1
@@ -388,21 +299,26 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     comp += net1 + net2
 
     # ---------------- charge circuit and swash control ---------------------------------
-    q_cp = charge_pump_flow(P[K_DC], wp)
-    q_cr, dcr = relief_flow(pc - pcase, P[K_PCR], P[K_GCR], P[K_WRELIEF])
-    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_I0], P[K_I1], P[K_WSPOOL])
-    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_AV], P[K_WSPOOL])
+    q_cp = charge_pump_flow(P[K_CHARGE_DISPLACEMENT], wp)
+    q_cr, dcr = relief_flow(pc - pcase, P[K_CHARGE_RELIEF_PRESSURE], P[K_CHARGE_RELIEF_GRADIENT],
+                            wrl)
+    wsp = P[K_SMOOTH_SPOOL]
+    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_SOLENOID_THRESHOLD_CURRENT],
+                         P[K_SOLENOID_FULL_CURRENT], wsp)
+    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_CONTROL_ORIFICE_AREA], wsp)
     q_s1, g_s1, _ = orifice_flow(a_s1, pc - ps1, cq, dpt)
     q_d1, g_d1, _ = orifice_flow(a_d1, ps1 - pcase, cq, dpt)
     q_s2, g_s2, _ = orifice_flow(a_s2, pc - ps2, cq, dpt)
     q_d2, g_d2, _ = orifice_flow(a_d2, ps2 - pcase, cq, dpt)
     netc = q_cp - q_cr - q_cv1 - q_cv2 - q_s1 - q_s2
     bc, dbc = fluid.bulk_modulus(pc, bl, eps, pfl)
-    f[PC] = bc / P[K_VC] * netc
+    f[PC] = bc / P[K_CHARGE_VOLUME] * netc
     comp += netc
-    a_s = P[K_AS]
-    vs1 = P[K_VS0] + a_s * (P[K_XMAX] + x)   # chamber 1 is smallest at x = -x_max
-    vs2 = P[K_VS0] + a_s * (P[K_XMAX] - x)
+    a_s = P[K_SERVO_AREA]
+    vs0 = P[K_SERVO_DEAD_VOLUME]
+    xmax = P[K_SERVO_MAX_STROKE]
+    vs1 = vs0 + a_s * (xmax + x)   # chamber 1 is smallest at x = -x_max
+    vs2 = vs0 + a_s * (xmax - x)
     nets1 = q_s1 - q_d1 - a_s * v
     nets2 = q_s2 - q_d2 + a_s * v
     bs1, dbs1 = fluid.bulk_modulus(ps1, bl, eps, pfl)
@@ -411,18 +327,20 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     f[PS2] = bs2 / vs2 * nets2
     comp += nets1 + nets2
 
-    msrv = P[K_MSRV]
-    f_spring, dfs_dx = centring_spring_force(x, P[K_KS], P[K_XNULL])
-    f_stop, dst_dx, dst_dv = end_stop_force(x, v, P[K_XMAX], P[K_KSTOP], P[K_CSTOP], P[K_WSTOP])
+    msrv = P[K_SERVO_MASS]
+    f_spring, dfs_dx = centring_spring_force(x, P[K_SERVO_SPRING_RATE], P[K_SERVO_NULL_OFFSET])
+    f_stop, dst_dx, dst_dv = end_stop_force(x, v, xmax, P[K_END_STOP_STIFFNESS],
+                                            P[K_END_STOP_DAMPING], P[K_SMOOTH_END_STOP_M])
     # eq 19: M x'' = A_s (p_s1 - p_s2) - K (x - x_null) - c x' + M_x / arm (+ end stops)
-    force = a_s * (ps1 - ps2) + f_spring - P[K_CS] * v + moment / arm + f_stop
+    force = a_s * (ps1 - ps2) + f_spring - P[K_SERVO_DAMPING] * v + moment / arm + f_stop
     f[X] = v
     f[V] = force / msrv
 
     zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = bristle_friction(
-        wm, y[ZM], P[K_MTC], P[K_MTS], P[K_MWS], P[K_MS0], P[K_MS1], P[K_MB], P[K_WSPEED_M],
-        P[K_WONSET])
-    jm = P[K_J]
+        wm, y[ZM], P[K_MOTOR_COULOMB_TORQUE], P[K_MOTOR_BREAKAWAY_TORQUE],
+        P[K_MOTOR_STRIBECK_SPEED], P[K_MOTOR_BRISTLE_STIFFNESS], P[K_MOTOR_BRISTLE_DAMPING],
+        P[K_MOTOR_VISCOUS_FRICTION], P[K_SMOOTH_MOTOR_SPEED_RAD_S], P[K_SMOOTH_BRISTLE_ONSET])
+    jm = P[K_MOTOR_INERTIA]
     t_load = u[U_TLOAD] + u[U_DYNO_GAIN] * (wm - y[WR])
     f[WM] = (torque - t_fr - t_load) / jm
     f[WR] = (wm - y[WR]) / DYNO_WASHOUT_S
@@ -481,7 +399,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[o2, otp] = b2 / vl * dn2_dthp
     e[o2, otm] = b2 / vl * dn2_dthm
     # charge node
-    vc = P[K_VC]
+    vc = P[K_CHARGE_VOLUME]
     _, e[oc, oc] = pressure_rate(bc, dbc, vc, netc, -dcr - dcv1_dc - dcv2_dc - g_s1 - g_s2)
     e[oc, o1] = -bc / vc * dcv1_d1
     e[oc, o2] = -bc / vc * dcv2_d2
@@ -501,7 +419,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[ov, os1] = a_s / msrv
     e[ov, os2] = -a_s / msrv
     e[ov, ox] = (dfs_dx + dst_dx + dm_da / (arm * arm)) / msrv
-    e[ov, ov] = (-P[K_CS] + dst_dv) / msrv
+    e[ov, ov] = (-P[K_SERVO_DAMPING] + dst_dv) / msrv
     e[ov, otp] = dm_dth / arm / msrv
     # motor shaft
     owr = WR - N_CH

@@ -13,6 +13,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from . import circuit as C
+from . import layout as L
+from .pack import pack
 from .integrator import inputs_at
 from .params import Params
 from .simulate import initial_state
@@ -25,7 +27,7 @@ def reference_states(prm: Params, scenario, method: str = "Radau", rtol: float =
 
     atol defaults to 1 Pa on pressures and 1e-10 (SI) on the mechanical states.
     """
-    P = C.pack(prm)
+    P = pack(prm)
     table = scenario.inputs.table()
     y0 = initial_state(prm, omega_m=scenario.initial_motor_speed_rpm * np.pi / 30.0,
                        alpha=scenario.initial_stroke * prm.pump_max_swash_angle,
@@ -35,9 +37,9 @@ def reference_states(prm: Params, scenario, method: str = "Radau", rtol: float =
         t_out = scenario.output_times()
         t_out = t_out[t_out <= t_end + 1e-12]
     if atol is None:
-        atol = np.full(C.N_STATE, 1.0)
-        atol[C.X:] = 1e-10
-    u = np.zeros(C.N_INPUT)
+        atol = np.full(L.N_STATE, 1.0)
+        atol[L.X:] = 1e-10
+    u = np.zeros(L.N_INPUT)
     counts = {"nfev": 0, "njev": 0}
 
     def fun(t, y):

@@ -14,6 +14,8 @@ import numpy as np
 import pandas as pd
 
 from . import circuit as C
+from . import layout as L
+from .pack import pack
 from . import integrator as I
 from .params import BAR, DEG, Params, RPM
 from .smooth import SMOOTHING
@@ -92,27 +94,27 @@ class SolverSettings:
 
     def packed(self, prm: Params) -> np.ndarray:
         """``prm`` packed for the kernels with this run's smoothing scales."""
-        return C.pack(prm, SMOOTHING.scaled(self.smoothing))
+        return pack(prm, SMOOTHING.scaled(self.smoothing))
 
     def lte_atol(self) -> np.ndarray:
         """Per-state absolute local-error tolerances (SI)."""
-        a = np.full(C.N_STATE, self.lte_pressure_line)
-        a[:C.N_CH] = self.lte_pressure_chamber
-        a[C.X] = self.lte_position
-        a[C.V] = self.lte_velocity
-        a[C.WM] = a[C.WR] = self.lte_speed
-        a[C.ZM] = a[C.THM] = a[C.THP] = self.lte_position
+        a = np.full(L.N_STATE, self.lte_pressure_line)
+        a[:L.N_CH] = self.lte_pressure_chamber
+        a[L.X] = self.lte_position
+        a[L.V] = self.lte_velocity
+        a[L.WM] = a[L.WR] = self.lte_speed
+        a[L.ZM] = a[L.THM] = a[L.THP] = self.lte_position
         return a
 
     def atol(self) -> np.ndarray:
-        a = np.full(C.N_STATE, self.atol_pressure)
-        a[C.X] = self.atol_position
-        a[C.V] = self.atol_velocity
-        a[C.WM] = self.atol_speed
-        a[C.WR] = self.atol_speed
-        a[C.ZM] = self.atol_angle
-        a[C.THM] = self.atol_angle
-        a[C.THP] = self.atol_angle
+        a = np.full(L.N_STATE, self.atol_pressure)
+        a[L.X] = self.atol_position
+        a[L.V] = self.atol_velocity
+        a[L.WM] = self.atol_speed
+        a[L.WR] = self.atol_speed
+        a[L.ZM] = self.atol_angle
+        a[L.THM] = self.atol_angle
+        a[L.THP] = self.atol_angle
         return a
 
     def to_dict(self) -> dict:
@@ -136,20 +138,20 @@ def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
                   side_dp: float = 0.0) -> np.ndarray:
     """Loop and chambers at charge pressure (the high side ``side_dp`` above), servo
     chambers at case, swash at ``alpha`` [rad], motor at ``omega_m`` [rad/s]."""
-    y = np.zeros(C.N_STATE)
+    y = np.zeros(L.N_STATE)
     p_ch = prm.case_pressure + prm.charge_relief_pressure
-    y[:C.N_CH] = p_ch
-    y[C.P1] = y[C.P2] = y[C.PC] = p_ch
-    y[C.P1 if side_dp > 0 else C.P2] += abs(side_dp)
+    y[:L.N_CH] = p_ch
+    y[L.P1] = y[L.P2] = y[L.PC] = p_ch
+    y[L.P1 if side_dp > 0 else L.P2] += abs(side_dp)
     # each chamber starts at the pressure of the side its kidney joins (theta = 0):
     # pump kidney B (cos < 0) and motor kidney A (cos > 0) face side 1
-    cos_i = np.cos(2.0 * np.pi * np.arange(C.Z) / C.Z)
-    y[C.PP0:C.PP0 + C.Z] = np.where(cos_i < 0.0, y[C.P1], y[C.P2])
-    y[C.PM0:C.PM0 + C.Z] = np.where(cos_i > 0.0, y[C.P1], y[C.P2])
-    y[C.PS1] = y[C.PS2] = prm.case_pressure
-    y[C.X] = alpha * prm.servo_arm
-    y[C.WM] = omega_m
-    y[C.WR] = omega_m
+    cos_i = np.cos(2.0 * np.pi * np.arange(L.Z) / L.Z)
+    y[L.PP0:L.PP0 + L.Z] = np.where(cos_i < 0.0, y[L.P1], y[L.P2])
+    y[L.PM0:L.PM0 + L.Z] = np.where(cos_i > 0.0, y[L.P1], y[L.P2])
+    y[L.PS1] = y[L.PS2] = prm.case_pressure
+    y[L.X] = alpha * prm.servo_arm
+    y[L.WM] = omega_m
+    y[L.WR] = omega_m
     return y
 
 
@@ -158,9 +160,9 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
     """Integrate from ``y0`` at ``t0`` and return (states at t_out, stats dict); raise
     SimulationError on failure."""
     P = settings.packed(prm)
-    y_out = np.zeros((t_out.size, C.N_STATE))
+    y_out = np.zeros((t_out.size, L.N_STATE))
     stats = np.zeros(I.N_STATS)
-    y_fail = np.zeros(C.N_STATE)
+    y_fail = np.zeros(L.N_STATE)
     I.integrate(np.asarray(y0, float), float(t0),
                 float(t_end), P, table, t_out, settings.dt, settings.dt_min,
                 settings.step_angle, settings.max_iter, settings.atol(), settings.rtol,
@@ -174,7 +176,7 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
         t_fail = float(stats[I.S_T_FAIL])
         what = "Newton did not converge" if status == I.STATUS_NEWTON_FAILED else \
             "the state became non-finite"
-        state = dict(zip(C.STATE_NAMES, y_fail.tolist()))
+        state = dict(zip(L.STATE_NAMES, y_fail.tolist()))
         worst = {k: state[k] for k in ("p1", "p2", "pc", "ps1", "ps2", "x", "wm")}
         raise SimulationError(f"simulation failed at t = {t_fail:.6f} s: {what} even at the "
                               f"smallest step; state {worst}", t=t_fail, state=state)
@@ -187,45 +189,45 @@ def signals_from_states(prm: Params, table: np.ndarray, t_out: np.ndarray,
     """Signals with units in their names, recomputed from the states at ``t_out``."""
     P = settings.packed(prm)
     n = t_out.size
-    aux = np.zeros((n, C.N_AUX))
+    aux = np.zeros((n, L.N_AUX))
     _aux_rows(y_out, t_out, table, P, aux)
     to_bar = lambda pa: (pa - prm.case_pressure) / BAR  # noqa: E731  gauge bar
     lpm = 60000.0
     d = {
-        "p1_bar": to_bar(y_out[:, C.P1]),
-        "p2_bar": to_bar(y_out[:, C.P2]),
-        "pc_bar": to_bar(y_out[:, C.PC]),
-        "ps1_bar": to_bar(y_out[:, C.PS1]),
-        "ps2_bar": to_bar(y_out[:, C.PS2]),
-        "alpha_deg": y_out[:, C.X] / prm.servo_arm / DEG,
-        "omega_m_rpm": y_out[:, C.WM] / RPM,
+        "p1_bar": to_bar(y_out[:, L.P1]),
+        "p2_bar": to_bar(y_out[:, L.P2]),
+        "pc_bar": to_bar(y_out[:, L.PC]),
+        "ps1_bar": to_bar(y_out[:, L.PS1]),
+        "ps2_bar": to_bar(y_out[:, L.PS2]),
+        "alpha_deg": y_out[:, L.X] / prm.servo_arm / DEG,
+        "omega_m_rpm": y_out[:, L.WM] / RPM,
         "omega_p_rpm": np.interp(t_out, table[0], table[4]) / RPM,
-        "theta_m_rad": y_out[:, C.THM],
-        "theta_p_rad": y_out[:, C.THP],
-        "motor_torque_nm": aux[:, C.A_TORQUE],
-        "friction_torque_nm": aux[:, C.A_TFRIC],
-        "load_torque_nm": aux[:, C.A_TLOAD],
-        "swash_moment_nm": aux[:, C.A_MSWASH],
-        "pump_flow_lpm": aux[:, C.A_QPUMP] * lpm,
-        "motor_flow_lpm": aux[:, C.A_QMOTOR] * lpm,
-        "check1_flow_lpm": aux[:, C.A_QCV1] * lpm,
-        "check2_flow_lpm": aux[:, C.A_QCV2] * lpm,
-        "ipor1_flow_lpm": aux[:, C.A_QR1] * lpm,
-        "ipor2_flow_lpm": aux[:, C.A_QR2] * lpm,
-        "charge_relief_flow_lpm": aux[:, C.A_QCR] * lpm,
-        "flush1_flow_lpm": aux[:, C.A_QF1] * lpm,
-        "flush2_flow_lpm": aux[:, C.A_QF2] * lpm,
-        "leakage_flow_lpm": aux[:, C.A_QLEAK] * lpm,
-        "control_flow_lpm": aux[:, C.A_QCTRL] * lpm,
-        "charge_pump_flow_lpm": aux[:, C.A_QCP] * lpm,
+        "theta_m_rad": y_out[:, L.THM],
+        "theta_p_rad": y_out[:, L.THP],
+        "motor_torque_nm": aux[:, L.A_TORQUE],
+        "friction_torque_nm": aux[:, L.A_TFRIC],
+        "load_torque_nm": aux[:, L.A_TLOAD],
+        "swash_moment_nm": aux[:, L.A_MSWASH],
+        "pump_flow_lpm": aux[:, L.A_QPUMP] * lpm,
+        "motor_flow_lpm": aux[:, L.A_QMOTOR] * lpm,
+        "check1_flow_lpm": aux[:, L.A_QCV1] * lpm,
+        "check2_flow_lpm": aux[:, L.A_QCV2] * lpm,
+        "ipor1_flow_lpm": aux[:, L.A_QR1] * lpm,
+        "ipor2_flow_lpm": aux[:, L.A_QR2] * lpm,
+        "charge_relief_flow_lpm": aux[:, L.A_QCR] * lpm,
+        "flush1_flow_lpm": aux[:, L.A_QF1] * lpm,
+        "flush2_flow_lpm": aux[:, L.A_QF2] * lpm,
+        "leakage_flow_lpm": aux[:, L.A_QLEAK] * lpm,
+        "control_flow_lpm": aux[:, L.A_QCTRL] * lpm,
+        "charge_pump_flow_lpm": aux[:, L.A_QCP] * lpm,
         "forward_current_a": np.interp(t_out, table[0], table[1]),
         "reverse_current_a": np.interp(t_out, table[0], table[2]),
     }
     if per_piston:
-        for i in range(C.Z):
-            d[f"pump_piston{i}_bar"] = to_bar(y_out[:, C.PP0 + i])
-        for i in range(C.Z):
-            d[f"motor_piston{i}_bar"] = to_bar(y_out[:, C.PM0 + i])
+        for i in range(L.Z):
+            d[f"pump_piston{i}_bar"] = to_bar(y_out[:, L.PP0 + i])
+        for i in range(L.Z):
+            d[f"motor_piston{i}_bar"] = to_bar(y_out[:, L.PM0 + i])
     df = pd.DataFrame(d, index=pd.Index(t_out, name="t_s"))
     return df
 
@@ -241,13 +243,13 @@ from ._jit import JIT  # noqa: E402
 
 @njit(**JIT)
 def _aux_kernel(y_out, t_out, table, P, aux):
-    f = np.zeros(C.N_STATE)
-    dg = np.zeros(C.N_CH)
-    bk = np.zeros((C.N_CH, 5))
-    ck = np.zeros((C.N_CH, 3))
-    e = np.zeros((C.N_OTHER, C.N_OTHER))
-    u = np.zeros(C.N_INPUT)
-    row = np.zeros(C.N_AUX)
+    f = np.zeros(L.N_STATE)
+    dg = np.zeros(L.N_CH)
+    bk = np.zeros((L.N_CH, 5))
+    ck = np.zeros((L.N_CH, 3))
+    e = np.zeros((L.N_OTHER, L.N_OTHER))
+    u = np.zeros(L.N_INPUT)
+    row = np.zeros(L.N_AUX)
     for j in range(t_out.size):
         I.inputs_at(table, t_out[j], u)
         C.evaluate(y_out[j], u, P, f, dg, bk, ck, e, False, row)

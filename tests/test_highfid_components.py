@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from highfid import Params, circuit as C
+from highfid import Params, circuit as C, layout as L
+from highfid.pack import pack
 from highfid.check_valve import check_valve_flow
 from highfid.flushing import flushing_flow
 from highfid.fluid import bulk_modulus
@@ -104,23 +105,23 @@ def _ideal_state(prm, theta_p, theta_m, p_hi, p_lo, lag=0.0):
     """Chambers at p_hi on the pressurised arcs (forward), switching ``lag`` after the
     dead centres; sides at the same pressures."""
     y = initial_state(prm, alpha=prm.pump_max_swash_angle)
-    y[C.P1], y[C.P2] = p_hi, p_lo
-    y[C.THP], y[C.THM] = theta_p, theta_m
+    y[L.P1], y[L.P2] = p_hi, p_lo
+    y[L.THP], y[L.THM] = theta_p, theta_m
     for i in range(Z):
         th = theta_p + 2 * math.pi * i / Z - lag
-        y[C.PP0 + i] = p_hi if math.cos(th) < 0 else p_lo      # pump arc B -> side 1
+        y[L.PP0 + i] = p_hi if math.cos(th) < 0 else p_lo      # pump arc B -> side 1
         ph = theta_m + 2 * math.pi * i / Z
-        y[C.PM0 + i] = p_hi if math.cos(ph) > 0 else p_lo      # motor arc A <- side 1
+        y[L.PM0 + i] = p_hi if math.cos(ph) > 0 else p_lo      # motor arc A <- side 1
     return y
 
 
 def _aux(prm, y):
-    P = C.pack(prm)
-    f = np.zeros(C.N_STATE)
-    aux = np.zeros(C.N_AUX)
-    C.evaluate(y, np.array([0.0, 0.0, 0.0, 0.0, 0.0]), P, f, np.zeros(C.N_CH),
-               np.zeros((C.N_CH, 5)), np.zeros((C.N_CH, 3)),
-               np.zeros((C.N_OTHER, C.N_OTHER)), False, aux)
+    P = pack(prm)
+    f = np.zeros(L.N_STATE)
+    aux = np.zeros(L.N_AUX)
+    C.evaluate(y, np.array([0.0, 0.0, 0.0, 0.0, 0.0]), P, f, np.zeros(L.N_CH),
+               np.zeros((L.N_CH, 5)), np.zeros((L.N_CH, 3)),
+               np.zeros((L.N_OTHER, L.N_OTHER)), False, aux)
     return aux
 
 
@@ -129,7 +130,7 @@ def test_motor_mean_torque_is_d_dp_over_2pi_and_ripples_kinematically():
     dp = 200e5
     ths = (np.arange(3600) + 0.5) * 2 * np.pi / 3600
     tq = np.array([_aux(prm, _ideal_state(prm, 0.0, t, prm.case_pressure + dp,
-                                          prm.case_pressure))[C.A_TORQUE] for t in ths])
+                                          prm.case_pressure))[L.A_TORQUE] for t in ths])
     assert tq.mean() == pytest.approx(prm.motor_displacement * dp / (2 * math.pi), rel=1e-3)
     ripple = (tq.max() - tq.min()) / tq.mean()
     assert ripple == pytest.approx(math.pi / (2 * Z) * math.tan(math.pi / (4 * Z)), rel=0.02)
@@ -145,7 +146,7 @@ def test_swivel_moment_zero_at_ideal_timing_and_proportional_to_lagged_dp():
 
     def mean_moment(dp, lag):
         # the inputs of _aux hold the pump still (omega_p = 0): pressure forces only
-        return np.mean([_aux(prm, _ideal_state(prm, t, 0.0, pc + dp, pc, lag))[C.A_MSWASH]
+        return np.mean([_aux(prm, _ideal_state(prm, t, 0.0, pc + dp, pc, lag))[L.A_MSWASH]
                         for t in ths])
 
     scale = a_p * 200e5 * r
@@ -159,54 +160,54 @@ def test_swivel_moment_zero_at_ideal_timing_and_proportional_to_lagged_dp():
 
 def _random_state(prm, rng):
     y = initial_state(prm)
-    y[:C.N_CH] = rng.uniform(2e5, 3e7, C.N_CH)
-    y[C.P1], y[C.P2] = rng.uniform(2e5, 3.3e7, 2)
-    y[C.PC] = rng.uniform(1e5, 2e6)
-    y[C.PS1], y[C.PS2] = rng.uniform(1e3, 2e6, 2)
-    y[C.X] = rng.uniform(-0.026, 0.026)
-    y[C.V] = rng.uniform(-0.2, 0.2)
-    y[C.WM] = rng.uniform(-300, 300)
-    y[C.ZM] = rng.uniform(-1e-3, 1e-3)
-    y[C.WR] = y[C.WM] + rng.uniform(-5, 5)
-    y[C.THM], y[C.THP] = rng.uniform(0, 2 * np.pi, 2)
+    y[:L.N_CH] = rng.uniform(2e5, 3e7, L.N_CH)
+    y[L.P1], y[L.P2] = rng.uniform(2e5, 3.3e7, 2)
+    y[L.PC] = rng.uniform(1e5, 2e6)
+    y[L.PS1], y[L.PS2] = rng.uniform(1e3, 2e6, 2)
+    y[L.X] = rng.uniform(-0.026, 0.026)
+    y[L.V] = rng.uniform(-0.2, 0.2)
+    y[L.WM] = rng.uniform(-300, 300)
+    y[L.ZM] = rng.uniform(-1e-3, 1e-3)
+    y[L.WR] = y[L.WM] + rng.uniform(-5, 5)
+    y[L.THM], y[L.THP] = rng.uniform(0, 2 * np.pi, 2)
     u = np.array([rng.uniform(0, 1.2), rng.uniform(0, 1.2), 20.0, 160.0, 10.0])
     return y, u
 
 
 def test_analytic_jacobian_matches_finite_differences():
     prm = Params.nominal()
-    P = C.pack(prm)
+    P = pack(prm)
     rng = np.random.default_rng(7)
     for _ in range(25):
         y, u = _random_state(prm, rng)
         jac = C.dense_jacobian(y, u, P)
-        for j in range(C.N_STATE):
-            h = max(abs(y[j]) * 1e-7, 1.0 if j < C.N_PRESSURE else 1e-10)
+        for j in range(L.N_STATE):
+            h = max(abs(y[j]) * 1e-7, 1.0 if j < L.N_PRESSURE else 1e-10)
             yp, ym = y.copy(), y.copy()
             yp[j] += h
             ym[j] -= h
             fd = (C.rhs(yp, u, P) - C.rhs(ym, u, P)) / (2 * h)
-            for i in range(C.N_STATE):
+            for i in range(L.N_STATE):
                 scale = np.max(np.abs(jac[i])) + 1e-30
                 assert abs(fd[i] - jac[i, j]) <= 1e-4 * scale + 1e-4 * abs(fd[i]), \
-                    (C.STATE_NAMES[i], C.STATE_NAMES[j], fd[i], jac[i, j])
+                    (L.STATE_NAMES[i], L.STATE_NAMES[j], fd[i], jac[i, j])
 
 
 def test_every_volume_balance_closes_on_the_boundary_flows():
     """Mass conservation of the assembly: the compression of all volumes equals what
     enters and leaves the circuit (internal flows cancel pairwise)."""
     prm = Params.nominal()
-    P = C.pack(prm)
+    P = pack(prm)
     rng = np.random.default_rng(3)
     for _ in range(50):
         y, u = _random_state(prm, rng)
-        aux = np.zeros(C.N_AUX)
-        C.evaluate(y, u, P, np.zeros(C.N_STATE), np.zeros(C.N_CH), np.zeros((C.N_CH, 5)),
-                   np.zeros((C.N_CH, 3)), np.zeros((C.N_OTHER, C.N_OTHER)), False, aux)
-        boundary = (aux[C.A_QCP] - aux[C.A_QCR] - aux[C.A_QLEAK] - aux[C.A_QF1]
-                    - aux[C.A_QF2] - aux[C.A_QDRAIN] - aux[C.A_VRATE])
-        scale = abs(aux[C.A_QCP]) + abs(aux[C.A_VRATE]) + abs(aux[C.A_QR1]) + 1e-6
-        assert aux[C.A_COMP] == pytest.approx(boundary, abs=1e-9 * scale)
+        aux = np.zeros(L.N_AUX)
+        C.evaluate(y, u, P, np.zeros(L.N_STATE), np.zeros(L.N_CH), np.zeros((L.N_CH, 5)),
+                   np.zeros((L.N_CH, 3)), np.zeros((L.N_OTHER, L.N_OTHER)), False, aux)
+        boundary = (aux[L.A_QCP] - aux[L.A_QCR] - aux[L.A_QLEAK] - aux[L.A_QF1]
+                    - aux[L.A_QF2] - aux[L.A_QDRAIN] - aux[L.A_VRATE])
+        scale = abs(aux[L.A_QCP]) + abs(aux[L.A_VRATE]) + abs(aux[L.A_QR1]) + 1e-6
+        assert aux[L.A_COMP] == pytest.approx(boundary, abs=1e-9 * scale)
 
 
 @pytest.mark.parametrize("factor", [0.5, 1.0, 2.0])
