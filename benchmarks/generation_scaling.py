@@ -24,7 +24,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dataset.generate import dask_client, evaluate_design, generate  # noqa: E402
+from dataset.cluster import dask_client  # noqa: E402
+from dataset.generate import generate  # noqa: E402
+from dataset.label import evaluate_design  # noqa: E402
 
 
 def warm_up() -> float:

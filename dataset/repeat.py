@@ -31,7 +31,8 @@ import pandas as pd
 from highfid import CTQ_NAMES
 
 from . import store
-from .generate import dask_client, evaluate_design
+from .cluster import dask_client
+from .label import evaluate_design
 from .space import DesignSpace
 
 TIGHTENED = ("dt", "step_angle", "lte_rtol", "lte_pressure_line", "lte_pressure_chamber",

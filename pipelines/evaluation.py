@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 import highfid
-from dataset.generate import provenance
+from dataset.provenance import provenance
 from highfid.calibration import load_tests
 from surrogate.data import hash_order, load_dataset, read_manifest, split_mask
 from surrogate.metrics import predict_time, score_frame

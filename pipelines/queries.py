@@ -312,8 +312,8 @@ def _holds(x: float, op: str, v: float) -> bool:
 def full_model_at(design: dict, model, workers: int | None = None) -> dict:
     """The full model's CTQs at one design of the model's space, on the data set's base
     design and solver settings (from the model's manifest; the nominal design otherwise).
-    Returns the record of ``dataset.generate.evaluate_design``."""
-    from dataset.generate import evaluate_design
+    Returns the record of ``dataset.label.evaluate_design``."""
+    from dataset.label import evaluate_design
     from dataset.space import DesignSpace
 
     from .evaluation import base_params

@@ -15,7 +15,8 @@ import pandas as pd
 
 import highfid
 from dataset import store
-from dataset.generate import dask_client, evaluate_design
+from dataset.cluster import dask_client
+from dataset.label import evaluate_design
 from dataset.sample import plan_batch
 from dataset.space import DesignSpace
 from highfid.calibration import load_tests, table

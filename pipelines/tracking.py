@@ -13,6 +13,9 @@ and test-data metrics, timings, plots and the pyfunc model (``pipelines/pyfunc_m
 logged from code with the saved model directory as its artifact).
 
 Which: the registry and the champion rule, ``pipelines.model_registry``.
+
+mlflow (seconds to import) and pandas are imported inside the functions: every ``hst``
+command imports this module at start-up for its ``--tracking-uri`` option.
 """
 from __future__ import annotations
 
@@ -24,6 +27,8 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlparse
+
+from dataset.provenance import provenance
 
 log = logging.getLogger("pipelines.tracking")
 
@@ -207,7 +212,6 @@ def _probe(uri: str, timeout: float = 10.0) -> None:
 
 
 def _commit_tags() -> dict:
-    from dataset.generate import provenance
     p = provenance()
     return {"hst.git_commit": str(p.get("git_commit")), "hst.git_dirty": str(p.get("git_dirty")),
             "hst.package_version": str(p.get("package_version"))}

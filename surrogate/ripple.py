@@ -57,7 +57,7 @@ def kinematic_ripple(z: int = Z) -> float:
     return math.pi / z * math.tan(math.pi / (2 * z))
 
 
-# --- closed-form transition lag (the mean swivel moment of ``rom``) ----------------------
+# --- closed-form transition lag (the mean swivel moment of ``rom_design``) ----------------------
 # A chamber of volume V meeting the other kidney through a relief notch whose area grows
 # linearly to A_n over the notch length phi_n (then the kidney A_k opens over the port
 # width 2c) changes its pressure by the orifice law (eq 3) and mass conservation,

@@ -14,7 +14,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from highfid import CTQ_NAMES
-from dataset.generate import failed_record
+from dataset.label import failed_record
 from pipelines.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -152,7 +152,7 @@ def test_generate_16_with_defaults_from_a_clean_directory(tmp_path):
 
 HANG_RPM = 1433.4
 """With 3 designs, the Latin hypercube puts one pump speed in each third of 700-1800 rpm:
-exactly one design lies above this value and hangs (``generate.FAULT_HANG_ENV``)."""
+exactly one design lies above this value and hangs (``dataset.label.FAULT_HANG_ENV``)."""
 TIMEOUT_S = 6.0
 
 

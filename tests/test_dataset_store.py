@@ -16,7 +16,8 @@ import pytest
 
 from highfid import CTQ_NAMES
 from dataset import store
-from dataset.generate import evaluate_design, failed_record, generate
+from dataset.generate import generate
+from dataset.label import evaluate_design, failed_record
 from dataset.sample import BatchPlan, plan_batch
 from dataset.space import DesignSpace
 

@@ -10,6 +10,9 @@ import pytest
 from highfid.params import PSI, Params
 from surrogate import ripple as R
 from surrogate import rom as RM
+from surrogate import rom_design as RD
+from surrogate import rom_neutral as RN
+from surrogate import rom_start as RS
 from surrogate.data import CTQS, InputSpace, Dim
 
 SPACE = InputSpace((
@@ -37,8 +40,8 @@ def test_kinematic_ripple_of_nine_pistons_is_1p527_percent():
 def ripple_rows(**changes):
     """``rom.ripple_inputs`` of the nominal design with ``changes`` to the packed row."""
     X = designs(1, 0)
-    p = RM.design_params(SPACE.names, X.to_numpy())
-    P = RM.ripple_inputs(p, RM.derived_quantities(p))
+    p = RD.design_params(SPACE.names, X.to_numpy())
+    P = RM.ripple_inputs(p, RD.derived_quantities(p))
     for k, v in changes.items():
         P[:, R.RIPPLE_FIELDS.index(k)] = v
     col = lambda k: P[:, R.RIPPLE_FIELDS.index(k)]  # noqa: E731
@@ -115,12 +118,12 @@ def test_neutral_torque_balance_without_coulomb_friction_is_d_dp_over_2pi():
     """With only viscous shaft friction the creeping motor's torque D dp / 2 pi must
     equal b omega + slipper drag at the creep speed the residual flow sets."""
     X = designs(20, 1)
-    p = RM.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
+    p = RD.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
     p["motor_coulomb_torque"][:] = 0.0
     p["motor_breakaway_torque"][:] = 0.0
     p["motor_viscous_friction"][:] = 0.05
-    q = RM.derived_quantities(p)
-    out = RM.neutral_balance(p, q, +1, RM.default_coefficients())
+    q = RD.derived_quantities(p)
+    out = RN.neutral_balance(p, q, +1, RM.default_coefficients())
     assert (out["omega_m"] > 0).all()
     torque = Params.nominal().motor_displacement * out["dp"] / (2 * math.pi)
     np.testing.assert_allclose(torque, (0.05 + q["c_slip"]) * out["omega_m"], rtol=1e-4)
@@ -140,10 +143,10 @@ def test_neutral_pressure_rises_with_motor_coulomb_friction():
 
 def test_starting_torque_is_capped_by_the_ipor_relief():
     X = designs(10, 3)
-    p = RM.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
+    p = RD.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
     p["motor_inertia"][:] = 5.0          # a heavy flywheel drives the high side to relief
-    q = RM.derived_quantities(p)
-    t = RM.starting_torque(p, q, RM.default_coefficients())
+    q = RD.derived_quantities(p)
+    t = RS.starting_torque(p, q, RM.default_coefficients())
     cap = q["d_m"] * p["ipor_pressure"]
     assert (t > 0.9 * cap).all() and (t < 1.1 * cap).all()
 
@@ -210,14 +213,14 @@ def test_the_rom_shares_the_simulators_constants_and_laws_not_copies():
     import highfid.scenarios
     import highfid.smooth
     import highfid.valve_plate
-    assert RM.Z == R.Z == highfid.params.Z_PISTONS
-    assert RM.START_RUN_S is highfid.scenarios.START_RUN_S
-    assert RM.STROKE_STEP_S is highfid.scenarios.STROKE_STEP_S
-    assert RM.SMOOTHING is highfid.smooth.SMOOTHING
-    assert RM.fluid_bulk_modulus is highfid.fluid.bulk_modulus
+    assert RM.Z == RD.Z == R.Z == highfid.params.Z_PISTONS
+    assert RS.START_RUN_S is highfid.scenarios.START_RUN_S
+    assert RS.STROKE_STEP_S is highfid.scenarios.STROKE_STEP_S
+    assert RM.SMOOTHING is RD.SMOOTHING is RS.SMOOTHING is highfid.smooth.SMOOTHING
+    assert RD.fluid_bulk_modulus is RS.fluid_bulk_modulus is highfid.fluid.bulk_modulus
     assert R.bulk_modulus is highfid.fluid.bulk_modulus
     assert R.orifice_flow is highfid.orifice.orifice_flow
     assert R.kidney_area is highfid.valve_plate.kidney_area
     assert R.chamber_volume is highfid.piston.chamber_volume
     assert RM.bore_leakage_conductance is highfid.piston.bore_leakage_conductance
-    assert not hasattr(RM, "P_ATM") and not hasattr(RM, "PRELOAD_EPS")
+    assert not any(hasattr(m, "P_ATM") or hasattr(m, "PRELOAD_EPS") for m in (RM, RD, RN, RS))

@@ -1,0 +1,30 @@
+"""Provenance of a data set's labels: the package version and the git commit (and
+whether the tree had local changes) of the code that made them."""
+from __future__ import annotations
+
+import subprocess
+from importlib import metadata
+from pathlib import Path
+
+
+def package_version() -> str:
+    try:
+        return metadata.version("hst-surrogate")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+def git_commit() -> dict:
+    """Commit of the source tree and whether it has local changes (None outside git)."""
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=10,
+                               check=True).stdout.strip() != ""
+    except (OSError, subprocess.SubprocessError):
+        return {"git_commit": None, "git_dirty": None}
+    return {"git_commit": sha, "git_dirty": dirty}
+
+def provenance() -> dict:
+    return {"package_version": package_version(), **git_commit()}

@@ -1,0 +1,110 @@
+"""The reduced model's view of a batch of designs: every ``Params`` field as an array
+over the designs (``design_params``), the geometry, conductances and loss coefficients
+its three scenario models share (``derived_quantities``), the fluid law over arrays
+(``bulk_modulus``), and the mean swivel moment of the pump's pressure transitions
+(``swivel_moment``, paper eq 14-15 averaged)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from highfid.fluid import bulk_modulus as fluid_bulk_modulus
+from highfid.params import Z_PISTONS, Params
+from highfid.smooth import SMOOTHING
+
+from . import ripple as R
+
+Z = Z_PISTONS
+
+
+def design_params(names, X: np.ndarray, derived=(), base: dict | None = None) -> dict:
+    """Every Params field as an array over the designs: ``base`` values (default
+    ``Params.nominal()``), overridden by the design columns, then the derived rules."""
+    n = X.shape[0]
+    base = base if base is not None else Params.nominal().to_dict()
+    p = {k: np.full(n, float(v)) for k, v in base.items()}
+    for j, name in enumerate(names):
+        p[name] = X[:, j].astype(float)
+    for rule in derived:
+        v = rule["factor"] * p[rule["source"]]
+        if "floor" in rule:
+            v = np.maximum(v, rule["floor"])
+        p[rule["name"]] = v
+    p["motor_breakaway_torque"] = np.maximum(p["motor_breakaway_torque"], p["motor_coulomb_torque"])
+    return p
+
+@njit(cache=True)
+def _bulk_array(p_abs, b_liquid, eps0, p_floor):
+    out = np.empty(p_abs.size)
+    for i in range(p_abs.size):
+        out[i] = fluid_bulk_modulus(p_abs[i], b_liquid[i], eps0[i], p_floor)[0]
+    return out
+
+def bulk_modulus(p_abs, b_liquid, eps0):
+    """Effective bulk modulus [Pa] of oil with free air: ``highfid.fluid.bulk_modulus``
+    (the same law as the full model) over arrays of designs."""
+    p_abs, b_liquid, eps0 = np.broadcast_arrays(*(np.asarray(v, float) for v in
+                                                  (p_abs, b_liquid, eps0)))
+    shape = p_abs.shape
+    return _bulk_array(np.ascontiguousarray(p_abs).ravel(), np.ascontiguousarray(b_liquid).ravel(),
+                       np.ascontiguousarray(eps0).ravel(), SMOOTHING.vacuum_floor_pa).reshape(shape)
+
+def derived_quantities(p: dict) -> dict:
+    """Geometry, conductances and loss coefficients the three models share (SI)."""
+    q = {}
+    q["a_p"] = math.pi * p["pump_piston_diameter"] ** 2 / 4.0
+    q["a_m"] = math.pi * p["motor_piston_diameter"] ** 2 / 4.0
+    q["tan_amax"] = np.tan(p["pump_max_swash_angle"])
+    q["tan_b"] = np.tan(p["motor_swash_angle"])
+    q["D_p"] = Z * q["a_p"] * 2.0 * p["pump_pitch_radius"] * q["tan_amax"]
+    q["d_m"] = Z * q["a_m"] * 2.0 * p["motor_pitch_radius"] * q["tan_b"] / (2.0 * math.pi)
+    q["omega_p"] = p["pump_speed_rpm"] * 2.0 * math.pi / 60.0
+    g = lambda d, h, L: math.pi * d * h ** 3 / (12.0 * p["viscosity"] * L)  # noqa: E731
+    q["g_leak"] = 0.5 * Z * (g(p["pump_piston_diameter"], p["pump_piston_clearance"],
+                                p["pump_piston_length"])
+                             + g(p["motor_piston_diameter"], p["motor_piston_clearance"],
+                                 p["motor_piston_length"]))   # one side's chambers to case
+    q["c_slip"] = Z * p["motor_pitch_radius"] * p["viscosity"] * p["motor_pitch_radius"] * \
+        math.pi * (p["slipper_outer_radius"] ** 2 - p["slipper_inner_radius"] ** 2) / \
+        p["slipper_film"]
+    q["p_charge"] = p["case_pressure"] + p["charge_relief_pressure"]
+    vp = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
+    vm = p["motor_dead_volume"] + q["a_m"] * p["motor_pitch_radius"] * q["tan_b"]
+    q["v_side"] = p["line_volume"] + 0.5 * Z * (vp + vm)
+    q["cq"] = p["orifice_cd"] * np.sqrt(2.0 / p["fluid_density"])
+    q["half_port"] = 0.5 * p["cylinder_port_width"]
+    return q
+
+def lag_k(p, q, volume, omega, p_mean):
+    """k = B Cd sqrt(2/rho) / (V omega) of a port transition (``ripple``)."""
+    b = bulk_modulus(p_mean, p["bulk_modulus"], p["air_fraction"])
+    return b * q["cq"] / (volume * np.maximum(np.abs(omega), 1e-6))
+
+def swivel_moment(p, q, dp, tan_a):
+    """Mean swivel moment [N m] of the pressure transitions, toward the neutral angle.
+
+    Averaging eq (14-15) over a revolution with the high-pressure arc shifted by the lags
+    d_r, d_d of its compression and decompression (plus indexing and lap) gives
+    M = z A_p R dp (sin(d_r + s) + sin(d_d + s)) / (2 pi); a pivot offset e adds
+    -e z A_p (p_mean - p_case) in the sense of increasing angle (sign of stroke below).
+    """
+    start = p["pump_plate_index"] + p["plate_lap"]
+    a_p, r = q["a_p"], p["pump_pitch_radius"]
+    v_big = p["pump_dead_volume"] + a_p * r * (q["tan_amax"] + np.abs(tan_a))
+    v_small = p["pump_dead_volume"] + a_p * r * np.maximum(q["tan_amax"] - np.abs(tan_a), 0.0)
+    pm = q["p_charge"] + 0.5 * dp
+    args = (dp, p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
+    lag_r = R.transition_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
+    lag_d = R.transition_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
+    return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
+
+def motor_friction(p, omega):
+    """Steady motor friction torque [N m] at speed omega >= 0 (Stribeck curve, eq 32)."""
+    return p["motor_coulomb_torque"] + (p["motor_breakaway_torque"] - p["motor_coulomb_torque"]) \
+        * np.exp(-(omega / p["motor_stribeck_speed"]) ** 2) + p["motor_viscous_friction"] * omega
+
+def design_rows(cols, fields, shape) -> np.ndarray:
+    return np.ascontiguousarray(np.column_stack([np.broadcast_to(cols[k], shape)
+                                                 for k in fields]), float)

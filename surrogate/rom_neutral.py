@@ -1,0 +1,95 @@
+"""The reduced model's neutral pressures (MODEL.md 4, ``neutral_pressure_{fn,rn}_psi``):
+the steady balance at neutral, where the swash settles with its centring spring about
+its null against the mean swivel moment (paper eq 19) and the motor creeps at the speed
+the residual flow allows, or stalls below breakaway (``neutral_balance``)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .rom_design import Z, design_rows, swivel_moment
+
+
+_NEUTRAL_FIELDS = ("arm", "k_net", "K", "x_null", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
+                   "x_max", "flow_per_tan", "g_leak", "d_m", "T_c", "T_s", "w_s", "b_tot")
+
+@njit(cache=True)
+def _residual_flow(dp, arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan,
+                   g_leak, k_null, k_swivel):
+    """(swash position [m], residual pump flow less leakage [m^3/s]) at loop pressure dp:
+    the spring about its null against the mean swivel moment (linear in x)."""
+    moment = k_swivel * m_sw * dp + m_e * (pg_charge + 0.5 * dp)
+    x = min(max((K * k_null * x_null - moment / arm) / k_net, 0.0), x_max)
+    return x, flow_per_tan * math.tan(x / arm) - g_leak * (pg_charge + dp)
+
+@njit(cache=True)
+def _neutral_kernel(P, direction, k_null, k_swivel, out_dp, out_x, out_w):
+    """Steady neutral state per design (row of P, ``_NEUTRAL_FIELDS`` order).
+
+    g(dp) = residual flow - leakage falls with dp (the swivel moment destrokes). The
+    motor is stalled at the root dp0 of g if its torque there is below breakaway;
+    otherwise it creeps at omega = g(dp) / d_m and dp solves d_m dp = T_f(omega) in
+    (0, dp0) (bisection: the creeping branch). The equilibrium is unique, so
+    ``direction`` does not enter (kept for the interface)."""
+    for j in range(P.shape[0]):
+        (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak, d_m,
+         T_c, T_s, w_s, b_tot) = P[j]
+        args = (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak,
+                k_null, k_swivel)
+        lo, hi = 0.0, 1e7
+        if _residual_flow(lo, *args)[1] <= 0.0:
+            hi = 0.0
+        elif _residual_flow(hi, *args)[1] < 0.0:
+            for _ in range(80):                  # stall pressure dp0: g(dp0) = 0
+                mid = 0.5 * (lo + hi)
+                if _residual_flow(mid, *args)[1] > 0.0:
+                    lo = mid
+                else:
+                    hi = mid
+        dp0 = hi
+        if d_m * dp0 <= T_s:
+            out_dp[j] = dp0
+            out_x[j] = _residual_flow(dp0, *args)[0]
+            out_w[j] = 0.0
+            continue
+        lo, hi = 0.0, dp0
+        for _ in range(80):                      # creeping: d_m dp = T_f(g(dp) / d_m)
+            mid = 0.5 * (lo + hi)
+            w = max(_residual_flow(mid, *args)[1], 0.0) / d_m
+            t_f = T_c + (T_s - T_c) * math.exp(-(w / w_s) ** 2) + b_tot * w
+            if d_m * mid < t_f:
+                lo = mid
+            else:
+                hi = mid
+        dp = 0.5 * (lo + hi)
+        x, g = _residual_flow(dp, *args)
+        out_dp[j] = dp
+        out_x[j] = x
+        out_w[j] = max(g, 0.0) / d_m
+
+def neutral_inputs(p, q) -> np.ndarray:
+    arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
+    k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
+    dp0 = np.maximum(p["motor_coulomb_torque"] / q["d_m"], 1e4)   # lag reference [Pa]
+    cols = dict(
+        arm=arm, k_net=np.maximum(p["servo_spring_rate"] - k_inertia, 0.05 * p["servo_spring_rate"]),
+        K=p["servo_spring_rate"], x_null=p["servo_null_offset"],
+        m_sw_per_dp=swivel_moment(p, q, dp0, 0.0) / dp0,
+        m_e_per_p=p["pump_pivot_offset"] * Z * q["a_p"],
+        p_gauge_charge=q["p_charge"] - p["case_pressure"],
+        x_max=arm * p["pump_max_swash_angle"],
+        flow_per_tan=Z * q["a_p"] * 2.0 * r * w / (2.0 * math.pi), g_leak=q["g_leak"],
+        d_m=q["d_m"], T_c=p["motor_coulomb_torque"], T_s=p["motor_breakaway_torque"],
+        w_s=p["motor_stribeck_speed"], b_tot=p["motor_viscous_friction"] + q["c_slip"])
+    return design_rows(cols, _NEUTRAL_FIELDS, r.shape)
+
+def neutral_balance(p, q, direction: int, coef: dict) -> dict:
+    """Steady state at neutral after a run in ``direction`` (+1 forward, -1 reverse):
+    residual swash angle [rad], motor creep speed [rad/s] and |p1 - p2| [Pa]."""
+    P = neutral_inputs(p, q)
+    n = P.shape[0]
+    dp, x, w = np.empty(n), np.empty(n), np.empty(n)
+    _neutral_kernel(P, float(direction), coef["k_null"], coef["k_swivel"], dp, x, w)
+    return {"alpha": x / p["servo_arm"], "omega_m": w, "dp": dp}
