@@ -15,6 +15,24 @@ def _plt():
     return plt
 
 
+def _side_pressures(ax, t, sig: pd.DataFrame) -> None:
+    """Both side pressures [bar g] over time, legend upper right."""
+    ax.plot(t, sig["p1_bar"], label="side 1", lw=0.8)
+    ax.plot(t, sig["p2_bar"], label="side 2", lw=0.8)
+    ax.set_ylabel("pressure [bar g]")
+    ax.legend(loc="upper right")
+
+
+def _finish(plt, fig, ax, title: str, path: str) -> None:
+    """Grid every panel, title the first, save at 110 dpi and close."""
+    for a in ax:
+        a.grid(alpha=0.3)
+    ax[0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_validation(sig: pd.DataFrame, path: str, title: str = "validation run") -> None:
     """Motor speed and torque (paper fig 13) and both side pressures (fig 14)."""
     plt = _plt()
@@ -24,17 +42,9 @@ def plot_validation(sig: pd.DataFrame, path: str, title: str = "validation run")
     ax[0].set_ylabel("motor speed [rpm]")
     ax[1].plot(t, sig["motor_torque_nm"], color="tab:red", lw=0.8)
     ax[1].set_ylabel("motor torque [N m]")
-    ax[2].plot(t, sig["p1_bar"], label="side 1", lw=0.8)
-    ax[2].plot(t, sig["p2_bar"], label="side 2", lw=0.8)
-    ax[2].set_ylabel("pressure [bar g]")
+    _side_pressures(ax[2], t, sig)
     ax[2].set_xlabel("time [s]")
-    ax[2].legend(loc="upper right")
-    for a in ax:
-        a.grid(alpha=0.3)
-    ax[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, ax, title, path)
 
 
 def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
@@ -43,10 +53,7 @@ def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     t = sig.index.values
-    ax[0].plot(t, sig["p1_bar"], label="side 1", lw=0.8)
-    ax[0].plot(t, sig["p2_bar"], label="side 2", lw=0.8)
-    ax[0].set_ylabel("pressure [bar g]")
-    ax[0].legend(loc="upper right")
+    _side_pressures(ax[0], t, sig)
     dp_psi = (sig["p1_bar"] - sig["p2_bar"]).abs() * 1e5 / 6894.757293168
     ax[1].plot(t, dp_psi, lw=0.6, color="tab:gray", label="|p1 - p2|")
     ax[1].axhline(NEUTRAL_LIMIT_PSI, color="tab:red", ls="--", label="30 psi limit")
@@ -57,12 +64,7 @@ def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
     ax[1].set_ylabel("|p1 - p2| [psi]")
     ax[1].set_xlabel("time [s]")
     ax[1].legend(loc="upper right", fontsize=8)
-    for a in ax:
-        a.grid(alpha=0.3)
-    ax[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, ax, title, path)
 
 
 def plot_start(sig: pd.DataFrame, path: str, peak_nm: float, title: str) -> None:
@@ -74,17 +76,9 @@ def plot_start(sig: pd.DataFrame, path: str, peak_nm: float, title: str) -> None
     ax[0].axhline(peak_nm, color="k", ls=":", label=f"starting torque {peak_nm:.0f} N m")
     ax[0].set_ylabel("motor torque [N m]")
     ax[0].legend(loc="lower right")
-    ax[1].plot(t, sig["p1_bar"], label="side 1", lw=0.8)
-    ax[1].plot(t, sig["p2_bar"], label="side 2", lw=0.8)
-    ax[1].set_ylabel("pressure [bar g]")
+    _side_pressures(ax[1], t, sig)
     ax[1].set_xlabel("time [s]")
-    ax[1].legend(loc="upper right")
-    for a in ax:
-        a.grid(alpha=0.3)
-    ax[0].set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, ax, title, path)
 
 
 def plot_ripple(sig: pd.DataFrame, path: str, window: tuple, ripple_pct: float,

@@ -7,7 +7,6 @@ these held-out designs: 1 - label noise^2 / their variance, the R^2 no model can
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 
@@ -35,47 +34,11 @@ def add_scoring_options(p) -> None:
                    "ceiling from its label noise")
 
 
-def held_out(dataset_dir: str, model_dir: str):
-    """(X, Y) of the held-out designs recorded in MODELDIR/split.json."""
-    from surrogate.data import load_dataset
-    from pipelines.model_dir import SPLIT_FILE
-    path = os.path.join(model_dir, SPLIT_FILE)
-    if not os.path.isfile(path):
-        raise ValueError(f"{model_dir!r} has no {SPLIT_FILE}: run `hst train --out "
-                         f"{model_dir}` first")
-    with open(path) as fh:
-        split = json.load(fh)
-    ds = load_dataset(dataset_dir, require_settled=split.get("require_settled", False))
-    ids = set(split["test_ids"])
-    mask = ds.sample_id.isin(ids).to_numpy()
-    if mask.sum() != len(ids):
-        raise ValueError(f"data set {dataset_dir!r} holds {int(mask.sum())} of the "
-                         f"{len(ids)} held-out designs of {path} (trained on "
-                         f"{split['dataset']}); evaluate on the data set the models were "
-                         "trained on")
-    test = ds.subset(mask)
-    return test.X, test.Y
-
-
-def ceilings(pairs_csv: str, Y) -> dict:
-    """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
-    import pandas as pd
-
-    from dataset.repeat import ceiling_by_ctq, summarise
-    if not os.path.isfile(pairs_csv):
-        raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
-                         "`hst dataset repeat --out`)")
-    pairs = pd.read_csv(pairs_csv)
-    missing = [c for c in Y.columns if c not in pairs or f"{c}_tight" not in pairs]
-    if missing:
-        raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
-                         f"no {missing[0]} / {missing[0]}_tight columns")
-    return ceiling_by_ctq(summarise(pairs, Y))
-
-
 def run(args) -> int:
     from surrogate.metrics import comparison_table, format_table
     from surrogate.registry import MODEL_NAMES, load_model
+
+    from .evaluation import held_out, r2_ceilings
 
     X, Y = held_out(args.dataset, args.models)
     names = list(MODEL_NAMES) if args.model == "all" else [args.model]
@@ -85,7 +48,7 @@ def run(args) -> int:
     models = [load_model(os.path.join(args.models, n)) for n in present]
     table = comparison_table(models, X, Y)
     if args.repeat:
-        table["r2_ceiling"] = table["ctq"].map(ceilings(args.repeat, Y))
+        table["r2_ceiling"] = table["ctq"].map(r2_ceilings(args.repeat, Y))
     print(f"held-out designs: {len(X)}")
     print(format_table(table))
     if args.csv:

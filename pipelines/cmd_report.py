@@ -9,9 +9,6 @@ and to a run of its own.
 """
 from __future__ import annotations
 
-import math
-import os
-from pathlib import Path
 
 
 def register(sub) -> None:
@@ -32,57 +29,14 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from surrogate.registry import MODEL_NAMES, load_model
-
-    from . import model_registry, stages, tracking
-    from .evaluation import Trained, evaluate_models, load_data
-    from .job import JobConfig
-    from .model_dir import read_tracking_file
-    from .cmd_evaluate import held_out
+    from . import stages, tracking
 
     if args.spot_check < 0 or args.spot_check > 1000:
         raise ValueError(f"--spot-check = {args.spot_check} is out of range: [0, 1000]")
-    held_out(args.dataset, args.models)   # checks the split belongs to this data set
-    import json
-    split = json.loads(Path(args.models, "split.json").read_text())
-    data = load_data(args.dataset, split["test_fraction"], split["split_seed"],
-                     split.get("require_settled", False))
-    runs = read_tracking_file(args.models)
     tracker = None if args.no_tracking else tracking.setup(args.tracking_uri)
-    trained = {}
-    for name in MODEL_NAMES:
-        d = os.path.join(args.models, name)
-        if not os.path.isfile(os.path.join(d, "model.json")):
-            continue
-        r = runs.get(name, {})
-        fit_s = math.nan
-        if tracker is not None and r.get("run_id"):
-            try:
-                fit_s = tracker.client.get_run(r["run_id"]).data.metrics.get("fit_s", math.nan)
-            except Exception:  # noqa: BLE001 - a run of another store
-                r = {}
-        trained[name] = Trained(name, load_model(d), fit_s, d,
-                                r.get("run_id") if tracker else None, r.get("model_uri"))
-    if not trained:
-        raise ValueError(f"no trained model in {args.models!r}: run `hst train` first")
-    ev = evaluate_models(trained, data)
-    if args.repeat:
-        from .cmd_evaluate import ceilings
-        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(ceilings(args.repeat, ev.heldout))
-    if tracker is not None:
-        for name, t in trained.items():
-            if t.run_id:
-                try:
-                    mv = tracker.client.get_run(t.run_id).data.tags.get("hst.registered_version")
-                except Exception:  # noqa: BLE001
-                    mv = None
-                champ = model_registry.champion_version(tracker)
-                ev.models[name].update(version=mv, champion=bool(
-                    mv and champ is not None and str(champ.version) == mv))
-    cfg = JobConfig(dataset_dir=Path(args.dataset), models_dir=Path(args.models),
-                    report_dir=Path(args.out), spot_check=args.spot_check,
-                    spot_seed=args.spot_seed, workers=args.workers, scheduler=args.scheduler)
-    paths = stages.report_stage(cfg, ev, trained, tracker)
+    paths = stages.report_models(args.dataset, args.models, args.out, args.spot_check,
+                                 args.spot_seed, args.workers, args.scheduler, tracker,
+                                 args.repeat)
     print(f"report: {paths['html']}")
     print(f"        {paths['md']}")
     if tracker is not None:

@@ -6,12 +6,8 @@ never seen by any model; the split is written to ``MODELDIR/split.json`` so that
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
-import time
-
-from .model_dir import SPLIT_FILE
 
 
 def register(subparsers) -> None:
@@ -41,10 +37,7 @@ def model_names(choice: str) -> list[str]:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
     from surrogate.data import load_dataset, split_mask
-    from surrogate.registry import make_model
 
     from dataset import store
 
@@ -65,17 +58,11 @@ def run(args) -> int:
 def _train(args, ds, test) -> int:
     from tqdm import tqdm
 
-    from surrogate.registry import make_model
+    from .training import fit_model, write_split
 
     train = ds.subset(~test)
-    os.makedirs(args.out, exist_ok=True)
-    split = {"dataset": os.path.abspath(args.dataset), "test_fraction": args.test_fraction,
-             "split_seed": args.split_seed, "require_settled": args.require_settled,
-             "n_usable": len(ds.X), "n_rows": ds.n_rows, "n_dropped": ds.n_failed,
-             "n_train": int((~test).sum()), "n_test": int(test.sum()),
-             "test_ids": sorted(ds.sample_id[test].tolist())}
-    with open(os.path.join(args.out, SPLIT_FILE), "w") as fh:
-        json.dump(split, fh, indent=1)
+    split = write_split(args.dataset, ds, test, args.out, args.test_fraction, args.split_seed,
+                        args.require_settled)
     print(f"data set {args.dataset}: {ds.n_rows} rows, {len(ds.X)} usable, "
           f"{split['n_train']} train / {split['n_test']} held out; "
           f"{len(ds.space.names)} design parameters")
@@ -84,10 +71,7 @@ def _train(args, ds, test) -> int:
     bar = tqdm(names, desc="train", unit="model")
     for name in bar:
         bar.set_postfix_str(name)
-        model = make_model(name, **({"random_state": args.seed} if name != "rom" else {}))
-        t0 = time.perf_counter()
-        model.fit(train.X, train.Y, space=ds.space)
-        fit_s = time.perf_counter() - t0
+        model, fit_s = fit_model(name, {}, args.seed, train.X, train.Y, ds.space)
         model.save(os.path.join(args.out, name))
         report[name] = (fit_s, model)
     bar.close()

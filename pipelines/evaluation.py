@@ -5,6 +5,7 @@ metrics (``surrogate.metrics.score_frame``), the errors against the paper's test
 what the report shows)."""
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 
@@ -13,12 +14,14 @@ import pandas as pd
 
 import highfid
 from dataset.provenance import provenance
+from dataset.repeat import ceiling_by_ctq, summarise
 from highfid.calibration import load_tests
 from surrogate.data import hash_order, load_dataset, read_manifest, split_mask
 from surrogate.metrics import predict_time, score_frame
 from surrogate.registry import make_model
 
 from . import tracking
+from .model_dir import SPLIT_FILE
 
 
 def mean_nrmse(table: pd.DataFrame) -> float:
@@ -209,3 +212,38 @@ def evaluate_models(trained: dict[str, Trained], data: Data,
                     "rom_fit": rom_fit_report(t.model)}
                 for n, t in trained.items()},
         commit=provenance())
+
+
+
+# --- the held-out designs of a model directory ---------------------------------------------
+def held_out(dataset_dir: str, model_dir: str):
+    """(X, Y) of the held-out designs recorded in MODELDIR/split.json."""
+    path = os.path.join(model_dir, SPLIT_FILE)
+    if not os.path.isfile(path):
+        raise ValueError(f"{model_dir!r} has no {SPLIT_FILE}: run `hst train --out "
+                         f"{model_dir}` first")
+    with open(path) as fh:
+        split = json.load(fh)
+    ds = load_dataset(dataset_dir, require_settled=split.get("require_settled", False))
+    ids = set(split["test_ids"])
+    mask = ds.sample_id.isin(ids).to_numpy()
+    if mask.sum() != len(ids):
+        raise ValueError(f"data set {dataset_dir!r} holds {int(mask.sum())} of the "
+                         f"{len(ids)} held-out designs of {path} (trained on "
+                         f"{split['dataset']}); evaluate on the data set the models were "
+                         "trained on")
+    test = ds.subset(mask)
+    return test.X, test.Y
+
+
+def r2_ceilings(pairs_csv: str, Y) -> dict:
+    """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
+    if not os.path.isfile(pairs_csv):
+        raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
+                         "`hst dataset repeat --out`)")
+    pairs = pd.read_csv(pairs_csv)
+    missing = [c for c in Y.columns if c not in pairs or f"{c}_tight" not in pairs]
+    if missing:
+        raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
+                         f"no {missing[0]} / {missing[0]}_tight columns")
+    return ceiling_by_ctq(summarise(pairs, Y))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import os
 import time
 import warnings
@@ -37,30 +38,19 @@ from dataset.generate import generate as _generate
 from dataset.space import DesignSpace
 from dataset import store
 from surrogate.data import read_manifest
-from surrogate.registry import make_model
+from surrogate.registry import MODEL_NAMES, load_model
 
-from . import report, tracking
-from .evaluation import Data, Evaluation, Trained, evaluate_models, load_data
+from . import model_registry, report, tracking
+from .evaluation import (Data, Evaluation, Trained, evaluate_models, held_out, load_data,
+                         r2_ceilings)
 from .job import STATE_FILE, JobConfig, read_state
 from .mlflow_log import _log_training_inputs, _model_tags, log_evaluation, log_generation, \
     log_report, log_trained
-from .model_dir import SPLIT_FILE, write_tracking_file
+from .model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
 from .spot import spot_check
+from .training import fit_model, write_split
 
 log = logging.getLogger("pipelines.stages")
-
-
-def write_split(data: Data, models_dir: Path, cfg: JobConfig) -> dict:
-    """``MODELDIR/split.json`` in the layout of ``hst train`` (read by ``hst evaluate``)."""
-    ds = data.ds
-    split = {"dataset": os.path.abspath(ds.path), "test_fraction": cfg.test_fraction,
-             "split_seed": cfg.split_seed, "require_settled": cfg.require_settled,
-             "n_usable": len(ds.X), "n_rows": ds.n_rows, "n_dropped": ds.n_failed,
-             "n_train": int((~data.test_mask).sum()), "n_test": int(data.test_mask.sum()),
-             "test_ids": sorted(ds.sample_id[data.test_mask].tolist())}
-    models_dir.mkdir(parents=True, exist_ok=True)
-    (models_dir / SPLIT_FILE).write_text(json.dumps(split, indent=1))
-    return split
 
 
 # --- generate ------------------------------------------------------------------------------
@@ -83,19 +73,12 @@ def generate_stage(cfg: JobConfig, tracker=None, parent_run_id: str | None = Non
 
 
 # --- train ---------------------------------------------------------------------------------
-def fit_model(name: str, hyper: dict, seed: int, X, Y, space):
-    params = dict(hyper or {})
-    if name != "rom":
-        params.setdefault("random_state", seed)
-    model = make_model(name, **params)
-    t0 = time.perf_counter()
-    model.fit(X, Y, space=space)
-    return model, time.perf_counter() - t0
 
 def train_stage(cfg: JobConfig, data: Data, tracker=None,
                 parent_run_id: str | None = None) -> dict[str, Trained]:
     """Fit every model of ``cfg.models`` on the training designs; one run per model."""
-    write_split(data, cfg.models_dir, cfg)
+    write_split(data.ds.path, data.ds, data.test_mask, cfg.models_dir, cfg.test_fraction,
+                cfg.split_seed, cfg.require_settled)
     out: dict[str, Trained] = {}
     train = data.train
     for name in cfg.models:
@@ -138,6 +121,54 @@ def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tr
     if tracker is not None:
         log_report(tracker, ev, paths, parent_run_id)
     return paths
+
+def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
+                  spot_seed: int | None = None, workers: int | None = 2,
+                  scheduler: str | None = None, tracker=None, repeat: str | None = None) -> dict:
+    """``hst report``: score every model of ``models_dir`` on the held-out designs of its
+    split, with ``repeat`` (pairs CSV of ``hst dataset repeat``) their R^2 ceilings, then
+    the spot check and the report (``report_stage``) into ``out_dir``. With a
+    ``tracker``, each model's run (``tracking.json``) gives its fit time, registry version
+    and champion flag, and gets the report."""
+    held_out(dataset_dir, models_dir)   # checks the split belongs to this data set
+    split = json.loads(Path(models_dir, SPLIT_FILE).read_text())
+    data = load_data(dataset_dir, split["test_fraction"], split["split_seed"],
+                     split.get("require_settled", False))
+    runs = read_tracking_file(models_dir)
+    trained = {}
+    for name in MODEL_NAMES:
+        d = os.path.join(models_dir, name)
+        if not os.path.isfile(os.path.join(d, "model.json")):
+            continue
+        r = runs.get(name, {})
+        fit_s = math.nan
+        if tracker is not None and r.get("run_id"):
+            try:
+                fit_s = tracker.client.get_run(r["run_id"]).data.metrics.get("fit_s", math.nan)
+            except Exception:  # noqa: BLE001 - a run of another store
+                r = {}
+        trained[name] = Trained(name, load_model(d), fit_s, d,
+                                r.get("run_id") if tracker else None, r.get("model_uri"))
+    if not trained:
+        raise ValueError(f"no trained model in {models_dir!r}: run `hst train` first")
+    ev = evaluate_models(trained, data)
+    if repeat:
+        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(r2_ceilings(repeat, ev.heldout))
+    if tracker is not None:
+        for name, t in trained.items():
+            if t.run_id:
+                try:
+                    mv = tracker.client.get_run(t.run_id).data.tags.get("hst.registered_version")
+                except Exception:  # noqa: BLE001
+                    mv = None
+                champ = model_registry.champion_version(tracker)
+                ev.models[name].update(version=mv, champion=bool(
+                    mv and champ is not None and str(champ.version) == mv))
+    cfg = JobConfig(dataset_dir=Path(dataset_dir), models_dir=Path(models_dir),
+                    report_dir=Path(out_dir), spot_check=spot_check, spot_seed=spot_seed,
+                    workers=workers, scheduler=scheduler)
+    return report_stage(cfg, ev, trained, tracker)
+
 
 def ev_manifest(cfg: JobConfig) -> dict:
     return read_manifest(str(cfg.dataset_dir))

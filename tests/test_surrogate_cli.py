@@ -45,7 +45,7 @@ def test_evaluate_adds_the_r2_ceiling_of_the_label_noise(trained, capsys, tmp_pa
     import numpy as np
     import pandas as pd
     from surrogate.data import CTQS
-    from pipelines.cmd_evaluate import held_out
+    from pipelines.evaluation import held_out
     _, Y = held_out(str(trained / "ds"), str(trained / "models"))
     d = 0.5
     pairs = pd.DataFrame({c: np.ones(20) for c in CTQS})
