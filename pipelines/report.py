@@ -14,7 +14,7 @@ same content; the HTML embeds its figures, so it stands alone as an MLflow artif
 * what it was made from: the data set (path, digest, manifest), the models (MLflow
   runs and registry versions) and the commits.
 
-The numbers come from ``pipelines.stages.Evaluation``; nothing here computes a metric.
+The numbers come from ``pipelines.evaluation.Evaluation``; nothing here computes a metric.
 """
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 how close it is to its target and to the repeatability limit of the labels, what the
 spot check and the paper's test data say, and a one-line verdict.
 
-Computed from an ``Evaluation`` (``pipelines.stages``); nothing here scores a model, it
+Computed from an ``Evaluation`` (``pipelines.evaluation``); nothing here scores a model, it
 only picks and compares the numbers the evaluation holds.
 """
 from __future__ import annotations
