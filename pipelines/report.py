@@ -29,51 +29,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-UNITS = {"neutral_pressure_fn_psi": "psi", "neutral_pressure_rn_psi": "psi",
-         "starting_torque_nm": "N m", "torque_ripple_pct": "%"}
-MAIN_COLUMNS = ["model", "ctq", "unit", "n", "r2", "rmse", "mae", "max_error", "nrmse"]
-
-
-# --- formatting --------------------------------------------------------------------------------
-def fmt(v, kind: str = "g") -> str:
-    """A table cell: R^2 with 4 decimals, other numbers with 4 significant digits."""
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
-        return "n/a"
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if kind == "r2":
-        return f"{float(v):.4f}"
-    if kind == "r2fine":     # R^2 beside a ceiling close to 1: enough digits to differ
-        return f"{float(v):.6f}"
-    if kind == "pct":
-        return f"{float(v):+.2f}"
-    return f"{float(v):.4g}"
+from .summary import SUMMARY_TEXT
+from .tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
 
 
 def main_table(ev) -> pd.DataFrame:
     t = ev.metrics.copy()
     t["unit"] = t["ctq"].map(UNITS)
     return t[MAIN_COLUMNS + (["r2_ceiling"] if "r2_ceiling" in t else [])]
-
-
-def _md_cell(s: str) -> str:
-    return str(s).replace("|", "\\|").replace("\n", " ")
-
-
-def _md_table(headers: list[str], rows: list[list[str]]) -> str:
-    out = ["| " + " | ".join(map(_md_cell, headers)) + " |",
-           "|" + "|".join("---" for _ in headers) + "|"]
-    out += ["| " + " | ".join(map(_md_cell, r)) + " |" for r in rows]
-    return "\n".join(out)
-
-
-def _html_table(headers: list[str], rows: list[list[str]], cls: str = "") -> str:
-    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
-                   for r in rows)
-    return f'<table class="{cls}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
 def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -90,24 +53,6 @@ def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
         for row, v in zip(rows, t["r2_ceiling"]):
             row.append(fmt(v, "r2"))
     return headers, rows
-
-
-def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
-    """The summary table (``pipelines.summary``): one row per CTQ."""
-    from .summary import TARGET_R2
-    headers = ["CTQ", "recommended", "held-out R^2", "max abs err", "spot-check R^2",
-               "spot max abs err", "target R^2", "R^2 ceiling (repeat)",
-               "table 4 max err model / full [%]", "verdict"]
-    out = []
-    for r in rows:
-        unit = f" {UNITS.get(r.ctq, '')}"
-        t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
-              if np.isfinite(r.table4_full_pct) else "-")
-        out.append([r.ctq, r.model, fmt(r.r2, "r2fine"), fmt(r.max_error) + unit,
-                    fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
-                    fmt(r.ceiling, "r2fine") if np.isfinite(r.ceiling) else "not measured",
-                    t4, r.verdict])
-    return headers, out
 
 
 def table4_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -408,25 +353,17 @@ def _provenance_lines(ev) -> list[str]:
     return lines
 
 
-SUMMARY_TITLE = "Summary: which model to trust for which CTQ"
-SUMMARY_TEXT = ("The recommended model of each CTQ is the one with the highest held-out R^2. "
-                "R^2 ceiling: the R^2 the labels' own noise allows (`hst dataset repeat`, "
-                "`hst report --repeat`); a model at it cannot be improved by more data. "
-                "Table 4: the largest error over the paper's test cases, the model beside "
-                "the full model it learnt from.")
-
-
 def _summary(ev):
-    from .summary import headline, summarise
+    from .summary import SUMMARY_TITLE, headline, summarise, summary_rows
     rows = summarise(ev)
-    return headline(rows), summary_rows(rows)
+    return SUMMARY_TITLE, headline(rows), summary_rows(rows)
 
 
 def _markdown(ev, sections, figs, out: Path) -> str:
     when = _dt.datetime.now().isoformat(timespec="seconds")
-    head, (sh, sr) = _summary(ev)
+    title, head, (sh, sr) = _summary(ev)
     parts = ["# HST surrogate accuracy report", "", f"**{head}**", "",
-             f"## {SUMMARY_TITLE}", "", SUMMARY_TEXT, "", _md_table(sh, sr), "",
+             f"## {title}", "", SUMMARY_TEXT, "", _md_table(sh, sr), "",
              "## What it was made from", "", f"Made {when} from:", ""]
     parts += [f"- {ln}" for ln in _provenance_lines(ev)]
     for title, text, (headers, rows) in sections:
@@ -460,11 +397,11 @@ def _html(ev, sections, figs) -> str:
         parts = html.escape(s).split("`")
         return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
 
-    head, (sh, sr) = _summary(ev)
+    title, head, (sh, sr) = _summary(ev)
     body = ["<h1>HST surrogate accuracy report</h1>",
             f'<p class="headline{"" if head.startswith("All") else " short"}">'
             f'{html.escape(head)}</p>',
-            f"<h2>{html.escape(SUMMARY_TITLE)}</h2>", _html_table(sh, sr, "summary"),
+            f"<h2>{html.escape(title)}</h2>", _html_table(sh, sr, "summary"),
             f'<p class="note">{code(SUMMARY_TEXT)}</p>',
             f"<h2>What it was made from</h2><p>Made {when} from:</p><ul>"]
     body += [f"<li>{code(ln)}</li>" for ln in _provenance_lines(ev)]

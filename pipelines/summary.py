@@ -10,7 +10,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import pandas as pd
+
+from .tables import UNITS, fmt
 
 TARGET_R2 = 0.995
 """The accuracy target of the recommended model on the held-out designs, every CTQ
@@ -121,3 +124,28 @@ def headline(rows: list[CtqSummary]) -> str:
     missed = ", ".join(r.ctq for r in rows if not r.meets_target)
     return (f"{len(met)} of {len(rows)} CTQs meet the held-out target R^2 >= {TARGET_R2}; "
             f"below it: {missed}. Recommended: {models}.")
+
+
+SUMMARY_TITLE = "Summary: which model to trust for which CTQ"
+SUMMARY_TEXT = ("The recommended model of each CTQ is the one with the highest held-out R^2. "
+                "R^2 ceiling: the R^2 the labels' own noise allows (`hst dataset repeat`, "
+                "`hst report --repeat`); a model at it cannot be improved by more data. "
+                "Table 4: the largest error over the paper's test cases, the model beside "
+                "the full model it learnt from.")
+
+
+def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
+    """The summary table (``pipelines.summary``): one row per CTQ."""
+    headers = ["CTQ", "recommended", "held-out R^2", "max abs err", "spot-check R^2",
+               "spot max abs err", "target R^2", "R^2 ceiling (repeat)",
+               "table 4 max err model / full [%]", "verdict"]
+    out = []
+    for r in rows:
+        unit = f" {UNITS.get(r.ctq, '')}"
+        t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
+              if np.isfinite(r.table4_full_pct) else "-")
+        out.append([r.ctq, r.model, fmt(r.r2, "r2fine"), fmt(r.max_error) + unit,
+                    fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
+                    fmt(r.ceiling, "r2fine") if np.isfinite(r.ceiling) else "not measured",
+                    t4, r.verdict])
+    return headers, out
