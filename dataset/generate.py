@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import highfid
-from highfid import CTQ_NAMES
+from highfid import CTQ_NAMES, design_file
 
 from . import store
 from .cluster import GenerationError, dask_client, run_on_dask
@@ -73,7 +73,6 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
                  batch_size: int | None) -> tuple[dict, DesignSpace]:
     """Create the manifest of a new data set, or check a request against an existing one."""
     settings = highfid.SolverSettings().to_dict()
-    base = highfid.Params.nominal().to_dict()
     if store.manifest_path(directory).exists():
         m = store.read_manifest(directory)
         have = DesignSpace.from_manifest(m, source=f"{directory}/{store.MANIFEST}")
@@ -85,11 +84,20 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
             raise ValueError(f"--seed = {seed} differs from the seed {m['seed']} of data set "
                              f"{directory}; leave it out to extend the data set, or write "
                              "to a new directory")
+        if space is not None and space.base is not None and \
+                space.base.sha256 != design_file.digest(m["base_params"]):
+            raise ValueError(f"base design {space.base.source} of space {space.source} "
+                             f"differs from the base design data set {directory} was made "
+                             "around; write it to a new directory")
+        # today's values of the base: the calibrated nominal, or the pinned design file's
+        base = have.base_params().to_dict() if have.base is not None else \
+            highfid.Params.nominal().to_dict()
         _check_pinned(m, directory, settings, base)
         if batch_size is not None:
             m["batch_size"] = batch_size
         return m, have
     space = space or DesignSpace.default()
+    base = space.base_params().to_dict()
     m = {"format": store.FORMAT, "format_version": store.FORMAT_VERSION,
          "space_name": space.name, "space_source": space.source,
          "space": space.parameters_list(), "derived": space.derived_list(),
@@ -97,6 +105,7 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
          "batch_size": batch_size or DEFAULT_BATCH_SIZE, "seeds": [], "batches": [],
          "ctq_names": list(CTQ_NAMES), "columns": store.columns(space.names),
          **provenance(), "solver_settings": settings, "base_params": base,
+         "base_design": space.base.record() if space.base is not None else None,
          "created": store.now()}
     store.write_manifest(directory, m)
     return m, space

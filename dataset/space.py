@@ -165,7 +165,7 @@ class DesignSpace:
                 raise ValueError(f"{where}: base = {path!r} must be a design file's path")
             path = Path(path).expanduser()
             path = path if path.is_absolute() else (relative_to or Path.cwd()) / path
-            base = BaseDesign.load(path, where)
+            base = BaseDesign.load(path.resolve(), where)
         raw_params = data.get("parameter", [])
         raw_derived = data.get("derived", [])
         if not isinstance(raw_params, list) or not raw_params:

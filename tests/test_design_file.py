@@ -10,7 +10,7 @@ from highfid import design_file
 from highfid.catalogue import EQUATIONS, rows
 from highfid.params import BAR, DEG, NAMES, PSI, spec
 
-from helpers import load_local, run_hst
+from helpers import ROOT, load_local, run_hst
 
 
 def test_nominal_file_reads_back_to_the_identical_design(tmp_path):
@@ -165,3 +165,61 @@ def test_psi_field_takes_bar(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text("load_pressure_psi = { value = 50, unit = \"bar\" }\n")
     assert highfid.Params.from_toml(path).load_pressure_psi == pytest.approx(50 * BAR / PSI)
+
+
+class BaseRecorder:
+    """Stand-in evaluator that keeps the base design each label was made on."""
+
+    def __init__(self):
+        self.bases = []
+
+    def __call__(self, changes, base, settings):
+        self.bases.append(dict(base))
+        return {"status": "ok", "error": "", "neutral_pressure_fn_psi": 30.0,
+                "neutral_pressure_rn_psi": 31.0 + changes["pump_speed_rpm"] / 1e3,
+                "starting_torque_nm": changes["pump_speed_rpm"] / 10.0,
+                "torque_ripple_pct": 2.5, "wall_s": 0.01}
+
+
+def test_data_set_around_a_base_design_records_it_and_its_surrogate_refuses_others(tmp_path):
+    from dataset.generate import generate
+    from dataset.space import DesignSpace
+    pump = tmp_path / "my_pump.toml"
+    pump.write_text('[design]\nname = "my pump"\n[fluid]\nfluid_density = 880.0\n'
+                    "[pump]\npump_dead_volume_cc = 3.0\n")
+    space_file = tmp_path / "space.toml"
+    space_file.write_text('base = "my_pump.toml"\n' +
+                          (ROOT / "dataset" / "space.toml").read_text())
+    space = DesignSpace.load(space_file)
+    rec = BaseRecorder()
+    generate(tmp_path / "ds", 12, space=space, batch_size=12, inline=True, evaluator=rec)
+    m = json.loads((tmp_path / "ds" / "_manifest.json").read_text())
+    mine = highfid.Params.from_toml(pump)
+    assert m["base_design"]["name"] == "my pump"
+    assert m["base_design"]["source"] == str(pump.resolve())
+    assert m["base_design"]["sha256"] == design_file.digest(mine.to_dict())
+    assert m["base_params"]["fluid_density"] == 880.0
+    assert m["base_params"]["pump_dead_volume"] == pytest.approx(3e-6, rel=1e-15)
+    assert len(rec.bases) == 12 and all(b == m["base_params"] for b in rec.bases), \
+        "every design is labelled on the base design"
+    # the space read back from the manifest keeps the base
+    assert DesignSpace.from_manifest(m).base_params() == highfid.Params(m["base_params"])
+
+    # the same directory with a space around another base: refused (it keeps its base)
+    (tmp_path / "other_pump.toml").write_text("fluid_density = 900.0\n")
+    (tmp_path / "other.toml").write_text(space_file.read_text().replace(
+        "my_pump.toml", "other_pump.toml"))
+    rc, _, err = run_hst(["dataset", "generate", "--dir", str(tmp_path / "ds"), "--n", "4",
+                          "--space", str(tmp_path / "other.toml")])
+    assert rc == 2 and "differs from the base design" in err, err
+
+    rc, out, err = run_hst(["train", "--dataset", str(tmp_path / "ds"), "--model", "rom",
+                            "--out", str(tmp_path / "models"), "--no-tracking"])
+    assert rc == 0, err
+    model_dir = str(tmp_path / "models" / "rom")
+    rc, out, err = run_hst(["query", "--model", model_dir, "--design", str(pump), "--json"])
+    assert rc == 0, err
+    rc, _, err = run_hst(["query", "--model", model_dir, "--design",
+                          str(tmp_path / "other_pump.toml")])
+    assert rc == 2 and "fluid_density = 900 (the model's base: 880)" in err, err
+    assert "pump_dead_volume" in err, "the base's own change is named too"
