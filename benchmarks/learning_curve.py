@@ -3,7 +3,7 @@
     python benchmarks/learning_curve.py --dataset DIR [--models rom,mlp,gp,hybrid]
         [--sizes 100,200,400,800 | --fractions 0.25,0.5,0.75,1] [--out out/learning_curve]
 
-The held-out 20% is the split of ``hst train`` (``surrogate.data.split_mask``, seed 0);
+The held-out 20% is the split of ``hst train`` (``Dataset.heldout_mask``, seed 0);
 the training subsets are nested (the first k training designs in a second hash order),
 so a point moves only because the model saw more data. Writes ``learning_curve.csv``
 (model, n_train, ctq, r2, rmse, max_error) and ``learning_curve.png`` (1 - R^2 per CTQ,
@@ -38,12 +38,12 @@ def main(argv=None):
     import matplotlib.pyplot as plt
     from tqdm import tqdm
 
-    from surrogate.data import CTQS, hash_order, load_dataset, split_mask
+    from surrogate.data import CTQS, hash_order, load_dataset
     from surrogate.metrics import comparison_table
     from surrogate.registry import make_model
 
     ds = load_dataset(args.dataset)
-    test_mask = split_mask(ds.sample_id, args.test_fraction, seed=0)
+    test_mask = ds.heldout_mask(args.test_fraction, seed=0)
     train, test = ds.subset(~test_mask), ds.subset(test_mask)
     order = hash_order(train.sample_id, seed=1)
     if args.sizes:

@@ -30,7 +30,7 @@ from . import store
 from .cluster import GenerationError, dask_client, run_on_dask
 from .label import evaluate_design
 from .provenance import provenance
-from .sample import BatchPlan, latin_hypercube, plan_batch
+from .sample import LHS_RULE, BatchPlan, latin_hypercube, plan_batch
 from .space import DesignSpace, sample_id
 
 log = logging.getLogger("dataset.generate")
@@ -176,7 +176,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
              max_batches: int | None = None, progress: bool | None = None,
              client=None, inline: bool = False, evaluator=evaluate_design,
              settings: dict | None = None, on_result=None,
-             design_timeout: float | None = None) -> GenerateResult:
+             design_timeout: float | None = None, planner=None) -> GenerateResult:
     """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch.
 
     ``design_timeout`` [s] limits the wall time of one design on Dask (default
@@ -192,6 +192,10 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
     (``base_params`` and ``solver_settings`` of the manifest, pinned at its creation);
     ``settings`` overrides the latter (benchmarks only). Raises ``store.LockedError``
     when another run holds the data set.
+
+    ``planner(space, manifest, k, n, values, ids)`` plans a new batch (default: the
+    space-filling ``plan_batch``; ``dataset.adaptive`` for the adaptive rule); its plan
+    is written before labelling starts, so a killed batch resumes with its designs.
     """
     t_start = time.perf_counter()
     directory = Path(directory)
@@ -243,13 +247,13 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                         break
                     k = max(store.batch_files(directory), default=-1) + 1
                     ids, values = store.existing_designs(directory, space.names)
-                    plan = plan_batch(space, m["seed"], k, min(m["batch_size"], n - count),
-                                      values, ids)
+                    size = min(m["batch_size"], n - count)
+                    plan = (planner or lhs_planner)(space, m, k, size, values, ids)
                     work = store.Work(directory, k)
                     work.write_plan(plan.to_dict())
-                    log.info("batch %05d: planned %d designs (seed %d, CD discrepancy %.4g, "
-                             "min distance %.3g)", k, plan.n, plan.seed,
-                             plan.figures["discrepancy_cd"],
+                    log.info("batch %05d: planned %d designs by %s (seed %d, CD discrepancy "
+                             "%.4g, min distance %.3g)", k, plan.n, plan.rule["rule"],
+                             plan.seed, plan.figures["discrepancy_cd"],
                              plan.figures["min_distance"] or float("nan"))
                 rec = _run_batch(directory, space, m, plan, work, client, evaluator,
                                  settings, bar, on_result, result, design_timeout)
@@ -265,6 +269,11 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
         return result
 
 
+def lhs_planner(space: DesignSpace, m: dict, k: int, n: int, values, ids) -> BatchPlan:
+    """The default planner: the space-filling Latin hypercube of ``sample.plan_batch``."""
+    return plan_batch(space, m["seed"], k, n, values, ids)
+
+
 FIGURES = ("discrepancy_cd", "min_distance", "min_distance_to_existing",
            "dataset_discrepancy_cd", "dataset_min_distance")
 """Space-filling figures of a batch record (``sample.plan_batch``)."""
@@ -272,16 +281,19 @@ FIGURES = ("discrepancy_cd", "min_distance", "min_distance_to_existing",
 
 def replan(space: DesignSpace, rec: dict) -> BatchPlan:
     """The designs of a written batch drawn again from its record: ``plan_batch`` drew
-    them as ``latin_hypercube(d, n, seed)`` with the batch seed it records. The ids are
+    them as ``latin_hypercube(d, n, seed)`` with the batch seed it records; an adaptive
+    batch (chosen by a model) keeps its designs' values in the record. The ids are
     checked against the ones the manifest kept (a different scipy could draw others)."""
-    x = space.from_unit(latin_hypercube(space.d, int(rec["n"]), int(rec["seed"])))
+    x = (np.asarray(rec["values"], float) if rec.get("values") is not None else
+         space.from_unit(latin_hypercube(space.d, int(rec["n"]), int(rec["seed"]))))
     ids = [sample_id(dict(zip(space.names, row)), space.names) for row in x]
     if rec.get("sample_ids") is not None and list(rec["sample_ids"]) != ids:
         raise GenerationError(f"batch {rec['batch']:05d}: its seed no longer draws the designs "
                               "the manifest lists (another scipy?); it cannot be repaired here")
     return BatchPlan(int(rec["batch"]), int(rec["seed"]), int(rec.get("draw", 0)), space.hash,
                      list(space.names), ids, [[float(v) for v in row] for row in x],
-                     {k: rec[k] for k in FIGURES if k in rec})
+                     {k: rec[k] for k in FIGURES if k in rec},
+                     dict(rec.get("sampling") or LHS_RULE))
 
 
 def repair(directory: str | Path, scheduler: str | None = None, n_workers: int | None = None,
@@ -411,7 +423,7 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
     n_failed = sum(r["status"] == "failed" for r in rows)
     rec = {"batch": plan.batch, "file": store.batch_name(plan.batch), "n": plan.n,
            "n_ok": plan.n - n_failed, "n_failed": n_failed, "seed": plan.seed,
-           "draw": plan.draw, **plan.figures, "started": started, "finished": store.now(),
+           "draw": plan.draw, **plan.figures, "sampling": plan.rule, "started": started, "finished": store.now(),
            "wall_s": time.perf_counter() - t0, "solver_settings": m["solver_settings"],
            "scheduler": None if client is None else client.scheduler.address,
            "design_timeout_s": design_timeout if client is not None else None,
@@ -420,7 +432,9 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
            **provenance()}
     path = store.write_batch(directory, plan.batch, rows, space.names, rec)
     # the manifest's copy also holds the file's checksum (``store.verify``) and the
-    # designs' ids (``repair`` re-draws exactly these)
-    return dict(rec, sample_ids=list(plan.sample_ids), sha256=store.file_sha256(path))
+    # designs' ids (``repair`` re-draws exactly these; an adaptive batch's values too)
+    values = {"values": plan.values} if plan.rule.get("rule") != LHS_RULE["rule"] else {}
+    return dict(rec, sample_ids=list(plan.sample_ids), sha256=store.file_sha256(path),
+                **values)
 
 

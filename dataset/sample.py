@@ -23,6 +23,8 @@ CANDIDATES = 4
 """Optimised Latin hypercubes drawn per batch; the most space-filling one is kept."""
 MAX_DRAWS = 64
 """Draws before giving up on finding a batch that repeats no existing design."""
+LHS_RULE = {"rule": "lhs"}
+"""The sampling rule of a space-filling batch (``dataset.adaptive`` writes the others)."""
 
 
 def batch_seed(seed: int, batch: int, draw: int = 0) -> int:
@@ -70,6 +72,7 @@ class BatchPlan:
     sample_ids: list[str]
     values: list[list[float]]
     figures: dict = field(default_factory=dict)
+    rule: dict = field(default_factory=lambda: dict(LHS_RULE))
 
     @property
     def n(self) -> int:
@@ -82,13 +85,14 @@ class BatchPlan:
         return {"batch": self.batch, "seed": self.seed, "draw": self.draw,
                 "space_hash": self.space_hash, "names": self.names,
                 "sample_ids": self.sample_ids, "values": self.values,
-                "figures": self.figures}
+                "figures": self.figures, "rule": self.rule}
 
     @classmethod
     def from_dict(cls, d: dict) -> "BatchPlan":
         return cls(int(d["batch"]), int(d["seed"]), int(d["draw"]), d["space_hash"],
                    list(d["names"]), list(d["sample_ids"]),
-                   [[float(v) for v in row] for row in d["values"]], dict(d["figures"]))
+                   [[float(v) for v in row] for row in d["values"]], dict(d["figures"]),
+                   dict(d.get("rule") or LHS_RULE))
 
 
 def plan_batch(space: DesignSpace, seed: int, batch: int, n: int,

@@ -47,6 +47,16 @@ def register(sub) -> None:
                    "recorded failed (timeout), its worker process restarted, the batch goes "
                    "on (default 20x the median time of the data set's designs, 60 s before "
                    "it has five; 0: no limit)")
+    g.add_argument("--adaptive", metavar="MODEL", default=None,
+                   help="choose the new batches where this model is least sure (a model "
+                   "directory of `hst train`, or champion, @ALIAS, VERSION, models:/...); "
+                   "the data set must exist (space-filling batches first)")
+    g.add_argument("--candidates", type=int, default=None, metavar="K",
+                   help="with --adaptive: quasi-random candidates scored per batch "
+                   "(default 20000)")
+    g.add_argument("--tracking-uri", metavar="URI", help="with --adaptive and a registry "
+                   "reference: the MLflow store (default $MLFLOW_TRACKING_URI, else "
+                   "sqlite:///<cwd>/mlruns.db)")
     add_progress(g)
     g.set_defaults(func=cmd_generate)
 
@@ -153,12 +163,13 @@ def cmd_generate(args) -> int:
     if Path(args.dir).exists() and not Path(args.dir).is_dir():
         raise ValueError(f"--dir = {args.dir}: a file is there, not a data-set directory")
     space = DesignSpace.load(args.space) if args.space else None
+    planner = adaptive_planner_of(args) if args.adaptive else None
     setup_logging(args.quiet)
     try:
         r = generate(args.dir, args.n, space=space, seed=args.seed,
                      batch_size=args.batch_size, scheduler=args.scheduler,
                      n_workers=args.workers, progress=args.progress,
-                     design_timeout=args.design_timeout)
+                     design_timeout=args.design_timeout, planner=planner)
     except store.LockedError as exc:
         return locked(exc)
     except GenerationError as exc:
@@ -169,6 +180,27 @@ def cmd_generate(args) -> int:
           f"{m['n_failed']} failed) in {len(m['batches'])} batches; this run evaluated "
           f"{r.evaluated} ({r.failed} failed) in {r.wall_s:.1f} s")
     return 0
+
+
+def adaptive_planner_of(args):
+    """The planner of ``--adaptive`` (checked before any work starts)."""
+    from dataset import store
+    from dataset.adaptive import CANDIDATES
+
+    from .adaptive import adaptive_planner
+    if args.candidates is not None and not 1 <= args.candidates <= 2**22:
+        raise ValueError(f"--candidates = {args.candidates} is out of range [1, {2**22}]")
+    manifest = store.read_manifest(args.dir) if store.manifest_path(args.dir).exists() \
+        else None
+    if manifest is None or manifest["n_designs"] < 2:
+        raise ValueError(f"--adaptive: data set {args.dir} has no designs yet; an adaptive "
+                         "batch goes where a model trained on it is unsure: generate "
+                         "space-filling batches and train a model first")
+    if args.space:
+        raise ValueError("--adaptive adds to an existing data set, which keeps its space; "
+                         "leave out --space")
+    return adaptive_planner(args.dir, args.adaptive, args.tracking_uri,
+                            args.candidates or CANDIDATES, space_filling=0, manifest=manifest)
 
 
 def cmd_repair(args) -> int:

@@ -37,13 +37,13 @@ def model_names(choice: str) -> list[str]:
 
 
 def run(args) -> int:
-    from surrogate.data import load_dataset, split_mask
+    from surrogate.data import load_dataset
 
     from dataset import store
 
     ds = load_dataset(args.dataset, require_settled=args.require_settled)
     try:
-        test = split_mask(ds.sample_id, args.test_fraction, args.split_seed)
+        test = ds.heldout_mask(args.test_fraction, args.split_seed)
     except ValueError as exc:
         raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
     try:

@@ -16,7 +16,7 @@ import highfid
 from dataset.provenance import provenance
 from dataset.repeat import ceiling_by_ctq, summarise
 from highfid.calibration import load_tests
-from surrogate.data import hash_order, load_dataset, read_manifest, split_mask
+from surrogate.data import hash_order, load_dataset, read_manifest
 from surrogate.metrics import predict_time, score_frame
 from surrogate.registry import make_model
 
@@ -66,7 +66,7 @@ class Data:
 def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
               require_settled: bool = False) -> Data:
     ds = load_dataset(str(dataset_dir), require_settled=require_settled)
-    mask = split_mask(ds.sample_id, test_fraction, split_seed)
+    mask = ds.heldout_mask(test_fraction, split_seed)
     return Data(ds, read_manifest(str(dataset_dir)), mask,
                 tracking.digest_of(tracking.dataset_frame(ds)))
 
@@ -106,6 +106,8 @@ class Evaluation:
     spot: object | None = None                 # pipelines.spot.SpotCheck
     full_table4: pd.DataFrame | None = None    # the full model on the paper's test data
     commit: dict = field(default_factory=dict)
+    batches: list[dict] = field(default_factory=list)   # the data set's batch records
+    history: list[dict] = field(default_factory=list)   # pipelines.history lines
 
 def table4_designs(space_names, manifest: dict) -> tuple[list, pd.DataFrame]:
     """(test cases, designs): the data set's base design at each table-4 pump speed and

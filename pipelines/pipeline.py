@@ -32,7 +32,11 @@ PLANNED_STAGES = ("train", "evaluate", "report")
 _SECTIONS = {"pipeline", "generate", *PLANNED_STAGES}
 _PIPELINE_KEYS = {"name", "log_file"}
 _GENERATE_KEYS = {"dir", "target", "batches_per_run", "batch_size", "seed", "space",
-                  "workers", "scheduler"}
+                  "workers", "scheduler", "sampling", "space_filling", "candidates"}
+SAMPLING = ("lhs", "adaptive")
+SPACE_FILLING = 100
+"""Designs of a new data set drawn space-filling before ``sampling = "adaptive"`` takes
+over (the champion needs data to be unsure about)."""
 
 
 @dataclass
@@ -47,6 +51,9 @@ class GenerateStage:
     space: Path | None = None
     workers: int | None = None
     scheduler: str | None = None
+    sampling: str = "lhs"
+    space_filling: int = SPACE_FILLING
+    candidates: int | None = None
 
 
 @dataclass
@@ -103,12 +110,20 @@ def load_pipeline(path: str | Path) -> Pipeline:
     scheduler = gen.get("scheduler") or None
     if scheduler is not None and not isinstance(scheduler, str):
         raise ValueError(f"{tag} scheduler = {scheduler!r} must be a tcp://HOST:PORT string")
+    sampling = gen.get("sampling", "lhs")
+    if sampling not in SAMPLING:
+        raise ValueError(f"{tag} sampling = {sampling!r} must be one of {', '.join(SAMPLING)}")
+    space_filling = opt_int("space_filling", 2, 10**6)
     stage = GenerateStage(dir=opt_path(gen, "dir", tag), target=opt_int("target", 1, 10**6),
                           batches_per_run=opt_int("batches_per_run", 1, 10**6) or 1,
                           batch_size=opt_int("batch_size", 1, 10**5),
                           seed=opt_int("seed", 0, 2**63 - 1),
                           space=opt_path(gen, "space", tag),
-                          workers=opt_int("workers", 1, 4096), scheduler=scheduler)
+                          workers=opt_int("workers", 1, 4096), scheduler=scheduler,
+                          sampling=sampling,
+                          space_filling=SPACE_FILLING if space_filling is None
+                          else space_filling,
+                          candidates=opt_int("candidates", 1, 2**22))
     name = head.get("name", path.stem)
     if not isinstance(name, str):
         raise ValueError(f"{where}: [pipeline] name = {name!r} must be a string")
@@ -209,7 +224,7 @@ def run_pipeline(pipeline: Pipeline, dry_run: bool = False, progress: bool | Non
                     r = generate(st.dir, st.target, space=space, seed=st.seed,
                                  batch_size=st.batch_size, scheduler=st.scheduler,
                                  n_workers=st.workers, max_batches=st.batches_per_run,
-                                 progress=progress)
+                                 progress=progress, planner=_planner(pipeline))
                     did.update(batches=r.batches, evaluated=r.evaluated, failed=r.failed)
                     after = _count(st.dir)
                     did["after"] = after
@@ -240,6 +255,34 @@ def run_pipeline(pipeline: Pipeline, dry_run: bool = False, progress: bool | Non
         did["wall_s"] = time.perf_counter() - t0
         log.info("run end: %.1f s", did["wall_s"])
     return did
+
+
+def _planner(pipeline: Pipeline):
+    """The batch planner of ``sampling``: None (space-filling) for "lhs"; for "adaptive"
+    the registry champion's rule, space-filling below ``space_filling`` designs and while
+    there is no usable champion (none yet, or one of another design space)."""
+    st = pipeline.generate
+    if st.sampling != "adaptive":
+        return None
+    from dataset import store
+    from dataset.adaptive import CANDIDATES
+
+    from .adaptive import adaptive_planner
+    m = store.read_manifest(st.dir) if store.manifest_path(st.dir).exists() else None
+    if m is None or m["n_designs"] < st.space_filling:
+        log.info("generate: space-filling batches until the data set holds %d designs "
+                 "(sampling = adaptive)", st.space_filling)
+        return None
+    uri = getattr(pipeline.stages, "tracking_uri", None)
+    try:
+        planner = adaptive_planner(st.dir, "champion", uri, st.candidates or CANDIDATES,
+                                   st.space_filling, manifest=m)
+    except ValueError as exc:
+        log.warning("generate: no usable champion for the adaptive rule (%s); this run's "
+                    "batches are space-filling", str(exc)[:300])
+        return None
+    log.info("generate: adaptive batches chosen by the registry champion")
+    return planner
 
 
 def _count(directory: Path) -> dict:

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import history
 from .summary import SUMMARY_TEXT
 from .tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
 
@@ -214,6 +215,9 @@ def write_report(ev, out_dir) -> dict:
     lc = learning_plot(ev, list(ev.predictions), plots / "learning_curve.png")
     if lc is not None:
         figs.append(("learning curves", lc))
+    grown = history.history_plot(ev.history, list(_ctqs()), plots / "history.png")
+    if grown is not None:
+        figs.append(("accuracy after each run", grown))
     sections = _sections(ev)
     (out / "report.md").write_text(_markdown(ev, sections, figs, out))
     (out / "report.html").write_text(_html(ev, sections, figs))
@@ -304,6 +308,13 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
     out.append(("Speed", "Prediction time of each model, and its speed-up over one "
                 "full-model evaluation of a design (the data set's mean wall time).",
                 timing_rows(ev.timing)))
+    if len(ev.history) >= 2 or any(history.rule_of(b) != "lhs" for b in ev.batches):
+        out.append(("Data set growth: batches and accuracy after each run",
+                    "The batches of the data set (space-filling Latin hypercubes, or chosen "
+                    "where the model named was least sure), then every evaluated run: the "
+                    "best held-out R^2 per CTQ on the same space-filling held-out designs.",
+                    history.batch_rows(ev.batches)))
+        out.append(("Accuracy after each run", "", history.history_rows(ev.history, C)))
     coef = coefficient_rows(ev.models)
     if coef[1]:
         out.append(("Reduced model: fitted coefficients",

@@ -40,7 +40,7 @@ from dataset import store
 from surrogate.data import CTQS, read_manifest
 from surrogate.registry import MODEL_NAMES, load_model
 
-from . import model_registry, report, tracking
+from . import history, model_registry, report, tracking
 from .evaluation import (Data, Evaluation, Trained, evaluate_models, held_out, load_data,
                          r2_ceilings)
 from .job import STATE_FILE, JobConfig, read_state
@@ -117,6 +117,8 @@ def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tr
     ev.spot, ev.full_table4 = spot_check(cfg.dataset_dir, ev_manifest(cfg), {
         n: t.model for n, t in trained.items()}, cfg.spot_check, cfg.spot_seed,
         cfg.workers, cfg.scheduler)
+    ev.batches = ev_manifest(cfg).get("batches", [])
+    ev.history = ev.history or history.read(cfg.models_dir)
     paths = report.write_report(ev, cfg.report_dir)
     if tracker is not None:
         log_report(tracker, ev, paths, parent_run_id)
@@ -221,6 +223,7 @@ def run_job(cfg: JobConfig, state_path: Path, force: bool = False,
         trained = train_stage(cfg, data, tracker, pid)
         t2 = time.perf_counter()
         ev = evaluate_stage(cfg, trained, data, tracker)
+        history.append(cfg.models_dir, history.record(ev, ev_manifest(cfg)))
         t3 = time.perf_counter()
         paths = report_stage(cfg, ev, trained, tracker, pid) if with_report else {}
         t4 = time.perf_counter()

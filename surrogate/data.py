@@ -197,13 +197,23 @@ class Dataset:
     n_rows: int
     n_failed: int
     wall_s: pd.Series | None = None
+    space_filling: pd.Series | None = None
+    """True for the designs of space-filling (LHS) batches, False for those an adaptive
+    rule chose (the manifest's per-batch ``sampling``); None: all space-filling."""
 
     def subset(self, mask) -> "Dataset":
         mask = np.asarray(mask, bool)
+
+        def part(s):
+            return None if s is None else s[mask].reset_index(drop=True)
         return Dataset(self.X[mask].reset_index(drop=True), self.Y[mask].reset_index(drop=True),
                        self.sample_id[mask].reset_index(drop=True), self.space, self.path,
-                       int(mask.sum()), 0,
-                       None if self.wall_s is None else self.wall_s[mask].reset_index(drop=True))
+                       int(mask.sum()), 0, part(self.wall_s), part(self.space_filling))
+
+    def heldout_mask(self, test_fraction: float = 0.2, seed: int = 0) -> np.ndarray:
+        """The held-out designs (``split_mask``), drawn from the space-filling ones only:
+        adaptive designs are never test designs, so accuracy figures stay comparable."""
+        return split_mask(self.sample_id, test_fraction, seed, eligible=self.space_filling)
 
 
 MANIFEST_NAMES = ("_manifest.json", "manifest.json")
@@ -270,7 +280,22 @@ def load_dataset(path: str, require_settled: bool = False) -> Dataset:
     return Dataset(X=good[space.names].astype(float), Y=good[list(CTQS)].astype(float),
                    sample_id=good["sample_id"].astype(str), space=space, path=path,
                    n_rows=len(rows), n_failed=int((~ok).sum()),
-                   wall_s=good["wall_s"].astype(float) if "wall_s" in good else None)
+                   wall_s=good["wall_s"].astype(float) if "wall_s" in good else None,
+                   space_filling=space_filling_rows(good, manifest))
+
+
+def adaptive_batches(manifest: dict) -> set[int]:
+    """The batches of a manifest whose designs an adaptive rule chose."""
+    return {int(b["batch"]) for b in manifest.get("batches", [])
+            if (b.get("sampling") or {}).get("rule", "lhs") != "lhs"}
+
+
+def space_filling_rows(rows: pd.DataFrame, manifest: dict) -> pd.Series | None:
+    """Per row: from a space-filling batch (None when the data set has no adaptive one)."""
+    chosen = adaptive_batches(manifest)
+    if not chosen or "batch" not in rows:
+        return None
+    return ~rows["batch"].astype(int).isin(chosen).reset_index(drop=True)
 
 
 def hash_order(sample_ids, seed: int = 0) -> np.ndarray:
@@ -280,15 +305,19 @@ def hash_order(sample_ids, seed: int = 0) -> np.ndarray:
     return np.argsort(np.array(keys), kind="stable")
 
 
-def split_mask(sample_ids, test_fraction: float = 0.2, seed: int = 0) -> np.ndarray:
-    """Boolean mask of the held-out designs: the first ``round(f n)`` in hash order."""
+def split_mask(sample_ids, test_fraction: float = 0.2, seed: int = 0,
+               eligible=None) -> np.ndarray:
+    """Boolean mask of the held-out designs: the first ``round(f n)`` in hash order of
+    the ``eligible`` ones (default all; n counts the eligible designs)."""
     if not 0.0 < test_fraction < 1.0:
         raise ValueError(f"test_fraction must lie in (0, 1), got {test_fraction}")
     ids = list(sample_ids)
-    n_test = int(round(test_fraction * len(ids)))
+    ok = np.ones(len(ids), bool) if eligible is None else np.asarray(eligible, bool)
+    n_test = int(round(test_fraction * int(ok.sum())))
     if n_test < 1 or n_test >= len(ids):
-        raise ValueError(f"{len(ids)} designs are too few for a held-out fraction of "
-                         f"{test_fraction}")
+        raise ValueError(f"{int(ok.sum())} space-filling designs are too few for a held-out "
+                         f"fraction of {test_fraction}")
+    order = [i for i in hash_order(ids, seed) if ok[i]]
     mask = np.zeros(len(ids), bool)
-    mask[hash_order(ids, seed)[:n_test]] = True
+    mask[order[:n_test]] = True
     return mask

@@ -1,0 +1,126 @@
+"""Adaptive batches: the next designs go where the current surrogate is least sure.
+
+A large scrambled-Sobol candidate set of the design space is scored by the model's
+predictive variance, normalised per CTQ by the spread of that CTQ in the data set and
+averaged over the CTQs (an integrated-variance proxy: a design is worth as much as the
+share of the CTQs' spread the model cannot yet place). The batch is taken greedily:
+the best-scoring candidate, then the best among those at least ``r_min`` away (in the
+unit cube) from every existing and already chosen design, and so on. ``r_min`` is
+``RADIUS`` times the median nearest-neighbour distance of the existing designs, so the
+batch spreads over the uncertain regions instead of piling into one.
+
+The dataset layer knows no surrogate: the caller passes ``uncertainty(X) -> (n, k)``
+(the model's standard deviations per CTQ) and a description of the model for the
+record. Everything a batch was chosen by (rule, model, version, seed, candidates,
+radius) goes into its ``BatchPlan.rule`` and from there into the manifest; the plan is
+written before labelling starts, so a killed batch resumes with exactly these designs.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+from scipy.stats import qmc
+
+from .sample import BatchPlan, batch_seed, min_distance_to, space_filling
+from .space import DesignSpace, sample_id
+
+RULE = "adaptive-variance-maxmin"
+CANDIDATES = 20000
+"""Default size of the candidate set (``--candidates``)."""
+RADIUS = 0.5
+"""Minimum distance of a chosen design to every other design, as a fraction of the
+existing designs' median nearest-neighbour distance in the unit cube."""
+CANDIDATE_DRAW = 1
+"""The ``draw`` index of the candidate seed (draw 0 is the LHS draw of the same batch)."""
+
+
+def candidates(space: DesignSpace, n: int, seed: int) -> np.ndarray:
+    """``n`` scrambled-Sobol points of the unit cube (the first ``n`` of 2^ceil(log2 n))."""
+    m = max(1, math.ceil(math.log2(max(n, 2))))
+    return qmc.Sobol(space.d, scramble=True, rng=seed).random_base2(m)[:n]
+
+
+def median_spacing(u: np.ndarray) -> float:
+    """Median distance of each design to its nearest neighbour (unit cube)."""
+    if len(u) < 2:
+        return 0.0
+    d, _ = cKDTree(u).query(u, k=2)
+    return float(np.median(d[:, 1]))
+
+
+def acquisition(sd: np.ndarray, spread: np.ndarray) -> np.ndarray:
+    """Score of each candidate: mean over CTQs of (model sd / CTQ spread)^2."""
+    spread = np.where(np.asarray(spread, float) > 0, spread, 1.0)
+    return np.nanmean((np.asarray(sd, float) / spread) ** 2, axis=1)
+
+
+def pick_spread(score: np.ndarray, u: np.ndarray, existing: np.ndarray | None, n: int,
+                r_min: float) -> list[int]:
+    """Greedy max-score picks, each at least ``r_min`` from the existing designs and the
+    earlier picks; when the rule leaves fewer than ``n``, the radius halves."""
+    order = np.argsort(-score, kind="stable")
+    while True:
+        chosen: list[int] = []
+        far = np.ones(len(u), bool)
+        if existing is not None and len(existing) and r_min > 0:
+            far &= cKDTree(existing).query(u, k=1)[0] >= r_min
+        for i in order:
+            if not far[i]:
+                continue
+            chosen.append(int(i))
+            if len(chosen) == n:
+                return chosen
+            if r_min > 0:
+                far &= np.linalg.norm(u - u[i], axis=1) >= r_min
+            far[i] = False
+        if r_min == 0.0:
+            return chosen
+        r_min = r_min / 2 if r_min > 1e-6 else 0.0
+
+
+def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
+                        existing_values: np.ndarray, existing_ids: set[str],
+                        labels: np.ndarray, uncertainty: Callable[[pd.DataFrame], np.ndarray],
+                        model: dict, n_candidates: int = CANDIDATES,
+                        radius: float = RADIUS) -> BatchPlan:
+    """Plan batch ``batch`` of ``n`` designs by the adaptive rule.
+
+    ``labels`` (m, k) are the data set's ok CTQ values (their spread normalises the
+    variances); ``uncertainty(X)`` returns the model's sd per CTQ (n, k) for the design
+    frame ``X``; ``model`` describes it for the record (``ref``, ``name``, ``version``,
+    ``run_id``)."""
+    if existing_values is None or len(existing_values) < 2:
+        raise ValueError("an adaptive batch needs an existing data set (space-filling "
+                         "batches first)")
+    if not 1 <= n_candidates <= 2**22:
+        raise ValueError(f"--candidates = {n_candidates} is out of range [1, {2**22}]")
+    s = batch_seed(seed, batch, CANDIDATE_DRAW)
+    u = candidates(space, max(n_candidates, n), s)
+    x = space.from_unit(u)
+    ids = [sample_id(dict(zip(space.names, row)), space.names) for row in x]
+    fresh = np.array([i not in existing_ids for i in ids])
+    prior = space.to_unit(existing_values)
+    sd = np.asarray(uncertainty(pd.DataFrame(x, columns=list(space.names))), float)
+    spread = np.nanstd(np.asarray(labels, float), axis=0)
+    score = np.where(fresh, acquisition(sd, spread), -np.inf)
+    r_min = radius * median_spacing(prior)
+    pick = pick_spread(score, u, prior, n, r_min)
+    if len(pick) < n:
+        raise RuntimeError(f"batch {batch}: only {len(pick)} new candidates for {n} designs")
+    figures = space_filling(u[pick])
+    whole = space_filling(np.vstack([prior, u[pick]]))
+    figures.update(min_distance_to_existing=min_distance_to(u[pick], prior),
+                   dataset_discrepancy_cd=whole["discrepancy_cd"],
+                   dataset_min_distance=whole["min_distance"])
+    rule = {"rule": RULE, "model": dict(model), "candidate_seed": s,
+            "candidates": int(len(u)), "radius": radius, "min_distance": r_min,
+            "score_candidates_mean": float(np.mean(score[np.isfinite(score)])),
+            "score_chosen_mean": float(np.mean(score[pick])),
+            "score_chosen_min": float(np.min(score[pick]))}
+    return BatchPlan(batch, s, CANDIDATE_DRAW, space.hash, list(space.names),
+                     [ids[i] for i in pick], [[float(v) for v in x[i]] for i in pick],
+                     figures, rule)
