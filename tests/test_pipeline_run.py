@@ -105,6 +105,7 @@ def test_paths_are_relative_to_the_pipeline_file(tmp_path):
     example = load_pipeline(ROOT / "pipelines" / "example_pipeline.toml")
     assert example.generate.dir == ROOT / "data_store" / "nightly"
     assert example.planned == ["train", "evaluate", "report"], "the example runs every stage"
+    assert (example.generate.sampling, example.generate.space_filling) == ("adaptive", 64)
     assert example.stages.models_dir == ROOT / "data_store" / "nightly" / "models"
     assert example.stages.report_dir == ROOT / "data_store" / "nightly" / "report"
 
