@@ -37,6 +37,7 @@ def cores() -> int:
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
 
+
 def pin_worker_threads() -> None:
     """One numba/BLAS thread per worker process (inherited by the workers we start)."""
     os.environ.update(WORKER_ENV)
@@ -46,12 +47,14 @@ def pin_worker_threads() -> None:
     except Exception:  # noqa: BLE001 - older dask without the key: env vars suffice
         pass
 
+
 def quiet_distributed(level: int = logging.WARNING) -> None:
     """Keep distributed's INFO chatter (scheduler, nanny, worker start/stop) out of our
     log; its warnings and errors still show."""
     for name in list(logging.root.manager.loggerDict):
         if name.split(".")[0] in ("distributed", "tornado", "bokeh"):
             logging.getLogger(name).setLevel(level)
+
 
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int | None = None):
@@ -134,6 +137,7 @@ def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
                 _enforce_timeout(client, futures, pending, started, timeout, record)
     finally:
         client.cancel(list(futures))
+
 
 def _enforce_timeout(client, futures, pending, started, timeout, record) -> None:
     """One look at the workers (``run_on_dask``): time out the design a worker has run

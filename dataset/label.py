@@ -15,6 +15,7 @@ FAULT_HANG_ENV = "HST_FAULT_HANG_ABOVE_RPM"
 pump speed exceeds its value hangs (sleeps) instead of running, as a stuck simulation
 would."""
 
+
 def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> dict:
     """CTQs of one design: ``base`` Params values with ``changes`` applied.
 
@@ -43,6 +44,7 @@ def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> 
     rec["worker"] = worker_address()
     return rec
 
+
 def worker_address() -> str | None:
     """Address of the Dask worker running this call (None outside a worker)."""
     try:
@@ -50,6 +52,7 @@ def worker_address() -> str | None:
         return get_worker().address
     except (ImportError, ValueError):
         return None
+
 
 def failed_record(message: str, wall_s: float = 0.0) -> dict:
     return {"status": "failed", "error": message or "unknown error",

@@ -13,6 +13,7 @@ def package_version() -> str:
     except metadata.PackageNotFoundError:
         return "unknown"
 
+
 def git_commit() -> dict:
     """Commit of the source tree and whether it has local changes (None outside git)."""
     here = Path(__file__).resolve().parent
@@ -25,6 +26,7 @@ def git_commit() -> dict:
     except (OSError, subprocess.SubprocessError):
         return {"git_commit": None, "git_dirty": None}
     return {"git_commit": sha, "git_dirty": dirty}
+
 
 def provenance() -> dict:
     return {"package_version": package_version(), **git_commit()}

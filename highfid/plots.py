@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .specs import PSI
+
 NEUTRAL_LIMIT_PSI = 30.0
 """Neutral pressure limit [psi] (paper section 1)."""
 
@@ -54,7 +56,7 @@ def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
     fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     t = sig.index.values
     _side_pressures(ax[0], t, sig)
-    dp_psi = (sig["p1_bar"] - sig["p2_bar"]).abs() * 1e5 / 6894.757293168
+    dp_psi = (sig["p1_bar"] - sig["p2_bar"]).abs() * 1e5 / PSI
     ax[1].plot(t, dp_psi, lw=0.6, color="tab:gray", label="|p1 - p2|")
     ax[1].axhline(NEUTRAL_LIMIT_PSI, color="tab:red", ls="--", label="30 psi limit")
     ax[1].axvspan(window[0], window[1], color="tab:green", alpha=0.15, label="CTQ window")

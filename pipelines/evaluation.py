@@ -63,6 +63,7 @@ class Data:
         w = self.ds.wall_s
         return None if w is None or not len(w) else float(w.mean())
 
+
 def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
               require_settled: bool = False) -> Data:
     ds = load_dataset(str(dataset_dir), require_settled=require_settled)
@@ -70,9 +71,11 @@ def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
     return Data(ds, read_manifest(str(dataset_dir)), mask,
                 tracking.digest_of(tracking.dataset_frame(ds)))
 
+
 def base_params(manifest: dict) -> dict:
     """The data set's base design (pinned in its manifest; the nominal one otherwise)."""
     return dict(manifest.get("base_params") or highfid.Params.nominal().to_dict())
+
 
 @dataclass
 class Trained:
@@ -82,6 +85,7 @@ class Trained:
     dir: str
     run_id: str | None = None
     model_uri: str | None = None
+
 
 def rom_fit_report(model) -> dict | None:
     """The fitted coefficients of a reduced model (itself, or the prior of a hybrid):
@@ -109,6 +113,7 @@ class Evaluation:
     batches: list[dict] = field(default_factory=list)   # the data set's batch records
     history: list[dict] = field(default_factory=list)   # pipelines.history lines
 
+
 def table4_designs(space_names, manifest: dict) -> tuple[list, pd.DataFrame]:
     """(test cases, designs): the data set's base design at each table-4 pump speed and
     load pressure, in the model's design parameters."""
@@ -120,6 +125,7 @@ def table4_designs(space_names, manifest: dict) -> tuple[list, pd.DataFrame]:
         d["pump_speed_rpm"], d["load_pressure_psi"] = tc.pump_speed_rpm, tc.load_pressure_psi
         rows.append(d)
     return tests, pd.DataFrame(rows, columns=list(space_names))
+
 
 def table4_rows(label: str, tests, fn, rn, outside=None) -> list[dict]:
     """Rows of the test-data table; ``outside[i]`` lists the design parameters of case
@@ -136,6 +142,7 @@ def table4_rows(label: str, tests, fn, rn, outside=None) -> list[dict]:
                      "outside": ", ".join(outside[i]) if outside is not None else ""})
     return rows
 
+
 def surrogate_table4(name: str, model, manifest: dict) -> list[dict]:
     """A model's neutral pressures at the table-4 designs (extrapolating where a pump
     speed lies outside the trained space, flagged)."""
@@ -147,17 +154,20 @@ def surrogate_table4(name: str, model, manifest: dict) -> list[dict]:
     return table4_rows(name, tests, P["neutral_pressure_fn_psi"], P["neutral_pressure_rn_psi"],
                        outside)
 
+
 def timing_of(model, space, n: int = 1024, seed: int = 0, repeats: int = 3) -> dict:
     """Prediction time (``surrogate.metrics.predict_time``): per design in a batch of
     ``n`` designs spread over the space, and the latency of one design."""
     per_design, one = predict_time(model, uniform_designs(space, n, seed), repeats)
     return {"predict_us_per_design": per_design * 1e6, "predict_ms_one_design": one * 1e3}
 
+
 def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
     """``n`` random designs inside a model's space (``surrogate.data.InputSpace``),
     uniform on each dimension's scale."""
     u = np.random.default_rng(seed).random((n, len(space.dims)))
     return pd.DataFrame(space.from_unit(u), columns=space.names)
+
 
 def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
     """Held-out error of the model refitted (same hyper-parameters) on nested subsets of
@@ -179,6 +189,7 @@ def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
     t["n_train"] = len(train.X)
     rows.append(t)
     return pd.concat(rows, ignore_index=True)[["model", "n_train", "ctq", "r2", "rmse"]]
+
 
 def evaluate_models(trained: dict[str, Trained], data: Data,
                     fractions=()) -> Evaluation:

@@ -23,6 +23,7 @@ FAST_HYPER: dict[str, dict] = {
 }
 """Hyper-parameters of the main job (``hst run``): sized for a small data set on two cores."""
 
+
 @dataclass
 class JobConfig:
     """What the stages do and where they write."""
@@ -70,6 +71,7 @@ _STAGE_KEYS = {
     "evaluate": {"learning_curve"},
     "report": {"dir", "spot_check", "spot_seed"},
 }
+
 
 def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) -> JobConfig:
     """A ``JobConfig`` from a pipeline file's ``[train]``, ``[evaluate]`` and ``[report]``

@@ -41,8 +41,10 @@ def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None
                             "evaluated_failed": did["failed"], "wall_s": did["wall_s"]})
         mlflow.log_dict(manifest, tracking.MANIFEST_ARTIFACT)
 
+
 def _model_tags(name: str) -> dict:
     return {tracking.TAG_MODEL: name}
+
 
 def _log_training_inputs(name: str, cfg_or_split, data: Data) -> None:
     """Parameters and data sets of the active model run."""
@@ -63,6 +65,7 @@ def _log_training_inputs(name: str, cfg_or_split, data: Data) -> None:
     tracking.log_dataset(data.test, None, "heldout",
                          name=f"{os.path.basename(os.path.normpath(data.ds.path))}-heldout")
 
+
 def rom_coefficient_metrics(report: dict | None) -> dict[str, float]:
     """MLflow metrics of a reduced model's fit: rom.<k>, rom.<k>.ci95_lo / _hi, at_bound."""
     out = {}
@@ -73,6 +76,7 @@ def rom_coefficient_metrics(report: dict | None) -> dict[str, float]:
             out[f"rom.{k}.ci95_lo"], out[f"rom.{k}.ci95_hi"] = float(lo), float(hi)
             out[f"rom.{k}.at_bound"] = float(k in rep.get("at_bound", []))
     return {k: v for k, v in out.items() if np.isfinite(v)}
+
 
 def log_trained(t: Trained, data: Data) -> None:
     """Hyper-parameters, fit time, the reduced model's coefficients and the pyfunc model
@@ -121,12 +125,14 @@ def model_metrics(ev: Evaluation, name: str) -> dict[str, float]:
 NOT_REGISTRABLE = ("its data set has no generator manifest (format hst-dataset: space "
                    "hash, seed, base design, solver settings, commit)")
 
+
 def registrable(manifest: dict) -> bool:
     """Only models of generated data sets enter the registry: its users (the report,
     ``hst optimize``'s full-model check) need the base design and solver settings the
     manifest pins, and the champion must be traceable to its data."""
     return manifest.get("format") == "hst-dataset" and "base_params" in manifest \
         and "space_hash" in manifest
+
 
 def _registered_version(client, run_id: str) -> str | None:
     """The registry version ``run_id``'s model was registered as (its tag), if that
@@ -139,6 +145,7 @@ def _registered_version(client, run_id: str) -> str | None:
     except Exception:  # noqa: BLE001 - deleted by hand: register again
         return None
     return v
+
 
 def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
                    plots_dir: Path | None = None) -> None:
@@ -239,6 +246,7 @@ class NotLogged(RuntimeError):
         self.names = list(names)
         self.why = why
 
+
 def track_training(args, ds, test_mask, fitted: dict) -> dict:
     """Log what ``hst train`` fitted: one MLflow run per model (``fitted``: name ->
     (fit seconds, model)), its parameters, the data set and the pyfunc model; the runs
@@ -269,6 +277,7 @@ def track_training(args, ds, test_mask, fitted: dict) -> dict:
         write_tracking_file(args.out, runs)
     print(f"MLflow: {len(fitted)} run(s) in {tracker.uri} ({tracking.ui_command(tracker.uri)})")
     return runs
+
 
 def track_evaluation(args, names: list[str]) -> Evaluation:
     """Log what ``hst evaluate`` scored into each model's run (the one ``hst train``
@@ -306,6 +315,7 @@ def track_evaluation(args, names: list[str]) -> Evaluation:
     for name, info in ev.models.items():
         print(f"MLflow: {name}: run {info['run_id']}; {info.get('decision', '')}")
     return ev
+
 
 def argparse_like(split: dict):
     """The split settings of ``split.json`` with the attribute names of ``hst train``."""

@@ -43,6 +43,7 @@ class SpotCheck:
     def ok(self) -> pd.DataFrame:
         return self.results[self.results.status == "ok"].reset_index(drop=True)
 
+
 def spot_designs(dataset_dir, manifest: dict, k: int, seed: int | None = None):
     """(plan, space): ``k`` new Latin-hypercube designs inside the data set's space that
     repeat none of its designs (``dataset.sample.plan_batch`` against the store)."""
@@ -52,6 +53,7 @@ def spot_designs(dataset_dir, manifest: dict, k: int, seed: int | None = None):
     batch = 1_000_000 + len(ids)     # never one of the data set's own batch indices
     plan = plan_batch(space, int(seed) + 7919, batch, k, values, ids)
     return plan, space
+
 
 def run_full_model(jobs: list[tuple], workers: int | None = 2, scheduler: str | None = None,
                    client=None) -> list:
@@ -68,6 +70,7 @@ def run_full_model(jobs: list[tuple], workers: int | None = 2, scheduler: str | 
         futs = [c.submit(fn, *args, pure=False) for fn, *args in jobs]
         return c.gather(futs)
 
+
 def full_table4(manifest: dict, case_index: int):
     """The full model's (F-to-N, R-to-N) neutral pressures at table-4 case ``case_index``
     on the data set's base design (``highfid.calibration.table``)."""
@@ -78,6 +81,7 @@ def full_table4(manifest: dict, case_index: int):
         return {"ok": True, "fn": row["model_f_to_n_psi"], "rn": row["model_r_to_n_psi"]}
     except Exception as exc:  # noqa: BLE001 - reported in the table, not fatal
         return {"ok": False, "error": f"{type(exc).__name__}: {exc}"[:300]}
+
 
 def spot_check(dataset_dir, manifest: dict, models: dict, k: int, seed: int | None = None,
                workers: int | None = 2, scheduler: str | None = None,
@@ -137,9 +141,11 @@ _TABLE4_DONE: dict[str, dict] = {}
 simulator is deterministic and its code fixed once imported): a process that reports
 twice on one base design simulates it once."""
 
+
 def _table4_key(manifest: dict, case_index: int) -> str:
     return json.dumps([base_params(manifest), manifest.get("solver_settings"), case_index],
                       sort_keys=True, default=str)
+
 
 def _full_table4_frame(tests, results) -> pd.DataFrame:
     rows = []

@@ -111,6 +111,7 @@ def evaluate_stage(cfg: JobConfig, trained: dict[str, Trained], data: Data,
         log_evaluation(tracker, ev, data, register=True, plots_dir=cfg.report_dir / "plots")
     return ev
 
+
 def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tracker=None,
                  parent_run_id: str | None = None) -> dict:
     """Spot check, full model on table 4, the report; attached to the model runs."""
@@ -123,6 +124,7 @@ def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tr
     if tracker is not None:
         log_report(tracker, ev, paths, parent_run_id)
     return paths
+
 
 def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
                   spot_seed: int | None = None, workers: int | None = 2,
@@ -195,6 +197,7 @@ def up_to_date(state: dict, data: Data, cfg: JobConfig, tracker,
     except Exception:  # noqa: BLE001 - a run deleted from the store
         return False
 
+
 def run_job(cfg: JobConfig, state_path: Path, force: bool = False,
             run_name: str = "hst run", generate: bool = True, with_report: bool = True) -> dict:
     """generate -> train -> evaluate -> report, under one parent MLflow run."""
@@ -240,6 +243,7 @@ def run_job(cfg: JobConfig, state_path: Path, force: bool = False,
     Path(state_path).write_text(json.dumps(state, indent=1))
     return {**state, "skipped": False, "tracker": tracker, "generate": gen, "evaluation": ev,
             "wall_s": time.perf_counter() - t0}
+
 
 def run_planned(cfg: JobConfig, planned: list[str], workers=None, scheduler=None) -> dict:
     """The stages after generation that a pipeline file asks for: train and evaluate (a

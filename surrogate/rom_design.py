@@ -35,12 +35,14 @@ def design_params(names, X: np.ndarray, derived=(), base: dict | None = None) ->
     p["motor_breakaway_torque"] = np.maximum(p["motor_breakaway_torque"], p["motor_coulomb_torque"])
     return p
 
+
 @njit(cache=True)
 def _bulk_array(p_abs, b_liquid, eps0, p_floor):
     out = np.empty(p_abs.size)
     for i in range(p_abs.size):
         out[i] = fluid_bulk_modulus(p_abs[i], b_liquid[i], eps0[i], p_floor)[0]
     return out
+
 
 def bulk_modulus(p_abs, b_liquid, eps0):
     """Effective bulk modulus [Pa] of oil with free air: ``highfid.fluid.bulk_modulus``
@@ -50,6 +52,7 @@ def bulk_modulus(p_abs, b_liquid, eps0):
     shape = p_abs.shape
     return _bulk_array(np.ascontiguousarray(p_abs).ravel(), np.ascontiguousarray(b_liquid).ravel(),
                        np.ascontiguousarray(eps0).ravel(), SMOOTHING.vacuum_floor_pa).reshape(shape)
+
 
 def derived_quantities(p: dict) -> dict:
     """Geometry, conductances and loss coefficients the three models share (SI)."""
@@ -77,10 +80,12 @@ def derived_quantities(p: dict) -> dict:
     q["half_port"] = 0.5 * p["cylinder_port_width"]
     return q
 
+
 def lag_k(p, q, volume, omega, p_mean):
     """k = B Cd sqrt(2/rho) / (V omega) of a port transition (``ripple``)."""
     b = bulk_modulus(p_mean, p["bulk_modulus"], p["air_fraction"])
     return b * q["cq"] / (volume * np.maximum(np.abs(omega), 1e-6))
+
 
 def swivel_moment(p, q, dp, tan_a):
     """Mean swivel moment [N m] of the pressure transitions, toward the neutral angle.
@@ -100,10 +105,6 @@ def swivel_moment(p, q, dp, tan_a):
     lag_d = R.transition_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
     return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
 
-def motor_friction(p, omega):
-    """Steady motor friction torque [N m] at speed omega >= 0 (Stribeck curve, eq 32)."""
-    return p["motor_coulomb_torque"] + (p["motor_breakaway_torque"] - p["motor_coulomb_torque"]) \
-        * np.exp(-(omega / p["motor_stribeck_speed"]) ** 2) + p["motor_viscous_friction"] * omega
 
 def design_rows(cols, fields, shape) -> np.ndarray:
     return np.ascontiguousarray(np.column_stack([np.broadcast_to(cols[k], shape)

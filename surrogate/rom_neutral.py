@@ -15,6 +15,7 @@ from .rom_design import Z, design_rows, swivel_moment
 _NEUTRAL_FIELDS = ("arm", "k_net", "K", "x_null", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
                    "x_max", "flow_per_tan", "g_leak", "d_m", "T_c", "T_s", "w_s", "b_tot")
 
+
 @njit(cache=True)
 def _residual_flow(dp, arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan,
                    g_leak, k_null, k_swivel):
@@ -23,6 +24,7 @@ def _residual_flow(dp, arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_
     moment = k_swivel * m_sw * dp + m_e * (pg_charge + 0.5 * dp)
     x = min(max((K * k_null * x_null - moment / arm) / k_net, 0.0), x_max)
     return x, flow_per_tan * math.tan(x / arm) - g_leak * (pg_charge + dp)
+
 
 @njit(cache=True)
 def _neutral_kernel(P, direction, k_null, k_swivel, out_dp, out_x, out_w):
@@ -69,6 +71,7 @@ def _neutral_kernel(P, direction, k_null, k_swivel, out_dp, out_x, out_w):
         out_x[j] = x
         out_w[j] = max(g, 0.0) / d_m
 
+
 def neutral_inputs(p, q) -> np.ndarray:
     arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
     k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
@@ -84,6 +87,7 @@ def neutral_inputs(p, q) -> np.ndarray:
         d_m=q["d_m"], T_c=p["motor_coulomb_torque"], T_s=p["motor_breakaway_torque"],
         w_s=p["motor_stribeck_speed"], b_tot=p["motor_viscous_friction"] + q["c_slip"])
     return design_rows(cols, _NEUTRAL_FIELDS, r.shape)
+
 
 def neutral_balance(p, q, direction: int, coef: dict) -> dict:
     """Steady state at neutral after a run in ``direction`` (+1 forward, -1 reverse):

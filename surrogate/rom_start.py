@@ -23,6 +23,7 @@ _START_FIELDS = ("tan_scale", "x_max", "arm", "K", "x_null", "c_servo", "A_s",
                  "p_ipor", "g_ipor", "m_sw_per_dp", "m_inertia_per_x",
                  "q_cp", "p_cr", "g_cr", "cq_af", "p_shift", "shift_band")
 
+
 @njit(cache=True)
 def _servo_speed(drive, c_servo, a):
     """Quasi-steady servo speed [m/s]: drive = c v + a v^2 (damping and the two metering
@@ -30,6 +31,7 @@ def _servo_speed(drive, c_servo, a):
     if drive <= 0.0:
         return 0.0
     return 2.0 * drive / (c_servo + math.sqrt(c_servo * c_servo + 4.0 * a * drive))
+
 
 @njit(cache=True)
 def _charge_balance(pc, q_cp, p_case, p_cr, g_cr, A_s, c_servo, a, f_res, p_low_free, c_low):
@@ -49,6 +51,7 @@ def _charge_balance(pc, q_cp, p_case, p_cr, g_cr, A_s, c_servo, a, f_res, p_low_
         f -= c_low * (pc - p_low_free)
         df -= c_low
     return f, df
+
 
 @njit(cache=True)
 def _charge_pressure(pc0, q_cp, p_case, p_cr, g_cr, A_s, c_servo, a, f_res, p_low_free,
@@ -76,6 +79,7 @@ def _charge_pressure(pc0, q_cp, p_case, p_cr, g_cr, A_s, c_servo, a, f_res, p_lo
             return new
         pc = new
     return pc
+
 
 @njit(cache=True)
 def _start_kernel(P, k_servo, k_cap, k_swivel, t_end, t0, t1, out):
@@ -172,6 +176,7 @@ START_MAX_STEP_S = 1e-3
 hydraulic mode); the side pressures and the relief are implicit, the charge node
 algebraic, so nothing faster needs resolving."""
 
+
 def start_inputs(p, q) -> np.ndarray:
     """The per-design rows of ``_start_kernel`` (``_START_FIELDS`` order)."""
     r_p, a_p = p["pump_pitch_radius"], q["a_p"]
@@ -199,6 +204,7 @@ def start_inputs(p, q) -> np.ndarray:
         cq_af=q["cq"] * p["flushing_area"], p_shift=p["shuttle_shift_pressure"],
         shift_band=p["shuttle_band"])
     return design_rows(cols, _START_FIELDS, r_p.shape)
+
 
 def starting_torque(p, q, coef) -> np.ndarray:
     P = start_inputs(p, q)

@@ -19,6 +19,7 @@ from pipelines.cli import main
 
 from helpers import N_DESIGNS, run_hst
 
+
 def test_the_job_prints_the_report_the_ui_and_the_main_table(job):
     out = job["stdout"]
     html = job["report"] / "report.html"
