@@ -162,6 +162,9 @@ def cmd_generate(args) -> int:
     check_scheduler(args.scheduler)
     if Path(args.dir).exists() and not Path(args.dir).is_dir():
         raise ValueError(f"--dir = {args.dir}: a file is there, not a data-set directory")
+    if args.adaptive and args.space:
+        raise ValueError("--adaptive adds to an existing data set, which keeps its space; "
+                         "leave out --space")
     space = DesignSpace.load(args.space) if args.space else None
     planner = adaptive_planner_of(args) if args.adaptive else None
     setup_logging(args.quiet)
@@ -196,9 +199,6 @@ def adaptive_planner_of(args):
         raise ValueError(f"--adaptive: data set {args.dir} has no designs yet; an adaptive "
                          "batch goes where a model trained on it is unsure: generate "
                          "space-filling batches and train a model first")
-    if args.space:
-        raise ValueError("--adaptive adds to an existing data set, which keeps its space; "
-                         "leave out --space")
     return adaptive_planner(args.dir, args.adaptive, args.tracking_uri,
                             args.candidates or CANDIDATES, space_filling=0, manifest=manifest)
 

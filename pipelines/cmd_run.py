@@ -64,31 +64,19 @@ def _log_to_stderr():
 
 
 def run(args) -> int:
-    from surrogate.registry import MODEL_NAMES
-
     from . import stages, tracking
-    from .job import FAST_HYPER, STATE_FILE, JobConfig
+    from .job import STATE_FILE, JobConfig, merged_hyper, model_list
     from .report import markdown_table
 
     t0 = time.perf_counter()
     if not 8 <= args.n <= 100_000:
         raise ValueError(f"--n = {args.n} is out of range: an integer in [8, 100000]")
-    models = list(MODEL_NAMES) if args.models == "all" else args.models.split(",")
-    bad = [m for m in models if m not in MODEL_NAMES]
-    if bad:
-        raise ValueError(f"--models: {bad} are not models; choose from {', '.join(MODEL_NAMES)}")
-    hyper = json.loads(json.dumps(FAST_HYPER))
-    if args.hyper:
-        try:
-            extra = json.loads(args.hyper)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--hyper {args.hyper!r} is not valid JSON ({exc})") from None
-        if not isinstance(extra, dict) or any(k not in MODEL_NAMES or not isinstance(v, dict)
-                                              for k, v in extra.items()):
-            raise ValueError(f"--hyper {args.hyper!r} must map model names "
-                             f"({', '.join(MODEL_NAMES)}) to tables of hyper-parameters")
-        for k, v in extra.items():
-            hyper[k] = {**hyper.get(k, {}), **v}
+    models = model_list(args.models)
+    try:
+        extra = json.loads(args.hyper) if args.hyper else {}
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--hyper {args.hyper!r} is not valid JSON ({exc})") from None
+    hyper = merged_hyper(extra, "--hyper")
     root = Path(args.root)
     cfg = JobConfig(dataset_dir=root / "dataset", models_dir=root / "models",
                     report_dir=root / "report", n_designs=args.n, seed=args.seed,

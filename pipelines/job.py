@@ -73,6 +73,31 @@ _STAGE_KEYS = {
 }
 
 
+def merged_hyper(extra, where: str, replace: bool = False) -> dict:
+    """``FAST_HYPER`` with ``extra`` (model name -> table of hyper-parameters) on top:
+    each model's table merged key by key, or ``replace``d whole (a pipeline file's
+    ``[train.hyper]``); anything else is a ValueError naming ``where``."""
+    if not isinstance(extra, dict):
+        raise ValueError(f"{where} = {extra!r} must map model names ({', '.join(MODEL_NAMES)}) "
+                         "to tables of hyper-parameters")
+    hyper = json.loads(json.dumps(FAST_HYPER))
+    for k, v in extra.items():
+        if k not in MODEL_NAMES or not isinstance(v, dict):
+            raise ValueError(f"{where} {k} = {v!r}: a table per model "
+                             f"({', '.join(MODEL_NAMES)})")
+        hyper[k] = dict(v) if replace else {**hyper.get(k, {}), **v}
+    return hyper
+
+
+def model_list(text: str) -> list[str]:
+    """``all`` or a comma-separated list of model names, checked."""
+    models = list(MODEL_NAMES) if text == "all" else text.split(",")
+    bad = [m for m in models if m not in MODEL_NAMES]
+    if bad:
+        raise ValueError(f"--models: {bad} are not models; choose from {', '.join(MODEL_NAMES)}")
+    return models
+
+
 def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) -> JobConfig:
     """A ``JobConfig`` from a pipeline file's ``[train]``, ``[evaluate]`` and ``[report]``
     tables (relative paths against ``base``); errors name the file, key and value."""
@@ -101,12 +126,7 @@ def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) 
     if bad or not models:
         raise ValueError(f"{where}: [train] models = {models!r}: choose from "
                          f"{', '.join(MODEL_NAMES)}")
-    hyper = json.loads(json.dumps(FAST_HYPER))
-    for k, v in (tr.get("hyper") or {}).items():
-        if k not in MODEL_NAMES or not isinstance(v, dict):
-            raise ValueError(f"{where}: [train.hyper] {k} = {v!r}: a table per model "
-                             f"({', '.join(MODEL_NAMES)})")
-        hyper[k] = v
+    hyper = merged_hyper(tr.get("hyper") or {}, f"{where}: [train.hyper]", replace=True)
 
     def num(t, key, default, lo, hi, kind=float):
         v = t.get(key, default)

@@ -270,6 +270,23 @@ CLI_CASES = [
      None),
     ("sensitivity", ["sensitivity", "--model", "{models}/rom", "--n", "64", "--plot",
                      "{readonly}/s.png"], ["s.png"], None),
+    # --- hst run (checked before any work)
+    ("run", ["run", "--root", "{base}/job", "--hyper", "[1, 2]"], ["--hyper", "model names"],
+     None),
+    ("run", ["run", "--root", "{base}/job", "--hyper", '{{"svm": {{}}}}'], ["--hyper svm"], None),
+    ("run", ["run", "--root", "{base}/job", "--hyper", "{{gp"], ["--hyper", "not valid JSON"],
+     None),
+    ("run", ["run", "--root", "{base}/job", "--models", "rom,svm"], ["svm"], None),
+    # --- hst params, serve, dataset generate --adaptive
+    ("params write", ["params", "write", "{base}/d.txt"], ["d.txt", ".toml"], None),
+    ("params show", ["params", "show", "--design", "{missing}.toml"], ["cannot read it"],
+     None),
+    ("serve", ["serve", "--port", "0"], ["--port = 0"], None),
+    ("dataset generate", ["dataset", "generate", "--dir", "{sds}", "--n", "40", "--adaptive",
+                          "{models}/rom"], ["gives no uncertainty"], None),
+    ("dataset generate", ["dataset", "generate", "--dir", "{sds}", "--n", "40", "--adaptive",
+                          "{models}/gp", "--space", "{toml[other_space]}"],
+     ["leave out --space"], None),
     # --- hst pipeline
     ("pipeline run", ["pipeline", "run", "{missing}.toml"], ["does_not_exist.toml"], None),
     ("pipeline run", ["pipeline", "run", "{toml[not_toml]}"], ["not_toml.toml"], None),
