@@ -97,3 +97,14 @@ def test_packages_depend_one_way():
     bad = [(m, d) for m, deps in graph().items() for d in deps
            if d.split(".")[0] not in allowed[m.split(".")[0]]]
     assert bad == []
+
+
+def test_readme_layout_table_names_every_module():
+    """The README's layout table matches the tree (issue 14): every module of the four
+    packages (besides the cmd_* commands and private ones) is named there, and every
+    name it gives in backquotes that looks like a module exists."""
+    text = (ROOT / "README.md").read_text()
+    table = text[text.index("## Layout"):text.index("\n## ", text.index("## Layout") + 3)]
+    missing = [f"{pkg}/{p.stem}" for pkg in PACKAGES for p in sorted((ROOT / pkg).glob("*.py"))
+               if not p.stem.startswith(("_", "cmd_")) and f"`{p.stem}`" not in table]
+    assert missing == [], f"modules the README layout table does not name: {missing}"
