@@ -101,8 +101,7 @@ def test_packages_depend_one_way():
 
 def test_readme_layout_table_names_every_module():
     """The README's layout table matches the tree (issue 14): every module of the four
-    packages (besides the cmd_* commands and private ones) is named there, and every
-    name it gives in backquotes that looks like a module exists."""
+    packages (besides the cmd_* commands and private ones) is named there."""
     text = (ROOT / "README.md").read_text()
     table = text[text.index("## Layout"):text.index("\n## ", text.index("## Layout") + 3)]
     missing = [f"{pkg}/{p.stem}" for pkg in PACKAGES for p in sorted((ROOT / pkg).glob("*.py"))
