@@ -37,11 +37,7 @@ def register(sub) -> None:
                    "its seed")
     g.add_argument("--batch-size", type=int, default=None, metavar="B",
                    help="designs per batch file (default 16, or the data set's)")
-    g.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="worker processes of the local Dask cluster (default: one per "
-                   "core); ignored with --scheduler")
-    g.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="use the Dask cluster of this scheduler instead of a local one")
+    add_cluster(g)
     g.add_argument("--design-timeout", type=float, default=None, metavar="S",
                    help="wall-clock limit of one design [s]: a design that runs longer is "
                    "recorded failed (timeout), its worker process restarted, the batch goes "
@@ -73,10 +69,7 @@ def register(sub) -> None:
                       "one, drawn again from its batch seed, on the data set's pinned base "
                       "parameters and solver settings. Exit 0 when nothing needed repair.")
     add_dir(f)
-    f.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="worker processes of the local Dask cluster (default: one per core)")
-    f.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="use the Dask cluster of this scheduler instead of a local one")
+    add_cluster(f)
     add_progress(f)
     f.set_defaults(func=cmd_repair)
 
@@ -117,10 +110,7 @@ def register(sub) -> None:
                    help="seed of the choice of designs (default 0)")
     r.add_argument("--out", metavar="CSV", default=None,
                    help="also write the pairs (design, stored and re-run CTQs) here")
-    r.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="worker processes of the local Dask cluster (default: one per core)")
-    r.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="use the Dask cluster of this scheduler instead of a local one")
+    add_cluster(r)
     r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar (default: on when stderr is a terminal)")
     r.set_defaults(func=cmd_repeat)
@@ -129,6 +119,15 @@ def register(sub) -> None:
 def add_dir(p) -> None:
     p.add_argument("--dir", default=DEFAULT_DIR, metavar="DIR",
                    help=f"data-set directory (default {DEFAULT_DIR})")
+
+
+def add_cluster(p) -> None:
+    """``--workers`` (a local Dask cluster) and ``--scheduler`` (an existing one)."""
+    p.add_argument("--workers", type=int, default=None, metavar="W",
+                   help="worker processes of the local Dask cluster (default: one per "
+                   "core); ignored with --scheduler")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="use the Dask cluster of this scheduler instead of a local one")
 
 
 def add_progress(p) -> None:
