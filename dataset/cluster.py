@@ -12,7 +12,7 @@ import logging
 import os
 import time
 
-from .label import failed_record
+from .label import evaluate_design, failed_record, warm_up
 
 log = logging.getLogger("dataset.generate")
 
@@ -104,6 +104,10 @@ def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
     from distributed import wait
     from distributed.scheduler import KilledWorker
 
+    if timeout and evaluator is evaluate_design:
+        # compile (or load) the kernels on every worker first: a cold numba cache takes
+        # tens of seconds on a loaded machine, which is no design's fault
+        client.run(warm_up)
     futures = {}
     for i in todo:
         f = client.submit(evaluator, space.changes_for(plan.design(i)), base, settings,

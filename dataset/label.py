@@ -45,6 +45,24 @@ def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> 
     return rec
 
 
+WARM_UP_S = 2e-3
+"""Simulated time [s] of the warm-up run (enough to call every compiled kernel once)."""
+
+
+def warm_up() -> float:
+    """Load (or, with a cold cache, compile) the model's compiled kernels in this process:
+    a ``WARM_UP_S`` run of the start scenario. Run on every worker before the designs, so
+    that compilation never counts against a design's timeout. Returns its wall time [s]."""
+    import dataclasses
+
+    import highfid as hf
+    from highfid import scenarios
+    t0 = time.perf_counter()
+    prm = hf.Params.nominal()
+    hf.simulate(prm, dataclasses.replace(scenarios.start_from_rest(prm), t_end=WARM_UP_S))
+    return time.perf_counter() - t0
+
+
 def worker_address() -> str | None:
     """Address of the Dask worker running this call (None outside a worker)."""
     try:

@@ -298,3 +298,18 @@ def test_a_worker_killed_mid_batch_loses_and_doubles_no_design(tmp_path):
     assert_plausible_ctqs(df)
     recs = [json.loads(x) for x in journal_lines(d)] if journal_lines(d) else []
     assert recs == []                       # the batch was written, its journal removed
+
+
+@pytest.mark.slow
+def test_compiling_the_model_on_a_cold_cache_counts_against_no_design(tmp_path):
+    """With an empty numba cache every worker compiles the kernels (tens of seconds);
+    generation warms the workers up before the designs start, so a design timeout far
+    below the compile time times no design out."""
+    env = {**ENV, "HST_NUMBA_CACHE": str(tmp_path / "cold-cache")}
+    r = subprocess.run(hst("dataset", "generate", "--dir", str(tmp_path / "d"), "--n", "2",
+                           "--workers", "2", "--design-timeout", "15", "-q"),
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=WAIT_S)
+    assert r.returncode == 0, r.stdout + r.stderr
+    df, _ = assert_valid_dataset(tmp_path / "d", 2)
+    assert not df["error"].str.startswith("timeout").any(), df["error"].tolist()
+    assert (df["status"] == "ok").any()
