@@ -39,5 +39,5 @@ def run(args) -> int:
     print(f"report: {paths['html']}")
     print(f"        {paths['md']}")
     if tracker is not None:
-        print(f"MLflow: {tracking.ui_command(tracker.uri)}")
+        print(f"MLflow: {tracking.ui_command(tracker.uri, tracker.experiment_id)}")
     return 0

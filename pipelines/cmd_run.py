@@ -116,7 +116,7 @@ def run(args) -> int:
         print(f"champion: {', '.join(champ) if champ else 'unchanged (an earlier version)'}")
     print(f"report:    {os.path.abspath(did['report']['html'])}")
     print(f"           {os.path.abspath(md)}")
-    print(f"MLflow UI: {tracking.ui_command(tracker.uri)}")
+    print(f"MLflow UI: {tracking.ui_command(tracker.uri, tracker.experiment_id)}")
     print(f"done in {time.perf_counter() - t0:.0f} s")
     return 0
 

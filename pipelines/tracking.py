@@ -7,10 +7,16 @@ or ``file:`` URI is refused with that advice). A SQLite store anywhere keeps its
 artifacts in ``mlartifacts/`` beside the database file; a tracking server
 (``http://HOST:PORT``) decides itself where artifacts go.
 
-What: one run per model (``hst.stage = model``) with its hyper-parameters, the data set
-(``mlflow.data``, with its digest and the generator's ``_manifest.json``), the held-out
-and test-data metrics, timings, plots and the pyfunc model (``pipelines/pyfunc_model.py``,
-logged from code with the saved model directory as its artifact).
+What: one run per model (``hst.stage = model``, named ``<model> on <data set>``) with its
+hyper-parameters, the data set (``mlflow.data`` inputs, with its digest and the
+generator's ``_manifest.json``), the held-out and test-data metrics (headline:
+``R2_heldout.<ctq>``, ``Table4_max_error_pct``), timings, plots and the pyfunc model
+(``pipelines/pyfunc_model.py``, logged from code with the saved model directory as its
+artifact).
+
+How it looks: the experiment is tagged as model training (``mlflow.experimentKind``) and
+carries a saved runs-table view (``RUNS_VIEW``) of the model runs and headline metrics;
+``ui_page`` is its address (MLflow 3.18 opens an experiment as a GenAI app otherwise).
 
 Which: the registry and the champion rule, ``pipelines.model_registry``.
 
@@ -50,6 +56,21 @@ TAG_STAGE = "hst.stage"
 TAG_MODEL = "hst.model"
 TAG_HELDOUT = "hst.heldout_digest"
 TAG_INPUTS = "hst.inputs"
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+EXPERIMENT_KIND = "custom_model_development"
+"""The experiment's kind for MLflow 3: model training, not a GenAI app."""
+R2_METRIC = "R2_heldout.{ctq}"
+"""Held-out R^2 of one CTQ on each model run: the headline metrics. MLflow's UI lists
+metric columns in code-point order, capitals before lower case, so these come first."""
+TABLE4_METRIC = "Table4_max_error_pct"
+"""Largest |error| (%) against the paper's test data (table 4), on each model run."""
+RUNS_VIEW = "hst-models"
+"""Share key of the saved runs-table view: the model runs with their headline metrics."""
+VIEW_TAG_PREFIX = "mlflow.sharedViewState."
+VIEW_METRIC_WIDTH = 230
+"""Pixels of a metric column in that view (its header, the metric's name, in full)."""
+UI_DEFAULT = "http://127.0.0.1:5000"
+"""Where ``mlflow ui`` serves by default."""
 
 
 # --- where -------------------------------------------------------------------------------
@@ -98,11 +119,22 @@ def add_cli_options(p, no_tracking: bool = True) -> None:
         p.add_argument("--no-tracking", action="store_true", help="do not log to MLflow")
 
 
-def ui_command(uri: str) -> str:
-    """The command that opens the MLflow UI on this store."""
+def ui_command(uri: str, experiment_id: str | None = None) -> str:
+    """The command that opens the MLflow UI on this store (and, given the experiment,
+    the page of its model runs)."""
+    page = "" if experiment_id is None else ui_page(experiment_id)
     if sqlite_path(uri) is not None:
-        return f"mlflow ui --backend-store-uri {uri}"
-    return f"open {uri} in a browser"
+        return f"mlflow ui --backend-store-uri {uri}" + (
+            f", then open {UI_DEFAULT}/{page}" if page else "")
+    return f"open {uri.rstrip('/')}/{page} in a browser"
+
+
+def ui_page(experiment_id: str) -> str:
+    """The UI's page of the experiment's model runs: MLflow 3.18 opens an experiment as
+    a GenAI app unless asked (``workflowType``; its own toggle, "Model training", is
+    remembered by the browser), and shows no metric column unless a view selects it."""
+    return (f"#/experiments/{experiment_id}/runs?workflowType=machine_learning"
+            f"&viewStateShareKey={RUNS_VIEW}")
 
 
 def quiet_mlflow() -> None:
@@ -190,10 +222,51 @@ def setup(uri: str | None = None, experiment: str = EXPERIMENT,
         exp_id = client.create_experiment(experiment, artifact_location=loc)
     else:
         exp_id = exp.experiment_id
+    mark_model_training(client, exp_id, {} if exp is None else exp.tags)
     tracker = Tracker(uri, exp_id, experiment)
     activate(tracker)
     mlflow.set_experiment(experiment_id=exp_id)
     return tracker
+
+
+def headline_metrics() -> list[str]:
+    """The metrics a reader of the runs table needs first: held-out R^2 per CTQ, the
+    table-4 error and the champion rule's score."""
+    from surrogate.data import CTQS
+    return [R2_METRIC.format(ctq=c) for c in CTQS] + [TABLE4_METRIC, SCORE]
+
+
+def runs_view_state() -> dict:
+    """The saved view of the runs table (MLflow's shared view state): the model runs,
+    best score first (sorted by a metric, MLflow lists them flat instead of folded under
+    their job's run), with the headline metrics, then data set and logged model, as
+    columns."""
+    metrics = [f"metrics.`{m}`" for m in headline_metrics()]
+    columns = [*metrics, "attributes.`Dataset`", "attributes.`Models`"]
+    return {"searchFilter": f"tags.`{TAG_STAGE}` = 'model'",
+            "orderByKey": f"metrics.`{SCORE}`", "orderByAsc": True,
+            "selectedColumns": columns, "columnOrder": columns,
+            "columnWidths": {m: VIEW_METRIC_WIDTH for m in metrics}}
+
+
+def mark_model_training(client, experiment_id: str, tags: dict) -> None:
+    """Tag the experiment as model training (a kind chosen in the UI stays) and save the
+    runs-table view of its model runs (``RUNS_VIEW``) when missing or out of date."""
+    if EXPERIMENT_KIND_TAG not in tags:
+        client.set_experiment_tag(experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND)
+    view = json.dumps(runs_view_state())
+    if tags.get(VIEW_TAG_PREFIX + RUNS_VIEW) != view:
+        client.set_experiment_tag(experiment_id, VIEW_TAG_PREFIX + RUNS_VIEW, view)
+
+
+def dataset_name(path: str | os.PathLike) -> str:
+    """A data set's name: its directory's (what ``log_dataset`` calls it)."""
+    return os.path.basename(os.path.normpath(str(path)))
+
+
+def run_name(what: str, dataset: str) -> str:
+    """A run's name: what it did or fitted, and on which data set."""
+    return f"{what} on {dataset}"
 
 
 def _probe(uri: str, timeout: float = 10.0) -> None:
@@ -229,7 +302,7 @@ def log_dataset(ds, manifest: dict | None, context: str, name: str | None = None
     manifest as an artifact); returns the data set's digest."""
     import mlflow
     d = mlflow.data.from_pandas(dataset_frame(ds), source=os.path.abspath(ds.path),
-                                name=name or os.path.basename(os.path.normpath(ds.path)))
+                                name=name or dataset_name(ds.path))
     mlflow.log_input(d, context=context)
     if manifest is not None and context == "training":
         mlflow.log_dict(manifest, MANIFEST_ARTIFACT)
