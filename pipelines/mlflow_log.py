@@ -29,9 +29,15 @@ from .model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
 log = logging.getLogger("pipelines.mlflow_log")
 
 
-def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None) -> None:
+def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None,
+                   data: Data | None = None) -> None:
+    """The generation's run: where and how the data set was drawn, how many designs were
+    evaluated and failed; ``data``, the data set it made, as its input."""
     import mlflow
-    with tracker.run("generate", "generate", parent_run_id):
+    name = tracking.run_name("generate", tracking.dataset_name(did["dir"]))
+    with tracker.run(name, "generate", parent_run_id):
+        if data is not None:
+            tracking.log_dataset(data.ds, None, "generated")
         mlflow.log_params({"dataset.path": os.path.abspath(did["dir"]),
                            "dataset.seed": manifest.get("seed"),
                            "dataset.space_hash": manifest.get("space_hash"),
@@ -43,6 +49,10 @@ def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None
 
 def _model_tags(name: str) -> dict:
     return {tracking.TAG_MODEL: name}
+
+def model_run_name(name: str, data: Data) -> str:
+    """A model run's name: the model and its data set (``rom on dataset``)."""
+    return tracking.run_name(name, tracking.dataset_name(data.ds.path))
 
 def _log_training_inputs(name: str, cfg_or_split, data: Data) -> None:
     """Parameters and data sets of the active model run."""
@@ -56,12 +66,15 @@ def _log_training_inputs(name: str, cfg_or_split, data: Data) -> None:
                        "dataset.digest": d["digest"], "dataset.space_hash": d["space_hash"],
                        "dataset.seed": d["seed"], "dataset.git_commit": d["git_commit"],
                        "dataset.n_rows": d["n_rows"], "dataset.n_usable": d["n_usable"]})
-    tracking.log_dataset(data.ds, data.manifest, "dataset",
-                         name=f"{os.path.basename(os.path.normpath(data.ds.path))}")
-    tracking.log_dataset(data.train, data.manifest, "training",
-                         name=f"{os.path.basename(os.path.normpath(data.ds.path))}-train")
-    tracking.log_dataset(data.test, None, "heldout",
-                         name=f"{os.path.basename(os.path.normpath(data.ds.path))}-heldout")
+    log_dataset_inputs(data)
+
+def log_dataset_inputs(data: Data) -> None:
+    """The data set, its training designs and its held-out designs as inputs of the
+    active run (the runs table's Dataset column)."""
+    ds_name = tracking.dataset_name(data.ds.path)
+    tracking.log_dataset(data.ds, data.manifest, "dataset", name=ds_name)
+    tracking.log_dataset(data.train, data.manifest, "training", name=f"{ds_name}-train")
+    tracking.log_dataset(data.test, None, "heldout", name=f"{ds_name}-heldout")
 
 def rom_coefficient_metrics(report: dict | None) -> dict[str, float]:
     """MLflow metrics of a reduced model's fit: rom.<k>, rom.<k>.ci95_lo / _hi, at_bound."""
@@ -91,10 +104,12 @@ def log_trained(t: Trained, data: Data) -> None:
 
 # --- evaluate ------------------------------------------------------------------------------
 def model_metrics(ev: Evaluation, name: str) -> dict[str, float]:
-    """The MLflow metrics of one model's run."""
+    """The MLflow metrics of one model's run (the headline ones, ``R2_heldout.<ctq>``
+    and ``Table4_max_error_pct``, listed first by the UI)."""
     out: dict[str, float] = {}
     mt = ev.metrics[ev.metrics.model == name]
     for _, r in mt.iterrows():
+        out[tracking.R2_METRIC.format(ctq=r.ctq)] = float(r["r2"])
         for k in ("r2", "rmse", "mae", "max_error", "nrmse", "coverage95"):
             if k in r:
                 out[f"heldout.{r.ctq}.{k}"] = float(r[k])
@@ -109,7 +124,7 @@ def model_metrics(ev: Evaluation, name: str) -> dict[str, float]:
         out[f"{tag}.extrapolated"] = float(r.extrapolated)
     t4 = ev.table4[ev.table4.model == name]
     if len(t4):
-        out["table4.max_abs_error_pct"] = float(
+        out[tracking.TABLE4_METRIC] = float(
             np.max(np.abs(t4[["fn_error_pct", "rn_error_pct"]].to_numpy())))
     tm = ev.timing[ev.timing.model == name].iloc[0]
     for k in ("fit_s", "predict_us_per_design", "predict_ms_one_design",
@@ -195,8 +210,10 @@ def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
 
 
 # --- report --------------------------------------------------------------------------------
-def log_report(tracker, ev: Evaluation, paths: dict, parent_run_id: str | None) -> None:
-    """The report into every model's run (and its own run); spot-check metrics too."""
+def log_report(tracker, ev: Evaluation, paths: dict, parent_run_id: str | None,
+               data: Data | None = None) -> None:
+    """The report into every model's run (and its own run, with ``data``'s data set as
+    input); spot-check metrics too."""
     import mlflow
     from mlflow.entities import Metric
     client = tracker.client
@@ -214,7 +231,10 @@ def log_report(tracker, ev: Evaluation, paths: dict, parent_run_id: str | None) 
             ms.append(Metric("spot.n_ok", float(len(ev.spot.ok)), now, 0))
             client.log_batch(info["run_id"], metrics=ms)
         client.log_artifacts(info["run_id"], rdir, "report")
-    with tracker.run("report", "report", parent_run_id):
+    name = tracking.run_name("report", tracking.dataset_name(ev.dataset["path"]))
+    with tracker.run(name, "report", parent_run_id):
+        if data is not None:
+            log_dataset_inputs(data)
         mlflow.log_params({"dataset.path": ev.dataset["path"],
                            "dataset.digest": ev.dataset["digest"],
                            "spot_check.k": 0 if ev.spot is None else len(ev.spot.designs)})
@@ -258,7 +278,8 @@ def track_training(args, ds, test_mask, fitted: dict) -> dict:
     for i, (name, (fit_s, model)) in enumerate(fitted.items()):
         t = Trained(name, model, fit_s, os.path.join(args.out, name))
         try:
-            with tracker.run(f"model:{name}", "model", tags=_model_tags(name)) as r:
+            with tracker.run(model_run_name(name, data), "model",
+                             tags=_model_tags(name)):
                 _log_training_inputs(name, args, data)
                 log_trained(t, data)
         except Exception as exc:  # noqa: BLE001 - the store failed: keep what was logged
@@ -267,7 +288,8 @@ def track_training(args, ds, test_mask, fitted: dict) -> dict:
                             f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
         runs[name] = {"run_id": t.run_id, "model_uri": t.model_uri, "tracking_uri": tracker.uri}
         write_tracking_file(args.out, runs)
-    print(f"MLflow: {len(fitted)} run(s) in {tracker.uri} ({tracking.ui_command(tracker.uri)})")
+    print(f"MLflow: {len(fitted)} run(s) in {tracker.uri} "
+          f"({tracking.ui_command(tracker.uri, tracker.experiment_id)})")
     return runs
 
 def track_evaluation(args, names: list[str]) -> Evaluation:
@@ -294,7 +316,7 @@ def track_evaluation(args, names: list[str]) -> Evaluation:
             t.run_id, t.model_uri = r["run_id"], r.get("model_uri")
             t.fit_s = run.data.metrics.get("fit_s", fit_s)
         else:
-            with tracker.run(f"model:{name}", "model", tags=_model_tags(name)) as new:
+            with tracker.run(model_run_name(name, data), "model", tags=_model_tags(name)):
                 _log_training_inputs(name, argparse_like(split), data)
                 log_trained(t, data)
             runs[name] = {"run_id": t.run_id, "model_uri": t.model_uri,

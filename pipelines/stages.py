@@ -45,7 +45,7 @@ from .evaluation import (Data, Evaluation, Trained, evaluate_models, held_out, l
                          r2_ceilings)
 from .job import STATE_FILE, JobConfig, read_state
 from .mlflow_log import _log_training_inputs, _model_tags, log_evaluation, log_generation, \
-    log_report, log_trained
+    log_report, log_trained, model_run_name
 from .model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
 from .spot import spot_check
 from .training import fit_model, write_split
@@ -83,7 +83,7 @@ def train_stage(cfg: JobConfig, data: Data, tracker=None,
     train = data.train
     for name in cfg.models:
         log.info("train: %s on %d designs", name, len(train.X))
-        with (tracker.run(f"model:{name}", "model", parent_run_id,
+        with (tracker.run(model_run_name(name, data), "model", parent_run_id,
                           tags=_model_tags(name)) if tracker else contextlib.nullcontext()) as r:
             if tracker is not None:
                 _log_training_inputs(name, cfg, data)
@@ -112,14 +112,15 @@ def evaluate_stage(cfg: JobConfig, trained: dict[str, Trained], data: Data,
     return ev
 
 def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tracker=None,
-                 parent_run_id: str | None = None) -> dict:
-    """Spot check, full model on table 4, the report; attached to the model runs."""
+                 parent_run_id: str | None = None, data: Data | None = None) -> dict:
+    """Spot check, full model on table 4, the report; attached to the model runs (and
+    to a report run with ``data`` as its input)."""
     ev.spot, ev.full_table4 = spot_check(cfg.dataset_dir, ev_manifest(cfg), {
         n: t.model for n, t in trained.items()}, cfg.spot_check, cfg.spot_seed,
         cfg.workers, cfg.scheduler)
     paths = report.write_report(ev, cfg.report_dir)
     if tracker is not None:
-        log_report(tracker, ev, paths, parent_run_id)
+        log_report(tracker, ev, paths, parent_run_id, data)
     return paths
 
 def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
@@ -168,7 +169,7 @@ def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
     cfg = JobConfig(dataset_dir=Path(dataset_dir), models_dir=Path(models_dir),
                     report_dir=Path(out_dir), spot_check=spot_check, spot_seed=spot_seed,
                     workers=workers, scheduler=scheduler)
-    return report_stage(cfg, ev, trained, tracker)
+    return report_stage(cfg, ev, trained, tracker, data=data)
 
 
 def ev_manifest(cfg: JobConfig) -> dict:
@@ -210,19 +211,21 @@ def run_job(cfg: JobConfig, state_path: Path, force: bool = False,
                  cfg.dataset_dir, data.digest)
         return {**state, "skipped": True, "tracker": tracker, "generate": gen,
                 "wall_s": time.perf_counter() - t0}
-    with tracker.run(run_name, "pipeline") as parent:
+    with tracker.run(tracking.run_name(run_name, tracking.dataset_name(cfg.dataset_dir)),
+                     "pipeline") as parent:
         pid = parent.info.run_id
+        tracking.log_dataset(data.ds, None, "dataset")
         mlflow.log_params({"dataset.path": os.path.abspath(cfg.dataset_dir),
                            "n_designs": cfg.n_designs, "models": ",".join(cfg.models),
                            "spot_check": cfg.spot_check, "config": cfg.key()})
         if gen is not None:
-            log_generation(tracker, gen, store.read_manifest(cfg.dataset_dir), pid)
+            log_generation(tracker, gen, store.read_manifest(cfg.dataset_dir), pid, data)
         t1 = time.perf_counter()
         trained = train_stage(cfg, data, tracker, pid)
         t2 = time.perf_counter()
         ev = evaluate_stage(cfg, trained, data, tracker)
         t3 = time.perf_counter()
-        paths = report_stage(cfg, ev, trained, tracker, pid) if with_report else {}
+        paths = report_stage(cfg, ev, trained, tracker, pid, data) if with_report else {}
         t4 = time.perf_counter()
         mlflow.log_metrics({"train_s": t2 - t1, "evaluate_s": t3 - t2, "report_s": t4 - t3,
                             "generate_s": gen["wall_s"] if gen else 0.0})
