@@ -14,7 +14,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import tracking
+from . import model_registry, tracking
 
 DEFAULT_PORT = 5001
 """Default port (MLflow's own default, 5000, is often taken by its UI or the OS)."""
@@ -23,7 +23,7 @@ DEFAULT_PORT = 5001
 def model_uri(ref: str, tracker: tracking.Tracker) -> str:
     """The ``models:/`` URI of a registry reference, checked against the registry: a
     missing alias or version is a ``ValueError`` that says what there is."""
-    uri = tracking.model_uri_for(ref)
+    uri = model_registry.model_uri_for(ref)
     if uri is None:
         raise ValueError(f"--model {ref!r}: not a registry reference (champion, @ALIAS, "
                          f"VERSION, {tracking.REGISTERED_MODEL}/VERSION, models:/..., "
