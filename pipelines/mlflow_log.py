@@ -51,6 +51,7 @@ def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None
 def _model_tags(name: str) -> dict:
     return {tracking.TAG_MODEL: name}
 
+
 def model_run_name(name: str, data: Data) -> str:
     """A model run's name: the model and its data set (``rom on dataset``)."""
     return tracking.run_name(name, tracking.dataset_name(data.ds.path))
