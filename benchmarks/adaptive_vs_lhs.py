@@ -14,6 +14,9 @@ data set's error at ``--max`` (the ratio of the two sizes); writes ``curves.csv`
 ``summary.json`` and ``adaptive_vs_lhs.png`` (test RMSE against designs, one panel per
 CTQ). The labels are the full model's: about (test + start + 2 (max - start)) designs.
 Re-running with the same ``--out`` resumes the data sets (crash-safe store).
+``--reuse DIR`` takes the test set and the LHS arm (data and curve) of an earlier run and
+runs the adaptive arm only, from the first ``--start`` designs of DIR's LHS data set (to
+compare another adaptive rule on the same labels).
 """
 import argparse
 import json
@@ -44,10 +47,31 @@ def score(model, test) -> pd.DataFrame:
     return score_frame(model.name, test.Y, model.predict(test.X))
 
 
+def copy_start(src: Path, dst: Path, n: int) -> None:
+    """The first ``n`` designs (whole batches) of data set ``src`` as a new data set."""
+    from dataset import store
+    m = store.read_manifest(src)
+    keep, count = [], 0
+    for b in m["batches"]:
+        if count >= n:
+            break
+        keep.append(b)
+        count += b["n"]
+    dst.mkdir(parents=True)
+    for b in keep:
+        shutil.copy2(src / b["file"], dst / b["file"])
+    store.write_manifest(dst, {**m, "batches": keep, "seeds": [b["seed"] for b in keep],
+                               "n_designs": count, "n_ok": sum(b["n_ok"] for b in keep),
+                               "n_failed": sum(b["n_failed"] for b in keep)})
+
+
 def fewest_reaching(curve: pd.DataFrame, target: float) -> float:
-    """The smallest design count whose RMSE is at or below ``target`` (NaN if none)."""
-    hit = curve[curve.rmse <= target]
-    return float(hit.n_designs.min()) if len(hit) else float("nan")
+    """The smallest design count from which the RMSE stays at or below ``target`` at
+    every larger count (NaN if the last one is above it)."""
+    c = curve.sort_values("n_designs")
+    above = c[c.rmse > target]
+    after = c if above.empty else c[c.n_designs > above.n_designs.max()]
+    return float(after.n_designs.min()) if len(after) else float("nan")
 
 
 def plot(curves: pd.DataFrame, path: Path, ctqs) -> None:
@@ -80,6 +104,9 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--out", default="out/adaptive_vs_lhs")
+    ap.add_argument("--reuse", default=None, metavar="DIR",
+                    help="test set and LHS arm of an earlier run in DIR; run the adaptive "
+                    "arm only")
     args = ap.parse_args(argv)
     if not 2 <= args.start < args.max or args.step < 1:
         print(f"--start {args.start}, --step {args.step}, --max {args.max}: need "
@@ -95,17 +122,28 @@ def main(argv=None):
     hyper = FAST_GP if args.model == "gp" else {}
     dirs = {"test": out / "test", "lhs": out / "lhs", "adaptive": out / "adaptive"}
     rows = []
+    arms = ("lhs", "adaptive")
+    if args.reuse:
+        old = Path(args.reuse)
+        dirs["test"] = old / "test"
+        if not dirs["adaptive"].exists():
+            copy_start(old / "lhs", dirs["adaptive"], args.start)
+        prev = pd.read_csv(old / "curves.csv")
+        rows.append(prev[prev.arm == "lhs"])
+        arms = ("adaptive",)
     with dask_client(None, args.workers) as client:
         generate(dirs["test"], args.test, seed=args.seed + 1, batch_size=args.step,
                  client=client)
-        generate(dirs["lhs"], args.start, seed=args.seed, batch_size=args.step, client=client)
+        if not args.reuse:
+            generate(dirs["lhs"], args.start, seed=args.seed, batch_size=args.step,
+                     client=client)
         if not dirs["adaptive"].exists():
             shutil.copytree(dirs["lhs"], dirs["adaptive"])
         test = load_dataset(str(dirs["test"]))
         sizes = list(range(args.start, args.max + 1, args.step))
         models = {}
         for n in sizes:
-            for arm in ("lhs", "adaptive"):
+            for arm in arms:
                 if n > args.start:
                     planner = None if arm == "lhs" else adaptive_planner(
                         dirs[arm], f"{args.model} on {n - args.step} designs",

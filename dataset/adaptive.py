@@ -1,9 +1,11 @@
 """Adaptive batches: the next designs go where the current surrogate is least sure.
 
 A large scrambled-Sobol candidate set of the design space is scored by the model's
-predictive variance, normalised per CTQ by the spread of that CTQ in the data set and
-averaged over the CTQs (an integrated-variance proxy: a design is worth as much as the
-share of the CTQs' spread the model cannot yet place). The batch is taken greedily:
+predictive variance of each CTQ, normalised by that CTQ's mean variance over the
+candidates, and averaged over the CTQs: every CTQ has the same say, so the batch serves
+the CTQ the model knows well as much as the one it knows badly (normalised by the CTQs'
+spread instead, the neutral pressures took the batches and the ripple fell behind LHS;
+``benchmarks/adaptive_vs_lhs.py``). The batch is taken greedily:
 the best-scoring candidate, then the best among those at least ``r_min`` away (in the
 unit cube) from every existing and already chosen design, and so on. ``r_min`` is
 ``RADIUS`` times the median nearest-neighbour distance of the existing designs, so the
@@ -28,7 +30,7 @@ from scipy.stats import qmc
 from .sample import BatchPlan, batch_seed, min_distance_to, space_filling
 from .space import DesignSpace, sample_id
 
-RULE = "adaptive-variance-maxmin"
+RULE = "adaptive-balanced-variance-maxmin"
 CANDIDATES = 20000
 """Default size of the candidate set (``--candidates``)."""
 RADIUS = 0.5
@@ -52,10 +54,12 @@ def median_spacing(u: np.ndarray) -> float:
     return float(np.median(d[:, 1]))
 
 
-def acquisition(sd: np.ndarray, spread: np.ndarray) -> np.ndarray:
-    """Score of each candidate: mean over CTQs of (model sd / CTQ spread)^2."""
-    spread = np.where(np.asarray(spread, float) > 0, spread, 1.0)
-    return np.nanmean((np.asarray(sd, float) / spread) ** 2, axis=1)
+def acquisition(sd: np.ndarray) -> np.ndarray:
+    """Score of each candidate: mean over CTQs of its variance over that CTQ's mean
+    variance on all candidates (1 on average for every CTQ)."""
+    var = np.asarray(sd, float) ** 2
+    mean = np.nanmean(var, axis=0)
+    return np.nanmean(var / np.where(mean > 0, mean, 1.0), axis=1)
 
 
 def pick_spread(score: np.ndarray, u: np.ndarray, existing: np.ndarray | None, n: int,
@@ -89,8 +93,8 @@ def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
                         radius: float = RADIUS) -> BatchPlan:
     """Plan batch ``batch`` of ``n`` designs by the adaptive rule.
 
-    ``labels`` (m, k) are the data set's ok CTQ values (their spread normalises the
-    variances); ``uncertainty(X)`` returns the model's sd per CTQ (n, k) for the design
+    ``labels`` (m, k) are the data set's ok CTQ values (recorded: their spread against
+    the model's sd); ``uncertainty(X)`` returns the model's sd per CTQ (n, k) for the design
     frame ``X``; ``model`` describes it for the record (``ref``, ``name``, ``version``,
     ``run_id``)."""
     if existing_values is None or len(existing_values) < 2:
@@ -106,7 +110,7 @@ def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
     prior = space.to_unit(existing_values)
     sd = np.asarray(uncertainty(pd.DataFrame(x, columns=list(space.names))), float)
     spread = np.nanstd(np.asarray(labels, float), axis=0)
-    score = np.where(fresh, acquisition(sd, spread), -np.inf)
+    score = np.where(fresh, acquisition(sd), -np.inf)
     r_min = radius * median_spacing(prior)
     pick = pick_spread(score, u, prior, n, r_min)
     if len(pick) < n:
@@ -120,7 +124,9 @@ def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
             "candidates": int(len(u)), "radius": radius, "min_distance": r_min,
             "score_candidates_mean": float(np.mean(score[np.isfinite(score)])),
             "score_chosen_mean": float(np.mean(score[pick])),
-            "score_chosen_min": float(np.min(score[pick]))}
+            "score_chosen_min": float(np.min(score[pick])),
+            "sd_over_spread_mean": [float(v) for v in np.nanmean(sd, axis=0) /
+                                    np.where(spread > 0, spread, 1.0)]}
     return BatchPlan(batch, s, CANDIDATE_DRAW, space.hash, list(space.names),
                      [ids[i] for i in pick], [[float(v) for v in x[i]] for i in pick],
                      figures, rule)

@@ -6,6 +6,8 @@ import json
 
 from mlflow import MlflowClient
 
+from dataset import adaptive
+
 from pipelines.report import markdown_table
 
 from helpers import run_hst
@@ -52,7 +54,7 @@ def test_two_adaptive_runs_in_a_row_after_the_space_filling_start(tmp_path):
         assert rc == 0, err
     m = json.loads((tmp_path / "data" / "_manifest.json").read_text())
     rules = [b["sampling"]["rule"] for b in m["batches"]]
-    assert rules == ["lhs", "lhs", "adaptive-variance-maxmin", "adaptive-variance-maxmin"]
+    assert rules == ["lhs", "lhs", adaptive.RULE, adaptive.RULE]
     client = MlflowClient(tracking_uri=uri, registry_uri=uri)
     versions = {str(v.version) for v in client.search_model_versions("name='hst-surrogate'")}
     for b in m["batches"][2:]:
