@@ -128,8 +128,6 @@ def main(argv=None):
         dirs["test"] = old / "test"
         if not dirs["adaptive"].exists():
             copy_start(old / "lhs", dirs["adaptive"], args.start)
-        prev = pd.read_csv(old / "curves.csv")
-        rows.append(prev[prev.arm == "lhs"])
         arms = ("adaptive",)
     with dask_client(None, args.workers) as client:
         generate(dirs["test"], args.test, seed=args.seed + 1, batch_size=args.step,
@@ -156,7 +154,11 @@ def main(argv=None):
                     f"{r.ctq[:18]} R^2 {r.r2:.4f} RMSE {r.rmse:.4g}" for r in s.itertuples()),
                     flush=True)
             pd.concat(rows).to_csv(out / "curves.csv", index=False)
+    if args.reuse:      # read at the end: the earlier run may have been finishing meanwhile
+        prev = pd.read_csv(Path(args.reuse) / "curves.csv")
+        rows.append(prev[prev.arm == "lhs"])
     curves = pd.concat(rows, ignore_index=True)
+    curves.to_csv(out / "curves.csv", index=False)
     summary = {}
     print(f"\nLHS error at {args.max} designs, and the fewest adaptive designs that reach it:")
     for c in CTQS:
