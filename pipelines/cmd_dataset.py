@@ -202,6 +202,15 @@ def adaptive_planner_of(args):
                             args.candidates or CANDIDATES, space_filling=0, manifest=manifest)
 
 
+def sampling_of(batch: dict) -> str:
+    """How a batch was chosen: ``lhs``, or the adaptive rule and the model's version."""
+    rule = batch.get("sampling") or {"rule": "lhs"}
+    model = rule.get("model")
+    if not model:
+        return rule["rule"]
+    return f"{rule['rule']} ({model.get('name')}, version {model.get('version') or '-'})"
+
+
 def cmd_repair(args) -> int:
     from dataset import store
     from dataset.generate import GenerationError, repair
@@ -252,12 +261,14 @@ def cmd_status(args) -> int:
         for reason, k in s["failures_by_reason"].items():
             print(f"  {k:5d}  {reason}")
     if s["batches"]:
-        print("batches:        n    ok  failed  CD-discrepancy  min-distance  finished")
+        print("batches:        n    ok  failed  CD-discrepancy  min-distance  finished"
+              "                   sampling")
         for b in s["batches"]:
             md = b.get("min_distance")
             print(f"  {b['file']:<18}{b['n']:>3}{b['n_ok']:>6}{b['n_failed']:>8}"
                   f"{b.get('discrepancy_cd') or float('nan'):>16.4g}"
-                  f"{md if md is not None else float('nan'):>14.3g}  {b.get('finished', '')}")
+                  f"{md if md is not None else float('nan'):>14.3g}  {b.get('finished', '')}"
+                  f"  {sampling_of(b)}")
     if s["coverage"]:
         print(f"coverage of the space by all {s['n_designs']} designs: CD discrepancy "
               f"{s['all_discrepancy_cd']:.4g}, min distance "

@@ -92,6 +92,8 @@ def test_adaptive_batch_goes_where_the_model_is_unsure_and_is_recorded(grown):
     assert ((chosen[HOT] - p.lo) / (p.hi - p.lo)).mean() > 0.7
     assert rule["score_chosen_mean"] > 2 * rule["score_candidates_mean"]
     assert [list(v) for v in chosen[list(space.names)].to_numpy()] == last["values"]
+    rc, out, _ = run_hst(["dataset", "status", "--dir", str(grown)])
+    assert rc == 0 and f"{adaptive.RULE} (stub, version 7)" in out
 
 
 def test_a_killed_adaptive_batch_resumes_with_the_designs_it_had_chosen(grown):
