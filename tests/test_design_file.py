@@ -223,3 +223,18 @@ def test_data_set_around_a_base_design_records_it_and_its_surrogate_refuses_othe
                           str(tmp_path / "other_pump.toml")])
     assert rc == 2 and "fluid_density = 900 (the model's base: 880)" in err, err
     assert "pump_dead_volume" in err, "the base's own change is named too"
+
+
+def test_sim_and_sweep_take_the_design_file(tmp_path):
+    path = tmp_path / "d.toml"
+    path.write_text("[operating_point]\nload_pressure_psi = 1200.0\n")
+    rc1, out1, err1 = run_hst(["sim", "start", "--design", str(path), "--json"])
+    rc2, out2, err2 = run_hst(["sim", "start", "--set", "load_pressure_psi=1200", "--json"])
+    assert rc1 == 0 and rc2 == 0, err1 + err2
+    a, b = json.loads(out1), json.loads(out2)
+    assert a["starting_torque_nm"] == b["starting_torque_nm"]
+    assert a["steps"] == b["steps"]
+    rc, out, err = run_hst(["sweep", "--param", "load_pressure_psi", "--points", "3",
+                            "--design", str(path), "--set", "load_pressure_psi=900",
+                            "--json"])
+    assert rc == 2 and "conflicts with --param" in err, "the swept field may not be --set"
