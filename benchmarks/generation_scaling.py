@@ -26,15 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from dataset.cluster import dask_client  # noqa: E402
 from dataset.generate import generate  # noqa: E402
-from dataset.label import evaluate_design  # noqa: E402
-
-
-def warm_up() -> float:
-    """One nominal design on this worker (loads or compiles numba)."""
-    import highfid
-    t0 = time.perf_counter()
-    evaluate_design({}, highfid.Params.nominal().to_dict(), None)
-    return time.perf_counter() - t0
+from dataset.label import warm_up  # noqa: E402
 
 
 def cpu_seconds() -> float:

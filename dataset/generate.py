@@ -89,10 +89,8 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
             raise ValueError(f"base design {space.base.source} of space {space.source} "
                              f"differs from the base design data set {directory} was made "
                              "around; write it to a new directory")
-        # today's values of the base: the calibrated nominal, or the pinned design file's
-        base = have.base_params().to_dict() if have.base is not None else \
-            highfid.Params.nominal().to_dict()
-        _check_pinned(m, directory, settings, base)
+        # today's values of the base: the pinned design file's, else the calibrated nominal
+        _check_pinned(m, directory, settings, have.base_params().to_dict())
         if batch_size is not None:
             m["batch_size"] = batch_size
         return m, have

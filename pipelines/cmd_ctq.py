@@ -66,8 +66,7 @@ def run_calibrate(args) -> int:
         raise ValueError("--design: give --out FILE (.toml for the calibrated design file); "
                          "the package calibration belongs to the nominal design")
     tests = K.load_tests(args.tests) if args.tests else K.load_tests()
-    base = highfid.Params.from_toml(args.design, highfid.Params.nominal(calibrated=False)) \
-        if args.design else None
+    base = design_params(args, calibrated=False) if args.design else None
     if args.check:
         print(K.format_table(K.table(base or highfid.Params.nominal(), tests)))
         print()

@@ -33,10 +33,11 @@ def register(sub) -> None:
 
 
 def _design(args):
+    """(the calibrated nominal, the design of ``--design``)."""
     import highfid
-    nominal = highfid.Params.nominal()
-    return nominal, (highfid.Params.from_toml(args.design, nominal) if args.design
-                     else nominal)
+
+    from .design_args import design_params
+    return highfid.Params.nominal(), design_params(args)
 
 
 def run_show(args) -> int:

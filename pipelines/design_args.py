@@ -34,4 +34,4 @@ def design_params(args, calibrated: bool = True):
     base = highfid.Params.nominal(calibrated)
     if getattr(args, "design", None):
         base = highfid.Params.from_toml(args.design, base)
-    return base.replace(**parse_sets(args.set))
+    return base.replace(**parse_sets(getattr(args, "set", None)))

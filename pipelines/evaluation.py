@@ -113,6 +113,11 @@ class Evaluation:
     batches: list[dict] = field(default_factory=list)   # the data set's batch records
     history: list[dict] = field(default_factory=list)   # pipelines.history lines
 
+    def all_table4(self) -> pd.DataFrame:
+        """The full model's table-4 rows (when run) followed by every model's."""
+        parts = [self.full_table4] if self.full_table4 is not None else []
+        return pd.concat(parts + [self.table4], ignore_index=True)
+
 
 def table4_designs(space_names, manifest: dict) -> tuple[list, pd.DataFrame]:
     """(test cases, designs): the data set's base design at each table-4 pump speed and

@@ -192,7 +192,7 @@ def load_surrogate(ref: str, tracker: Tracker | None = None, dst: str | None = N
     try:
         local = mlflow.artifacts.download_artifacts(artifact_uri=uri, dst_path=dst,
                                                     tracking_uri=tracker.uri)
-        mv = _model_version(tracker, uri)
+        mv = model_version(tracker, uri)
     except MlflowException as exc:
         msg = str(exc).splitlines()[0][:300]
         raise ValueError(f"model {ref!r} ({uri}) is not in the registry of {tracker.uri}: "
@@ -222,7 +222,9 @@ def _artifact_dir(local: str) -> str | None:
     return path if os.path.isfile(os.path.join(path, "model.json")) else None
 
 
-def _model_version(tracker: Tracker, uri: str):
+def model_version(tracker: Tracker, uri: str):
+    """The registry's ModelVersion a ``models:/NAME@ALIAS`` or ``models:/NAME/N`` URI
+    names (MLflow raises when there is none); None for other URIs."""
     rest = uri[len("models:/"):] if uri.startswith("models:/") else None
     if rest is None:
         return None

@@ -115,11 +115,8 @@ def parse_assignments(items, what: str = "--set") -> dict[str, str]:
 def model_base(model) -> dict[str, float]:
     """The base design a model was trained around: its data set's pinned ``base_params``
     (the calibrated nominal for a model whose manifest is not known)."""
-    manifest = _as_loaded(model).info.get("manifest") or {}
-    if manifest.get("base_params"):
-        return dict(manifest["base_params"])
-    import highfid
-    return highfid.Params.nominal().to_dict()
+    from .evaluation import base_params
+    return base_params(_as_loaded(model).info.get("manifest") or {})
 
 
 def values_of_design(model, prm) -> dict[str, float]:

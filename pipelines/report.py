@@ -250,18 +250,13 @@ def records(df: pd.DataFrame | None) -> list[dict] | None:
 def _records(ev) -> dict:
     rec = records
     d = {"dataset": ev.dataset, "models": ev.models, "commit": ev.commit,
-         "heldout_metrics": rec(main_table(ev)), "table4": rec(_table4(ev)),
+         "heldout_metrics": rec(main_table(ev)), "table4": rec(ev.all_table4()),
          "timing": rec(ev.timing), "learning_curve": rec(ev.learning)}
     if ev.spot is not None:
         d["spot_check"] = {"designs": rec(ev.spot.designs), "results": rec(ev.spot.results),
                            "metrics": rec(ev.spot.metrics), "seed": ev.spot.seed,
                            "batch": ev.spot.batch}
     return d
-
-
-def _table4(ev) -> pd.DataFrame:
-    parts = [ev.full_table4] if ev.full_table4 is not None else []
-    return pd.concat(parts + [ev.table4], ignore_index=True)
 
 
 def _sections(ev) -> list[tuple[str, str, tuple]]:
@@ -298,7 +293,7 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
         rows = [[r["sample_id"], r["status"], *[fmt(r[c]) for c in C]]
                 for _, r in sp.results.iterrows()]
         out.append(("Spot-check designs (full model)", "", (headers, rows)))
-    t4 = _table4(ev)
+    t4 = ev.all_table4()
     out.append(("Paper's test data (table 4)",
                 "Neutral pressure of the data set's base design at the test's pump speed and "
                 "load pressure, against the averaged test value. 'extrapolated in' names "

@@ -28,17 +28,8 @@ def model_uri(ref: str, tracker: tracking.Tracker) -> str:
         raise ValueError(f"--model {ref!r}: not a registry reference (champion, @ALIAS, "
                          f"VERSION, {tracking.REGISTERED_MODEL}/VERSION, models:/..., "
                          "runs:/...); a saved model directory is served by `hst query`")
-    rest = uri[len("models:/"):] if uri.startswith("models:/") else None
-    if rest is None:
-        return uri
-    client = tracker.client
     try:
-        if "@" in rest:
-            name, alias = rest.split("@", 1)
-            client.get_model_version_by_alias(name, alias)
-        else:
-            name, version = rest.rsplit("/", 1)
-            client.get_model_version(name, version)
+        model_registry.model_version(tracker, uri)
     except Exception as exc:  # noqa: BLE001 - MLflow raises its own RESOURCE_DOES_NOT_EXIST
         raise ValueError(f"--model {ref!r}: {uri} is not in the registry of "
                          f"{tracker.uri} ({str(exc).splitlines()[0][:160]}); "

@@ -94,9 +94,7 @@ def summarise(ev) -> list[CtqSummary]:
     """One ``CtqSummary`` per CTQ of the evaluation's held-out metrics."""
     out = []
     spot = ev.spot.metrics if ev.spot is not None else None
-    t4 = pd.concat([f for f in (ev.full_table4, ev.table4) if f is not None],
-                   ignore_index=True) if (ev.table4 is not None or ev.full_table4 is not None) \
-        else None
+    t4 = ev.all_table4()
     for ctq in dict.fromkeys(ev.metrics.ctq):
         name = recommended(ev.metrics, ctq)
         prefix = TABLE4_CTQ.get(ctq)
