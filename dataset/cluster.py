@@ -1,6 +1,6 @@
 """The Dask side of labelling: a client on an existing scheduler or a new local cluster
 of single-threaded worker processes (``dask_client``), and running the designs of a
-batch on it with a per-design wall-clock limit (``run_on_dask``).
+batch on it with a per-design wall-clock limit (``run_on_dask``, ``DesignTimeout``).
 
 distributed is imported inside the functions: it takes a second to import, and the
 ``hst`` commands load this module before they know whether they will label anything.
@@ -11,8 +11,11 @@ import contextlib
 import logging
 import os
 import time
+from dataclasses import dataclass, field
 
-from .label import evaluate_design, failed_record, warm_up
+import numpy as np
+
+from .label import failed_record, warm_up, warm_up_design
 
 log = logging.getLogger("dataset.generate")
 
@@ -92,91 +95,189 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
 
 
 # --- the designs of a batch ----------------------------------------------------------------
+_EXECUTING: dict = {}
+"""Worker side: the key of each design this process is executing -> its start on this
+process's monotonic clock (set and cleared by ``_timed``, read by ``executing_for``)."""
+
+
+def _timed(evaluator, *args):
+    """Runs on a worker: ``evaluator(*args)``, its start noted for ``executing_for``. A
+    design waiting in a worker's queue is not yet executing: its clock starts here."""
+    from distributed import get_worker
+    key = get_worker().get_current_task()
+    _EXECUTING[key] = time.monotonic()
+    try:
+        return evaluator(*args)
+    finally:
+        _EXECUTING.pop(key, None)
+
+
+def executing_for() -> dict:
+    """Runs on a worker (``client.run``): seconds each design of this process has been
+    executing, on the worker's own clock."""
+    now = time.monotonic()
+    return {key: now - t0 for key, t0 in list(_EXECUTING.items())}
+
+
+@dataclass
+class DesignTimeout:
+    """The wall-clock limit of one design in a run.
+
+    ``fixed_s`` (``--design-timeout S``) is a limit the user chose. Without it the limit
+    is ``factor`` times the typical design time measured in this run on these workers:
+    the wall time of the warm-up design (the data set's base design, labelled on every
+    worker before the first batch: ``label.warm_up_design``), or the median wall time of
+    the running batch's labelled designs once it has ``MIN_OBSERVED`` of them, whichever
+    is longer. A loaded or slower machine makes both longer, so no fixed number of
+    seconds decides whether a healthy design counts as hung."""
+
+    fixed_s: float | None = None
+    factor: float = 20.0
+    reference_s: float | None = None
+    walls: list = field(default_factory=list)
+
+    MIN_OBSERVED = 3
+
+    @property
+    def adaptive(self) -> bool:
+        return self.fixed_s is None
+
+    def start_batch(self) -> None:
+        self.walls = []
+
+    def observe(self, rec: dict) -> None:
+        """A design of the running batch was labelled (failed ones say nothing of the
+        time a healthy design takes)."""
+        if rec.get("status") == "ok" and rec.get("wall_s"):
+            self.walls.append(float(rec["wall_s"]))
+
+    def typical_s(self) -> float | None:
+        vals = [v for v in (self.reference_s,) if v]
+        if len(self.walls) >= self.MIN_OBSERVED:
+            vals.append(float(np.median(self.walls)))
+        return max(vals) if vals else None
+
+    def limit_s(self) -> float | None:
+        """The limit now [s]; None: no limit (``fixed_s`` 0, or nothing measured)."""
+        if not self.adaptive:
+            return self.fixed_s or None
+        typical = self.typical_s()
+        return None if typical is None else self.factor * typical
+
+    def describe(self) -> str:
+        if not self.adaptive:
+            return f"{self.fixed_s:g} s (--design-timeout)"
+        return (f"{self.factor:g} x the typical design time ({self.typical_s() or 0:.3g} s: "
+                f"warm-up design {self.reference_s or 0:.3g} s, median of the running "
+                f"batch's {len(self.walls)} labelled designs)")
+
+    def record(self) -> dict:
+        """What a batch record keeps of the limit it ran under."""
+        return {"rule": "fixed" if not self.adaptive else "factor x typical design time",
+                "factor": None if not self.adaptive else self.factor,
+                "warm_up_design_s": self.reference_s, "limit_s": self.limit_s()}
+
+
+def warm_up_workers(client, base: dict, settings: dict | None,
+                    timeout: DesignTimeout | None) -> None:
+    """Before the first design: load (or compile) the kernels on every worker, so a cold
+    numba cache counts against no design; with an adaptive timeout, label the base
+    design on every worker at once, the longest wall time its reference."""
+    if timeout is None or not timeout.adaptive:
+        client.run(warm_up)
+        return
+    workers = list(client.scheduler_info()["workers"])
+    futs = [client.submit(warm_up_design, base, settings, workers=[w],
+                          allow_other_workers=False, pure=False) for w in workers]
+    walls = client.gather(futs)
+    timeout.reference_s = max(walls)
+    log.info("warm-up design on %d workers: %s s; design timeout %s", len(workers),
+             ", ".join(f"{w:.2f}" for w in walls), timeout.describe())
+
+
 def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
-                 timeout: float | None = None) -> None:
+                timeout: DesignTimeout | None = None) -> None:
     """Evaluate the designs ``todo`` of ``plan`` on the cluster of ``client``.
 
-    With ``timeout`` [s], every POLL_S the scheduler's view of what each worker processes
-    gives the time a design started (the first of a worker's designs it saw: a worker
-    runs one at a time); a design past the limit is cancelled, recorded 'failed' with a
-    timeout error, and its worker process restarted by its nanny (a hung simulation
-    cannot be interrupted otherwise); the other designs go on."""
+    Results are recorded as they finish and their futures released at once, so a worker
+    restart never recomputes (or loses) a finished design. With ``timeout``, every POLL_S
+    each worker reports how long its design has been executing (on its own clock, from
+    the moment the design left the worker's queue); a design past the limit is
+    cancelled, recorded 'failed' with a timeout error, and its worker process restarted
+    by its nanny (a hung simulation cannot be interrupted otherwise) once the designs
+    that worker finished are recorded; the other designs go on."""
     from distributed import wait
     from distributed.scheduler import KilledWorker
 
-    if timeout and evaluator is evaluate_design:
-        # compile (or load) the kernels on every worker first: a cold numba cache takes
-        # tens of seconds on a loaded machine, which is no design's fault
-        client.run(warm_up)
     futures = {}
     for i in todo:
-        f = client.submit(evaluator, space.changes_for(plan.design(i)), base, settings,
-                          pure=False, retries=0)
+        f = client.submit(_timed, evaluator, space.changes_for(plan.design(i)), base,
+                          settings, pure=False, retries=0)
         futures[f] = plan.sample_ids[i]
     pending = set(futures)
-    started: dict = {}                                # key -> (first seen running, worker)
+    poll = POLL_S if timeout is not None else None
+
+    def harvest(done) -> None:
+        for fut in done:
+            sid = futures.pop(fut)
+            if fut.status == "finished":
+                rec = fut.result()
+                if timeout is not None:
+                    timeout.observe(rec)
+                record(sid, rec)
+            elif fut.status != "cancelled":
+                exc = fut.exception()
+                if not isinstance(exc, KilledWorker):
+                    raise GenerationError(f"batch {plan.batch}: design {sid} could not be "
+                                          f"evaluated ({type(exc).__name__}: {exc}); the "
+                                          "journal keeps every finished design, run again "
+                                          "to resume")
+                # the design killed every worker that tried it (a crash of the model)
+                record(sid, failed_record(f"KilledWorker: {exc}"))
+            fut.release()
+
     try:
         while pending:
             try:
-                done, pending = wait(pending, timeout=POLL_S if timeout else None,
-                                     return_when="FIRST_COMPLETED")
+                done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 done = set()
-            for fut in done:
-                sid = futures[fut]
-                if fut.status == "finished":
-                    record(sid, fut.result())
-                    continue
-                if fut.status == "cancelled":
-                    continue
-                exc = fut.exception()
-                if isinstance(exc, KilledWorker):
-                    # the design killed every worker that tried it (a crash of the model)
-                    record(sid, failed_record(f"KilledWorker: {exc}"))
-                    continue
-                raise GenerationError(f"batch {plan.batch}: design {sid} could not be "
-                                      f"evaluated ({type(exc).__name__}: {exc}); the journal "
-                                      "keeps every finished design, run again to resume")
-            if timeout and pending:
-                _enforce_timeout(client, futures, pending, started, timeout, record)
+            harvest(done)
+            if timeout is not None and pending:
+                _enforce_timeout(client, futures, pending, timeout, record, harvest)
     finally:
         client.cancel(list(futures))
 
 
-def _enforce_timeout(client, futures, pending, started, timeout, record) -> None:
-    """One look at the workers (``run_on_dask``): time out the design a worker has run
-    for longer than ``timeout``, restart that worker."""
-    now = time.monotonic()
-    running = {}
-    for addr, keys in client.processing().items():
-        for key in keys:
-            running[key] = addr
-    for key in list(started):                         # moved or finished: forget
-        if running.get(key) != started[key][1]:
-            del started[key]
-    for key, addr in running.items():
-        started.setdefault(key, (now, addr))
+def _enforce_timeout(client, futures, pending, timeout, record, harvest) -> None:
+    """One look at the workers (``run_on_dask``): time out each design that has executed
+    for longer than the limit, restart its worker."""
+    limit = timeout.limit_s()
+    if limit is None:
+        return
     by_key = {f.key: f for f in pending}
-    first = {}                                        # the design each worker runs now
-    for key, (t, addr) in started.items():
-        if key in by_key and (addr not in first or t < started[first[addr]][0]):
-            first[addr] = key
-    for addr, key in first.items():
-        ran = now - started[key][0]
-        if ran <= timeout:
+    for addr, running in client.run(executing_for, on_error="return").items():
+        if not isinstance(running, dict):             # a worker going away or restarting
             continue
-        fut = by_key[key]
-        pending.discard(fut)
-        client.cancel(fut)
-        record(futures[fut], failed_record(
-            f"timeout: the design ran for more than the {timeout:g} s limit "
-            f"(--design-timeout) on {addr}; its worker process was restarted", ran))
-        log.warning("design %s: timed out after %.1f s on %s; restarting that worker",
-                    futures[fut], ran, addr)
+        over = [(key, ran) for key, ran in running.items() if key in by_key and ran > limit]
+        if not over:
+            continue
+        for key, ran in over:
+            fut = by_key[key]
+            pending.discard(fut)
+            sid = futures.pop(fut)
+            client.cancel(fut)
+            record(sid, failed_record(
+                f"timeout: the design ran for more than the {limit:.3g} s limit "
+                f"({timeout.describe()}) on {addr}; its worker process was restarted", ran))
+            log.warning("design %s: timed out after %.1f s on %s (limit %.3g s); restarting "
+                        "that worker", sid, ran, addr, limit)
+        # what finished before the restart is recorded, not thrown away with the worker
+        finished = {f for f in pending if f.done()}
+        pending.difference_update(finished)
+        harvest(finished)
         try:
-            client.restart_workers([addr], timeout=max(60.0, timeout))
+            client.restart_workers([addr], timeout=max(60.0, limit))
         except Exception as exc:                      # noqa: BLE001 - keep the batch going
             log.warning("restarting worker %s failed (%s: %s); the cluster goes on "
                         "without it", addr, type(exc).__name__, exc)
-        for k in [k for k, (_, a) in started.items() if a == addr]:
-            del started[k]

@@ -27,7 +27,7 @@ import highfid
 from highfid import CTQ_NAMES, design_file
 
 from . import store
-from .cluster import GenerationError, dask_client, run_on_dask
+from .cluster import DesignTimeout, GenerationError, dask_client, run_on_dask, warm_up_workers
 from .label import evaluate_design
 from .provenance import provenance
 from .sample import LHS_RULE, BatchPlan, latin_hypercube, plan_batch
@@ -39,11 +39,10 @@ DEFAULT_BATCH_SIZE = 16
 MAX_DESIGNS = 1_000_000
 MAX_BATCH_SIZE = 100_000
 TIMEOUT_FACTOR = 20.0
-"""Default per-design wall-clock limit: this many times the median wall time of the data
-set's labelled designs (``default_design_timeout``)."""
-CTQ_BUDGET_S = 3.0
-"""Wall time [s] per design that the CTQ runs are held to (issue 3): the cost the default
-limit assumes before the data set has measured its own."""
+"""Default per-design wall-clock limit: this many times the typical design time measured
+in the run itself (``cluster.DesignTimeout``). The slowest designs of the default space
+take about 5.5 times the nominal design's time (a slow creep lengthens the neutral
+window); 20 leaves room for the machine's load to change after the measurement."""
 
 
 # --- the run ---------------------------------------------------------------------------------
@@ -157,30 +156,22 @@ def reconcile(directory: Path, m: dict) -> dict:
     return m
 
 
-def default_design_timeout(directory: str | Path) -> float:
-    """TIMEOUT_FACTOR times the median wall time of the labelled designs of ``directory``
-    (at least 5 of them), else times CTQ_BUDGET_S."""
-    try:
-        wall = store.load_dataset(directory, columns=["wall_s"])["wall_s"]
-    except (ValueError, OSError):
-        wall = []
-    typical = float(np.median(wall)) if len(wall) >= 5 else CTQ_BUDGET_S
-    return TIMEOUT_FACTOR * max(typical, 0.1)
-
-
 def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
              seed: int | None = None, batch_size: int | None = None,
              scheduler: str | None = None, n_workers: int | None = None,
              max_batches: int | None = None, progress: bool | None = None,
              client=None, inline: bool = False, evaluator=evaluate_design,
              settings: dict | None = None, on_result=None,
-             design_timeout: float | None = None, planner=None) -> GenerateResult:
+             design_timeout: float | None = None, planner=None,
+             timeout_factor: float = TIMEOUT_FACTOR) -> GenerateResult:
     """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch.
 
-    ``design_timeout`` [s] limits the wall time of one design on Dask (default
-    ``default_design_timeout``; 0 turns it off): a design that runs longer is recorded
-    ``failed`` with a 'timeout' error, its worker process is restarted and the batch goes
-    on. (An inline run cannot interrupt compiled code and has no limit.)
+    ``design_timeout`` [s] limits the wall time of one design on Dask (0 turns it off;
+    default: ``timeout_factor`` times the typical design time measured in this run, see
+    ``cluster.DesignTimeout``): a design that runs longer is recorded ``failed`` with a
+    'timeout' error, its worker process is restarted once the designs it finished are
+    recorded, and the batch goes on. (An inline run cannot interrupt compiled code and
+    has no limit.)
 
     A batch left in progress is completed first (as it was planned, even if that
     passes ``n``). ``max_batches`` caps the batches written by this call. ``client``
@@ -209,6 +200,8 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
     if design_timeout is not None and not (0.0 <= float(design_timeout) <= 86400.0):
         raise ValueError(f"--design-timeout = {design_timeout!r} is out of range: 0 (off) "
                          "to 86400 s")
+    if not (2.0 <= float(timeout_factor) <= 1000.0):
+        raise ValueError(f"--timeout-factor = {timeout_factor!r} is out of range: 2 to 1000")
     with store.lock(directory, what=f"generate --n {n} into {directory}"):
         m, space = open_dataset(directory, space, seed, batch_size)
         damaged = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
@@ -225,11 +218,15 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
             log.info("data set %s has %d designs (requested %d): nothing to do",
                      directory, count, n)
             return result
-        if design_timeout is None:
-            design_timeout = default_design_timeout(directory)
+        timeout = DesignTimeout(fixed_s=None if design_timeout is None else
+                                float(design_timeout), factor=float(timeout_factor))
         with contextlib.ExitStack() as stack:
             if client is None and not inline and todo > 0:
                 client = stack.enter_context(dask_client(scheduler, n_workers))
+            if client is not None and todo > 0 and evaluator is evaluate_design:
+                warm_up_workers(client, m["base_params"],
+                                m["solver_settings"] if settings is None else settings,
+                                timeout)
             bar = stack.enter_context(_progress(todo, progress))
             while True:
                 if pending:
@@ -254,7 +251,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                              plan.seed, plan.figures["discrepancy_cd"],
                              plan.figures["min_distance"] or float("nan"))
                 rec = _run_batch(directory, space, m, plan, work, client, evaluator,
-                                 settings, bar, on_result, result, design_timeout)
+                                 settings, bar, on_result, result, timeout)
                 m["batches"].append(rec)
                 m = reconcile(directory, m)
                 work.remove()
@@ -376,7 +373,7 @@ def _progress(total: int, enabled: bool | None):
 
 
 def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar,
-               on_result, result, design_timeout: float | None = None) -> dict:
+               on_result, result, timeout: DesignTimeout | None = None) -> dict:
     """Evaluate the designs of ``plan`` the journal lacks, then write the batch file."""
     t0 = time.perf_counter()
     started = store.now()
@@ -406,8 +403,10 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
             record(plan.sample_ids[i],
                    evaluator(space.changes_for(plan.design(i)), base, settings))
     elif todo:
+        if timeout is not None:
+            timeout.start_batch()
         run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
-                     design_timeout or None)
+                    None if timeout is None or timeout.fixed_s == 0 else timeout)
     missing = [sid for sid in plan.sample_ids if sid not in done]
     if missing:
         raise GenerationError(f"batch {plan.batch}: {len(missing)} designs have no result")
@@ -424,7 +423,7 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
            "draw": plan.draw, **plan.figures, "sampling": plan.rule, "started": started, "finished": store.now(),
            "wall_s": time.perf_counter() - t0, "solver_settings": m["solver_settings"],
            "scheduler": None if client is None else client.scheduler.address,
-           "design_timeout_s": design_timeout if client is not None else None,
+           "design_timeout": timeout.record() if client is not None and timeout else None,
            "workers": sorted({w for sid in plan.sample_ids
                               if (w := done[sid].get("worker")) is not None}),
            **provenance()}

@@ -63,6 +63,21 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
+def warm_up_design(base: dict, settings: dict | None = None) -> float:
+    """Label the base design ``base`` here, after ``warm_up``; returns the labelling's wall
+    time [s]: what a design takes on this worker now, the reference of the default design
+    timeout (``cluster.DesignTimeout``). A base design the model cannot label still
+    gives the time it ran until it failed."""
+    import highfid as hf
+    warm_up()
+    t0 = time.perf_counter()
+    try:
+        hf.evaluate_ctqs(hf.Params(base), hf.SolverSettings(**settings) if settings else None)
+    except Exception:  # noqa: BLE001 - the time is the measurement; the design is no batch's
+        pass
+    return time.perf_counter() - t0
+
+
 def worker_address() -> str | None:
     """Address of the Dask worker running this call (None outside a worker)."""
     try:

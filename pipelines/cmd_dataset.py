@@ -41,8 +41,13 @@ def register(sub) -> None:
     g.add_argument("--design-timeout", type=float, default=None, metavar="S",
                    help="wall-clock limit of one design [s]: a design that runs longer is "
                    "recorded failed (timeout), its worker process restarted, the batch goes "
-                   "on (default 20x the median time of the data set's designs, 60 s before "
-                   "it has five; 0: no limit)")
+                   "on (default: --timeout-factor times the typical design time measured "
+                   "in the run: a warm-up design on every worker, then the median of the "
+                   "running batch; 0: no limit)")
+    g.add_argument("--timeout-factor", type=float, default=None, metavar="F",
+                   help="the default design timeout as a multiple of the typical design "
+                   "time measured in the run (default 20, dataset.generate.TIMEOUT_FACTOR; "
+                   "2-1000)")
     g.add_argument("--adaptive", metavar="MODEL", default=None,
                    help="choose the new batches where this model is least sure (a model "
                    "directory of `hst train`, or champion, @ALIAS, VERSION, models:/...); "
@@ -171,7 +176,9 @@ def cmd_generate(args) -> int:
         r = generate(args.dir, args.n, space=space, seed=args.seed,
                      batch_size=args.batch_size, scheduler=args.scheduler,
                      n_workers=args.workers, progress=args.progress,
-                     design_timeout=args.design_timeout, planner=planner)
+                     design_timeout=args.design_timeout, planner=planner,
+                     **({} if args.timeout_factor is None else
+                        {"timeout_factor": args.timeout_factor}))
     except store.LockedError as exc:
         return locked(exc)
     except GenerationError as exc:

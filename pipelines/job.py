@@ -17,9 +17,9 @@ completed job ran on; ``stages.run_job`` skips the work when nothing changed."""
 
 FAST_HYPER: dict[str, dict] = {
     "rom": {},
-    "mlp": {"n_members": 3, "max_epochs": 1500, "patience": 200},
+    "mlp": {"n_members": 2, "max_epochs": 1500, "patience": 200},
     "gp": {"n_restarts": 2},
-    "hybrid": {"mlp_params": {"n_members": 3, "max_epochs": 1500, "patience": 200}},
+    "hybrid": {"mlp_params": {"n_members": 2, "max_epochs": 1500, "patience": 200}},
 }
 """Hyper-parameters of the main job (``hst run``): sized for a small data set on two cores."""
 

@@ -298,6 +298,47 @@ def std_scale(residuals: np.ndarray, std: np.ndarray, floor: float = 1e-12) -> n
     return np.maximum(np.maximum(rms, q95), 1e-6)
 
 
+SPREAD_MIX_GRID = np.linspace(0.0, 1.0, 101)
+"""Shares of the spread-proportional part tried by ``spread_variance_model``."""
+
+
+def spread_variance_model(residuals: np.ndarray, spread: np.ndarray,
+                          floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per output, the predictive variance ``c^2 (a s^2 + b)`` of a model whose members
+    spread by ``s`` at a design: a part that grows with the spread (what the model does
+    not know) and a constant part (label noise and the misfit every member shares, which
+    a spread-only band misses where the members agree). ``a`` and ``b`` maximise the
+    Gaussian likelihood of the out-of-sample ``residuals`` (for each share of the spread
+    part on ``SPREAD_MIX_GRID`` the overall level has a closed form); ``c >= 1`` then
+    widens the band just enough that mean +- 1.96 std holds 95 % of the residuals
+    (heavier tails than a normal law). Returns (a, b, c).
+
+    >>> s = np.array([[1.0], [1.0], [2.0], [2.0]]); r = 2.0 * s     # all in the spread
+    >>> a, b, c = spread_variance_model(r, s)
+    >>> round(float(a[0]), 3), round(float(b[0]), 3), round(float(c[0]), 3)
+    (4.0, 0.0, 1.0)
+    """
+    r2 = np.asarray(residuals, float) ** 2
+    s2 = np.maximum(np.asarray(spread, float), floor) ** 2
+    s2n = s2 / s2.mean(axis=0)
+    k = r2.shape[1]
+    a, b, c = np.zeros(k), np.zeros(k), np.ones(k)
+    for j in range(k):
+        best = None
+        for lam in SPREAD_MIX_GRID:
+            u = np.maximum(lam * s2n[:, j] + (1.0 - lam), floor)
+            level = float(np.mean(r2[:, j] / u))
+            loglik = -float(np.sum(np.log(level * u)))
+            if best is None or loglik > best[0]:
+                best = (loglik, lam, level)
+        _, lam, level = best
+        a[j] = level * lam / s2[:, j].mean()
+        b[j] = level * (1.0 - lam)
+        z = np.sqrt(r2[:, j] / np.maximum(a[j] * s2[:, j] + b[j], floor))
+        c[j] = max(1.0, float(np.quantile(z, 0.95)) / 1.959963984540054)
+    return a, np.maximum(b, 0.0), c
+
+
 class TargetTransform:
     """Per-CTQ output transform: log for positive CTQs spanning a decade or more
     (``spans_decades``), then standardisation. ``forward`` / ``inverse`` on (n, k)

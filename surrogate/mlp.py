@@ -4,15 +4,19 @@
   (log-scaled where the space says so).
 * Outputs: the four CTQs, log-transformed where a CTQ is positive and spans a decade or
   more, then standardised (``base.TargetTransform``); one network predicts all four.
-* Ensemble: ``n_members`` networks that differ only in their initialisation seed
-  (Lakshminarayanan et al., NeurIPS 2017); the members' spread, scaled per CTQ so that
-  mean +- 1.96 std holds 95 % of the validation designs (``base.std_scale``; a raw
-  spread of a few members understates the error), is the reported uncertainty
-  (``<ctq>_std``), mapped back to CTQ units by the delta method.
-* Training: Adam on the mean squared error, full batch, early stopping on a seeded
-  validation split of the training designs (each member keeps its best epoch). All
-  members train together as one batched tensor program, so a 1000-design set trains in
-  seconds on one core. ``random_state`` fixes the split and every member's seed.
+* Ensemble: per fold of a ``cv_folds``-fold split of the training designs, a group of
+  ``n_members`` networks that differ only in their initialisation seed
+  (Lakshminarayanan et al., NeurIPS 2017) trains on the other folds. The prediction is
+  the mean of all networks. The reported uncertainty (``<ctq>_std``) is a variance
+  model fitted per CTQ on the out-of-fold predictions of every training design
+  (``base.spread_variance_model``): a part proportional to the spread within the
+  groups plus a constant part, so that mean +- 1.96 std holds 95 % of those residuals
+  (a raw spread of a few members understates the error, and misses label noise where
+  the members agree); mapped back to CTQ units by the delta method.
+* Training: Adam on the mean squared error, full batch, early stopping of each network
+  on the fold next to its group's (each keeps its best epoch). All networks train together as one
+  batched tensor program, so a 1000-design set trains in seconds on one core.
+  ``random_state`` fixes the folds and every network's seed.
 * Prediction runs on float32 copies of the weights (torch batched matrix products, no
   autograd), which is what makes 10^5 designs per second on one core possible; save/load stores
   the same float32 tensors, so a loaded model predicts bit-for-bit the same.
@@ -26,7 +30,7 @@ import os
 
 import numpy as np
 
-from .base import Surrogate, TargetTransform, std_scale
+from .base import Surrogate, TargetTransform, spread_variance_model
 
 WEIGHTS_FILE = "weights.pt"
 
@@ -45,12 +49,17 @@ class MLPEnsemble(Surrogate):
     Parameters
     ----------
     hidden : widths of the hidden layers.
-    n_members : ensemble size (networks with different initial seeds).
+    n_members : networks per fold (different initial seeds; their spread is the part
+        of the uncertainty that grows where the data are sparse).
     activation : 'tanh' or 'silu'.
     lr, weight_decay : Adam step size and L2 penalty.
     max_epochs, patience : epoch budget and early-stopping patience (epochs without a
         better validation loss).
-    val_fraction : share of the training designs held out for early stopping.
+    cv_folds : folds of the training designs; each fold g has its own group of
+        ``n_members`` networks, stopped early on fold g + 1 and trained on the rest, and
+        their out-of-fold predictions on fold g calibrate the uncertainty (5: every
+        network trains on 60 % of the designs; the model holds ``cv_folds * n_members``
+        networks per CTQ).
     target_transform : 'auto' (log where a CTQ spans a decade), 'log' or 'none'.
     per_target : one network per CTQ and member (each stops early on its own CTQ's
         validation loss), instead of one network with four outputs per member.
@@ -62,9 +71,9 @@ class MLPEnsemble(Surrogate):
     name = "mlp"
     supports_std = True
 
-    def __init__(self, hidden=(32, 32), n_members: int = 4, activation: str = "tanh",
+    def __init__(self, hidden=(32, 32), n_members: int = 2, activation: str = "tanh",
                  lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
-                 patience: int = 300, val_fraction: float = 0.15,
+                 patience: int = 300, cv_folds: int = 5,
                  target_transform: str = "auto", per_target: bool = True,
                  random_state: int = 0, threads: int | None = 1):
         self.hidden = hidden
@@ -74,7 +83,7 @@ class MLPEnsemble(Surrogate):
         self.weight_decay = weight_decay
         self.max_epochs = max_epochs
         self.patience = patience
-        self.val_fraction = val_fraction
+        self.cv_folds = cv_folds
         self.target_transform = target_transform
         self.per_target = per_target
         self.random_state = random_state
@@ -88,12 +97,22 @@ class MLPEnsemble(Surrogate):
         self._fit_targets(self._inputs(X), Y)
 
     def _fit_targets(self, U: np.ndarray, Y: np.ndarray, progress=None) -> None:
-        """Train on scaled inputs U (n, d) and raw targets Y (n, k)."""
+        """Train on scaled inputs U (n, d) and raw targets Y (n, k).
+
+        The designs are split into ``cv_folds`` folds; group g of ``n_members`` networks
+        stops early on fold g + 1 and trains on the other folds but g, so every design
+        is predicted out of sample by one group (cross-fitting) that chose none of its
+        settings on it. Those out-of-fold
+        predictions, one per design, calibrate the predictive variance
+        (``base.spread_variance_model``): n residuals instead of one validation split's,
+        so the band no longer rests on a few dozen designs (a 30-design split left its
+        95 % band between 0.89 and 0.97 from one training seed to the next)."""
         import torch
         if self.n_members < 1:
             raise ValueError(f"n_members must be >= 1, got {self.n_members}")
-        if not 0.0 <= self.val_fraction < 1.0:
-            raise ValueError(f"val_fraction must lie in [0, 1), got {self.val_fraction}")
+        if isinstance(self.cv_folds, bool) or not isinstance(self.cv_folds, (int, np.integer)) \
+                or not 3 <= self.cv_folds <= 20:
+            raise ValueError(f"cv_folds must be an integer in [3, 20], got {self.cv_folds!r}")
         act = _activation(self.activation)
         old_threads = torch.get_num_threads()
         if self.threads:
@@ -103,28 +122,35 @@ class MLPEnsemble(Surrogate):
             Z = self.transform_.forward(Y)
             rng = np.random.default_rng(self.random_state)
             n = len(U)
-            n_val = int(round(self.val_fraction * n)) if n >= 10 else 0
-            perm = rng.permutation(n)
-            val, tr = perm[:n_val], perm[n_val:]
+            groups = int(self.cv_folds) if n >= 5 * self.cv_folds else 1
+            fold = np.zeros(n, dtype=int)
+            fold[rng.permutation(n)] = np.arange(n) % groups
             gen = torch.Generator().manual_seed(int(self.random_state))
             K = Z.shape[1]
-            M = self.n_members * (K if self.per_target else 1)
+            per_net = K if self.per_target else 1          # networks per member
+            M = groups * self.n_members * per_net
             sizes = [U.shape[1], *[int(h) for h in self.hidden], 1 if self.per_target else K]
             params = []
             for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
                 bound = 1.0 / np.sqrt(a)          # torch.nn.Linear's default init
-                W = (torch.rand(M, a, b, generator=gen, dtype=torch.float64) * 2 - 1) * bound
-                c = (torch.rand(M, 1, b, generator=gen, dtype=torch.float64) * 2 - 1) * bound
+                W = (torch.rand(M, a, b, generator=gen, dtype=torch.float32) * 2 - 1) * bound
+                c = (torch.rand(M, 1, b, generator=gen, dtype=torch.float32) * 2 - 1) * bound
                 params += [W.requires_grad_(), c.requires_grad_()]
-            Ut = torch.as_tensor(U, dtype=torch.float64)
-            Zt = torch.as_tensor(Z, dtype=torch.float64)
-            if self.per_target:   # net m learns CTQ m % K: targets (M, n, 1)
-                Zt = Zt.T.repeat(self.n_members, 1).unsqueeze(-1)
-                Ztr, Zva = Zt[:, tr], (Zt[:, val] if n_val else Zt[:, tr])
-            else:
-                Ztr, Zva = Zt[tr], (Zt[val] if n_val else Zt[tr])
-            Xtr = Ut[tr]
-            Xva = Ut[val] if n_val else Xtr
+            Ut = torch.as_tensor(U, dtype=torch.float32)
+            Zt = torch.as_tensor(Z, dtype=torch.float32)
+            if self.per_target:   # net j learns CTQ j % K: targets (M, n, 1)
+                Zt = Zt.T.repeat(M // K, 1).unsqueeze(-1)
+            # net j belongs to group g = j // (n_members * per_net): it stops early on
+            # fold g + 1, trains on the others but fold g, whose designs it predicts out
+            # of sample for the calibration (its stopping epoch was not chosen on them;
+            # one group: every design for everything)
+            group = torch.as_tensor(np.arange(M) // (self.n_members * per_net))
+            of = torch.as_tensor(fold)[None, :]
+            own = of == group[:, None]                                        # (M, n)
+            val = of == ((group + 1) % groups)[:, None] if groups > 1 else own
+            train = ~(own | val) if groups > 1 else own
+            w_tr = train.float() / train.sum(dim=1, keepdim=True)
+            w_va = val.float() / val.sum(dim=1, keepdim=True)
 
             def forward(x):
                 h = x.unsqueeze(0).expand(M, -1, -1)
@@ -133,36 +159,39 @@ class MLPEnsemble(Surrogate):
                 return torch.baddbmm(params[-1], h, params[-2])
 
             opt = torch.optim.Adam(params, lr=self.lr, weight_decay=self.weight_decay)
-            best = torch.full((M,), float("inf"), dtype=torch.float64)
+            best = torch.full((M,), float("inf"), dtype=torch.float32)
             best_params = [p.detach().clone() for p in params]
             since = torch.zeros(M, dtype=torch.long)
             epochs = 0
             for epoch in range(int(self.max_epochs)):
                 opt.zero_grad()
-                loss = ((forward(Xtr) - Ztr) ** 2).mean(dim=(1, 2))
-                loss.sum().backward()
-                opt.step()
-                with torch.no_grad():
-                    vloss = ((forward(Xva) - Zva) ** 2).mean(dim=(1, 2))
+                se = ((forward(Ut) - Zt) ** 2).mean(dim=2)                   # (M, n)
+                with torch.no_grad():   # the validation loss of the weights of this epoch
+                    vloss = (se * w_va).sum(dim=1)
                     better = vloss < best
                     best = torch.where(better, vloss, best)
                     since = torch.where(better, torch.zeros_like(since), since + 1)
                     if better.any():
                         for bp, p in zip(best_params, params):
                             bp[better] = p.detach()[better]
+                if bool((since > self.patience).all()):
+                    break
+                (se * w_tr).sum().backward()
+                opt.step()
                 epochs = epoch + 1
                 if progress is not None and epoch % 50 == 0:
                     progress(epoch, float(best.mean()))
-                if bool((since > self.patience).all()):
-                    break
             self.weights_ = [p.numpy().astype(np.float32) for p in best_params]
             self.val_loss_ = best.tolist()
             self.n_epochs_ = epochs
-            self.n_val_ = int(n_val)
-            self.std_scale_ = np.ones(K)
-            if n_val >= 10:   # calibrate the spread on the designs no member trained on
-                out = self._forward_np(U[val]).astype(np.float64)
-                self.std_scale_ = std_scale(out.mean(axis=0) - Z[val], out.std(axis=0))
+            self.n_groups_ = groups
+            self.n_val_ = int(n) if groups > 1 else 0
+            self.std_model_ = {"a": np.ones(K), "b": np.zeros(K), "c": np.ones(K)}
+            if groups > 1:   # calibrate the spread on the out-of-fold predictions
+                out = self._group_outputs(U)                              # (G, m, n, K)
+                oof = out[fold, :, np.arange(n), :]                       # (n, m, K)
+                a, b, c = spread_variance_model(oof.mean(axis=1) - Z, oof.std(axis=1))
+                self.std_model_ = {"a": a, "b": b, "c": c}
         finally:
             torch.set_num_threads(old_threads)
 
@@ -191,10 +220,20 @@ class MLPEnsemble(Surrogate):
             self._tw = cache
         return cache[1]
 
-    def _predict_scaled(self, U: np.ndarray, return_std: bool):
+    def _group_outputs(self, U: np.ndarray) -> np.ndarray:
+        """(groups, members, n, k) network outputs in the transformed target space."""
         out = self._forward_np(U).astype(np.float64)
-        zmean = out.mean(axis=0)
-        zstd = out.std(axis=0) * getattr(self, "std_scale_", 1.0) if return_std else None
+        return out.reshape(self.n_groups_, -1, *out.shape[1:])
+
+    def _predict_scaled(self, U: np.ndarray, return_std: bool):
+        """The mean of every network; the spread within each group (what the
+        out-of-fold calibration scaled), averaged over the groups as a variance."""
+        out = self._group_outputs(U)
+        zmean = out.mean(axis=(0, 1))
+        zstd = None
+        if return_std:
+            sm = self.std_model_
+            zstd = sm["c"] * np.sqrt(sm["a"] * out.var(axis=1).mean(axis=0) + sm["b"])
         return self.transform_.inverse(zmean, zstd)
 
     def _predict(self, X, return_std):
@@ -207,8 +246,8 @@ class MLPEnsemble(Surrogate):
         torch.save(tensors, os.path.join(path, WEIGHTS_FILE))
         return {"transform": self.transform_.to_dict(), "weights_file": WEIGHTS_FILE,
                 "n_weights": len(self.weights_), "val_loss": self.val_loss_,
-                "n_epochs": self.n_epochs_, "n_val": self.n_val_,
-                "std_scale": np.asarray(self.std_scale_).tolist()}
+                "n_epochs": self.n_epochs_, "n_val": self.n_val_, "n_groups": self.n_groups_,
+                "std_model": {k: np.asarray(v).tolist() for k, v in self.std_model_.items()}}
 
     def _load_state(self, state, path):
         import torch
@@ -219,4 +258,10 @@ class MLPEnsemble(Surrogate):
         self.val_loss_ = state.get("val_loss")
         self.n_epochs_ = state.get("n_epochs")
         self.n_val_ = state.get("n_val")
-        self.std_scale_ = np.asarray(state.get("std_scale", [1.0] * len(self.transform_.log)))
+        self.n_groups_ = int(state.get("n_groups", 1))
+        k = len(self.transform_.log)
+        if "std_model" in state:
+            self.std_model_ = {key: np.asarray(v, float) for key, v in state["std_model"].items()}
+        else:   # saved before the variance model: a pure spread scale
+            scale = np.asarray(state.get("std_scale", [1.0] * k), float)
+            self.std_model_ = {"a": scale ** 2, "b": np.zeros(k), "c": np.ones(k)}

@@ -137,3 +137,21 @@ class Fake:
                 "neutral_pressure_rn_psi": 31.0,
                 "starting_torque_nm": changes["pump_speed_rpm"] / 10.0,
                 "torque_ripple_pct": 2.5, "wall_s": 0.01}
+
+
+class Sleeper:
+    """Stand-in evaluator for timing tests on a real Dask cluster: a design 'runs' for
+    ``changes['run_s']`` seconds (its modelled duration), and every start is appended
+    to ``log`` (one line per evaluation, across worker processes)."""
+
+    def __init__(self, log):
+        self.log = str(log)
+
+    def __call__(self, changes, base, settings):
+        import time
+        with open(self.log, "a") as fh:
+            fh.write(f"{changes['sample']}\n")
+        time.sleep(changes["run_s"])
+        return {"status": "ok", "error": "", "neutral_pressure_fn_psi": 30.0,
+                "neutral_pressure_rn_psi": 31.0, "starting_torque_nm": 200.0,
+                "torque_ripple_pct": 2.5, "wall_s": float(changes["run_s"])}

@@ -153,21 +153,29 @@ def test_generate_16_with_defaults_from_a_clean_directory(tmp_path):
 HANG_RPM = 1433.4
 """With 3 designs, the Latin hypercube puts one pump speed in each third of 700-1800 rpm:
 exactly one design lies above this value and hangs (``dataset.label.FAULT_HANG_ENV``)."""
-TIMEOUT_S = 6.0
+TIMEOUT_FACTOR = 10.0
+"""The hang tests run on the default limit (a multiple of the warm-up design's wall time,
+measured by the run on its own workers) at this factor: above the slowest designs of the
+space (about 5.5 x the nominal design), far below the hang (a day)."""
 
 
 def assert_hang_recorded(d):
+    """The hung design failed with a timeout once it had run for the limit, the limit
+    was TIMEOUT_FACTOR x the measured warm-up design, and the others were labelled."""
     from dataset import store
     df = store.load_dataset(d, status="all")
     assert len(df) == 3 and df["sample_id"].is_unique
+    limit = store.read_manifest(d)["batches"][0]["design_timeout"]
+    assert limit["limit_s"] == pytest.approx(TIMEOUT_FACTOR * limit["warm_up_design_s"])
     hung = df[df["pump_speed_rpm"] > HANG_RPM]
     assert len(hung) == 1
     assert (hung["status"] == "failed").all()
     assert hung["error"].iloc[0].startswith("timeout: ")
-    assert TIMEOUT_S <= hung["wall_s"].iloc[0] < TIMEOUT_S + 5.0
+    assert limit["limit_s"] <= hung["wall_s"].iloc[0] < limit["limit_s"] + 5.0
     rest = df[df["pump_speed_rpm"] <= HANG_RPM]
-    assert (rest["status"] == "ok").all()
+    assert (rest["status"] == "ok").all(), rest[["status", "error"]]
     assert_plausible_ctqs(rest)
+    return limit["limit_s"]
 
 
 def processes_with_fault_env():
@@ -195,15 +203,15 @@ def test_a_hung_design_times_out_on_a_local_cluster_and_the_batch_goes_on(tmp_pa
     env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": str(HANG_RPM)}
     t0 = time.time()
     r = subprocess.run(hst("dataset", "generate", "--n", "3", "--batch-size", "3", "--workers",
-                           "2", "--dir", str(d), "--design-timeout", str(TIMEOUT_S),
+                           "2", "--dir", str(d), "--timeout-factor", str(TIMEOUT_FACTOR),
                            "--no-progress", "-q"),
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=WAIT_S)
     wall = time.time() - t0
     assert r.returncode == 0, r.stdout + r.stderr
     assert "timed out" in r.stderr
-    assert_hang_recorded(d)
+    limit = assert_hang_recorded(d)
     print(f"local cluster: batch of 3 with one hung design in {wall:.1f} s "
-          f"(limit {TIMEOUT_S:g} s)")
+          f"(limit {limit:.1f} s)")
     assert wait_gone() == [], "a worker of the run is still alive"
 
 
@@ -222,14 +230,15 @@ def test_a_hung_design_times_out_on_a_scheduler_and_worker_pair(tmp_path):
         t0 = time.time()
         r = subprocess.run(hst("dataset", "generate", "--n", "3", "--batch-size", "3",
                                "--scheduler", f"tcp://127.0.0.1:{port}", "--dir", str(d),
-                               "--design-timeout", str(TIMEOUT_S), "--no-progress", "-q"),
+                               "--timeout-factor", str(TIMEOUT_FACTOR), "--no-progress",
+                               "-q"),
                            cwd=ROOT, env=ENV, capture_output=True, text=True,
                            timeout=WAIT_S)
         wall = time.time() - t0
         assert r.returncode == 0, r.stdout + r.stderr
-        assert_hang_recorded(d)
+        limit = assert_hang_recorded(d)
         print(f"scheduler + worker: batch of 3 with one hung design in {wall:.1f} s "
-              f"(limit {TIMEOUT_S:g} s)")
+              f"(limit {limit:.1f} s)")
     finally:
         stop(worker)
         stop(sched)

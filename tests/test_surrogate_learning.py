@@ -22,7 +22,7 @@ def data():
 @pytest.fixture(scope="module")
 def mlp(data):
     X, Y, _, _ = data
-    return MLPEnsemble(n_members=3, max_epochs=2500, random_state=0, threads=1).fit(X, Y, space=SPACE)
+    return MLPEnsemble(max_epochs=2500, random_state=0, threads=1).fit(X, Y, space=SPACE)
 
 
 def test_mlp_recovers_a_smooth_function(mlp, data):
@@ -92,18 +92,33 @@ def test_ensemble_spread_grows_away_from_the_data():
     assert s_far > 3 * s_near
 
 
-@pytest.mark.parametrize("name", ["mlp", "gp"])
-def test_the_95_percent_band_covers_about_95_percent_of_new_noisy_designs(name):
-    """Labels with a known noise (sd 0.3 on every CTQ): after calibration (the MLP on
-    its validation designs, the GP on its leave-one-out residuals) mean +- 1.96 std holds
-    90-99 % of 400 designs the model never saw; the uncalibrated spread held far less."""
+COVERAGE_RUNS = [("gp", 0, 1), ("mlp", 0, 1), ("mlp", 1, 2),
+                 *[pytest.param("mlp", seed, threads, marks=pytest.mark.slow)
+                   for seed in (2, 3, 4, 5) for threads in (1, 2)]]
+"""(model, training seed, torch threads): the MLP's band must hold for any training run,
+not for one seed (a run on another processor is another run: torch's kernels differ)."""
+
+
+@pytest.mark.parametrize("name, seed, threads", COVERAGE_RUNS)
+def test_the_95_percent_band_covers_about_95_percent_of_new_noisy_designs(name, seed, threads):
+    """Labels with a known noise (sd 0.3 on three CTQs): after calibration (the MLP on the
+    out-of-fold predictions of its 200 training designs, the GP on its leave-one-out
+    residuals) mean +- 1.96 std holds 90-99 % of 400 designs the model never saw.
+
+    The bounds follow from the sample sizes: a band whose true coverage is 0.95 holds a
+    share of 400 new designs with sd sqrt(0.95 * 0.05 / 400) = 0.011, and a band fitted
+    to 95 % of 200 calibration residuals has a true coverage with sd about
+    sqrt(0.95 * 0.05 / 200) = 0.015; together sd 0.019, so 0.90 lies 2.7 sd below the
+    target and 0.99 2.1 sd above. (A calibration on 30 validation designs had sd 0.04:
+    its band held 0.8875 on one processor.)"""
     from surrogate.metrics import coverage
     rng = np.random.default_rng(5)
     X, Xt = design(200, 1), design(400, 2)
     noisy = lambda X: analytic(X).assign(**{c: analytic(X)[c] + rng.normal(0, 0.3, len(X))  # noqa: E731
                                             for c in CTQS[:3]})
     Y, Yt = noisy(X), noisy(Xt)
-    model = make_model(name, random_state=0).fit(X, Y, space=SPACE)
+    extra = {"threads": threads} if name == "mlp" else {}
+    model = make_model(name, random_state=seed, **extra).fit(X, Y, space=SPACE)
     P = model.predict(Xt, return_std=True)
     for c in CTQS[:3]:
         cov = coverage(Yt[c], P[c], P[f"{c}_std"])
