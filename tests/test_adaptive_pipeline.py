@@ -4,6 +4,7 @@ chooses, each recorded with the champion's version; the report shows the batches
 accuracy after each run."""
 import json
 
+import pytest
 from mlflow import MlflowClient
 
 from dataset import adaptive
@@ -46,7 +47,11 @@ spot_check = 0
     return p
 
 
+@pytest.mark.slow
 def test_two_adaptive_runs_in_a_row_after_the_space_filling_start(tmp_path):
+    """Slow (four pipeline runs of 8 full-model designs each): the adaptive rule, its
+    manifest records and resumption are covered by test_adaptive.py on a stand-in model,
+    the stages of a pipeline run by test_report_pipeline.py."""
     uri = f"sqlite:///{tmp_path}/mlruns.db"
     pipe = write_pipeline(tmp_path, uri)
     for _ in range(4):

@@ -198,7 +198,10 @@ def wait_gone(seconds=15.0):
     return processes_with_fault_env()
 
 
+@pytest.mark.slow
 def test_a_hung_design_times_out_on_a_local_cluster_and_the_batch_goes_on(tmp_path):
+    """Slow: the restart of a local cluster's worker and the finished designs it keeps are
+    covered by test_dataset_timeout.py in seconds; this runs the command end to end."""
     d = tmp_path / "ds"
     env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": str(HANG_RPM)}
     t0 = time.time()
