@@ -14,8 +14,9 @@
   (a raw spread of a few members understates the error, and misses label noise where
   the members agree); mapped back to CTQ units by the delta method.
 * Training: Adam on the mean squared error, full batch, early stopping of each network
-  on the fold next to its group's (each keeps its best epoch). All networks train together as one
-  batched tensor program, so a 1000-design set trains in seconds on one core.
+  on the fold next to its group's (each keeps its best epoch). All networks train
+  together as one batched tensor program, so a 1000-design set trains in seconds on one
+  core.
   ``random_state`` fixes the folds and every network's seed.
 * Prediction runs on float32 copies of the weights (torch batched matrix products, no
   autograd), which is what makes 10^5 designs per second on one core possible; save/load stores
@@ -102,11 +103,12 @@ class MLPEnsemble(Surrogate):
         The designs are split into ``cv_folds`` folds; group g of ``n_members`` networks
         stops early on fold g + 1 and trains on the other folds but g, so every design
         is predicted out of sample by one group (cross-fitting) that chose none of its
-        settings on it. Those out-of-fold
-        predictions, one per design, calibrate the predictive variance
-        (``base.spread_variance_model``): n residuals instead of one validation split's,
-        so the band no longer rests on a few dozen designs (a 30-design split left its
-        95 % band between 0.89 and 0.97 from one training seed to the next)."""
+        settings on it. Those out-of-fold predictions, one per design, calibrate the
+        predictive variance (``base.spread_variance_model``): n residuals instead of one
+        validation split's, so the band no longer rests on a few dozen designs (a
+        30-design split left its 95 % band between 0.89 and 0.97 from one training seed
+        to the next). Below ``5 * cv_folds`` designs there is one group, trained and
+        stopped on every design, and the std is its raw, uncalibrated spread."""
         import torch
         if self.n_members < 1:
             raise ValueError(f"n_members must be >= 1, got {self.n_members}")
