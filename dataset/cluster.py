@@ -152,10 +152,8 @@ class DesignTimeout:
             self.walls.append(float(rec["wall_s"]))
 
     def typical_s(self) -> float | None:
-        vals = [v for v in (self.reference_s,) if v]
-        if len(self.walls) >= self.MIN_OBSERVED:
-            vals.append(float(np.median(self.walls)))
-        return max(vals) if vals else None
+        median = float(np.median(self.walls)) if len(self.walls) >= self.MIN_OBSERVED else 0.0
+        return max(self.reference_s or 0.0, median) or None
 
     def limit_s(self) -> float | None:
         """The limit now [s]; None: no limit (``fixed_s`` 0, or nothing measured)."""
