@@ -30,7 +30,8 @@ from . import store
 from .cluster import DesignTimeout, GenerationError, dask_client, run_on_dask, warm_up_workers
 from .label import evaluate_design
 from .provenance import provenance
-from .sample import LHS_RULE, BatchPlan, latin_hypercube, plan_batch
+from .sample import (BOUNDARY_P, LHS_RULE, BatchPlan, latin_hypercube, n_boundary_of,
+                     plan_batch, plan_boundary_test)
 from .space import DesignSpace, sample_id
 
 log = logging.getLogger("dataset.generate")
@@ -38,6 +39,14 @@ log = logging.getLogger("dataset.generate")
 DEFAULT_BATCH_SIZE = 16
 MAX_DESIGNS = 1_000_000
 MAX_BATCH_SIZE = 100_000
+BOUNDARY_SHARE = 0.25
+"""Default share of each space-filling batch that goes to the faces, edges and corners
+(``sample.boundary_points``). Chosen by learning curves of interior and boundary error
+(``benchmarks/boundary_share.py``; README, "Faces and corners")."""
+BOUNDARY_TEST_FRACTION = 0.25
+"""Default size of a data set's boundary test set, as a fraction of its designs: designs on
+the faces and corners (``sample.plan_boundary_test``), labelled like any batch and never
+trained on, where optimisers end and the interior held-out designs do not look."""
 TIMEOUT_FACTOR = 20.0
 """Default per-design wall-clock limit: this many times the typical design time measured
 in the run itself (``cluster.DesignTimeout``). The slowest designs of the default space
@@ -68,9 +77,45 @@ def _check_int(name: str, value, lo: int, hi: int) -> int:
     return int(value)
 
 
+def boundary_record(share: float, test_fraction: float) -> dict:
+    """The manifest's ``boundary`` block: the rule of the boundary designs, the share of
+    each space-filling batch they take and the size of the boundary test set."""
+    n_boundary_of(16, share)                    # range check
+    if not 0.0 <= test_fraction <= 1.0:
+        raise ValueError(f"--boundary-test = {test_fraction!r} is out of range: 0 (none) "
+                         "to 1 (as many as the data set's designs)")
+    return {"rule": f"each coordinate at one of its bounds with probability {BOUNDARY_P} "
+                    "(either bound equally likely), the others uniform",
+            "p_bound": BOUNDARY_P, "train_share": float(share),
+            "test_fraction": float(test_fraction)}
+
+
+def project_boundary(directory, share: float | None, test: float | None) -> dict:
+    """The boundary arguments of ``generate`` the commands pass: the project's defaults
+    for a new data set, what the existing one keeps otherwise (unless given)."""
+    new = not store.manifest_path(Path(directory)).exists()
+    return {"boundary_share": share if share is not None or not new else BOUNDARY_SHARE,
+            "boundary_test": test if test is not None or not new else BOUNDARY_TEST_FRACTION}
+
+
+def boundary_test_target(m: dict) -> int:
+    """Designs the data set's boundary test set should hold: ``test_fraction`` of its
+    (training and interior held-out) designs."""
+    b = m.get("boundary") or {}
+    return int(round(float(b.get("test_fraction", 0.0)) * m.get("n_designs", 0)))
+
+
+def is_test_batch(rec: dict) -> bool:
+    """Whether a batch record (or plan rule) belongs to the boundary test set."""
+    return (rec.get("sampling") or rec.get("rule") or {}).get("role") == "test"
+
+
 def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
-                 batch_size: int | None) -> tuple[dict, DesignSpace]:
-    """Create the manifest of a new data set, or check a request against an existing one."""
+                 batch_size: int | None, boundary: dict | None = None
+                 ) -> tuple[dict, DesignSpace]:
+    """Create the manifest of a new data set, or check a request against an existing one.
+    ``boundary`` (``boundary_record``) is kept by a new data set, and by an existing one
+    that has none yet or is asked for other figures (they apply to its new batches)."""
     settings = highfid.SolverSettings().to_dict()
     if store.manifest_path(directory).exists():
         m = store.read_manifest(directory)
@@ -92,6 +137,8 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
         _check_pinned(m, directory, settings, have.base_params().to_dict())
         if batch_size is not None:
             m["batch_size"] = batch_size
+        if boundary is not None:
+            m["boundary"] = boundary
         return m, have
     space = space or DesignSpace.default()
     base = space.base_params().to_dict()
@@ -103,7 +150,7 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
          "ctq_names": list(CTQ_NAMES), "columns": store.columns(space.names),
          **provenance(), "solver_settings": settings, "base_params": base,
          "base_design": space.base.record() if space.base is not None else None,
-         "created": store.now()}
+         "boundary": boundary or boundary_record(0.0, 0.0), "created": store.now()}
     store.write_manifest(directory, m)
     return m, space
 
@@ -149,9 +196,13 @@ def reconcile(directory: Path, m: dict) -> dict:
         log.warning("batches %s are in the manifest but their files are gone; dropped", lost)
     m["batches"] = batches
     m["seeds"] = [b["seed"] for b in batches]
-    m["n_designs"] = sum(b["n"] for b in batches)
-    m["n_ok"] = sum(b["n_ok"] for b in batches)
-    m["n_failed"] = sum(b["n_failed"] for b in batches)
+    train = [b for b in batches if not is_test_batch(b)]
+    test = [b for b in batches if is_test_batch(b)]
+    m["n_designs"] = sum(b["n"] for b in train)
+    m["n_ok"] = sum(b["n_ok"] for b in train)
+    m["n_failed"] = sum(b["n_failed"] for b in train)
+    m["n_boundary_test"] = sum(b["n"] for b in test)
+    m["n_boundary_test_failed"] = sum(b["n_failed"] for b in test)
     store.write_manifest(directory, m)
     return m
 
@@ -163,8 +214,15 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
              client=None, inline: bool = False, evaluator=evaluate_design,
              settings: dict | None = None, on_result=None,
              design_timeout: float | None = None, planner=None,
-             timeout_factor: float = TIMEOUT_FACTOR) -> GenerateResult:
-    """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch.
+             timeout_factor: float = TIMEOUT_FACTOR,
+             boundary_share: float | None = None,
+             boundary_test: float | None = None) -> GenerateResult:
+    """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch,
+    then its boundary test set to ``boundary_test`` times that; ``boundary_share`` of each
+    space-filling batch goes to the faces and corners. Both are recorded in the manifest's
+    ``boundary`` and kept by later calls unless given; a new data set without them has
+    neither (the commands, ``hst dataset generate`` and the jobs, pass the project's
+    defaults ``BOUNDARY_SHARE`` and ``BOUNDARY_TEST_FRACTION``: ``project_boundary``).
 
     ``design_timeout`` [s] limits the wall time of one design on Dask (0 turns it off;
     default: ``timeout_factor`` times the typical design time measured in this run, see
@@ -202,8 +260,18 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                          "to 86400 s")
     if not (2.0 <= float(timeout_factor) <= 1000.0):
         raise ValueError(f"--timeout-factor = {timeout_factor!r} is out of range: 2 to 1000")
+    boundary = None
+    if boundary_share is not None or boundary_test is not None or \
+            not store.manifest_path(directory).exists():
+        old = (store.read_manifest(directory).get("boundary") or {}) \
+            if store.manifest_path(directory).exists() else {}
+        boundary = boundary_record(
+            float(boundary_share if boundary_share is not None
+                  else old.get("train_share", 0.0)),
+            float(boundary_test if boundary_test is not None
+                  else old.get("test_fraction", 0.0)))
     with store.lock(directory, what=f"generate --n {n} into {directory}"):
-        m, space = open_dataset(directory, space, seed, batch_size)
+        m, space = open_dataset(directory, space, seed, batch_size, boundary)
         damaged = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
         if damaged:
             raise GenerationError("damaged or missing batch files: " + "; ".join(
@@ -213,7 +281,9 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
         count = m["n_designs"]
         result = GenerateResult(directory, count, count)
         pending = store.Work.pending(directory)
-        todo, n_batches = _work_ahead(pending, count, n, m["batch_size"], max_batches)
+        todo, n_batches = _work_ahead(pending, count, n, m["batch_size"], max_batches,
+                                      m.get("n_boundary_test", 0),
+                                      float((m.get("boundary") or {}).get("test_fraction", 0)))
         if n_batches == 0:
             log.info("data set %s has %d designs (requested %d): nothing to do",
                      directory, count, n)
@@ -237,13 +307,20 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                                               f"design space ({plan.space_hash}); delete it")
                     log.info("batch %05d: resuming (%d designs planned)", work.k, plan.n)
                 else:
-                    if count >= n or (max_batches is not None
-                                      and len(result.batches) >= max_batches):
+                    if max_batches is not None and len(result.batches) >= max_batches:
+                        break
+                    need_test = boundary_test_target(m) - m.get("n_boundary_test", 0)
+                    if count >= n and need_test <= 0:
                         break
                     k = max(store.batch_files(directory), default=-1) + 1
                     ids, values = store.existing_designs(directory, space.names)
-                    size = min(m["batch_size"], n - count)
-                    plan = (planner or lhs_planner)(space, m, k, size, values, ids)
+                    if count >= n:          # the training designs are there: the test set
+                        plan = plan_boundary_test(space, m["seed"], k,
+                                                  min(m["batch_size"], need_test), ids,
+                                                  m["boundary"]["p_bound"])
+                    else:
+                        size = min(m["batch_size"], n - count)
+                        plan = (planner or lhs_planner)(space, m, k, size, values, ids)
                     work = store.Work(directory, k)
                     work.write_plan(plan.to_dict())
                     log.info("batch %05d: planned %d designs by %s (seed %d, CD discrepancy "
@@ -265,8 +342,12 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
 
 
 def lhs_planner(space: DesignSpace, m: dict, k: int, n: int, values, ids) -> BatchPlan:
-    """The default planner: the space-filling Latin hypercube of ``sample.plan_batch``."""
-    return plan_batch(space, m["seed"], k, n, values, ids)
+    """The default planner: the space-filling Latin hypercube of ``sample.plan_batch``,
+    with the manifest's boundary share of the batch on the faces and corners."""
+    b = m.get("boundary") or {}
+    return plan_batch(space, m["seed"], k, n, values, ids,
+                      boundary_share=float(b.get("train_share", 0.0)),
+                      p_bound=float(b.get("p_bound", BOUNDARY_P)))
 
 
 FIGURES = ("discrepancy_cd", "min_distance", "min_distance_to_existing",
@@ -334,18 +415,30 @@ def repair(directory: str | Path, scheduler: str | None = None, n_workers: int |
         return bad
 
 
-def _work_ahead(pending, count, n, batch_size, max_batches) -> tuple[int, int]:
-    """(evaluations, batches) this call will make: the batches in progress, then new ones."""
+def _work_ahead(pending, count, n, batch_size, max_batches, n_test: int = 0,
+                test_fraction: float = 0.0) -> tuple[int, int]:
+    """(evaluations, batches) this call will make: the batches in progress, then new ones,
+    then the boundary test batches."""
     evals = batches = 0
     for w in pending:
-        ids = w.read_plan()["sample_ids"]
+        plan = w.read_plan()
+        ids = plan["sample_ids"]
         evals += len(set(ids) - set(w.records()))
-        count += len(ids)
+        if is_test_batch(plan):
+            n_test += len(ids)
+        else:
+            count += len(ids)
         batches += 1
     while count < n and (max_batches is None or batches < max_batches):
         size = min(batch_size, n - count)
         evals += size
         count += size
+        batches += 1
+    target = int(round(test_fraction * count))
+    while n_test < target and (max_batches is None or batches < max_batches):
+        size = min(batch_size, target - n_test)
+        evals += size
+        n_test += size
         batches += 1
     return evals, batches
 
@@ -430,7 +523,8 @@ def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar
     path = store.write_batch(directory, plan.batch, rows, space.names, rec)
     # the manifest's copy also holds the file's checksum (``store.verify``) and the
     # designs' ids (``repair`` re-draws exactly these; an adaptive batch's values too)
-    values = {"values": plan.values} if plan.rule.get("rule") != LHS_RULE["rule"] else {}
+    values = ({"values": plan.values} if plan.rule.get("rule") != LHS_RULE["rule"]
+              or plan.rule.get("n_boundary") else {})
     return dict(rec, sample_ids=list(plan.sample_ids), sha256=store.file_sha256(path),
                 **values)
 

@@ -436,16 +436,22 @@ def summary(directory: str | Path, bins: int = 10) -> dict:
     m = read_manifest(directory)
     space = DesignSpace.from_manifest(m, source=str(manifest_path(directory)))
     problems = verify(directory, m)
-    df = load_dataset(directory, status=None,
-                      skip=[p["batch"] for p in problems if p["problem"] != "unlisted"])
+    every = load_dataset(directory, status=None,
+                         skip=[p["batch"] for p in problems if p["problem"] != "unlisted"])
+    tests = {int(b["batch"]) for b in m.get("batches", [])
+             if (b.get("sampling") or {}).get("role") == "test"}
+    in_test = every["batch"].astype(int).isin(tests) if len(every) else every.index == 0
+    df, edge = every[~in_test], every[in_test]
+    failed = every.loc[every["status"] == "failed", "error"].map(failure_reason)
     out = {"directory": str(directory), "space_name": m.get("space_name"),
            "space_hash": m["space_hash"], "seed": m["seed"], "n_parameters": space.d,
            "n_designs": len(df), "n_ok": int((df["status"] == "ok").sum()),
            "n_failed": int((df["status"] == "failed").sum()),
            "n_batches": len(batch_files(directory)), "batches": m.get("batches", []),
            "duplicates": int(df["sample_id"].duplicated().sum()),
-           "lock": lock_holder(directory), "in_progress": [], "problems": problems}
-    failed = df.loc[df["status"] == "failed", "error"].map(failure_reason)
+           "lock": lock_holder(directory), "in_progress": [], "problems": problems,
+           "boundary": m.get("boundary"), "n_boundary_test": len(edge),
+           "n_boundary_test_ok": int((edge["status"] == "ok").sum())}
     out["failures_by_reason"] = {str(k): int(v) for k, v in failed.value_counts().items()}
     for w in Work.pending(directory):
         plan = w.read_plan()

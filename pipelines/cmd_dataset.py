@@ -48,6 +48,14 @@ def register(sub) -> None:
                    help="the default design timeout as a multiple of the typical design "
                    "time measured in the run (default 20, dataset.generate.TIMEOUT_FACTOR; "
                    "2-1000)")
+    g.add_argument("--boundary-share", type=float, default=None, metavar="S",
+                   help="share of each space-filling batch placed on the faces, edges and "
+                   "corners of the space (default 0.25 for a new data set, "
+                   "dataset.generate.BOUNDARY_SHARE; 0 to below 1; kept in the manifest)")
+    g.add_argument("--boundary-test", type=float, default=None, metavar="F",
+                   help="size of the boundary test set (designs on the faces and corners, "
+                   "never trained on) as a fraction of the data set's designs (default 0.25 "
+                   "for a new data set; 0: none; 0-1; kept in the manifest)")
     g.add_argument("--adaptive", metavar="MODEL", default=None,
                    help="choose the new batches where this model is least sure (a model "
                    "directory of `hst train`, or champion, @ALIAS, VERSION, models:/...); "
@@ -160,7 +168,7 @@ def locked(exc) -> int:
 
 def cmd_generate(args) -> int:
     from dataset import store
-    from dataset.generate import GenerationError, generate
+    from dataset.generate import GenerationError, generate, project_boundary
     from dataset.space import DesignSpace
 
     check_scheduler(args.scheduler)
@@ -177,6 +185,7 @@ def cmd_generate(args) -> int:
                      batch_size=args.batch_size, scheduler=args.scheduler,
                      n_workers=args.workers, progress=args.progress,
                      design_timeout=args.design_timeout, planner=planner,
+                     **project_boundary(args.dir, args.boundary_share, args.boundary_test),
                      **({} if args.timeout_factor is None else
                         {"timeout_factor": args.timeout_factor}))
     except store.LockedError as exc:
@@ -188,6 +197,10 @@ def cmd_generate(args) -> int:
     print(f"data set {args.dir}: {m['n_designs']} designs ({m['n_ok']} ok, "
           f"{m['n_failed']} failed) in {len(m['batches'])} batches; this run evaluated "
           f"{r.evaluated} ({r.failed} failed) in {r.wall_s:.1f} s")
+    if m.get("n_boundary_test"):
+        print(f"boundary test set: {m['n_boundary_test']} designs "
+              f"({m['n_boundary_test'] - m.get('n_boundary_test_failed', 0)} ok) on the faces "
+              "and corners, never trained on")
     return 0
 
 
@@ -213,6 +226,10 @@ def sampling_of(batch: dict) -> str:
     """How a batch was chosen: ``lhs``, or the adaptive rule and the model's version."""
     rule = batch.get("sampling") or {"rule": "lhs"}
     model = rule.get("model")
+    if rule.get("role") == "test":
+        return f"{rule['rule']} (test set, never trained on)"
+    if rule.get("n_boundary"):
+        return f"{rule['rule']} + {rule['n_boundary']} on the boundary"
     if not model:
         return rule["rule"]
     return f"{rule['rule']} ({model.get('name')}, version {model.get('version') or '-'})"
@@ -262,6 +279,11 @@ def cmd_status(args) -> int:
     for w in s["in_progress"]:
         print(f"in progress: batch {w['batch']:05d}, {w['journalled']}/{w['planned']} designs "
               "journalled (the next generate resumes it)")
+    if s.get("boundary"):
+        b = s["boundary"]
+        print(f"boundary: {b['train_share']:.0%} of each space-filling batch on the faces and "
+              f"corners; test set {s['n_boundary_test']} designs ({s['n_boundary_test_ok']} "
+              f"ok; target {b['test_fraction']:.0%} of the designs); rule: {b['rule']}")
     print(f"lock: {s['lock'] or 'free'}")
     if s["failures_by_reason"]:
         print("failures by reason:")

@@ -12,11 +12,11 @@ import sys
 
 
 def register(subparsers) -> None:
-    from surrogate.registry import MODEL_NAMES
+    from surrogate.registry import SAVED_NAMES
     p = subparsers.add_parser("evaluate", help="score trained models on the held-out designs",
                               description=__doc__.split("\n\n")[0])
     add_scoring_options(p)
-    p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
+    p.add_argument("--model", default="all", choices=[*SAVED_NAMES, "all"],
                    help="which model to score (default: every one in MODELDIR)")
     p.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
     from pipelines.tracking import add_cli_options
@@ -35,22 +35,42 @@ def add_scoring_options(p) -> None:
 
 
 def run(args) -> int:
+    import json
+
+    import pandas as pd
+
     from surrogate.metrics import comparison_table, format_table
-    from surrogate.registry import MODEL_NAMES, load_model
+    from surrogate.registry import SAVED_NAMES, load_model
 
-    from .evaluation import held_out, r2_ceilings
+    from .evaluation import held_out, load_data, r2_ceilings
+    from .model_dir import SPLIT_FILE
 
-    X, Y = held_out(args.dataset, args.models)
-    names = list(MODEL_NAMES) if args.model == "all" else [args.model]
+    held_out(args.dataset, args.models)       # the split belongs to this data set
+    split = json.loads(open(os.path.join(args.models, SPLIT_FILE)).read())
+    data = load_data(args.dataset, split["test_fraction"], split["split_seed"],
+                     split.get("require_settled", False))
+    test, edge = data.test, data.boundary_test
+    names = list(SAVED_NAMES) if args.model == "all" else [args.model]
     present = [n for n in names if os.path.isfile(os.path.join(args.models, n, "model.json"))]
     if not present:
         raise ValueError(f"no trained model {'/'.join(names)} in {args.models!r}")
     models = [load_model(os.path.join(args.models, n)) for n in present]
-    table = comparison_table(models, X, Y)
+    table = comparison_table(models, test.X, test.Y)
     if args.repeat:
-        table["r2_ceiling"] = table["ctq"].map(r2_ceilings(args.repeat, Y))
-    print(f"held-out designs: {len(X)}")
+        table["r2_ceiling"] = table["ctq"].map(r2_ceilings(args.repeat, test.Y))
+    print(f"interior test designs (held out{', not the calibration half' if data.calib_mask is not None else ''}): {len(test.X)}")
     print(format_table(table))
+    if edge is not None:
+        btable = comparison_table(models, edge.X, edge.Y)
+        print(f"\nboundary test designs (faces and corners, never trained on"
+              f"{', not the calibration half' if data.boundary_calib_mask is not None else ''}"
+              f"): {len(edge.X)}")
+        print(format_table(btable))
+        table = pd.concat([table.assign(set="interior"), btable.assign(set="boundary")],
+                          ignore_index=True)
+    else:
+        print("\nthis data set has no boundary test set (`hst dataset generate "
+              "--boundary-test F` adds one)")
     if args.csv:
         table.to_csv(args.csv, index=False)
     if not args.no_tracking:   # metrics into each model's run, registry (pipelines.mlflow_log)

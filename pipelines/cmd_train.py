@@ -37,35 +37,40 @@ def model_names(choice: str) -> list[str]:
 
 
 def run(args) -> int:
-    from surrogate.data import load_dataset
-
     from dataset import store
 
-    ds = load_dataset(args.dataset, require_settled=args.require_settled)
+    from .evaluation import load_data
+
     try:
-        test = ds.heldout_mask(args.test_fraction, args.split_seed)
+        data = load_data(args.dataset, args.test_fraction, args.split_seed,
+                         args.require_settled)
     except ValueError as exc:
-        raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
+        if "too few for a held-out" in str(exc):
+            raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
+        raise
     try:
         # one writer per model directory: a second `hst train` into it refuses at once
         with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory"):
-            return _train(args, ds, test)
+            return _train(args, data)
     except store.LockedError as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return 75
 
 
-def _train(args, ds, test) -> int:
+def _train(args, data) -> int:
     from tqdm import tqdm
 
-    from .training import fit_model, write_split
+    from .training import finish_training, fit_model, write_split
 
-    train = ds.subset(~test)
+    ds, test = data.ds, data.test_mask
+    train = data.train
     split = write_split(args.dataset, ds, test, args.out, args.test_fraction, args.split_seed,
-                        args.require_settled)
+                        args.require_settled, data)
+    d = data.describe()
     print(f"data set {args.dataset}: {ds.n_rows} rows, {len(ds.X)} usable, "
-          f"{split['n_train']} train / {split['n_test']} held out; "
-          f"{len(ds.space.names)} design parameters")
+          f"{split['n_train']} train / {split['n_test']} held out "
+          f"({d['n_calibration']} of them calibrate the intervals); boundary test set "
+          f"{d['n_boundary']} designs; {len(ds.space.names)} design parameters")
     names = model_names(args.model)
     report = {}
     bar = tqdm(names, desc="train", unit="model")
@@ -75,11 +80,13 @@ def _train(args, ds, test) -> int:
         model.save(os.path.join(args.out, name))
         report[name] = (fit_s, model)
     bar.close()
+    champ, table = finish_training({n: m for n, (_, m) in report.items()}, data, args.out)
+    report["champion"] = (sum(f for f, _ in report.values()), champ)
     not_logged = None
     if not args.no_tracking:   # one MLflow run per model (pipelines.mlflow_log)
         from pipelines.mlflow_log import NotLogged, track_training
         try:
-            track_training(args, ds, test, report)
+            track_training(args, data, report)
         except NotLogged as exc:
             not_logged = exc
     for name, (fit_s, model) in report.items():
@@ -97,6 +104,7 @@ def _train(args, ds, test) -> int:
                 for k in rep.get("at_bound", []):
                     print(f"        WARNING: {k} ended at its bound: the data want a value "
                           "outside its physical range")
+    print_choice(table)
     if not_logged is not None:
         print(f"hst: error: the models are saved in {args.out}, but {', '.join(not_logged.names)} "
               f"{'was' if len(not_logged.names) == 1 else 'were'} not logged to MLflow: "
@@ -104,3 +112,15 @@ def _train(args, ds, test) -> int:
               f"{args.dataset} --models {args.out}` logs and registers them.", file=sys.stderr)
         return 1
     return 0
+
+
+def print_choice(table) -> None:
+    """The champion's per-CTQ choice: each model's worse of interior and boundary NRMSE."""
+    sets = [k for k in ("interior", "boundary") if f"{k}_r2" in table]
+    print("champion per CTQ (the model with the lowest worse-of-" + "/".join(sets)
+          + " NRMSE; R^2 " + " / ".join(sets) + "):")
+    for c, g in table.groupby("ctq", sort=False):
+        best = g[g["chosen"]].iloc[0]
+        scores = ", ".join(f"{r.model} " + "/".join(f"{r[f'{k}_r2']:.4f}" for k in sets)
+                           for _, r in g.iterrows())
+        print(f"  {c:<26} {best.model:<7} ({scores})")

@@ -16,7 +16,8 @@ import highfid
 from dataset.provenance import provenance
 from dataset.repeat import ceiling_by_ctq, summarise
 from highfid.calibration import load_tests
-from surrogate.data import hash_order, load_dataset, read_manifest
+from surrogate.conformal import MIN_CALIBRATION
+from surrogate.data import hash_order, load_boundary_test, load_dataset, read_manifest
 from surrogate.metrics import predict_time, score_frame
 from surrogate.registry import make_model
 
@@ -25,8 +26,34 @@ from .model_dir import SPLIT_FILE
 
 
 def mean_nrmse(table: pd.DataFrame) -> float:
-    """The champion score (``tracking.SCORE``): mean of ``nrmse`` over the CTQs."""
+    """Mean of ``nrmse`` over the CTQs of a score table."""
     return float(table["nrmse"].mean())
+
+
+def champion_score(interior: pd.DataFrame, boundary: pd.DataFrame | None) -> float:
+    """The registry's score (``tracking.SCORE``, lower is better): the mean over the CTQs
+    of the worse of the interior and the boundary NRMSE (the interior alone when the data
+    set has no boundary test set)."""
+    if boundary is None or not len(boundary):
+        return mean_nrmse(interior)
+    b = boundary.set_index("ctq")["nrmse"]
+    i = interior.set_index("ctq")["nrmse"]
+    return float(np.maximum(i, b.reindex(i.index)).mean())
+
+
+def calibration_mask(sample_ids, eligible=None, seed: int = 0) -> np.ndarray | None:
+    """The calibration half of held-out designs (``eligible``; default all): the first
+    half in a hash order of their ids of its own, or None when they are fewer than
+    2 x ``surrogate.conformal.MIN_CALIBRATION`` (then every one of them is a test design
+    and the models stay uncalibrated)."""
+    ids = list(sample_ids)
+    ok = np.ones(len(ids), bool) if eligible is None else np.asarray(eligible, bool)
+    if ok.sum() < 2 * MIN_CALIBRATION:
+        return None
+    order = [i for i in hash_order(ids, seed + 7919) if ok[i]]
+    mask = np.zeros(len(ids), bool)
+    mask[order[:len(order) // 2]] = True
+    return mask
 
 
 # --- data ----------------------------------------------------------------------------------
@@ -38,6 +65,11 @@ class Data:
     manifest: dict
     test_mask: np.ndarray
     digest: str
+    boundary: object | None = None
+    """The boundary test set (``surrogate.data.load_boundary_test``), never trained on."""
+    calib_mask: np.ndarray | None = None
+    """The calibration half of the held-out designs (``calibration_mask``), or None."""
+    boundary_calib_mask: np.ndarray | None = None
 
     @property
     def train(self):
@@ -45,14 +77,50 @@ class Data:
 
     @property
     def test(self):
-        return self.ds.subset(self.test_mask)
+        """The interior test designs: held out, and not the calibration half."""
+        keep = self.test_mask if self.calib_mask is None else self.test_mask & ~self.calib_mask
+        return self.ds.subset(keep)
+
+    @property
+    def calibration(self):
+        return None if self.calib_mask is None else self.ds.subset(self.calib_mask)
+
+    @property
+    def boundary_test(self):
+        if self.boundary is None:
+            return None
+        if self.boundary_calib_mask is None:
+            return self.boundary
+        return self.boundary.subset(~self.boundary_calib_mask)
+
+    @property
+    def boundary_calibration(self):
+        if self.boundary is None or self.boundary_calib_mask is None:
+            return None
+        return self.boundary.subset(self.boundary_calib_mask)
+
+    def calibration_sets(self) -> dict:
+        """Set name -> Dataset of the designs intervals are calibrated and champions
+        chosen on: the calibration halves, else (too few) the test designs themselves."""
+        out = {"interior": self.calibration if self.calibration is not None else self.test}
+        b = self.boundary_calibration if self.boundary_calibration is not None \
+            else self.boundary_test
+        if b is not None:
+            out["boundary"] = b
+        return out
 
     def describe(self) -> dict:
         m = self.manifest
         return {"path": os.path.abspath(self.ds.path), "digest": self.digest,
                 "n_rows": int(self.ds.n_rows), "n_usable": int(len(self.ds.X)),
                 "n_failed": int(self.ds.n_failed), "n_train": int((~self.test_mask).sum()),
-                "n_heldout": int(self.test_mask.sum()), "space_name": m.get("space_name"),
+                "n_heldout": int(self.test_mask.sum()),
+                "n_interior_test": int(len(self.test.X)),
+                "n_calibration": 0 if self.calib_mask is None else int(self.calib_mask.sum()),
+                "n_boundary": 0 if self.boundary is None else int(len(self.boundary.X)),
+                "n_boundary_test": 0 if self.boundary is None else
+                int(len(self.boundary_test.X)),
+                "boundary": m.get("boundary"), "space_name": m.get("space_name"),
                 "space_hash": m.get("space_hash"), "seed": m.get("seed"),
                 "n_parameters": len(self.ds.space.names),
                 "git_commit": m.get("git_commit"), "git_dirty": m.get("git_dirty"),
@@ -68,8 +136,11 @@ def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
               require_settled: bool = False) -> Data:
     ds = load_dataset(str(dataset_dir), require_settled=require_settled)
     mask = ds.heldout_mask(test_fraction, split_seed)
+    edge = load_boundary_test(str(dataset_dir), require_settled=require_settled)
     return Data(ds, read_manifest(str(dataset_dir)), mask,
-                tracking.digest_of(tracking.dataset_frame(ds)))
+                tracking.digest_of(tracking.dataset_frame(ds)), edge,
+                calibration_mask(ds.sample_id, mask, split_seed),
+                None if edge is None else calibration_mask(edge.sample_id, None, split_seed))
 
 
 def base_params(manifest: dict) -> dict:
@@ -112,6 +183,23 @@ class Evaluation:
     commit: dict = field(default_factory=dict)
     batches: list[dict] = field(default_factory=list)   # the data set's batch records
     history: list[dict] = field(default_factory=list)   # pipelines.history lines
+    boundary_metrics: pd.DataFrame | None = None  # the same scores on the boundary test set
+    worst: pd.DataFrame | None = None          # the worst boundary designs per model, CTQ
+    choice: pd.DataFrame | None = None         # the champion's per-CTQ choice table
+
+    def both_sets(self) -> pd.DataFrame:
+        """model, ctq, then r2 / rmse / max_error / coverage95 inside the space
+        (``interior_*``) and on its boundary (``boundary_*``, NaN without a test set)."""
+        keys = ["r2", "rmse", "max_error", "coverage95", "n"]
+        a = self.metrics[["model", "ctq", *keys]].rename(
+            columns={k: f"interior_{k}" for k in keys})
+        if self.boundary_metrics is None:
+            for k in keys:
+                a[f"boundary_{k}"] = np.nan
+            return a
+        b = self.boundary_metrics[["model", "ctq", *keys]].rename(
+            columns={k: f"boundary_{k}" for k in keys})
+        return a.merge(b, on=["model", "ctq"], how="left")
 
     def all_table4(self) -> pd.DataFrame:
         """The full model's table-4 rows (when run) followed by every model's."""
@@ -196,24 +284,61 @@ def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
     return pd.concat(rows, ignore_index=True)[["model", "n_train", "ctq", "r2", "rmse"]]
 
 
+WORST_PER_CTQ = 3
+"""Worst boundary designs listed per model and CTQ (``worst_designs``)."""
+
+
+def corner_of(space, x: np.ndarray, rtol: float = 1e-6) -> str:
+    """Which bounds a design sits on: 'name=lo, name=hi, ...' (the corner it is in)."""
+    parts = []
+    for d, v in zip(space.dims, x):
+        span = max(d.hi - d.lo, 1e-300)
+        if abs(v - d.lo) <= rtol * span:
+            parts.append(f"{d.name}=lo")
+        elif abs(v - d.hi) <= rtol * span:
+            parts.append(f"{d.name}=hi")
+    return ", ".join(parts)
+
+
+def worst_designs(name: str, edge, P: pd.DataFrame, k: int = WORST_PER_CTQ) -> list[dict]:
+    """The ``k`` boundary test designs of largest |error| per CTQ, with where they sit."""
+    rows = []
+    for c in edge.Y.columns:
+        err = P[c].to_numpy(float) - edge.Y[c].to_numpy(float)
+        for i in np.argsort(-np.abs(err))[:k]:
+            rows.append({"model": name, "ctq": c, "sample_id": edge.sample_id.iloc[i],
+                         "full_model": float(edge.Y[c].iloc[i]), "predicted": float(P[c].iloc[i]),
+                         "error": float(err[i]),
+                         "std": float(P[f"{c}_std"].iloc[i]) if f"{c}_std" in P else np.nan,
+                         "on_bounds": corner_of(edge.space, edge.X.iloc[i].to_numpy(float))})
+    return rows
+
+
 def evaluate_models(trained: dict[str, Trained], data: Data,
                     fractions=()) -> Evaluation:
-    """Held-out metrics, table-4 errors, timings and learning curves of every model."""
+    """Held-out metrics (interior test designs and the boundary test set), table-4
+    errors, timings and learning curves of every model."""
     test = data.test
+    edge = data.boundary_test
     heldout = pd.concat([test.sample_id.rename("sample_id"), test.X, test.Y], axis=1)
     preds, metrics, t4, timing, learning = {}, [], [], [], []
+    bmetrics, worst = [], []
     full_s = data.full_model_s()
     for name, t in trained.items():
         m = t.model
         P = m.predict(test.X, return_std=m.supports_std)
         preds[name] = P
         metrics.append(score_frame(name, test.Y, P))
+        if edge is not None:
+            PB = m.predict(edge.X, return_std=m.supports_std)
+            bmetrics.append(score_frame(name, edge.Y, PB))
+            worst += worst_designs(name, edge, PB)
         t4 += surrogate_table4(name, m, data.manifest)
         tm = timing_of(m, m.space_)
         tm.update(model=name, fit_s=t.fit_s, full_model_s_per_design=full_s,
                   speedup=(full_s / (tm["predict_us_per_design"] * 1e-6)) if full_s else None)
         timing.append(tm)
-        if fractions:
+        if fractions and name != "champion":
             learning.append(learning_curve(name, m, data, fractions))
     timing_df = pd.DataFrame(timing)[["model", "fit_s", "predict_us_per_design",
                                       "predict_ms_one_design", "full_model_s_per_design",
@@ -229,7 +354,11 @@ def evaluate_models(trained: dict[str, Trained], data: Data,
                     "version": None, "champion": False,
                     "rom_fit": rom_fit_report(t.model)}
                 for n, t in trained.items()},
-        commit=provenance())
+        commit=provenance(),
+        boundary_metrics=pd.concat(bmetrics, ignore_index=True) if bmetrics else None,
+        worst=pd.DataFrame(worst) if worst else None,
+        choice=(pd.DataFrame(trained["champion"].model.scores_)
+                if "champion" in trained else None))
 
 
 

@@ -37,6 +37,11 @@ class JobConfig:
     workers: int | None = 2
     scheduler: str | None = None
     space: Path | None = None
+    boundary_share: float | None = None
+    """Share of each batch on the faces and corners (None: the project default for a new
+    data set, ``dataset.generate.BOUNDARY_SHARE``; an existing one keeps its own)."""
+    boundary_test: float | None = None
+    """Boundary test set as a fraction of the designs (None: as ``boundary_share``)."""
     models: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
     hyper: dict = field(default_factory=lambda: json.loads(json.dumps(FAST_HYPER)))
     test_fraction: float = 0.2

@@ -17,12 +17,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from surrogate.data import read_manifest
 from surrogate.metrics import score_frame
 from surrogate.registry import load_model
 
 from . import model_registry, report, tracking
-from .evaluation import (Data, Evaluation, Trained, evaluate_models, load_data, mean_nrmse,
+from .evaluation import (Data, Evaluation, Trained, champion_score, evaluate_models, load_data,
+                         mean_nrmse,
                          rom_fit_report)
 from .model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
 
@@ -119,7 +119,16 @@ def model_metrics(ev: Evaluation, name: str) -> dict[str, float]:
         for k in ("r2", "rmse", "mae", "max_error", "nrmse", "coverage95"):
             if k in r:
                 out[f"heldout.{r.ctq}.{k}"] = float(r[k])
-    out[tracking.SCORE] = mean_nrmse(mt)
+    bt = (ev.boundary_metrics[ev.boundary_metrics.model == name]
+          if ev.boundary_metrics is not None else None)
+    if bt is not None:
+        for _, r in bt.iterrows():
+            out[f"R2_boundary.{r.ctq}"] = float(r["r2"])
+            for k in ("r2", "rmse", "mae", "max_error", "nrmse", "coverage95"):
+                out[f"boundary.{r.ctq}.{k}"] = float(r[k])
+        out["boundary.mean_nrmse"] = mean_nrmse(bt)
+    out["heldout.mean_nrmse_interior"] = mean_nrmse(mt)
+    out[tracking.SCORE] = champion_score(mt, bt)
     out["heldout.mean_r2"] = float(mt["r2"].mean())
     for _, r in ev.table4[ev.table4.model == name].iterrows():
         tag = f"table4.{int(r.pump_speed_rpm)}rpm"
@@ -202,11 +211,17 @@ def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
             info.update(version=done, champion=False,
                         decision=f"already registered as version {done}")
         elif register and info.get("model_uri"):
-            score = mean_nrmse(ev.metrics[ev.metrics.model == name])
+            bm = ev.boundary_metrics
+            score = champion_score(ev.metrics[ev.metrics.model == name],
+                                   None if bm is None else bm[bm.model == name])
             heldout_digest = tracking.digest_of(ev.heldout)
+            edge = data.boundary_test
 
             def rescore(champ, X=test.X, Y=test.Y):
-                return mean_nrmse(score_frame("champion", Y, champ.predict(X)))
+                return champion_score(
+                    score_frame("champion", Y, champ.predict(X)),
+                    None if edge is None else score_frame("champion", edge.Y,
+                                                          champ.predict(edge.X)))
 
             d = model_registry.register(tracker, info["model_uri"], score, heldout_digest,
                                   rescore=rescore, tags={tracking.TAG_MODEL: name,
@@ -269,7 +284,7 @@ class NotLogged(RuntimeError):
         self.why = why
 
 
-def track_training(args, ds, test_mask, fitted: dict) -> dict:
+def track_training(args, data: Data, fitted: dict) -> dict:
     """Log what ``hst train`` fitted: one MLflow run per model (``fitted``: name ->
     (fit seconds, model)), its parameters, the data set and the pyfunc model; the runs
     go to ``MODELDIR/tracking.json`` for ``hst evaluate``, after each model (so a store
@@ -281,8 +296,6 @@ def track_training(args, ds, test_mask, fitted: dict) -> dict:
         tracker = tracking.setup(getattr(args, "tracking_uri", None))
     except ValueError as exc:
         raise NotLogged(list(fitted), str(exc)) from None
-    data = Data(ds, read_manifest(args.dataset), np.asarray(test_mask, bool),
-                tracking.digest_of(tracking.dataset_frame(ds)))
     runs = read_tracking_file(args.out)
     names = list(fitted)
     for i, (name, (fit_s, model)) in enumerate(fitted.items()):

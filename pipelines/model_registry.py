@@ -174,6 +174,9 @@ def load_surrogate(ref: str, tracker: Tracker | None = None, dst: str | None = N
     data-set manifest (from the run's artifacts, or the ``split.json`` of ``hst train``)
     when they can be found."""
     info: dict = {"ref": ref, "run_id": None, "version": None, "manifest": None}
+    if os.path.isdir(ref) and not os.path.isfile(os.path.join(ref, "model.json")) and \
+            os.path.isfile(os.path.join(ref, "champion", "model.json")):
+        ref = os.path.join(ref, "champion")     # a models directory: its per-CTQ champion
     if os.path.isdir(ref):
         info["dir"] = os.path.abspath(ref)
         info["manifest"] = _manifest_beside(ref)

@@ -197,7 +197,7 @@ def run_pipeline(pipeline: Pipeline, dry_run: bool = False, progress: bool | Non
     """One scheduled run. Returns what it did; raises ``LockedError`` when another run
     holds the data set (after logging it)."""
     from dataset import store
-    from dataset.generate import generate
+    from dataset.generate import generate, project_boundary
     from dataset.space import DesignSpace
 
     run_id = uuid.uuid4().hex[:8]
@@ -224,7 +224,8 @@ def run_pipeline(pipeline: Pipeline, dry_run: bool = False, progress: bool | Non
                     r = generate(st.dir, st.target, space=space, seed=st.seed,
                                  batch_size=st.batch_size, scheduler=st.scheduler,
                                  n_workers=st.workers, max_batches=st.batches_per_run,
-                                 progress=progress, planner=_planner(pipeline))
+                                 progress=progress, planner=_planner(pipeline),
+                                 **project_boundary(st.dir, None, None))
                     did.update(batches=r.batches, evaluated=r.evaluated, failed=r.failed)
                     after = _count(st.dir)
                     did["after"] = after

@@ -251,6 +251,9 @@ def _records(ev) -> dict:
     rec = records
     d = {"dataset": ev.dataset, "models": ev.models, "commit": ev.commit,
          "heldout_metrics": rec(main_table(ev)), "table4": rec(ev.all_table4()),
+         "boundary_metrics": rec(getattr(ev, "boundary_metrics", None)),
+         "champion_choice": rec(getattr(ev, "choice", None)),
+         "worst_boundary_designs": rec(getattr(ev, "worst", None)),
          "timing": rec(ev.timing), "learning_curve": rec(ev.learning)}
     if ev.spot is not None:
         d["spot_check"] = {"designs": rec(ev.spot.designs), "results": rec(ev.spot.results),
@@ -273,6 +276,43 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
                "(`hst dataset repeat`); no model can beat it."
                if "r2_ceiling" in ev.metrics else ""),
             metric_rows(main_table(ev)))]
+    bm = getattr(ev, "boundary_metrics", None)
+    if bm is not None:
+        out.append(("Boundary accuracy: the faces, edges and corners",
+                    f"Every model on the {d.get('n_boundary_test', len(bm) // 4)} designs of the "
+                    "data set's boundary test set (each coordinate at a bound with probability "
+                    f"{(d.get('boundary') or {}).get('p_bound', 0.6)}, the rest uniform: where "
+                    "optimisers end), never trained on. Same scores as above.",
+                    metric_rows(bm.assign(unit=bm.ctq.map(UNITS)))))
+    else:
+        out.append(("Boundary accuracy: the faces, edges and corners",
+                    "This data set has no boundary test set, so nothing here says how the "
+                    "models do on the faces and corners of the space, where optimisers end: "
+                    "`hst dataset generate --boundary-test 0.25` adds one.", ([], [])))
+    if getattr(ev, "choice", None) is not None and len(ev.choice):
+        ch = ev.choice
+        sets = [k for k in ("interior", "boundary") if f"{k}_nrmse" in ch]
+        headers = ["CTQ", "model", *[f"{k} R^2" for k in sets],
+                   *[f"{k} RMSE/sd" for k in sets], "worse RMSE/sd", "chosen"]
+        rows = [[r["ctq"], r["model"], *[fmt(r[f"{k}_r2"], "r2") for k in sets],
+                 *[fmt(r[f"{k}_nrmse"]) for k in sets], fmt(r["worse"]),
+                 "yes" if r["chosen"] else ""] for _, r in ch.iterrows()]
+        out.append(("Champion per CTQ: how it was chosen",
+                    "The champion answers each CTQ with the model whose worse of the interior "
+                    "and boundary RMSE/sd is lowest, on the calibration designs (a half of the "
+                    "held-out and of the boundary test designs that the tables above leave "
+                    "out; with too few designs, the test designs themselves).",
+                    (headers, rows)))
+    if getattr(ev, "worst", None) is not None and len(ev.worst):
+        w = ev.worst[ev.worst.model.isin(["champion"])] if "champion" in set(ev.worst.model) \
+            else ev.worst
+        headers = ["model", "CTQ", "sample_id", "full model", "predicted", "error", "std",
+                   "on the bounds"]
+        rows = [[r.model, r.ctq, r.sample_id, fmt(r.full_model), fmt(r.predicted),
+                 fmt(r.error), fmt(r.std), r.on_bounds or "(none)"] for r in w.itertuples()]
+        out.append(("Worst boundary designs", "The boundary test designs the champion "
+                    "misses most per CTQ, and the bounds they sit on (their corner of the "
+                    "space: the regime of the full model there).", (headers, rows)))
     if ev.spot is not None:
         sp = ev.spot
         n_ok = len(sp.ok)

@@ -34,11 +34,11 @@ import time
 import warnings
 from pathlib import Path
 
-from dataset.generate import generate as _generate
+from dataset.generate import generate as _generate, project_boundary
 from dataset.space import DesignSpace
 from dataset import store
 from surrogate.data import CTQS, read_manifest
-from surrogate.registry import MODEL_NAMES, load_model
+from surrogate.registry import SAVED_NAMES, load_model
 
 from . import history, model_registry, report, tracking
 from .evaluation import (Data, Evaluation, Trained, evaluate_models, held_out, load_data,
@@ -48,7 +48,7 @@ from .mlflow_log import _log_training_inputs, _model_tags, log_evaluation, log_g
     log_report, log_trained, model_run_name
 from .model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
 from .spot import spot_check
-from .training import fit_model, write_split
+from .training import finish_training, fit_model, write_split
 
 log = logging.getLogger("pipelines.stages")
 
@@ -61,7 +61,9 @@ def generate_stage(cfg: JobConfig, tracker=None, parent_run_id: str | None = Non
         warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
         r = _generate(cfg.dataset_dir, cfg.n_designs, space=space, seed=cfg.seed,
                       batch_size=cfg.batch_size, scheduler=cfg.scheduler,
-                      n_workers=cfg.workers, progress=cfg.progress)
+                      n_workers=cfg.workers, progress=cfg.progress,
+                      **project_boundary(cfg.dataset_dir, cfg.boundary_share,
+                                         cfg.boundary_test))
     m = store.read_manifest(cfg.dataset_dir)
     did = {"dir": str(cfg.dataset_dir), "n_designs": m.get("n_designs", 0),
            "n_ok": m.get("n_ok", 0), "n_failed": m.get("n_failed", 0),
@@ -76,27 +78,33 @@ def generate_stage(cfg: JobConfig, tracker=None, parent_run_id: str | None = Non
 
 def train_stage(cfg: JobConfig, data: Data, tracker=None,
                 parent_run_id: str | None = None) -> dict[str, Trained]:
-    """Fit every model of ``cfg.models`` on the training designs; one run per model."""
+    """Fit every model of ``cfg.models`` on the training designs, calibrate their
+    intervals and compose the per-CTQ champion (``training.finish_training``); one run
+    per model and one for the champion."""
     write_split(data.ds.path, data.ds, data.test_mask, cfg.models_dir, cfg.test_fraction,
-                cfg.split_seed, cfg.require_settled)
+                cfg.split_seed, cfg.require_settled, data)
     out: dict[str, Trained] = {}
     train = data.train
     for name in cfg.models:
         log.info("train: %s on %d designs", name, len(train.X))
-        with (tracker.run(model_run_name(name, data), "model", parent_run_id,
-                          tags=_model_tags(name)) if tracker else contextlib.nullcontext()) as r:
-            if tracker is not None:
-                _log_training_inputs(name, cfg, data)
-            model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
-                                     train.X, train.Y, data.ds.space)
-            mdir = str(cfg.models_dir / name)
-            model.save(mdir)
-            t = Trained(name, model, fit_s, mdir)
-            if tracker is not None:
-                log_trained(t, data)
-            out[name] = t
+        model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
+                                 train.X, train.Y, data.ds.space)
+        mdir = str(cfg.models_dir / name)
+        model.save(mdir)
+        out[name] = Trained(name, model, fit_s, mdir)
         log.info("train: %s fitted in %.1f s", name, fit_s)
+    champ, table = finish_training({n: t.model for n, t in out.items()}, data,
+                                   cfg.models_dir)
+    log.info("train: champion per CTQ: %s", ", ".join(
+        f"{c} {m}" for c, m in champ.choice.items()))
+    out["champion"] = Trained("champion", champ, sum(t.fit_s for t in out.values()),
+                              str(cfg.models_dir / "champion"))
     if tracker is not None:
+        for name, t in out.items():
+            with tracker.run(model_run_name(name, data), "model", parent_run_id,
+                             tags=_model_tags(name)):
+                _log_training_inputs(name, cfg, data)
+                log_trained(t, data)
         write_tracking_file(cfg.models_dir, {n: {"run_id": t.run_id, "model_uri": t.model_uri,
                                                  "tracking_uri": tracker.uri}
                                              for n, t in out.items()})
@@ -141,7 +149,7 @@ def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
                      split.get("require_settled", False))
     runs = read_tracking_file(models_dir)
     trained = {}
-    for name in MODEL_NAMES:
+    for name in SAVED_NAMES:
         d = os.path.join(models_dir, name)
         if not os.path.isfile(os.path.join(d, "model.json")):
             continue

@@ -45,6 +45,10 @@ class CtqSummary:
     table4_model_pct: float      # max |error| [%] of the model on table 4 (neutral CTQs)
     table4_full_pct: float       # the same of the full model
     verdict: str
+    boundary_r2: float = math.nan          # on the boundary test set (faces and corners)
+    boundary_max_error: float = math.nan
+    coverage: float = math.nan             # 95 % band coverage, interior test designs
+    boundary_coverage: float = math.nan
 
     @property
     def meets_target(self) -> bool:
@@ -58,9 +62,15 @@ def _value(frame: pd.DataFrame | None, model: str, ctq: str, col: str) -> float:
     return float(v.iloc[0]) if len(v) else math.nan
 
 
-def recommended(metrics: pd.DataFrame, ctq: str) -> str:
-    """The model with the highest held-out R^2 on ``ctq`` (the first listed on a tie)."""
-    t = metrics[metrics.ctq == ctq]
+def recommended(metrics: pd.DataFrame, ctq: str, choice: pd.DataFrame | None = None) -> str:
+    """The model the per-CTQ champion answers ``ctq`` with (``choice``: its choice table,
+    ``pipelines.training.compose_champion``), else the one with the highest held-out R^2
+    (the first listed on a tie)."""
+    if choice is not None and len(choice):
+        c = choice[(choice.ctq == ctq) & choice.chosen.astype(bool)]
+        if len(c):
+            return str(c.model.iloc[0])
+    t = metrics[(metrics.ctq == ctq) & (metrics.model != "champion")]
     return str(t.loc[t["r2"].astype(float).idxmax(), "model"])
 
 
@@ -75,6 +85,9 @@ def table4_max_error_pct(table4: pd.DataFrame | None, model: str, prefix: str) -
 def verdict(s: CtqSummary) -> str:
     """One line: trust it or not, and why."""
     bits = [f"{'meets' if s.meets_target else 'BELOW'} the R^2 >= {TARGET_R2} target"]
+    if math.isfinite(s.boundary_r2):
+        bits.append(f"{'meets' if s.boundary_r2 >= TARGET_R2 else 'BELOW'} it on the "
+                    f"faces and corners (R^2 {s.boundary_r2:.4f})")
     if math.isfinite(s.ceiling):
         if (1.0 - s.r2) <= (1.0 + NEAR_CEILING) * (1.0 - s.ceiling):
             bits.append("at the repeatability limit of the labels")
@@ -95,8 +108,9 @@ def summarise(ev) -> list[CtqSummary]:
     out = []
     spot = ev.spot.metrics if ev.spot is not None else None
     t4 = ev.all_table4()
+    bm = getattr(ev, "boundary_metrics", None)
     for ctq in dict.fromkeys(ev.metrics.ctq):
-        name = recommended(ev.metrics, ctq)
+        name = recommended(ev.metrics, ctq, getattr(ev, "choice", None))
         prefix = TABLE4_CTQ.get(ctq)
         s = CtqSummary(
             ctq=ctq, model=name, r2=_value(ev.metrics, name, ctq, "r2"),
@@ -106,7 +120,11 @@ def summarise(ev) -> list[CtqSummary]:
             ceiling=_value(ev.metrics, name, ctq, "r2_ceiling"),
             table4_model_pct=table4_max_error_pct(t4, name, prefix) if prefix else math.nan,
             table4_full_pct=table4_max_error_pct(t4, "full model", prefix) if prefix
-            else math.nan, verdict="")
+            else math.nan, verdict="",
+            boundary_r2=_value(bm, name, ctq, "r2"),
+            boundary_max_error=_value(bm, name, ctq, "max_error"),
+            coverage=_value(ev.metrics, name, ctq, "coverage95"),
+            boundary_coverage=_value(bm, name, ctq, "coverage95"))
         s.verdict = verdict(s)
         out.append(s)
     return out
@@ -125,7 +143,12 @@ def headline(rows: list[CtqSummary]) -> str:
 
 
 SUMMARY_TITLE = "Summary: which model to trust for which CTQ"
-SUMMARY_TEXT = ("The recommended model of each CTQ is the one with the highest held-out R^2. "
+SUMMARY_TEXT = ("The recommended model of each CTQ is the one the champion answers it with: "
+                "the lowest worse-of-interior-and-boundary error on the calibration designs "
+                "(without a boundary test set: the highest held-out R^2). Interior: held-out "
+                "designs inside the space; boundary: the boundary test set, designs on the "
+                "faces, edges and corners where optimisers end, never trained on. 95 % band: "
+                "the share of errors inside the model's calibrated interval. "
                 "R^2 ceiling: the R^2 the labels' own noise allows (`hst dataset repeat`, "
                 "`hst report --repeat`); a model at it cannot be improved by more data. "
                 "Table 4: the largest error over the paper's test cases, the model beside "
@@ -134,16 +157,21 @@ SUMMARY_TEXT = ("The recommended model of each CTQ is the one with the highest h
 
 def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
     """The summary table (``pipelines.summary``): one row per CTQ."""
-    headers = ["CTQ", "recommended", "held-out R^2", "max abs err", "spot-check R^2",
-               "spot max abs err", "target R^2", "R^2 ceiling (repeat)",
+    headers = ["CTQ", "recommended", "interior R^2", "max abs err", "boundary R^2",
+               "boundary max abs err", "95% band holds (interior / boundary)",
+               "spot-check R^2", "spot max abs err", "target R^2", "R^2 ceiling (repeat)",
                "table 4 max err model / full [%]", "verdict"]
     out = []
     for r in rows:
         unit = f" {UNITS.get(r.ctq, '')}"
         t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
               if np.isfinite(r.table4_full_pct) else "-")
+        cov = " / ".join(f"{v:.0%}" if np.isfinite(v) else "-"
+                         for v in (r.coverage, r.boundary_coverage))
         out.append([r.ctq, r.model, fmt(r.r2, "r2fine"), fmt(r.max_error) + unit,
-                    fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
+                    fmt(r.boundary_r2, "r2fine") if np.isfinite(r.boundary_r2) else "-",
+                    (fmt(r.boundary_max_error) + unit) if np.isfinite(r.boundary_max_error)
+                    else "-", cov, fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
                     fmt(r.ceiling, "r2fine") if np.isfinite(r.ceiling) else "not measured",
                     t4, r.verdict])
     return headers, out

@@ -9,19 +9,28 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
+
 from surrogate.registry import make_model
 
 from .model_dir import SPLIT_FILE
 
 
 def write_split(dataset_dir, ds, test_mask, models_dir, test_fraction: float,
-                split_seed: int, require_settled: bool) -> dict:
-    """``MODELDIR/split.json``: the data set, the split settings and the held-out ids."""
+                split_seed: int, require_settled: bool, data=None) -> dict:
+    """``MODELDIR/split.json``: the data set, the split settings, the held-out ids (and,
+    with ``data``, the calibration halves and the boundary test set)."""
     split = {"dataset": os.path.abspath(dataset_dir), "test_fraction": test_fraction,
              "split_seed": split_seed, "require_settled": require_settled,
              "n_usable": len(ds.X), "n_rows": ds.n_rows, "n_dropped": ds.n_failed,
              "n_train": int((~test_mask).sum()), "n_test": int(test_mask.sum()),
              "test_ids": sorted(ds.sample_id[test_mask].tolist())}
+    if data is not None:
+        split["calibration_ids"] = ([] if data.calib_mask is None else
+                                    sorted(ds.sample_id[data.calib_mask].tolist()))
+        split["boundary_ids"] = ([] if data.boundary is None else
+                                 sorted(data.boundary.sample_id.tolist()))
     Path(models_dir).mkdir(parents=True, exist_ok=True)
     (Path(models_dir) / SPLIT_FILE).write_text(json.dumps(split, indent=1))
     return split
@@ -37,3 +46,66 @@ def fit_model(name: str, hyper: dict, seed: int, X, Y, space):
     t0 = time.perf_counter()
     model.fit(X, Y, space=space)
     return model, time.perf_counter() - t0
+
+
+def calibrate(model, data) -> dict | None:
+    """Calibrate ``model``'s interval on the calibration halves of ``data``
+    (``surrogate.conformal.fit_interval``; interior and boundary) and attach it; None
+    (the model left as it is) when the data set has too few held-out designs."""
+    from surrogate.conformal import fit_interval
+    sets = [d for d in (data.calibration, data.boundary_calibration) if d is not None]
+    if not sets:
+        return None
+    X = pd.concat([d.X for d in sets], ignore_index=True)
+    Y = pd.concat([d.Y for d in sets], ignore_index=True)
+    model.set_interval(None)
+    P = model.predict(X, return_std=model.supports_std)
+    iv = fit_interval(np.clip(model.space_.to_unit(X.to_numpy(float)), 0, 1), Y, P)
+    model.set_interval(iv)
+    return iv
+
+
+def choice_table(models: dict, data) -> pd.DataFrame:
+    """Per model and CTQ the scores the champion is chosen on (``Data.calibration_sets``):
+    R^2, RMSE, max error and NRMSE inside the space and on its boundary, and ``worse``,
+    the larger of the two NRMSEs."""
+    from surrogate.metrics import score_frame
+    rows = []
+    sets = data.calibration_sets()
+    for name, model in models.items():
+        parts = {k: score_frame(name, d.Y, model.predict(d.X)).set_index("ctq")
+                 for k, d in sets.items()}
+        for c in parts["interior"].index:
+            row = {"model": name, "ctq": c}
+            for k, t in parts.items():
+                row.update({f"{k}_{m}": float(t.loc[c, m])
+                            for m in ("r2", "rmse", "max_error", "nrmse")})
+            row["worse"] = max(row[f"{k}_nrmse"] for k in parts)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def compose_champion(models: dict, data):
+    """(champion, table): the ``surrogate.champion.PerCTQChampion`` that answers each CTQ
+    with the model whose worse of interior and boundary NRMSE is lowest (``choice_table``;
+    ties: the first in ``models``' order), and that table with a ``chosen`` column."""
+    from surrogate.champion import PerCTQChampion
+    table = choice_table(models, data)
+    key = table["worse"].astype(float).fillna(np.inf)    # a constant CTQ: NaN NRMSE
+    best = table.loc[key.groupby(table["ctq"], sort=False).idxmin()]
+    choice = dict(zip(best["ctq"], best["model"]))
+    table["chosen"] = [choice[c] == m for m, c in zip(table["model"], table["ctq"])]
+    champ = PerCTQChampion.of(choice, models, scores=table.to_dict("records"))
+    return champ, table
+
+
+def finish_training(models: dict, data, models_dir) -> tuple:
+    """What every training ends with, ``hst train`` and the train stage alike: each
+    model's interval calibrated and the model saved again, then the per-CTQ champion
+    composed and saved to ``MODELDIR/champion``. Returns (champion, choice table)."""
+    for name, model in models.items():
+        if calibrate(model, data) is not None:
+            model.save(os.path.join(models_dir, name))
+    champ, table = compose_champion(models, data)
+    champ.save(os.path.join(models_dir, "champion"))
+    return champ, table

@@ -133,7 +133,7 @@ class Surrogate:
         if return_std and not self.supports_std:
             raise ValueError(f"model {self.name!r} gives no uncertainty (supports_std is "
                              "False); call predict without return_std")
-        mean, std = self._predict(Xa, return_std)
+        mean, std = self._predict_calibrated(Xa, return_std)
         out = pd.DataFrame(mean, columns=list(CTQS), index=X.index)
         if return_std:
             for k, c in enumerate(CTQS):
@@ -141,6 +141,28 @@ class Surrogate:
         if extrapolate:
             out["extrapolated"] = flagged
         return out
+
+    def _predict_calibrated(self, Xa: np.ndarray, return_std: bool):
+        """``_predict`` with the standard deviation of the calibrated interval
+        (``surrogate.conformal``) when the model has one: its own std times the
+        conformal factor, or that factor alone for a model that has no std."""
+        iv = getattr(self, "interval_", None)
+        if iv is None or not return_std:
+            return self._predict(Xa, return_std)
+        from .conformal import interval_factor
+        own = iv["kind"] == "scaled"
+        mean, std = self._predict(Xa, own)
+        factor = interval_factor(iv, np.clip(self.space_.to_unit(Xa), 0.0, 1.0))
+        return mean, (std * factor if own else factor)
+
+    def set_interval(self, interval: dict | None) -> None:
+        """Attach a calibration record (``surrogate.conformal.fit_interval``): the model
+        then reports that interval's std (a model without its own std gains one)."""
+        self.interval_ = interval
+        if interval is not None:
+            self.supports_std = True
+        else:
+            self.__dict__.pop("supports_std", None)     # back to the class's own
 
     def predict_array(self, Xa: np.ndarray) -> np.ndarray:
         """Means for a validated array in ``space_.names`` order (benchmarks' fast path)."""
@@ -191,7 +213,8 @@ class Surrogate:
         os.makedirs(path, exist_ok=True)
         doc = {"format": FORMAT_VERSION, "class": type(self).__name__, "name": self.name,
                "version": self.version_, "space": space.to_dict(),
-               "params": self.get_params(), "state": self._save_state(path)}
+               "params": self.get_params(), "state": self._save_state(path),
+               "interval": getattr(self, "interval_", None)}
         with open(os.path.join(path, "model.json"), "w") as fh:
             json.dump(doc, fh, indent=1, default=_json_default)
         return path
@@ -236,6 +259,8 @@ class Surrogate:
             warnings.warn(f"model {path} was saved by hst-surrogate {model.version_}, "
                           f"loaded by {package_version()}", UserWarning, stacklevel=2)
         model._load_state(doc["state"], path)
+        if doc.get("interval") is not None:
+            model.set_interval(doc["interval"])
         return model
 
 

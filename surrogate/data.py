@@ -199,7 +199,8 @@ class Dataset:
     wall_s: pd.Series | None = None
     space_filling: pd.Series | None = None
     """True for the designs of space-filling (LHS) batches, False for those an adaptive
-    rule chose (the manifest's per-batch ``sampling``); None: all space-filling."""
+    rule chose (the manifest's per-batch ``sampling``) and for the boundary share of a
+    batch (its faces-and-corners designs); None: all space-filling."""
 
     def subset(self, mask) -> "Dataset":
         mask = np.asarray(mask, bool)
@@ -244,11 +245,37 @@ def read_rows(path: str) -> pd.DataFrame:
     return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
 
 
-def load_dataset(path: str, require_settled: bool = False) -> Dataset:
+def test_batches(manifest: dict) -> set[int]:
+    """The batches of a manifest that make its boundary test set (never trained on)."""
+    return {int(b["batch"]) for b in manifest.get("batches", [])
+            if (b.get("sampling") or {}).get("role") == "test"}
+
+
+def boundary_ids(manifest: dict) -> set[str]:
+    """Sample ids of the boundary share of the training batches: the last ``n_boundary``
+    designs of each batch that has one (``dataset.sample.plan_batch``)."""
+    out = set()
+    for b in manifest.get("batches", []):
+        k = int((b.get("sampling") or {}).get("n_boundary") or 0)
+        if k and b.get("sample_ids"):
+            out.update(b["sample_ids"][-k:])
+    return out
+
+
+def load_boundary_test(path: str, require_settled: bool = False) -> Dataset | None:
+    """The boundary test set of a data-set directory (its ``role = "test"`` batches), or
+    None when it has none."""
+    return load_dataset(path, require_settled, part="test")
+
+
+def load_dataset(path: str, require_settled: bool = False, part: str = "train") -> Dataset:
     """Read a data-set directory: the manifest's space and the rows with status 'ok'.
 
     ``require_settled`` also drops rows whose ``<ctq>_settled`` column (when present)
     is False. Rows with a non-finite CTQ or design value are dropped with the failed ones.
+    ``part``: 'train' (the training and interior held-out designs) or 'test' (the
+    boundary test set: None when there is none). The boundary test set never enters
+    'train'.
     """
     if not os.path.isdir(path):
         raise ValueError(f"data set directory {path!r} does not exist")
@@ -257,6 +284,14 @@ def load_dataset(path: str, require_settled: bool = False) -> Dataset:
         raise ValueError(f"the manifest of {path} has no 'space'")
     space = InputSpace.from_dict(manifest)
     rows = read_rows(path)
+    tests = test_batches(manifest)
+    if "batch" in rows:
+        in_test = rows["batch"].astype(int).isin(tests)
+        if part == "test" and not in_test.any():
+            return None
+        rows = rows[in_test if part == "test" else ~in_test].reset_index(drop=True)
+    elif part == "test":
+        return None
     need = ["sample_id", "status", *space.names, *CTQS]
     missing = [c for c in need if c not in rows.columns]
     if missing:
@@ -287,15 +322,19 @@ def load_dataset(path: str, require_settled: bool = False) -> Dataset:
 def adaptive_batches(manifest: dict) -> set[int]:
     """The batches of a manifest whose designs an adaptive rule chose."""
     return {int(b["batch"]) for b in manifest.get("batches", [])
-            if (b.get("sampling") or {}).get("rule", "lhs") != "lhs"}
+            if (b.get("sampling") or {}).get("rule", "lhs") != "lhs"
+            and (b.get("sampling") or {}).get("role") != "test"}
 
 
 def space_filling_rows(rows: pd.DataFrame, manifest: dict) -> pd.Series | None:
-    """Per row: from a space-filling batch (None when the data set has no adaptive one)."""
+    """Per row: a Latin-hypercube design (None when the data set has no adaptive batch
+    and no boundary share): the interior held-out designs are drawn from these."""
     chosen = adaptive_batches(manifest)
-    if not chosen or "batch" not in rows:
+    edge = boundary_ids(manifest)
+    if (not chosen and not edge) or "batch" not in rows:
         return None
-    return ~rows["batch"].astype(int).isin(chosen).reset_index(drop=True)
+    lhs = ~rows["batch"].astype(int).isin(chosen) & ~rows["sample_id"].astype(str).isin(edge)
+    return lhs.reset_index(drop=True)
 
 
 def hash_order(sample_ids, seed: int = 0) -> np.ndarray:

@@ -8,8 +8,12 @@ _MODELS = {
     "mlp": ("surrogate.mlp", "MLPEnsemble"),
     "gp": ("surrogate.gp", "GaussianProcess"),
     "hybrid": ("surrogate.hybrid", "HybridROM"),
+    "champion": ("surrogate.champion", "PerCTQChampion"),
 }
-MODEL_NAMES: tuple[str, ...] = tuple(_MODELS)
+MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
+"""The models ``hst train`` fits; ``champion`` is composed of them (``surrogate.champion``)."""
+SAVED_NAMES: tuple[str, ...] = (*MODEL_NAMES, "champion")
+"""The sub-directories of a models directory ``hst train`` writes, in report order."""
 
 
 def model_class(name: str):

@@ -52,7 +52,7 @@ def test_main_table_equals_metrics_recomputed_from_the_data(job):
                            "RMSE/sd"]
     test = heldout(job)
     models = sorted({r[0] for r in rows})
-    assert models == sorted(["rom", "mlp", "gp", "hybrid"])
+    assert models == sorted(["rom", "mlp", "gp", "hybrid", "champion"])
     assert len(rows) == 4 * len(models)
     for model_name in models:
         model = load_local(job, model_name)
@@ -117,7 +117,7 @@ def test_spot_check_table_scores_every_model_on_those_designs(job):
     if ok.empty:
         pytest.skip("no spot design ran through the full model")
     headers, rows = md_table(job, "Spot check: new designs, full model against every model")
-    assert {r[0] for r in rows} == {"rom", "mlp", "gp", "hybrid"}
+    assert {r[0] for r in rows} == {"rom", "mlp", "gp", "hybrid", "champion"}
     for r in rows:
         model = load_local(job, r[0])
         P = model.predict(ok[list(model.space_.names)])

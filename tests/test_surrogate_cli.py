@@ -33,10 +33,12 @@ def test_evaluate_prints_one_row_per_model_and_ctq(trained, capsys):
     rc = main(["evaluate", "--dataset", str(trained / "ds"), "--models",
                str(trained / "models"), "--csv", str(trained / "t.csv")])
     out = capsys.readouterr().out
-    assert rc == 0 and "held-out designs: 10" in out
+    assert rc == 0 and "interior test designs (held out): 10" in out
     rows = [ln for ln in out.splitlines() if ln.startswith(("rom ", "gp "))]
     assert len(rows) == 8
-    assert (trained / "t.csv").read_text().count("\n") == 9
+    champ = [ln for ln in out.splitlines() if ln.startswith("champion ")]
+    assert len(champ) == 4          # the per-CTQ champion hst train composed, scored too
+    assert (trained / "t.csv").read_text().count("\n") == 13
 
 
 def test_evaluate_adds_the_r2_ceiling_of_the_label_noise(trained, capsys, tmp_path):

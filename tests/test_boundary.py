@@ -1,0 +1,168 @@
+"""Issue 22: boundary designs in the data set, calibrated intervals, the per-CTQ champion.
+
+The generation tests use the stand-in evaluator (``helpers.Fake``); the interval and
+champion tests use analytic functions (``_surrogate_synth``): facts of the machinery, not
+of the simulator.
+"""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dataset.generate import generate
+from dataset.sample import BOUNDARY_P, boundary_points, plan_batch
+from dataset.space import DesignSpace
+from helpers import Fake
+from surrogate.conformal import (LEVEL, boundary_class, conformal_quantile, fit_interval,
+                                 interval_factor)
+from surrogate.data import CTQS, load_boundary_test, load_dataset
+
+
+# --- the sampler ---------------------------------------------------------------------------
+def test_boundary_points_put_the_given_share_of_coordinates_on_a_bound():
+    u = boundary_points(12, 5000, seed=3)
+    on = np.isin(u, (0.0, 1.0))
+    assert abs(on.mean() - BOUNDARY_P) < 0.01                   # binomial sd 0.0020
+    assert abs((u == 0.0).mean() - (u == 1.0).mean()) < 0.01    # both bounds alike
+    free = u[~on]
+    assert abs(free.mean() - 0.5) < 0.01 and free.min() > 0 and free.max() < 1
+    np.testing.assert_array_equal(u, boundary_points(12, 5000, seed=3))
+
+
+def test_a_batch_gives_its_boundary_share_to_the_faces_and_corners():
+    space = DesignSpace.default()
+    plan = plan_batch(space, seed=1, batch=0, n=16, boundary_share=0.25)
+    assert plan.n == 16 and plan.rule["n_boundary"] == 4
+    u = space.to_unit(np.asarray(plan.values))
+    on = np.isclose(u, 0.0, atol=1e-9) | np.isclose(u, 1.0, atol=1e-9)
+    assert on[:12].sum() == 0                   # the Latin hypercube: inside the space
+    assert on[12:].mean() > 0.3                 # the last four: on the bounds
+    assert len(set(plan.sample_ids)) == 16
+
+
+# --- the data set --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def grown(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bnd") / "ds"
+    generate(d, 40, seed=2, batch_size=16, inline=True, evaluator=Fake(9999.0),
+             progress=False, boundary_share=0.25, boundary_test=0.25)
+    return d
+
+
+def test_the_boundary_test_set_is_recorded_and_never_trained_on(grown):
+    m = json.loads((grown / "_manifest.json").read_text())
+    assert m["boundary"]["train_share"] == 0.25 and m["boundary"]["test_fraction"] == 0.25
+    assert m["n_designs"] == 40 and m["n_boundary_test"] == 10
+    test_batches = [b for b in m["batches"] if b["sampling"].get("role") == "test"]
+    assert sum(b["n"] for b in test_batches) == 10
+    ds, edge = load_dataset(str(grown)), load_boundary_test(str(grown))
+    assert len(ds.X) == 40 and len(edge.X) == 10
+    assert not set(ds.sample_id) & set(edge.sample_id)
+    assert boundary_class(edge.space.to_unit(edge.X.to_numpy())).mean() >= 0.9
+
+
+def test_interior_held_out_designs_come_from_the_latin_hypercube_only(grown):
+    m = json.loads((grown / "_manifest.json").read_text())
+    edge_ids = {sid for b in m["batches"] if b["sampling"].get("n_boundary")
+                for sid in b["sample_ids"][-b["sampling"]["n_boundary"]:]}
+    ds = load_dataset(str(grown))
+    held = set(ds.sample_id[ds.heldout_mask(0.2, 0)])
+    assert len(edge_ids) == 10 and held and not held & edge_ids
+
+
+def test_extending_keeps_the_share_and_grows_the_test_set(grown, tmp_path):
+    import shutil
+    d = tmp_path / "ds"
+    shutil.copytree(grown, d)
+    generate(d, 56, inline=True, evaluator=Fake(9999.0), progress=False)
+    m = json.loads((d / "_manifest.json").read_text())
+    assert m["n_designs"] == 56 and m["n_boundary_test"] == 14
+    new = [b for b in m["batches"] if b["batch"] >= 4 and not b["sampling"].get("role")]
+    assert new and all(b["sampling"]["n_boundary"] == 4 for b in new)
+
+
+# --- intervals -----------------------------------------------------------------------------
+def test_conformal_quantile_is_the_finite_sample_rank():
+    scores = np.random.default_rng(0).random(99)
+    q = conformal_quantile(scores, 0.95)
+    assert q == np.sort(scores)[94]                  # ceil(100 * 0.95) = 95th smallest
+
+
+def _residual_sets(rng, n, sd_in, sd_b):
+    """Unit designs, half inside and half on the faces, with CTQ errors of sd sd_in / sd_b."""
+    U = np.vstack([rng.uniform(0.1, 0.9, (n, 12)), boundary_points(12, n, int(rng.integers(1e9)))])
+    sd = np.r_[np.full(n, sd_in), np.full(n, sd_b)]
+    Y = pd.DataFrame({c: rng.normal(0.0, sd) for c in CTQS})
+    P = pd.DataFrame({c: np.zeros(2 * n) for c in CTQS})
+    return U, Y, P, sd
+
+
+def test_per_class_calibration_holds_its_level_inside_and_on_the_boundary():
+    """A model without a std whose errors are 5x larger on the faces: one pooled width
+    would cover nearly every interior error; the per-class widths hold 95 % on each."""
+    rng = np.random.default_rng(7)
+    U, Y, P, _ = _residual_sets(rng, 200, 0.2, 1.0)
+    iv = fit_interval(U, Y, P, LEVEL)
+    assert iv["kind"] == "constant" and iv["n"] == {"interior": 200, "boundary": 200}
+    U2, Y2, _, _ = _residual_sets(rng, 4000, 0.2, 1.0)
+    half = 1.959963984540054 * interval_factor(iv, U2)
+    inside = np.abs(Y2.to_numpy()) <= half
+    cls = boundary_class(U2)
+    for cover in (inside[~cls].mean(), inside[cls].mean()):
+        assert 0.93 <= cover <= 0.985
+    pooled = np.quantile(np.abs(Y.to_numpy()), 0.95)
+    assert (np.abs(Y2.to_numpy()[~cls]) <= pooled).mean() > 0.999
+
+
+def test_a_model_std_is_rescaled_not_replaced():
+    """Errors of sd 3 s for a model reporting s: the factor comes out near 3."""
+    rng = np.random.default_rng(1)
+    n = 400
+    U = rng.uniform(0.1, 0.9, (n, 12))
+    s = rng.uniform(0.5, 2.0, n)
+    Y = pd.DataFrame({c: rng.normal(0.0, 3.0 * s) for c in CTQS})
+    P = pd.DataFrame({**{c: np.zeros(n) for c in CTQS}, **{f"{c}_std": s for c in CTQS}})
+    iv = fit_interval(U, Y, P)
+    assert iv["kind"] == "scaled" and iv["n"]["boundary"] == 0
+    for c in CTQS:
+        assert 2.6 < iv["scale"]["interior"][c] < 3.4
+        assert iv["scale"]["boundary"][c] == iv["scale"]["interior"][c]   # no boundary data
+
+
+# --- the champion per CTQ ------------------------------------------------------------------
+def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
+    from _surrogate_synth import SPACE, analytic, design
+    from pipelines.evaluation import Data
+    from pipelines.training import compose_champion
+    from surrogate.data import Dataset
+    from surrogate.registry import load_model, make_model
+
+    X = design(120, seed=1)
+    Y = analytic(X)
+    ds = Dataset(X, Y, pd.Series([f"d{i}" for i in range(120)]), SPACE, "", 120, 0)
+    test = np.zeros(120, bool)
+    test[:40] = True
+    data = Data(ds, {}, test, "")
+    rng = np.random.default_rng(0)
+    good = make_model("gp", n_restarts=0).fit(data.train.X, data.train.Y, space=SPACE)
+    noisy = data.train.Y.copy()
+    noisy[CTQS[2]] += rng.normal(0, 5.0, len(noisy))     # the GP trained on a noisy CTQ 2
+    bad = make_model("gp", n_restarts=0, noise=None).fit(data.train.X, noisy, space=SPACE)
+    champ, table = compose_champion({"a": bad, "b": good}, data)
+    assert champ.choice[CTQS[2]] == "b"
+    P, Pa, Pb = (m.predict(data.test.X) for m in (champ, bad, good))
+    for c in CTQS:
+        src = Pb if champ.choice[c] == "b" else Pa
+        np.testing.assert_array_equal(P[c].to_numpy(), src[c].to_numpy())
+    chosen = table[table.chosen]
+    assert sorted(chosen.ctq) == sorted(CTQS)
+    for _, r in chosen.iterrows():     # the chosen one has the lowest worse-of score
+        assert r["worse"] == table[table.ctq == r["ctq"]]["worse"].min()
+    # saved and loaded: the same answers; a models directory means its champion
+    champ.save(str(tmp_path / "models" / "champion"))
+    again = load_model(str(tmp_path / "models" / "champion"))
+    pd.testing.assert_frame_equal(again.predict(data.test.X), P)
+    from pipelines.model_registry import load_surrogate
+    via_dir, _ = load_surrogate(str(tmp_path / "models"))
+    pd.testing.assert_frame_equal(via_dir.predict(data.test.X), P)
