@@ -5,7 +5,11 @@ Every model of the project predicts these four numbers under these definitions:
 * ``neutral_pressure_fn_psi`` / ``neutral_pressure_rn_psi``: mean of |p1 - p2| over
   whole cycles of the settled neutral state at the end of the forward- /
   reverse-to-neutral run (``neutral_pressure_psi``): whole motor pitches while the
-  motor creeps, whole pump revolutions while it is stalled.
+  motor creeps, whole pump revolutions while it is stalled. A motor that creeps by less
+  than a pitch in the longest window (MAX_NEUTRAL_WINDOW_S) gets the sub-pitch estimate
+  instead (SUB_PITCH_METHOD, ``pitch_fit``), the pitch-periodic part removed, with its
+  error bound (``settled_neutral``'s ``info``; ``<ctq>_error_bound_psi`` of
+  ``evaluate_ctqs`` with ``strict=False``).
 * ``starting_torque_nm``: peak |motor shaft torque| of the start from rest.
 * ``torque_ripple_pct``: motor torque peak-to-peak over its mean, in percent, over whole
   motor revolutions of the steady loaded window (the loaded phase of the forward run);
@@ -19,14 +23,17 @@ reported with ``<name>_settled = False``): a wrong number is never returned quie
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 
 import numpy as np
 import pandas as pd
 
+from . import pitch_fit
 from . import scenarios as S
 from .params import PSI, RPM, Params, Z_PISTONS
+from .pitch_fit import SUB_PITCH_METHOD
 from .simulate import SimulationError, SolverSettings, check_run_arguments, extend, simulate
 
 CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
@@ -55,7 +62,9 @@ repeats with the pump shaft."""
 
 MAX_NEUTRAL_WINDOW_S = 30.0
 """Longest neutral window [s]: a motor that creeps by less than MIN_PITCHES in it (it is
-within a hair of stalling) never settles (``NotSettledError``)."""
+within a hair of stalling) gets the sub-pitch estimate (SUB_PITCH_METHOD) over it."""
+
+LOG = logging.getLogger(__name__)
 
 
 class NotSettledError(SimulationError):
@@ -149,7 +158,8 @@ def neutral_regime(signals: pd.DataFrame, t_start: float, t_end: float) -> tuple
                             needed_s=1.1 * MIN_PITCHES * MOTOR_PITCH_RAD / speed)
 
 
-def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float) -> float:
+def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float,
+                         sub_pitch: bool = False, plate_index: float = 0.0) -> float:
     """Mean |p1 - p2| [psi] over whole cycles of the neutral state within [t_start, t_end].
 
     A creeping motor (it turns by at least MIN_PITCHES in the window) holds a pressure
@@ -159,10 +169,19 @@ def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float) ->
     repeats in it, and it also takes whole cycles of the pump ripple and of any
     oscillation of the loop (a loop that hunts at neutral). A span of a single pitch (a
     motor creeping slowly, which does not hunt) takes the plain mean, exact for it.
+
+    A motor that creeps by less than a pitch raises ``CreepTooSlowError``, or with
+    ``sub_pitch`` gets the sub-pitch estimate (``pitch_fit.sub_pitch_neutral``, on the
+    motor's valve-plate index ``plate_index``).
     """
     t = signals.index.values
     dp = np.abs(signals["p1_bar"].values - signals["p2_bar"].values)
-    regime, _ = neutral_regime(signals, t_start, t_end)
+    try:
+        regime, _ = neutral_regime(signals, t_start, t_end)
+    except CreepTooSlowError:
+        if not sub_pitch:
+            raise
+        return pitch_fit.sub_pitch_neutral_of(signals, t_start, t_end, plate_index).value_psi
     if regime == "creeping":
         thm = signals["theta_m_rad"].values
         m = whole_cycles(t, thm, t_start, t_end, MOTOR_PITCH_RAD, MIN_PITCHES)
@@ -273,13 +292,19 @@ def run_start(params: Params, settings=None):
     return res
 
 
+def settled_pair(v1: float, v2: float, abs_tol: float = 0.0) -> bool:
+    """The settling guard: the window's value ``v1`` and the doubled window's ``v2`` differ
+    by at most SETTLE_TOL of ``v1`` (or ``abs_tol``, if larger)."""
+    return abs(v1 - v2) <= max(SETTLE_TOL * abs(v1), abs_tol, 1e-12)
+
+
 def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: bool,
                   abs_tol: float = 0.0):
     """``fn`` over the window and over the doubled window; guard the difference (SETTLE_TOL
     of the value, or ``abs_tol`` in the CTQ's unit if that is larger)."""
     v1 = fn(signals, t_start, t_end)
     v2 = fn(signals, t_end - 2.0 * (t_end - t_start), t_end)
-    ok = abs(v1 - v2) <= max(SETTLE_TOL * abs(v1), abs_tol, 1e-12)
+    ok = settled_pair(v1, v2, abs_tol)
     if not ok and strict:
         raise NotSettledError(f"{name} has not settled: {v1:.4g} over the window, {v2:.4g} "
                               f"over the doubled window (limit {SETTLE_TOL:.0%})")
@@ -323,19 +348,50 @@ NEUTRAL_WINDOW_GROWTH = 2.5
 """Factor by which a neutral window that has not settled is lengthened."""
 
 
+def settled_sub_pitch(signals: pd.DataFrame, t_start: float, t_end: float,
+                      plate_index: float = 0.0):
+    """Neutral value [psi] of a window whose motor creeps by less than a pitch in it or in
+    the doubled window, and the settling guard on it: (value, settled, estimate).
+
+    The window's value is the sub-pitch estimate (``pitch_fit.sub_pitch_neutral``, its
+    SubPitchEstimate returned) where the motor creeps by less than a pitch in the window;
+    a window in which it has come to rest keeps the stalled mean (estimate None). The
+    doubled window's value, for the guard (``settled_pair``), is its whole-cycle mean
+    where that exists, else its own sub-pitch estimate.
+    """
+    try:
+        neutral_regime(signals, t_start, t_end)
+        estimate = None
+        v1 = neutral_pressure_psi(signals, t_start, t_end)
+    except CreepTooSlowError:
+        estimate = pitch_fit.sub_pitch_neutral_of(signals, t_start, t_end, plate_index)
+        v1 = estimate.value_psi
+    v2 = neutral_pressure_psi(signals, t_end - 2.0 * (t_end - t_start), t_end,
+                              sub_pitch=True, plate_index=plate_index)
+    return v1, settled_pair(v1, v2, NEUTRAL_SETTLE_ABS_PSI), estimate
+
+
 def settled_neutral(params: Params, direction: int, settings=None, strict: bool = True,
-                    ripple: bool = False):
+                    ripple: bool = False, info: dict | None = None):
     """Neutral pressure [psi] of one direction, the run lengthened until it has settled.
 
     Returns (value, settled, result). The neutral phase holds NEUTRAL_SETTLE_S and twice
     the window. The run is continued (``simulate.extend``) with a longer window while the
     motor creeps by less than a pitch in it (to one pitch at the measured creep speed)
     or while doubling the window moves the value by more than SETTLE_TOL (by
-    NEUTRAL_WINDOW_GROWTH), up to MAX_NEUTRAL_WINDOW_S; a run that never settles raises
-    ``NotSettledError`` (``strict``) or comes back flagged. With ``ripple`` the ripple
-    window of the loaded phase is integrated at the ripple's tolerance
-    (``run_with_ripple_window``), so that the result also gives the torque ripple.
+    NEUTRAL_WINDOW_GROWTH), up to MAX_NEUTRAL_WINDOW_S. A motor that still creeps by less
+    than a pitch there (in the window or in the doubled one) gets the sub-pitch estimate
+    (``settled_sub_pitch``, SUB_PITCH_METHOD), the only place it is used. A run that
+    never settles raises ``NotSettledError`` (``strict``) or comes back flagged. With
+    ``ripple`` the ripple window of the loaded phase is integrated at the ripple's
+    tolerance (``run_with_ripple_window``), so that the result also gives the torque
+    ripple. ``info``, if given, receives ``method`` (SUB_PITCH_METHOD or
+    ``"whole cycles"``), ``error_bound_psi`` (the sub-pitch estimate's bound, NaN for a
+    whole-cycle mean, whose accuracy is the settling guard's) and ``estimate`` (the
+    SubPitchEstimate or None).
     """
+    if info is not None:
+        info.update(method="whole cycles", error_bound_psi=math.nan, estimate=None)
     name = "neutral_pressure_fn_psi" if direction > 0 else "neutral_pressure_rn_psi"
     loaded = S.RIPPLE_LOADED_S if ripple else S.LOADED_END_S
     window = S.NEUTRAL_WINDOW_S
@@ -352,6 +408,8 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
             why = f"{name} has not settled: {value:.4g} psi over the {window:.3g} s window"
             grow = NEUTRAL_WINDOW_GROWTH * window
         except CreepTooSlowError as exc:
+            if window >= MAX_NEUTRAL_WINDOW_S:
+                return _sub_pitch_result(params, res, name, strict, info)
             value, ok, why = math.nan, False, f"{name}: {exc}"
             grow = max(exc.needed_s, 1.5 * window)
         if window >= MAX_NEUTRAL_WINDOW_S:
@@ -361,6 +419,28 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
         window = min(grow, MAX_NEUTRAL_WINDOW_S)
         sc = S.to_neutral(params, direction, window, loaded)
         res = extend(res, sc)
+
+
+def _sub_pitch_result(params: Params, res, name: str, strict: bool, info: dict | None):
+    """``settled_neutral``'s return for a motor creeping by less than a pitch in the
+    longest window (``settled_sub_pitch``)."""
+    a, b = res.scenario.meta["neutral_window"]
+    value, ok, est = settled_sub_pitch(res.signals, a, b, params.motor_plate_index)
+    if est is not None:
+        LOG.info("%s: sub-pitch estimate %.4f +- %.4f psi (%.3f pitch in %.3g s, %s)", name,
+                 est.value_psi, est.bound_psi, est.pitches, b - a,
+                 "stalls" if est.stalls else "creeps")
+        if info is not None:
+            info.update(method=SUB_PITCH_METHOD, error_bound_psi=est.bound_psi, estimate=est)
+    else:
+        LOG.info("%s: %.4f psi, stalled in the window; the doubled window's motor creeps by "
+                 "less than a pitch (sub-pitch estimate for the settling guard)", name, value)
+    if not ok and strict:
+        raise NotSettledError(f"{name} has not settled: {value:.4g} psi over the "
+                              f"{b - a:.3g} s window (sub-pitch estimate), the doubled "
+                              f"window differs by more than {SETTLE_TOL:.0%} "
+                              f"(longest window {MAX_NEUTRAL_WINDOW_S:g} s)")
+    return value, ok, res
 
 
 def settled_ripple(params: Params, settings=None, strict: bool = True):
@@ -399,13 +479,17 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     Three runs: forward-to-neutral (its loaded phase also gives the torque ripple),
     reverse-to-neutral and the start from rest. Raises ``SimulationError`` when a run
     fails and ``NotSettledError`` when a window has not settled (unless ``strict`` is
-    False, which adds ``<ctq>_settled`` flags instead).
+    False, which adds ``<ctq>_settled`` flags instead, and ``<ctq>_error_bound_psi`` for
+    the two neutral pressures: the bound of a sub-pitch estimate, NaN for a whole-cycle
+    mean; see ``settled_neutral``).
     """
     check_run_arguments(params, None, settings)
     t0 = time.perf_counter()
     out: dict = {}
     flags: dict = {}
-    fn_v, fn_ok, fn_res = settled_neutral(params, 1, settings, strict, ripple=True)
+    bounds = {"neutral_pressure_fn_psi": {}, "neutral_pressure_rn_psi": {}}
+    fn_v, fn_ok, fn_res = settled_neutral(params, 1, settings, strict, ripple=True,
+                                          info=bounds["neutral_pressure_fn_psi"])
     out["neutral_pressure_fn_psi"], flags["neutral_pressure_fn_psi"] = fn_v, fn_ok
     a, b = fn_res.scenario.meta["ripple_window"]
     rip, ok = settled_value(torque_ripple_pct, fn_res.signals, a, b, "torque_ripple_pct",
@@ -413,7 +497,8 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     if not ok:
         rip, ok = settled_ripple(params, settings, strict)
     out["torque_ripple_pct"], flags["torque_ripple_pct"] = rip, ok
-    rn_v, rn_ok, _ = settled_neutral(params, -1, settings, strict)
+    rn_v, rn_ok, _ = settled_neutral(params, -1, settings, strict,
+                                     info=bounds["neutral_pressure_rn_psi"])
     out["neutral_pressure_rn_psi"], flags["neutral_pressure_rn_psi"] = rn_v, rn_ok
     st = run_start(params, settings).signals
     try:
@@ -427,5 +512,6 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     result = {k: out[k] for k in CTQ_NAMES}
     if not strict:
         result.update({f"{k}_settled": flags[k] for k in CTQ_NAMES})
+        result.update({f"{k}_error_bound_psi": v["error_bound_psi"] for k, v in bounds.items()})
     result["wall_s"] = time.perf_counter() - t0
     return result
