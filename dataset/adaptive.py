@@ -27,7 +27,8 @@ import pandas as pd
 from scipy.spatial import cKDTree
 from scipy.stats import qmc
 
-from .sample import BatchPlan, batch_seed, min_distance_to, space_filling
+from .sample import (BOUNDARY_P, BatchPlan, batch_seed, boundary_points, min_distance_to,
+                     space_filling)
 from .space import DesignSpace, sample_id
 
 RULE = "adaptive-balanced-variance-maxmin"
@@ -40,10 +41,18 @@ CANDIDATE_DRAW = 1
 """The ``draw`` index of the candidate seed (draw 0 is the LHS draw of the same batch)."""
 
 
-def candidates(space: DesignSpace, n: int, seed: int) -> np.ndarray:
-    """``n`` scrambled-Sobol points of the unit cube (the first ``n`` of 2^ceil(log2 n))."""
+def candidates(space: DesignSpace, n: int, seed: int, boundary_share: float = 0.0,
+               p_bound: float = BOUNDARY_P) -> np.ndarray:
+    """``n`` candidates of the unit cube: scrambled-Sobol points (the first of
+    2^ceil(log2 n)), the last ``round(boundary_share n)`` of them replaced by boundary
+    points (``sample.boundary_points``) so that the rule can choose the faces and corners
+    too (the data set's boundary share)."""
     m = max(1, math.ceil(math.log2(max(n, 2))))
-    return qmc.Sobol(space.d, scramble=True, rng=seed).random_base2(m)[:n]
+    u = qmc.Sobol(space.d, scramble=True, rng=seed).random_base2(m)[:n]
+    k = int(round(boundary_share * n))
+    if k:
+        u[n - k:] = boundary_points(space.d, k, seed ^ 0x2222, p_bound)
+    return u
 
 
 def median_spacing(u: np.ndarray) -> float:
@@ -90,20 +99,20 @@ def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
                         existing_values: np.ndarray, existing_ids: set[str],
                         labels: np.ndarray, uncertainty: Callable[[pd.DataFrame], np.ndarray],
                         model: dict, n_candidates: int = CANDIDATES,
-                        radius: float = RADIUS) -> BatchPlan:
+                        radius: float = RADIUS, boundary_share: float = 0.0) -> BatchPlan:
     """Plan batch ``batch`` of ``n`` designs by the adaptive rule.
 
     ``labels`` (m, k) are the data set's ok CTQ values (recorded: their spread against
     the model's sd); ``uncertainty(X)`` returns the model's sd per CTQ (n, k) for the design
     frame ``X``; ``model`` describes it for the record (``ref``, ``name``, ``version``,
-    ``run_id``)."""
+    ``run_id``). ``boundary_share`` of the candidates lie on the faces and corners."""
     if existing_values is None or len(existing_values) < 2:
         raise ValueError("an adaptive batch needs an existing data set (space-filling "
                          "batches first)")
     if not 1 <= n_candidates <= 2**22:
         raise ValueError(f"--candidates = {n_candidates} is out of range [1, {2**22}]")
     s = batch_seed(seed, batch, CANDIDATE_DRAW)
-    u = candidates(space, max(n_candidates, n), s)
+    u = candidates(space, max(n_candidates, n), s, boundary_share)
     x = space.from_unit(u)
     ids = [sample_id(dict(zip(space.names, row)), space.names) for row in x]
     fresh = np.array([i not in existing_ids for i in ids])
@@ -121,7 +130,9 @@ def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
                    dataset_discrepancy_cd=whole["discrepancy_cd"],
                    dataset_min_distance=whole["min_distance"])
     rule = {"rule": RULE, "model": dict(model), "candidate_seed": s,
-            "candidates": int(len(u)), "radius": radius, "min_distance": r_min,
+            "candidates": int(len(u)), "boundary_candidates": int(round(boundary_share *
+                                                                         len(u))),
+            "radius": radius, "min_distance": r_min,
             "score_candidates_mean": float(np.mean(score[np.isfinite(score)])),
             "score_chosen_mean": float(np.mean(score[pick])),
             "score_chosen_min": float(np.min(score[pick])),

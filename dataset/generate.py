@@ -100,9 +100,11 @@ def project_boundary(directory, share: float | None, test: float | None) -> dict
 
 def boundary_test_target(m: dict) -> int:
     """Designs the data set's boundary test set should hold: ``test_fraction`` of its
-    (training and interior held-out) designs."""
+    (training and interior held-out) designs, the optimiser's infill batches left out."""
     b = m.get("boundary") or {}
-    return int(round(float(b.get("test_fraction", 0.0)) * m.get("n_designs", 0)))
+    infill = sum(r["n"] for r in m.get("batches", [])
+                 if (r.get("sampling") or {}).get("rule") == "infill")
+    return int(round(float(b.get("test_fraction", 0.0)) * (m.get("n_designs", 0) - infill)))
 
 
 def is_test_batch(rec: dict) -> bool:

@@ -85,7 +85,9 @@ def adaptive_planner(directory, ref: str, tracking_uri: str | None = None,
             checked.append(True)
         labels = store.load_dataset(directory, columns=list(CTQS))[list(CTQS)].to_numpy(float)
         plan = plan_adaptive_batch(space, m["seed"], k, n, values, ids, labels,
-                                   uncertainty_of(model), record, n_candidates)
+                                   uncertainty_of(model), record, n_candidates,
+                                   boundary_share=float((m.get("boundary") or {})
+                                                        .get("train_share", 0.0)))
         log.info("batch %05d: adaptive on %s (version %s): mean score %.3g of the chosen, "
                  "%.3g of the candidates", k, record["name"], record["version"],
                  plan.rule["score_chosen_mean"], plan.rule["score_candidates_mean"])

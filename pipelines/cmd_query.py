@@ -60,6 +60,12 @@ def register(sub) -> None:
                    help="skip the full-model check of the optimum")
     o.add_argument("--seed", type=int, default=0)
     o.add_argument("--maxiter", type=int, default=150, help="differential-evolution generations")
+    o.add_argument("--rounds", type=int, default=None, metavar="R",
+                   help="with --model DIR (a models directory of `hst train`): optimise, "
+                   "check on the full model, and where it disagrees beyond the interval "
+                   "(or 0.5 psi on a neutral pressure) or a constraint fails there, label "
+                   "the optimum and 3 designs around it into the data set, refit and "
+                   "optimise again, up to R rounds (default 4; 1: check only)")
     _common(o)
     o.set_defaults(func=run_optimize)
 
@@ -143,10 +149,56 @@ def run_optimize(args) -> int:
     objective = args.minimize or args.maximize
     if not 1 <= args.maxiter <= 100000:
         raise ValueError(f"--maxiter = {args.maxiter} is out of range: [1, 100000] generations")
+    from .infill import ROUNDS, models_dir_of
+    if args.rounds is not None and not 1 <= args.rounds <= 20:
+        raise ValueError(f"--rounds = {args.rounds} is out of range: 1 to 20")
+    mdir = models_dir_of(args.model)
+    if mdir is not None and not args.no_verify and (args.rounds or ROUNDS) > 1:
+        return _optimize_rounds(args, mdir, objective, cons, fixed, args.rounds or ROUNDS)
+    if args.rounds is not None and args.rounds > 1:
+        raise ValueError(f"--rounds = {args.rounds} needs --model DIR, a models directory "
+                         "written by `hst train` (its data set takes the infill designs), "
+                         f"and the full-model check; --model is {args.model!r}")
     lm = _load(args)
     res = optimize(lm, objective, maximize=bool(args.maximize), constraints=cons,
                    fixed=fixed, verify=not args.no_verify, seed=args.seed,
                    maxiter=args.maxiter)
+    return _print_optimum(args, res, objective)
+
+
+def _optimize_rounds(args, mdir, objective, cons, fixed, rounds) -> int:
+    """``hst optimize --model DIR``: rounds until the full model confirms the optimum."""
+    from .infill import confirm_optimum
+
+    def show(rnd):
+        if not args.json:
+            print(f"== round {rnd.number}")
+            _print_optimum(args, rnd.result, objective)
+            if rnd.confirmed:
+                print(f"round {rnd.number}: CONFIRMED: the full model's CTQs lie inside the "
+                      "surrogate's intervals (neutral pressures within 0.5 psi) and meet "
+                      "every constraint")
+            else:
+                print(f"round {rnd.number}: not confirmed: " + "; ".join(rnd.reasons))
+                if rnd.infill_batch is not None:
+                    print(f"round {rnd.number}: infill batch {rnd.infill_batch:05d} labelled "
+                          f"into the data set; refitting every model of {mdir}")
+
+    out = confirm_optimum(mdir, objective, maximize=bool(args.maximize), constraints=cons,
+                          fixed=fixed, rounds=rounds, seed=args.seed, maxiter=args.maxiter,
+                          on_round=show)
+    last = out[-1]
+    if args.json:
+        print(json.dumps({"rounds": [{"round": r.number, "confirmed": r.confirmed,
+                                      "reasons": r.reasons, "infill_batch": r.infill_batch,
+                                      **r.result} for r in out]}, indent=1, default=str))
+    else:
+        print(f"{'confirmed' if last.confirmed else 'NOT confirmed'} after {len(out)} "
+              f"round(s); the design above is the full model's answer")
+    return 0 if last.confirmed else 1
+
+
+def _print_optimum(args, res, objective) -> int:
     if args.json:
         print(json.dumps(res, indent=1, default=str))
         return 0

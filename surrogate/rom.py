@@ -34,9 +34,15 @@ The scenario models are ``rom_neutral``, ``rom_start`` and ``ripple`` (its input
 coefficients and predicts.
 
 Fitted coefficients (``COEFFICIENTS``; ``scipy.optimize.least_squares`` on the training
-designs, one group per scenario): ``k_null`` and ``k_swivel`` (neutral),
+designs, one group per scenario): ``k_null``, ``k_swivel`` and ``k_leak`` (neutral),
 ``k_servo`` and ``k_cap`` (start), ``k_line`` and ``k_motor`` (ripple). Unfitted values
-are the physical defaults (1).
+are the physical defaults (1). ``k_leak`` (the high side's leakage, which sets the stall
+pressure of a motor stalled at neutral) is learnt from the designs on the faces and
+corners where motors stall (plate indexed forward, high friction, slow creep): with it,
+fitted on 240 Latin-hypercube and 100 boundary designs, the worst neutral error on 99
+boundary test designs falls from 3.6 to 1.7 psi (``benchmarks/boundary_share.py``,
+issue 22). Only the ratios of ``k_swivel`` and ``k_leak`` to ``k_null`` are sharp where
+leakage does not vary across the designs.
 """
 from __future__ import annotations
 
@@ -64,6 +70,7 @@ from .rom_start import starting_torque
 COEFFICIENTS = {
     "k_null": (1.0, 0.1, 3.0, "multiplier on the centring spring's mechanical null offset"),
     "k_swivel": (1.0, 0.0, 10.0, "multiplier on the mean swivel moment of the port transitions"),
+    "k_leak": (1.0, 0.2, 5.0, "multiplier on the high side's bore leakage at neutral"),
     "k_servo": (1.0, 0.1, 5.0, "multiplier on the orifice-limited servo stroking rate"),
     "k_cap": (1.0, 0.3, 3.0, "multiplier on the lumped side volume (compliance)"),
     "k_line": (1.0, 0.0, 10.0, "weight of the high-side pressure pulsation in the ripple"),
@@ -71,7 +78,8 @@ COEFFICIENTS = {
                 "transitions at fixed kidney pressures)"),
 }
 GROUPS = {
-    "neutral": (("k_null", "k_swivel"), ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
+    "neutral": (("k_null", "k_swivel", "k_leak"),
+                ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
     "start": (("k_servo", "k_cap"), ("starting_torque_nm",)),
     "ripple": (("k_line", "k_motor"), ("torque_ripple_pct",)),
 }

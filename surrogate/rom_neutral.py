@@ -93,6 +93,7 @@ def neutral_balance(p, q, direction: int, coef: dict) -> dict:
     """Steady state at neutral after a run in ``direction`` (+1 forward, -1 reverse):
     residual swash angle [rad], motor creep speed [rad/s] and |p1 - p2| [Pa]."""
     P = neutral_inputs(p, q)
+    P[:, _NEUTRAL_FIELDS.index("g_leak")] *= coef.get("k_leak", 1.0)
     n = P.shape[0]
     dp, x, w = np.empty(n), np.empty(n), np.empty(n)
     _neutral_kernel(P, float(direction), coef["k_null"], coef["k_swivel"], dp, x, w)

@@ -166,3 +166,50 @@ def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
     from pipelines.model_registry import load_surrogate
     via_dir, _ = load_surrogate(str(tmp_path / "models"))
     pd.testing.assert_frame_equal(via_dir.predict(data.test.X), P)
+
+
+# --- the optimiser's confirmation ------------------------------------------------------------
+def _result(full, sur, std, constraints=()):
+    return {"full_model": {"status": "ok", **full}, "surrogate": sur, "surrogate_std": std,
+            "constraints": list(constraints)}
+
+
+def test_an_optimum_is_confirmed_only_inside_the_interval_and_half_a_psi():
+    from pipelines.infill import verdict
+    c = CTQS
+    sur = {c[0]: 25.0, c[1]: 25.0, c[2]: 200.0, c[3]: 2.0}
+    std = {c[0]: 0.2, c[1]: 0.2, c[2]: 2.0, c[3]: 0.05}
+    ok, why = verdict(_result({c[0]: 25.3, c[1]: 24.8, c[2]: 203.0, c[3]: 2.05}, sur, std))
+    assert ok and not why
+    # 0.45 psi off: outside the interval of +-1.96 x 0.2 = 0.39 psi
+    ok, why = verdict(_result({c[0]: 25.45, c[1]: 25.0, c[2]: 200.0, c[3]: 2.0}, sur, std))
+    assert not ok and c[0] in why[0]
+    # a wide interval does not excuse more than 0.5 psi on a neutral pressure
+    wide = dict(std, **{c[1]: 1.0})
+    ok, why = verdict(_result({c[0]: 25.0, c[1]: 25.6, c[2]: 200.0, c[3]: 2.0}, sur, wide))
+    assert not ok and "0.5 psi" in why[0]
+    # a constraint that fails on the full model
+    con = [{"ctq": c[2], "op": ">=", "value": 201.0, "full_model": 200.5,
+            "satisfied_full_model": False}]
+    ok, why = verdict(_result({c[0]: 25.0, c[1]: 25.0, c[2]: 200.5, c[3]: 2.0}, sur, std, con))
+    assert not ok and "constraint" in why[0]
+    ok, why = verdict({"full_model": {"status": "failed", "error": "NotSettledError: x"},
+                       "surrogate": sur, "surrogate_std": std, "constraints": []})
+    assert not ok and "NotSettledError" in why[0]
+
+
+def test_infill_designs_start_at_the_optimum_and_stay_near_it_in_the_space():
+    from pipelines.infill import STEP, infill_designs
+    space = DesignSpace.default()
+    u = np.full(space.d, 0.5)
+    u[:3] = [0.0, 1.0, 0.0]                           # an optimum on three bounds
+    x0 = space.from_unit(u[None, :])[0]
+    design = dict(zip(space.names, x0))
+    fixed = {"pump_speed_rpm": design["pump_speed_rpm"]}
+    X = infill_designs(space, design, fixed, n=4, seed=1)
+    np.testing.assert_array_equal(X[0], x0)
+    assert np.all(X[:, 0] == x0[0])                   # the fixed parameter held
+    U = space.to_unit(X)
+    assert np.all((U >= -1e-12) & (U <= 1 + 1e-12))   # inside the space
+    step = np.abs(U[1:, 1:] - U[0, 1:])
+    assert 0 < step.mean() < 3 * STEP and len({tuple(r) for r in X}) == 4

@@ -154,14 +154,20 @@ def test_starting_torque_is_capped_by_the_ipor_relief():
 def test_least_squares_recovers_known_coefficients():
     """Targets made by the ROM itself with other coefficients: the fit finds them."""
     X = designs(80, 4)
-    truth = dict(RM.default_coefficients(), k_null=0.6, k_swivel=2.0, k_servo=0.7,
+    truth = dict(RM.default_coefficients(), k_null=0.6, k_swivel=2.0, k_leak=1.5, k_servo=0.7,
                  k_cap=1.5, k_line=0.6, k_motor=1.3)
     gen = RM.MeanValueROM(fit_coefficients=False, coefficients=truth).fit(
         X, pd.DataFrame(np.ones((80, 4)), columns=list(CTQS)), space=SPACE)
     Y = gen.predict(X)
     fit = RM.MeanValueROM().fit(X, Y, space=SPACE)
-    for k in ("k_null", "k_servo", "k_line", "k_motor"):
+    for k in ("k_servo", "k_line", "k_motor"):
         assert fit.coef_[k] == pytest.approx(truth[k], rel=0.05), k
+    # the neutral balance sees the null, the swivel moment and the leakage through the
+    # residual flow, K k_null x_null - k_swivel M dp / arm against k_leak g dp: on these
+    # designs (no clearance or viscosity varied) only the ratios to k_null are identified
+    for k in ("k_swivel", "k_leak"):
+        assert fit.coef_[k] / fit.coef_["k_null"] == pytest.approx(
+            truth[k] / truth["k_null"], rel=0.05), k
     for g in fit.fit_report_.values():
         assert g["rms_scaled_residual_fitted"] < 0.1 * g["rms_scaled_residual_unfitted"]
 
