@@ -206,7 +206,9 @@ def _print_optimum(args, res, objective) -> int:
     print(f"{res['sense']}imise {objective} on {res['model']} ({res['evaluations']} surrogate "
           "evaluations)")
     for c in res["constraints"]:
-        print(f"  subject to {c['ctq']} {c['op']} {c['value']:g}")
+        edge = (f" (met by the 95 % interval's edge, {c['interval_edge']:.4g})"
+                if "interval_edge" in c else "")
+        print(f"  subject to {c['ctq']} {c['op']} {c['value']:g}{edge}")
     print("optimum design:")
     for k, v in res["design"].items():
         print(f"  {k:<24} {v:12.6g}{'   (fixed)' if k in res['fixed'] else ''}")

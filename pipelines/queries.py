@@ -246,27 +246,37 @@ def parse_constraint(text: str) -> tuple[str, str, float]:
     return c, {"<": "<=", ">": ">="}.get(op, op), v
 
 
-def _violation(Y: np.ndarray, cons, scale: np.ndarray) -> np.ndarray:
+def _violation(Y: np.ndarray, cons, scale: np.ndarray, S: np.ndarray | None = None,
+               margin: float = 0.0) -> np.ndarray:
+    """Sum of the constraints' violations, each over its CTQ's spread; with standard
+    deviations ``S``, a constraint binds ``margin`` of them inside its value (the edge of
+    the interval meets it, so the full model meets it too with that confidence)."""
     C = list(_ctqs())
     v = np.zeros(len(Y))
     for c, op, val in cons:
         k = C.index(c)
-        g = (Y[:, k] - val) if op == "<=" else (val - Y[:, k])
+        pad = 0.0 if S is None else margin * S[:, k]
+        g = (Y[:, k] + pad - val) if op == "<=" else (val - Y[:, k] + pad)
         v += np.maximum(g, 0.0) / scale[k]
     return v
 
 
 def optimize(model, objective: str, maximize: bool = False, constraints=(), fixed=None,
              verify: bool = True, seed: int = 0, maxiter: int = 150, popsize: int = 20,
-             workers: int | None = None) -> dict:
+             workers: int | None = None, margin: float | None = None) -> dict:
     """Minimise (or maximise) CTQ ``objective`` on the surrogate over the design space,
     subject to ``constraints`` (``"CTQ<=VALUE"`` strings or ``(ctq, op, value)``) with the
     parameters of ``fixed`` held; then run the full model at the optimum (``verify``) and
     report both.
 
     Differential evolution on the free parameters (unit cube of the trained space), the
-    constraints as a penalty scaled by each CTQ's spread, a final local polish.
+    constraints as a penalty scaled by each CTQ's spread, a final local polish. A model
+    with calibrated intervals meets each constraint with its interval's edge (``margin``
+    standard deviations inside, default 1.96: the 95 % interval), so that the optimum
+    also meets it on the full model; ``margin=0`` constrains the mean.
     """
+    from surrogate.metrics import Z95
+    margin = Z95 if margin is None else float(margin)
     from scipy.optimize import differential_evolution
     from .evaluation import uniform_designs
     lm = _as_loaded(model)
@@ -298,10 +308,16 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
                 X[:, j] = fixed[n]
         return X
 
+    robust = bool(cons) and m.supports_std and margin > 0
+
     def g(Uf):  # (S, n_free) -> (S,)
-        Y = m.predict_array(designs_of(Uf))
+        if robust:   # each constraint on the edge of the interval, not on the mean
+            Y, S = m._predict_calibrated(designs_of(Uf), True)
+        else:
+            Y, S = m.predict_array(designs_of(Uf)), None
         counter["n"] += len(Y)
-        return sign * Y[:, k_obj] / scale[k_obj] + 1e3 * _violation(Y, cons, scale)
+        return sign * Y[:, k_obj] / scale[k_obj] + 1e3 * _violation(Y, cons, scale,
+                                                                    S, margin)
 
     def f(u):  # vectorised DE passes (n_free, S); the polish passes (n_free,)
         return float(g(u[None, :])[0]) if u.ndim == 1 else g(u.T)
@@ -318,9 +334,14 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
     out = {"model": lm.label, "version": lm.info.get("version"), "objective": objective,
            "sense": "max" if maximize else "min", "fixed": fixed, "design": design,
            "surrogate": sur, "surrogate_std": sur_std, "evaluations": counter["n"],
+           "constraint_margin_sd": margin if robust else 0.0,
            "converged": bool(res.success)}
     out["constraints"] = [{"ctq": c, "op": op, "value": v, "surrogate": sur[c],
                            "satisfied_surrogate": _holds(sur[c], op, v)} for c, op, v in cons]
+    if robust:
+        for con in out["constraints"]:
+            edge = sur_std[con["ctq"]] * margin
+            con["interval_edge"] = sur[con["ctq"]] + (edge if con["op"] == "<=" else -edge)
     out["feasible_surrogate"] = all(c["satisfied_surrogate"] for c in out["constraints"])
     if verify:
         full = full_model_at(design, lm, workers=workers)

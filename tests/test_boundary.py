@@ -213,3 +213,15 @@ def test_infill_designs_start_at_the_optimum_and_stay_near_it_in_the_space():
     assert np.all((U >= -1e-12) & (U <= 1 + 1e-12))   # inside the space
     step = np.abs(U[1:, 1:] - U[0, 1:])
     assert 0 < step.mean() < 3 * STEP and len({tuple(r) for r in X}) == 4
+
+
+def test_a_constraint_binds_on_the_edge_of_the_interval():
+    """mean 24.9 +- 0.1 (sd) against <= 25: the mean meets it, the 95 % edge (25.096) not."""
+    from pipelines.queries import _violation
+    Y = np.array([[24.9, 24.0, 210.0, 2.0], [24.7, 24.0, 210.0, 2.0]])
+    S = np.full_like(Y, 0.1)
+    cons = [(CTQS[0], "<=", 25.0), (CTQS[2], ">=", 200.0)]
+    scale = np.ones(4)
+    assert np.all(_violation(Y, cons, scale) == 0.0)
+    v = _violation(Y, cons, scale, S, 1.959963984540054)
+    assert v[0] == pytest.approx(24.9 + 0.196 - 25.0, abs=1e-3) and v[1] == 0.0

@@ -37,7 +37,12 @@ def test_the_data_set_is_real_and_complete(job):
     m = json.loads((job["dataset"] / "_manifest.json").read_text())
     assert m["n_designs"] == N_DESIGNS
     rows = pd.concat([pd.read_parquet(p) for p in sorted(job["dataset"].glob("batch-*.parquet"))])
-    assert len(rows) == N_DESIGNS and rows["sample_id"].is_unique
+    assert rows["sample_id"].is_unique
+    # besides its designs the data set keeps a boundary test set, 25 % as many again
+    edge = {b["batch"] for b in m["batches"] if b["sampling"].get("role") == "test"}
+    assert m["n_boundary_test"] == round(0.25 * N_DESIGNS) == rows.batch.isin(edge).sum()
+    rows = rows[~rows.batch.isin(edge)]
+    assert len(rows) == N_DESIGNS
     ok = rows[rows.status == "ok"]
     assert len(ok) >= 6, f"only {len(ok)} of {N_DESIGNS} designs ran through the full model"
     assert (ok["wall_s"] > 0.1).all()          # each one a real simulation

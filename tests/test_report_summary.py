@@ -29,19 +29,26 @@ def test_report_opens_with_the_summary(job):
         "Held-out accuracy")
 
 
-def test_recommended_model_is_the_best_on_the_held_out_table(job):
+def test_recommended_model_is_the_champions_choice_best_on_the_worse_of_both_sets(job):
     md = report_md(job)
     sh, srows = markdown_table(md, TITLE)
     mh, mrows = markdown_table(md, "Held-out accuracy: models x CTQs")
-    held = pd.DataFrame(mrows, columns=mh).astype({"R^2": float})
-    assert len(srows) == 4
+    bh, brows = markdown_table(md, "Boundary accuracy: the faces, edges and corners")
+    held = pd.DataFrame(mrows, columns=mh).astype({"R^2": float, "RMSE/sd": float})
+    edge = pd.DataFrame(brows, columns=bh).astype({"R^2": float, "RMSE/sd": float})
+    assert len(srows) == 4 and len(edge) == len(held)
+    both = held.merge(edge, on=["model", "CTQ"], suffixes=("", " boundary"))
+    both = both[both.model != "champion"]
+    both["worse"] = both[["RMSE/sd", "RMSE/sd boundary"]].max(axis=1)
     for row in srows:
         s = dict(zip(sh, row))
-        t = held[held.CTQ == s["CTQ"]]
-        assert s["recommended"] == t.loc[t["R^2"].idxmax(), "model"], s
-        # the held-out table shows 4 decimals
-        assert float(s["held-out R^2"]) == pytest.approx(t["R^2"].max(), abs=5e-5)
-        meets = float(s["held-out R^2"]) >= TARGET_R2
+        t = both[both.CTQ == s["CTQ"]]
+        # the tables round RMSE/sd to 4 digits: the chosen one is the lowest within that
+        assert t[t.model == s["recommended"]]["worse"].iloc[0] <= t["worse"].min() * 1.001, s
+        r = t[t.model == s["recommended"]].iloc[0]
+        assert float(s["interior R^2"]) == pytest.approx(r["R^2"], abs=5e-5)
+        assert float(s["boundary R^2"]) == pytest.approx(r["R^2 boundary"], abs=5e-5)
+        meets = float(s["interior R^2"]) >= TARGET_R2
         assert s["verdict"].startswith(f"use {s['recommended']}:" if meets else
                                        f"{s['recommended']} is the best, but check it")
 

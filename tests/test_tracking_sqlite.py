@@ -30,7 +30,7 @@ def model_runs(job):
 
 def test_one_run_per_model_with_every_metric(job):
     c, runs = model_runs(job)
-    assert sorted(r.data.tags["hst.model"] for r in runs) == sorted(MODELS)
+    assert sorted(r.data.tags["hst.model"] for r in runs) == sorted(MODELS + ["champion"])
     for r in runs:
         m = r.data.metrics
         for ctq in CTQS:
@@ -46,7 +46,8 @@ def test_one_run_per_model_with_every_metric(job):
                                              / (m["predict_us_per_design"] * 1e-6), rel=1e-6)
         # learning curve: one step per training size, the last the whole training set
         hist = c.get_metric_history(r.info.run_id, "learning_curve.starting_torque_nm.rmse")
-        assert len(hist) >= 2 and max(h.step for h in hist) == int(r.data.params["n_train"])
+        if r.data.tags["hst.model"] != "champion":      # composed, never refitted on subsets
+            assert len(hist) >= 2 and max(h.step for h in hist) == int(r.data.params["n_train"])
         arts = {a.path for a in c.list_artifacts(r.info.run_id, "plots")}
         name = r.data.tags["hst.model"]
         assert {f"plots/parity_{name}.png", f"plots/residuals_{name}.png",
@@ -121,13 +122,17 @@ def test_models_are_pyfunc_from_code_without_pickles(job):
 def test_champion_is_the_best_held_out_model_of_the_first_job(job):
     c, runs = model_runs(job)
     score = {r.data.tags["hst.model"]: r.data.metrics["heldout.mean_nrmse"] for r in runs}
-    # recomputed from the per-CTQ metrics, not the logged score
+    # recomputed from the per-CTQ metrics, not the logged score: the mean over the CTQs
+    # of the worse of the interior and the boundary NRMSE
     recomputed = {r.data.tags["hst.model"]: np.mean(
-        [r.data.metrics[f"heldout.{ctq}.nrmse"] for ctq in CTQS]) for r in runs}
+        [max(r.data.metrics[f"heldout.{ctq}.nrmse"], r.data.metrics[f"boundary.{ctq}.nrmse"])
+         for ctq in CTQS]) for r in runs}
     assert recomputed == pytest.approx(score, rel=1e-9)
     champ = c.get_model_version_by_alias("hst-surrogate", "champion")
-    best = min(score, key=score.get)
-    assert str(champ.version) == job["state"]["versions"][best]
+    holder = [n for n, v in job["state"]["versions"].items() if v == str(champ.version)]
+    # the alias holds a best-scored version (a tie, e.g. the per-CTQ champion composed of
+    # one model only, leaves it with the version registered first)
+    assert len(holder) == 1 and score[holder[0]] == min(score.values())
 
 
 def test_alias_moves_only_on_improvement(job, tmp_path):
