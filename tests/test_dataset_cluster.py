@@ -19,6 +19,9 @@ DASK = str(Path(sys.executable).with_name("dask"))
 ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
 WAIT_S = 400  # the first run after a change of highfid compiles numba (cached afterwards)
+PLAIN = ("--boundary-share", "0", "--boundary-test", "0")
+"""These tests are about kills, hangs and locks: plain Latin-hypercube batches, no
+boundary designs (tests/test_boundary.py covers those)."""
 
 
 def hst(*args):
@@ -58,7 +61,7 @@ def wait_for_journal(proc, d):
 def test_sigkill_mid_batch_then_resume_completes_exactly_the_batch(tmp_path):
     d = tmp_path / "ds"
     n = 3
-    cmd = hst("dataset", "generate", "--n", str(n), "--batch-size", str(n), "--workers", "1",
+    cmd = hst("dataset", "generate", *PLAIN, "--n", str(n), "--batch-size", str(n), "--workers", "1",
               "--dir", str(d), "--no-progress")
     proc = start(cmd)
     try:
@@ -123,7 +126,7 @@ def test_generate_on_an_existing_dask_cluster(tmp_path):
             c.wait_for_workers(1, timeout=60)
             workers = set(c.scheduler_info()["workers"])
         d = tmp_path / "ds"
-        r = subprocess.run(hst("dataset", "generate", "--n", "2", "--dir", str(d),
+        r = subprocess.run(hst("dataset", "generate", *PLAIN, "--n", "2", "--dir", str(d),
                                "--scheduler", address, "--no-progress"),
                            cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=WAIT_S)
         assert r.returncode == 0, r.stdout + r.stderr
@@ -205,7 +208,7 @@ def test_a_hung_design_times_out_on_a_local_cluster_and_the_batch_goes_on(tmp_pa
     d = tmp_path / "ds"
     env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": str(HANG_RPM)}
     t0 = time.time()
-    r = subprocess.run(hst("dataset", "generate", "--n", "3", "--batch-size", "3", "--workers",
+    r = subprocess.run(hst("dataset", "generate", *PLAIN, "--n", "3", "--batch-size", "3", "--workers",
                            "2", "--dir", str(d), "--timeout-factor", str(TIMEOUT_FACTOR),
                            "--no-progress", "-q"),
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=WAIT_S)
@@ -231,7 +234,7 @@ def test_a_hung_design_times_out_on_a_scheduler_and_worker_pair(tmp_path):
                               stderr=subprocess.STDOUT, text=True)
     try:
         t0 = time.time()
-        r = subprocess.run(hst("dataset", "generate", "--n", "3", "--batch-size", "3",
+        r = subprocess.run(hst("dataset", "generate", *PLAIN, "--n", "3", "--batch-size", "3",
                                "--scheduler", f"tcp://127.0.0.1:{port}", "--dir", str(d),
                                "--timeout-factor", str(TIMEOUT_FACTOR), "--no-progress",
                                "-q"),
@@ -253,7 +256,7 @@ def test_a_second_generate_on_the_same_directory_refuses_while_the_first_runs(tm
     the first is not disturbed."""
     d = tmp_path / "ds"
     env = {**ENV, "HST_FAULT_HANG_ABOVE_RPM": "0"}          # the first one hangs: busy
-    first = subprocess.Popen(hst("dataset", "generate", "--n", "2", "--workers", "1",
+    first = subprocess.Popen(hst("dataset", "generate", *PLAIN, "--n", "2", "--workers", "1",
                                  "--dir", str(d), "--design-timeout", "0", "--no-progress"),
                              cwd=ROOT, env=env, start_new_session=True,
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -264,7 +267,7 @@ def test_a_second_generate_on_the_same_directory_refuses_while_the_first_runs(tm
             assert time.time() - t0 < WAIT_S
             time.sleep(0.1)
         t1 = time.time()
-        second = subprocess.run(hst("dataset", "generate", "--n", "2", "--dir", str(d),
+        second = subprocess.run(hst("dataset", "generate", *PLAIN, "--n", "2", "--dir", str(d),
                                     "--no-progress"), cwd=ROOT, env=ENV, capture_output=True,
                                 text=True, timeout=120)
         assert second.returncode == 75
@@ -284,7 +287,7 @@ def test_a_worker_killed_mid_batch_loses_and_doubles_no_design(tmp_path):
     d = tmp_path / "ds"
     mark = f"HST_TEST_RUN={os.getpid()}-{time.time_ns()}"
     env = {**ENV, mark.split("=")[0]: mark.split("=")[1]}
-    proc = subprocess.Popen(hst("dataset", "generate", "--n", "4", "--batch-size", "4",
+    proc = subprocess.Popen(hst("dataset", "generate", *PLAIN, "--n", "4", "--batch-size", "4",
                                 "--workers", "2", "--dir", str(d), "--no-progress"),
                             cwd=ROOT, env=env, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -318,7 +321,7 @@ def test_compiling_the_model_on_a_cold_cache_counts_against_no_design(tmp_path):
     generation warms the workers up before the designs start, so a design timeout far
     below the compile time times no design out."""
     env = {**ENV, "HST_NUMBA_CACHE": str(tmp_path / "cold-cache")}
-    r = subprocess.run(hst("dataset", "generate", "--dir", str(tmp_path / "d"), "--n", "2",
+    r = subprocess.run(hst("dataset", "generate", *PLAIN, "--dir", str(tmp_path / "d"), "--n", "2",
                            "--workers", "2", "--design-timeout", "15", "-q"),
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=WAIT_S)
     assert r.returncode == 0, r.stdout + r.stderr

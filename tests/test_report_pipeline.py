@@ -44,17 +44,17 @@ def test_pipeline_runs_all_stages_then_nothing_when_nothing_changed(job, tmp_pat
     assert (tmp_path / "report" / "report.html").is_file()
     rep = json.loads((tmp_path / "report" / "report.json").read_text())
     assert len(rep["spot_check"]["designs"]) == 1
-    assert sorted(m for m in rep["models"]) == ["gp", "rom"]
+    assert sorted(m for m in rep["models"]) == ["champion", "gp", "rom"]
     c = MlflowClient(uri)
     exp = c.get_experiment_by_name("hst-surrogate")
     runs = c.search_runs([exp.experiment_id], "tags.`hst.stage` = 'model'")
-    assert sorted(r.data.tags["hst.model"] for r in runs) == ["gp", "rom"]
+    assert sorted(r.data.tags["hst.model"] for r in runs) == ["champion", "gp", "rom"]
     logged = (tmp_path / "logs" / "pipeline.log").read_text()
     assert "report" in logged and "train" in logged
     # a second scheduled run: the data set is complete and unchanged -> no new runs
     rc, out, err = run_hst(["pipeline", "run", str(pipe)])
     assert rc == 0, err
-    assert len(c.search_runs([exp.experiment_id], "tags.`hst.stage` = 'model'")) == 2
+    assert len(c.search_runs([exp.experiment_id], "tags.`hst.stage` = 'model'")) == 3
     assert "up to date" in (tmp_path / "logs" / "pipeline.log").read_text()
 
 

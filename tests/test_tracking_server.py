@@ -64,7 +64,7 @@ def stop(proc) -> None:
 def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
     from mlflow import MlflowClient
     from pipelines import model_registry, stages, tracking
-    from pipelines.evaluation import load_data, mean_nrmse
+    from pipelines.evaluation import champion_score, load_data
     from pipelines.job import JobConfig
     tk = tracking.setup(server["uri"])
     assert tk.uri.startswith("http://127.0.0.1:")
@@ -77,15 +77,18 @@ def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_
         ev = stages.evaluate_stage(cfg, trained, data, tk)
     c = MlflowClient(server["uri"])
     runs = tk.model_runs(parent.info.run_id)
-    assert sorted(r.data.tags["hst.model"] for r in runs) == ["gp", "rom"]
+    assert sorted(r.data.tags["hst.model"] for r in runs) == ["champion", "gp", "rom"]
     for r in runs:
         assert np.isfinite(r.data.metrics["heldout.starting_torque_nm.r2"])
         assert np.isfinite(r.data.metrics["table4.710rpm.fn_error_pct"])
     versions = c.search_model_versions("name = 'hst-surrogate'")
-    assert len(versions) == 2
+    assert len(versions) == 3
     champ = c.get_model_version_by_alias("hst-surrogate", "champion")
-    scores = {n: mean_nrmse(ev.metrics[ev.metrics.model == n]) for n in ("rom", "gp")}
-    assert str(champ.version) == ev.models[min(scores, key=scores.get)]["version"]
+    scores = {n: champion_score(ev.metrics[ev.metrics.model == n],
+                                ev.boundary_metrics[ev.boundary_metrics.model == n])
+              for n in ("rom", "gp", "champion")}
+    holder = [n for n in scores if ev.models[n]["version"] == str(champ.version)]
+    assert len(holder) == 1 and scores[holder[0]] == min(scores.values())
     # artifacts went through the server into its artifact store
     stored = [p for p in server["art"].rglob("model.json")]
     assert len(stored) >= 2
@@ -160,11 +163,13 @@ def test_server_down_at_the_start_saves_the_models_and_evaluate_logs_them_later(
                                 "--tracking-uri", uri])
         assert rc == 0, err
         c, versions = registered(uri)
-        assert len(versions) == 1
+        # the reduced model and the per-CTQ champion made of it alone (a tie: the alias
+        # stays with the version registered first)
+        tags = {c.get_run(v.run_id).data.tags["hst.model"]: v for v in versions}
+        assert sorted(tags) == ["champion", "rom"]
         assert c.get_model_version_by_alias("hst-surrogate", "champion").version == \
-            versions[0].version
-        run = c.get_run(versions[0].run_id)
-        assert run.data.tags["hst.model"] == "rom"
+            min(v.version for v in versions)
+        run = c.get_run(tags["rom"].run_id)
         assert "heldout.starting_torque_nm.r2" in run.data.metrics
     finally:
         stop(proc)
@@ -205,8 +210,8 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert m, err
         missed = set(m.group(1).split(", "))
         assert logged and missed and not logged & missed
-        assert logged | missed == {"rom", "mlp", "gp", "hybrid"}
-        for n in ("rom", "mlp", "gp", "hybrid"):
+        assert logged | missed == {"rom", "mlp", "gp", "hybrid", "champion"}
+        for n in ("rom", "mlp", "gp", "hybrid", "champion"):
             assert (models / n / "model.json").exists()
     finally:
         stop(proc)
@@ -217,14 +222,14 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert rc == 0, err
         c, versions = registered(uri)
         assert sorted(c.get_run(v.run_id).data.tags["hst.model"] for v in versions) == \
-            ["gp", "hybrid", "mlp", "rom"]
+            ["champion", "gp", "hybrid", "mlp", "rom"]
         runs = json.loads(tracking_file.read_text())
-        assert set(runs) == {"rom", "mlp", "gp", "hybrid"}
+        assert set(runs) == {"rom", "mlp", "gp", "hybrid", "champion"}
         # evaluating again registers no second version of the same models
         rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
                                 "--tracking-uri", uri])
         assert rc == 0, err
-        assert len(registered(uri)[1]) == 4
+        assert len(registered(uri)[1]) == 5
         assert "already registered as version" in out
     finally:
         stop(proc)

@@ -50,8 +50,9 @@ def test_one_run_per_model_with_every_metric(job):
             assert len(hist) >= 2 and max(h.step for h in hist) == int(r.data.params["n_train"])
         arts = {a.path for a in c.list_artifacts(r.info.run_id, "plots")}
         name = r.data.tags["hst.model"]
-        assert {f"plots/parity_{name}.png", f"plots/residuals_{name}.png",
-                f"plots/learning_curve_{name}.png"} <= arts
+        assert {f"plots/parity_{name}.png", f"plots/residuals_{name}.png"} <= arts
+        if name != "champion":
+            assert f"plots/learning_curve_{name}.png" in arts
         assert "report/report.html" in {a.path for a in c.list_artifacts(r.info.run_id,
                                                                            "report")}
 
