@@ -37,7 +37,8 @@ from .tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F4
 def main_table(ev) -> pd.DataFrame:
     t = ev.metrics.copy()
     t["unit"] = t["ctq"].map(UNITS)
-    return t[MAIN_COLUMNS + (["r2_ceiling"] if "r2_ceiling" in t else [])]
+    return t[MAIN_COLUMNS + (["coverage95"] if "coverage95" in t else [])
+             + (["r2_ceiling"] if "r2_ceiling" in t else [])]
 
 
 def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
@@ -267,10 +268,13 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
     C = list(_ctqs())
     d = ev.dataset
     out = [("Held-out accuracy: models x CTQs",
-            f"Every model on the same {d['n_heldout']} held-out high-fidelity designs of the "
-            "data set (never seen in training). RMSE, MAE and max |err| in the CTQ's unit; "
-            "RMSE/sd is the RMSE over the spread of the CTQ on these designs (the champion "
-            "score is its mean over the CTQs)."
+            f"Every model on the same {d.get('n_interior_test', d['n_heldout'])} held-out "
+            "high-fidelity designs of the data set (never seen in training"
+            + (f"; the other {d['n_calibration']} of the {d['n_heldout']} held out calibrate "
+               "the intervals and choose the champion" if d.get("n_calibration") else "")
+            + "). RMSE, MAE and max |err| in the CTQ's unit; "
+            "RMSE/sd is the RMSE over the spread of the CTQ on these designs (the registry's "
+            "score is the mean over the CTQs of the worse of it and the boundary RMSE/sd)."
             + (" R^2 ceiling: 1 - label noise^2 / variance of the CTQ on these designs, "
                "the label noise measured by re-running designs with a halved solver step "
                "(`hst dataset repeat`); no model can beat it."
