@@ -175,6 +175,8 @@ def test_server_down_at_the_start_saves_the_models_and_evaluate_logs_them_later(
         stop(proc)
 
 
+@pytest.mark.slow     # 100 s (every model trained twice through a server); the store
+# down at the start (the test above) covers the same save-then-log-later path in 45 s
 def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_the_rest(
         job, tmp_path):
     import json
