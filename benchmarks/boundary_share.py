@@ -4,10 +4,13 @@
         [--sizes 100,200,400] [--shares 0,0.25,0.5] [--models rom,mlp,gp,hybrid]
         [--out out/boundary_share]
 
-Two labelled pools: ``--lhs`` a space-filling data set (``hst dataset generate
---boundary-share 0 --boundary-test 0``) and ``--boundary`` one of boundary designs only
-(each coordinate at a bound with probability 0.6; ``--boundary-share`` near 1 or a
-test-set-only data set). Fixed test designs: the interior held-out 20 % of the LHS pool
+Two labelled pools: ``--lhs`` the Latin-hypercube designs of a data set made with
+``--boundary-share 0``, and ``--boundary`` a data set's boundary test set (each
+coordinate at a bound with probability 0.6), or, when it has none, all its designs (a
+data set of boundary designs only). One data set can be both: ``hst dataset generate
+--dir P --n 400 --seed 0 --boundary-share 0 --boundary-test 0.75``, then ``--lhs P
+--boundary P`` (the session-7 numbers came from two such pools made by a script: 396 and
+298 labelled designs). Fixed test designs: the interior held-out 20 % of the LHS pool
 (``Dataset.heldout_mask``) and a hash-chosen third of the boundary pool; each half of
 both calibrates the intervals and chooses the champion (as ``hst train`` does), the
 other half scores. A data set of N generated designs at share s is mimicked as (1 - s) N
@@ -44,11 +47,11 @@ def main(argv=None):
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
     from pipelines.evaluation import Data, calibration_mask
     from pipelines.training import calibrate, compose_champion, fit_model
-    from surrogate.data import Dataset, hash_order, load_dataset
+    from surrogate.data import Dataset, hash_order, load_boundary_test, load_dataset
     from surrogate.metrics import score_frame
 
     lhs = load_dataset(args.lhs)
-    edge_all = load_dataset(args.boundary)
+    edge_all = load_boundary_test(args.boundary) or load_dataset(args.boundary)
     held = lhs.heldout_mask(0.2, 0)
     lhs_train = lhs.subset(~held)
     order = hash_order(edge_all.sample_id, seed=5)
