@@ -148,7 +148,9 @@ def test_generate_16_with_defaults_from_a_clean_directory(tmp_path):
                         "--n", "16"], cwd=tmp_path, env=ENV, capture_output=True, text=True,
                        timeout=1800)
     assert r.returncode == 0, r.stdout + r.stderr
-    df, m = assert_valid_dataset(tmp_path / "data_store" / "dataset", 16)
+    # 16 designs (4 of them on the boundary) and the boundary test set, 25 % as many again
+    df, m = assert_valid_dataset(tmp_path / "data_store" / "dataset", 16 + 4)
+    assert m["n_designs"] == 16 and m["n_boundary_test"] == 4
     assert_plausible_ctqs(df)
     assert m["space_hash"] and m["git_commit"]
 
