@@ -30,8 +30,8 @@ from . import store
 from .cluster import DesignTimeout, GenerationError, dask_client, run_on_dask, warm_up_workers
 from .label import evaluate_design
 from .provenance import provenance
-from .sample import (BOUNDARY_P, LHS_RULE, BatchPlan, latin_hypercube, n_boundary_of,
-                     plan_batch, plan_boundary_test)
+from .sample import (BOUNDARY_P, LHS_RULE, BatchPlan, is_test_batch, latin_hypercube,
+                     n_boundary_of, plan_batch, plan_boundary_test)
 from .space import DesignSpace, sample_id
 
 log = logging.getLogger("dataset.generate")
@@ -105,11 +105,6 @@ def boundary_test_target(m: dict) -> int:
     infill = sum(r["n"] for r in m.get("batches", [])
                  if (r.get("sampling") or {}).get("rule") == "infill")
     return int(round(float(b.get("test_fraction", 0.0)) * (m.get("n_designs", 0) - infill)))
-
-
-def is_test_batch(rec: dict) -> bool:
-    """Whether a batch record (or plan rule) belongs to the boundary test set."""
-    return (rec.get("sampling") or rec.get("rule") or {}).get("role") == "test"
 
 
 def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,

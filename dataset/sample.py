@@ -45,6 +45,12 @@ def latin_hypercube(d: int, n: int, seed: int) -> np.ndarray:
     return qmc.LatinHypercube(d, optimization=optimization, rng=seed).random(n)
 
 
+def is_test_batch(rec: dict) -> bool:
+    """Whether a batch record (``sampling``) or a plan (``rule``) belongs to the data set's
+    boundary test set (``plan_boundary_test``: role "test", never trained on)."""
+    return (rec.get("sampling") or rec.get("rule") or {}).get("role") == "test"
+
+
 def boundary_points(d: int, n: int, seed: int, p_bound: float = BOUNDARY_P) -> np.ndarray:
     """``n`` points of [0, 1]^d on the faces, edges and corners of the cube: each
     coordinate is at 0 or 1 (equally likely) with probability ``p_bound``, otherwise

@@ -438,8 +438,8 @@ def summary(directory: str | Path, bins: int = 10) -> dict:
     problems = verify(directory, m)
     every = load_dataset(directory, status=None,
                          skip=[p["batch"] for p in problems if p["problem"] != "unlisted"])
-    tests = {int(b["batch"]) for b in m.get("batches", [])
-             if (b.get("sampling") or {}).get("role") == "test"}
+    from .sample import is_test_batch
+    tests = {int(b["batch"]) for b in m.get("batches", []) if is_test_batch(b)}
     in_test = every["batch"].astype(int).isin(tests) if len(every) else every.index == 0
     df, edge = every[~in_test], every[in_test]
     failed = every.loc[every["status"] == "failed", "error"].map(failure_reason)
