@@ -105,6 +105,38 @@ def transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
                     np.where(t2 <= 2.0 * half_port, phi_n + t2, phi_n + 2.0 * half_port + t3))
 
 
+
+_GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)
+
+
+def transition_mean_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
+    """Mean lag [rad] of a pressure step: the integral of the unfinished fraction,
+    int_0^theta* (1 - f(theta)) dtheta, with theta* = ``transition_lag``.
+
+    A pressure arc whose edge ramps by f(theta) gives, to first order in the lag, the
+    mean swivel moment of a sharp edge shifted by this angle, not by the angle at which
+    the step completes. Within the notch (area linear in theta) it is 8/15 of theta*.
+    The integrand (1 - I(theta) / I*)^2 is a polynomial of degree <= 4 on each piece of
+    the opening area (notch, port sliding on, full opening), so a 3-point Gauss-Legendre
+    rule per piece is exact.
+
+    >>> k, dp = 2e10, 2e5
+    >>> th = transition_lag(k, dp, 3e-6, 0.2, 1e-4, 0.1)
+    >>> round(float(transition_mean_lag(k, dp, 3e-6, 0.2, 1e-4, 0.1) / th), 6)
+    0.533333
+    """
+    th = transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port)
+    need = 2.0 * np.sqrt(np.maximum(dp, 1.0)) / k
+    edges = (0.0, np.minimum(th, phi_n), np.minimum(th, phi_n + 2.0 * half_port), th)
+    total = 0.0
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        for x, w in zip(_GL3_X, _GL3_W):
+            unfinished = 1.0 - notch_area_integral(mid + half * x, a_notch, phi_n, a_kidney,
+                                                   half_port) / need
+            total = total + w * half * np.maximum(unfinished, 0.0) ** 2
+    return total
+
 # --- resolved port transitions (one chamber per machine) ----------------------------------
 N_STEPS = 360
 """Implicit-Euler steps per revolution of ``chamber_cycle`` (1 deg). First order: the

@@ -94,6 +94,11 @@ def swivel_moment(p, q, dp, tan_a):
     d_r, d_d of its compression and decompression (plus indexing and lap) gives
     M = z A_p R dp (sin(d_r + s) + sin(d_d + s)) / (2 pi); a pivot offset e adds
     -e z A_p (p_mean - p_case) in the sense of increasing angle (sign of stroke below).
+    A gradual transition shifts the arc's edge by its mean lag
+    (``ripple.transition_mean_lag``), not by the angle at which it completes: at neutral
+    (stalled motor, swash at 0.005-0.013 deg) the full model's swivel moment gives a lag of
+    0.49-0.52 of the completion angle on the ten stalled designs of a 400-design set, and
+    the completion angle overstated the moment by up to 26 % at 1800 rpm.
     """
     start = p["pump_plate_index"] + p["plate_lap"]
     a_p, r = q["a_p"], p["pump_pitch_radius"]
@@ -101,8 +106,8 @@ def swivel_moment(p, q, dp, tan_a):
     v_small = p["pump_dead_volume"] + a_p * r * np.maximum(q["tan_amax"] - np.abs(tan_a), 0.0)
     pm = q["p_charge"] + 0.5 * dp
     args = (dp, p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
-    lag_r = R.transition_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
-    lag_d = R.transition_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
+    lag_r = R.transition_mean_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
+    lag_d = R.transition_mean_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
     return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
 
 

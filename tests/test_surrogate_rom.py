@@ -141,6 +141,50 @@ def test_neutral_pressure_rises_with_motor_coulomb_friction():
     assert b["neutral_pressure_fn_psi"].iloc[0] > a["neutral_pressure_fn_psi"].iloc[0] + 5
 
 
+def test_mean_lag_of_a_notch_transition_is_8_15_of_its_completion_angle():
+    """Within a notch whose area grows linearly, sqrt(u) falls as theta^2, so the
+    unfinished fraction is (1 - s^2)^2 with s = theta / theta*: its integral is 8/15."""
+    k, dp = np.array([1e10, 3e10]), np.array([1.5e5, 3e5])
+    args = (3e-6, 0.25, 1e-4, 0.1)
+    th = R.transition_lag(k, dp, *args)
+    assert np.all(np.sqrt(dp) * 2 / k <= 3e-6 * 0.25 / 2)        # both inside the notch
+    np.testing.assert_allclose(R.transition_mean_lag(k, dp, *args) / th, 8 / 15, rtol=1e-9)
+    # a step that completes past the notch spent the notch barely started: a larger
+    # share of its angle is unfinished (and never more than all of it)
+    k_slow = np.array([2e8])
+    assert np.sqrt(dp[0]) * 2 / k_slow[0] > 3e-6 * 0.25 / 2        # past the notch
+    slow = R.transition_mean_lag(k_slow, dp[:1], *args) / R.transition_lag(k_slow, dp[:1], *args)
+    assert 8 / 15 < slow[0] < 1.0
+
+
+@pytest.mark.parametrize("speed_rpm, notch_deg, index_deg",
+                         [(1800.0, 12.0, 0.75), (700.0, 8.0, 2.0)])
+def test_swivel_moment_at_a_stalled_neutral_matches_the_full_model(speed_rpm, notch_deg,
+                                                                    index_deg):
+    """At a stalled neutral (swash within 0.01 deg of zero, no stroke) the spring holds
+    only the swivel moment of the port transitions. The reduced model's moment, unfitted
+    (k_swivel = 1) at the full model's loop pressure and angle, must match the full
+    model's: measured +4.9 % and +1.5 % here. Shifting the arc by the angle at which a
+    transition completes instead of its mean lag gave +65 % and +23 %."""
+    from highfid.ctq import settled_neutral
+
+    prm = Params.nominal().replace(
+        pump_speed_rpm=speed_rpm, servo_spring_rate=5e4, servo_null_offset=5.5e-5,
+        notch_length=math.radians(notch_deg), pump_plate_index=math.radians(index_deg),
+        pump_piston_clearance=1e-5, motor_coulomb_torque=1.13,
+        motor_breakaway_torque=1.13 * 5 / 3)
+    _, ok, res = settled_neutral(prm, +1, strict=False)
+    a, b = res.scenario.meta["neutral_window"]
+    w = res.signals[(res.signals.index >= a) & (res.signals.index <= b)]
+    assert ok and w["omega_m_rpm"].abs().max() < 0.01           # stalled
+    dp = float(((w["p1_bar"] - w["p2_bar"]) * 1e5).mean())
+    tan_a = math.tan(math.radians(float(w["alpha_deg"].mean())))
+    p = {k: np.array([float(v)]) for k, v in prm.to_dict().items()}
+    rom = RD.swivel_moment(p, RD.derived_quantities(p), np.array([dp]), np.array([tan_a]))[0]
+    full = -float(w["swash_moment_nm"].mean())
+    assert rom == pytest.approx(full, rel=0.10)
+
+
 def test_starting_torque_is_capped_by_the_ipor_relief():
     X = designs(10, 3)
     p = RD.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
