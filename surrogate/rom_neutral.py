@@ -9,21 +9,23 @@ import math
 import numpy as np
 from numba import njit
 
-from .rom_design import Z, design_rows, swivel_moment
+from .rom_design import Z, bulk_modulus, design_rows, swivel_moment
 
 
 _NEUTRAL_FIELDS = ("arm", "k_net", "K", "x_null", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
-                   "x_max", "flow_per_tan", "g_leak", "d_m", "T_c", "T_s", "w_s", "b_tot")
+                   "x_max", "flow_per_tan", "g_leak", "g_carry", "d_m", "T_c", "T_s", "w_s",
+                   "b_tot")
 
 
 @njit(cache=True)
 def _residual_flow(dp, arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan,
-                   g_leak, k_null, k_swivel):
+                   g_leak, g_carry, k_null, k_swivel):
     """(swash position [m], residual pump flow less leakage [m^3/s]) at loop pressure dp:
-    the spring about its null against the mean swivel moment (linear in x)."""
+    the spring about its null against the mean swivel moment (linear in x); the bore
+    leakage of the high side and the pump chambers' carry-over (``carry_over_conductance``)."""
     moment = k_swivel * m_sw * dp + m_e * (pg_charge + 0.5 * dp)
     x = min(max((K * k_null * x_null - moment / arm) / k_net, 0.0), x_max)
-    return x, flow_per_tan * math.tan(x / arm) - g_leak * (pg_charge + dp)
+    return x, flow_per_tan * math.tan(x / arm) - g_leak * (pg_charge + dp) - g_carry * dp
 
 
 @njit(cache=True)
@@ -36,10 +38,10 @@ def _neutral_kernel(P, direction, k_null, k_swivel, out_dp, out_x, out_w):
     (0, dp0) (bisection: the creeping branch). The equilibrium is unique, so
     ``direction`` does not enter (kept for the interface)."""
     for j in range(P.shape[0]):
-        (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak, d_m,
-         T_c, T_s, w_s, b_tot) = P[j]
+        (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak, g_carry,
+         d_m, T_c, T_s, w_s, b_tot) = P[j]
         args = (arm, k_net, K, x_null, m_sw, m_e, pg_charge, x_max, flow_per_tan, g_leak,
-                k_null, k_swivel)
+                g_carry, k_null, k_swivel)
         lo, hi = 0.0, 1e7
         if _residual_flow(lo, *args)[1] <= 0.0:
             hi = 0.0
@@ -72,6 +74,19 @@ def _neutral_kernel(P, direction, k_null, k_swivel, out_dp, out_x, out_w):
         out_w[j] = max(g, 0.0) / d_m
 
 
+def carry_over_conductance(p, q, dp):
+    """Cross-port conductance [m^3/(s Pa)] of the pump's port transitions at neutral.
+
+    A chamber of volume V that meets the high kidney at the low pressure takes V dp / B
+    from it to be compressed, and gives the same back to the low kidney when it meets it
+    at the high pressure: z V dp / B carried from the high side to the low one every
+    revolution, whatever the stroke (MODEL.md 2, eq 8 over a revolution). At neutral the
+    swash sits within 0.02 deg of zero, so V is the chamber's mid-stroke volume."""
+    v = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
+    b = bulk_modulus(q["p_charge"] + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
+    return Z * q["omega_p"] / (2.0 * math.pi) * v / b
+
+
 def neutral_inputs(p, q) -> np.ndarray:
     arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
     k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
@@ -84,6 +99,7 @@ def neutral_inputs(p, q) -> np.ndarray:
         p_gauge_charge=q["p_charge"] - p["case_pressure"],
         x_max=arm * p["pump_max_swash_angle"],
         flow_per_tan=Z * q["a_p"] * 2.0 * r * w / (2.0 * math.pi), g_leak=q["g_leak"],
+        g_carry=carry_over_conductance(p, q, dp0),
         d_m=q["d_m"], T_c=p["motor_coulomb_torque"], T_s=p["motor_breakaway_torque"],
         w_s=p["motor_stribeck_speed"], b_tot=p["motor_viscous_friction"] + q["c_slip"])
     return design_rows(cols, _NEUTRAL_FIELDS, r.shape)
@@ -108,9 +124,11 @@ def neutral_balance(p, q, direction: int, coef: dict) -> dict:
     n = P.shape[0]
     dp, x, w = np.empty(n), np.empty(n), np.empty(n)
     j = _NEUTRAL_FIELDS.index("m_sw_per_dp")
+    jc = _NEUTRAL_FIELDS.index("g_carry")
     for it in range(MOMENT_ITERATIONS + 1):
         if it:
             ref = np.maximum(dp, 1e4)
             P[:, j] = swivel_moment(p, q, ref, np.tan(x / p["servo_arm"])) / ref
+            P[:, jc] = carry_over_conductance(p, q, ref)
         _neutral_kernel(P, float(direction), coef["k_null"], coef["k_swivel"], dp, x, w)
     return {"alpha": x / p["servo_arm"], "omega_m": w, "dp": dp}

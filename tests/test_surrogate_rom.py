@@ -165,7 +165,8 @@ def test_swivel_moment_at_a_stalled_neutral_matches_the_full_model(speed_rpm, no
     only the swivel moment of the port transitions. The reduced model's moment, unfitted
     (k_swivel = 1) at the full model's loop pressure and angle, must match the full
     model's: measured +4.9 % and +1.5 % here. Shifting the arc by the angle at which a
-    transition completes instead of its mean lag gave +65 % and +23 %."""
+    transition completes instead of its mean lag gave +65 % and +23 %. And the pump's
+    flow balance there holds with the chambers' carry-over across the ports."""
     from highfid.ctq import settled_neutral
 
     prm = Params.nominal().replace(
@@ -183,6 +184,22 @@ def test_swivel_moment_at_a_stalled_neutral_matches_the_full_model(speed_rpm, no
     rom = RD.swivel_moment(p, RD.derived_quantities(p), np.array([dp]), np.array([tan_a]))[0]
     full = -float(w["swash_moment_nm"].mean())
     assert rom == pytest.approx(full, rel=0.10)
+    # mass balance of the pump at neutral: its delivered flow is the kinematic flow less
+    # the chambers' carry-over z n V dp / B and the bore leakage of the half of its
+    # chambers on the high side
+    from highfid.piston import bore_leakage_conductance
+
+    q = RD.derived_quantities(p)
+    n_rev = prm.pump_speed_rpm / 60.0
+    kinematic = RD.Z * q["a_p"][0] * 2 * prm.pump_pitch_radius * n_rev * tan_a
+    carry = RN.carry_over_conductance(p, q, np.array([dp]))[0] * dp
+    g_bore = bore_leakage_conductance(prm.pump_piston_diameter, prm.pump_piston_clearance,
+                                      prm.pump_piston_length, prm.viscosity)
+    bore = RD.Z / 2 * g_bore * (float(w["p1_bar"].mean()) * 1e5 - prm.case_pressure)
+    delivered = float(w["pump_flow_lpm"].mean()) / 6e4
+    # measured: -0.029 (1800 rpm) and -0.111 (700 rpm) of the kinematic flow; without the
+    # carry-over -0.63 and -0.39
+    assert abs(delivered - (kinematic - carry - bore)) < 0.15 * kinematic
 
 
 def test_starting_torque_is_capped_by_the_ipor_relief():
