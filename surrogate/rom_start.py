@@ -126,16 +126,16 @@ def _start_kernel(P, k_servo, k_cap, k_swivel, t_end, t0, t1, out):
             g1 = dt * b1 / vol
             rhs1 = p1 + g1 * (q_pump - d_m * w + g_leak * p_case)
             p1n = rhs1 / (1.0 + g1 * g_leak)
-            if p1n - p2 - p_ipor > 0.0:   # vents into side 2
-                p1n = (rhs1 + g1 * g_ipor * (p2 + p_ipor)) / (1.0 + g1 * (g_leak + g_ipor))
+            if p1n - p_case - p_ipor > 0.0:   # cracks against case, vents into side 2
+                p1n = (rhs1 + g1 * g_ipor * (p_case + p_ipor)) / (1.0 + g1 * (g_leak + g_ipor))
             shift = min(max((dp12 - p_shift) / shift_band, 0.0), 1.0)
             q_fl = shift * cq_af * math.sqrt(max(p2 - p_case, 0.0))
             b2, _ = fluid_bulk_modulus(p2, b_liq, eps, p_floor)
             g2 = dt * b2 / vol
             rhs2 = p2 + g2 * (-q_pump + d_m * w + g_leak * p_case - q_fl)
             p2n = rhs2 / (1.0 + g2 * g_leak)
-            if p2n - p1 - p_ipor > 0.0:
-                p2n = (rhs2 + g2 * g_ipor * (p1 + p_ipor)) / (1.0 + g2 * (g_leak + g_ipor))
+            if p2n - p_case - p_ipor > 0.0:
+                p2n = (rhs2 + g2 * g_ipor * (p_case + p_ipor)) / (1.0 + g2 * (g_leak + g_ipor))
             # charge node, then the check valve holds the low side at it
             pc = _charge_pressure(pc, q_cp, p_case, p_cr, g_cr, A_s, c_servo, a, f_res,
                                   min(p1n, p2n), vol / (b2 * dt), p_hi)

@@ -212,6 +212,21 @@ def test_starting_torque_is_capped_by_the_ipor_relief():
     assert (t > 0.9 * cap).all() and (t < 1.1 * cap).all()
 
 
+@pytest.mark.parametrize("speed_rpm", [1700.0, 1800.0])
+def test_relief_capped_starting_torque_matches_the_full_model(speed_rpm):
+    """Above about 1600 rpm the start is held by the IPOR relief, which cracks against
+    case (the low side stays at charge pressure): the reduced model's peak, unfitted, is
+    the full model's within 1 % (measured 0.4 % and 0.03 %; cracking on the loop's
+    dp instead put it 4.7 % high)."""
+    from highfid.ctq import run_start, starting_torque_nm
+
+    prm = Params.nominal().replace(pump_speed_rpm=speed_rpm)
+    full = starting_torque_nm(run_start(prm).signals)
+    p = {k: np.array([float(v)]) for k, v in prm.to_dict().items()}
+    rom = RS.starting_torque(p, RD.derived_quantities(p), RM.default_coefficients())[0]
+    assert rom == pytest.approx(full, rel=0.01)
+
+
 def test_least_squares_recovers_known_coefficients():
     """Targets made by the ROM itself with other coefficients: the fit finds them."""
     X = designs(80, 4)
