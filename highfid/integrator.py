@@ -241,7 +241,8 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, step_angle, max_iter,
         h_lim = step_limit(h_max, step_angle, u[U_WP], y_n[WM])
         if h > h_lim:
             h = h_lim
-        if h > t_end - t:
+        if h > t_end - t - h_min:
+            # the last step ends on t_end: never leave a sliver shorter than h_min
             h = t_end - t
         if first:
             a1 = 1.0
@@ -367,17 +368,20 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, step_angle, max_iter,
             first = False
             stats[S_STEPS] += 1
             h = min(fac * h, h_lim)
-        elif converged:
-            stats[S_LTE_REJECTED] += 1
-            h *= fac
         else:
-            stats[S_REJECTED] += 1
-            h *= 0.25
-        if h < h_min:
-            stats[S_STATUS] = STATUS_NEWTON_FAILED if finite else STATUS_NONFINITE
-            stats[S_T_FAIL] = t1
-            y_fail[:] = y
-            return
+            if converged:
+                stats[S_LTE_REJECTED] += 1
+                h *= fac
+            else:
+                stats[S_REJECTED] += 1
+                h *= 0.25
+            # only a rejected step can fail the run: an accepted one that reached t_end
+            # may have been short (the end of a chunk of ``simulate.extend``)
+            if h < h_min:
+                stats[S_STATUS] = STATUS_NEWTON_FAILED if finite else STATUS_NONFINITE
+                stats[S_T_FAIL] = t1
+                y_fail[:] = y
+                return
     while j < n_out:
         y_out[j, :] = y_n
         j += 1

@@ -264,3 +264,21 @@ def test_step_limit_follows_the_faster_shaft():
     assert step_limit(1e-5, 0.01, 100.0, 0.0) == 1e-5
     assert step_limit(5e-4, 0.0, 100.0, 0.0) == 5e-4
     assert step_limit(5e-4, 0.01, 0.0, 0.0) == 5e-4
+
+
+@pytest.mark.parametrize("sliver", [0.0, 0.5, 0.9])
+def test_a_run_ending_a_sliver_after_a_step_is_not_a_failure(sliver):
+    """A run (or a chunk of ``simulate.extend``: the start runs in 0.1 s chunks) whose
+    end falls a fraction of ``dt_min`` after a step boundary must end normally. Its last
+    step was accepted; only a rejected step may fail a run. A 1000-design data set lost
+    one design to this (its start, at the end of the second chunk)."""
+    from highfid.simulate import initial_state, run_states
+
+    prm = Params.nominal()
+    st = SolverSettings()
+    table = Inputs(pump_speed_rpm=Profile.constant(0.0)).table()
+    # at rest the step grows 0.25 h, 0.5 h, then h per step: t_end lands on a boundary
+    t_end = 0.75 * st.dt + 20 * st.dt + sliver * st.dt_min
+    y, stats = run_states(prm, table, t_end, np.array([t_end]), initial_state(prm), st)
+    assert stats["rejected_steps"] == 0 and stats["error_rejected_steps"] == 0
+    assert np.all(np.isfinite(y))
