@@ -19,7 +19,7 @@ FAST_HYPER: dict[str, dict] = {
     "rom": {},
     "mlp": {"n_members": 2, "max_epochs": 1500, "patience": 200},
     "gp": {"n_restarts": 2},
-    "hybrid": {"mlp_params": {"n_members": 2, "max_epochs": 1500, "patience": 200}},
+    "hybrid": {"gp_params": {"n_restarts": 2}},
 }
 """Hyper-parameters of the main job (``hst run``): sized for a small data set on two cores."""
 

@@ -1,29 +1,49 @@
-"""Hybrid model: the mean-value reduced model plus an MLP ensemble on its residual.
+"""Hybrid model: the mean-value reduced model plus a learner on its residual.
 
-y = ROM(x) + r(x), where r is learned by ``mlp.MLPEnsemble`` from the training designs'
-residuals y - ROM(x) (targets standardised, no log: a residual changes sign). The
-physics carries the trends and the extrapolation; the network corrects what the
-averaging misses. The ensemble's spread is the reported uncertainty.
+y = ROM(x) + r(x), where r is learned from the training designs' residuals y - ROM(x)
+(targets standardised, no log: a residual changes sign). The physics carries the trends,
+the kinks it models (the relief-held start, the stalled neutral) and the extrapolation;
+the learner corrects what the averaging misses, and its spread is the reported
+uncertainty.
 
-Saved as a directory with ``model.json`` and the two parts in ``rom/`` and ``mlp/``.
+The learner (``learner``) is a Gaussian process (``gp.GaussianProcess``, the default) or
+an MLP ensemble (``mlp.MLPEnsemble``). Measured on a 400-design data set
+(``--n 400 --seed 3``, 340 training designs) against 396 interior and 298 boundary designs
+of two other data sets: ROM + GP starting torque R^2 0.99991 / 0.99994, ROM + MLP 0.99953 /
+0.99974, the GP alone 0.99984 / 0.99988 (its stationary kernel rounds the kink where the
+IPOR relief starts to hold the start); the neutral pressures as the ROM's (0.9998-0.9999 /
+0.9994-0.9996).
+
+Saved as a directory with ``model.json`` and the two parts in ``rom/`` and ``gp/`` (or
+``mlp/``).
 """
 from __future__ import annotations
 
 import os
 
 from .base import Surrogate
+from .gp import GaussianProcess
 from .mlp import MLPEnsemble
 from .rom import MeanValueROM
 
+LEARNERS = {"gp": GaussianProcess, "mlp": MLPEnsemble}
+"""The residual learners a hybrid can use, by name."""
+
 
 class HybridROM(Surrogate):
-    """ROM + MLP residual. ``mlp_params`` are passed to ``MLPEnsemble``."""
+    """ROM + a learner on its residual. ``learner``: 'gp' (default) or 'mlp';
+    ``gp_params`` / ``mlp_params`` are passed to that learner."""
 
     name = "hybrid"
     supports_std = True
 
-    def __init__(self, mlp_params: dict | None = None, rom_params: dict | None = None,
+    def __init__(self, learner: str = "gp", gp_params: dict | None = None,
+                 mlp_params: dict | None = None, rom_params: dict | None = None,
                  random_state: int = 0):
+        if learner not in LEARNERS:
+            raise ValueError(f"hybrid learner {learner!r} is not one of {sorted(LEARNERS)}")
+        self.learner = learner
+        self.gp_params = gp_params
         self.mlp_params = mlp_params
         self.rom_params = rom_params
         self.random_state = random_state
@@ -34,21 +54,24 @@ class HybridROM(Surrogate):
         self.rom_._fit(X, Y)
         resid = Y - self.rom_._predict(X, False)[0]
         params = {"target_transform": "none", "random_state": self.random_state}
-        params.update(self.mlp_params or {})
-        self.mlp_ = MLPEnsemble(**params)
-        self.mlp_.space_, self.mlp_.version_ = self.space_, self.version_
-        self.mlp_._fit(X, resid)
+        params.update((self.gp_params if self.learner == "gp" else self.mlp_params) or {})
+        self.residual_ = LEARNERS[self.learner](**params)
+        self.residual_.space_, self.residual_.version_ = self.space_, self.version_
+        self.residual_._fit(X, resid)
 
     def _predict(self, X, return_std):
         base = self.rom_._predict(X, False)[0]
-        corr, std = self.mlp_._predict(X, return_std)
+        corr, std = self.residual_._predict(X, return_std)
         return base + corr, std
 
     def _save_state(self, path):
         self.rom_.save(os.path.join(path, "rom"))
-        self.mlp_.save(os.path.join(path, "mlp"))
-        return {"parts": ["rom", "mlp"], "rom_coefficients": self.rom_.coef_}
+        self.residual_.save(os.path.join(path, self.learner))
+        return {"parts": ["rom", self.learner], "learner": self.learner,
+                "rom_coefficients": self.rom_.coef_}
 
     def _load_state(self, state, path):
+        # a hybrid saved before the learner was selectable has parts ["rom", "mlp"]
+        self.learner = state.get("learner", "mlp")
         self.rom_ = MeanValueROM.load(os.path.join(path, "rom"))
-        self.mlp_ = MLPEnsemble.load(os.path.join(path, "mlp"))
+        self.residual_ = LEARNERS[self.learner].load(os.path.join(path, self.learner))

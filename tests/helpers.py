@@ -22,8 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 N_DESIGNS = 12
 TINY_HYPER = {"mlp": {"n_members": 2, "max_epochs": 300, "patience": 100, "hidden": [16, 16]},
               "gp": {"n_restarts": 0},
-              "hybrid": {"mlp_params": {"n_members": 2, "max_epochs": 200, "patience": 100,
-                                        "hidden": [8]}}}
+              "hybrid": {"gp_params": {"n_restarts": 0}}}
 _CACHE: dict = {}
 
 

@@ -14,7 +14,7 @@ from _surrogate_synth import SPACE, analytic, design
 
 FAST = {"mlp": dict(n_members=3, max_epochs=60, hidden=(16, 16)),
         "gp": dict(n_restarts=0),
-        "hybrid": dict(mlp_params=dict(n_members=2, max_epochs=40, hidden=(8,))),
+        "hybrid": dict(gp_params=dict(n_restarts=0)),
         "rom": dict(fit_coefficients=False)}
 
 
@@ -93,3 +93,18 @@ def test_loading_with_another_version_warns(fitted, tmp_path):
     path.write_text(json.dumps(doc))
     with pytest.warns(UserWarning, match="0.0.0-old"):
         Surrogate.load(str(tmp_path / "r"))
+
+
+def test_hybrid_with_an_mlp_learner_round_trips_and_a_bad_learner_is_named(tmp_path):
+    X = design(40, seed=3)
+    Y = analytic(X)
+    model = make_model("hybrid", learner="mlp",
+                       mlp_params=dict(n_members=2, max_epochs=40, hidden=(8,))).fit(X, Y, space=SPACE)
+    model.save(str(tmp_path / "h"))
+    back = Surrogate.load(str(tmp_path / "h"))
+    assert back.learner == "mlp" and (tmp_path / "h" / "mlp" / "model.json").is_file()
+    Xn = design(10, seed=9)
+    pd.testing.assert_frame_equal(model.predict(Xn, return_std=True),
+                                  back.predict(Xn, return_std=True), check_exact=True)
+    with pytest.raises(ValueError, match="hybrid learner 'svm'"):
+        make_model("hybrid", learner="svm")
