@@ -232,9 +232,10 @@ class MeanValueROM(Surrogate):
     @staticmethod
     def _group(group, p, q, coef) -> np.ndarray:
         if group == "neutral":
-            fn = neutral_balance(p, q, +1, coef)["dp"] / PSI
-            rn = neutral_balance(p, q, -1, coef)["dp"] / PSI
-            return np.column_stack([fn, rn])
+            # the steady neutral balance does not depend on the direction the pump came
+            # from (``rom_neutral._neutral_kernel``): one solve gives both CTQs
+            dp = neutral_balance(p, q, +1, coef)["dp"] / PSI
+            return np.column_stack([dp, dp])
         if group == "start":
             return starting_torque(p, q, coef)[:, None]
         return torque_ripple(p, q, coef)[:, None]
