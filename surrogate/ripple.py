@@ -90,9 +90,14 @@ def transition_fraction(theta, k, dp, a_notch, phi_n, a_kidney, half_port):
     return 1.0 - root * root
 
 
+def _area_integral_to_finish(k, dp):
+    """I(theta*) = 2 sqrt(dp) / k [m^2 rad]: the opening a step ``dp`` needs to complete."""
+    return 2.0 * np.sqrt(np.maximum(dp, 1.0)) / k
+
+
 def transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
     """Angle [rad] past the notch tip at which the pressure step is complete."""
-    need = 2.0 * np.sqrt(np.maximum(dp, 1.0)) / k       # I(theta*) = 2 sqrt(dp) / k
+    need = _area_integral_to_finish(k, dp)
     notch = a_notch * phi_n / 2.0
     # invert I piecewise: notch part, port-sliding part (quadratic), full opening
     th1 = np.sqrt(2.0 * phi_n * need / a_notch)
@@ -103,7 +108,6 @@ def transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
     t3 = (need - full) / (a_notch + a_kidney)
     return np.where(need <= notch, th1,
                     np.where(t2 <= 2.0 * half_port, phi_n + t2, phi_n + 2.0 * half_port + t3))
-
 
 
 _GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)
@@ -126,7 +130,7 @@ def transition_mean_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
     0.533333
     """
     th = transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port)
-    need = 2.0 * np.sqrt(np.maximum(dp, 1.0)) / k
+    need = _area_integral_to_finish(k, dp)
     edges = (0.0, np.minimum(th, phi_n), np.minimum(th, phi_n + 2.0 * half_port), th)
     total = 0.0
     for lo, hi in zip(edges[:-1], edges[1:]):
@@ -136,6 +140,7 @@ def transition_mean_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
                                                    half_port) / need
             total = total + w * half * np.maximum(unfinished, 0.0) ** 2
     return total
+
 
 # --- resolved port transitions (one chamber per machine) ----------------------------------
 N_STEPS = 360

@@ -110,7 +110,8 @@ MOMENT_ITERATIONS = 3
 loop pressure and swash angle (its lag grows as sqrt(dp)). On the 408 training designs
 of a 400-design set (``--n 400 --seed 3``), evaluating it at the Coulomb pressure
 T_c / D_m instead left a fitted RMSE of 0.12 psi (0.59 on the stalled designs); with
-1, 2, 4 passes it is 0.081, 0.081, 0.080 psi (stalled 0.37-0.39)."""
+1, 2, 4 passes it is 0.081, 0.081, 0.080 psi (stalled 0.37-0.39), measured before the
+carry-over term joined the balance (with it, 3 passes: 0.066 psi, stalled 0.32)."""
 
 
 def neutral_balance(p, q, direction: int, coef: dict) -> dict:
