@@ -223,6 +223,7 @@ def test_a_hung_design_times_out_on_a_local_cluster_and_the_batch_goes_on(tmp_pa
     assert wait_gone() == [], "a worker of the run is still alive"
 
 
+@pytest.mark.slow   # 47 s; the local cluster's timeout stays in make test (test_dataset_timeout)
 def test_a_hung_design_times_out_on_a_scheduler_and_worker_pair(tmp_path):
     d = tmp_path / "ds"
     port = 18000 + os.getpid() % 1000

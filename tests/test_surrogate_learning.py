@@ -92,11 +92,13 @@ def test_ensemble_spread_grows_away_from_the_data():
     assert s_far > 3 * s_near
 
 
-COVERAGE_RUNS = [("gp", 0, 1), ("mlp", 0, 1), ("mlp", 1, 2),
+COVERAGE_RUNS = [("gp", 0, 1), ("mlp", 0, 1),
+                 pytest.param("mlp", 1, 2, marks=pytest.mark.slow),
                  *[pytest.param("mlp", seed, threads, marks=pytest.mark.slow)
                    for seed in (2, 3, 4, 5) for threads in (1, 2)]]
 """(model, training seed, torch threads): the MLP's band must hold for any training run,
-not for one seed (a run on another processor is another run: torch's kernels differ)."""
+not for one seed (a run on another processor is another run: torch's kernels differ).
+``make test`` runs the first two (the suite's time on two cores); ``make test-slow`` all."""
 
 
 @pytest.mark.parametrize("name, seed, threads", COVERAGE_RUNS)
