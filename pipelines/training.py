@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from surrogate.data import CTQS
 from surrogate.registry import make_model
 
 from .model_dir import SPLIT_FILE
@@ -48,19 +49,40 @@ def fit_model(name: str, hyper: dict, seed: int, X, Y, space):
     return model, time.perf_counter() - t0
 
 
-def calibrate(model, data) -> dict | None:
-    """Calibrate ``model``'s interval on the calibration halves of ``data``
-    (``surrogate.conformal.fit_interval``; interior and boundary) and attach it; None
-    (the model left as it is) when the data set has too few held-out designs."""
+def calibrate(model, data, train=None) -> dict | None:
+    """Calibrate ``model``'s interval and attach it (``surrogate.conformal.fit_interval``;
+    interior and boundary classes) on every design it can be scored on out of sample:
+    the calibration halves of ``data``'s held-out designs, and the training designs
+    (``train``; default ``data.train``) through the model's out-of-fold predictions
+    (``Surrogate.out_of_fold``: cross-conformal). The training designs multiply the
+    calibration set by about ten: a 95 % split-conformal interval calibrated on n scores
+    holds a Beta(n + 1 - l, l) share of new designs, l = n + 1 - ceil(0.95 (n + 1))
+    (Angelopoulos & Bates 2021, sec. 3.2): 0.968 +- 0.031 at the 30 interior halves of a
+    400-design set, 0.950 +- 0.012 at 300. None (the model left as it is) when there are
+    too few designs of either kind."""
     from surrogate.conformal import fit_interval
-    sets = [d for d in (data.calibration, data.boundary_calibration) if d is not None]
-    if not sets:
-        return None
-    X = pd.concat([d.X for d in sets], ignore_index=True)
-    Y = pd.concat([d.Y for d in sets], ignore_index=True)
+    train = data.train if train is None else train
     model.set_interval(None)
-    P = model.predict(X, return_std=model.supports_std)
+    frames = []          # (X, Y, P) of each source
+    oof = model.out_of_fold()
+    if (oof is not None and len(oof[0]) == len(train.X)
+            and (oof[1] is not None or not model.supports_std)):
+        P = pd.DataFrame(oof[0], columns=list(CTQS))
+        for k, c in enumerate(CTQS if model.supports_std else ()):
+            P[f"{c}_std"] = oof[1][:, k]
+        frames.append((train.X, train.Y, P))
+    n_oof = len(frames[0][0]) if frames else 0
+    for d in (data.calibration, data.boundary_calibration):
+        if d is not None:
+            frames.append((d.X, d.Y, model.predict(d.X, return_std=model.supports_std)))
+    if not frames:
+        return None
+    X = pd.concat([f[0] for f in frames], ignore_index=True)
+    Y = pd.concat([f[1] for f in frames], ignore_index=True)
+    P = pd.concat([f[2].reset_index(drop=True) for f in frames], ignore_index=True)
     iv = fit_interval(np.clip(model.space_.to_unit(X.to_numpy(float)), 0, 1), Y, P)
+    if iv is not None:
+        iv["n_out_of_fold"] = n_oof
     model.set_interval(iv)
     return iv
 

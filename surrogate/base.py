@@ -164,6 +164,15 @@ class Surrogate:
         else:
             self.__dict__.pop("supports_std", None)     # back to the class's own
 
+    def out_of_fold(self):
+        """Out-of-sample predictions of the designs of the last ``fit``, in their order:
+        (mean (n, 4), std (n, 4) or None) in CTQ units, each design predicted by a model
+        that did not see it (the GP's closed-form leave-one-out, the MLP's cross-fitted
+        groups, the reduced model's K-fold refits). They add the training designs to the
+        held-out ones an interval is calibrated on (``pipelines.training.calibrate``:
+        cross-conformal, Vovk 2015). None for a model that keeps none (a loaded one)."""
+        return getattr(self, "oof_", None)
+
     def predict_array(self, Xa: np.ndarray) -> np.ndarray:
         """Means for a validated array in ``space_.names`` order (benchmarks' fast path)."""
         return self._predict(np.ascontiguousarray(Xa, float), False)[0]

@@ -113,12 +113,18 @@ class GaussianProcess(Surrogate):
         self.X_train_ = U
         # leave-one-out calibration of the predictive std (module docstring)
         scales = []
+        z_loo, s_loo = np.empty_like(Z), np.empty_like(Z)
         for k in range(Z.shape[1]):
             Linv = solve_triangular(self.L_[k], np.eye(n), lower=True, check_finite=False)
             kinv_diag = np.einsum("ij,ij->j", Linv, Linv)
             scales.append(float(std_scale((self.alpha_[k] / kinv_diag)[:, None],
                                           (1.0 / np.sqrt(kinv_diag))[:, None])[0]))
+            z_loo[:, k] = Z[:, k] - self.alpha_[k] / kinv_diag
+            s_loo[:, k] = scales[-1] / np.sqrt(kinv_diag)
         self.std_scale_ = np.array(scales)
+        # the leave-one-out predictions themselves (hyper-parameters kept): what the
+        # conformal calibration adds to the held-out designs (``Surrogate.out_of_fold``)
+        self.oof_ = self.transform_.inverse(z_loo, s_loo)
 
     def _predict(self, X, return_std, chunk: int = 4096):
         if len(X) > chunk:    # bound the memory of k(x, X_train)

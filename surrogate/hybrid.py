@@ -49,7 +49,7 @@ class HybridROM(Surrogate):
         self.random_state = random_state
 
     def _fit(self, X, Y):
-        self.rom_ = MeanValueROM(**(self.rom_params or {}))
+        self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)
         resid = Y - self.rom_._predict(X, False)[0]
@@ -58,6 +58,11 @@ class HybridROM(Surrogate):
         self.residual_ = LEARNERS[self.learner](**params)
         self.residual_.space_, self.residual_.version_ = self.space_, self.version_
         self.residual_._fit(X, resid)
+        # out of fold: the learner's (its leave-one-out or cross-fitted residual) on the
+        # ROM fitted to every design; the ROM's few coefficients (2-3 per group on hundreds
+        # of designs) make that ROM's own optimism small beside the residual's
+        oof = self.residual_.out_of_fold()
+        self.oof_ = None if oof is None else (Y - resid + oof[0], oof[1])
 
     def _predict(self, X, return_std):
         base = self.rom_._predict(X, False)[0]

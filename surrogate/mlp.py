@@ -189,11 +189,14 @@ class MLPEnsemble(Surrogate):
             self.n_groups_ = groups
             self.n_val_ = int(n) if groups > 1 else 0
             self.std_model_ = {"a": np.ones(K), "b": np.zeros(K), "c": np.ones(K)}
+            self.oof_ = None
             if groups > 1:   # calibrate the spread on the out-of-fold predictions
                 out = self._group_outputs(U)                              # (G, m, n, K)
                 oof = out[fold, :, np.arange(n), :]                       # (n, m, K)
                 a, b, c = spread_variance_model(oof.mean(axis=1) - Z, oof.std(axis=1))
                 self.std_model_ = {"a": a, "b": b, "c": c}
+                self.oof_ = self.transform_.inverse(
+                    oof.mean(axis=1), c * np.sqrt(a * oof.var(axis=1) + b))
         finally:
             torch.set_num_threads(old_threads)
 

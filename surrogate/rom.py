@@ -156,6 +156,11 @@ def coefficient_stderr(jac: np.ndarray, residuals: np.ndarray) -> np.ndarray:
     return out
 
 
+OOF_FOLDS = 5
+"""Folds of the reduced model's out-of-fold predictions (``MeanValueROM._out_of_fold``):
+each refit sees 80 % of the training designs."""
+
+
 class MeanValueROM(Surrogate):
     """Mean-value reduced model with a handful of fitted physical coefficients.
 
@@ -164,14 +169,18 @@ class MeanValueROM(Surrogate):
     fit_coefficients : fit the coefficients of ``COEFFICIENTS`` with least squares
         (False keeps the physical defaults).
     coefficients : starting (or, unfitted, final) values; defaults from COEFFICIENTS.
+    oof_folds : folds of the out-of-fold predictions that calibrate the interval
+        (``Surrogate.out_of_fold``; 0: none).
     """
 
     name = "rom"
     supports_std = False
 
-    def __init__(self, fit_coefficients: bool = True, coefficients: dict | None = None):
+    def __init__(self, fit_coefficients: bool = True, coefficients: dict | None = None,
+                 oof_folds: int = OOF_FOLDS):
         self.fit_coefficients = fit_coefficients
         self.coefficients = coefficients
+        self.oof_folds = oof_folds
 
     def _coef0(self) -> dict:
         c = default_coefficients()
@@ -228,6 +237,27 @@ class MeanValueROM(Surrogate):
                     "rms_scaled_residual_fitted": float(np.sqrt(np.mean(sol.fun ** 2))),
                     "nfev": int(sol.nfev)}
         self.coef_ = coef
+        self.oof_ = self._out_of_fold(X, Y) if self.fit_coefficients else \
+            (self._predict(X, False)[0], None)    # nothing fitted: every design is unseen
+
+    def _out_of_fold(self, X, Y):
+        """(mean, None): each design predicted by the ROM refitted on the other
+        ``oof_folds`` - 1 folds (a seeded shuffle; None below 5 designs per fold or
+        with ``oof_folds`` < 2)."""
+        k = int(self.oof_folds or 0)
+        if k < 2 or len(X) < 5 * k:
+            return None
+        fold = np.empty(len(X), int)
+        fold[np.random.default_rng(0).permutation(len(X))] = np.arange(len(X)) % k
+        mean = np.empty_like(Y)
+        for g in range(k):
+            part = MeanValueROM(True, self.coefficients, oof_folds=0)
+            part.space_, part.version_ = self.space_, self.version_
+            with warnings.catch_warnings():    # a fold's coefficient at its bound
+                warnings.simplefilter("ignore", RuntimeWarning)
+                part._fit(X[fold != g], Y[fold != g])
+            mean[fold == g] = part._predict(X[fold == g], False)[0]
+        return mean, None
 
     @staticmethod
     def _group(group, p, q, coef) -> np.ndarray:

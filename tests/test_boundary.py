@@ -130,6 +130,67 @@ def test_a_model_std_is_rescaled_not_replaced():
         assert iv["scale"]["boundary"][c] == iv["scale"]["interior"][c]   # no boundary data
 
 
+def test_gp_leave_one_out_is_a_gp_that_never_saw_the_design():
+    """The closed form (Rasmussen & Williams eq. 5.12) against a GP conditioned on the
+    other designs with the same hyper-parameters."""
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    from _surrogate_synth import SPACE, analytic, design
+    from surrogate.gp import _kernel
+    from surrogate.registry import make_model
+    X = design(40, seed=4)
+    Y = analytic(X)
+    Y[CTQS[1]] += np.random.default_rng(4).normal(0.0, 0.3, 40)     # a noisy CTQ
+    gp = make_model("gp", n_restarts=0).fit(X, Y, space=SPACE)
+    mean, std = gp.out_of_fold()
+    U, Z = SPACE.to_unit(X.to_numpy()), gp.transform_.forward(Y[list(CTQS)].to_numpy())
+    for i in (0, 17, 39):
+        rest = np.arange(40) != i
+        for k in range(4):
+            h = gp.kernels_[k]
+            g = GaussianProcessRegressor(_kernel(h["constant"], h["length_scale"], gp.nu,
+                                                 h["noise"] or None, fixed=True),
+                                         alpha=1e-10, optimizer=None).fit(U[rest], Z[rest, k])
+            zm, zs = g.predict(U[[i]], return_std=True)
+            zs = np.sqrt(zs ** 2 + 1e-10)     # a new label: plus the jitter alpha
+            z = np.zeros((1, 4)); z[0, k] = zm[0]
+            s = np.ones((1, 4)); s[0, k] = zs[0] * gp.std_scale_[k]
+            ym, ys = gp.transform_.inverse(z, s)
+            assert mean[i, k] == pytest.approx(ym[0, k], rel=1e-6, abs=1e-9)
+            # a noise-free CTQ's leave-one-out variance is near the 1e-10 jitter: a
+            # difference of O(1) terms, good to about 1e-13 absolute (1e-3 of it)
+            assert std[i, k] == pytest.approx(ys[0, k], rel=1e-2 if h["noise"] < 1e-8 else 1e-6)
+
+
+def test_training_designs_calibrate_the_interval_out_of_fold():
+    """Cross-conformal: with no held-out calibration designs at all, the out-of-fold
+    predictions of the 240 training designs set the band, and it holds 95 % of the
+    errors of new designs (binomial sd 0.4 % on 3000)."""
+    from _surrogate_synth import SPACE, analytic, design
+    from pipelines.evaluation import Data
+    from pipelines.training import calibrate
+    from surrogate.data import Dataset
+    from surrogate.registry import make_model
+    rng = np.random.default_rng(5)
+
+    def noisy(X):
+        Y = analytic(X)
+        return Y + rng.normal(0.0, 1.0, Y.shape) * np.array([0.5, 0.5, 3.0, 0.0])
+
+    X = design(240, seed=5)
+    ds = Dataset(X, noisy(X), pd.Series([f"d{i}" for i in range(240)]), SPACE, "", 240, 0)
+    data = Data(ds, {}, np.zeros(240, bool), "")
+    gp = make_model("gp", n_restarts=0).fit(data.train.X, data.train.Y, space=SPACE)
+    iv = calibrate(gp, data)
+    assert iv["n_out_of_fold"] == 240 and iv["n"]["interior"] == 240
+    Xn = design(3000, seed=6)
+    Yn = noisy(Xn)
+    P = gp.predict(Xn, return_std=True)
+    for c in CTQS[:3]:
+        cover = (np.abs(Yn[c] - P[c]) <= 1.959963984540054 * P[f"{c}_std"]).mean()
+        assert 0.92 <= cover <= 0.98, (c, cover)
+
+
 # --- the champion per CTQ ------------------------------------------------------------------
 def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
     from _surrogate_synth import SPACE, analytic, design
