@@ -174,17 +174,22 @@ def parse(text: str, path: str = "<text>") -> tuple[dict[str, float], dict, dict
     return values, meta, given_at
 
 
-def read(path: str | Path) -> tuple[dict[str, float], dict, dict]:
-    """``parse`` of a file; an unreadable file is a ``DesignFileError`` too."""
+def read_text(path: str | Path, what: str = "design file", error=None) -> str:
+    """The text of a TOML input file; an unreadable file raises ``error`` (default
+    ``DesignFileError``) naming ``what`` and the path."""
+    error = error or DesignFileError
     p = Path(path)
     try:
-        text = p.read_text()
+        return p.read_text()
     except OSError as exc:
-        raise DesignFileError(f"design file {p}: cannot read it "
-                              f"({exc.strerror or exc})") from None
+        raise error(f"{what} {p}: cannot read it ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
-        raise DesignFileError(f"design file {p}: not a text file") from None
-    return parse(text, str(p))
+        raise error(f"{what} {p}: not a text file") from None
+
+
+def read(path: str | Path) -> tuple[dict[str, float], dict, dict]:
+    """``parse`` of a file; an unreadable file is a ``DesignFileError`` too."""
+    return parse(read_text(path), str(path))
 
 
 def located(exc: ValueError, path, values: dict, lines: dict) -> DesignFileError:

@@ -1,0 +1,239 @@
+"""Issue 23: tolerance files, built units, the share outside spec and its allocation.
+
+The analysis is checked on a linear stand-in model with known answers (a share of a
+normal law, variance shares a_i^2 sd_i^2, the width that meets a share); the file checks
+on the errors a designer makes. No CTQ value here stands in for the simulator's.
+"""
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from pipelines import tolerance as T
+from pipelines.tolerance_file import ToleranceFileError, parse
+from surrogate.base import Surrogate
+from surrogate.data import CTQS, Dim, InputSpace
+
+SPACE = InputSpace((Dim("pump_speed_rpm", 700.0, 1800.0, unit="rpm"),
+                    Dim("motor_coulomb_torque", 0.5, 1.4, unit="N m"),
+                    Dim("viscosity", 0.010, 0.040, unit="Pa s"),
+                    Dim("servo_null_offset", 40e-6, 130e-6, unit="m")))
+CENTER = {"pump_speed_rpm": 710.0, "motor_coulomb_torque": 0.92, "viscosity": 0.026,
+          "servo_null_offset": 86e-6}
+SLOPE = {"motor_coulomb_torque": 30.0, "viscosity": 100.0, "servo_null_offset": -2e4}
+"""d CTQ / d field of the stand-in (psi per field unit)."""
+
+
+class Linear(Surrogate):
+    """CTQ 0 and 1 = 28 + sum SLOPE (x - CENTER); CTQ 2 and 3 constant-free copies; a
+    constant std of 0.1 when ``std``."""
+
+    name = "linear"
+
+    def __init__(self, std: float | None = 0.1):
+        self.std = std
+        self.supports_std = std is not None
+        self.space_ = SPACE
+
+    def _predict(self, X, return_std):
+        y = 28.0 + sum(s * (X[:, SPACE.names.index(k)] - CENTER[k]) for k, s in SLOPE.items())
+        Y = np.column_stack([y, y, 2 * y, 0.1 * y])
+        return Y, (np.full_like(Y, self.std) if return_std else None)
+
+
+class Loaded:
+    def __init__(self, model):
+        self.model, self.info, self.label = model, {}, "linear"
+
+
+FILE = """
+[tolerances]
+name = "t"
+[motor_coulomb_torque]
+distribution = "normal"
+sd_pct = 5.0
+[viscosity]
+distribution = "uniform"
+plusminus = { value = 3.0, unit = "mPa s" }
+[servo_null_offset]
+distribution = "truncnormal"
+sd_um = 6
+lo_um = 76
+hi_um = 96
+[spec]
+neutral_pressure_fn_psi = { max = 30.0 }
+"""
+
+
+# --- the file --------------------------------------------------------------------------------
+def test_a_tolerance_file_reads_in_the_fields_units():
+    tf = parse(FILE, "t.toml")
+    t = {x.field: x for x in tf.tolerances}
+    assert t["motor_coulomb_torque"].width(0.92) == pytest.approx(0.046)
+    assert t["viscosity"].width(0.026) == pytest.approx(0.003)          # mPa s -> Pa s
+    assert t["servo_null_offset"].spread == pytest.approx(6e-6)
+    assert (t["servo_null_offset"].lo, t["servo_null_offset"].hi) == pytest.approx((76e-6, 96e-6))
+    assert tf.specs == {"neutral_pressure_fn_psi": {"max": 30.0}}
+
+
+@pytest.mark.parametrize("edit, where", [
+    (("[viscosity]", "[viscosty]"), ("line 7", "viscosty", "did you mean viscosity")),
+    (("sd_pct = 5.0", "sd_pct = -5.0"), ("line 6", "motor_coulomb_torque", "positive")),
+    (('unit = "mPa s"', 'unit = "bar"'), ("line 9", "viscosity", "'bar' is not a unit")),
+    (("sd_um = 6", "sd_bar = 6"), ("line 12", "servo_null_offset", "'bar'")),
+    (("neutral_pressure_fn_psi = {", "neutral_pressure_psi = {"),
+     ("line 16", "neutral_pressure_psi", "not a CTQ")),
+    (('distribution = "uniform"', 'distribution = "gauss"'), ("line 8", "viscosity", "normal")),
+    (("plusminus = {", "sd = {"), ("line 9", "viscosity", "takes plusminus")),
+    (("lo_um = 76", "lo_um = 97"), ("line 13", "lo", "below hi")),
+])
+def test_a_bad_tolerance_file_names_file_line_and_field(edit, where):
+    bad = FILE.replace(*edit)
+    assert bad != FILE
+    with pytest.raises(ToleranceFileError) as e:
+        parse(bad, "t.toml")
+    msg = str(e.value)
+    assert msg.startswith("tolerance file t.toml")
+    for w in where:
+        assert w in msg, msg
+
+
+def test_the_command_refuses_a_bad_file_with_exit_2_and_no_traceback(tmp_path, capsys):
+    from pipelines.cli import main
+    f = tmp_path / "t.toml"
+    f.write_text(FILE.replace("sd_pct = 5.0", "sd_pct = -5.0"))
+    assert main(["tolerance", "--tolerances", str(f), "--no-tracking"]) == 2
+    err = capsys.readouterr().err
+    assert "t.toml, line 6" in err and "motor_coulomb_torque" in err
+    assert "Traceback" not in err
+
+
+def test_a_correlation_must_make_a_valid_matrix():
+    base = FILE + """
+[[correlation]]
+fields = ["motor_coulomb_torque", "viscosity"]
+rho = 0.5
+"""
+    assert parse(base).correlation == {("motor_coulomb_torque", "viscosity"): 0.5}
+    with pytest.raises(ToleranceFileError, match="has no tolerance"):
+        parse(base.replace('"viscosity"]', '"bulk_modulus"]'))
+    with pytest.raises(ToleranceFileError, match=r"\(-1, 1\)"):
+        parse(base.replace("rho = 0.5", "rho = 1.5"))
+
+
+def test_a_tolerance_the_model_does_not_vary_is_refused():
+    tf = parse(FILE + '[bulk_modulus]\ndistribution = "normal"\nsd_pct = 2\n', "t.toml")
+    with pytest.raises(ValueError, match="bulk_modulus.*not a design parameter"):
+        T.check_against_space(tf, SPACE, {**CENTER, "bulk_modulus": 1.5e9})
+    wide = parse(FILE.replace("sd_pct = 5.0", "sd_pct = 40.0"), "t.toml")
+    with pytest.raises(ValueError, match="outside the trained range"):
+        T.check_against_space(wide, SPACE, CENTER)
+
+
+# --- the units -------------------------------------------------------------------------------
+def test_units_follow_each_fields_distribution():
+    tf = parse(FILE)
+    X = T.units(tf, SPACE, CENTER, 20000, seed=1)
+    assert (X.pump_speed_rpm == 710.0).all()
+    m = X.motor_coulomb_torque
+    assert m.mean() == pytest.approx(0.92, abs=1e-4) and m.std() == pytest.approx(0.046, rel=0.01)
+    v = X.viscosity
+    assert v.min() >= 0.023 and v.max() <= 0.029 and v.std() == pytest.approx(0.003 / math.sqrt(3), rel=0.01)
+    s = X.servo_null_offset
+    assert s.min() >= 76e-6 and s.max() <= 96e-6
+    ref = stats.truncnorm((76 - 86) / 6, (96 - 86) / 6, loc=86e-6, scale=6e-6)
+    assert stats.kstest(s, ref.cdf).statistic < 0.01
+
+
+def test_a_correlation_is_kept_between_the_normal_scores():
+    tf = parse(FILE + '[[correlation]]\nfields = ["motor_coulomb_torque", "viscosity"]\n'
+               'rho = -0.6\n')
+    X = T.units(tf, SPACE, CENTER, 20000, seed=2)
+    u = stats.norm.ppf(np.clip((X.viscosity - 0.023) / 0.006, 1e-9, 1 - 1e-9))
+    z = (X.motor_coulomb_torque - 0.92) / 0.046
+    assert np.corrcoef(z, u)[0, 1] == pytest.approx(-0.6, abs=0.02)
+
+
+# --- the answers -----------------------------------------------------------------------------
+def _normal_only(sd_pct=5.0):
+    return parse(f"""
+[motor_coulomb_torque]
+distribution = "normal"
+sd_pct = {sd_pct}
+[spec]
+neutral_pressure_fn_psi = {{ max = 30.0 }}
+""")
+
+
+def test_the_share_above_spec_is_that_of_the_normal_law_with_the_model_error_around_it():
+    """CTQ = 28 + 30 (T - 0.92): sd 30 x 0.046 = 1.38 psi, share above 30 = 1 - Phi(2 / 1.38)."""
+    a = T.analyse(Loaded(Linear(0.1)), _normal_only(), CENTER, n=2 ** 16, sobol_n=256)
+    r = a.summary.set_index("ctq").loc[CTQS[0]]
+    exact = stats.norm.sf(2.0 / 1.38)
+    assert r["share"] == pytest.approx(exact, abs=2e-3)
+    assert r["share_lo"] == pytest.approx(stats.norm.sf((2.0 + 0.196) / 1.38), abs=3e-3)
+    assert r["share_hi"] == pytest.approx(stats.norm.sf((2.0 - 0.196) / 1.38), abs=3e-3)
+    assert r["share_lo"] < exact < r["share_hi"]
+    assert r["cpk"] == pytest.approx(2.0 / (3 * 1.38), rel=0.01)
+    assert r["sd"] == pytest.approx(1.38, rel=0.01)
+
+
+def test_without_a_model_std_the_interval_is_the_sampling_error_alone():
+    a = T.analyse(Loaded(Linear(None)), _normal_only(), CENTER, n=4000, sobol_n=64)
+    r = a.summary.set_index("ctq").loc[CTQS[0]]
+    lo, hi = T.clopper_pearson(r["n_outside"], 4000)
+    assert (r["share_lo"], r["share_hi"]) == (lo, hi)
+
+
+def test_clopper_pearson_none_of_n():
+    lo, hi = T.clopper_pearson(0, 500)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 500), rel=1e-9)
+
+
+def test_the_tolerance_ranking_is_the_share_of_variance_of_each_field():
+    """Linear CTQ: the variance share of field i is (a_i sd_i)^2 / sum."""
+    tf = parse(FILE)
+    a = T.analyse(Loaded(Linear(0.1)), tf, CENTER, n=2000, sobol_n=4096)
+    var = {"motor_coulomb_torque": (30 * 0.046) ** 2,
+           "viscosity": (100 * 0.003) ** 2 / 3,
+           "servo_null_offset": (2e4 * stats.truncnorm(-10 / 6, 10 / 6, scale=6e-6).std()) ** 2}
+    tot = sum(var.values())
+    s = a.sobol[a.sobol.ctq == CTQS[0]].set_index("field")
+    for k, v in var.items():
+        assert s.loc[k, "ST"] == pytest.approx(v / tot, abs=0.03)
+        assert s.loc[k, "S1"] == pytest.approx(v / tot, abs=0.03)
+    assert T.ranking(a.sobol, CTQS[0])[0] == "motor_coulomb_torque"
+
+
+def test_allocation_finds_the_width_that_meets_the_target():
+    """Share above 30 = sf(2 / (30 sd)) = 1 %: sd = 2 / (30 z_0.99) = 0.02866 N m."""
+    tf = _normal_only(10.0)
+    res = T.allocate(Loaded(Linear(None)), tf, CENTER, "motor_coulomb_torque",
+                     [CTQS[0]], 0.01, n=2 ** 15, conservative=False)
+    sd = res["tolerance"].width(0.92)
+    assert res["feasible"] and sd == pytest.approx(2.0 / (30 * stats.norm.isf(0.01)), rel=0.01)
+    assert res["share"] <= 0.01
+    # with the model's error (std 0.1 psi) taken as an offset the width is narrower
+    cons = T.allocate(Loaded(Linear(0.1)), tf, CENTER, "motor_coulomb_torque",
+                      [CTQS[0]], 0.01, n=2 ** 15)
+    assert cons["tolerance"].width(0.92) == pytest.approx(
+        (2.0 - 0.196) / (30 * stats.norm.isf(0.01)), rel=0.02)
+
+
+def test_allocation_says_when_another_tolerance_decides_the_share():
+    tf = parse(FILE.replace("sd_pct = 5.0", "sd_pct = 9.0"))   # friction alone: 7 % above
+    res = T.allocate(Loaded(Linear(None)), tf, CENTER, "servo_null_offset", [CTQS[0]], 0.01,
+                     n=2 ** 14, conservative=False)
+    assert not res["feasible"] and "other tolerances" in res["why"]
+
+
+def test_full_model_comparison_of_identical_samples_is_exact():
+    P = pd.DataFrame({c: np.linspace(25, 35, 200) for c in CTQS})
+    F = P.copy()
+    F["status"] = "ok"
+    out = T.compare_full(P, F, {CTQS[0]: {"max": 30.0}})
+    r = out["ctqs"][CTQS[0]]
+    assert r["ks"] == 0.0 and r["rmse"] == 0.0
+    assert r["full_share"] == pytest.approx(0.5) and r["full_share_lo"] < 0.5 < r["full_share_hi"]
