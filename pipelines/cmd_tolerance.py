@@ -142,6 +142,12 @@ def run_tolerance(args) -> int:
                                progress=args.progress)
         a.verify = T.compare_full(a.P.iloc[:k].reset_index(drop=True), F, tf.specs)
         a.verify["frame"] = F
+        if a.small:
+            from .infill import models_dir_of
+            a.near_limit = T.check_near_limit(
+                lm, a, os.path.join(args.out, "near_limit_units"), workers=args.workers,
+                scheduler=args.scheduler, progress=args.progress,
+                models_dir=models_dir_of(args.model))
         if not args.no_ranking_check:
             a.oat = T.one_at_a_time(lm, tf, center, workers=args.workers,
                                     directory=os.path.join(args.out, "ranking_units"))
@@ -173,6 +179,12 @@ def run_tolerance(args) -> int:
                 f"{100 * r['full_share_lo']:.2f}-{100 * r['full_share_hi']:.2f} %)")
             print(f"full model, {a.verify['n_ok']} units: {c} KS {r['ks']:.3f}, RMSE "
                   f"{r['rmse']:.3g}{fs}")
+    for c, r in (a.near_limit or {}).items():
+        print(f"full model at the most probable failure point of {c} and {r['n'] - 1} "
+              f"neighbours: {r['n_outside_interval']} of {r['n_ok']} outside the surrogate's "
+              f"95 % interval, {r['full_outside_spec']} outside spec"
+              + (f"; infill batch {r['infill_batch']:05d} added to the model's data set "
+                 "(retrain with `hst train`)" if r.get("infill_batch") is not None else ""))
     if a.n_extrapolated:
         print(f"{a.n_extrapolated} of {len(a.X)} units lie outside the trained space "
               "(extrapolated)")

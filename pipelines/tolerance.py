@@ -258,6 +258,9 @@ class Analysis:
     verify: dict | None = None
     oat: pd.DataFrame | None = None
     allocation: dict | None = None
+    small: dict = field(default_factory=dict)
+    """Per CTQ with a share below ``SMALL_SHARE``: the importance-sampling estimate."""
+    near_limit: dict | None = None
     info: dict = field(default_factory=dict)
 
     def headline(self) -> list[str]:
@@ -272,10 +275,18 @@ class Analysis:
                                for k, v in r["spec"].items())
             top = ranking(self.sobol, r["ctq"])[:2] if len(self.sobol) else []
             cp = "n/a" if r["cpk"] is None else f"{r['cpk']:.2f}"
-            out.append(f"{r['ctq']}: {100 * r['share']:.2f} % of units {lim} "
-                       f"{UNITS.get(r['ctq'], '')} (95 % interval with the model's error "
-                       f"{100 * r['share_lo']:.2f}-{100 * r['share_hi']:.2f} %), Cpk {cp}; "
-                       f"tighten first: {', '.join(top) or 'n/a'}")
+            sm = self.small.get(r["ctq"])
+            if sm and "se" in sm:      # a small share: the importance-sampling estimate
+                share = (f"{100 * sm['share']:.3g} % of units {lim} {UNITS.get(r['ctq'], '')} "
+                         f"(importance sampling at the most probable failure point, beta "
+                         f"{sm['beta']:.2f}; 95 % interval with the model's error "
+                         f"{100 * sm['lo']:.3g}-{100 * sm['hi']:.3g} %)")
+            else:
+                share = (f"{100 * r['share']:.2f} % of units {lim} {UNITS.get(r['ctq'], '')} "
+                         f"(95 % interval with the model's error "
+                         f"{100 * r['share_lo']:.2f}-{100 * r['share_hi']:.2f} %)")
+            out.append(f"{r['ctq']}: {share}, Cpk {cp}; tighten first: "
+                       f"{', '.join(top) or 'n/a'}")
         return out
 
 
@@ -299,9 +310,138 @@ def analyse(lm, tf, center: dict, n: int = N_DEFAULT, seed: int = 0,
     P, n_out = predict(model, X)
     summary = ctq_summary(P, tf.specs)
     sob = tolerance_sobol(model, tf, space, center, sobol_n, seed)
-    return Analysis(lm.label, dict(center), tf, X, P, summary, sob, n_out, seed,
-                    info={"n": n, "sobol_n": sobol_n,
-                          "sobol_evaluations": sob.attrs.get("n_evaluations")})
+    a = Analysis(lm.label, dict(center), tf, X, P, summary, sob, n_out, seed,
+                 info={"n": n, "sobol_n": sobol_n,
+                       "sobol_evaluations": sob.attrs.get("n_evaluations")})
+    a.small = small_shares(a, lm)
+    return a
+
+
+# --- small shares: the most probable failure point and importance sampling -------------------
+SMALL_SHARE = 0.01
+"""Below this share outside spec the plain sample is refined by importance sampling."""
+IS_UNITS = 20_000
+NEIGHBOURS = 4
+"""Units around the most probable failure point labelled with the full model."""
+
+
+def _fields_of_normal(tf, center: dict, z: np.ndarray) -> np.ndarray:
+    """Field values of standard-normal points ``z`` (the copula's independent scores)."""
+    from scipy.special import ndtr
+    if tf.correlation:
+        z = z @ np.linalg.cholesky(tf.correlation_matrix()).T
+    u = np.clip(ndtr(z), 1e-15, 1.0 - 1e-15)
+    return np.column_stack([t.frozen(center[t.field]).ppf(u[:, j])
+                            for j, t in enumerate(tf.tolerances)])
+
+
+def _designs(tf, space, center: dict, vals: np.ndarray) -> np.ndarray:
+    X = np.tile([float(center[nm]) for nm in space.names], (len(vals), 1))
+    for j, t in enumerate(tf.tolerances):
+        X[:, space.names.index(t.field)] = vals[:, j]
+    return np.clip(X, [d.lo for d in space.dims], [d.hi for d in space.dims])
+
+
+def margin(y: np.ndarray, lim: dict) -> np.ndarray:
+    """Distance inside the spec (negative outside): min(max - y, y - min)."""
+    m = np.full(len(y), np.inf)
+    if "max" in lim:
+        m = np.minimum(m, lim["max"] - y)
+    if "min" in lim:
+        m = np.minimum(m, y - lim["min"])
+    return m
+
+
+def most_probable_failure(model, tf, space, center: dict, ctq: str, seed: int = 0) -> dict:
+    """The most probable failure point (FORM, Hasofer & Lind 1974): the standard-normal
+    point of least norm on the limit state, the surrogate's mean at the spec limit
+    (SLSQP from several starts). Returns {"z", "beta", "design"} or None when the
+    optimiser finds no point outside spec."""
+    from scipy.optimize import minimize
+
+    from surrogate.data import CTQS
+    lim, k, d = tf.specs[ctq], CTQS.index(ctq), len(tf.tolerances)
+
+    def g(z):
+        X = _designs(tf, space, center, _fields_of_normal(tf, center, np.atleast_2d(z)))
+        return float(margin(model.predict_array(X)[:, k], lim)[0])
+
+    rng = np.random.default_rng(seed)
+    best = None
+    for z0 in [np.zeros(d)] + list(rng.normal(0.0, 2.0, (4, d))):
+        r = minimize(lambda z: float(z @ z), z0, method="SLSQP",
+                     constraints=[{"type": "ineq", "fun": lambda z: -g(z)}],
+                     options={"maxiter": 200, "ftol": 1e-8})
+        if g(r.x) <= 1e-6 and (best is None or r.x @ r.x < best @ best):
+            best = r.x
+    if best is None:
+        return None
+    vals = _fields_of_normal(tf, center, best[None, :])
+    return {"z": best, "beta": float(np.sqrt(best @ best)),
+            "design": dict(zip(space.names, _designs(tf, space, center, vals)[0]))}
+
+
+def importance_share(model, tf, space, center: dict, ctq: str, mpp: dict,
+                     n: int = IS_UNITS, seed: int = 0) -> dict:
+    """The share outside ``ctq``'s spec by importance sampling: standard-normal points
+    drawn around the most probable failure point ``mpp`` (a unit normal shifted there)
+    and weighted by phi(z) / phi(z - z*). Returns the share of the means and, with the
+    model's std, of mean -+ 1.96 std (the same offsets as ``share_outside``), each with
+    its standard error."""
+    from surrogate.data import CTQS
+    lim, k = tf.specs[ctq], CTQS.index(ctq)
+    zs = mpp["z"]
+    rng = np.random.default_rng(seed)
+    z = zs + rng.standard_normal((n, len(zs)))
+    w = np.exp(-z @ zs + 0.5 * zs @ zs)
+    X = pd.DataFrame(_designs(tf, space, center, _fields_of_normal(tf, center, z)),
+                     columns=space.names)
+    P, _ = predict(model, X)
+    y = P[ctq].to_numpy(float)
+    s = P[f"{ctq}_std"].to_numpy(float) if f"{ctq}_std" in P else np.zeros(n)
+
+    def est(yy):
+        f = w * outside(yy, lim)
+        return float(f.mean()), float(f.std(ddof=1) / math.sqrt(n))
+
+    out = {"ctq": ctq, "n": n, "beta": mpp["beta"]}
+    out["share"], out["se"] = est(y)
+    sign = 1.0 if "max" in lim else -1.0
+    out["share_lo"], out["se_lo"] = est(y - sign * Z95 * s)
+    out["share_hi"], out["se_hi"] = est(y + sign * Z95 * s)
+    out["lo"] = max(0.0, out["share_lo"] - Z95 * out["se_lo"])
+    out["hi"] = out["share_hi"] + Z95 * out["se_hi"]
+    return out
+
+
+def near_limit_units(tf, space, center: dict, mpp: dict, k: int = NEIGHBOURS,
+                     step: float = 0.25, seed: int = 0) -> pd.DataFrame:
+    """The most probable failure point and ``k`` units around it (standard-normal steps
+    of ``step``): the units the full model checks where the share is decided."""
+    rng = np.random.default_rng(seed)
+    z = mpp["z"] + np.vstack([np.zeros(len(mpp["z"])),
+                              rng.normal(0.0, step, (k, len(mpp["z"])))])
+    return pd.DataFrame(_designs(tf, space, center, _fields_of_normal(tf, center, z)),
+                        columns=space.names)
+
+
+def small_shares(a, lm) -> dict:
+    """For each spec'd CTQ whose share is below ``SMALL_SHARE``: the most probable failure
+    point and the importance-sampling share (``a.small``)."""
+    out = {}
+    space = lm.model.space_
+    for _, r in a.summary.iterrows():
+        if not r["spec"] or r["share"] >= SMALL_SHARE:
+            continue
+        mpp = most_probable_failure(lm.model, a.tf, space, a.center, r["ctq"], a.seed)
+        if mpp is None:
+            out[r["ctq"]] = {"beta": math.inf, "share": 0.0, "lo": 0.0, "hi": 0.0,
+                             "note": "no unit outside spec was found by the optimiser"}
+            continue
+        out[r["ctq"]] = {**importance_share(lm.model, a.tf, space, a.center, r["ctq"], mpp,
+                                            seed=a.seed),
+                         "mpp": mpp["design"], "z": mpp["z"].tolist()}
+    return out
 
 
 # --- the full model's check ---------------------------------------------------------------------
@@ -373,6 +513,49 @@ def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
             r.update(full_share=k / len(y), full_share_lo=lo, full_share_hi=hi,
                      surrogate_share_same_units=float(outside(m, lim).mean()))
         out["ctqs"][c] = r
+    return out
+
+
+def check_near_limit(lm, a, directory, workers=None, scheduler=None, progress=None,
+                     models_dir: str | None = None) -> dict:
+    """Label the most probable failure point of each small-share CTQ and its neighbours
+    (``near_limit_units``) with the full model; where the full model leaves a unit's 95 %
+    interval, add those units to the model's data set as an infill batch (with
+    ``models_dir``, a models directory written by ``hst train``) so that the next
+    training sees the limit state. Returns per CTQ the units' errors and the batch."""
+    import json
+
+    from surrogate.data import CTQS
+    out = {}
+    space = lm.model.space_
+    for c, sm in a.small.items():
+        if "z" not in sm:
+            continue
+        X = near_limit_units(a.tf, space, a.center, {"z": np.asarray(sm["z"])}, seed=a.seed)
+        F = full_model_units(lm, X, os.path.join(directory, c), workers=workers,
+                             scheduler=scheduler, progress=progress)
+        P, _ = predict(lm.model, X)
+        ok = (F.status == "ok").to_numpy()
+        err = (F[c] - P[c]).to_numpy(float)
+        std = P[f"{c}_std"].to_numpy(float) if f"{c}_std" in P else np.full(len(P), np.nan)
+        off = ok & ~(np.abs(err) <= Z95 * std)
+        rec = {"n": int(len(X)), "n_ok": int(ok.sum()), "errors": err[ok].tolist(),
+               "std": std[ok].tolist(), "n_outside_interval": int(off.sum()),
+               "full_outside_spec": int(outside(F[c].to_numpy(float)[ok], a.tf.specs[c]).sum()),
+               "infill_batch": None}
+        if off.any() and models_dir:
+            from .infill import add_infill
+            from .model_dir import SPLIT_FILE
+            split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
+            try:
+                rec["infill_batch"] = add_infill(
+                    split["dataset"], X[list(space.names)].to_numpy(float),
+                    {"rule": "tolerance near limit", "ctq": c, "spec": a.tf.specs[c],
+                     "tolerance_file": os.path.abspath(a.tf.path), "seed": a.seed},
+                    workers=workers)
+            except ValueError as exc:          # every unit is in the data set already
+                rec["infill_note"] = str(exc)
+        out[c] = rec
     return out
 
 

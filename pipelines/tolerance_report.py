@@ -266,6 +266,10 @@ def as_json(a) -> dict:
         d["verify"] = {k: v for k, v in a.verify.items() if k != "frame"}
     if a.oat is not None:
         d["one_at_a_time"] = a.oat.replace({np.nan: None}).to_dict("records")
+    if a.small:
+        d["small_shares"] = a.small
+    if a.near_limit:
+        d["near_limit"] = a.near_limit
     if a.allocation:
         al = {k: v for k, v in a.allocation.items() if k not in ("tf",)}
         if al.get("tolerance") is not None:

@@ -237,3 +237,78 @@ def test_full_model_comparison_of_identical_samples_is_exact():
     r = out["ctqs"][CTQS[0]]
     assert r["ks"] == 0.0 and r["rmse"] == 0.0
     assert r["full_share"] == pytest.approx(0.5) and r["full_share_lo"] < 0.5 < r["full_share_hi"]
+
+
+def test_a_small_share_is_found_by_importance_sampling_at_the_failure_point():
+    """Spec 34 psi: beta = 6 / 1.38 = 4.35, share sf(4.35) = 7e-6, which 10^4 plain units
+    would miss; the FORM point and its importance sample give it (exact for a linear
+    CTQ of a normal field)."""
+    tf = parse(FILE.replace("max = 30.0", "max = 34.0"))
+    tf.tolerances = [t for t in tf.tolerances if t.field == "motor_coulomb_torque"]
+    tf.lines = {"motor_coulomb_torque": None}
+    a = T.analyse(Loaded(Linear(0.1)), tf, CENTER, n=10_000, sobol_n=64)
+    sm = a.small[CTQS[0]]
+    assert sm["beta"] == pytest.approx(6.0 / 1.38, rel=1e-3)
+    assert sm["share"] == pytest.approx(stats.norm.sf(6.0 / 1.38), rel=0.05)
+    assert sm["lo"] < stats.norm.sf(6.0 / 1.38) < sm["hi"]
+    assert sm["mpp"]["motor_coulomb_torque"] == pytest.approx(0.92 + 6.0 / 30.0, rel=1e-3)
+    assert "importance sampling" in a.headline()[0]
+
+
+# --- the command on a trained models directory (the main job's) -----------------------------
+def test_the_command_reports_the_models_own_answer_and_logs_a_run(job, tmp_path):
+    """On the job's models directory: the samples file holds every unit with the
+    champion's own predictions, the report its first-screen answer, MLflow a run."""
+    import json
+
+    from helpers import run_hst
+    from surrogate.registry import load_model
+    f = tmp_path / "t.toml"
+    f.write_text(FILE.replace("sd_um = 6", "sd_um = 4").replace("lo_um = 76", "lo_um = 80")
+                 .replace("hi_um = 96", "hi_um = 92"))
+    uri = f"sqlite:///{tmp_path}/mlruns.db"
+    rc, out, err = run_hst(["tolerance", "--tolerances", str(f), "--model", str(job["models"]),
+                            "--set", "pump_speed_rpm=900", "--n", "2000", "--sobol-n", "64",
+                            "--samples-out", str(tmp_path / "u.parquet"), "--out",
+                            str(tmp_path / "rep"), "--tracking-uri", uri, "--json"])
+    assert rc == 0, err
+    res = json.loads(out)
+    U = pd.read_parquet(tmp_path / "u.parquet")
+    champ = load_model(str(job["models"] / "champion"))
+    names = champ.space_.names
+    assert len(U) == 2000 and (U.pump_speed_rpm == 900.0).all()
+    assert U.motor_coulomb_torque.std() > 0 and U.servo_damping.nunique() == 1
+    P = champ.predict(U[names], return_std=champ.supports_std)
+    for c in CTQS:
+        np.testing.assert_allclose(U[c], P[c], rtol=1e-12)
+    share = float((U.neutral_pressure_fn_psi > 30.0).mean())
+    fn = next(r for r in res["ctqs"] if r["ctq"] == CTQS[0])
+    assert fn["share"] == pytest.approx(share, abs=1e-12)
+    page = (tmp_path / "rep" / "tolerance.html").read_text()
+    first = page[:page.index("<img")]
+    assert f"{100 * share:.2f} % of units above 30" in first
+    from mlflow import MlflowClient
+    runs = MlflowClient(uri).search_runs([MlflowClient(uri).get_experiment_by_name(
+        "hst-surrogate").experiment_id], "tags.`hst.stage` = 'tolerance'")
+    assert len(runs) == 1 and runs[0].info.run_id == res["mlflow_run_id"]
+    assert runs[0].data.metrics[f"{CTQS[0]}.share_outside"] == pytest.approx(share)
+
+
+def test_full_model_units_are_a_data_set_that_resumes(job, tmp_path):
+    """The full-model check labels units as a data set of their own: in order, each unit
+    once; run again, nothing is labelled twice."""
+    from helpers import Fake
+    from pipelines.queries import load
+    lm = load(str(job["models"]))
+    tf = parse(FILE)
+    center = {d.name: d.nominal if d.nominal is not None else 0.5 * (d.lo + d.hi)
+              for d in lm.model.space_.dims}
+    X = T.units(tf, lm.model.space_, center, 6, seed=3)
+    fake = Fake()
+    F = T.full_model_units(lm, X, tmp_path / "v", evaluator=fake, inline=True, progress=False)
+    assert list(F.status) == ["ok"] * 6 and len(fake.calls) == 6
+    np.testing.assert_allclose(F.starting_torque_nm, X.pump_speed_rpm / 10.0)
+    again = T.full_model_units(lm, X, tmp_path / "v", evaluator=fake, inline=True,
+                               progress=False)
+    assert len(fake.calls) == 6
+    pd.testing.assert_frame_equal(F, again)
