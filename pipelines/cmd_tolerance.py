@@ -40,9 +40,13 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the units (default 0)")
     p.add_argument("--sobol-n", type=int, default=None, metavar="N",
                    help="base samples of the tolerance Sobol indices (power of two, "
-                   "default 4096)")
+                   "default 2048)")
     p.add_argument("--verify", type=int, default=0, metavar="K",
                    help="label K of the units with the full model and compare (default 0)")
+    p.add_argument("--infill", action="store_true",
+                   help="with --verify and --model DIR: where the full model contradicts the "
+                   "surrogate, add the verified units (their full-model labels) to the "
+                   "model's data set as an infill batch, to retrain on")
     p.add_argument("--no-ranking-check", action="store_true",
                    help="with --verify: skip the full model's one-at-a-time ranking")
     p.add_argument("--allocate", metavar="FIELD",
@@ -126,6 +130,13 @@ def run_tolerance(args) -> int:
     center = design_center(lm, args)
     if args.verify:
         T.check_verifiable(lm)
+    if args.infill:
+        from .infill import models_dir_of
+        mdir = models_dir_of(args.model)
+        if not args.verify or mdir is None:
+            raise ValueError("--infill needs --verify K and --model DIR, a models directory "
+                             f"written by `hst train` (its data set takes the units); --model "
+                             f"is {args.model!r}")
     a = T.analyse(lm, tf, center, n=args.n, seed=args.seed, sobol_n=args.sobol_n)
     os.makedirs(args.out, exist_ok=True)
     if args.samples_out:
@@ -140,7 +151,16 @@ def run_tolerance(args) -> int:
         F = T.full_model_units(lm, a.X.iloc[:k], os.path.join(args.out, "verify_units"),
                                workers=args.workers, scheduler=args.scheduler,
                                progress=args.progress)
-        a.verify = T.compare_full(a.P.iloc[:k].reset_index(drop=True), F, tf.specs)
+        Pk, _ = T.predict(lm.model, a.X.iloc[:k])     # the model itself, not its surface
+        a.verify = T.compare_full(Pk, F, tf.specs)
+        a.verify["off"] = T.surrogate_is_off(a.verify)
+        if args.infill and a.verify["off"]:
+            from .infill import add_labelled
+            split = json.loads(open(os.path.join(mdir, "split.json")).read())
+            a.verify["infill_batch"] = add_labelled(
+                split["dataset"], os.path.join(args.out, "verify_units"),
+                {"purpose": "tolerance verify", "tolerance_file": os.path.abspath(tf.path),
+                 "design": center, "seed": args.seed, "why": a.verify["off"]})
         a.verify["frame"] = F
         if a.small:
             from .infill import models_dir_of
@@ -179,6 +199,14 @@ def run_tolerance(args) -> int:
                 f"{100 * r['full_share_lo']:.2f}-{100 * r['full_share_hi']:.2f} %)")
             print(f"full model, {a.verify['n_ok']} units: {c} KS {r['ks']:.3f}, RMSE "
                   f"{r['rmse']:.3g}{fs}")
+        if a.verify["off"]:
+            print("the full model contradicts the surrogate here: " + "; ".join(a.verify["off"]))
+            if a.verify.get("infill_batch") is not None:
+                print(f"infill batch {a.verify['infill_batch']:05d}: the verified units joined "
+                      "the model's data set; retrain (`hst train`) and verify on new units "
+                      "(--seed)")
+            elif not args.infill:
+                print("add --infill to give the verified units to the model's data set")
     for c, r in (a.near_limit or {}).items():
         print(f"full model at the most probable failure point of {c} and {r['n'] - 1} "
               f"neighbours: {r['n_outside_interval']} of {r['n_ok']} outside the surrogate's "

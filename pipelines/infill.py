@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from surrogate.data import CTQS
 from surrogate.metrics import Z95
 
 log = logging.getLogger("pipelines.infill")
@@ -91,6 +92,11 @@ def infill_designs(space, design: dict, fixed: dict, n: int = INFILL, seed: int 
 
 def add_infill(dataset_dir, X: np.ndarray, query: dict, workers: int | None = None) -> int:
     """Label designs ``X`` into the data set as one infill batch; returns its number."""
+    return _infill_batch(dataset_dir, X, query, workers=workers)
+
+
+def _infill_batch(dataset_dir, X: np.ndarray, query: dict, workers: int | None = None,
+                  **generate_kw) -> int:
     from dataset import store
     from dataset.generate import generate
     from dataset.sample import BatchPlan, space_filling
@@ -102,7 +108,7 @@ def add_infill(dataset_dir, X: np.ndarray, query: dict, workers: int | None = No
         Xk = X[keep]
         return BatchPlan(k, int(query.get("seed", 0)), 0, space.hash, list(space.names),
                          [ids_new[i] for i in keep], [[float(v) for v in r] for r in Xk],
-                         space_filling(space.to_unit(Xk)), {"rule": "infill", **query})
+                         space_filling(space.to_unit(Xk)), {**query, "rule": "infill"})
 
     m = store.read_manifest(dataset_dir)
     ids = set(store.existing_designs(dataset_dir, [p["name"] for p in m["space"]])[0])
@@ -111,8 +117,41 @@ def add_infill(dataset_dir, X: np.ndarray, query: dict, workers: int | None = No
     if new == 0:
         raise ValueError("every infill design is in the data set already")
     r = generate(dataset_dir, m["n_designs"] + new, planner=planner, n_workers=workers,
-                 progress=False)
+                 progress=False, batch_size=max(new, 1), **generate_kw)
     return r.batches[0]
+
+
+def add_labelled(dataset_dir, source_dir, query: dict) -> int | None:
+    """Copy the ok designs of data set ``source_dir`` (labelled by the full model on the
+    same base design and solver settings, e.g. the units of ``hst tolerance --verify``)
+    into ``dataset_dir`` as one infill batch, their labels as they are (nothing is run
+    again); returns the batch number, None when every one is there already."""
+    from dataset import store
+    from dataset.space import sample_id
+
+    m, src = store.read_manifest(dataset_dir), store.read_manifest(source_dir)
+    for key in ("base_params", "solver_settings"):
+        if m.get(key) != src.get(key):
+            raise ValueError(f"{source_dir} was labelled on other {key} than {dataset_dir}; "
+                             "its labels cannot join that data set")
+    names = [p["name"] for p in m["space"]]
+    if [p["name"] for p in src["space"]] != names:
+        raise ValueError(f"{source_dir} has other design parameters than {dataset_dir}")
+    rows = store.load_dataset(source_dir)
+    rows = rows[rows.status == "ok"].drop_duplicates("sample_id")
+    have = set(store.existing_designs(dataset_dir, names)[0])
+    rows = rows[~rows.sample_id.isin(have)]
+    if not len(rows):
+        return None
+    labels = {r.sample_id: {"status": "ok", "error": "", "wall_s": float(r.wall_s),
+                            **{c: float(getattr(r, c)) for c in CTQS}}
+              for r in rows.itertuples()}
+
+    def lookup(changes, base, settings):
+        return dict(labels[sample_id({k: changes[k] for k in names}, names)])
+
+    X = rows[names].to_numpy(float)
+    return _infill_batch(dataset_dir, X, query, evaluator=lookup, inline=True)
 
 
 def retrain(models_dir: str) -> object:

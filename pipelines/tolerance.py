@@ -34,8 +34,10 @@ import pandas as pd
 from surrogate.metrics import Z95
 
 N_DEFAULT = 100_000
-SOBOL_N = 4096
-"""Base samples of the tolerance Sobol indices (SALib: N (d + 2) model evaluations)."""
+SOBOL_N = 2048
+"""Base samples of the tolerance Sobol indices (SALib: N (d + 2) model evaluations; at
+2048 the total index of a field that carries 1 % of the variance is resolved to about
++-0.005, its bootstrap confidence, which ranks every tolerance that matters)."""
 OUTSIDE_MAX = 0.01
 """Largest share of sampled units outside the trained space that an analysis accepts
 (those few are predicted with the extrapolation flag and counted in the report)."""
@@ -93,18 +95,94 @@ def to_fields(tf, center: dict, u: np.ndarray) -> np.ndarray:
     if tf.correlation:
         L = np.linalg.cholesky(tf.correlation_matrix())
         u = np.clip(ndtr(ndtri(u) @ L.T), 1e-12, 1.0 - 1e-12)
-    return np.column_stack([t.frozen(center[t.field]).ppf(u[:, j])
+    return np.column_stack([t.ppf(center[t.field], u[:, j])
                             for j, t in enumerate(tf.tolerances)])
 
 
 def units(tf, space, center: dict, n: int, seed: int = 0) -> pd.DataFrame:
     """``n`` built units: one row each, the model's design parameters (``space.names``),
     the toleranced ones drawn, the others at the design's value."""
-    vals = to_fields(tf, center, unit_cube_sample(len(tf.tolerances), n, seed))
-    X = pd.DataFrame({nm: np.full(n, float(center[nm])) for nm in space.names})
+    return units_from_cube(tf, space, center, unit_cube_sample(len(tf.tolerances), n, seed))
+
+
+def units_from_cube(tf, space, center: dict, u: np.ndarray) -> pd.DataFrame:
+    """The units of unit-cube points ``u`` (``to_fields``), as ``units`` gives them."""
+    vals = to_fields(tf, center, u)
+    X = pd.DataFrame({nm: np.full(len(u), float(center[nm])) for nm in space.names})
     for j, t in enumerate(tf.tolerances):
         X[t.field] = vals[:, j]
     return X
+
+
+# --- a response surface of the champion over the tolerance cloud -----------------------------
+SURFACE_FIT = 512
+SURFACE_CHECK = 256
+SURFACE_TOL = 0.1
+"""Largest error of the response surface against the model, as a share of the model's
+median std (of the CTQ's spread for a model without one): well below the model's own
+error, so the surface adds nothing to the answer's uncertainty."""
+
+
+class ResponseSurface:
+    """A full cubic polynomial in the toleranced fields' standard scores, fitted by least
+    squares to the model's means (and stds) on ``SURFACE_FIT`` units of the tolerance
+    distribution and checked on ``SURFACE_CHECK`` others: the per-CTQ champion costs
+    about 0.5 ms a unit (the reduced model's balance), the surface a few microseconds,
+    so that 10^6 units cost less CPU than one full-model design. ``check`` holds, per
+    CTQ, the largest error on the check units; ``ok`` whether every CTQ meets
+    ``SURFACE_TOL`` (else ``predict`` goes to the model itself)."""
+
+    def __init__(self, model, tf, space, center: dict, seed: int = 0):
+        from itertools import combinations_with_replacement
+        self.model, self.tf, self.space, self.center = model, tf, space, center
+        d = len(tf.tolerances)
+        self.terms = [()] + [c for k in (1, 2, 3)
+                             for c in combinations_with_replacement(range(d), k)]
+        index = {t: k for k, t in enumerate(self.terms)}
+        self._parent = [0] + [index[t[:-1]] for t in self.terms[1:]]
+        self.x0 = np.array([center[t.field] for t in tf.tolerances])
+        self.sd = np.array([t.sd(center[t.field]) for t in tf.tolerances])
+        u = unit_cube_sample(d, SURFACE_FIT + SURFACE_CHECK, seed + 104729)
+        X = units_from_cube(tf, space, center, u)
+        P, _ = predict(model, X)
+        self.columns = list(P.columns)
+        A = self._features(self._scores(X)).T
+        fit, chk = slice(0, SURFACE_FIT), slice(SURFACE_FIT, None)
+        self.coef, *_ = np.linalg.lstsq(A[fit], P.to_numpy(float)[fit], rcond=None)
+        err = np.abs(A[chk] @ self.coef - P.to_numpy(float)[chk])
+        self.check, self.ok = {}, True
+        from surrogate.data import CTQS
+        for c in CTQS:
+            j = self.columns.index(c)
+            ref = (float(np.median(P[f"{c}_std"])) if f"{c}_std" in P
+                   else float(P[c].std()) or 1.0)
+            e = float(err[:, j].max())
+            self.check[c] = {"max_error": e, "reference": ref, "ratio": e / ref}
+            self.ok &= e <= SURFACE_TOL * ref
+        self.n_model_evaluations = len(X)
+
+    def _features(self, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """(terms, n) monomials of the standard scores ``Z`` (n, d), each the product of a
+        lower one (the term without its last factor) and one score (into ``out``)."""
+        A = np.empty((len(self.terms), len(Z))) if out is None else out[:, :len(Z)]
+        A[0] = 1.0
+        Zt = np.ascontiguousarray(Z.T)
+        for k, t in enumerate(self.terms[1:], 1):
+            np.multiply(A[self._parent[k]], Zt[t[-1]], out=A[k])
+        return A
+
+    def _scores(self, X: pd.DataFrame) -> np.ndarray:
+        return (X[[t.field for t in self.tf.tolerances]].to_numpy(float) - self.x0) / self.sd
+
+    def predict(self, X: pd.DataFrame, chunk: int = 2048) -> pd.DataFrame:
+        """The surface's means and stds of units ``X``, in chunks that stay in cache."""
+        Z = self._scores(X)
+        out = np.empty((len(Z), len(self.columns)))
+        cT = np.ascontiguousarray(self.coef.T)
+        buf = np.empty((len(self.terms), chunk))
+        for i in range(0, len(Z), chunk):
+            out[i:i + chunk] = (cT @ self._features(Z[i:i + chunk], buf)).T
+        return pd.DataFrame(out, columns=self.columns)
 
 
 # --- shares and capability -------------------------------------------------------------------
@@ -184,7 +262,8 @@ def ctq_summary(P: pd.DataFrame, specs: dict) -> pd.DataFrame:
         y = P[c].to_numpy(float)
         std = P[f"{c}_std"].to_numpy(float) if f"{c}_std" in P else None
         r = {"ctq": c, "mean": float(y.mean()), "sd": float(y.std(ddof=1)),
-             **{f"p{q}": float(np.percentile(y, q)) for q in PERCENTILES},
+             **dict(zip((f"p{q}" for q in PERCENTILES),
+                        map(float, np.percentile(y, PERCENTILES)))),
              "model_std": None if std is None else float(np.median(std))}
         lim = specs.get(c)
         r["spec"] = lim
@@ -198,7 +277,7 @@ def ctq_summary(P: pd.DataFrame, specs: dict) -> pd.DataFrame:
 
 # --- which tolerance to tighten -----------------------------------------------------------
 def tolerance_sobol(model, tf, space, center: dict, n: int = SOBOL_N, seed: int = 0,
-                    ctqs=None) -> pd.DataFrame:
+                    ctqs=None, surface=None) -> pd.DataFrame:
     """First-order and total Sobol indices of each tolerance for each CTQ over the
     tolerance distribution (SALib's Saltelli/Sobol' design on the unit cube, mapped by
     ``to_fields``). The indices assume independent fields: with correlations the copula
@@ -216,7 +295,10 @@ def tolerance_sobol(model, tf, space, center: dict, n: int = SOBOL_N, seed: int 
     for j, nm in enumerate(names):
         X[:, space.names.index(nm)] = vals[:, j]
     X = np.clip(X, [d.lo for d in space.dims], [d.hi for d in space.dims])
-    Y = model.predict_array(X)
+    if surface is not None and surface.ok:
+        Y = surface.predict(pd.DataFrame(X, columns=space.names))[list(CTQS)].to_numpy(float)
+    else:
+        Y = model.predict_array(X)
     rows = []
     for c in ctqs or CTQS:
         y = Y[:, CTQS.index(c)]
@@ -290,8 +372,17 @@ class Analysis:
         return out
 
 
-def predict(model, X: pd.DataFrame) -> tuple[pd.DataFrame, int]:
-    """(predictions with ``<ctq>_std`` where the model has them, units extrapolated)."""
+def predict(model, X: pd.DataFrame, surface: "ResponseSurface | None" = None
+            ) -> tuple[pd.DataFrame, int]:
+    """(predictions with ``<ctq>_std`` where the model has them, units extrapolated): on
+    ``surface`` when it is given and passed its check, else on the model itself."""
+    if surface is not None and surface.ok:     # only the toleranced fields move
+        dims = {d.name: d for d in model.space_.dims}
+        out = np.zeros(len(X), bool)
+        for t in surface.tf.tolerances:
+            x = X[t.field].to_numpy()
+            out |= (x < dims[t.field].lo) | (x > dims[t.field].hi)
+        return surface.predict(X), int(out.sum())
     P = model.predict(X, return_std=model.supports_std, extrapolate=True)
     n_out = int(P.pop("extrapolated").sum())
     return P.reset_index(drop=True), n_out
@@ -307,12 +398,17 @@ def analyse(lm, tf, center: dict, n: int = N_DEFAULT, seed: int = 0,
     space = model.space_
     check_against_space(tf, space, center)
     X = units(tf, space, center, n, seed)
-    P, n_out = predict(model, X)
+    surface = ResponseSurface(model, tf, space, center, seed) if n > SURFACE_FIT else None
+    P, n_out = predict(model, X, surface)
     summary = ctq_summary(P, tf.specs)
-    sob = tolerance_sobol(model, tf, space, center, sobol_n, seed)
+    sob = tolerance_sobol(model, tf, space, center, sobol_n, seed, surface=surface)
     a = Analysis(lm.label, dict(center), tf, X, P, summary, sob, n_out, seed,
                  info={"n": n, "sobol_n": sobol_n,
-                       "sobol_evaluations": sob.attrs.get("n_evaluations")})
+                       "sobol_evaluations": sob.attrs.get("n_evaluations"),
+                       "surface": None if surface is None else
+                       {"used": surface.ok, "terms": len(surface.terms),
+                        "model_evaluations": surface.n_model_evaluations,
+                        "check": surface.check}})
     a.small = small_shares(a, lm)
     return a
 
@@ -331,7 +427,7 @@ def _fields_of_normal(tf, center: dict, z: np.ndarray) -> np.ndarray:
     if tf.correlation:
         z = z @ np.linalg.cholesky(tf.correlation_matrix()).T
     u = np.clip(ndtr(z), 1e-15, 1.0 - 1e-15)
-    return np.column_stack([t.frozen(center[t.field]).ppf(u[:, j])
+    return np.column_stack([t.ppf(center[t.field], u[:, j])
                             for j, t in enumerate(tf.tolerances)])
 
 
@@ -477,14 +573,41 @@ def full_model_units(lm, X: pd.DataFrame, directory, workers: int | None = None,
                          {"rule": "tolerance units"})
 
     kw = {"evaluator": evaluator} if evaluator is not None else {}
-    generate(directory, len(set(ids)), space=space, seed=0, planner=planner,
+    have = set()
+    if os.path.isfile(os.path.join(directory, store.MANIFEST)):
+        have = set(store.existing_designs(directory, names)[0])
+    generate(directory, len(have | set(ids)), space=space, seed=0, planner=planner,
              n_workers=workers, scheduler=scheduler, progress=progress, inline=inline,
              settings=manifest.get("solver_settings"), batch_size=max(len(ids), 1), **kw)
     done = store.load_dataset(directory)
     done = done.drop_duplicates("sample_id").set_index("sample_id")
+    missing = [i for i in ids if i not in done.index]
+    if missing:
+        raise RuntimeError(f"{len(missing)} units were not labelled into {directory} "
+                           f"(e.g. {missing[0]})")
     from surrogate.data import CTQS
-    out = done.reindex(ids)[list(CTQS) + ["status"]].reset_index(drop=True)
-    return out
+    return done.loc[ids, list(CTQS) + ["status"]].reset_index(drop=True)
+
+
+KS_MAX = 0.06
+"""Largest Kolmogorov-Smirnov distance between the surrogate's and the full model's
+units that counts as agreement (1.36 / sqrt(500) = 0.061 is the 95 % critical value of a
+500-unit sample against a large one)."""
+COVERAGE_MIN = 0.90
+
+
+def surrogate_is_off(cmp: dict) -> list[str]:
+    """Why the full model contradicts the surrogate on the verified units (``compare_full``):
+    a KS distance of ``KS_MAX`` or more, or a 95 % interval holding under ``COVERAGE_MIN``
+    of the units' errors; empty when it does not."""
+    why = []
+    for c, r in cmp["ctqs"].items():
+        if r["ks"] >= KS_MAX:
+            why.append(f"{c}: KS distance {r['ks']:.3f} >= {KS_MAX}")
+        if r.get("coverage95") is not None and r["coverage95"] < COVERAGE_MIN:
+            why.append(f"{c}: the 95 % interval holds {100 * r['coverage95']:.0f} % of the "
+                       "units' errors")
+    return why
 
 
 def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
@@ -550,7 +673,7 @@ def check_near_limit(lm, a, directory, workers=None, scheduler=None, progress=No
             try:
                 rec["infill_batch"] = add_infill(
                     split["dataset"], X[list(space.names)].to_numpy(float),
-                    {"rule": "tolerance near limit", "ctq": c, "spec": a.tf.specs[c],
+                    {"purpose": "tolerance near limit", "ctq": c, "spec": a.tf.specs[c],
                      "tolerance_file": os.path.abspath(a.tf.path), "seed": a.seed},
                     workers=workers)
             except ValueError as exc:          # every unit is in the data set already
@@ -616,7 +739,8 @@ def allocate(lm, tf, center: dict, fieldname: str, ctqs, target: float,
         X = pd.DataFrame({nm: np.full(n, float(center[nm])) for nm in space.names})
         for j, t in enumerate(t2.tolerances):
             X[t.field] = vals[:, j]
-        P, _ = predict(model, X)
+        P, _ = predict(model, X, ResponseSurface(model, t2, space, center, seed)
+                       if n > SURFACE_FIT else None)
         worst = None
         for c in ctqs:
             std = P[f"{c}_std"].to_numpy(float) if f"{c}_std" in P else None

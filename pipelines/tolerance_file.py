@@ -89,6 +89,18 @@ class Tolerance:
             return stats.uniform(loc=x0 - w, scale=2.0 * w)
         return stats.truncnorm((self.lo - x0) / w, (self.hi - x0) / w, loc=x0, scale=w)
 
+    def ppf(self, x0: float, u: np.ndarray) -> np.ndarray:
+        """The field's value at probabilities ``u`` (the inverse CDF of ``frozen``, in
+        closed form: ndtri for the normal laws, the truncated one by its CDF's range)."""
+        from scipy.special import ndtr, ndtri
+        w = self.width(x0)
+        if self.kind == "normal":
+            return x0 + w * ndtri(u)
+        if self.kind == "uniform":
+            return x0 + w * (2.0 * u - 1.0)
+        a, b = ndtr((self.lo - x0) / w), ndtr((self.hi - x0) / w)
+        return np.clip(x0 + w * ndtri(a + u * (b - a)), self.lo, self.hi)
+
     def sd(self, x0: float) -> float:
         """The standard deviation of the field's value (uniform: plusminus / sqrt 3)."""
         return float(self.frozen(x0).std())

@@ -210,12 +210,21 @@ def write(a, out_dir) -> dict:
             ranking_plot(a, out / "plots" / "tolerance_ranking.png")]
     figs = [f for f in figs if f is not None]
     head = a.headline() + _allocation_lines(a)
+    if a.verify and a.verify.get("off"):
+        head.append("The full model contradicts the surrogate on the verified units: "
+                    + "; ".join(a.verify["off"]))
     if a.n_extrapolated:
         head.append(f"{a.n_extrapolated} of {len(a.X)} units lie outside the trained space: "
                     "their CTQs are extrapolated")
     title = f"Production variation: {a.tf.meta.get('name') or Path(a.tf.path).name}"
     sub = (f"{len(a.X):,} units (scrambled Sobol', seed {a.seed}) on {a.model_label}; design: "
            + ", ".join(f"{k} = {v:.5g}" for k, v in a.center.items()))
+    srf = a.info.get("surface")
+    if srf:
+        worst = max(srf["check"].values(), key=lambda r: r["ratio"])
+        sub += (f". Units predicted {'on a cubic response surface of the model' if srf['used'] else 'on the model itself (its cubic response surface failed its check)'} "
+                f"({srf['model_evaluations']} model evaluations; largest error on the check "
+                f"units {worst['ratio']:.2g} of the model's median std)")
     sections = _sections(a)
     imgs = "".join(
         f'<img alt="{f.stem}" src="data:image/png;base64,'
@@ -259,6 +268,7 @@ def as_json(a) -> dict:
                          "sd": t.sd(a.center[t.field])} for t in a.tf.tolerances],
          "correlation": {f"{k[0]},{k[1]}": v for k, v in a.tf.correlation.items()},
          "specs": a.tf.specs, "n_extrapolated": a.n_extrapolated,
+         "response_surface": a.info.get("surface"),
          "headline": a.headline(),
          "ctqs": a.summary.replace({np.nan: None}).to_dict("records"),
          "sobol": a.sobol.to_dict("records")}

@@ -312,3 +312,48 @@ def test_full_model_units_are_a_data_set_that_resumes(job, tmp_path):
                                progress=False)
     assert len(fake.calls) == 6
     pd.testing.assert_frame_equal(F, again)
+    more = pd.concat([X.iloc[:2], T.units(tf, lm.model.space_, center, 3, seed=9)])
+    F3 = T.full_model_units(lm, more, tmp_path / "v", evaluator=fake, inline=True,
+                            progress=False)
+    assert len(fake.calls) == 9 and list(F3.status) == ["ok"] * 5      # 3 new units
+    # the labelled units join the model's data set as an infill batch, labels as they are
+    import shutil
+
+    from dataset import store
+    from pipelines.infill import add_labelled
+    d = tmp_path / "ds"
+    shutil.copytree(job["dataset"], d)
+    before = store.read_manifest(d)
+    k = add_labelled(d, tmp_path / "v", {"purpose": "tolerance verify"})
+    after = store.read_manifest(d)
+    assert len(fake.calls) == 9                                         # nothing re-run
+    assert after["n_designs"] == before["n_designs"] + 9
+    assert after.get("n_boundary_test") == before.get("n_boundary_test")
+    b = next(b for b in after["batches"] if b["batch"] == k)
+    assert b["sampling"]["rule"] == "infill" and b["sampling"]["purpose"] == "tolerance verify"
+    rows = store.load_dataset(d)
+    got = rows[rows.batch == k].set_index("sample_id").starting_torque_nm
+    np.testing.assert_allclose(np.sort(got), np.sort(np.r_[X.pump_speed_rpm,
+                                                          more.pump_speed_rpm[2:]] / 10.0))
+    assert add_labelled(d, tmp_path / "v", {"purpose": "again"}) is None
+
+
+class Kink(Linear):
+    """A CTQ with a corner inside the cloud (a stall threshold): no cubic follows it."""
+
+    def _predict(self, X, return_std):
+        Y, S = super()._predict(X, return_std)
+        t = X[:, SPACE.names.index("motor_coulomb_torque")]
+        Y[:, 0] += 40.0 * np.abs(t - 0.92)
+        return Y, S
+
+
+def test_the_response_surface_is_used_only_where_it_follows_the_model():
+    tf = _normal_only()
+    smooth = T.ResponseSurface(Linear(0.1), tf, SPACE, CENTER)
+    assert smooth.ok and smooth.check[CTQS[0]]["ratio"] < 1e-6
+    kink = T.ResponseSurface(Kink(0.1), tf, SPACE, CENTER)
+    assert not kink.ok and kink.check[CTQS[0]]["ratio"] > T.SURFACE_TOL
+    X = T.units(tf, SPACE, CENTER, 3000, seed=4)
+    P, _ = T.predict(Kink(0.1), X, kink)          # refused: the model itself answers
+    np.testing.assert_array_equal(P[CTQS[0]], Kink(0.1).predict(X)[CTQS[0]])
