@@ -154,6 +154,7 @@ def run_tolerance(args) -> int:
         Pk, _ = T.predict(lm.model, a.X.iloc[:k])     # the model itself, not its surface
         a.verify = T.compare_full(Pk, F, tf.specs)
         a.verify["off"] = T.surrogate_is_off(a.verify)
+        a.verify["frame"], a.verify["pred"] = F, Pk
         if args.infill and a.verify["off"]:
             from .infill import add_labelled
             split = json.loads(open(os.path.join(mdir, "split.json")).read())
@@ -161,7 +162,6 @@ def run_tolerance(args) -> int:
                 split["dataset"], os.path.join(args.out, "verify_units"),
                 {"purpose": "tolerance verify", "tolerance_file": os.path.abspath(tf.path),
                  "design": center, "seed": args.seed, "why": a.verify["off"]})
-        a.verify["frame"] = F
         if a.small:
             from .infill import models_dir_of
             a.near_limit = T.check_near_limit(

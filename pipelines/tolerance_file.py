@@ -108,7 +108,7 @@ class Tolerance:
     def describe(self, x0: float) -> str:
         s = hp.spec(self.field)
         w = self.width(x0)
-        pct = f" ({self.spread:g} %)" if self.relative else ""
+        pct = f" ({self.spread:.3g} %)" if self.relative else ""
         if self.kind == "uniform":
             return f"uniform +- {w:.4g} {s.unit}{pct}"
         if self.kind == "normal":

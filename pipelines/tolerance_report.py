@@ -61,6 +61,39 @@ def histograms(a, path: Path) -> Path:
     return path
 
 
+def verify_plot(a, path: Path) -> Path | None:
+    """Per CTQ, each verified unit's error (full model minus surrogate) against the
+    surrogate's 95 % interval (units sorted by the interval's half-width)."""
+    v = a.verify
+    if not v or "frame" not in v or "pred" not in v:
+        return None
+    from surrogate.data import CTQS
+    from surrogate.metrics import Z95
+    F, P = v["frame"], v["pred"]
+    ok = (F.status == "ok").to_numpy()
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(CTQS), figsize=(4.2 * len(CTQS), 3.0))
+    for ax, c in zip(axes, CTQS):
+        e = (F[c] - P[c]).to_numpy(float)[ok]
+        h = Z95 * P[f"{c}_std"].to_numpy(float)[ok] if f"{c}_std" in P else np.zeros(len(e))
+        o = np.argsort(h)
+        x = np.arange(len(e))
+        ax.fill_between(x, -h[o], h[o], color="#4c72b0", alpha=0.25, label="95 % interval")
+        inside = np.abs(e[o]) <= h[o]
+        ax.plot(x[inside], e[o][inside], ".", ms=3, color="#4c72b0", label="error inside")
+        ax.plot(x[~inside], e[o][~inside], ".", ms=4, color="#c44e52", label="error outside")
+        ax.axhline(0.0, color="black", lw=0.6)
+        ax.set_title(f"{c}: {100 * inside.mean():.0f} % inside", fontsize=9)
+        ax.set_xlabel("verified units, by interval width", fontsize=8)
+        ax.set_ylabel(f"full - surrogate [{UNITS.get(c, '')}]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def ranking_plot(a, path: Path) -> Path | None:
     """Total and first-order Sobol indices of each tolerance, per spec'd CTQ (every CTQ
     when none has a spec)."""
@@ -207,7 +240,8 @@ def write(a, out_dir) -> dict:
     out = Path(out_dir)
     (out / "plots").mkdir(parents=True, exist_ok=True)
     figs = [histograms(a, out / "plots" / "histograms.png"),
-            ranking_plot(a, out / "plots" / "tolerance_ranking.png")]
+            ranking_plot(a, out / "plots" / "tolerance_ranking.png"),
+            verify_plot(a, out / "plots" / "verify_errors.png")]
     figs = [f for f in figs if f is not None]
     head = a.headline() + _allocation_lines(a)
     if a.verify and a.verify.get("off"):
@@ -273,7 +307,7 @@ def as_json(a) -> dict:
          "ctqs": a.summary.replace({np.nan: None}).to_dict("records"),
          "sobol": a.sobol.to_dict("records")}
     if a.verify:
-        d["verify"] = {k: v for k, v in a.verify.items() if k != "frame"}
+        d["verify"] = {k: v for k, v in a.verify.items() if k not in ("frame", "pred")}
     if a.oat is not None:
         d["one_at_a_time"] = a.oat.replace({np.nan: None}).to_dict("records")
     if a.small:
