@@ -610,6 +610,16 @@ def surrogate_is_off(cmp: dict) -> list[str]:
     return why
 
 
+def ks_mixture(y: np.ndarray, mean: np.ndarray, std: np.ndarray) -> float:
+    """Kolmogorov-Smirnov distance of the sample ``y`` from the surrogate's predictive law
+    over the same units: the mixture of N(mean_i, std_i), its uncertainty included."""
+    from scipy.special import ndtr
+    y = np.sort(np.asarray(y, float))
+    G = np.mean(ndtr((y[:, None] - mean[None, :]) / np.maximum(std, 1e-300)[None, :]), axis=1)
+    n = len(y)
+    return float(max(np.max(np.arange(1, n + 1) / n - G), np.max(G - np.arange(n) / n)))
+
+
 def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
     """Surrogate predictions ``P`` against the full model ``F`` on the same units: per
     CTQ the KS distance of the two samples, the share outside spec of each (the full
@@ -629,6 +639,7 @@ def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
         if f"{c}_std" in P:
             s = P[f"{c}_std"].to_numpy(float)[ok]
             r["coverage95"] = float(np.mean(np.abs(y - m) <= Z95 * s))
+            r["ks_predictive"] = ks_mixture(y, m, s)
         lim = specs.get(c)
         if lim:
             k = int(outside(y, lim).sum())

@@ -158,7 +158,7 @@ def tolerance_rows(a) -> tuple[list[str], list[list[str]]]:
 
 def verify_rows(a) -> tuple[list[str], list[list[str]]]:
     v = a.verify
-    head = ["CTQ", "KS distance", "full mean / sd", "surrogate mean / sd", "RMSE", "max error",
+    head = ["CTQ", "KS distance (means / predictive law)", "full mean / sd", "surrogate mean / sd", "RMSE", "max error",
             "95 % coverage", "full share outside (95 % CP)", "surrogate share (all units)"]
     rows = []
     summ = a.summary.set_index("ctq")
@@ -167,7 +167,8 @@ def verify_rows(a) -> tuple[list[str], list[list[str]]]:
             f"{100 * r['full_share']:.2f} % ({100 * r['full_share_lo']:.2f}-" \
             f"{100 * r['full_share_hi']:.2f} %)"
         ss = "" if "full_share" not in r else f"{100 * summ.loc[c, 'share']:.2f} %"
-        rows.append([c, f"{r['ks']:.3f}", f"{r['full_mean']:.4g} / {r['full_sd']:.3g}",
+        ksp = "" if "ks_predictive" not in r else f" / {r['ks_predictive']:.3f}"
+        rows.append([c, f"{r['ks']:.3f}{ksp}", f"{r['full_mean']:.4g} / {r['full_sd']:.3g}",
                      f"{r['surrogate_mean']:.4g} / {r['surrogate_sd']:.3g}",
                      f"{r['rmse']:.3g}", f"{r['max_error']:.3g}",
                      "" if "coverage95" not in r else f"{100 * r['coverage95']:.1f} %", fs, ss])

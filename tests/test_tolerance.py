@@ -357,3 +357,15 @@ def test_the_response_surface_is_used_only_where_it_follows_the_model():
     X = T.units(tf, SPACE, CENTER, 3000, seed=4)
     P, _ = T.predict(Kink(0.1), X, kink)          # refused: the model itself answers
     np.testing.assert_array_equal(P[CTQS[0]], Kink(0.1).predict(X)[CTQS[0]])
+
+
+def test_the_predictive_ks_distance_counts_the_models_spread():
+    """Units whose CTQ is a mean plus a noise of sd 2 that the model states: the means'
+    sample is off by the noise (N(0, 1) against N(0, 5): KS 0.184), the predictive law
+    is not."""
+    rng = np.random.default_rng(8)
+    mean = rng.normal(10.0, 1.0, 2000)
+    y = mean + rng.normal(0.0, 2.0, 2000)
+    from scipy.stats import ks_2samp
+    assert ks_2samp(y, mean).statistic > 0.1
+    assert T.ks_mixture(y, mean, np.full(2000, 2.0)) < 1.36 / math.sqrt(2000)
