@@ -33,9 +33,13 @@ def load_model(ref: str, tracking_uri: str | None = None):
 
 def check_model(model, info: dict, manifest: dict, ref: str) -> None:
     """The model must take this data set's design parameters and give uncertainty."""
-    if not model.supports_std:
-        raise ValueError(f"--adaptive {ref}: model {model.name!r} gives no uncertainty; "
-                         "use a model that does (gp, mlp or hybrid)")
+    iv = getattr(model, "interval_", None)
+    if not model.supports_std or (iv is not None and iv.get("kind") == "constant"):
+        # a calibrated constant (the reduced model's conformal band) is one number per
+        # class of design: it says nothing about where the model is unsure
+        raise ValueError(f"--adaptive {ref}: model {model.name!r} gives no uncertainty of "
+                         "its own (at most a calibrated constant band); use a model that "
+                         "does (gp, mlp or hybrid)")
     names = [p["name"] for p in manifest["space"]]
     if list(model.space_.names) != names:
         raise ValueError(f"--adaptive {ref}: the model takes {list(model.space_.names)}, the "

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 
 DEFAULT_OUT = os.path.join("data_store", "tolerance")
 
@@ -47,6 +48,10 @@ def register(sub) -> None:
                    help="with --verify and --model DIR: where the full model contradicts the "
                    "surrogate, add the verified units (their full-model labels) to the "
                    "model's data set as an infill batch, to retrain on")
+    p.add_argument("--local-correction", metavar="DIR",
+                   help="correct the model inside this tolerance cloud with a GP of its "
+                   "residual on full-model units labelled there (DIR: the verify_units of "
+                   "an earlier --verify with another --seed; pipelines/tolerance_local.py)")
     p.add_argument("--no-ranking-check", action="store_true",
                    help="with --verify: skip the full model's one-at-a-time ranking")
     p.add_argument("--allocate", metavar="FIELD",
@@ -137,6 +142,13 @@ def run_tolerance(args) -> int:
             raise ValueError("--infill needs --verify K and --model DIR, a models directory "
                              f"written by `hst train` (its data set takes the units); --model "
                              f"is {args.model!r}")
+    if args.local_correction:
+        from .queries import Loaded
+        from .tolerance_local import LocalCorrection, load_units
+        lc = LocalCorrection(lm.model, tf, center, load_units(args.local_correction),
+                             seed=args.seed)
+        print(lc.describe(), file=sys.stderr)
+        lm = Loaded(lc, {**lm.info, "ref": f"{lm.label} + local correction"})
     a = T.analyse(lm, tf, center, n=args.n, seed=args.seed, sobol_n=args.sobol_n)
     os.makedirs(args.out, exist_ok=True)
     if args.samples_out:

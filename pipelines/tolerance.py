@@ -632,7 +632,7 @@ def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
     out = {"n": int(len(F)), "n_ok": int(ok.sum()), "ctqs": {}}
     for c in CTQS:
         y, m = F[c].to_numpy(float)[ok], P[c].to_numpy(float)[ok]
-        r = {"ks": float(ks_2samp(y, m).statistic), "rmse": float(np.sqrt(np.mean((y - m) ** 2))),
+        r = {"ks": float(ks_2samp(y, m, method="asymp").statistic), "rmse": float(np.sqrt(np.mean((y - m) ** 2))),
              "max_error": float(np.max(np.abs(y - m))), "bias": float(np.mean(m - y)),
              "full_mean": float(y.mean()), "full_sd": float(y.std(ddof=1)),
              "surrogate_mean": float(m.mean()), "surrogate_sd": float(m.std(ddof=1))}

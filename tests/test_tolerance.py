@@ -279,8 +279,11 @@ def test_the_command_reports_the_models_own_answer_and_logs_a_run(job, tmp_path)
     assert len(U) == 2000 and (U.pump_speed_rpm == 900.0).all()
     assert U.motor_coulomb_torque.std() > 0 and U.servo_damping.nunique() == 1
     P = champ.predict(U[names], return_std=champ.supports_std)
-    for c in CTQS:
-        np.testing.assert_allclose(U[c], P[c], rtol=1e-12)
+    srf = res["response_surface"]        # the units went through the checked surface
+    assert srf["used"]
+    for c in CTQS:                       # within the bound its check held it to
+        bound = T.SURFACE_TOL * srf["check"][c]["reference"]
+        assert np.max(np.abs(U[c] - P[c])) <= bound
     share = float((U.neutral_pressure_fn_psi > 30.0).mean())
     fn = next(r for r in res["ctqs"] if r["ctq"] == CTQS[0])
     assert fn["share"] == pytest.approx(share, abs=1e-12)
@@ -369,3 +372,35 @@ def test_the_predictive_ks_distance_counts_the_models_spread():
     from scipy.stats import ks_2samp
     assert ks_2samp(y, mean).statistic > 0.1
     assert T.ks_mixture(y, mean, np.full(2000, 2.0)) < 1.36 / math.sqrt(2000)
+
+
+def test_a_local_correction_learns_what_the_model_misses_inside_the_cloud():
+    """The 'full model' is the stand-in plus a wiggle in the friction (1 psi, period
+    1 sd) that the stand-in lacks; 300 labelled units of the cloud correct 95 % of the
+    new units inside their range to 1/50 of it (the rest sit in the tails' gaps), and
+    the corrected band holds about 95 % of what is left, beyond that range too."""
+    from pipelines.tolerance_local import LocalCorrection
+    tf = _normal_only()
+    base = Linear(0.1)
+
+    def full(X):
+        P = base.predict(X)
+        w = np.sin(2 * np.pi * (X.motor_coulomb_torque - 0.92) / (1.0 * 0.046)).to_numpy()
+        P[CTQS[0]] += w
+        P["status"] = "ok"
+        return pd.concat([X.reset_index(drop=True), P.reset_index(drop=True)], axis=1)
+
+    train = full(T.units(tf, SPACE, CENTER, 300, seed=11))
+    lc = LocalCorrection(base, tf, CENTER, train)
+    Xn = T.units(tf, SPACE, CENTER, 2000, seed=12)
+    truth = full(Xn)[CTQS[0]].to_numpy()
+    raw = base.predict(Xn)[CTQS[0]].to_numpy()
+    P = lc.predict(Xn, return_std=True)
+    err = truth - P[CTQS[0]].to_numpy()
+    assert np.sqrt(np.mean((truth - raw) ** 2)) > 0.6          # the wiggle, sd 0.71
+    t = Xn.motor_coulomb_torque
+    inside = ((t > train.motor_coulomb_torque.min()) & (t < train.motor_coulomb_torque.max()))
+    assert inside.mean() > 0.99 and np.quantile(np.abs(err[inside]), 0.95) < 0.02
+    # beyond the labelled units the correction knows nothing: its band widens there
+    cover = np.mean(np.abs(err) <= 1.959963984540054 * P[f"{CTQS[0]}_std"].to_numpy())
+    assert 0.9 <= cover <= 0.995
