@@ -601,9 +601,12 @@ def surrogate_is_off(cmp: dict) -> list[str]:
     a KS distance of ``KS_MAX`` or more, or a 95 % interval holding under ``COVERAGE_MIN``
     of the units' errors; empty when it does not."""
     why = []
+    # a KS distance below the 95 % critical value of the sample (1.358 / sqrt K) is no
+    # evidence: with 20 units that is 0.30, with 500 it is KS_MAX
+    crit = max(KS_MAX, 1.358 / math.sqrt(max(cmp["n_ok"], 1)))
     for c, r in cmp["ctqs"].items():
-        if r["ks"] >= KS_MAX:
-            why.append(f"{c}: KS distance {r['ks']:.3f} >= {KS_MAX}")
+        if r["ks"] >= crit:
+            why.append(f"{c}: KS distance {r['ks']:.3f} >= {crit:.3g}")
         if r.get("coverage95") is not None and r["coverage95"] < COVERAGE_MIN:
             why.append(f"{c}: the 95 % interval holds {100 * r['coverage95']:.0f} % of the "
                        "units' errors")

@@ -404,3 +404,10 @@ def test_a_local_correction_learns_what_the_model_misses_inside_the_cloud():
     # beyond the labelled units the correction knows nothing: its band widens there
     cover = np.mean(np.abs(err) <= 1.959963984540054 * P[f"{CTQS[0]}_std"].to_numpy())
     assert 0.9 <= cover <= 0.995
+
+
+def test_a_ks_distance_counts_against_the_surrogate_only_beyond_its_sampling_noise():
+    r = {"ks": 0.2}
+    assert not T.surrogate_is_off({"n_ok": 20, "ctqs": {CTQS[0]: r}})      # crit 0.30
+    assert T.surrogate_is_off({"n_ok": 500, "ctqs": {CTQS[0]: r}})         # crit 0.061
+    assert not T.surrogate_is_off({"n_ok": 500, "ctqs": {CTQS[0]: {"ks": 0.05}}})
