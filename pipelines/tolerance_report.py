@@ -21,6 +21,13 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def histograms(a, path: Path) -> Path:
     """One panel per CTQ: the surrogate's units (and the full model's, verified), the
     spec limits as red lines, the share outside in the title."""
@@ -55,10 +62,7 @@ def histograms(a, path: Path) -> Path:
         ax.set_xlabel(UNITS.get(c, ""), fontsize=8)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def verify_plot(a, path: Path) -> Path | None:
@@ -88,10 +92,7 @@ def verify_plot(a, path: Path) -> Path | None:
         ax.set_ylabel(f"full - surrogate [{UNITS.get(c, '')}]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=6, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def ranking_plot(a, path: Path) -> Path | None:
@@ -113,10 +114,7 @@ def ranking_plot(a, path: Path) -> Path | None:
         ax.set_title(f"{c}: tighten the top one first", fontsize=9)
         ax.set_xlim(left=0.0)
         ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _fmt(v, nd=4) -> str:
