@@ -749,10 +749,7 @@ def allocate(lm, tf, center: dict, fieldname: str, ctqs, target: float,
 
     def share_at(factor):
         t2 = tf.with_tolerance(tol.scaled(factor))
-        vals = to_fields(t2, center, u)
-        X = pd.DataFrame({nm: np.full(n, float(center[nm])) for nm in space.names})
-        for j, t in enumerate(t2.tolerances):
-            X[t.field] = vals[:, j]
+        X = units_from_cube(t2, space, center, u)
         P, _ = predict(model, X, ResponseSurface(model, t2, space, center, seed)
                        if n > SURFACE_FIT else None)
         worst = None
