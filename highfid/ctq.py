@@ -5,7 +5,9 @@ Every model of the project predicts these four numbers under these definitions:
 * ``neutral_pressure_fn_psi`` / ``neutral_pressure_rn_psi``: mean of |p1 - p2| over
   whole cycles of the settled neutral state at the end of the forward- /
   reverse-to-neutral run (``neutral_pressure_psi``): whole motor pitches while the
-  motor creeps, whole pump revolutions while it is stalled. A motor that creeps by less
+  motor creeps; while it is stalled, the mean of the two levels that the loop holds with
+  4 and with 5 motor pistons on the high-pressure kidney, each over whole pump
+  revolutions (``stalled``: the stop angle is history). A motor that creeps by less
   than a pitch in the longest window (MAX_NEUTRAL_WINDOW_S) gets the sub-pitch estimate
   instead (SUB_PITCH_METHOD, ``pitch_fit``), the pitch-periodic part removed, with its
   error bound (``settled_neutral``'s ``info``; ``<ctq>_error_bound_psi`` of
@@ -32,6 +34,7 @@ import pandas as pd
 
 from . import pitch_fit
 from . import scenarios as S
+from . import stalled
 from .params import PSI, RPM, Params, Z_PISTONS
 from .pitch_fit import SUB_PITCH_METHOD
 from .simulate import SimulationError, SolverSettings, check_run_arguments, extend, simulate
@@ -404,6 +407,8 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
             value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name,
                                       strict=False, abs_tol=NEUTRAL_SETTLE_ABS_PSI)
             if ok:
+                if neutral_regime(res.signals, a, b)[0] == "stalled":
+                    value, ok = _stalled_result(params, res, name, value, settings, info)
                 return value, ok, res
             why = f"{name} has not settled: {value:.4g} psi over the {window:.3g} s window"
             grow = NEUTRAL_WINDOW_GROWTH * window
@@ -419,6 +424,49 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
         window = min(grow, MAX_NEUTRAL_WINDOW_S)
         sc = S.to_neutral(params, direction, window, loaded)
         res = extend(res, sc)
+
+
+STALLED_METHOD = "mean of the two piston-set levels of the stalled motor"
+"""``info['method']`` of a motor stalled in the neutral window (``stalled``)."""
+
+
+def stalled_levels(params: Params, result, name: str, settings=None):
+    """The two levels [psi] of a motor stalled at neutral (``stalled``): the settled
+    neutral state of ``result`` continued with the motor turned to each level's angle.
+    Returns ((level_a, level_b), settled), or None where the motor does not stay stalled
+    at one of the angles (it breaks away there: a design at the stall boundary)."""
+    theta = float(result.signals["theta_m_rad"].values[-1])
+    levels, settled = [], True
+    for angle in stalled.level_angles(theta, params.motor_plate_index):
+        run = stalled.level_run(result, angle, settings)
+        a, b = stalled.level_window(run)
+        try:
+            if neutral_regime(run.signals, 2.0 * a - b, b)[0] != "stalled":
+                return None
+        except CreepTooSlowError:
+            return None
+        v, ok = settled_value(neutral_pressure_psi, run.signals, a, b, name, strict=False,
+                              abs_tol=NEUTRAL_SETTLE_ABS_PSI)
+        levels.append(v)
+        settled = settled and ok
+    return tuple(levels), settled
+
+
+def _stalled_result(params: Params, res, name: str, value: float, settings,
+                    info: dict | None):
+    """``settled_neutral``'s (value, settled) for a motor stalled in the window: the mean
+    of its two levels (``stalled_levels``), or the stop angle's ``value`` where the motor
+    breaks away at one of the level angles."""
+    found = stalled_levels(params, res, name, settings)
+    if found is None:
+        LOG.info("%s: %.4f psi at the stop angle; the motor breaks away at a level angle",
+                 name, value)
+        return value, True
+    (lo, hi), ok = found
+    LOG.info("%s: stalled, levels %.4f / %.4f psi (stop angle %.4f)", name, lo, hi, value)
+    if info is not None:
+        info.update(method=STALLED_METHOD, levels_psi=(lo, hi))
+    return 0.5 * (lo + hi), ok
 
 
 def _sub_pitch_result(params: Params, res, name: str, strict: bool, info: dict | None):
