@@ -58,6 +58,15 @@ repeats every pi / z of shaft angle (+-0.8 % of the neutral pressure, +-0.2 psi)
 MIN_PITCHES = 1
 """Whole motor pitches a creeping motor's neutral window holds at least."""
 
+HANN_PITCHES = 2
+"""Whole pitches the window of a creeping motor is lengthened to hold (up to
+MAX_NEUTRAL_WINDOW_S). Over two or more the Hann mean (``hann_mean``) is exact for the
+pitch-periodic pressure and also takes whole cycles of a stick-slip oscillation of the
+loop; the plain mean of a single pitch is exact only for the first. Measured on design
+47e978917539b094 (1367 rpm, creeping 1 pitch/s in stick-slip at 3.3 Hz, dp 30-37 psi):
+the window held 1.992 pitches at the default smoothing (plain mean of one pitch, 33.89
+psi) and 2.001 with it halved (Hann mean, 33.59 psi)."""
+
 STALLED_PITCH_FRACTION = 0.02
 """A motor that turns by less than this fraction of MOTOR_PITCH_RAD over the neutral
 window is stalled (its bristle deflects elastically, 1e-3 rad at most); a stalled loop
@@ -406,12 +415,19 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
         try:
             value, ok = settled_value(neutral_pressure_psi, res.signals, a, b, name,
                                       strict=False, abs_tol=NEUTRAL_SETTLE_ABS_PSI)
-            if ok:
-                if neutral_regime(res.signals, a, b)[0] == "stalled":
+            regime, speed = neutral_regime(res.signals, a, b)
+            short = (regime == "creeping" and window < MAX_NEUTRAL_WINDOW_S
+                     and speed * (b - a) < HANN_PITCHES * MOTOR_PITCH_RAD)
+            if ok and not short:
+                if regime == "stalled":
                     value, ok = _stalled_result(params, res, name, value, settings, info)
                 return value, ok, res
-            why = f"{name} has not settled: {value:.4g} psi over the {window:.3g} s window"
-            grow = NEUTRAL_WINDOW_GROWTH * window
+            if short:
+                why = f"{name}: the motor creeps less than {HANN_PITCHES} pitches in the window"
+                grow = max(1.1 * HANN_PITCHES * MOTOR_PITCH_RAD / speed, 1.5 * window)
+            else:
+                why = f"{name} has not settled: {value:.4g} psi over the {window:.3g} s window"
+                grow = NEUTRAL_WINDOW_GROWTH * window
         except CreepTooSlowError as exc:
             if window >= MAX_NEUTRAL_WINDOW_S:
                 return _sub_pitch_result(params, res, name, strict, info)

@@ -128,7 +128,7 @@ def test_neutral_pressure_psi_uses_the_sub_pitch_estimate_only_for_a_too_slow_cr
 
 # fd074b5c05e4575a of the default space (it creeps 0.7 pitch in 30 s) with a larger null
 # offset of its spring: a larger residual flow, so the motor turns 1.1-1.3 pitches in the
-# window the CTQ picks, slowly (about 0.05 rad/s)
+# default window, slowly (about 0.05 rad/s), and the window is lengthened to two
 SLOW_CREEP = {"pump_speed_rpm": 903.433, "load_pressure_psi": 1369.56,
               "servo_spring_rate": 57869.6, "servo_damping": 2092.63,
               "notch_length": 0.197588, "pump_plate_index": 0.0315293,
@@ -149,7 +149,10 @@ def test_sub_pitch_estimate_agrees_with_the_whole_pitch_mean_of_a_slow_creep(nul
     assert ok and info["method"] == "whole cycles"
     sig, (a, b) = res.signals, res.scenario.meta["neutral_window"]
     t, th = sig.index.values, sig["theta_m_rad"].values
-    assert 1.0 <= (np.interp(b, t, th) - np.interp(a, t, th)) / P < 2.0
+    # the window is lengthened to hold ctq.HANN_PITCHES whole pitches, up to the longest
+    pitches = (np.interp(b, t, th) - np.interp(a, t, th)) / P
+    assert 1.0 <= pitches < 3.0
+    assert pitches >= ctq.HANN_PITCHES or b - a >= ctq.MAX_NEUTRAL_WINDOW_S - 1e-9
     assert (np.interp(b, t, th) - np.interp(2 * a - b, t, th)) / P >= 2.0
     hann = ctq.neutral_pressure_psi(sig, 2 * a - b, b)
     t_half = float(np.interp(np.interp(b, t, th) - 0.5 * P, th, t))
