@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/ctq_speed.py [--designs 32] [--seed 7] [--json OUT.json]
         [--compare BEFORE.json] [--repeat PAIRS.csv] [--profile]
+        [--formulations reference,fast] [--boundary N]
 
 * ``--designs N``: the nominal design and N Latin-hypercube designs of
   ``dataset/space.toml``, each timed by the CPU time of this process (one core) after
@@ -12,6 +13,11 @@
 * ``--compare BEFORE``: before/after table of the same designs: CPU ratios and, per
   CTQ, the largest move against the repeatability (the largest |diff| of
   ``hst dataset repeat --out PAIRS.csv``, given with ``--repeat``).
+* ``--formulations reference,fast``: both formulations of ``highfid.formulation`` on
+  every design, interleaved in this run (the same machine, the same load): CPU ratios
+  (median, mean, the slowest design) and the CTQ moves (with ``--repeat``, against the
+  repeatability). ``--boundary N``: N designs on the faces and corners of the space
+  instead of the LHS designs.
 * ``--profile``: where the nominal design's time goes: per phase of each CTQ run the
   simulated seconds, steps per simulated second, Newton iterations per step, error
   rejections and CPU; the share of the integration, the signal re-evaluation and the
@@ -43,8 +49,11 @@ CTQS = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_n
         "torque_ripple_pct")
 
 
-def simulated_seconds(prm) -> float:
-    return (S.forward_to_neutral(prm).t_end + S.reverse_to_neutral(prm).t_end
+def simulated_seconds(prm, formulation: str | None = None) -> float:
+    """Simulated time [s] of the three CTQ runs at their shortest (no window lengthened)."""
+    from highfid.formulation import DEFAULT, formulation as named
+    f = named(formulation or DEFAULT)
+    return (S.forward_to_neutral(prm, f).t_end + S.reverse_to_neutral(prm, f).t_end
             + S.start_from_rest(prm).t_end)
 
 
@@ -61,18 +70,31 @@ def designs(n: int, seed: int):
     return out
 
 
-def time_designs(items) -> list[dict]:
+def boundary_items(n: int, seed: int):
+    """n designs on the faces and corners of the default space (each coordinate at a bound
+    with probability 0.6, ``dataset.sample.boundary_points``): [(label, Params)]."""
+    from dataset.sample import boundary_points
+    from dataset.space import DesignSpace
+    space = DesignSpace.default()
+    X = space.from_unit(boundary_points(space.d, n, seed))
+    return [(f"bnd{i:03d}", space.params_for(dict(zip(space.names, map(float, X[i])))))
+            for i in range(n)]
+
+
+def time_designs(items, formulation: str | None = None) -> list[dict]:
     from tqdm import tqdm
+    settings = highfid.SolverSettings(formulation=formulation) if formulation else None
     rows = []
-    for label, prm in tqdm(items, desc="evaluate_ctqs", unit="design"):
+    for label, prm in tqdm(items, desc=f"evaluate_ctqs {formulation or ''}", unit="design"):
         c0 = time.process_time()
         try:
-            r = highfid.evaluate_ctqs(prm, strict=False)
+            r = highfid.evaluate_ctqs(prm, settings, strict=False)
             err = ""
         except Exception as e:                          # a failed design is timed too
             r, err = {}, f"{type(e).__name__}: {e}"
         cpu = time.process_time() - c0
-        rows.append(dict(label=label, cpu_s=cpu, sim_s=simulated_seconds(prm), error=err,
+        rows.append(dict(label=label, cpu_s=cpu, sim_s=simulated_seconds(prm, formulation),
+                         error=err,
                          **{c: r.get(c, float("nan")) for c in CTQS}))
     return rows
 
@@ -272,10 +294,32 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", help="hst dataset repeat --out CSV: the repeatability")
     ap.add_argument("--profile", action="store_true", help="where the nominal design's time goes")
     ap.add_argument("--no-designs", action="store_true", help="only --profile")
+    ap.add_argument("--formulations", metavar="BEFORE,AFTER",
+                    help="time both formulations of highfid.formulation on every design, "
+                    "one after the other in this run (e.g. reference,fast), and compare")
+    ap.add_argument("--boundary", type=int, default=0, metavar="N",
+                    help="N designs on the faces and corners of the space instead of the "
+                    "LHS designs")
     args = ap.parse_args(argv)
     highfid.evaluate_ctqs(highfid.Params.nominal())          # compile / load the cache
-    if not args.no_designs:
-        rows = time_designs(designs(args.designs, args.seed))
+    items = boundary_items(args.boundary, args.seed) if args.boundary else \
+        designs(args.designs, args.seed)
+    if args.formulations:
+        before, after = (f.strip() for f in args.formulations.split(","))
+        rows = {before: [], after: []}
+        for item in items:                 # interleaved: both see the same machine load
+            for f in (before, after):
+                rows[f] += time_designs([item], f)
+        for f in (before, after):
+            print_summary(summary(rows[f]), f"formulation {f}")
+        compare(dict(rows=rows[before]), rows[after],
+                repeatability(args.repeat) if args.repeat else {})
+        slow = max(rows[before], key=lambda r: r["cpu_s"])
+        fast = {r["label"]: r for r in rows[after]}[slow["label"]]
+        print(f"slowest design under {before}: {slow['label']} {slow['cpu_s']:.3f} s, under "
+              f"{after} {fast['cpu_s']:.3f} s ({slow['cpu_s'] / fast['cpu_s']:.2f}x)")
+    elif not args.no_designs:
+        rows = time_designs(items)
         print_summary(summary(rows), f"{highfid.__file__}")
         if args.json:
             Path(args.json).write_text(json.dumps(dict(tree=highfid.__file__, rows=rows)))

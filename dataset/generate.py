@@ -158,7 +158,7 @@ def _check_pinned(m: dict, directory: Path, settings: dict, base: dict) -> None:
     from today's defaults."""
     try:
         highfid.Params(m["base_params"])
-        highfid.SolverSettings(**m["solver_settings"])
+        highfid.SolverSettings.from_dict(m["solver_settings"])
     except (TypeError, ValueError) as exc:
         raise ValueError(f"data set {directory} was made with base parameters or solver "
                          f"settings this model no longer accepts ({exc}); write to a new "

@@ -32,7 +32,7 @@ def evaluate_design(changes: dict, base: dict, settings: dict | None = None) -> 
     t0 = time.perf_counter()
     try:
         prm = hf.Params(base).replace(**changes)
-        solver = hf.SolverSettings(**settings) if settings else None
+        solver = hf.SolverSettings.from_dict(settings) if settings else None
         r = hf.evaluate_ctqs(prm, solver)
         ctqs = {k: float(r[k]) for k in CTQ_NAMES}
         bad = [k for k, v in ctqs.items() if not math.isfinite(v)]

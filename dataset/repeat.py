@@ -12,6 +12,8 @@ psi. Each perturbation (PERTURBATIONS) re-runs the chosen designs once:
 * ``load600`` / ``load1500``: the loaded phase before the destroke at 600 / 1500 psi
   instead of the design's load (a unique neutral equilibrium forgets where it came
   from); only the neutral pressures are compared, the load sets the ripple by definition.
+* ``reference``: the reference formulation of the CTQ runs (``highfid.formulation``):
+  the labels of the data set's own formulation against it.
 
 Per perturbation and CTQ:
 
@@ -29,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from highfid import CTQ_NAMES
+from highfid.formulation import REFERENCE
 
 from . import store
 from .cluster import dask_client
@@ -45,6 +48,7 @@ PERTURBATIONS = {
     "smoothing": "every smoothing scale / F",
     "load600": "loaded phase at 600 psi (neutral pressures)",
     "load1500": "loaded phase at 1500 psi (neutral pressures)",
+    "reference": "reference formulation (highfid.formulation)",
 }
 """Perturbations of ``relabel``, with the line the summary prints for each."""
 COMPARED = {"load600": NEUTRAL, "load1500": NEUTRAL}
@@ -68,6 +72,8 @@ def perturbed(kind: str, changes: dict, settings: dict, tighten: float) -> tuple
         out = dict(settings)
         out["smoothing"] = settings.get("smoothing", 1.0) / tighten
         return dict(changes), out
+    if kind == "reference":
+        return dict(changes), {**settings, "formulation": REFERENCE.name}
     if kind.startswith("load"):
         return {**changes, "load_pressure_psi": float(kind[4:])}, dict(settings)
     raise ValueError(f"unknown perturbation {kind!r}")

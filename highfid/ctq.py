@@ -353,8 +353,37 @@ def run_with_ripple_window(params: Params, scenario, settings=None):
     res = simulate(params, dataclasses.replace(scenario, t_end=a), settings)
     res = extend(res, dataclasses.replace(scenario, t_end=b), ripple_settings(settings))
     if scenario.t_end > b + 1e-12:
-        res = extend(res, scenario, settings or SolverSettings())
+        res = extend_to_neutral(res, scenario, settings)
     return res
+
+
+def extend_to_neutral(res, scenario, settings=None):
+    """``res`` continued to the end of ``scenario`` at ``settings``, its neutral phase
+    (from ``meta['neutral_start']``) at the neutral settings (``SolverSettings.neutral``:
+    the formulation's largest step). A reference formulation runs it in one piece."""
+    s = settings or SolverSettings()
+    t2 = scenario.meta.get("neutral_start")
+    neutral = s.neutral()
+    if neutral is not s and t2 is not None and res.scenario.t_end < t2 - 1e-12:
+        res = extend(res, dataclasses.replace(scenario, t_end=t2), s)
+    if scenario.t_end > res.scenario.t_end + 1e-12:
+        at_neutral = t2 is not None and res.scenario.t_end >= t2 - 1e-12
+        res = extend(res, scenario, neutral if at_neutral else s)
+    return res
+
+
+def run_to_neutral(params: Params, scenario, settings=None, ripple: bool = False):
+    """Run a to-neutral ``scenario``: with ``ripple`` its ripple window at the ripple's
+    tolerance (``run_with_ripple_window``); its neutral phase at the neutral settings
+    (``extend_to_neutral``)."""
+    if ripple:
+        return run_with_ripple_window(params, scenario, settings)
+    s = settings or SolverSettings()
+    if s.neutral() is s:
+        return simulate(params, scenario, settings)
+    t2 = scenario.meta["neutral_start"]
+    res = simulate(params, dataclasses.replace(scenario, t_end=t2), s)
+    return extend_to_neutral(res, scenario, s)
 
 NEUTRAL_WINDOW_GROWTH = 2.5
 """Factor by which a neutral window that has not settled is lengthened."""
@@ -405,11 +434,12 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
     if info is not None:
         info.update(method="whole cycles", error_bound_psi=math.nan, estimate=None)
     name = "neutral_pressure_fn_psi" if direction > 0 else "neutral_pressure_rn_psi"
-    loaded = S.RIPPLE_LOADED_S if ripple else S.LOADED_END_S
-    window = S.NEUTRAL_WINDOW_S
-    sc = S.to_neutral(params, direction, window, loaded)
-    res = (run_with_ripple_window(params, sc, settings) if ripple
-           else simulate(params, sc, settings))
+    f = (settings or SolverSettings()).phases()
+    loaded = f.ripple_loaded_s if ripple else f.reverse_loaded_s
+    window = f.neutral_window_s
+    sc = S.to_neutral(params, direction, window, loaded, f)
+    res = run_to_neutral(params, sc, settings, ripple)
+    phases, shifts = f, 0
     while True:
         a, b = sc.meta["neutral_window"]
         try:
@@ -428,6 +458,13 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
             else:
                 why = f"{name} has not settled: {value:.4g} psi over the {window:.3g} s window"
                 grow = NEUTRAL_WINDOW_GROWTH * window
+                if shifts < f.unsettled_shifts:
+                    # the doubled window still holds the transient: settle one window
+                    # longer, the window kept
+                    shifts += 1
+                    phases = dataclasses.replace(
+                        phases, neutral_settle_s=phases.neutral_settle_s + window)
+                    grow = window
         except CreepTooSlowError as exc:
             if window >= MAX_NEUTRAL_WINDOW_S:
                 return _sub_pitch_result(params, res, name, strict, info)
@@ -438,8 +475,8 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
                 raise NotSettledError(f"{why} (longest window {MAX_NEUTRAL_WINDOW_S:g} s)")
             return value, False, res
         window = min(grow, MAX_NEUTRAL_WINDOW_S)
-        sc = S.to_neutral(params, direction, window, loaded)
-        res = extend(res, sc)
+        sc = S.to_neutral(params, direction, window, loaded, phases)
+        res = extend_to_neutral(res, sc, settings)
 
 
 STALLED_METHOD = "mean of the two piston-set levels of the stalled motor"
@@ -454,7 +491,7 @@ def stalled_levels(params: Params, result, name: str, settings=None):
     theta = float(result.signals["theta_m_rad"].values[-1])
     levels, settled = [], True
     for angle in stalled.level_angles(theta, params.motor_plate_index):
-        run = stalled.level_run(result, angle, settings)
+        run = stalled.level_run(result, angle, (settings or SolverSettings()).neutral())
         a, b = stalled.level_window(run)
         try:
             if neutral_regime(run.signals, 2.0 * a - b, b)[0] != "stalled":
@@ -512,8 +549,9 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
     of the forward run has not settled: a slowly decaying line/flywheel oscillation, or
     a beat of pump and motor ripple that a short window averages poorly. Run and window
     grow together (SETTLE_TRIES). Returns (value, settled)."""
+    f = (settings or SolverSettings()).phases()
     for mult in SETTLE_TRIES[1:]:
-        sc = S.ripple(params, window_s=S.RIPPLE_WINDOW_S * mult)
+        sc = S.ripple(params, window_s=f.ripple_window_s * mult, phases=f)
         res = run_with_ripple_window(params, sc, settings)
         a, b = sc.meta["ripple_window"]
         value, ok = settled_value(torque_ripple_pct, res.signals, a, b, "torque_ripple_pct",
@@ -522,7 +560,7 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
             return value, ok
     if strict:
         raise NotSettledError(f"torque_ripple_pct has not settled over a "
-                              f"{S.RIPPLE_WINDOW_S * SETTLE_TRIES[-1]:.1f} s window")
+                              f"{f.ripple_window_s * SETTLE_TRIES[-1]:.1f} s window")
     return value, ok
 
 

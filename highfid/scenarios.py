@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .formulation import DEFAULT as DEFAULT_FORMULATION, Formulation, formulation
 from .params import PSI, RPM, Params
 from .profiles import Inputs, Profile
 
@@ -149,22 +150,26 @@ def _matched_motor_speed_rpm(prm: Params) -> float:
 
 
 def to_neutral(prm: Params, direction: int, window_s: float = None,
-               loaded_s: float = None) -> Scenario:
+               loaded_s: float = None, phases: Formulation | None = None) -> Scenario:
     """Full stroke under load, then currents and load to zero (MODEL.md 4, paper 4).
 
     direction +1: forward to neutral (side 1 high); -1: reverse to neutral. The run starts
     at the loaded operating point (swash at full stroke, motor at the flow-matched speed,
     high side at ``load_pressure_psi``); the dynamometer holds it for ``loaded_s``
-    (default LOADED_END_S; the ripple window is its last RIPPLE_WINDOW_S), then
+    (default ``Formulation.reverse_loaded_s``; the ripple window is its last
+    ``ripple_window_s``), then
     the solenoid current, the load torque and the dyno gain ramp to zero over
     DESTROKE_S, and the loop settles at neutral with the motor free on its flywheel
     against its own friction (the flywheel is braked hydrostatically on the way). The
-    neutral phase is NEUTRAL_SETTLE_S plus twice ``window_s`` (default
-    NEUTRAL_WINDOW_S); the neutral window is its last ``window_s``. The output grid is
+    neutral phase is ``neutral_settle_s`` plus twice ``window_s`` (default
+    ``neutral_window_s``); the neutral window is its last ``window_s``. The output grid is
     fine (``output_dt``) only over the doubled ripple window of a run long enough to hold
-    it, coarse (``coarse_dt``) elsewhere: nothing else needs the fine grid.
+    it, coarse (``coarse_dt``) elsewhere: nothing else needs the fine grid. The phase
+    lengths are those of ``phases`` (default: the default formulation, ``formulation``;
+    the constants of this module are the reference formulation's).
     """
-    window_s = NEUTRAL_WINDOW_S if window_s is None else window_s
+    f = phases or formulation(DEFAULT_FORMULATION)
+    window_s = f.neutral_window_s if window_s is None else window_s
     if not (window_s > 0 and math.isfinite(window_s)):
         raise ValueError(f"window_s = {window_s!r} is out of range: a time > 0 s")
     if direction not in (1, -1):
@@ -172,9 +177,9 @@ def to_neutral(prm: Params, direction: int, window_s: float = None,
     dp = prm.load_pressure_psi * PSI
     n_m = _matched_motor_speed_rpm(prm) * direction
     t_load = load_torque_for_pressure(prm, dp, n_m * RPM) * direction
-    t1 = LOADED_END_S if loaded_s is None else loaded_s
+    t1 = f.reverse_loaded_s if loaded_s is None else loaded_s
     t2 = t1 + DESTROKE_S
-    t_end = t2 + NEUTRAL_SETTLE_S + 2.0 * window_s
+    t_end = t2 + f.neutral_settle_s + 2.0 * window_s
     i_cmd = Profile.points((0.0, prm.stroke_current), (t1, prm.stroke_current), (t2, 0.0))
     zero = Profile.constant(0.0)
     inputs = Inputs(
@@ -187,27 +192,28 @@ def to_neutral(prm: Params, direction: int, window_s: float = None,
     # fine output where the ripple (and its settling guard) reads the torque: the
     # doubled ripple window and one motor revolution before it; none in a shorter run
     rev_s = 2.0 * math.pi / max(abs(n_m) * RPM, 1.0)
-    fine = (t1 - 2.0 * RIPPLE_WINDOW_S - 1.2 * rev_s, t1) \
-        if t1 >= RIPPLE_SETTLE_S + 2.0 * RIPPLE_WINDOW_S else (t1, t1)
+    fine = (t1 - 2.0 * f.ripple_window_s - 1.2 * rev_s, t1) \
+        if t1 >= f.ripple_loaded_s - 1e-12 else (t1, t1)
     return Scenario(name, inputs, t_end=t_end, output_dt=5e-5, fine_span=fine,
                     initial_motor_speed_rpm=n_m, initial_stroke=float(direction),
                     initial_side_dp=dp * direction,
                     description=f"{'forward' if direction > 0 else 'reverse'} full stroke at "
                     f"{prm.load_pressure_psi:g} psi, {prm.pump_speed_rpm:g} rpm, then to neutral",
-                    meta=dict(ripple_window=(max(t1 - RIPPLE_WINDOW_S, 0.5 * t1), t1),
+                    meta=dict(ripple_window=(max(t1 - f.ripple_window_s, 0.5 * t1), t1),
                               neutral_window=(t_end - window_s, t_end),
                               neutral_start=t2, loaded_end=t1))
 
 
-def forward_to_neutral(prm: Params) -> Scenario:
+def forward_to_neutral(prm: Params, phases: Formulation | None = None) -> Scenario:
     """Forward full stroke at the load pressure, then to neutral (``to_neutral``); its
-    loaded phase (RIPPLE_LOADED_S) also gives the torque ripple."""
-    return to_neutral(prm, 1, loaded_s=RIPPLE_LOADED_S)
+    loaded phase (``Formulation.ripple_loaded_s``) also gives the torque ripple."""
+    f = phases or formulation(DEFAULT_FORMULATION)
+    return to_neutral(prm, 1, loaded_s=f.ripple_loaded_s, phases=f)
 
 
-def reverse_to_neutral(prm: Params) -> Scenario:
+def reverse_to_neutral(prm: Params, phases: Formulation | None = None) -> Scenario:
     """Reverse full stroke at the load pressure, then to neutral (``to_neutral``)."""
-    return to_neutral(prm, -1)
+    return to_neutral(prm, -1, phases=phases)
 
 
 def start_from_rest(prm: Params) -> Scenario:
@@ -222,13 +228,15 @@ def start_from_rest(prm: Params) -> Scenario:
                     description="start from rest: pump strokes to full, motor on its flywheel")
 
 
-def ripple(prm: Params, loaded_s: float = None, window_s: float = None) -> Scenario:
+def ripple(prm: Params, loaded_s: float = None, window_s: float = None,
+           phases: Formulation | None = None) -> Scenario:
     """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``);
     the ripple window (default RIPPLE_WINDOW_S) closes at its end, held for ``loaded_s``
     (default RIPPLE_SETTLE_S plus twice the window)."""
-    window_s = RIPPLE_WINDOW_S if window_s is None else window_s
-    loaded_s = RIPPLE_SETTLE_S + 2.0 * window_s if loaded_s is None else loaded_s
-    full = forward_to_neutral(prm)
+    f = phases or formulation(DEFAULT_FORMULATION)
+    window_s = f.ripple_window_s if window_s is None else window_s
+    loaded_s = f.ripple_settle_s + 2.0 * window_s if loaded_s is None else loaded_s
+    full = forward_to_neutral(prm, f)
     held = Inputs(forward_current=Profile.constant(prm.stroke_current),
                   load_torque=Profile.constant(full.inputs.load_torque(0.0)),
                   pump_speed_rpm=Profile.constant(prm.pump_speed_rpm),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -17,6 +17,11 @@ from . import circuit as C
 from . import layout as L
 from .pack import pack
 from . import integrator as I
+from .formulation import DEFAULT as DEFAULT_FORMULATION, Formulation
+from .formulation import REFERENCE as _REFERENCE
+from .formulation import formulation as get_formulation
+
+REFERENCE_FORMULATION = _REFERENCE.name
 from .params import BAR, DEG, Params, RPM
 from .smooth import SMOOTHING
 
@@ -74,9 +79,14 @@ class SolverSettings:
     lte_velocity: float = 1e-3
     lte_speed: float = 1e-2
     smoothing: float = 1.0
+    formulation: str = DEFAULT_FORMULATION
+    """Phase lengths of the CTQ runs and the neutral step (``formulation``)."""
 
     def __post_init__(self):
         for name, value in self.__dict__.items():
+            if name == "formulation":
+                get_formulation(value)                  # ValueError naming the choices
+                continue
             if name == "max_iter":
                 if not (isinstance(value, int) and 1 <= value <= 1000):
                     raise ValueError(f"SolverSettings.max_iter = {value!r} is out of range: "
@@ -91,6 +101,16 @@ class SolverSettings:
         if self.dt_min > self.dt:
             raise ValueError(f"SolverSettings.dt_min = {self.dt_min:g} s exceeds dt = "
                              f"{self.dt:g} s")
+
+    def phases(self) -> Formulation:
+        """The ``Formulation`` these settings name."""
+        return get_formulation(self.formulation)
+
+    def neutral(self) -> "SolverSettings":
+        """The settings of a neutral phase: the largest step times the formulation's
+        ``neutral_dt_factor``."""
+        f = self.phases().neutral_dt_factor
+        return self if f == 1.0 else replace(self, dt=self.dt * f)
 
     def packed(self, prm: Params) -> np.ndarray:
         """``prm`` packed for the kernels with this run's smoothing scales."""
@@ -119,6 +139,13 @@ class SolverSettings:
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
+
+    @classmethod
+    def from_dict(cls, pinned: dict) -> "SolverSettings":
+        """The settings a data set's manifest pinned (``to_dict``). A manifest written
+        before the ``formulation`` field existed was labelled by the reference
+        formulation, and keeps it."""
+        return cls(**{"formulation": REFERENCE_FORMULATION, **pinned})
 
 
 @dataclass

@@ -106,7 +106,8 @@ def register(sub) -> None:
                       "(step: the step and the local-error tolerances divided by --tighten; "
                       "smoothing: every smoothing scale divided by --tighten; load600 / "
                       "load1500: the loaded phase before the destroke at 600 / 1500 psi, "
-                      "neutral pressures only) and print, per perturbation and CTQ, the "
+                      "neutral pressures only; reference: the reference formulation of the "
+                      "CTQ runs, highfid/formulation.py) and print, per perturbation and CTQ, the "
                       "label noise (rms difference / sqrt 2), the data set's spread, the "
                       "share of designs within 0.2 and 0.5 (psi) and the R^2 ceiling "
                       "1 - noise^2 / spread^2 that no surrogate can beat (dataset/repeat.py).")
@@ -117,8 +118,8 @@ def register(sub) -> None:
                    help="divide the step and tolerances, or the smoothing scales, by F >= 1 "
                    "(default 2)")
     r.add_argument("--perturb", default="all", metavar="P,...",
-                   help="comma-separated perturbations: step, smoothing, load600, load1500 "
-                   "or all (default all)")
+                   help="comma-separated perturbations: step, smoothing, load600, load1500, "
+                   "reference or all (default all)")
     r.add_argument("--seed", type=int, default=0, metavar="S",
                    help="seed of the choice of designs (default 0)")
     r.add_argument("--out", metavar="CSV", default=None,

@@ -68,6 +68,7 @@ class Recorder(Fake):
         rec = super().__call__(changes, base, settings)
         self.calls[-1]["smoothing"] = settings.get("smoothing", 1.0)
         self.calls[-1]["dt"] = settings["dt"]
+        self.calls[-1]["formulation"] = settings.get("formulation")
         return rec
 
 
@@ -75,7 +76,9 @@ def test_every_perturbation_reruns_every_design_and_compares_what_it_should(nois
     rec = Recorder(fail_above_rpm=1e9)
     pairs = repeat.relabel(noisy_dataset, n=10, tighten=2.0, inline=True, evaluator=rec,
                            perturbations=tuple(repeat.PERTURBATIONS))
-    assert len(rec.calls) == 40 and list(pairs["perturbation"].value_counts()) == [10] * 4
+    n_kinds = len(repeat.PERTURBATIONS)
+    assert len(rec.calls) == 10 * n_kinds
+    assert list(pairs["perturbation"].value_counts()) == [10] * n_kinds
     kinds = pairs["perturbation"].to_numpy()
     calls = pd.DataFrame(rec.calls)
     m = repeat.store.read_manifest(noisy_dataset)["solver_settings"]
@@ -83,6 +86,8 @@ def test_every_perturbation_reruns_every_design_and_compares_what_it_should(nois
     assert (calls.loc[kinds == "smoothing", "smoothing"] == 0.5).all()
     assert (calls.loc[kinds == "load600", "load_pressure_psi"] == 600.0).all()
     assert (calls.loc[kinds == "load1500", "load_pressure_psi"] == 1500.0).all()
+    assert (calls.loc[kinds == "reference", "formulation"] == "reference").all()
+    assert (calls.loc[kinds != "reference", "formulation"] != "reference").all()
     load = pairs[kinds == "load600"]
     assert load["torque_ripple_pct_tight"].isna().all()          # the load sets the ripple
     assert load["neutral_pressure_fn_psi_tight"].notna().all()
@@ -103,3 +108,14 @@ def test_tightening_the_settings_of_a_data_set_pinned_before_a_field_existed():
     s = repeat.tightened_settings(old, 2.0)
     assert "step_angle" not in s and s["dt"] == old["dt"] / 2.0
     highfid.SolverSettings(**s)          # a valid run configuration
+
+
+def test_a_data_set_pinned_before_the_formulation_existed_keeps_the_reference():
+    """Its labels came from the reference formulation: its new batches must too, or one
+    data set would mix two formulations."""
+    import highfid
+    old = {k: v for k, v in highfid.SolverSettings().to_dict().items() if k != "formulation"}
+    assert highfid.SolverSettings.from_dict(old).formulation == "reference"
+    assert highfid.SolverSettings().formulation == "fast"
+    with pytest.raises(ValueError, match="not a formulation; choices: reference, fast"):
+        highfid.SolverSettings(formulation="quick")

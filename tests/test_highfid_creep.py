@@ -145,7 +145,11 @@ def test_sub_pitch_estimate_agrees_with_the_whole_pitch_mean_of_a_slow_creep(nul
     from dataset.space import DesignSpace
     prm = DesignSpace.default().params_for({**SLOW_CREEP, "servo_null_offset": null_offset})
     info = {}
-    value, ok, res = ctq.settled_neutral(prm, 1, info=info)
+    # at the reference formulation's step: with the fast formulation's doubled neutral
+    # step the whole-pitch mean of this run moves by 0.004 psi (the estimate by 0.001),
+    # too close to the estimate's bound (0.0055 psi) to test the bound against it
+    value, ok, res = ctq.settled_neutral(
+        prm, 1, highfid.SolverSettings(formulation="reference"), info=info)
     assert ok and info["method"] == "whole cycles"
     sig, (a, b) = res.signals, res.scenario.meta["neutral_window"]
     t, th = sig.index.values, sig["theta_m_rad"].values

@@ -1,0 +1,76 @@
+"""How long each phase of the CTQ runs lasts, and the step of the neutral phase: the
+formulation of the labels (MODEL.md 4 defines the CTQs; this is how they are reached).
+
+``SolverSettings.formulation`` names one of FORMULATIONS. ``reference`` is the
+formulation of every label up to issue 24, kept as the reference that ``hst dataset
+repeat --perturb reference`` compares a data set's labels with. ``fast`` (the default)
+keeps every definition and every guard (the doubled windows, whole pitches, whole
+beats, the stalled motor's two levels) and spends less simulated time where the
+reference measured more than the CTQs need:
+
+* the forward run's loaded phase: 0.3 s instead of 0.6 before the doubled ripple window
+  (the run starts at the loaded operating point and the dynamometer damps the
+  line/flywheel mode within tenths of a second). The ripple window itself stays 2 s: at
+  1 s the beat of the pump's and the motor's ripple moved the ripple of 12 designs of
+  the default space by up to 0.034 %-points against the 2 s window, more than the 0.03
+  the labels must repeat within;
+* the reverse run's loaded phase: 0.4 s instead of 1.6;
+* the neutral settling: 1 s instead of 2 before the doubled window opens, and a
+  shortest window of 1 s (a creeping motor's window still grows to hold
+  ``ctq.HANN_PITCHES`` whole pitches). A window that has not settled is first moved one
+  window later (``unsettled_shifts``) instead of lengthened 2.5-fold: it held the end of
+  the transient, not too few cycles;
+* the neutral phase integrated with twice the largest step (``neutral_dt_factor``):
+  the pump still turns at full speed, but at zero stroke the port transitions carry
+  tens of psi, and the local-error control still shortens the step where it must.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """Phase lengths [s] of the CTQ runs and the neutral phase's step factor."""
+
+    name: str
+    ripple_settle_s: float
+    """Loaded time before the doubled ripple window opens."""
+    ripple_window_s: float
+    """Ripple window (the guard doubles it)."""
+    reverse_loaded_s: float
+    """Loaded phase of the reverse-to-neutral run (it gives no ripple)."""
+    neutral_settle_s: float
+    """Neutral time before the doubled neutral window opens."""
+    neutral_window_s: float
+    """Shortest neutral window (the guard doubles it; ``ctq`` lengthens it)."""
+    neutral_dt_factor: float
+    """Largest step of the neutral phase, as a multiple of ``SolverSettings.dt``."""
+    unsettled_shifts: int = 0
+    """Times a neutral window that has not settled is moved one window later (the
+    settling lengthened, the window kept) before it is lengthened instead
+    (``ctq.settled_neutral``)."""
+
+    @property
+    def ripple_loaded_s(self) -> float:
+        """Loaded phase of the run that gives the ripple: settling plus the doubled window."""
+        return self.ripple_settle_s + 2.0 * self.ripple_window_s
+
+
+REFERENCE = Formulation("reference", ripple_settle_s=0.6, ripple_window_s=2.0,
+                        reverse_loaded_s=1.6, neutral_settle_s=2.0, neutral_window_s=2.0,
+                        neutral_dt_factor=1.0)
+FAST = Formulation("fast", ripple_settle_s=0.3, ripple_window_s=2.0, reverse_loaded_s=0.4,
+                   neutral_settle_s=1.0, neutral_window_s=1.0, neutral_dt_factor=2.0,
+                   unsettled_shifts=3)
+FORMULATIONS = {f.name: f for f in (REFERENCE, FAST)}
+DEFAULT = FAST.name
+
+
+def formulation(name: str) -> Formulation:
+    """The formulation called ``name`` (ValueError naming the choices otherwise)."""
+    try:
+        return FORMULATIONS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"formulation = {name!r} is not a formulation; choices: "
+                         f"{', '.join(FORMULATIONS)}") from None
