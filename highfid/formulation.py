@@ -1,10 +1,20 @@
 """How long each phase of the CTQ runs lasts, and the step of the neutral phase: the
 formulation of the labels (MODEL.md 4 defines the CTQs; this is how they are reached).
 
-``SolverSettings.formulation`` names one of FORMULATIONS. ``reference`` is the
-formulation of every label up to issue 24, kept as the reference that ``hst dataset
-repeat --perturb reference`` compares a data set's labels with. ``fast`` (the default)
-keeps every definition and every guard (the doubled windows, whole pitches, whole
+``SolverSettings.formulation`` names one of FORMULATIONS. ``reference`` (the default) is
+the formulation of every label so far, the reference that ``hst dataset repeat
+--perturb reference`` compares a data set's labels with. ``fast`` is a trial of issue 24,
+selectable but not the default. On the nominal and 10 LHS designs it gives the
+reference's CTQs within 0.095 psi and 0.017 %-points, for a median CPU 1.44x lower
+(``benchmarks/ctq_speed.py --formulations reference,fast --designs 10``). Over 100
+designs of a 1000-design set
+(``hst dataset repeat --perturb all`` on a copy labelled with it) it misses the
+repeatability the labels must keep. The stalled designs' forward and reverse neutral
+pressures, equal to 0.0003 psi under the reference, differ by up to 0.21 psi, and they
+move by up to 0.69 psi against the reference. The ripple of low-speed designs moves by
+up to 0.083 %-points (limit 0.03). One stalled design did not settle under a 600 psi
+loaded phase. The issue-24 note has the table. The trial formulation keeps every
+definition and every guard (the doubled windows, whole pitches, whole
 beats, the stalled motor's two levels) and spends less simulated time where the
 reference measured more than the CTQs need:
 
@@ -64,7 +74,7 @@ FAST = Formulation("fast", ripple_settle_s=0.3, ripple_window_s=2.0, reverse_loa
                    neutral_settle_s=1.0, neutral_window_s=1.0, neutral_dt_factor=2.0,
                    unsettled_shifts=3)
 FORMULATIONS = {f.name: f for f in (REFERENCE, FAST)}
-DEFAULT = FAST.name
+DEFAULT = REFERENCE.name
 
 
 def formulation(name: str) -> Formulation:

@@ -168,12 +168,23 @@ def time_weighted_pitch_mean(level: float, a: float, kappa: float,
                              plate_index: float = 0.0) -> tuple[float, bool]:
     """Time mean of dp = level / k over one pitch with the creep speed a - kappa dp; if that
     speed reaches zero within the pitch the motor stalls at dp = a / kappa. Returns
-    (mean [psi], stalls), bounded by the least and the largest dp of the pitch."""
+    (mean [psi], stalls), bounded by the least and the largest dp of the pitch.
+
+    A flow balance with no speed left anywhere (a <= 0 with kappa = 0, a fit over a motor
+    at rest) stalls at the least dp of the pitch (it once divided by zero):
+
+    >>> v, stalls = time_weighted_pitch_mean(30.0, -1e-6, 0.0)
+    >>> round(v, 6), stalls
+    (30.0, True)
+    """
     phi = (np.arange(GRID) + 0.5) / GRID * PITCH_RAD - PITCH_RAD / 2
     dp = level / np.cos(plate_index + phi)
     omega = a - kappa * dp
     if omega.min() <= 0.0:
-        return float(np.clip(a / kappa, dp.min(), dp.max())), True
+        # with kappa = 0 the fitted speed is a <= 0 all along the pitch: the limit of
+        # a / kappa for kappa -> 0+ is below every dp, so it stalls at the least one
+        stall = a / kappa if kappa > 0.0 else -math.inf
+        return float(np.clip(stall, dp.min(), dp.max())), True
     return float(np.sum(dp / omega) / np.sum(1.0 / omega)), False
 
 

@@ -87,7 +87,8 @@ def test_every_perturbation_reruns_every_design_and_compares_what_it_should(nois
     assert (calls.loc[kinds == "load600", "load_pressure_psi"] == 600.0).all()
     assert (calls.loc[kinds == "load1500", "load_pressure_psi"] == 1500.0).all()
     assert (calls.loc[kinds == "reference", "formulation"] == "reference").all()
-    assert (calls.loc[kinds != "reference", "formulation"] != "reference").all()
+    # the other perturbations keep the data set's own formulation
+    assert (calls.loc[kinds != "reference", "formulation"] == m.get("formulation")).all()
     load = pairs[kinds == "load600"]
     assert load["torque_ripple_pct_tight"].isna().all()          # the load sets the ripple
     assert load["neutral_pressure_fn_psi_tight"].notna().all()
@@ -116,6 +117,6 @@ def test_a_data_set_pinned_before_the_formulation_existed_keeps_the_reference():
     import highfid
     old = {k: v for k, v in highfid.SolverSettings().to_dict().items() if k != "formulation"}
     assert highfid.SolverSettings.from_dict(old).formulation == "reference"
-    assert highfid.SolverSettings().formulation == "fast"
+    assert highfid.SolverSettings().formulation == "reference"          # the default
     with pytest.raises(ValueError, match="not a formulation; choices: reference, fast"):
         highfid.SolverSettings(formulation="quick")

@@ -1,5 +1,6 @@
-"""The formulations of the CTQ runs (``highfid.formulation``): the fast default gives the
-labels of the reference within their repeatability, for fewer integration steps."""
+"""The formulations of the CTQ runs (``highfid.formulation``): the reference is the
+default and the scenario constants; the fast trial labels the nominal like it in fewer
+integration steps (over 100 designs it does not yet: see its docstring)."""
 import pytest
 
 import highfid
@@ -18,7 +19,8 @@ def test_the_reference_formulation_is_the_scenario_constants():
         S.RIPPLE_LOADED_S + S.DESTROKE_S + S.NEUTRAL_SETTLE_S + 2 * S.NEUTRAL_WINDOW_S)
     s = highfid.SolverSettings(formulation="reference")
     assert s.neutral() is s                          # one piece, the step unchanged
-    assert highfid.SolverSettings().neutral().dt == 2 * highfid.SolverSettings().dt
+    fast = highfid.SolverSettings(formulation="fast")
+    assert fast.neutral().dt == 2 * fast.dt
 
 
 def test_fast_labels_the_nominal_like_the_reference_in_fewer_steps():
