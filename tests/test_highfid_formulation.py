@@ -23,6 +23,7 @@ def test_the_reference_formulation_is_the_scenario_constants():
     assert fast.neutral().dt == 2 * fast.dt
 
 
+@pytest.mark.slow
 def test_fast_labels_the_nominal_like_the_reference_in_fewer_steps():
     """Both neutral pressures within 0.2 psi and the ripple within 0.03 %-points of the
     reference (the repeatability issue 24 asks for), from at most 60 % of its steps."""
