@@ -167,9 +167,11 @@ def test_the_neutral_pressure_forgets_the_loaded_phase(speed_rpm):
     assert abs(values[0] - values[1]) <= 0.2, values
 
 
+@pytest.mark.slow
 def test_calibration_cross_validates_within_five_percent():
     """Issue 7: the friction level calibrated on one speed of table 4 alone (the null
-    offset at its prior) predicts the other speed within 5 %."""
+    offset at its prior) predicts the other speed within 5 %. (Two calibrations, 54 s:
+    in `make test-slow`; the calibrated nominal's table 4 stays in `make test`.)"""
     from highfid.calibration import cross_validate
     rows = cross_validate(load_tests())
     assert len(rows) == 2
