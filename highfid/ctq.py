@@ -416,11 +416,16 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
                     ripple: bool = False, info: dict | None = None):
     """Neutral pressure [psi] of one direction, the run lengthened until it has settled.
 
-    Returns (value, settled, result). The neutral phase holds NEUTRAL_SETTLE_S and twice
-    the window. The run is continued (``simulate.extend``) with a longer window while the
-    motor creeps by less than a pitch in it (to one pitch at the measured creep speed)
-    or while doubling the window moves the value by more than SETTLE_TOL (by
-    NEUTRAL_WINDOW_GROWTH), up to MAX_NEUTRAL_WINDOW_S. A motor that still creeps by less
+    Returns (value, settled, result). The phase lengths are the formulation's
+    (``SolverSettings.formulation``, ``highfid.formulation``): the neutral phase holds
+    ``neutral_settle_s`` and twice the window, and runs at the neutral settings
+    (``extend_to_neutral``). The run is continued (``simulate.extend``) with a longer
+    window while the motor creeps by less than HANN_PITCHES pitches in it (to that many
+    at the measured creep speed) or while doubling the window moves the value by more
+    than SETTLE_TOL (the window moved later up to ``unsettled_shifts`` times, then
+    lengthened by NEUTRAL_WINDOW_GROWTH), up to MAX_NEUTRAL_WINDOW_S. A motor stalled
+    in the window gets the mean of its two levels (``stalled_levels``, ``info['method']``
+    STALLED_METHOD and ``levels_psi``). A motor that still creeps by less
     than a pitch there (in the window or in the doubled one) gets the sub-pitch estimate
     (``settled_sub_pitch``, SUB_PITCH_METHOD), the only place it is used. A run that
     never settles raises ``NotSettledError`` (``strict``) or comes back flagged. With
