@@ -379,10 +379,8 @@ def run_to_neutral(params: Params, scenario, settings=None, ripple: bool = False
     if ripple:
         return run_with_ripple_window(params, scenario, settings)
     s = settings or SolverSettings()
-    if s.neutral() is s:
-        return simulate(params, scenario, settings)
-    t2 = scenario.meta["neutral_start"]
-    res = simulate(params, dataclasses.replace(scenario, t_end=t2), s)
+    end = scenario.t_end if s.neutral() is s else scenario.meta["neutral_start"]
+    res = simulate(params, dataclasses.replace(scenario, t_end=end), settings)
     return extend_to_neutral(res, scenario, s)
 
 NEUTRAL_WINDOW_GROWTH = 2.5

@@ -17,11 +17,8 @@ from . import circuit as C
 from . import layout as L
 from .pack import pack
 from . import integrator as I
-from .formulation import DEFAULT as DEFAULT_FORMULATION, Formulation
-from .formulation import REFERENCE as _REFERENCE
+from .formulation import DEFAULT as DEFAULT_FORMULATION, REFERENCE, Formulation
 from .formulation import formulation as get_formulation
-
-REFERENCE_FORMULATION = _REFERENCE.name
 from .params import BAR, DEG, Params, RPM
 from .smooth import SMOOTHING
 
@@ -145,7 +142,7 @@ class SolverSettings:
         """The settings a data set's manifest pinned (``to_dict``). A manifest written
         before the ``formulation`` field existed was labelled by the reference
         formulation, and keeps it."""
-        return cls(**{"formulation": REFERENCE_FORMULATION, **pinned})
+        return cls(**{"formulation": REFERENCE.name, **pinned})
 
 
 @dataclass
