@@ -146,10 +146,12 @@ def compare(before: dict, after_rows, rep: dict) -> None:
 
 
 # --- profile --------------------------------------------------------------------------
-def profile(prm) -> None:
+def profile(prm, formulation: str | None = None) -> None:
     from highfid import ctq
+    from highfid.formulation import DEFAULT
     SIM = importlib.import_module("highfid.simulate")
-    highfid.evaluate_ctqs(prm)
+    settings = highfid.SolverSettings(formulation=formulation or DEFAULT)
+    highfid.evaluate_ctqs(prm, settings)
     acc = {"integrate": 0.0, "signals": 0.0}
     run_states, signals = SIM.run_states, SIM.signals_from_states
 
@@ -166,14 +168,14 @@ def profile(prm) -> None:
     SIM.signals_from_states = timed(signals, "signals")
     try:
         c0 = time.process_time()
-        highfid.evaluate_ctqs(prm)
+        highfid.evaluate_ctqs(prm, settings)
         total = time.process_time() - c0
         share = dict(acc)
         acc.update(integrate=0.0, signals=0.0)
-        rows = phase_rows(prm, SIM, ctq)
+        rows = phase_rows(prm, SIM, ctq, settings)
     finally:
         SIM.run_states, SIM.signals_from_states = run_states, signals
-    print(f"\nprofile of the nominal design: evaluate_ctqs {total:.3f} s CPU = integration "
+    print(f"\nprofile of the nominal design, formulation {settings.formulation}: evaluate_ctqs {total:.3f} s CPU = integration "
           f"{share['integrate'] / total:.0%}, signal re-evaluation {share['signals'] / total:.0%}, "
           f"CTQ extraction and the rest {1 - (share['integrate'] + share['signals']) / total:.0%}")
     print(f"{'run':20s} {'phase':16s} {'sim s':>6s} {'steps/s':>8s} {'iter/step':>9s} "
@@ -194,12 +196,14 @@ def profile(prm) -> None:
           f"Schur {it_total * per['schur']:.3f} s)")
 
 
-def phase_rows(prm, SIM, ctq):
+def phase_rows(prm, SIM, ctq, base):
     """The three CTQ runs cut at their phase boundaries (``simulate`` + ``extend``), each
     phase with the settings ``evaluate_ctqs`` gives it (the ripple window at the ripple's
-    tolerance)."""
-    base = highfid.SolverSettings()
+    tolerance, the neutral phases at the formulation's neutral step). The windows are at
+    their shortest (none lengthened or moved)."""
     rip = ctq.ripple_settings(base)
+    neu = base.neutral()
+    f = base.phases()
 
     def pieces(sc, cuts, names, settings_for):
         res, out = None, []
@@ -215,7 +219,7 @@ def phase_rows(prm, SIM, ctq):
             out.append((sc.name, name, b - a, cpu, d))
         return out
 
-    fw = S.forward_to_neutral(prm)
+    fw = S.forward_to_neutral(prm, f)
     ra, t1 = fw.meta["ripple_window"][0], fw.meta["loaded_end"]
     rev_s = 2.0 * np.pi / max(abs(fw.initial_motor_speed_rpm) * np.pi / 30.0, 1.0)
     ra = max(ra - 1.2 * rev_s, 0.5 * ra)          # as ctq.run_with_ripple_window
@@ -223,12 +227,14 @@ def phase_rows(prm, SIM, ctq):
     na = fw.meta["neutral_window"][0] - (fw.t_end - fw.meta["neutral_window"][0])
     rows = pieces(fw, [ra, t1, t2, na],
                   ["loaded", "ripple window", "destroke", "neutral settle", "neutral window"],
-                  lambda name: rip if name == "ripple window" else base)
-    rv = S.reverse_to_neutral(prm)
+                  lambda name: rip if name == "ripple window" else
+                  neu if name.startswith("neutral") else base)
+    rv = S.reverse_to_neutral(prm, f)
     t1, t2 = rv.meta["loaded_end"], rv.meta["neutral_start"]
     na = rv.meta["neutral_window"][0] - (rv.t_end - rv.meta["neutral_window"][0])
     rows += pieces(rv, [t1, t2, na], ["loaded", "destroke", "neutral settle",
-                                      "neutral window"], lambda name: base)
+                                      "neutral window"],
+                   lambda name: neu if name.startswith("neutral") else base)
     c0 = time.process_time()
     res = ctq.run_start(prm, base)                # ended after its peak, as evaluate_ctqs
     rows.append(("start", "to after the peak", res.scenario.t_end, time.process_time() - c0,
@@ -294,6 +300,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", help="hst dataset repeat --out CSV: the repeatability")
     ap.add_argument("--profile", action="store_true", help="where the nominal design's time goes")
     ap.add_argument("--no-designs", action="store_true", help="only --profile")
+    ap.add_argument("--formulation", help="the formulation --profile runs (default: the "
+                    "default formulation)")
     ap.add_argument("--formulations", metavar="BEFORE,AFTER",
                     help="time both formulations of highfid.formulation on every design, "
                     "one after the other in this run (e.g. reference,fast), and compare")
@@ -327,7 +335,7 @@ def main(argv=None) -> int:
             compare(json.loads(Path(args.compare).read_text()), rows,
                     repeatability(args.repeat) if args.repeat else {})
     if args.profile:
-        profile(highfid.Params.nominal())
+        profile(highfid.Params.nominal(), args.formulation)
     return 0
 
 
