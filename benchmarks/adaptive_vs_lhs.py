@@ -114,7 +114,7 @@ def main(argv=None):
         return 2
     from dataset.cluster import dask_client
     from dataset.generate import generate
-    from pipelines.adaptive import adaptive_planner
+    from pipelines.jobs.adaptive import adaptive_planner
     from surrogate.data import CTQS, load_dataset
 
     out = Path(args.out)

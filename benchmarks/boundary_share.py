@@ -45,8 +45,8 @@ def main(argv=None):
         print("pass --lhs DIR and --boundary DIR (labelled pools); nothing to measure")
         return 0
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-    from pipelines.evaluation import Data, calibration_mask
-    from pipelines.training import calibrate, compose_champion, fit_model
+    from pipelines.jobs.evaluation import Data, calibration_mask
+    from pipelines.jobs.training import calibrate, compose_champion, fit_model
     from surrogate.data import Dataset, hash_order, load_boundary_test, load_dataset
     from surrogate.metrics import score_frame
 

@@ -44,7 +44,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import torch
     torch.set_num_threads(1)
-    from pipelines.evaluation import uniform_designs
+    from pipelines.jobs.evaluation import uniform_designs
     from surrogate.registry import MODEL_NAMES, load_model
     present = [n for n in MODEL_NAMES if os.path.isfile(os.path.join(args.models, n, "model.json"))]
     if not present:

@@ -4,7 +4,7 @@ measured in one run (issue 23: 10^6 units in less CPU than one full-model design
     python benchmarks/tolerance_speed.py --model MODELS_DIR [--n 1000000] [--tolerances FILE]
         [--set pump_speed_rpm=710]
 
-Prints the CPU seconds of ``pipelines.tolerance.analyse`` on N units (sampling, the
+Prints the CPU seconds of ``pipelines.design.tolerance.analyse`` on N units (sampling, the
 response surface fitted and checked on the model, the units, the Sobol ranking) and of the
 full model's four CTQs at the same design, and their ratio; the model is loaded and
 warmed (one prediction, one small analysis for the imports, the numba kernels
@@ -26,9 +26,9 @@ def main():
     a = p.parse_args()
     import pandas as pd
 
-    from pipelines import tolerance as T
-    from pipelines import tolerance_file
-    from pipelines.queries import check_value, load, nominal_design, parse_assignments
+    from pipelines.design import tolerance as T
+    from pipelines.design import tolerance_file
+    from pipelines.design.queries import check_value, load, nominal_design, parse_assignments
     lm = load(a.model)
     space = lm.model.space_
     center = nominal_design(space)
@@ -39,7 +39,7 @@ def main():
     T.full_model_units                                              # noqa: B018
     from dataset.label import evaluate_design
     from dataset.space import DesignSpace
-    from pipelines.evaluation import base_params
+    from pipelines.jobs.evaluation import base_params
     m = lm.info["manifest"]
     changes = DesignSpace.from_manifest(m).changes_for(center)
     evaluate_design(changes, base_params(m), m.get("solver_settings"))   # compile

@@ -169,7 +169,7 @@ class Surrogate:
         (mean (n, 4), std (n, 4) or None) in CTQ units, each design predicted by a model
         that did not see it (the GP's closed-form leave-one-out, the MLP's cross-fitted
         groups, the reduced model's K-fold refits). They add the training designs to the
-        held-out ones an interval is calibrated on (``pipelines.training.calibrate``:
+        held-out ones an interval is calibrated on (``pipelines.jobs.training.calibrate``:
         cross-conformal, Vovk 2015). None for a model that keeps none (a loaded one)."""
         return getattr(self, "oof_", None)
 

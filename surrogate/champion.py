@@ -6,7 +6,7 @@ for it (issue 22: the best on the worse of its interior and boundary scores).
 ``parts_[choice[c]]``, its std from the same part's calibrated interval. It is saved
 as a directory like the hybrid: ``model.json`` plus one sub-directory per part used.
 The choice and the scores it was made on are kept (``scores_``) and shown by the
-report. Built by ``pipelines.training.compose_champion``.
+report. Built by ``pipelines.jobs.training.compose_champion``.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Intervals that mean what they say: split-conformal scaling of a model's band per CTQ.
 
 On designs no model trained on (a calibration half of the interior held-out designs and
-of the boundary test set, ``pipelines.evaluation.Data``), the normalised errors
+of the boundary test set, ``pipelines.jobs.evaluation.Data``), the normalised errors
 ``|y - mean| / std`` of each CTQ are ranked and the ``ceil((n + 1) level) / n`` empirical
 quantile ``q`` taken (Vovk et al. 2005; Angelopoulos & Bates 2021, eq. 1): a new
 design of the same distribution lies inside ``mean +- q std`` with probability at least

@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 
 from highfid import CTQ_NAMES
 from dataset.label import failed_record
-from pipelines.cli import main
+from pipelines.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

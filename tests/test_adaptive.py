@@ -7,7 +7,7 @@ import pytest
 from dataset import adaptive, store
 from dataset.generate import generate, repair
 from dataset.space import DesignSpace
-from pipelines.adaptive import adaptive_planner
+from pipelines.jobs.adaptive import adaptive_planner
 from surrogate.data import CTQS, load_dataset
 
 from helpers import Fake, run_hst

@@ -22,7 +22,7 @@ import pytest
 
 import highfid
 from highfid import Params, scenarios as S
-from pipelines.cli import main
+from pipelines.cli.main import main
 from surrogate.data import CTQS, InputSpace, Dim
 from surrogate.registry import load_model, make_model
 

@@ -167,8 +167,8 @@ def test_training_designs_calibrate_the_interval_out_of_fold():
     predictions of the 240 training designs set the band, and it holds 95 % of the
     errors of new designs (binomial sd 0.4 % on 3000)."""
     from _surrogate_synth import SPACE, analytic, design
-    from pipelines.evaluation import Data
-    from pipelines.training import calibrate
+    from pipelines.jobs.evaluation import Data
+    from pipelines.jobs.training import calibrate
     from surrogate.data import Dataset
     from surrogate.registry import make_model
     rng = np.random.default_rng(5)
@@ -194,8 +194,8 @@ def test_training_designs_calibrate_the_interval_out_of_fold():
 # --- the champion per CTQ ------------------------------------------------------------------
 def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
     from _surrogate_synth import SPACE, analytic, design
-    from pipelines.evaluation import Data
-    from pipelines.training import compose_champion
+    from pipelines.jobs.evaluation import Data
+    from pipelines.jobs.training import compose_champion
     from surrogate.data import Dataset
     from surrogate.registry import load_model, make_model
 
@@ -224,7 +224,7 @@ def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
     champ.save(str(tmp_path / "models" / "champion"))
     again = load_model(str(tmp_path / "models" / "champion"))
     pd.testing.assert_frame_equal(again.predict(data.test.X), P)
-    from pipelines.model_registry import load_surrogate
+    from pipelines.tracking.registry import load_surrogate
     via_dir, _ = load_surrogate(str(tmp_path / "models"))
     pd.testing.assert_frame_equal(via_dir.predict(data.test.X), P)
 
@@ -236,7 +236,7 @@ def _result(full, sur, std, constraints=()):
 
 
 def test_an_optimum_is_confirmed_only_inside_the_interval_and_half_a_psi():
-    from pipelines.infill import verdict
+    from pipelines.design.infill import verdict
     c = CTQS
     sur = {c[0]: 25.0, c[1]: 25.0, c[2]: 200.0, c[3]: 2.0}
     std = {c[0]: 0.2, c[1]: 0.2, c[2]: 2.0, c[3]: 0.05}
@@ -260,7 +260,7 @@ def test_an_optimum_is_confirmed_only_inside_the_interval_and_half_a_psi():
 
 
 def test_infill_designs_start_at_the_optimum_and_stay_near_it_in_the_space():
-    from pipelines.infill import STEP, infill_designs
+    from pipelines.design.infill import STEP, infill_designs
     space = DesignSpace.default()
     u = np.full(space.d, 0.5)
     u[:3] = [0.0, 1.0, 0.0]                           # an optimum on three bounds
@@ -278,7 +278,7 @@ def test_infill_designs_start_at_the_optimum_and_stay_near_it_in_the_space():
 
 def test_a_constraint_binds_on_the_edge_of_the_interval():
     """mean 24.9 +- 0.1 (sd) against <= 25: the mean meets it, the 95 % edge (25.096) not."""
-    from pipelines.queries import _violation
+    from pipelines.design.queries import _violation
     Y = np.array([[24.9, 24.0, 210.0, 2.0], [24.7, 24.0, 210.0, 2.0]])
     S = np.full_like(Y, 0.1)
     cons = [(CTQS[0], "<=", 25.0), (CTQS[2], ">=", 200.0)]

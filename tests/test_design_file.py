@@ -76,7 +76,7 @@ def test_design_file_and_set_flags_give_identical_ctqs(tmp_path):
 def test_set_applies_on_top_of_the_design_file(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text("pump_speed_rpm = 1300.0\nload_pressure_psi = 800.0\n")
-    from pipelines.design_args import design_params
+    from pipelines.cli.design_args import design_params
     from types import SimpleNamespace
     prm = design_params(SimpleNamespace(design=str(path), set=["pump_speed_rpm=1400"]))
     assert prm.pump_speed_rpm == 1400.0 and prm.load_pressure_psi == 800.0
@@ -148,7 +148,7 @@ def test_calibrate_with_a_design_needs_an_output(tmp_path):
 
 
 def test_surrogate_refuses_a_design_of_another_base(job, tmp_path):
-    from pipelines.queries import values_of_design
+    from pipelines.design.queries import values_of_design
     model = load_local(job, "rom")
     nominal = highfid.Params.nominal()
     same = values_of_design(model, nominal.replace(pump_speed_rpm=1400.0))

@@ -139,7 +139,7 @@ def test_bad_optimize_input_is_exit_2(job):
 
 
 def test_sensitivity_indices_and_bar_chart(job, tmp_path):
-    from pipelines import queries
+    from pipelines.design import queries
     png = tmp_path / "sobol.png"
     rc, out, err = run_hst(["sensitivity", "--model", str(job["models"] / "gp"), "--n", "256",
                             "--plot", str(png), "--json"])
@@ -153,7 +153,7 @@ def test_sensitivity_indices_and_bar_chart(job, tmp_path):
     # Var(E[Y | x_i]) / Var(Y) from binned random designs
     model = load_local(job, "gp")
     top = t[t.ctq == "starting_torque_nm"].sort_values("ST").iloc[-1]
-    from pipelines.evaluation import uniform_designs
+    from pipelines.jobs.evaluation import uniform_designs
     X = uniform_designs(model.space_, 20000, seed=3)
     y = model.predict(X)["starting_torque_nm"].to_numpy()
     u = model.space_.to_unit(X[list(model.space_.names)].to_numpy())

@@ -6,8 +6,8 @@ import math
 import pandas as pd
 import pytest
 
-from pipelines.report import markdown_table
-from pipelines.summary import TARGET_R2, CtqSummary, verdict
+from pipelines.reports.accuracy import markdown_table
+from pipelines.reports.summary import TARGET_R2, CtqSummary, verdict
 
 from helpers import run_hst
 

@@ -20,7 +20,7 @@ MAIN = "Held-out accuracy: models x CTQs"
 
 
 def md_table(job, title):
-    from pipelines.report import markdown_table
+    from pipelines.reports.accuracy import markdown_table
     return markdown_table((job["report"] / "report.md").read_text(), title)
 
 
@@ -172,7 +172,7 @@ def test_report_names_its_data_set_models_and_commits(job):
 
 
 def test_accuracy_table_shows_the_r2_ceiling_when_the_label_noise_is_known():
-    from pipelines.report import metric_rows
+    from pipelines.reports.accuracy import metric_rows
     t = pd.DataFrame([dict(model="mlp", ctq="neutral_pressure_fn_psi", n=200, r2=0.68,
                            rmse=3.8, mae=2.0, max_error=19.0, nrmse=0.57, r2_ceiling=0.9266)])
     headers, rows = metric_rows(t)

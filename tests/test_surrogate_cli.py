@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from pipelines.cli import main
+from pipelines.cli.main import main
 
 from _surrogate_synth import write_dataset
 
@@ -47,7 +47,7 @@ def test_evaluate_adds_the_r2_ceiling_of_the_label_noise(trained, capsys, tmp_pa
     import numpy as np
     import pandas as pd
     from surrogate.data import CTQS
-    from pipelines.evaluation import held_out
+    from pipelines.jobs.evaluation import held_out
     _, Y = held_out(str(trained / "ds"), str(trained / "models"))
     d = 0.5
     pairs = pd.DataFrame({c: np.ones(20) for c in CTQS})
@@ -91,7 +91,7 @@ def test_a_second_train_into_the_same_model_directory_refuses(tmp_path):
     from pathlib import Path
 
     from _surrogate_synth import write_dataset
-    from pipelines.cli import main
+    from pipelines.cli.main import main
     write_dataset(tmp_path / "ds", n=40)
     out = tmp_path / "models"
     hold = ("import sys, time; from dataset import store\n"

@@ -10,7 +10,7 @@ import pytest
 
 import highfid
 from dataset.space import DesignSpace
-from pipelines import sweep as SW
+from pipelines.design import sweep as SW
 
 
 def _frame(y):

@@ -11,8 +11,8 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from pipelines import tolerance as T
-from pipelines.tolerance_file import ToleranceFileError, parse
+from pipelines.design import tolerance as T
+from pipelines.design.tolerance_file import ToleranceFileError, parse
 from surrogate.base import Surrogate
 from surrogate.data import CTQS, Dim, InputSpace
 
@@ -101,7 +101,7 @@ def test_a_bad_tolerance_file_names_file_line_and_field(edit, where):
 
 
 def test_the_command_refuses_a_bad_file_with_exit_2_and_no_traceback(tmp_path, capsys):
-    from pipelines.cli import main
+    from pipelines.cli.main import main
     f = tmp_path / "t.toml"
     f.write_text(FILE.replace("sd_pct = 5.0", "sd_pct = -5.0"))
     assert main(["tolerance", "--tolerances", str(f), "--no-tracking"]) == 2
@@ -301,7 +301,7 @@ def test_full_model_units_are_a_data_set_that_resumes(job, tmp_path):
     """The full-model check labels units as a data set of their own: in order, each unit
     once; run again, nothing is labelled twice."""
     from helpers import Fake
-    from pipelines.queries import load
+    from pipelines.design.queries import load
     lm = load(str(job["models"]))
     tf = parse(FILE)
     center = {d.name: d.nominal if d.nominal is not None else 0.5 * (d.lo + d.hi)
@@ -323,7 +323,7 @@ def test_full_model_units_are_a_data_set_that_resumes(job, tmp_path):
     import shutil
 
     from dataset import store
-    from pipelines.infill import add_labelled
+    from pipelines.design.infill import add_labelled
     d = tmp_path / "ds"
     shutil.copytree(job["dataset"], d)
     before = store.read_manifest(d)
@@ -379,7 +379,7 @@ def test_a_local_correction_learns_what_the_model_misses_inside_the_cloud():
     1 sd) that the stand-in lacks; 300 labelled units of the cloud correct 95 % of the
     new units inside their range to 1/50 of it (the rest sit in the tails' gaps), and
     the corrected band holds about 95 % of what is left, beyond that range too."""
-    from pipelines.tolerance_local import LocalCorrection
+    from pipelines.design.tolerance_local import LocalCorrection
     tf = _normal_only()
     base = Linear(0.1)
 

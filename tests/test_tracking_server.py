@@ -63,9 +63,11 @@ def stop(proc) -> None:
 
 def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
     from mlflow import MlflowClient
-    from pipelines import model_registry, stages, tracking
-    from pipelines.evaluation import champion_score, load_data
-    from pipelines.job import JobConfig
+    from pipelines.tracking import registry as model_registry
+    from pipelines.jobs import stages
+    from pipelines.tracking import store as tracking
+    from pipelines.jobs.evaluation import champion_score, load_data
+    from pipelines.jobs.config import JobConfig
     tk = tracking.setup(server["uri"])
     assert tk.uri.startswith("http://127.0.0.1:")
     cfg = JobConfig(dataset_dir=job["dataset"], models_dir=tmp_path / "models",
@@ -102,7 +104,7 @@ def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_
 
 
 def test_an_unreachable_server_is_a_usage_error(capsys):
-    from pipelines.cli import main
+    from pipelines.cli.main import main
     port = free_port()
     rc = main(["query", "--tracking-uri", f"http://127.0.0.1:{port}", "--set",
                "pump_speed_rpm=1500"])
@@ -129,7 +131,7 @@ def start_server(tmp_path, port, db="faults.db", art="fault_art"):
 def run_hst(argv):
     import contextlib
     import io
-    from pipelines.cli import main
+    from pipelines.cli.main import main
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         rc = main([str(a) for a in argv])

@@ -139,7 +139,8 @@ def test_champion_is_the_best_held_out_model_of_the_first_job(job):
 def test_alias_moves_only_on_improvement(job, tmp_path):
     """A worse version leaves the champion; a tie leaves it; a better one takes it."""
     import mlflow
-    from pipelines import model_registry, tracking
+    from pipelines.tracking import registry as model_registry
+    from pipelines.tracking import store as tracking
     tk = tracking.setup(f"sqlite:///{tmp_path}/alias.db")
     _, runs = model_runs(job)
     score = {r.data.tags["hst.model"]: r.data.metrics["heldout.mean_nrmse"] for r in runs}
@@ -176,8 +177,9 @@ def test_champion_rescored_when_heldout_designs_differ(job, tmp_path):
     """Scores on other held-out designs are not compared as they are: the champion is
     scored again on the candidate's designs."""
     import mlflow
-    from pipelines import model_registry, tracking
-    from pipelines.evaluation import mean_nrmse
+    from pipelines.tracking import registry as model_registry
+    from pipelines.tracking import store as tracking
+    from pipelines.jobs.evaluation import mean_nrmse
     from surrogate.metrics import score_frame
     tk = tracking.setup(f"sqlite:///{tmp_path}/rescore.db")
     rows = pd.concat([pd.read_parquet(f) for f in sorted(job["dataset"].glob("batch-*.parquet"))])
@@ -204,7 +206,7 @@ def test_champion_rescored_when_heldout_designs_differ(job, tmp_path):
 
 
 def test_embedded_default_and_overrides(tmp_path, monkeypatch):
-    from pipelines import tracking
+    from pipelines.tracking import store as tracking
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
     assert tracking.resolve_uri() == f"sqlite:///{tmp_path.resolve()}/mlruns.db"

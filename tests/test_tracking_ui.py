@@ -7,7 +7,7 @@ import math
 
 from mlflow import MlflowClient
 
-from pipelines import tracking
+from pipelines.tracking import store as tracking
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]

@@ -1,0 +1,6 @@
+"""``python -m pipelines.cli.main``: the ``hst`` command line."""
+import sys
+
+from pipelines.cli.main import main
+
+sys.exit(main())

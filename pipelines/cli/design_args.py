@@ -1,0 +1,37 @@
+"""The design a command runs: ``--design FILE`` (a TOML design file, ``highfid.design_file``)
+with ``--set NAME=VALUE`` changes on top, over the calibrated nominal."""
+from __future__ import annotations
+
+from pipelines.cli.main import UsageError
+
+DESIGN_HELP = ("a design file (TOML of Params fields, see `hst params write`); fields "
+               "left out keep the calibrated nominal")
+
+
+def parse_sets(items: list[str] | None) -> dict:
+    """``NAME=VALUE`` pairs into a dict of floats (names are checked by ``Params``)."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise UsageError(f"--set expects NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise UsageError(f"--set {k.strip()}: value {v!r} is not a number") from None
+    return out
+
+
+def add_design_arguments(p, set_help: str) -> None:
+    """``--design FILE`` and the repeatable ``--set NAME=VALUE`` of a command."""
+    p.add_argument("--design", metavar="FILE.toml", help=DESIGN_HELP)
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", default=[], help=set_help)
+
+
+def design_params(args, calibrated: bool = True):
+    """The ``Params`` of ``--design`` (default the nominal) with the ``--set`` changes."""
+    import highfid
+    base = highfid.Params.nominal(calibrated)
+    if getattr(args, "design", None):
+        base = highfid.Params.from_toml(args.design, base)
+    return base.replace(**parse_sets(getattr(args, "set", None)))

@@ -1,0 +1,118 @@
+"""``hst run``: the main job on embedded defaults (what ``make run`` does).
+
+A small end-to-end pipeline: generate a data set (``runs/default/dataset``, 48 designs,
+seed 0, a local Dask cluster of 2 workers), train every model, evaluate them on the
+held-out designs and the paper's test data, log everything to MLflow (the embedded
+SQLite store ``sqlite:///<cwd>/mlruns.db`` unless ``--tracking-uri`` or
+``$MLFLOW_TRACKING_URI`` say otherwise), register the models and move the ``champion``
+alias by the held-out rule, and write the accuracy report
+(``runs/default/report/report.html`` and ``.md``). Idempotent: an existing complete data
+set is reused, and when neither the data set nor the settings changed since the last
+completed run, nothing is retrained (``--force`` does it anyway).
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="the main job on embedded defaults (make run)",
+                       description=__doc__.split("\n\n")[1])
+    p.add_argument("--root", default="runs/default", metavar="DIR",
+                   help="folder of the data set, models and report (default runs/default)")
+    p.add_argument("--n", type=int, default=48, help="designs of the data set (default 48)")
+    p.add_argument("--seed", type=int, default=0, help="seed of a new data set (default 0)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="local Dask workers for the full model (default 2)")
+    p.add_argument("--spot-check", type=int, default=4, metavar="K",
+                   help="new designs of the report's spot check (default 4)")
+    p.add_argument("--models", default="all", help="comma-separated models (default all)")
+    from pipelines.tracking.store import add_cli_options
+    add_cli_options(p, no_tracking=False)
+    p.add_argument("--hyper", metavar="JSON", default=None,
+                   help="hyper-parameters per model over the main job's, e.g. "
+                   "'{\"mlp\": {\"n_members\": 2}}'")
+    p.add_argument("--force", action="store_true",
+                   help="retrain and report even when nothing changed")
+    p.add_argument("--validation-plot", action="store_true",
+                   help="also run the paper's validation scenario into ROOT/validation.png")
+    p.set_defaults(func=run)
+
+
+@contextlib.contextmanager
+def _log_to_stderr():
+    """Progress of the stages on stderr while the job runs."""
+    h = logging.StreamHandler(sys.stderr)
+    h.setFormatter(logging.Formatter("%(asctime)s %(name)s: %(message)s", "%H:%M:%S"))
+    loggers = [logging.getLogger(n) for n in ("pipelines", "dataset")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.INFO)
+        lg.addHandler(h)
+    try:
+        yield
+    finally:
+        for lg, lv in zip(loggers, levels):
+            lg.removeHandler(h)
+            lg.setLevel(lv)
+
+
+def run(args) -> int:
+    from pipelines.jobs import stages
+    from pipelines.tracking import store as tracking
+    from pipelines.jobs.config import STATE_FILE, JobConfig, merged_hyper, model_list
+    from pipelines.reports.accuracy import markdown_table
+
+    t0 = time.perf_counter()
+    if not 8 <= args.n <= 100_000:
+        raise ValueError(f"--n = {args.n} is out of range: an integer in [8, 100000]")
+    models = model_list(args.models)
+    try:
+        extra = json.loads(args.hyper) if args.hyper else {}
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--hyper {args.hyper!r} is not valid JSON ({exc})") from None
+    hyper = merged_hyper(extra, "--hyper")
+    root = Path(args.root)
+    cfg = JobConfig(dataset_dir=root / "dataset", models_dir=root / "models",
+                    report_dir=root / "report", n_designs=args.n, seed=args.seed,
+                    workers=args.workers, models=tuple(models), hyper=hyper,
+                    spot_check=args.spot_check, tracking_uri=args.tracking_uri)
+    tracking.resolve_uri(args.tracking_uri)           # a bad URI fails before any work
+    with _log_to_stderr():
+        did = stages.run_job(cfg, root / STATE_FILE, force=args.force)
+        if args.validation_plot:
+            _validation(root)
+    tracker = did["tracker"]
+    md = Path(did["report"]["md"])
+    print()
+    if did["skipped"]:
+        print(f"nothing changed since the run of {did.get('finished')} (data set digest "
+              f"{did['dataset_digest']}); pass --force to retrain")
+    else:
+        headers, rows = markdown_table(md.read_text(), "Held-out accuracy: models x CTQs")
+        print("held-out accuracy (the report's main table):")
+        widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
+        for r in [headers, *rows]:
+            print("  " + "  ".join(c.rjust(w) if i > 2 else c.ljust(w)
+                                   for i, (c, w) in enumerate(zip(r, widths))))
+        champ = did.get("champion") or []
+        print(f"champion: {', '.join(champ) if champ else 'unchanged (an earlier version)'}")
+    print(f"report:    {os.path.abspath(did['report']['html'])}")
+    print(f"           {os.path.abspath(md)}")
+    print(f"MLflow UI: {tracking.ui_command(tracker.uri, tracker.experiment_id)}")
+    print(f"done in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+def _validation(root: Path) -> None:
+    from pipelines.cli import sim as cmd_sim
+    ns = type("A", (), dict(scenario="validation", set=[], per_piston=False, dt=None,
+                            json=False, out=str(root / "validation.parquet"),
+                            plot=str(root / "validation.png")))()
+    cmd_sim.run(ns)

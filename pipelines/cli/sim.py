@@ -1,0 +1,94 @@
+"""``hst sim SCENARIO``: run one scenario of the high-fidelity model, save and plot it."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from pipelines.cli.main import UsageError
+from pipelines.cli.design_args import add_design_arguments, design_params
+
+
+def register(sub) -> None:
+    from highfid.scenarios import SCENARIOS
+    p = sub.add_parser(
+        "sim", help="run one scenario of the high-fidelity model",
+        description="Run a scenario of the piston-resolved high-fidelity model and print a "
+        "summary; optionally write its time series (Parquet) and its figure (PNG).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("scenario", choices=sorted(SCENARIOS),
+                   help="scenario: validation (paper sec 3, figs 13-14), forward_to_neutral "
+                   "and reverse_to_neutral (figs 18-19), start (fig 16), ripple (fig 17), "
+                   "reversal (loaded reversing run)")
+    add_design_arguments(p, "override a parameter of Params (SI unless the name says), "
+                         "e.g. --set pump_speed_rpm=710; repeatable")
+    p.add_argument("--out", metavar="FILE.parquet", help="write the signals to this file")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the scenario's figure here")
+    p.add_argument("--per-piston", action="store_true",
+                   help="also record every piston chamber pressure")
+    p.add_argument("--dt", type=float, default=None,
+                   help="largest integration step [s] (default: the solver's, 5e-5)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import highfid
+    from highfid import ctq, plots
+    from highfid.scenarios import SCENARIOS
+
+    prm = design_params(args)
+    if args.dt is not None and not (1e-7 <= args.dt <= 2e-4):
+        raise UsageError(f"--dt = {args.dt:g} s is out of range [1e-07, 0.0002] s")
+    settings = highfid.SolverSettings(dt=args.dt) if args.dt else highfid.SolverSettings()
+    sc = SCENARIOS[args.scenario](prm)
+    res = highfid.simulate(prm, sc, settings, per_piston=args.per_piston)
+    sig = res.signals
+    summary = {"scenario": sc.name, "t_end_s": sc.t_end, "wall_s": round(res.wall_s, 3),
+               "realtime_factor": round(res.stats["realtime_factor"], 2),
+               "steps": res.stats["steps"],
+               "max_newton_iterations": res.stats["max_newton_iterations"],
+               "p1_max_bar": float(sig.p1_bar.max()), "p2_max_bar": float(sig.p2_bar.max()),
+               "omega_m_min_rpm": float(sig.omega_m_rpm.min()),
+               "omega_m_max_rpm": float(sig.omega_m_rpm.max()),
+               "torque_min_nm": float(sig.motor_torque_nm.min()),
+               "torque_max_nm": float(sig.motor_torque_nm.max())}
+    extra = {}
+    if sc.name in ("forward_to_neutral", "reverse_to_neutral"):
+        a, b = sc.meta["neutral_window"]
+        try:
+            extra["neutral_pressure_psi"] = ctq.neutral_pressure_psi(sig, a, b)
+            extra["neutral_regime"], extra["motor_creep_rad_s"] = ctq.neutral_regime(sig, a, b)
+        except ctq.NotSettledError as exc:    # a slow creep: hst ctq lengthens the window
+            extra["neutral_pressure_psi"] = float("nan")
+            extra["neutral_note"] = f"{exc}; `hst ctq` lengthens the neutral window"
+    if sc.name in ("forward_to_neutral", "ripple"):
+        a, b = sc.meta["ripple_window"]
+        extra["torque_ripple_pct"] = ctq.torque_ripple_pct(sig, a, b)
+    if sc.name == "start":
+        extra["starting_torque_nm"] = ctq.starting_torque_nm(sig)
+    summary.update(extra)
+    if args.out:
+        sig.to_parquet(args.out)
+        summary["out"] = args.out
+    if args.plot:
+        title = f"{sc.name} ({sc.description})"
+        if sc.name in ("forward_to_neutral", "reverse_to_neutral"):
+            plots.plot_neutral(sig, args.plot, sc.meta["neutral_window"],
+                               extra["neutral_pressure_psi"], title)
+        elif sc.name == "start":
+            plots.plot_start(sig, args.plot, extra["starting_torque_nm"], title)
+        elif sc.name == "ripple":
+            plots.plot_ripple(sig, args.plot, sc.meta["ripple_window"],
+                              extra["torque_ripple_pct"], title)
+        else:
+            plots.plot_validation(sig, args.plot, title)
+        summary["plot"] = args.plot
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        print()
+    else:
+        w = max(len(k) for k in summary)
+        for k, v in summary.items():
+            print(f"{k:<{w}}  {v:.4g}" if isinstance(v, float) else f"{k:<{w}}  {v}")
+    return 0

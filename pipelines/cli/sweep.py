@@ -1,0 +1,102 @@
+"""``hst sweep --param NAME``: the four CTQs of the full model over one parameter's range."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from pipelines.cli.main import UsageError
+from pipelines.cli.design_args import add_design_arguments, design_params, parse_sets
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="one-at-a-time curves of the four CTQs over a parameter's range",
+        description="Run the CTQ scenarios of the full model at evenly spaced values of one "
+        "Params field, every other field at the calibrated nominal (with --set changes): "
+        "the designer's first look at a parameter, and the check that each CTQ is "
+        "continuous in it. The range is --lo/--hi, else the design space's bounds of the "
+        "parameter, else its base value +-20 %. Steps larger than three times both "
+        "neighbouring steps are listed as jumps.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--param", required=True, metavar="NAME", help="the Params field to sweep")
+    p.add_argument("--points", type=int, default=21, help="number of points (3-201)")
+    p.add_argument("--lo", type=float, default=None, help="lower end, in the field's unit")
+    p.add_argument("--hi", type=float, default=None, help="upper end, in the field's unit")
+    p.add_argument("--space", metavar="FILE", default=None,
+                   help="design-space TOML whose bounds and derived rules apply (default: "
+                   "the shipped dataset/space.toml)")
+    add_design_arguments(p, "change the base design, e.g. --set pump_speed_rpm=710; "
+                         "repeatable")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: one per core)")
+    p.add_argument("--plot", metavar="FILE.png", help="draw the four curves here")
+    p.add_argument("--out", metavar="FILE.csv", help="write the table here")
+    p.add_argument("--json", action="store_true", help="print the sweep as JSON")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    import highfid
+    from dataset.space import DesignSpace
+    from highfid.params import spec
+    from pipelines.design import sweep as SW
+
+    if not 3 <= args.points <= 201:
+        raise UsageError(f"--points = {args.points} is out of range [3, 201]")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers = {args.workers} is out of range: at least 1")
+    s = spec(args.param)
+    if args.param in {k for k in parse_sets(args.set)}:
+        raise UsageError(f"--set {args.param} conflicts with --param {args.param}")
+    base = design_params(args)
+    space = DesignSpace.load(args.space)
+    lo, hi = SW.sweep_range(args.param, base, space, args.lo, args.hi)
+    values = np.linspace(lo, hi, args.points)
+    derived = [d for d in space.derived if d.source == args.param]
+    show = not args.quiet and not args.json and sys.stderr.isatty()
+    with tqdm(total=len(values), desc=f"sweep {args.param}", unit="point",
+              disable=not show) as bar:
+        frame = SW.sweep(args.param, values, base, derived, args.workers, bar.update)
+    found = SW.jumps(frame, args.param)
+    if args.out:
+        frame.to_csv(args.out, index=False)
+    if args.plot:
+        SW.plot_sweep(frame, args.param, s.unit, args.plot, found)
+    if args.json:
+        rows = json.loads(frame.to_json(orient="records"))
+        json.dump({"param": args.param, "unit": s.unit, "lo": lo, "hi": hi, "rows": rows,
+                   "jumps": found}, sys.stdout, indent=2)
+        print()
+        return 0
+    cols = [args.param, *highfid.CTQ_NAMES]
+    head = f"{args.param + ' [' + s.unit + ']':>28} " + " ".join(f"{c:>24}" for c in cols[1:])
+    print(head)
+    for _, r in frame.iterrows():
+        cells = []
+        for c in cols[1:]:
+            v = r[c]
+            flag = "*" if r.get(f"{c}_settled", True) == False else ""  # noqa: E712
+            cells.append(f"{v:>23.4f}{flag or ' '}" if math.isfinite(v) else f"{'failed':>24}")
+        print(f"{r[args.param]:>28.6g} " + " ".join(cells))
+    failed = frame[frame["error"] != ""]
+    for _, r in failed.iterrows():
+        print(f"  {args.param} = {r[args.param]:.6g}: {r['error']}")
+    if (frame[[f"{c}_settled" for c in highfid.CTQ_NAMES]] == False).any().any():  # noqa: E712
+        print("  * not settled (value of the longest window)")
+    if found:
+        print("jumps (a step over 3x both neighbouring steps):")
+        for j in found:
+            print(f"  {j['ctq']}: {j['step']:.4g} between {j['between'][0]:.6g} and "
+                  f"{j['between'][1]:.6g} (neighbouring step {j['neighbour_step']:.3g})")
+    else:
+        print("no jumps: every CTQ is continuous over the sweep")
+    for what, path in (("table", args.out), ("plot", args.plot)):
+        if path:
+            print(f"{what} written to {path}")
+    return 0

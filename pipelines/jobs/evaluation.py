@@ -1,0 +1,396 @@
+"""The numbers of an evaluation, computed once: the loaded data set and its split
+(``Data``, ``load_data``), the trained models (``Trained``), and per model the held-out
+metrics (``surrogate.metrics.score_frame``), the errors against the paper's test data
+(table 4), prediction times and learning curves (``evaluate_models`` -> ``Evaluation``,
+what the report shows)."""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+import highfid
+from dataset.provenance import provenance
+from dataset.repeat import ceiling_by_ctq, summarise
+from highfid.calibration import load_tests
+from surrogate.conformal import MIN_CALIBRATION
+from surrogate.data import hash_order, load_boundary_test, load_dataset, read_manifest
+from surrogate.metrics import predict_time, score_frame
+from surrogate.registry import make_model
+
+from pipelines.tracking import store as tracking
+from pipelines.jobs.model_dir import SPLIT_FILE
+
+
+def mean_nrmse(table: pd.DataFrame) -> float:
+    """Mean of ``nrmse`` over the CTQs of a score table."""
+    return float(table["nrmse"].mean())
+
+
+def champion_score(interior: pd.DataFrame, boundary: pd.DataFrame | None) -> float:
+    """The registry's score (``tracking.SCORE``, lower is better): the mean over the CTQs
+    of the worse of the interior and the boundary NRMSE (the interior alone when the data
+    set has no boundary test set)."""
+    if boundary is None or not len(boundary):
+        return mean_nrmse(interior)
+    b = boundary.set_index("ctq")["nrmse"]
+    i = interior.set_index("ctq")["nrmse"]
+    return float(np.maximum(i, b.reindex(i.index)).mean())
+
+
+def calibration_mask(sample_ids, eligible=None, seed: int = 0) -> np.ndarray | None:
+    """The calibration half of held-out designs (``eligible``; default all): the first
+    half in a hash order of their ids of its own, or None when they are fewer than
+    2 x ``surrogate.conformal.MIN_CALIBRATION`` (then every one of them is a test design
+    and the models stay uncalibrated)."""
+    ids = list(sample_ids)
+    ok = np.ones(len(ids), bool) if eligible is None else np.asarray(eligible, bool)
+    if ok.sum() < 2 * MIN_CALIBRATION:
+        return None
+    order = [i for i in hash_order(ids, seed + 7919) if ok[i]]
+    mask = np.zeros(len(ids), bool)
+    mask[order[:len(order) // 2]] = True
+    return mask
+
+
+# --- data ----------------------------------------------------------------------------------
+@dataclass
+class Data:
+    """A loaded data set, its manifest and the shared split."""
+
+    ds: object                   # surrogate.data.Dataset (usable rows)
+    manifest: dict
+    test_mask: np.ndarray
+    digest: str
+    boundary: object | None = None
+    """The boundary test set (``surrogate.data.load_boundary_test``), never trained on."""
+    calib_mask: np.ndarray | None = None
+    """The calibration half of the held-out designs (``calibration_mask``), or None."""
+    boundary_calib_mask: np.ndarray | None = None
+
+    @property
+    def train(self):
+        return self.ds.subset(~self.test_mask)
+
+    @property
+    def test(self):
+        """The interior test designs: held out, and not the calibration half."""
+        keep = self.test_mask if self.calib_mask is None else self.test_mask & ~self.calib_mask
+        return self.ds.subset(keep)
+
+    @property
+    def calibration(self):
+        return None if self.calib_mask is None else self.ds.subset(self.calib_mask)
+
+    @property
+    def boundary_test(self):
+        if self.boundary is None:
+            return None
+        if self.boundary_calib_mask is None:
+            return self.boundary
+        return self.boundary.subset(~self.boundary_calib_mask)
+
+    @property
+    def boundary_calibration(self):
+        if self.boundary is None or self.boundary_calib_mask is None:
+            return None
+        return self.boundary.subset(self.boundary_calib_mask)
+
+    def calibration_sets(self) -> dict:
+        """Set name -> Dataset of the designs intervals are calibrated and champions
+        chosen on: the calibration halves, else (too few) the test designs themselves."""
+        out = {"interior": self.calibration if self.calibration is not None else self.test}
+        b = self.boundary_calibration if self.boundary_calibration is not None \
+            else self.boundary_test
+        if b is not None:
+            out["boundary"] = b
+        return out
+
+    def describe(self) -> dict:
+        m = self.manifest
+        return {"path": os.path.abspath(self.ds.path), "digest": self.digest,
+                "n_rows": int(self.ds.n_rows), "n_usable": int(len(self.ds.X)),
+                "n_failed": int(self.ds.n_failed), "n_train": int((~self.test_mask).sum()),
+                "n_heldout": int(self.test_mask.sum()),
+                "n_interior_test": int(len(self.test.X)),
+                "n_calibration": 0 if self.calib_mask is None else int(self.calib_mask.sum()),
+                "n_boundary": 0 if self.boundary is None else int(len(self.boundary.X)),
+                "n_boundary_test": 0 if self.boundary is None else
+                int(len(self.boundary_test.X)),
+                "boundary": m.get("boundary"), "space_name": m.get("space_name"),
+                "space_hash": m.get("space_hash"), "seed": m.get("seed"),
+                "n_parameters": len(self.ds.space.names),
+                "git_commit": m.get("git_commit"), "git_dirty": m.get("git_dirty"),
+                "created": m.get("created"), "updated": m.get("updated"),
+                "full_model_s_per_design": self.full_model_s()}
+
+    def full_model_s(self) -> float | None:
+        w = self.ds.wall_s
+        return None if w is None or not len(w) else float(w.mean())
+
+
+def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
+              require_settled: bool = False) -> Data:
+    ds = load_dataset(str(dataset_dir), require_settled=require_settled)
+    mask = ds.heldout_mask(test_fraction, split_seed)
+    edge = load_boundary_test(str(dataset_dir), require_settled=require_settled)
+    return Data(ds, read_manifest(str(dataset_dir)), mask,
+                tracking.digest_of(tracking.dataset_frame(ds)), edge,
+                calibration_mask(ds.sample_id, mask, split_seed),
+                None if edge is None else calibration_mask(edge.sample_id, None, split_seed))
+
+
+def base_params(manifest: dict) -> dict:
+    """The data set's base design (pinned in its manifest; the nominal one otherwise)."""
+    return dict(manifest.get("base_params") or highfid.Params.nominal().to_dict())
+
+
+@dataclass
+class Trained:
+    name: str
+    model: object
+    fit_s: float
+    dir: str
+    run_id: str | None = None
+    model_uri: str | None = None
+
+
+def rom_fit_report(model) -> dict | None:
+    """The fitted coefficients of a reduced model (itself, or the prior of a hybrid):
+    group -> {coefficients, stderr, ci95, at_bound, ...}; None for other models."""
+    rom = model if getattr(model, "name", "") == "rom" else getattr(model, "rom_", None)
+    return getattr(rom, "fit_report_", None) if rom is not None else None
+
+
+# --- evaluate ------------------------------------------------------------------------------
+@dataclass
+class Evaluation:
+    """Everything the report shows, computed once."""
+
+    dataset: dict
+    heldout: pd.DataFrame                      # sample_id, X, Y of the held-out designs
+    predictions: dict[str, pd.DataFrame]       # model -> held-out predictions
+    metrics: pd.DataFrame                      # model, ctq, n, r2, rmse, mae, max_error, nrmse
+    table4: pd.DataFrame                       # model rows on the paper's test data
+    timing: pd.DataFrame                       # model, fit_s, predict_us_per_design, ...
+    learning: pd.DataFrame                     # model, n_train, ctq, r2, rmse
+    models: dict[str, dict] = field(default_factory=dict)   # model -> run, version, params
+    spot: object | None = None                 # pipelines.jobs.spot.SpotCheck
+    full_table4: pd.DataFrame | None = None    # the full model on the paper's test data
+    commit: dict = field(default_factory=dict)
+    batches: list[dict] = field(default_factory=list)   # the data set's batch records
+    history: list[dict] = field(default_factory=list)   # pipelines.reports.history lines
+    boundary_metrics: pd.DataFrame | None = None  # the same scores on the boundary test set
+    worst: pd.DataFrame | None = None          # the worst boundary designs per model, CTQ
+    choice: pd.DataFrame | None = None         # the champion's per-CTQ choice table
+
+    def both_sets(self) -> pd.DataFrame:
+        """model, ctq, then r2 / rmse / max_error / coverage95 inside the space
+        (``interior_*``) and on its boundary (``boundary_*``, NaN without a test set)."""
+        keys = ["r2", "rmse", "max_error", "coverage95", "n"]
+        a = self.metrics[["model", "ctq", *keys]].rename(
+            columns={k: f"interior_{k}" for k in keys})
+        if self.boundary_metrics is None:
+            for k in keys:
+                a[f"boundary_{k}"] = np.nan
+            return a
+        b = self.boundary_metrics[["model", "ctq", *keys]].rename(
+            columns={k: f"boundary_{k}" for k in keys})
+        return a.merge(b, on=["model", "ctq"], how="left")
+
+    def all_table4(self) -> pd.DataFrame:
+        """The full model's table-4 rows (when run) followed by every model's."""
+        parts = [self.full_table4] if self.full_table4 is not None else []
+        return pd.concat(parts + [self.table4], ignore_index=True)
+
+
+def table4_designs(space_names, manifest: dict) -> tuple[list, pd.DataFrame]:
+    """(test cases, designs): the data set's base design at each table-4 pump speed and
+    load pressure, in the model's design parameters."""
+    base = base_params(manifest)
+    tests = load_tests()
+    rows = []
+    for tc in tests:
+        d = {n: float(base[n]) for n in space_names}
+        d["pump_speed_rpm"], d["load_pressure_psi"] = tc.pump_speed_rpm, tc.load_pressure_psi
+        rows.append(d)
+    return tests, pd.DataFrame(rows, columns=list(space_names))
+
+
+def table4_rows(label: str, tests, fn, rn, outside=None) -> list[dict]:
+    """Rows of the test-data table; ``outside[i]`` lists the design parameters of case
+    ``i`` that lie outside the model's trained space (extrapolated when not empty)."""
+    rows = []
+    for i, tc in enumerate(tests):
+        f, r = float(fn[i]), float(rn[i])
+        rows.append({"model": label, "case": tc.case, "pump_speed_rpm": tc.pump_speed_rpm,
+                     "load_pressure_psi": tc.load_pressure_psi, "test_avg_psi": tc.test_avg_psi,
+                     "fn_psi": f, "rn_psi": r,
+                     "fn_error_pct": 100.0 * (f / tc.test_avg_psi - 1.0),
+                     "rn_error_pct": 100.0 * (r / tc.test_avg_psi - 1.0),
+                     "extrapolated": bool(outside[i]) if outside is not None else False,
+                     "outside": ", ".join(outside[i]) if outside is not None else ""})
+    return rows
+
+
+def surrogate_table4(name: str, model, manifest: dict) -> list[dict]:
+    """A model's neutral pressures at the table-4 designs (extrapolating where a pump
+    speed lies outside the trained space, flagged)."""
+    space = model.space_
+    tests, X = table4_designs(space.names, manifest)
+    P = model.predict(X, extrapolate=True)
+    mask = space.outside(X[space.names].to_numpy())
+    outside = [[n for n, o in zip(space.names, row) if o] for row in mask]
+    return table4_rows(name, tests, P["neutral_pressure_fn_psi"], P["neutral_pressure_rn_psi"],
+                       outside)
+
+
+def timing_of(model, space, n: int = 1024, seed: int = 0, repeats: int = 3) -> dict:
+    """Prediction time (``surrogate.metrics.predict_time``): per design in a batch of
+    ``n`` designs spread over the space, and the latency of one design."""
+    per_design, one = predict_time(model, uniform_designs(space, n, seed), repeats)
+    return {"predict_us_per_design": per_design * 1e6, "predict_ms_one_design": one * 1e3}
+
+
+def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
+    """``n`` random designs inside a model's space (``surrogate.data.InputSpace``),
+    uniform on each dimension's scale."""
+    u = np.random.default_rng(seed).random((n, len(space.dims)))
+    return pd.DataFrame(space.from_unit(u), columns=space.names)
+
+
+def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
+    """Held-out error of the model refitted (same hyper-parameters) on nested subsets of
+    the training designs (the first k in a second hash order), and of the model itself."""
+    train, test = data.train, data.test
+    order = hash_order(train.sample_id, seed=1)
+    rows = []
+    for frac in sorted(f for f in fractions if 0 < f < 1):
+        k = max(int(round(frac * len(order))), 3)
+        if k >= len(order):
+            continue
+        sub = train.subset(np.isin(np.arange(len(order)), order[:k]))
+        params = model.get_params()
+        m = make_model(name, **params).fit(sub.X, sub.Y, space=data.ds.space)
+        t = score_frame(name, test.Y, m.predict(test.X))
+        t["n_train"] = k
+        rows.append(t)
+    t = score_frame(name, test.Y, model.predict(test.X))
+    t["n_train"] = len(train.X)
+    rows.append(t)
+    return pd.concat(rows, ignore_index=True)[["model", "n_train", "ctq", "r2", "rmse"]]
+
+
+WORST_PER_CTQ = 3
+"""Worst boundary designs listed per model and CTQ (``worst_designs``)."""
+
+
+def corner_of(space, x: np.ndarray, rtol: float = 1e-6) -> str:
+    """Which bounds a design sits on: 'name=lo, name=hi, ...' (the corner it is in)."""
+    parts = []
+    for d, v in zip(space.dims, x):
+        span = max(d.hi - d.lo, 1e-300)
+        if abs(v - d.lo) <= rtol * span:
+            parts.append(f"{d.name}=lo")
+        elif abs(v - d.hi) <= rtol * span:
+            parts.append(f"{d.name}=hi")
+    return ", ".join(parts)
+
+
+def worst_designs(name: str, edge, P: pd.DataFrame, k: int = WORST_PER_CTQ) -> list[dict]:
+    """The ``k`` boundary test designs of largest |error| per CTQ, with where they sit."""
+    rows = []
+    for c in edge.Y.columns:
+        err = P[c].to_numpy(float) - edge.Y[c].to_numpy(float)
+        for i in np.argsort(-np.abs(err))[:k]:
+            rows.append({"model": name, "ctq": c, "sample_id": edge.sample_id.iloc[i],
+                         "full_model": float(edge.Y[c].iloc[i]), "predicted": float(P[c].iloc[i]),
+                         "error": float(err[i]),
+                         "std": float(P[f"{c}_std"].iloc[i]) if f"{c}_std" in P else np.nan,
+                         "on_bounds": corner_of(edge.space, edge.X.iloc[i].to_numpy(float))})
+    return rows
+
+
+def evaluate_models(trained: dict[str, Trained], data: Data,
+                    fractions=()) -> Evaluation:
+    """Held-out metrics (interior test designs and the boundary test set), table-4
+    errors, timings and learning curves of every model."""
+    test = data.test
+    edge = data.boundary_test
+    heldout = pd.concat([test.sample_id.rename("sample_id"), test.X, test.Y], axis=1)
+    preds, metrics, t4, timing, learning = {}, [], [], [], []
+    bmetrics, worst = [], []
+    full_s = data.full_model_s()
+    for name, t in trained.items():
+        m = t.model
+        P = m.predict(test.X, return_std=m.supports_std)
+        preds[name] = P
+        metrics.append(score_frame(name, test.Y, P))
+        if edge is not None:
+            PB = m.predict(edge.X, return_std=m.supports_std)
+            bmetrics.append(score_frame(name, edge.Y, PB))
+            worst += worst_designs(name, edge, PB)
+        t4 += surrogate_table4(name, m, data.manifest)
+        tm = timing_of(m, m.space_)
+        tm.update(model=name, fit_s=t.fit_s, full_model_s_per_design=full_s,
+                  speedup=(full_s / (tm["predict_us_per_design"] * 1e-6)) if full_s else None)
+        timing.append(tm)
+        if fractions and name != "champion":
+            learning.append(learning_curve(name, m, data, fractions))
+    timing_df = pd.DataFrame(timing)[["model", "fit_s", "predict_us_per_design",
+                                      "predict_ms_one_design", "full_model_s_per_design",
+                                      "speedup"]]
+    return Evaluation(
+        dataset=data.describe(), heldout=heldout, predictions=preds,
+        metrics=pd.concat(metrics, ignore_index=True), table4=pd.DataFrame(t4),
+        timing=timing_df,
+        learning=(pd.concat(learning, ignore_index=True) if learning else
+                  pd.DataFrame(columns=["model", "n_train", "ctq", "r2", "rmse"])),
+        models={n: {"class": type(t.model).__name__, "params": t.model.get_params(),
+                    "dir": t.dir, "run_id": t.run_id, "model_uri": t.model_uri,
+                    "version": None, "champion": False,
+                    "rom_fit": rom_fit_report(t.model)}
+                for n, t in trained.items()},
+        commit=provenance(),
+        boundary_metrics=pd.concat(bmetrics, ignore_index=True) if bmetrics else None,
+        worst=pd.DataFrame(worst) if worst else None,
+        choice=(pd.DataFrame(trained["champion"].model.scores_)
+                if "champion" in trained else None))
+
+
+
+# --- the held-out designs of a model directory ---------------------------------------------
+def held_out(dataset_dir: str, model_dir: str):
+    """(X, Y) of the held-out designs recorded in MODELDIR/split.json."""
+    path = os.path.join(model_dir, SPLIT_FILE)
+    if not os.path.isfile(path):
+        raise ValueError(f"{model_dir!r} has no {SPLIT_FILE}: run `hst train --out "
+                         f"{model_dir}` first")
+    with open(path) as fh:
+        split = json.load(fh)
+    ds = load_dataset(dataset_dir, require_settled=split.get("require_settled", False))
+    ids = set(split["test_ids"])
+    mask = ds.sample_id.isin(ids).to_numpy()
+    if mask.sum() != len(ids):
+        raise ValueError(f"data set {dataset_dir!r} holds {int(mask.sum())} of the "
+                         f"{len(ids)} held-out designs of {path} (trained on "
+                         f"{split['dataset']}); evaluate on the data set the models were "
+                         "trained on")
+    test = ds.subset(mask)
+    return test.X, test.Y
+
+
+def r2_ceilings(pairs_csv: str, Y) -> dict:
+    """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
+    if not os.path.isfile(pairs_csv):
+        raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
+                         "`hst dataset repeat --out`)")
+    pairs = pd.read_csv(pairs_csv)
+    missing = [c for c in Y.columns if c not in pairs or f"{c}_tight" not in pairs]
+    if missing:
+        raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
+                         f"no {missing[0]} / {missing[0]}_tight columns")
+    return ceiling_by_ctq(summarise(pairs, Y))
