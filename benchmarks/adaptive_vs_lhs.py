@@ -36,9 +36,9 @@ FAST_GP = {"n_restarts": 2}
 def fit(name: str, directory: Path, hyper: dict):
     """The model trained on every usable design of a data set (no held-out part: the
     test set is independent)."""
-    from surrogate.data import load_dataset
+    from pipelines.jobs.evaluation import read_dataset
     from surrogate.registry import make_model
-    ds = load_dataset(str(directory))
+    ds = read_dataset(str(directory))
     return make_model(name, **hyper).fit(ds.X, ds.Y, ds.space), len(ds.X)
 
 
@@ -115,7 +115,8 @@ def main(argv=None):
     from dataset.cluster import dask_client
     from dataset.generate import generate
     from pipelines.jobs.adaptive import adaptive_planner
-    from surrogate.data import CTQS, load_dataset
+    from surrogate.data import CTQS
+    from pipelines.jobs.evaluation import read_dataset
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -137,7 +138,7 @@ def main(argv=None):
                      client=client)
         if not dirs["adaptive"].exists():
             shutil.copytree(dirs["lhs"], dirs["adaptive"])
-        test = load_dataset(str(dirs["test"]))
+        test = read_dataset(str(dirs["test"]))
         sizes = list(range(args.start, args.max + 1, args.step))
         models = {}
         for n in sizes:

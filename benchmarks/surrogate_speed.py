@@ -23,8 +23,8 @@ import numpy as np  # noqa: E402
 
 def full_model_seconds(dataset):
     if dataset:
-        from surrogate.data import load_dataset
-        ds = load_dataset(dataset)
+        from pipelines.jobs.evaluation import read_dataset
+        ds = read_dataset(dataset)
         if ds.wall_s is not None and len(ds.wall_s):
             return float(ds.wall_s.median()), f"median wall_s of {len(ds.wall_s)} rows of {dataset}"
     import highfid

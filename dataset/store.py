@@ -179,6 +179,8 @@ def manifest_path(directory: str | Path) -> Path:
 
 def read_manifest(directory: str | Path) -> dict:
     """The manifest of data set ``directory`` (ValueError when it is not a data set)."""
+    if not Path(directory).is_dir():
+        raise ValueError(f"data set directory {directory} does not exist")
     p = manifest_path(directory)
     try:
         m = json.loads(p.read_text())
@@ -312,6 +314,15 @@ def load_dataset(directory: str | Path, status: str | None = "ok",
     names = [p["name"] for p in m["space"]]
     files = [f for k, f in batch_files(directory).items() if k not in set(skip)]
     read = None if columns is None else list(dict.fromkeys([*columns, "status"]))
+    want = set(schema(names).names)
+    for f in files:                # a column the manifest promises and a file lacks
+        try:
+            lacks = sorted(want - set(pq.read_schema(f).names))
+        except (OSError, pa.ArrowException):
+            lacks = []             # unreadable: the read below names the damage
+        if lacks:
+            raise ValueError(f"data set {directory}: {Path(f).name} lacks the columns "
+                             f"{lacks} of its manifest's space")
     if files:
         try:
             frame = pq.read_table(files, schema=schema(names), columns=read).to_pandas()

@@ -1,7 +1,8 @@
-"""Design spaces, the data-set loader and the shared train/held-out split.
+"""Design spaces, the usable rows of a data set and the shared train/held-out split.
 
-A data-set directory (written by ``dataset``) holds ``_manifest.json`` and
-``batch-*.parquet`` files. The manifest's ``"space"`` lists the sampled design
+This layer learns from frames, not directories: ``dataset_from_rows`` takes a data set's
+rows and manifest as ``dataset.store`` reads them (``pipelines.jobs.evaluation.read_dataset``
+joins the two). The manifest's ``"space"`` lists the sampled design
 parameters (name, unit, nominal, lo, hi, scale 'linear'/'log'); an optional
 ``"derived"`` lists parameters set from a sampled one (``{"name", "source", "factor"}``,
 optional ``"floor"``), e.g. the breakaway friction as a multiple of the Coulomb friction.
@@ -15,11 +16,8 @@ so every model, every command and every re-run holds out the same designs.
 """
 from __future__ import annotations
 
-import glob
 import hashlib
-import json
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -217,34 +215,6 @@ class Dataset:
         return split_mask(self.sample_id, test_fraction, seed, eligible=self.space_filling)
 
 
-MANIFEST_NAMES = ("_manifest.json", "manifest.json")
-"""The manifest of a data-set directory: ``_manifest.json`` (which Parquet readers of the
-directory skip), or ``manifest.json`` of a data set written before that name."""
-
-
-def read_manifest(path: str) -> dict:
-    for name in MANIFEST_NAMES:
-        mpath = os.path.join(path, name)
-        if os.path.isfile(mpath):
-            break
-    else:
-        raise ValueError(f"data set {path!r} has no _manifest.json (or manifest.json)")
-    with open(mpath) as fh:
-        try:
-            return json.load(fh)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{mpath}: not valid JSON ({exc})") from None
-
-
-def read_rows(path: str) -> pd.DataFrame:
-    """All parquet rows of a data-set directory (``batch-*.parquet``, else ``*.parquet``)."""
-    files = sorted(glob.glob(os.path.join(path, "batch-*.parquet"))) or \
-        sorted(glob.glob(os.path.join(path, "*.parquet")))
-    if not files:
-        raise ValueError(f"data set {path!r} holds no batch-*.parquet files")
-    return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
-
-
 def test_batches(manifest: dict) -> set[int]:
     """The batches of a manifest that make its boundary test set (never trained on)."""
     return {int(b["batch"]) for b in manifest.get("batches", [])
@@ -262,28 +232,21 @@ def boundary_ids(manifest: dict) -> set[str]:
     return out
 
 
-def load_boundary_test(path: str, require_settled: bool = False) -> Dataset | None:
-    """The boundary test set of a data-set directory (its ``role = "test"`` batches), or
-    None when it has none."""
-    return load_dataset(path, require_settled, part="test")
-
-
-def load_dataset(path: str, require_settled: bool = False, part: str = "train") -> Dataset:
-    """Read a data-set directory: the manifest's space and the rows with status 'ok'.
+def dataset_from_rows(rows: pd.DataFrame, manifest: dict, path: str = "",
+                      require_settled: bool = False, part: str = "train") -> Dataset | None:
+    """The usable rows of a data set's ``rows`` (every row of its batch files, as
+    ``dataset.store.load_dataset(DIR, status=None)`` reads them) and its ``manifest``: the
+    manifest's space and the rows with status 'ok'.
 
     ``require_settled`` also drops rows whose ``<ctq>_settled`` column (when present)
     is False. Rows with a non-finite CTQ or design value are dropped with the failed ones.
     ``part``: 'train' (the training and interior held-out designs) or 'test' (the
     boundary test set: None when there is none). The boundary test set never enters
-    'train'.
+    'train'. ``path`` names the data set in messages and in ``Dataset.path``.
     """
-    if not os.path.isdir(path):
-        raise ValueError(f"data set directory {path!r} does not exist")
-    manifest = read_manifest(path)
     if "space" not in manifest:
         raise ValueError(f"the manifest of {path} has no 'space'")
     space = InputSpace.from_dict(manifest)
-    rows = read_rows(path)
     tests = test_batches(manifest)
     if "batch" in rows:
         in_test = rows["batch"].astype(int).isin(tests)

@@ -3,7 +3,6 @@
 Only for checking learning machinery and file formats; no CTQ value here comes from, or
 stands in for, the simulator.
 """
-import json
 import os
 
 import numpy as np
@@ -35,7 +34,9 @@ def analytic(X):
 
 
 def write_dataset(path, n=60, seed=0, failed=3):
-    """A data-set directory in the contract format (manifest.json + batch parquet)."""
+    """A data-set directory in the store's format (``dataset.store``: ``_manifest.json``
+    and one Parquet file per batch of 25 designs)."""
+    from dataset import store
     os.makedirs(path, exist_ok=True)
     X = design(n, seed)
     Y = analytic(X)
@@ -48,7 +49,7 @@ def write_dataset(path, n=60, seed=0, failed=3):
     rows["wall_s"] = 2.0
     rows["batch"] = np.arange(n) // 25
     for b, part in rows.groupby("batch"):
-        part.to_parquet(os.path.join(path, f"batch-{b:04d}.parquet"), index=False)
-    with open(os.path.join(path, "manifest.json"), "w") as fh:
-        json.dump(SPACE.to_dict(), fh)
+        store.write_batch(path, int(b), part.to_dict("records"), SPACE.names, {})
+    store.write_manifest(path, {"format": store.FORMAT, "format_version": store.FORMAT_VERSION,
+                                **SPACE.to_dict()})
     return rows

@@ -8,7 +8,8 @@ from dataset import adaptive, store
 from dataset.generate import generate, repair
 from dataset.space import DesignSpace
 from pipelines.jobs.adaptive import adaptive_planner
-from surrogate.data import CTQS, load_dataset
+from surrogate.data import CTQS
+from pipelines.jobs.evaluation import read_dataset
 
 from helpers import Fake, run_hst
 
@@ -128,7 +129,7 @@ def test_a_damaged_adaptive_batch_is_repaired_from_its_recorded_designs(grown):
 def test_adaptive_designs_are_never_held_out(grown):
     generate(grown, 48, inline=True, evaluator=Fake(fail_above_rpm=1e9),
              planner=planner_for(grown, n_candidates=2048))
-    ds = load_dataset(str(grown))
+    ds = read_dataset(str(grown))
     m = store.read_manifest(grown)
     adaptive_ids = {s for b in m["batches"] if b["sampling"]["rule"] != "lhs"
                     for s in b["sample_ids"]}

@@ -16,7 +16,8 @@ from dataset.space import DesignSpace
 from helpers import Fake
 from surrogate.conformal import (LEVEL, boundary_class, conformal_quantile, fit_interval,
                                  interval_factor)
-from surrogate.data import CTQS, load_boundary_test, load_dataset
+from surrogate.data import CTQS
+from pipelines.jobs.evaluation import read_dataset
 
 
 # --- the sampler ---------------------------------------------------------------------------
@@ -56,7 +57,7 @@ def test_the_boundary_test_set_is_recorded_and_never_trained_on(grown):
     assert m["n_designs"] == 40 and m["n_boundary_test"] == 10
     test_batches = [b for b in m["batches"] if b["sampling"].get("role") == "test"]
     assert sum(b["n"] for b in test_batches) == 10
-    ds, edge = load_dataset(str(grown)), load_boundary_test(str(grown))
+    ds, edge = read_dataset(str(grown)), read_dataset(str(grown), part="test")
     assert len(ds.X) == 40 and len(edge.X) == 10
     assert not set(ds.sample_id) & set(edge.sample_id)
     assert boundary_class(edge.space.to_unit(edge.X.to_numpy())).mean() >= 0.9
@@ -66,7 +67,7 @@ def test_interior_held_out_designs_come_from_the_latin_hypercube_only(grown):
     m = json.loads((grown / "_manifest.json").read_text())
     edge_ids = {sid for b in m["batches"] if b["sampling"].get("n_boundary")
                 for sid in b["sample_ids"][-b["sampling"]["n_boundary"]:]}
-    ds = load_dataset(str(grown))
+    ds = read_dataset(str(grown))
     held = set(ds.sample_id[ds.heldout_mask(0.2, 0)])
     assert len(edge_ids) == 10 and held and not held & edge_ids
 

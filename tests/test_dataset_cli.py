@@ -5,7 +5,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pipelines.cli.main import main as cli
+from pipelines.cli import main as cli
 from dataset.generate import generate
 from dataset.space import DesignSpace
 

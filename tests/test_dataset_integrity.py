@@ -10,7 +10,7 @@ import pytest
 
 from dataset import store
 from dataset.generate import GenerationError, generate, repair
-from pipelines.cli.main import main as cli
+from pipelines.cli import main as cli
 
 from helpers import Fake
 

@@ -5,7 +5,7 @@ import pytest
 
 from dataset import repeat
 from dataset.generate import generate
-from pipelines.cli.main import main as cli
+from pipelines.cli import main as cli
 
 from helpers import Fake
 

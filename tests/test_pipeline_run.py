@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from dataset import store
-from pipelines.cli.main import main as cli
+from pipelines.cli import main as cli
 from pipelines.jobs.pipeline import load_pipeline
 
 from helpers import assert_plausible_ctqs, assert_valid_dataset

@@ -5,14 +5,15 @@ import os
 import numpy as np
 import pytest
 
-from surrogate.data import InputSpace, load_dataset, split_mask
+from surrogate.data import InputSpace, split_mask
+from pipelines.jobs.evaluation import read_dataset
 
 from _surrogate_synth import write_dataset
 
 
 def test_loader_keeps_ok_rows_and_reads_the_manifest_space(tmp_path):
     rows = write_dataset(tmp_path / "ds", n=60, failed=3)
-    ds = load_dataset(str(tmp_path / "ds"))
+    ds = read_dataset(str(tmp_path / "ds"))
     assert len(ds.X) == 57 and ds.n_failed == 3 and ds.n_rows == 60
     assert list(ds.X.columns) == ["pump_speed_rpm", "load_pressure_psi", "viscosity"]
     assert ds.space.dims[2].scale == "log"
@@ -21,17 +22,17 @@ def test_loader_keeps_ok_rows_and_reads_the_manifest_space(tmp_path):
 
 def test_loader_names_missing_columns(tmp_path):
     write_dataset(tmp_path / "ds", n=30)
-    m = json.loads((tmp_path / "ds" / "manifest.json").read_text())
+    m = json.loads((tmp_path / "ds" / "_manifest.json").read_text())
     m["space"].append({"name": "line_volume", "lo": 1e-4, "hi": 1e-3})
-    (tmp_path / "ds" / "manifest.json").write_text(json.dumps(m))
+    (tmp_path / "ds" / "_manifest.json").write_text(json.dumps(m))
     with pytest.raises(ValueError, match="line_volume"):
-        load_dataset(str(tmp_path / "ds"))
+        read_dataset(str(tmp_path / "ds"))
 
 
 def test_loader_rejects_a_directory_without_manifest(tmp_path):
     os.makedirs(tmp_path / "empty")
     with pytest.raises(ValueError, match="manifest.json"):
-        load_dataset(str(tmp_path / "empty"))
+        read_dataset(str(tmp_path / "empty"))
 
 
 def test_split_is_a_function_of_the_ids_only():

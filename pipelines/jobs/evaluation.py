@@ -17,7 +17,8 @@ from dataset.provenance import provenance
 from dataset.repeat import ceiling_by_ctq, summarise
 from highfid.calibration import load_tests
 from surrogate.conformal import MIN_CALIBRATION
-from surrogate.data import hash_order, load_boundary_test, load_dataset, read_manifest
+from dataset import store
+from surrogate.data import Dataset, dataset_from_rows, hash_order
 from surrogate.metrics import predict_time, score_frame
 from surrogate.registry import make_model
 
@@ -66,7 +67,7 @@ class Data:
     test_mask: np.ndarray
     digest: str
     boundary: object | None = None
-    """The boundary test set (``surrogate.data.load_boundary_test``), never trained on."""
+    """The boundary test set (``read_dataset(..., part="test")``), never trained on."""
     calib_mask: np.ndarray | None = None
     """The calibration half of the held-out designs (``calibration_mask``), or None."""
     boundary_calib_mask: np.ndarray | None = None
@@ -132,13 +133,29 @@ class Data:
         return None if w is None or not len(w) else float(w.mean())
 
 
+def read_dataset(dataset_dir, require_settled: bool = False,
+                 part: str = "train") -> Dataset | None:
+    """The usable rows of a data-set directory as the surrogates learn from them: the
+    one reader of the store (``dataset.store.read_manifest``, ``load_dataset``) and the
+    one view of its rows (``surrogate.data.dataset_from_rows``). ``part`` 'test': the
+    boundary test set (None when it has none)."""
+    return _datasets(dataset_dir, require_settled, (part,))[1][0]
+
+
+def _datasets(dataset_dir, require_settled: bool, parts) -> tuple[dict, list]:
+    """(manifest, [Dataset of each of ``parts``]) from one read of the directory."""
+    manifest = store.read_manifest(dataset_dir)
+    rows = store.load_dataset(dataset_dir, status=None)
+    return manifest, [dataset_from_rows(rows, manifest, str(dataset_dir), require_settled, p)
+                      for p in parts]
+
+
 def load_data(dataset_dir, test_fraction: float = 0.2, split_seed: int = 0,
               require_settled: bool = False) -> Data:
-    ds = load_dataset(str(dataset_dir), require_settled=require_settled)
+    """The data set, its boundary test set and the shared split, from one read."""
+    manifest, (ds, edge) = _datasets(dataset_dir, require_settled, ("train", "test"))
     mask = ds.heldout_mask(test_fraction, split_seed)
-    edge = load_boundary_test(str(dataset_dir), require_settled=require_settled)
-    return Data(ds, read_manifest(str(dataset_dir)), mask,
-                tracking.digest_of(tracking.dataset_frame(ds)), edge,
+    return Data(ds, manifest, mask, tracking.digest_of(tracking.dataset_frame(ds)), edge,
                 calibration_mask(ds.sample_id, mask, split_seed),
                 None if edge is None else calibration_mask(edge.sample_id, None, split_seed))
 
@@ -371,7 +388,7 @@ def held_out(dataset_dir: str, model_dir: str):
                          f"{model_dir}` first")
     with open(path) as fh:
         split = json.load(fh)
-    ds = load_dataset(dataset_dir, require_settled=split.get("require_settled", False))
+    ds = read_dataset(dataset_dir, require_settled=split.get("require_settled", False))
     ids = set(split["test_ids"])
     mask = ds.sample_id.isin(ids).to_numpy()
     if mask.sum() != len(ids):

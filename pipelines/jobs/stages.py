@@ -37,7 +37,7 @@ from pathlib import Path
 from dataset.generate import generate as _generate, project_boundary
 from dataset.space import DesignSpace
 from dataset import store
-from surrogate.data import CTQS, read_manifest
+from surrogate.data import CTQS
 from surrogate.registry import SAVED_NAMES, load_model
 
 from pipelines.reports import history
@@ -188,7 +188,7 @@ def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
 
 
 def ev_manifest(cfg: JobConfig) -> dict:
-    return read_manifest(str(cfg.dataset_dir))
+    return store.read_manifest(cfg.dataset_dir)
 
 
 # --- the whole job ---------------------------------------------------------------------------

@@ -29,7 +29,7 @@ import os
 import warnings
 from dataclasses import dataclass
 
-from surrogate.data import read_manifest
+from dataset import store
 from surrogate.registry import load_model
 
 from pipelines.tracking.store import (CHAMPION, MANIFEST_ARTIFACT, PYFUNC_ARTIFACT, REGISTERED_MODEL, SCORE,
@@ -257,6 +257,6 @@ def _manifest_beside(model_dir: str) -> dict | None:
     split = os.path.join(os.path.dirname(os.path.abspath(model_dir)), "split.json")
     try:
         with open(split) as fh:
-            return read_manifest(json.load(fh)["dataset"])
+            return store.read_manifest(json.load(fh)["dataset"])
     except (OSError, ValueError, KeyError):
         return None
