@@ -47,8 +47,8 @@ def test_evaluate_adds_the_r2_ceiling_of_the_label_noise(trained, capsys, tmp_pa
     import numpy as np
     import pandas as pd
     from surrogate.data import CTQS
-    from pipelines.jobs.evaluation import held_out
-    _, Y = held_out(str(trained / "ds"), str(trained / "models"))
+    from pipelines.jobs.evaluation import load_split_data
+    Y = load_split_data(str(trained / "ds"), str(trained / "models")).test.Y
     d = 0.5
     pairs = pd.DataFrame({c: np.ones(20) for c in CTQS})
     for c in CTQS:

@@ -64,10 +64,11 @@ def stop(proc) -> None:
 def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
     from mlflow import MlflowClient
     from pipelines.tracking import registry as model_registry
-    from pipelines.jobs import stages
     from pipelines.tracking import store as tracking
-    from pipelines.jobs.evaluation import champion_score, load_data
+    from pipelines.jobs.evaluation import champion_score, evaluate_models, load_data
     from pipelines.jobs.config import JobConfig
+    from pipelines.jobs.training import train
+    from pipelines.tracking.log import log_evaluation
     tk = tracking.setup(server["uri"])
     assert tk.uri.startswith("http://127.0.0.1:")
     cfg = JobConfig(dataset_dir=job["dataset"], models_dir=tmp_path / "models",
@@ -75,8 +76,9 @@ def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_
                     hyper={"rom": {}, "gp": {"n_restarts": 0}}, learning_curve=())
     data = load_data(cfg.dataset_dir)
     with tk.run("server test", "pipeline") as parent:
-        trained = stages.train_stage(cfg, data, tk, parent.info.run_id)
-        ev = stages.evaluate_stage(cfg, trained, data, tk)
+        trained = train(cfg.train_config(), data, tk, parent.info.run_id)
+        ev = evaluate_models(trained, data, cfg.learning_curve)
+        log_evaluation(tk, ev, data, register=True, plots_dir=cfg.report_dir / "plots")
     c = MlflowClient(server["uri"])
     runs = tk.model_runs(parent.info.run_id)
     assert sorted(r.data.tags["hst.model"] for r in runs) == ["champion", "gp", "rom"]

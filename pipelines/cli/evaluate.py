@@ -7,7 +7,6 @@ these held-out designs: 1 - label noise^2 / their variance, the R^2 no model can
 """
 from __future__ import annotations
 
-import os
 import sys
 
 
@@ -35,33 +34,34 @@ def add_scoring_options(p) -> None:
 
 
 def run(args) -> int:
-    import json
-
     import pandas as pd
 
-    from surrogate.metrics import comparison_table, format_table
-    from surrogate.registry import SAVED_NAMES, load_model
+    from surrogate.metrics import format_table
+    from surrogate.registry import SAVED_NAMES
 
-    from pipelines.jobs.evaluation import held_out, load_data, r2_ceilings
-    from pipelines.jobs.model_dir import SPLIT_FILE
+    from pipelines.jobs.config import SplitConfig
+    from pipelines.jobs.evaluation import evaluate_models, load_split_data, load_trained, \
+        read_split
 
-    held_out(args.dataset, args.models)       # the split belongs to this data set
-    split = json.loads(open(os.path.join(args.models, SPLIT_FILE)).read())
-    data = load_data(args.dataset, split["test_fraction"], split["split_seed"],
-                     split.get("require_settled", False))
-    test, edge = data.test, data.boundary_test
-    names = list(SAVED_NAMES) if args.model == "all" else [args.model]
-    present = [n for n in names if os.path.isfile(os.path.join(args.models, n, "model.json"))]
-    if not present:
-        raise ValueError(f"no trained model {'/'.join(names)} in {args.models!r}")
-    models = [load_model(os.path.join(args.models, n)) for n in present]
-    table = comparison_table(models, test.X, test.Y)
-    if args.repeat:
-        table["r2_ceiling"] = table["ctq"].map(r2_ceilings(args.repeat, test.Y))
-    print(f"interior test designs (held out{', not the calibration half' if data.calib_mask is not None else ''}): {len(test.X)}")
+    data = load_split_data(args.dataset, args.models)   # the split of these models
+    trained = load_trained(args.models, SAVED_NAMES if args.model == "all" else [args.model])
+    tracker = None
+    if not args.no_tracking:   # each model's run in this store: the one `hst train` made,
+        from pipelines.tracking import store as tracking   # else a new one
+        from pipelines.tracking.log import attach_runs
+        tracker = tracking.setup(args.tracking_uri)      # unreachable: a usage error
+        try:
+            attach_runs(tracker, trained, args.models,
+                        SplitConfig.from_split_file(read_split(args.models)), data)
+        except Exception as exc:  # noqa: BLE001 - the store failed on the way
+            return _store_failed(exc, "nothing is scored yet")
+    ev = evaluate_models(trained, data, repeat=args.repeat)
+    table = _score_table(ev.metrics, ev)
+    print(f"interior test designs (held out{', not the calibration half' if data.calib_mask is not None else ''}): {len(data.test.X)}")
     print(format_table(table))
+    edge = data.boundary_test
     if edge is not None:
-        btable = comparison_table(models, edge.X, edge.Y)
+        btable = _score_table(ev.boundary_metrics, ev)
         print(f"\nboundary test designs (faces and corners, never trained on"
               f"{', not the calibration half' if data.boundary_calib_mask is not None else ''}"
               f"): {len(edge.X)}")
@@ -73,17 +73,31 @@ def run(args) -> int:
               "--boundary-test F` adds one)")
     if args.csv:
         table.to_csv(args.csv, index=False)
-    if not args.no_tracking:   # metrics into each model's run, registry (pipelines.tracking.log)
-        from pipelines.tracking.log import track_evaluation
+    if tracker is not None:     # metrics into each model's run, registry, champion rule
+        from pathlib import Path
+
+        from pipelines.tracking.log import log_evaluation
         try:
-            track_evaluation(args, present)
-        except ValueError:
-            raise                           # the store cannot be reached: a usage error
+            log_evaluation(tracker, ev, data, register=True,
+                           plots_dir=Path(args.models) / "plots")
         except Exception as exc:  # noqa: BLE001 - the store failed on the way
-            print(f"hst: error: the scores above are computed, but logging them to MLflow "
-                  f"failed ({type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''}); "
-                  "each version registered so far is complete and the champion moved only "
-                  "on whole scores; run `hst evaluate` again once the store answers",
-                  file=sys.stderr)
-            return 1
+            return _store_failed(exc, "the scores above are computed")
+        for name, info in ev.models.items():
+            print(f"MLflow: {name}: run {info['run_id']}; {info.get('decision', '')}")
     return 0
+
+
+def _score_table(metrics, ev):
+    """The printed table of one test set: its scores and each model's prediction time."""
+    us = ev.timing.set_index("model")["predict_us_per_design"]
+    t = metrics.drop(columns="r2_ceiling", errors="ignore")
+    t = t.assign(us_per_design=t["model"].map(us))
+    return t.assign(r2_ceiling=metrics["r2_ceiling"]) if "r2_ceiling" in metrics else t
+
+
+def _store_failed(exc, done: str) -> int:
+    first = str(exc).splitlines()[0][:200] if str(exc) else ""
+    print(f"hst: error: {done}, but logging to MLflow failed ({type(exc).__name__}: "
+          f"{first}); each version registered so far is complete and the champion moved only "
+          "on whole scores; run `hst evaluate` again once the store answers", file=sys.stderr)
+    return 1

@@ -33,10 +33,11 @@ def run(args) -> int:
 
     if args.spot_check < 0 or args.spot_check > 1000:
         raise ValueError(f"--spot-check = {args.spot_check} is out of range: [0, 1000]")
+    from pipelines.jobs.config import ReportConfig
     tracker = None if args.no_tracking else tracking.setup(args.tracking_uri)
-    paths = stages.report_models(args.dataset, args.models, args.out, args.spot_check,
-                                 args.spot_seed, args.workers, args.scheduler, tracker,
-                                 args.repeat)
+    cfg = ReportConfig(args.dataset, args.models, args.out, args.spot_check, args.spot_seed,
+                       args.workers, args.scheduler, args.repeat)
+    paths = stages.report_models(cfg, tracker)
     print(f"report: {paths['html']}")
     print(f"        {paths['md']}")
     if tracker is not None:

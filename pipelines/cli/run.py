@@ -111,8 +111,9 @@ def run(args) -> int:
 
 
 def _validation(root: Path) -> None:
-    from pipelines.cli import sim as cmd_sim
-    ns = type("A", (), dict(scenario="validation", set=[], per_piston=False, dt=None,
-                            json=False, out=str(root / "validation.parquet"),
-                            plot=str(root / "validation.png")))()
-    cmd_sim.run(ns)
+    """The paper's validation scenario on the calibrated nominal, as ``hst sim validation``."""
+    import highfid
+    from pipelines.cli.sim import print_summary, simulate_scenario
+    print_summary(simulate_scenario(highfid.Params.nominal(), "validation",
+                                    out=str(root / "validation.parquet"),
+                                    plot=str(root / "validation.png")))

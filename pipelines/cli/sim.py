@@ -33,16 +33,27 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    prm = design_params(args)
+    if args.dt is not None and not (1e-7 <= args.dt <= 2e-4):
+        raise UsageError(f"--dt = {args.dt:g} s is out of range [1e-07, 0.0002] s")
+    summary = simulate_scenario(prm, args.scenario, args.dt, args.per_piston, args.out,
+                                args.plot)
+    print_summary(summary, args.json)
+    return 0
+
+
+def simulate_scenario(prm, scenario: str, dt: float | None = None, per_piston: bool = False,
+                      out: str | None = None, plot: str | None = None) -> dict:
+    """Run ``scenario`` (a name of ``highfid.scenarios.SCENARIOS``) on design ``prm``: the
+    run's summary, with the CTQ its windows give; the signals saved to ``out`` (Parquet)
+    and plotted to ``plot`` when given."""
     import highfid
     from highfid import ctq, plots
     from highfid.scenarios import SCENARIOS
 
-    prm = design_params(args)
-    if args.dt is not None and not (1e-7 <= args.dt <= 2e-4):
-        raise UsageError(f"--dt = {args.dt:g} s is out of range [1e-07, 0.0002] s")
-    settings = highfid.SolverSettings(dt=args.dt) if args.dt else highfid.SolverSettings()
-    sc = SCENARIOS[args.scenario](prm)
-    res = highfid.simulate(prm, sc, settings, per_piston=args.per_piston)
+    settings = highfid.SolverSettings(dt=dt) if dt else highfid.SolverSettings()
+    sc = SCENARIOS[scenario](prm)
+    res = highfid.simulate(prm, sc, settings, per_piston=per_piston)
     sig = res.signals
     summary = {"scenario": sc.name, "t_end_s": sc.t_end, "wall_s": round(res.wall_s, 3),
                "realtime_factor": round(res.stats["realtime_factor"], 2),
@@ -68,27 +79,31 @@ def run(args) -> int:
     if sc.name == "start":
         extra["starting_torque_nm"] = ctq.starting_torque_nm(sig)
     summary.update(extra)
-    if args.out:
-        sig.to_parquet(args.out)
-        summary["out"] = args.out
-    if args.plot:
+    if out:
+        sig.to_parquet(out)
+        summary["out"] = out
+    if plot:
         title = f"{sc.name} ({sc.description})"
         if sc.name in ("forward_to_neutral", "reverse_to_neutral"):
-            plots.plot_neutral(sig, args.plot, sc.meta["neutral_window"],
+            plots.plot_neutral(sig, plot, sc.meta["neutral_window"],
                                extra["neutral_pressure_psi"], title)
         elif sc.name == "start":
-            plots.plot_start(sig, args.plot, extra["starting_torque_nm"], title)
+            plots.plot_start(sig, plot, extra["starting_torque_nm"], title)
         elif sc.name == "ripple":
-            plots.plot_ripple(sig, args.plot, sc.meta["ripple_window"],
+            plots.plot_ripple(sig, plot, sc.meta["ripple_window"],
                               extra["torque_ripple_pct"], title)
         else:
-            plots.plot_validation(sig, args.plot, title)
-        summary["plot"] = args.plot
-    if args.json:
+            plots.plot_validation(sig, plot, title)
+        summary["plot"] = plot
+    return summary
+
+
+def print_summary(summary: dict, as_json: bool = False) -> None:
+    """A run's summary as aligned lines, or as JSON."""
+    if as_json:
         json.dump(summary, sys.stdout, indent=2)
         print()
     else:
         w = max(len(k) for k in summary)
         for k, v in summary.items():
             print(f"{k:<{w}}  {v:.4g}" if isinstance(v, float) else f"{k:<{w}}  {v}")
-    return 0

@@ -31,67 +31,63 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def model_names(choice: str) -> list[str]:
-    from surrogate.registry import MODEL_NAMES
-    return list(MODEL_NAMES) if choice == "all" else [choice]
-
-
 def run(args) -> int:
     from dataset import store
-
+    from pipelines.jobs.config import SplitConfig, TrainConfig
     from pipelines.jobs.evaluation import load_data
 
+    split = SplitConfig(args.test_fraction, args.split_seed, args.require_settled)
     try:
-        data = load_data(args.dataset, args.test_fraction, args.split_seed,
-                         args.require_settled)
+        data = load_data(args.dataset, split.test_fraction, split.split_seed,
+                         split.require_settled)
     except ValueError as exc:
         if "too few for a held-out" in str(exc):
             raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
         raise
+    from surrogate.registry import MODEL_NAMES
+    cfg = TrainConfig(args.dataset, args.out,
+                      tuple(MODEL_NAMES) if args.model == "all" else (args.model,),
+                      model_seed=args.seed, split=split)
     try:
         # one writer per model directory: a second `hst train` into it refuses at once
         with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory"):
-            return _train(args, data)
+            return _train(cfg, data, args.tracking_uri, args.no_tracking)
     except store.LockedError as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return 75
 
 
-def _train(args, data) -> int:
-    from tqdm import tqdm
+def _train(cfg, data, tracking_uri, no_tracking: bool) -> int:
+    import pandas as pd
 
-    from pipelines.jobs.training import finish_training, fit_model, write_split
+    from pipelines.jobs.training import train
+    from pipelines.tracking import store as tracking
+    from pipelines.tracking.log import NotLogged
 
-    ds, test = data.ds, data.test_mask
-    train = data.train
-    split = write_split(args.dataset, ds, test, args.out, args.test_fraction, args.split_seed,
-                        args.require_settled, data)
+    ds = data.ds
     d = data.describe()
-    print(f"data set {args.dataset}: {ds.n_rows} rows, {len(ds.X)} usable, "
-          f"{split['n_train']} train / {split['n_test']} held out "
+    print(f"data set {cfg.dataset_dir}: {ds.n_rows} rows, {len(ds.X)} usable, "
+          f"{d['n_train']} train / {d['n_heldout']} held out "
           f"({d['n_calibration']} of them calibrate the intervals); boundary test set "
           f"{d['n_boundary']} designs; {len(ds.space.names)} design parameters")
-    names = model_names(args.model)
-    report = {}
-    bar = tqdm(names, desc="train", unit="model")
-    for name in bar:
-        bar.set_postfix_str(name)
-        model, fit_s = fit_model(name, {}, args.seed, train.X, train.Y, ds.space)
-        model.save(os.path.join(args.out, name))
-        report[name] = (fit_s, model)
-    bar.close()
-    champ, table = finish_training({n: m for n, (_, m) in report.items()}, data, args.out)
-    report["champion"] = (sum(f for f, _ in report.values()), champ)
-    not_logged = None
-    if not args.no_tracking:   # one MLflow run per model (pipelines.tracking.log)
-        from pipelines.tracking.log import NotLogged, track_training
+    tracker, not_logged = None, None
+    if not no_tracking:        # one MLflow run per model (pipelines.tracking.log)
         try:
-            track_training(args, data, report)
-        except NotLogged as exc:
-            not_logged = exc
-    for name, (fit_s, model) in report.items():
-        print(f"{name:<7} fitted in {fit_s:7.1f} s -> {os.path.join(args.out, name)}")
-        rom = model if name == "rom" else getattr(model, "rom_", None)
+            tracker = tracking.setup(tracking_uri)
+        except ValueError as exc:       # the store cannot be reached: train all the same
+            not_logged = str(exc)
+    try:
+        trained = train(cfg, data, tracker, progress=True)
+    except NotLogged as exc:
+        trained, not_logged = exc.trained, exc
+    if not_logged is not None and not isinstance(not_logged, NotLogged):
+        not_logged = NotLogged(list(trained), not_logged)
+    if tracker is not None and not_logged is None:
+        print(f"MLflow: {len(trained)} run(s) in {tracker.uri} "
+              f"({tracking.ui_command(tracker.uri, tracker.experiment_id)})")
+    for name, t in trained.items():
+        print(f"{name:<7} fitted in {t.fit_s:7.1f} s -> {os.path.join(cfg.models_dir, name)}")
+        rom = t.model if name == "rom" else getattr(t.model, "rom_", None)
         if rom is not None:
             for group, rep in rom.fit_report_.items():
                 ci = rep.get("ci95", {})
@@ -104,12 +100,14 @@ def _train(args, data) -> int:
                 for k in rep.get("at_bound", []):
                     print(f"        WARNING: {k} ended at its bound: the data want a value "
                           "outside its physical range")
-    print_choice(table)
+    print_choice(pd.DataFrame(trained["champion"].model.scores_))
     if not_logged is not None:
-        print(f"hst: error: the models are saved in {args.out}, but {', '.join(not_logged.names)} "
-              f"{'was' if len(not_logged.names) == 1 else 'were'} not logged to MLflow: "
+        names = not_logged.names
+        print(f"hst: error: the models are saved in {cfg.models_dir}, but {', '.join(names)} "
+              f"{'was' if len(names) == 1 else 'were'} not logged to MLflow: "
               f"{not_logged.why}. Once the store answers, `hst evaluate --dataset "
-              f"{args.dataset} --models {args.out}` logs and registers them.", file=sys.stderr)
+              f"{cfg.dataset_dir} --models {cfg.models_dir}` logs and registers them.",
+              file=sys.stderr)
         return 1
     return 0
 

@@ -1,6 +1,8 @@
-"""A job's configuration: ``JobConfig`` (what the stages do and where they write), the
-hyper-parameters of the main job, the tables of a pipeline file that make one
-(``parse_stage_tables``), and the state file of the last completed job."""
+"""The jobs' configuration, typed: the held-out split (``SplitConfig``), a training
+(``TrainConfig``), a report (``ReportConfig``), and ``JobConfig``, what the whole job
+does and where it writes (it gives the other three); the hyper-parameters of the main
+job, the tables of a pipeline file that make one (``parse_stage_tables``), and the state
+file of the last completed job. The command line builds these; no job reads arguments."""
 from __future__ import annotations
 
 import hashlib
@@ -22,6 +24,51 @@ FAST_HYPER: dict[str, dict] = {
     "hybrid": {"gp_params": {"n_restarts": 2}},
 }
 """Hyper-parameters of the main job (``hst run``): sized for a small data set on two cores."""
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """The shared held-out split (``surrogate.data.split_mask``) and which rows count."""
+
+    test_fraction: float = 0.2
+    split_seed: int = 0
+    require_settled: bool = False
+
+    @classmethod
+    def from_split_file(cls, split: dict) -> "SplitConfig":
+        """The settings a ``MODELDIR/split.json`` was written with."""
+        return cls(split["test_fraction"], split["split_seed"],
+                   split.get("require_settled", False))
+
+
+@dataclass
+class TrainConfig:
+    """A training: which models, with which hyper-parameters, from which data set into
+    which model directory (``pipelines.jobs.training.train``)."""
+
+    dataset_dir: Path
+    models_dir: Path
+    models: tuple[str, ...] = MODEL_NAMES
+    hyper: dict = field(default_factory=dict)
+    """Per model over its defaults (``{}``: the model's own defaults)."""
+    model_seed: int = 0
+    """``random_state`` of every model that has one."""
+    split: SplitConfig = SplitConfig()
+
+
+@dataclass
+class ReportConfig:
+    """A report of a model directory's models (``pipelines.jobs.stages.report``)."""
+
+    dataset_dir: Path
+    models_dir: Path
+    report_dir: Path
+    spot_check: int = 4
+    spot_seed: int | None = None
+    workers: int | None = 2
+    scheduler: str | None = None
+    repeat: str | None = None
+    """Pairs CSV of ``hst dataset repeat --out``: the R^2 ceilings of the label noise."""
 
 
 @dataclass
@@ -53,6 +100,17 @@ class JobConfig:
     spot_seed: int | None = None
     tracking_uri: str | None = None
     progress: bool | None = None
+
+    def split_config(self) -> SplitConfig:
+        return SplitConfig(self.test_fraction, self.split_seed, self.require_settled)
+
+    def train_config(self) -> TrainConfig:
+        return TrainConfig(self.dataset_dir, self.models_dir, tuple(self.models), self.hyper,
+                           self.model_seed, self.split_config())
+
+    def report_config(self) -> ReportConfig:
+        return ReportConfig(self.dataset_dir, self.models_dir, self.report_dir,
+                            self.spot_check, self.spot_seed, self.workers, self.scheduler)
 
     def key(self) -> str:
         """Hash of what decides the models and the report (not where they go)."""

@@ -1,11 +1,13 @@
-"""The numbers of an evaluation, computed once: the loaded data set and its split
-(``Data``, ``load_data``), the trained models (``Trained``), and per model the held-out
+"""The numbers of an evaluation: the loaded data set and its split (``Data``,
+``load_data``; a model directory's own split, ``load_split_data``), the trained models
+(``Trained``, ``load_trained``), and per model the held-out
 metrics (``surrogate.metrics.score_frame``), the errors against the paper's test data
 (table 4), prediction times and learning curves (``evaluate_models`` -> ``Evaluation``,
 what the report shows)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -185,7 +187,10 @@ def rom_fit_report(model) -> dict | None:
 # --- evaluate ------------------------------------------------------------------------------
 @dataclass
 class Evaluation:
-    """Everything the report shows, computed once."""
+    """Everything the report shows. ``evaluate_models`` fills in the scores; the
+    registry's decisions (``models``: version, champion; ``pipelines.tracking.log``), the
+    spot check, the full model on table 4, the batches and the history are added by the
+    stages that produce them (``pipelines.jobs.stages.report_stage``)."""
 
     dataset: dict
     heldout: pd.DataFrame                      # sample_id, X, Y of the held-out designs
@@ -331,10 +336,12 @@ def worst_designs(name: str, edge, P: pd.DataFrame, k: int = WORST_PER_CTQ) -> l
     return rows
 
 
-def evaluate_models(trained: dict[str, Trained], data: Data,
-                    fractions=()) -> Evaluation:
+def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
+                    repeat: str | None = None) -> Evaluation:
     """Held-out metrics (interior test designs and the boundary test set), table-4
-    errors, timings and learning curves of every model."""
+    errors, timings and learning curves of every model: the one scoring of ``hst
+    evaluate``, ``hst report``, ``hst run`` and the scheduled pipeline. ``repeat``: pairs
+    CSV of ``hst dataset repeat``, the interior metrics get each CTQ's R^2 ceiling."""
     test = data.test
     edge = data.boundary_test
     heldout = pd.concat([test.sample_id.rename("sample_id"), test.X, test.Y], axis=1)
@@ -360,7 +367,7 @@ def evaluate_models(trained: dict[str, Trained], data: Data,
     timing_df = pd.DataFrame(timing)[["model", "fit_s", "predict_us_per_design",
                                       "predict_ms_one_design", "full_model_s_per_design",
                                       "speedup"]]
-    return Evaluation(
+    ev = Evaluation(
         dataset=data.describe(), heldout=heldout, predictions=preds,
         metrics=pd.concat(metrics, ignore_index=True), table4=pd.DataFrame(t4),
         timing=timing_df,
@@ -376,28 +383,59 @@ def evaluate_models(trained: dict[str, Trained], data: Data,
         worst=pd.DataFrame(worst) if worst else None,
         choice=(pd.DataFrame(trained["champion"].model.scores_)
                 if "champion" in trained else None))
+    if repeat:
+        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(r2_ceilings(repeat, test.Y))
+    return ev
 
 
 
-# --- the held-out designs of a model directory ---------------------------------------------
-def held_out(dataset_dir: str, model_dir: str):
-    """(X, Y) of the held-out designs recorded in MODELDIR/split.json."""
-    path = os.path.join(model_dir, SPLIT_FILE)
+# --- the split and the models of a model directory ----------------------------------------
+def read_split(models_dir) -> dict:
+    """``MODELDIR/split.json`` (ValueError when the directory has none)."""
+    path = os.path.join(models_dir, SPLIT_FILE)
     if not os.path.isfile(path):
-        raise ValueError(f"{model_dir!r} has no {SPLIT_FILE}: run `hst train --out "
-                         f"{model_dir}` first")
+        raise ValueError(f"{models_dir!r} has no {SPLIT_FILE}: run `hst train --out "
+                         f"{models_dir}` first")
     with open(path) as fh:
-        split = json.load(fh)
-    ds = read_dataset(dataset_dir, require_settled=split.get("require_settled", False))
-    ids = set(split["test_ids"])
-    mask = ds.sample_id.isin(ids).to_numpy()
-    if mask.sum() != len(ids):
-        raise ValueError(f"data set {dataset_dir!r} holds {int(mask.sum())} of the "
-                         f"{len(ids)} held-out designs of {path} (trained on "
+        return json.load(fh)
+
+
+def load_split_data(dataset_dir, models_dir) -> Data:
+    """The data set of a model directory with the split its models were trained on: the
+    held-out and calibration designs are the ones ``MODELDIR/split.json`` lists (a data set
+    grown since keeps them; its new designs are neither), read once."""
+    split = read_split(models_dir)
+    data = load_data(dataset_dir, split["test_fraction"], split["split_seed"],
+                     split.get("require_settled", False))
+    ids = data.ds.sample_id
+    test = ids.isin(set(split["test_ids"])).to_numpy()
+    if test.sum() != len(split["test_ids"]):
+        raise ValueError(f"data set {dataset_dir!r} holds {int(test.sum())} of the "
+                         f"{len(split['test_ids'])} held-out designs of "
+                         f"{os.path.join(models_dir, SPLIT_FILE)} (trained on "
                          f"{split['dataset']}); evaluate on the data set the models were "
                          "trained on")
-    test = ds.subset(mask)
-    return test.X, test.Y
+    data.test_mask = test
+    if "calibration_ids" in split:
+        calib = ids.isin(set(split["calibration_ids"])).to_numpy()
+        data.calib_mask = calib if calib.any() else None
+    return data
+
+
+def load_trained(models_dir, names=None) -> dict[str, Trained]:
+    """The saved models of ``models_dir`` (``names``, default every saved one), in the
+    registry's order; their runs are attached by ``pipelines.tracking.log.attach_runs``."""
+    from surrogate.registry import SAVED_NAMES, load_model
+    names = list(SAVED_NAMES) if names is None else list(names)
+    out = {}
+    for name in names:
+        d = os.path.join(models_dir, name)
+        if os.path.isfile(os.path.join(d, "model.json")):
+            out[name] = Trained(name, load_model(d), math.nan, d)
+    if not out:
+        raise ValueError(f"no trained model {'/'.join(names)} in {str(models_dir)!r}: run "
+                         "`hst train` first")
+    return out
 
 
 def r2_ceilings(pairs_csv: str, Y) -> dict:

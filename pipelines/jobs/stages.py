@@ -1,23 +1,24 @@
 """The pipeline's stages: generate -> train -> evaluate -> report, each logged to MLflow.
 
 * ``generate_stage``: ``dataset.generate.generate`` brings the data set to its size.
-* ``train_stage``: the shared held-out split (``surrogate.data.split_mask``, written to
-  ``MODELDIR/split.json`` as ``hst train`` does), then one MLflow run per model: its
-  hyper-parameters, the data set (``mlflow.data``, digest, manifest), the fit and the
-  pyfunc model (``tracking.log_pyfunc``).
-* ``evaluate_stage``: per model, on the held-out high-fidelity designs, R^2, RMSE, MAE,
-  max |error| and RMSE over the CTQ's spread for every CTQ; the error against the
-  paper's test data (table 4, both speeds: the data set's base design at that pump
-  speed and load pressure); prediction time and speed-up over the full model; parity
-  plot, residual histogram and learning curve (``pipelines.jobs.evaluation``); then the model
-  is registered and the alias rule applied (``pipelines.tracking.registry.register``).
+* train: ``pipelines.jobs.training.train``, as ``hst train`` runs it: the shared held-out
+  split (``surrogate.data.split_mask``, written to ``MODELDIR/split.json``), then one
+  MLflow run per model: its hyper-parameters, the data set (``mlflow.data``, digest,
+  manifest), the fit and the pyfunc model (``tracking.log_pyfunc``).
+* evaluate: ``pipelines.jobs.evaluation.evaluate_models``, as ``hst evaluate`` runs it:
+  per model, on the held-out high-fidelity designs, R^2, RMSE, MAE, max |error| and RMSE
+  over the CTQ's spread for every CTQ; the error against the paper's test data (table 4,
+  both speeds: the data set's base design at that pump speed and load pressure);
+  prediction time and speed-up over the full model; learning curve; then
+  ``pipelines.tracking.log.log_evaluation``: parity plot and residual histogram, the
+  model registered and the alias rule applied (``pipelines.tracking.registry.register``).
 * ``report_stage``: a fresh spot check (the full model at K new designs inside the space
   and absent from the data set, ``pipelines.jobs.spot``), the full model on table 4, and the
   report (``pipelines.reports.accuracy``), attached to every model's run.
 
 ``run_job`` chains them (``hst run``); ``run_planned`` runs the stages a pipeline file
-asks for after its generation (``hst pipeline run``). Both skip the work when the data
-set has not changed since the last completed run (``job.STATE_FILE``). The job's
+asks for after its generation (``hst pipeline run``); ``report_models`` is ``hst report``. Both skip the work when the data
+set has not changed since the last completed run (``config.STATE_FILE``). The job's
 configuration is ``pipelines.jobs.config``; the MLflow side ``pipelines.tracking.log``.
 
 mlflow is imported inside ``run_job``: importing it takes seconds, and ``hst`` loads
@@ -25,33 +26,27 @@ this module's callers at start-up.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
-import math
 import os
 import time
 import warnings
 from pathlib import Path
 
+from dataset import store
 from dataset.generate import generate as _generate, project_boundary
 from dataset.space import DesignSpace
-from dataset import store
-from surrogate.data import CTQS
-from surrogate.registry import SAVED_NAMES, load_model
 
-from pipelines.reports import history
-from pipelines.tracking import registry as model_registry
 from pipelines.reports import accuracy as report
+from pipelines.reports import history
 from pipelines.tracking import store as tracking
-from pipelines.jobs.evaluation import (Data, Evaluation, Trained, evaluate_models, held_out, load_data,
-                         r2_ceilings)
-from pipelines.jobs.config import STATE_FILE, JobConfig, read_state
-from pipelines.tracking.log import _log_training_inputs, _model_tags, log_evaluation, log_generation, \
-    log_report, log_trained, model_run_name
-from pipelines.jobs.model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
+from pipelines.jobs.config import STATE_FILE, JobConfig, ReportConfig, read_state
+from pipelines.jobs.evaluation import (Data, Evaluation, Trained, evaluate_models, load_data,
+                                       load_split_data, load_trained)
 from pipelines.jobs.spot import spot_check
-from pipelines.jobs.training import finish_training, fit_model, write_split
+from pipelines.jobs.training import train
+from pipelines.tracking.log import (attach_runs, log_evaluation, log_generation, log_report,
+                                    registry_status)
 
 log = logging.getLogger("pipelines.jobs.stages")
 
@@ -77,60 +72,16 @@ def generate_stage(cfg: JobConfig, tracker=None, parent_run_id: str | None = Non
     return did
 
 
-# --- train ---------------------------------------------------------------------------------
-
-def train_stage(cfg: JobConfig, data: Data, tracker=None,
-                parent_run_id: str | None = None) -> dict[str, Trained]:
-    """Fit every model of ``cfg.models`` on the training designs, calibrate their
-    intervals and compose the per-CTQ champion (``training.finish_training``); one run
-    per model and one for the champion."""
-    write_split(data.ds.path, data.ds, data.test_mask, cfg.models_dir, cfg.test_fraction,
-                cfg.split_seed, cfg.require_settled, data)
-    out: dict[str, Trained] = {}
-    train = data.train
-    for name in cfg.models:
-        log.info("train: %s on %d designs", name, len(train.X))
-        model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
-                                 train.X, train.Y, data.ds.space)
-        mdir = str(cfg.models_dir / name)
-        model.save(mdir)
-        out[name] = Trained(name, model, fit_s, mdir)
-        log.info("train: %s fitted in %.1f s", name, fit_s)
-    champ, table = finish_training({n: t.model for n, t in out.items()}, data,
-                                   cfg.models_dir)
-    log.info("train: champion per CTQ: %s", ", ".join(
-        f"{c} {m}" for c, m in champ.choice.items()))
-    out["champion"] = Trained("champion", champ, sum(t.fit_s for t in out.values()),
-                              str(cfg.models_dir / "champion"))
-    if tracker is not None:
-        for name, t in out.items():
-            with tracker.run(model_run_name(name, data), "model", parent_run_id,
-                             tags=_model_tags(name)):
-                _log_training_inputs(name, cfg, data)
-                log_trained(t, data)
-        write_tracking_file(cfg.models_dir, {n: {"run_id": t.run_id, "model_uri": t.model_uri,
-                                                 "tracking_uri": tracker.uri}
-                                             for n, t in out.items()})
-    return out
-
-
-# --- evaluate and report -------------------------------------------------------------------
-def evaluate_stage(cfg: JobConfig, trained: dict[str, Trained], data: Data,
-                   tracker=None) -> Evaluation:
-    ev = evaluate_models(trained, data, cfg.learning_curve)
-    if tracker is not None:
-        log_evaluation(tracker, ev, data, register=True, plots_dir=cfg.report_dir / "plots")
-    return ev
-
-
-def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tracker=None,
+# --- report ------------------------------------------------------------------------------
+def report_stage(cfg: ReportConfig, ev: Evaluation, trained: dict[str, Trained], tracker=None,
                  parent_run_id: str | None = None, data: Data | None = None) -> dict:
     """Spot check, full model on table 4, the report; attached to the model runs (and
     to a report run with ``data`` as its input)."""
-    ev.spot, ev.full_table4 = spot_check(cfg.dataset_dir, ev_manifest(cfg), {
+    manifest = store.read_manifest(cfg.dataset_dir)
+    ev.spot, ev.full_table4 = spot_check(cfg.dataset_dir, manifest, {
         n: t.model for n, t in trained.items()}, cfg.spot_check, cfg.spot_seed,
         cfg.workers, cfg.scheduler)
-    ev.batches = ev_manifest(cfg).get("batches", [])
+    ev.batches = manifest.get("batches", [])
     ev.history = ev.history or history.read(cfg.models_dir)
     paths = report.write_report(ev, cfg.report_dir)
     if tracker is not None:
@@ -138,57 +89,20 @@ def report_stage(cfg: JobConfig, ev: Evaluation, trained: dict[str, Trained], tr
     return paths
 
 
-def report_models(dataset_dir, models_dir, out_dir, spot_check: int = 4,
-                  spot_seed: int | None = None, workers: int | None = 2,
-                  scheduler: str | None = None, tracker=None, repeat: str | None = None) -> dict:
-    """``hst report``: score every model of ``models_dir`` on the held-out designs of its
-    split, with ``repeat`` (pairs CSV of ``hst dataset repeat``) their R^2 ceilings, then
-    the spot check and the report (``report_stage``) into ``out_dir``. With a
+def report_models(cfg: ReportConfig, tracker=None) -> dict:
+    """``hst report``: score every model of ``cfg.models_dir`` on the held-out designs of
+    its split (``evaluation.load_split_data``; with ``cfg.repeat`` their R^2 ceilings),
+    then the spot check and the report (``report_stage``) into ``cfg.report_dir``. With a
     ``tracker``, each model's run (``tracking.json``) gives its fit time, registry version
     and champion flag, and gets the report."""
-    held_out(dataset_dir, models_dir)   # checks the split belongs to this data set
-    split = json.loads(Path(models_dir, SPLIT_FILE).read_text())
-    data = load_data(dataset_dir, split["test_fraction"], split["split_seed"],
-                     split.get("require_settled", False))
-    runs = read_tracking_file(models_dir)
-    trained = {}
-    for name in SAVED_NAMES:
-        d = os.path.join(models_dir, name)
-        if not os.path.isfile(os.path.join(d, "model.json")):
-            continue
-        r = runs.get(name, {})
-        fit_s = math.nan
-        if tracker is not None and r.get("run_id"):
-            try:
-                fit_s = tracker.client.get_run(r["run_id"]).data.metrics.get("fit_s", math.nan)
-            except Exception:  # noqa: BLE001 - a run of another store
-                r = {}
-        trained[name] = Trained(name, load_model(d), fit_s, d,
-                                r.get("run_id") if tracker else None, r.get("model_uri"))
-    if not trained:
-        raise ValueError(f"no trained model in {models_dir!r}: run `hst train` first")
-    ev = evaluate_models(trained, data)
-    if repeat:
-        ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(
-            r2_ceilings(repeat, ev.heldout[list(CTQS)]))
+    data = load_split_data(cfg.dataset_dir, cfg.models_dir)
+    trained = load_trained(cfg.models_dir)
     if tracker is not None:
-        for name, t in trained.items():
-            if t.run_id:
-                try:
-                    mv = tracker.client.get_run(t.run_id).data.tags.get("hst.registered_version")
-                except Exception:  # noqa: BLE001
-                    mv = None
-                champ = model_registry.champion_version(tracker)
-                ev.models[name].update(version=mv, champion=bool(
-                    mv and champ is not None and str(champ.version) == mv))
-    cfg = JobConfig(dataset_dir=Path(dataset_dir), models_dir=Path(models_dir),
-                    report_dir=Path(out_dir), spot_check=spot_check, spot_seed=spot_seed,
-                    workers=workers, scheduler=scheduler)
+        attach_runs(tracker, trained, cfg.models_dir)
+    ev = evaluate_models(trained, data, repeat=cfg.repeat)
+    if tracker is not None:
+        registry_status(tracker, ev)
     return report_stage(cfg, ev, trained, tracker, data=data)
-
-
-def ev_manifest(cfg: JobConfig) -> dict:
-    return store.read_manifest(cfg.dataset_dir)
 
 
 # --- the whole job ---------------------------------------------------------------------------
@@ -237,12 +151,14 @@ def run_job(cfg: JobConfig, state_path: Path, force: bool = False,
         if gen is not None:
             log_generation(tracker, gen, store.read_manifest(cfg.dataset_dir), pid, data)
         t1 = time.perf_counter()
-        trained = train_stage(cfg, data, tracker, pid)
+        trained = train(cfg.train_config(), data, tracker, pid)
         t2 = time.perf_counter()
-        ev = evaluate_stage(cfg, trained, data, tracker)
-        history.append(cfg.models_dir, history.record(ev, ev_manifest(cfg)))
+        ev = evaluate_models(trained, data, cfg.learning_curve)
+        log_evaluation(tracker, ev, data, register=True, plots_dir=cfg.report_dir / "plots")
+        history.append(cfg.models_dir, history.record(ev, store.read_manifest(cfg.dataset_dir)))
         t3 = time.perf_counter()
-        paths = report_stage(cfg, ev, trained, tracker, pid, data) if with_report else {}
+        paths = report_stage(cfg.report_config(), ev, trained, tracker, pid, data) \
+            if with_report else {}
         t4 = time.perf_counter()
         mlflow.log_metrics({"train_s": t2 - t1, "evaluate_s": t3 - t2, "report_s": t4 - t3,
                             "generate_s": gen["wall_s"] if gen else 0.0})

@@ -1,10 +1,12 @@
-"""Fitting models on a data set's training designs, the one way ``hst train`` and the
-train stage do it: the shared held-out split written to ``MODELDIR/split.json``
-(``write_split``, read back by ``hst evaluate``) and one model fitted and timed
-(``fit_model``)."""
+"""Fitting models on a data set's training designs, the one way ``hst train``, ``hst run``
+and the scheduled pipeline do it (``train``): the shared held-out split written to
+``MODELDIR/split.json`` (``write_split``, read back by ``hst evaluate`` and ``hst
+report``), each model fitted and timed (``fit_model``), the intervals calibrated and the
+per-CTQ champion composed (``finish_training``), each model's MLflow run."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 from pathlib import Path
@@ -15,7 +17,45 @@ import pandas as pd
 from surrogate.data import CTQS
 from surrogate.registry import make_model
 
+from pipelines.jobs.config import TrainConfig
+from pipelines.jobs.evaluation import Data, Trained
 from pipelines.jobs.model_dir import SPLIT_FILE
+
+log = logging.getLogger("pipelines.jobs.training")
+
+
+def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None = None,
+          progress: bool = False) -> dict[str, Trained]:
+    """Fit every model of ``cfg.models`` on ``data``'s training designs and save it into
+    ``cfg.models_dir``, calibrate the intervals and compose the champion
+    (``finish_training``); with a ``tracker``, one MLflow run per model and one for the
+    champion (``pipelines.tracking.log.log_training``: ``NotLogged`` when the store
+    fails, the models saved all the same). Returns name -> Trained, the champion last."""
+    from tqdm import tqdm
+    split = cfg.split
+    write_split(cfg.dataset_dir, data.ds, data.test_mask, cfg.models_dir, split.test_fraction,
+                split.split_seed, split.require_settled, data)
+    out: dict[str, Trained] = {}
+    bar = tqdm(cfg.models, desc="train", unit="model", disable=not progress)
+    for name in bar:
+        bar.set_postfix_str(name)
+        log.info("train: %s on %d designs", name, len(data.train.X))
+        model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
+                                 data.train.X, data.train.Y, data.ds.space)
+        mdir = os.path.join(cfg.models_dir, name)
+        model.save(mdir)
+        out[name] = Trained(name, model, fit_s, mdir)
+        log.info("train: %s fitted in %.1f s", name, fit_s)
+    bar.close()
+    champ, _ = finish_training({n: t.model for n, t in out.items()}, data, cfg.models_dir)
+    log.info("train: champion per CTQ: %s", ", ".join(
+        f"{c} {m}" for c, m in champ.choice.items()))
+    out["champion"] = Trained("champion", champ, sum(t.fit_s for t in out.values()),
+                              os.path.join(cfg.models_dir, "champion"))
+    if tracker is not None:
+        from pipelines.tracking.log import log_training
+        log_training(tracker, out, split, data, cfg.models_dir, parent_run_id)
+    return out
 
 
 def write_split(dataset_dir, ds, test_mask, models_dir, test_fraction: float,

@@ -1,32 +1,30 @@
 """MLflow logging of the stages: the generation, each model's run (its parameters, data
 sets, fit and pyfunc model), the evaluation (metrics, plots, learning curve, then the
 registry and the champion rule), the report; and the hooks of ``hst train`` and ``hst
-evaluate`` (``track_training``, ``track_evaluation``).
+evaluate`` (``log_training``, ``attach_runs``). Each takes the job's typed objects
+(``pipelines.jobs.config``), never the command line's arguments.
 
 mlflow is imported inside the functions: importing it takes seconds, and the commands
 load this module before they know whether tracking is on."""
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
 from surrogate.metrics import score_frame
-from surrogate.registry import load_model
 
-from pipelines.tracking import registry as model_registry
+from pipelines.jobs.config import SplitConfig
+from pipelines.jobs.evaluation import (Data, Evaluation, Trained, champion_score, mean_nrmse,
+                                       rom_fit_report)
+from pipelines.jobs.model_dir import read_tracking_file, write_tracking_file
 from pipelines.reports import accuracy as report
+from pipelines.tracking import registry as model_registry
 from pipelines.tracking import store as tracking
-from pipelines.jobs.evaluation import (Data, Evaluation, Trained, champion_score, evaluate_models, load_data,
-                         mean_nrmse,
-                         rom_fit_report)
-from pipelines.jobs.model_dir import SPLIT_FILE, read_tracking_file, write_tracking_file
 
 log = logging.getLogger("pipelines.tracking.log")
 
@@ -50,28 +48,27 @@ def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None
         mlflow.log_dict(manifest, tracking.MANIFEST_ARTIFACT)
 
 
-def _model_tags(name: str) -> dict:
-    return {tracking.TAG_MODEL: name}
-
-
 def model_run_name(name: str, data: Data) -> str:
     """A model run's name: the model and its data set (``rom on dataset``)."""
     return tracking.run_name(name, tracking.dataset_name(data.ds.path))
 
 
-def _log_training_inputs(name: str, cfg_or_split, data: Data) -> None:
-    """Parameters and data sets of the active model run."""
+def log_model_run(tracker, t: Trained, split: SplitConfig, data: Data,
+                  parent_run_id: str | None = None) -> None:
+    """One model's run: its parameters, the split, the data sets it learnt and is scored
+    on, the fit and the pyfunc model (``t.run_id`` and ``t.model_uri`` are set)."""
     import mlflow
     d = data.describe()
-    test_fraction = getattr(cfg_or_split, "test_fraction", None)
-    split_seed = getattr(cfg_or_split, "split_seed", None)
-    mlflow.log_params({"model": name, "split.test_fraction": test_fraction,
-                       "split.seed": split_seed, "n_train": d["n_train"],
-                       "n_heldout": d["n_heldout"], "dataset.path": d["path"],
-                       "dataset.digest": d["digest"], "dataset.space_hash": d["space_hash"],
-                       "dataset.seed": d["seed"], "dataset.git_commit": d["git_commit"],
-                       "dataset.n_rows": d["n_rows"], "dataset.n_usable": d["n_usable"]})
-    log_dataset_inputs(data)
+    with tracker.run(model_run_name(t.name, data), "model", parent_run_id,
+                     tags={tracking.TAG_MODEL: t.name}):
+        mlflow.log_params({"model": t.name, "split.test_fraction": split.test_fraction,
+                           "split.seed": split.split_seed, "n_train": d["n_train"],
+                           "n_heldout": d["n_heldout"], "dataset.path": d["path"],
+                           "dataset.digest": d["digest"], "dataset.space_hash": d["space_hash"],
+                           "dataset.seed": d["seed"], "dataset.git_commit": d["git_commit"],
+                           "dataset.n_rows": d["n_rows"], "dataset.n_usable": d["n_usable"]})
+        log_dataset_inputs(data)
+        log_trained(t, data)
 
 
 def log_dataset_inputs(data: Data) -> None:
@@ -276,86 +273,73 @@ def log_report(tracker, ev: Evaluation, paths: dict, parent_run_id: str | None,
         mlflow.log_artifacts(rdir, "report")
 
 
-# --- hooks of `hst train` and `hst evaluate` ----------------------------------------------------
+# --- the runs of a model directory ------------------------------------------------------
 class NotLogged(RuntimeError):
-    """Models were saved but (some) not logged to MLflow: ``names`` and why."""
+    """Models were saved but (some) not logged to MLflow: ``names`` and why; ``trained``,
+    every model of the training (name -> Trained)."""
 
-    def __init__(self, names: list[str], why: str):
+    def __init__(self, names: list[str], why: str, trained: dict | None = None):
         super().__init__(why)
         self.names = list(names)
         self.why = why
+        self.trained = trained or {}
 
 
-def track_training(args, data: Data, fitted: dict) -> dict:
-    """Log what ``hst train`` fitted: one MLflow run per model (``fitted``: name ->
-    (fit seconds, model)), its parameters, the data set and the pyfunc model; the runs
-    go to ``MODELDIR/tracking.json`` for ``hst evaluate``, after each model (so a store
-    that goes away mid-way keeps what was logged). Raises ``NotLogged`` with the models
-    not logged when the store cannot be reached at the start or fails on the way; a
-    later ``hst evaluate`` logs them (it makes the runs ``tracking.json`` lacks)."""
-    from pipelines.tracking import store as tracking
-    try:
-        tracker = tracking.setup(getattr(args, "tracking_uri", None))
-    except ValueError as exc:
-        raise NotLogged(list(fitted), str(exc)) from None
-    runs = read_tracking_file(args.out)
-    names = list(fitted)
-    for i, (name, (fit_s, model)) in enumerate(fitted.items()):
-        t = Trained(name, model, fit_s, os.path.join(args.out, name))
+def log_training(tracker, trained: dict[str, Trained], split: SplitConfig, data: Data,
+                 models_dir, parent_run_id: str | None = None) -> dict:
+    """One MLflow run per trained model (``log_model_run``); the runs go to
+    ``MODELDIR/tracking.json`` after each model, so a store that goes away mid-way keeps
+    what was logged. Raises ``NotLogged`` with the models not logged when the store fails
+    on the way; a later ``hst evaluate`` logs them (``attach_runs``)."""
+    runs = read_tracking_file(models_dir)
+    names = list(trained)
+    for i, (name, t) in enumerate(trained.items()):
         try:
-            with tracker.run(model_run_name(name, data), "model",
-                             tags=_model_tags(name)):
-                _log_training_inputs(name, args, data)
-                log_trained(t, data)
+            log_model_run(tracker, t, split, data, parent_run_id)
         except Exception as exc:  # noqa: BLE001 - the store failed: keep what was logged
             raise NotLogged(names[i:], f"the MLflow store {tracker.uri} failed while "
                             f"logging {name} ({type(exc).__name__}: "
-                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})") from None
+                            f"{str(exc).splitlines()[0][:160] if str(exc) else ''})",
+                            trained) from None
         runs[name] = {"run_id": t.run_id, "model_uri": t.model_uri, "tracking_uri": tracker.uri}
-        write_tracking_file(args.out, runs)
-    print(f"MLflow: {len(fitted)} run(s) in {tracker.uri} "
-          f"({tracking.ui_command(tracker.uri, tracker.experiment_id)})")
+        write_tracking_file(models_dir, runs)
     return runs
 
 
-def track_evaluation(args, names: list[str]) -> Evaluation:
-    """Log what ``hst evaluate`` scored into each model's run (the one ``hst train``
-    made in this store, else a new one), register the models and apply the champion
-    rule; prints the registry's decisions."""
-    from pipelines.tracking import store as tracking
-    tracker = tracking.setup(getattr(args, "tracking_uri", None))
-    split = json.loads(Path(args.models, SPLIT_FILE).read_text())
-    data = load_data(args.dataset, split["test_fraction"], split["split_seed"],
-                     split.get("require_settled", False))
-    runs = read_tracking_file(args.models)
-    trained = {}
-    for name in names:
-        mdir = os.path.join(args.models, name)
+def attach_runs(tracker, trained: dict[str, Trained], models_dir, split: SplitConfig | None = None,
+                data: Data | None = None) -> None:
+    """Give each of ``trained`` its run in this store: the one ``MODELDIR/tracking.json``
+    records (its fit time too), else, with ``split`` and ``data``, a new run
+    (``log_model_run``: a model ``hst train`` could not log); without them it stays
+    without a run."""
+    runs = read_tracking_file(models_dir)
+    for name, t in trained.items():
         r = runs.get(name, {})
-        fit_s = float("nan")
         run = None
-        if r.get("run_id") and r.get("tracking_uri") == tracker.uri:
-            with contextlib.suppress(Exception):
+        if r.get("run_id") and r.get("tracking_uri", tracker.uri) == tracker.uri:
+            with contextlib.suppress(Exception):    # a run deleted from the store
                 run = tracker.client.get_run(r["run_id"])
-        t = Trained(name, load_model(mdir), fit_s, mdir)
         if run is not None:
             t.run_id, t.model_uri = r["run_id"], r.get("model_uri")
-            t.fit_s = run.data.metrics.get("fit_s", fit_s)
-        else:
-            with tracker.run(model_run_name(name, data), "model", tags=_model_tags(name)):
-                _log_training_inputs(name, argparse_like(split), data)
-                log_trained(t, data)
+            t.fit_s = run.data.metrics.get("fit_s", t.fit_s)
+        elif data is not None and split is not None:
+            log_model_run(tracker, t, split, data)
             runs[name] = {"run_id": t.run_id, "model_uri": t.model_uri,
                           "tracking_uri": tracker.uri}
-        trained[name] = t
-    write_tracking_file(args.models, runs)
-    ev = evaluate_models(trained, data)
-    log_evaluation(tracker, ev, data, register=True, plots_dir=Path(args.models) / "plots")
-    for name, info in ev.models.items():
-        print(f"MLflow: {name}: run {info['run_id']}; {info.get('decision', '')}")
-    return ev
+    if data is not None and split is not None:
+        write_tracking_file(models_dir, runs)
 
 
-def argparse_like(split: dict):
-    """The split settings of ``split.json`` with the attribute names of ``hst train``."""
-    return SimpleNamespace(test_fraction=split["test_fraction"], split_seed=split["split_seed"])
+def registry_status(tracker, ev: Evaluation) -> None:
+    """Each model's registry version and champion flag, as the runs' tags say (a report
+    of models an earlier evaluation registered)."""
+    champ = model_registry.champion_version(tracker)
+    for info in ev.models.values():
+        if not info.get("run_id"):
+            continue
+        try:
+            mv = tracker.client.get_run(info["run_id"]).data.tags.get("hst.registered_version")
+        except Exception:  # noqa: BLE001 - a run deleted from the store
+            mv = None
+        info.update(version=mv, champion=bool(mv and champ is not None
+                                               and str(champ.version) == mv))
