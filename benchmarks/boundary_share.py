@@ -46,7 +46,7 @@ def main(argv=None):
         return 0
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
     from pipelines.jobs.evaluation import Data, calibration_mask
-    from pipelines.jobs.training import calibrate, compose_champion, fit_model
+    from pipelines.jobs.training import calibrate_interval, compose_champion, fit_model
     from surrogate.data import Dataset, hash_order, load_boundary_test, load_dataset
     from surrogate.metrics import score_frame
 
@@ -84,7 +84,7 @@ def main(argv=None):
             models = {}
             for name in names:
                 m, fit_s = fit_model(name, {}, 0, data.train.X, data.train.Y, ds.space)
-                calibrate(m, data)
+                calibrate_interval(m, data)
                 models[name] = m
                 print(f"N {n} share {share}: {name} fitted on {len(data.train.X)} "
                       f"({n_l} LHS + {n_b} boundary) in {fit_s:.0f} s", flush=True)

@@ -28,12 +28,12 @@ def main():
 
     from pipelines.design import tolerance as T
     from pipelines.design import tolerance_file
-    from pipelines.design.queries import check_value, load, nominal_design, parse_assignments
+    from pipelines.design.queries import check_design_value, load, nominal_design, parse_assignments
     lm = load(a.model)
     space = lm.model.space_
     center = nominal_design(space)
     for k, v in parse_assignments(a.set).items():
-        center[k] = check_value(space, k, v)
+        center[k] = check_design_value(space, k, v)
     tf = tolerance_file.read(a.tolerances)
     lm.model.predict(pd.DataFrame([center]))                       # warm
     T.full_model_units                                              # noqa: B018

@@ -8,6 +8,8 @@ from pathlib import Path
 
 
 def package_version() -> str:
+    """Version of the installed ``hst-surrogate`` package ('unknown' when not installed):
+    what a data set's labels and a saved model record."""
     try:
         return metadata.version("hst-surrogate")
     except metadata.PackageNotFoundError:

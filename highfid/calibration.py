@@ -249,7 +249,7 @@ def write(record: dict, path: Path | None = None) -> Path:
     return path
 
 
-def format_table(rows: list[dict]) -> str:
+def format_table4(rows: list[dict]) -> str:
     head = (f"{'case':>4} {'rpm':>6} {'test':>6} {'our F-N':>8} {'our R-N':>8} "
             f"{'paper F-N':>9} {'paper R-N':>9} {'err F-N':>8} {'err R-N':>8} {'err mean':>8}")
     lines = [head, "-" * len(head)]

@@ -20,7 +20,7 @@ def rows(params: Params | None = None) -> list[dict]:
              "description": s.doc, "equation": EQUATIONS[s.name]} for s in SPECS]
 
 
-def format_table(table: list[dict], changed: set[str] = frozenset()) -> str:
+def format_catalogue(table: list[dict], changed: set[str] = frozenset()) -> str:
     """The catalogue as text, one section per group; ``*`` marks the ``changed`` fields."""
     out, group = [], None
     for r in table:

@@ -13,8 +13,9 @@ Shape (scikit-learn's estimator contract, SMT's public/private predict):
   ``<ctq>_std`` when the model supports uncertainty and ``return_std=True``.
 * ``save(path)`` writes a directory: ``model.json`` (class, name, package version,
   design space, hyper-parameters, learned state) plus array files where needed; no
-  pickle. ``load(path)`` (here, or ``surrogate.load``) reads it back and warns when the
-  package version differs.
+  pickle. ``Surrogate.load(path)`` (or ``surrogate.registry.load_model``) reads it back,
+  the class the file names found in ``surrogate.registry``, and warns when the package
+  version differs.
 """
 from __future__ import annotations
 
@@ -22,22 +23,15 @@ import json
 import pickle
 import os
 import warnings
-from importlib import metadata
 
 import numpy as np
 import pandas as pd
 
+from dataset.provenance import package_version
+
 from .data import CTQS, InputSpace
 
 FORMAT_VERSION = 1
-
-
-def package_version() -> str:
-    """Version of the installed ``hst-surrogate`` package ('0+unknown' when not installed)."""
-    try:
-        return metadata.version("hst-surrogate")
-    except metadata.PackageNotFoundError:
-        return "0+unknown"
 
 
 class ExtrapolationError(ValueError):
@@ -53,12 +47,6 @@ def _frame_columns(X, what: str) -> pd.DataFrame:
         raise TypeError(f"{what} must be a pandas DataFrame with named columns, got "
                         f"{type(X).__name__}")
     return X
-
-
-_CLASSES: dict[str, type] = {}
-"""Model classes by ``name``, filled as their modules are imported (``__init_subclass__``):
-``Surrogate.load`` on the base class finds the class a file names without importing
-``registry`` (which imports every model module, and so this one)."""
 
 
 class Surrogate:
@@ -169,7 +157,7 @@ class Surrogate:
         (mean (n, 4), std (n, 4) or None) in CTQ units, each design predicted by a model
         that did not see it (the GP's closed-form leave-one-out, the MLP's cross-fitted
         groups, the reduced model's K-fold refits). They add the training designs to the
-        held-out ones an interval is calibrated on (``pipelines.jobs.training.calibrate``:
+        held-out ones an interval is calibrated on (``pipelines.jobs.training.calibrate_interval``:
         cross-conformal, Vovk 2015). None for a model that keeps none (a loaded one)."""
         return getattr(self, "oof_", None)
 
@@ -248,17 +236,14 @@ class Surrogate:
             raise ValueError(f"{path}: not a readable saved model ({type(exc).__name__}: "
                              f"{exc})") from None
 
-    def __init_subclass__(cls, **kwargs):
-        super().__init_subclass__(**kwargs)
-        _CLASSES[cls.name] = cls
-
     @classmethod
     def _load(cls, path: str) -> "Surrogate":
+        from .registry import model_class      # the one registry of model classes
         doc = read_model_json(path)
-        klass = _CLASSES.get(doc["name"])
-        if klass is None:
-            raise ValueError(f"{path}: a {doc['name']!r} model, whose module is not imported; "
-                             "load it with surrogate.registry.load_model")
+        try:
+            klass = model_class(doc["name"])
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         if cls is not Surrogate and not issubclass(klass, cls):
             raise ValueError(f"{path} holds a {doc['class']}, not a {cls.__name__}")
         model = klass(**doc.get("params", {}))

@@ -1,4 +1,5 @@
-"""Model names -> classes: the one place that lists every CTQ model of ``surrogate``."""
+"""Model names -> classes: the one registry of the CTQ models of ``surrogate`` (making one,
+``make_model``; loading a saved one, ``Surrogate.load`` and ``load_model``)."""
 from __future__ import annotations
 
 import importlib
@@ -31,10 +32,7 @@ def make_model(name: str, **params):
 
 
 def load_model(path: str):
-    """Load any saved model: its class's module imported, then ``Surrogate.load``."""
-    from .base import Surrogate, read_model_json
-    try:
-        model_class(read_model_json(path)["name"])
-    except ValueError:
-        pass                      # Surrogate.load names what is wrong with the file
+    """Load any saved model (``Surrogate.load``: the class its ``model.json`` names, from
+    this registry)."""
+    from .base import Surrogate
     return Surrogate.load(path)

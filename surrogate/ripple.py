@@ -16,7 +16,7 @@ high side:
    dips), which a closed-form lag misses.
 2. Motor torque: the sum over the z pistons of A (p_i - p_case) R tan(beta) cos(phi_i)
    (eq 22, 30-31); for an ideal fluid its peak-to-peak over mean is the kinematic ripple
-   (``kinematic_ripple``).
+   (``ideal_ripple_ratio``).
 3. Line pulsation: the high side's pressure follows the pump's delivered and the
    motor's drawn flow waveforms (sums over the pistons of the chamber's port flow) as
    dp_1 = (B / V_side) * integral of (Q - mean Q) dt. The pump turns faster than the motor
@@ -44,10 +44,10 @@ from highfid.valve_plate import kidney_area, wrap_pi
 Z = Z_PISTONS
 
 
-def kinematic_ripple(z: int = Z) -> float:
+def ideal_ripple_ratio(z: int = Z) -> float:
     """Peak-to-peak over mean of the ideal flow or torque of ``z`` pistons [-].
 
-    >>> round(kinematic_ripple(9) * 100, 3)
+    >>> round(ideal_ripple_ratio(9) * 100, 3)
     1.527
     """
     if z < 1:

@@ -61,7 +61,7 @@ from highfid.valve_plate import kidney_half_span
 from . import ripple as R
 from .base import Surrogate
 from .data import CTQS
-from .rom_design import Z, bulk_modulus, derived_quantities, design_params
+from .rom_design import Z, bulk_modulus_of_designs, derived_quantities, params_of_designs
 from .rom_neutral import neutral_balance
 from .rom_start import starting_torque
 
@@ -96,7 +96,7 @@ def ripple_inputs(p, q) -> np.ndarray:
     less the bore leakage gives it."""
     dp = p["load_pressure_psi"] * PSI
     p_low = q["p_charge"]
-    b_line = bulk_modulus(p_low + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
+    b_line = bulk_modulus_of_designs(p_low + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
     q_pump = q["D_p"] * q["omega_p"] / (2.0 * math.pi)
     leak = q["g_leak"] * (p_low + dp - p["case_pressure"])
     omega_m = np.maximum(q_pump - leak, 1e-3 * q_pump) / q["d_m"]
@@ -197,7 +197,7 @@ class MeanValueROM(Surrogate):
         coef = self._coef0()
         self.fit_report_ = {}
         if self.fit_coefficients:
-            p = design_params(self.space_.names, X, self.space_.derived, self.base_)
+            p = params_of_designs(self.space_.names, X, self.space_.derived, self.base_)
             q = derived_quantities(p)
             for group, (names, targets) in GROUPS.items():
                 cols = [CTQS.index(t) for t in targets]
@@ -271,7 +271,7 @@ class MeanValueROM(Surrogate):
         return torque_ripple(p, q, coef)[:, None]
 
     def _predict(self, X, return_std):
-        p = design_params(self.space_.names, X, self.space_.derived, self.base_)
+        p = params_of_designs(self.space_.names, X, self.space_.derived, self.base_)
         q = derived_quantities(p)
         out = np.column_stack([self._group(g, p, q, self.coef_) for g in GROUPS])
         order = [t for g in GROUPS.values() for t in g[1]]

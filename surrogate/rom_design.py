@@ -1,7 +1,7 @@
 """The reduced model's view of a batch of designs: every ``Params`` field as an array
-over the designs (``design_params``), the geometry, conductances and loss coefficients
+over the designs (``params_of_designs``), the geometry, conductances and loss coefficients
 its three scenario models share (``derived_quantities``), the fluid law over arrays
-(``bulk_modulus``), and the mean swivel moment of the pump's pressure transitions
+(``bulk_modulus_of_designs``), and the mean swivel moment of the pump's pressure transitions
 (``swivel_moment``, paper eq 14-15 averaged)."""
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from . import ripple as R
 Z = Z_PISTONS
 
 
-def design_params(names, X: np.ndarray, derived=(), base: dict | None = None) -> dict:
+def params_of_designs(names, X: np.ndarray, derived=(), base: dict | None = None) -> dict:
     """Every Params field as an array over the designs: ``base`` values (default
     ``Params.nominal()``), overridden by the design columns, then the derived rules."""
     n = X.shape[0]
@@ -44,7 +44,7 @@ def _bulk_array(p_abs, b_liquid, eps0, p_floor):
     return out
 
 
-def bulk_modulus(p_abs, b_liquid, eps0):
+def bulk_modulus_of_designs(p_abs, b_liquid, eps0):
     """Effective bulk modulus [Pa] of oil with free air: ``highfid.fluid.bulk_modulus``
     (the same law as the full model) over arrays of designs."""
     p_abs, b_liquid, eps0 = np.broadcast_arrays(*(np.asarray(v, float) for v in
@@ -83,7 +83,7 @@ def derived_quantities(p: dict) -> dict:
 
 def lag_k(p, q, volume, omega, p_mean):
     """k = B Cd sqrt(2/rho) / (V omega) of a port transition (``ripple``)."""
-    b = bulk_modulus(p_mean, p["bulk_modulus"], p["air_fraction"])
+    b = bulk_modulus_of_designs(p_mean, p["bulk_modulus"], p["air_fraction"])
     return b * q["cq"] / (volume * np.maximum(np.abs(omega), 1e-6))
 
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .rom_design import Z, bulk_modulus, design_rows, swivel_moment
+from .rom_design import Z, bulk_modulus_of_designs, design_rows, swivel_moment
 
 
 _NEUTRAL_FIELDS = ("arm", "k_net", "K", "x_null", "m_sw_per_dp", "m_e_per_p", "p_gauge_charge",
@@ -83,7 +83,7 @@ def carry_over_conductance(p, q, dp):
     revolution, whatever the stroke (MODEL.md 2, eq 8 over a revolution). At neutral the
     swash sits within 0.02 deg of zero, so V is the chamber's mid-stroke volume."""
     v = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
-    b = bulk_modulus(q["p_charge"] + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
+    b = bulk_modulus_of_designs(q["p_charge"] + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
     return Z * q["omega_p"] / (2.0 * math.pi) * v / b
 
 

@@ -169,7 +169,7 @@ def test_training_designs_calibrate_the_interval_out_of_fold():
     errors of new designs (binomial sd 0.4 % on 3000)."""
     from _surrogate_synth import SPACE, analytic, design
     from pipelines.jobs.evaluation import Data
-    from pipelines.jobs.training import calibrate
+    from pipelines.jobs.training import calibrate_interval
     from surrogate.data import Dataset
     from surrogate.registry import make_model
     rng = np.random.default_rng(5)
@@ -182,7 +182,7 @@ def test_training_designs_calibrate_the_interval_out_of_fold():
     ds = Dataset(X, noisy(X), pd.Series([f"d{i}" for i in range(240)]), SPACE, "", 240, 0)
     data = Data(ds, {}, np.zeros(240, bool), "")
     gp = make_model("gp", n_restarts=0).fit(data.train.X, data.train.Y, space=SPACE)
-    iv = calibrate(gp, data)
+    iv = calibrate_interval(gp, data)
     assert iv["n_out_of_fold"] == 240 and iv["n"]["interior"] == 240
     Xn = design(3000, seed=6)
     Yn = noisy(Xn)
@@ -237,7 +237,7 @@ def _result(full, sur, std, constraints=()):
 
 
 def test_an_optimum_is_confirmed_only_inside_the_interval_and_half_a_psi():
-    from pipelines.design.infill import verdict
+    from pipelines.design.infill import confirmation_verdict as verdict
     c = CTQS
     sur = {c[0]: 25.0, c[1]: 25.0, c[2]: 200.0, c[3]: 2.0}
     std = {c[0]: 0.2, c[1]: 0.2, c[2]: 2.0, c[3]: 0.05}

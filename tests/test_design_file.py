@@ -76,7 +76,7 @@ def test_design_file_and_set_flags_give_identical_ctqs(tmp_path):
 def test_set_applies_on_top_of_the_design_file(tmp_path):
     path = tmp_path / "d.toml"
     path.write_text("pump_speed_rpm = 1300.0\nload_pressure_psi = 800.0\n")
-    from pipelines.cli.design_args import design_params
+    from pipelines.cli.options import design_params
     from types import SimpleNamespace
     prm = design_params(SimpleNamespace(design=str(path), set=["pump_speed_rpm=1400"]))
     assert prm.pump_speed_rpm == 1400.0 and prm.load_pressure_psi == 800.0

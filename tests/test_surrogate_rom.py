@@ -30,17 +30,17 @@ def designs(n, seed=0):
 
 
 def test_kinematic_ripple_of_nine_pistons_is_1p527_percent():
-    assert R.kinematic_ripple(9) * 100 == pytest.approx(1.527, abs=5e-4)
+    assert R.ideal_ripple_ratio(9) * 100 == pytest.approx(1.527, abs=5e-4)
     # independent check: nine half-wave-rectified cosines, numerically
     phi = np.linspace(0, 2 * np.pi / 9, 20001)[:, None] + 2 * np.pi * np.arange(9) / 9
     t = np.maximum(np.cos(phi), 0).sum(axis=1)
-    assert np.ptp(t) / t.mean() == pytest.approx(R.kinematic_ripple(9), rel=1e-5)
+    assert np.ptp(t) / t.mean() == pytest.approx(R.ideal_ripple_ratio(9), rel=1e-5)
 
 
 def ripple_rows(**changes):
     """``rom.ripple_inputs`` of the nominal design with ``changes`` to the packed row."""
     X = designs(1, 0)
-    p = RD.design_params(SPACE.names, X.to_numpy())
+    p = RD.params_of_designs(SPACE.names, X.to_numpy())
     P = RM.ripple_inputs(p, RD.derived_quantities(p))
     for k, v in changes.items():
         P[:, R.RIPPLE_FIELDS.index(k)] = v
@@ -72,7 +72,7 @@ def test_stiff_fluid_torque_has_kinematic_ripple_and_mean_d_dp_over_2pi():
     t, f = motor_cycle(P)
     d_m = 9 * f["m_area"] * 2 * f["m_r"] * f["m_tan"]
     assert t.mean() == pytest.approx(d_m * f["dp"] / (2 * math.pi), rel=2e-3)
-    assert np.ptp(t) / t.mean() == pytest.approx(R.kinematic_ripple(9), rel=0.03)
+    assert np.ptp(t) / t.mean() == pytest.approx(R.ideal_ripple_ratio(9), rel=0.03)
 
 
 def test_softer_oil_lags_the_transitions_and_raises_the_motor_ripple():
@@ -118,7 +118,7 @@ def test_neutral_torque_balance_without_coulomb_friction_is_d_dp_over_2pi():
     """With only viscous shaft friction the creeping motor's torque D dp / 2 pi must
     equal b omega + slipper drag at the creep speed the residual flow sets."""
     X = designs(20, 1)
-    p = RD.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
+    p = RD.params_of_designs(SPACE.names, X.to_numpy(), SPACE.derived)
     p["motor_coulomb_torque"][:] = 0.0
     p["motor_breakaway_torque"][:] = 0.0
     p["motor_viscous_friction"][:] = 0.05
@@ -204,7 +204,7 @@ def test_swivel_moment_at_a_stalled_neutral_matches_the_full_model(speed_rpm, no
 
 def test_starting_torque_is_capped_by_the_ipor_relief():
     X = designs(10, 3)
-    p = RD.design_params(SPACE.names, X.to_numpy(), SPACE.derived)
+    p = RD.params_of_designs(SPACE.names, X.to_numpy(), SPACE.derived)
     p["motor_inertia"][:] = 5.0          # a heavy flywheel drives the high side to relief
     q = RD.derived_quantities(p)
     t = RS.starting_torque(p, q, RM.default_coefficients())

@@ -12,7 +12,7 @@ import pytest
 from scipy import stats
 
 from pipelines.design import tolerance as T
-from pipelines.design.tolerance_file import ToleranceFileError, parse
+from pipelines.design.tolerance_file import ToleranceFileError, parse_tolerances as parse
 from surrogate.base import Surrogate
 from surrogate.data import CTQS, Dim, InputSpace
 

@@ -5,10 +5,10 @@ import argparse
 import json
 import sys
 
-from pipelines.cli.design_args import add_design_arguments, design_params
+from pipelines.cli.options import add_design_arguments, design_params
 
 
-def register(sub) -> None:
+def add_ctq_commands(sub) -> None:
     p = sub.add_parser(
         "ctq", help="the four CTQs of one design (high-fidelity)",
         description="Run the CTQ scenarios of MODEL.md section 4 on the calibrated nominal "
@@ -68,7 +68,7 @@ def run_calibrate(args) -> int:
     tests = K.load_tests(args.tests) if args.tests else K.load_tests()
     base = design_params(args, calibrated=False) if args.design else None
     if args.check:
-        print(K.format_table(K.table(base or highfid.Params.nominal(), tests)))
+        print(K.format_table4(K.table(base or highfid.Params.nominal(), tests)))
         print()
         print(K.format_cross_validation(K.cross_validate(tests, base=base)))
         return 0
@@ -82,7 +82,7 @@ def run_calibrate(args) -> int:
     print()
     for n, v in rec["fitted"].items():
         print(f"{n:<24} {v['value']:.6g} {v['unit']}   (start {v['initial']:.6g})")
-    print(K.format_table(rec["table"]))
+    print(K.format_table4(rec["table"]))
     print()
     print(K.format_cross_validation(rec["cross_validation"]))
     print(f"written to {path}")

@@ -14,7 +14,7 @@ LOCKED_EXIT = 75
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s:/]+(:\d{1,5})?$")
 
 
-def register(sub) -> None:
+def add_dataset_commands(sub) -> None:
     p = sub.add_parser("dataset", help="Latin-hypercube data sets of high-fidelity CTQs",
                        description="Generate, inspect and summarise data sets of "
                        "high-fidelity CTQ runs (one Parquet file per batch + manifest).")

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 
-def register(subparsers) -> None:
+def add_evaluate_commands(subparsers) -> None:
     from surrogate.registry import SAVED_NAMES
     p = subparsers.add_parser("evaluate", help="score trained models on the held-out designs",
                               description=__doc__.split("\n\n")[0])
@@ -18,9 +18,9 @@ def register(subparsers) -> None:
     p.add_argument("--model", default="all", choices=[*SAVED_NAMES, "all"],
                    help="which model to score (default: every one in MODELDIR)")
     p.add_argument("--csv", metavar="FILE", help="also write the table as CSV")
-    from pipelines.tracking.store import add_cli_options
-    add_cli_options(p)            # --tracking-uri / --no-tracking
-    p.set_defaults(func=run)
+    from pipelines.cli.options import add_tracking_options
+    add_tracking_options(p)            # --tracking-uri / --no-tracking
+    p.set_defaults(func=run_evaluate)
 
 
 def add_scoring_options(p) -> None:
@@ -33,7 +33,7 @@ def add_scoring_options(p) -> None:
                    "ceiling from its label noise")
 
 
-def run(args) -> int:
+def run_evaluate(args) -> int:
     import pandas as pd
 
     from surrogate.metrics import format_table

@@ -1,7 +1,7 @@
 """The ``hst`` command line: one sub-command per stage, each in its own module.
 
-Every ``pipelines/cmd_*.py`` module exposes ``register(subparsers)``, which adds its
-sub-command(s) and sets ``func`` on the parsed arguments. Bad input is reported as
+Every module of ``COMMAND_MODULES`` exposes ``add_<module>_commands(subparsers)``, which
+adds its sub-command(s) and sets ``func`` on the parsed arguments. Bad input is reported as
 ``hst: error: ...`` with exit code 2 and no traceback.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for mod in COMMAND_MODULES:
-        importlib.import_module(f"pipelines.cli.{mod}").register(sub)
+        getattr(importlib.import_module(f"pipelines.cli.{mod}"), f"add_{mod}_commands")(sub)
     return parser
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 from pipelines.cli.main import UsageError
 
 
-def register(sub) -> None:
+def add_params_commands(sub) -> None:
     p = sub.add_parser("params", help="the parameter catalogue and design files",
                        description="Every Params field with its value, unit, allowed range, "
                        "description and paper equation; design files (TOML) to keep a "
@@ -36,7 +36,7 @@ def _design(args):
     """(the calibrated nominal, the design of ``--design``)."""
     import highfid
 
-    from pipelines.cli.design_args import design_params
+    from pipelines.cli.options import design_params
     return highfid.Params.nominal(), design_params(args)
 
 
@@ -50,7 +50,7 @@ def run_show(args) -> int:
                   sys.stdout, indent=1)
         print()
         return 0
-    print(catalogue.format_table(rows, changed))
+    print(catalogue.format_catalogue(rows, changed))
     what = f"{args.design}: {len(changed)} field(s) changed (*)" if args.design else \
         "the calibrated nominal design"
     print(f"\n{len(rows)} parameters; {what}. SI unless the name says; "

@@ -6,7 +6,7 @@ import sys
 from pipelines.cli.dataset import LOCKED_EXIT
 
 
-def register(sub) -> None:
+def add_pipeline_commands(sub) -> None:
     p = sub.add_parser("pipeline", help="scheduled jobs: grow a data set (then train, "
                        "evaluate, report)",
                        description="Scheduled jobs described by a pipeline TOML file "

@@ -21,12 +21,12 @@ def _common(p) -> None:
     p.add_argument("--model", default="champion", metavar="REF",
                    help="champion (default), @ALIAS, VERSION, models:/..., or a saved model "
                    "directory")
-    from pipelines.tracking.store import add_cli_options
-    add_cli_options(p, no_tracking=False)
+    from pipelines.cli.options import add_tracking_options
+    add_tracking_options(p, no_tracking=False)
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
-def register(sub) -> None:
+def add_query_commands(sub) -> None:
     q = sub.add_parser("query", help="CTQs of designs from a surrogate (point or grid)",
                        description="Predict the four CTQs of one design (--set, with "
                        "uncertainty where the model gives it) or of a grid of designs "
@@ -108,7 +108,7 @@ def run_query(args) -> int:
         raise ValueError("give either --design FILE or --grid FILE, not both")
     lm = _load(args)
     if args.design:
-        from pipelines.cli.design_args import design_params
+        from pipelines.cli.options import design_params
         from pipelines.design.queries import values_of_design
         values = values_of_design(lm, design_params(args))
     if args.grid:

@@ -10,7 +10,7 @@ and to a run of its own.
 from __future__ import annotations
 
 
-def register(sub) -> None:
+def add_report_commands(sub) -> None:
     p = sub.add_parser("report", help="HTML + Markdown accuracy report of trained models",
                        description=__doc__.split("\n\n")[1])
     from pipelines.cli.evaluate import add_scoring_options
@@ -22,12 +22,12 @@ def register(sub) -> None:
     p.add_argument("--spot-seed", type=int, default=None, help="seed of the spot-check designs")
     p.add_argument("--workers", type=int, default=2, help="local Dask workers (default 2)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
-    from pipelines.tracking.store import add_cli_options
-    add_cli_options(p)
-    p.set_defaults(func=run)
+    from pipelines.cli.options import add_tracking_options
+    add_tracking_options(p)
+    p.set_defaults(func=run_report)
 
 
-def run(args) -> int:
+def run_report(args) -> int:
     from pipelines.jobs import stages
     from pipelines.tracking import store as tracking
 

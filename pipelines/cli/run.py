@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 
-def register(sub) -> None:
+def add_run_commands(sub) -> None:
     p = sub.add_parser("run", help="the main job on embedded defaults (make run)",
                        description=__doc__.split("\n\n")[1])
     p.add_argument("--root", default="runs/default", metavar="DIR",
@@ -33,8 +33,8 @@ def register(sub) -> None:
     p.add_argument("--spot-check", type=int, default=4, metavar="K",
                    help="new designs of the report's spot check (default 4)")
     p.add_argument("--models", default="all", help="comma-separated models (default all)")
-    from pipelines.tracking.store import add_cli_options
-    add_cli_options(p, no_tracking=False)
+    from pipelines.cli.options import add_tracking_options
+    add_tracking_options(p, no_tracking=False)
     p.add_argument("--hyper", metavar="JSON", default=None,
                    help="hyper-parameters per model over the main job's, e.g. "
                    "'{\"mlp\": {\"n_members\": 2}}'")
@@ -42,7 +42,7 @@ def register(sub) -> None:
                    help="retrain and report even when nothing changed")
     p.add_argument("--validation-plot", action="store_true",
                    help="also run the paper's validation scenario into ROOT/validation.png")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_run)
 
 
 @contextlib.contextmanager
@@ -63,7 +63,7 @@ def _log_to_stderr():
             lg.setLevel(lv)
 
 
-def run(args) -> int:
+def run_run(args) -> int:
     from pipelines.jobs import stages
     from pipelines.tracking import store as tracking
     from pipelines.jobs.config import STATE_FILE, JobConfig, merged_hyper, model_list

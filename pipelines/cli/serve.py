@@ -7,9 +7,9 @@ import os
 from pipelines.cli.main import UsageError
 
 
-def register(sub) -> None:
+def add_serve_commands(sub) -> None:
     from pipelines.tracking.serve import DEFAULT_PORT
-    from pipelines.tracking.store import add_cli_options
+    from pipelines.cli.options import add_tracking_options
     p = sub.add_parser("serve", help="serve a registered surrogate over HTTP (MLflow)",
                        description="Run `mlflow models serve --env-manager local` on a "
                        "registered model with this project's interpreter and store. POST "
@@ -22,11 +22,11 @@ def register(sub) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default "
                    "127.0.0.1; 0.0.0.0 for every interface)")
     p.add_argument("--workers", type=int, default=1, help="server worker processes")
-    add_cli_options(p, no_tracking=False)
-    p.set_defaults(func=run)
+    add_tracking_options(p, no_tracking=False)
+    p.set_defaults(func=run_serve)
 
 
-def run(args) -> int:
+def run_serve(args) -> int:
     from pipelines.tracking import serve
     from pipelines.tracking import store as tracking
     if not 1 <= args.port <= 65535:

@@ -6,10 +6,10 @@ import json
 import sys
 
 from pipelines.cli.main import UsageError
-from pipelines.cli.design_args import add_design_arguments, design_params
+from pipelines.cli.options import add_design_arguments, design_params
 
 
-def register(sub) -> None:
+def add_sim_commands(sub) -> None:
     from highfid.scenarios import SCENARIOS
     p = sub.add_parser(
         "sim", help="run one scenario of the high-fidelity model",
@@ -29,10 +29,10 @@ def register(sub) -> None:
     p.add_argument("--dt", type=float, default=None,
                    help="largest integration step [s] (default: the solver's, 5e-5)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_sim)
 
 
-def run(args) -> int:
+def run_sim(args) -> int:
     prm = design_params(args)
     if args.dt is not None and not (1e-7 <= args.dt <= 2e-4):
         raise UsageError(f"--dt = {args.dt:g} s is out of range [1e-07, 0.0002] s")

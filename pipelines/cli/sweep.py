@@ -7,10 +7,10 @@ import math
 import sys
 
 from pipelines.cli.main import UsageError
-from pipelines.cli.design_args import add_design_arguments, design_params, parse_sets
+from pipelines.cli.options import add_design_arguments, design_params, parse_sets
 
 
-def register(sub) -> None:
+def add_sweep_commands(sub) -> None:
     p = sub.add_parser(
         "sweep", help="one-at-a-time curves of the four CTQs over a parameter's range",
         description="Run the CTQ scenarios of the full model at evenly spaced values of one "
@@ -35,10 +35,10 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE.csv", help="write the table here")
     p.add_argument("--json", action="store_true", help="print the sweep as JSON")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_sweep)
 
 
-def run(args) -> int:
+def run_sweep(args) -> int:
     import numpy as np
     from tqdm import tqdm
 

@@ -23,7 +23,7 @@ import sys
 DEFAULT_OUT = os.path.join("data_store", "tolerance")
 
 
-def register(sub) -> None:
+def add_tolerance_commands(sub) -> None:
     p = sub.add_parser("tolerance", help="share of built units outside spec from a tolerance "
                        "file (surrogate, checked on the full model)",
                        description=__doc__.split("\n\n")[2].replace("``", ""))
@@ -74,8 +74,8 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--progress", action=__import__("argparse").BooleanOptionalAction,
                    default=None, help="progress bar of --verify (default: on a terminal)")
-    from pipelines.tracking.store import add_cli_options
-    add_cli_options(p)
+    from pipelines.cli.options import add_tracking_options
+    add_tracking_options(p)
     p.set_defaults(func=run_tolerance)
 
 
@@ -105,14 +105,14 @@ def _check_args(args) -> None:
 def design_center(lm, args) -> dict:
     """The design the units vary around: the model's nominal, the ``--design`` file's
     design parameters, then ``--set``."""
-    from pipelines.design.queries import check_value, nominal_design, parse_assignments, values_of_design
+    from pipelines.design.queries import check_design_value, nominal_design, parse_assignments, values_of_design
     space = lm.model.space_
     center = nominal_design(space)
     if args.design:
-        from pipelines.cli.design_args import design_params
+        from pipelines.cli.options import design_params
         center.update(values_of_design(lm, design_params(args)))
     for k, v in parse_assignments(args.set).items():
-        center[k] = check_value(space, k, v)
+        center[k] = check_design_value(space, k, v)
     return center
 
 

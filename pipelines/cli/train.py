@@ -10,7 +10,7 @@ import os
 import sys
 
 
-def register(subparsers) -> None:
+def add_train_commands(subparsers) -> None:
     from surrogate.registry import MODEL_NAMES
     p = subparsers.add_parser("train", help="fit surrogate / reduced models on a data set",
                               description=__doc__.split("\n\n")[0])
@@ -26,12 +26,12 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="random_state of every model")
     p.add_argument("--require-settled", action="store_true",
                    help="drop rows whose <ctq>_settled column is False")
-    from pipelines.tracking.store import add_cli_options
-    add_cli_options(p)            # --tracking-uri / --no-tracking
-    p.set_defaults(func=run)
+    from pipelines.cli.options import add_tracking_options
+    add_tracking_options(p)            # --tracking-uri / --no-tracking
+    p.set_defaults(func=run_train)
 
 
-def run(args) -> int:
+def run_train(args) -> int:
     from dataset import store
     from pipelines.jobs.config import SplitConfig, TrainConfig
     from pipelines.jobs.evaluation import load_data

@@ -2,7 +2,7 @@
 
 ``confirm_optimum`` runs ``queries.optimize`` on the per-CTQ champion of a models
 directory (written by ``hst train``), then the full model at the optimum. The optimum is
-*confirmed* (``verdict``) when the full model labels it, every CTQ of the full model lies
+*confirmed* (``confirmation_verdict``) when the full model labels it, every CTQ of the full model lies
 inside the surrogate's 95 % interval, a neutral pressure within ``NEUTRAL_TOL_PSI`` as
 well, and every constraint holds on the full model. Otherwise the checked design and
 ``INFILL - 1`` designs around it (``infill_designs``: the free coordinates moved by a
@@ -50,7 +50,7 @@ class Round:
     infill_batch: int | None = None
 
 
-def verdict(res: dict) -> tuple[bool, list[str]]:
+def confirmation_verdict(res: dict) -> tuple[bool, list[str]]:
     """(confirmed, what disagrees) of one ``queries.optimize`` result (verified)."""
     full = res.get("full_model") or {}
     if full.get("status") != "ok":
@@ -212,7 +212,7 @@ def confirm_optimum(models_dir: str, objective: str, maximize: bool = False,
         lm = load(os.path.join(models_dir, "champion"))
         res = optimize(lm, objective, maximize=maximize, constraints=constraints,
                        fixed=fixed, verify=True, seed=seed, maxiter=maxiter, workers=workers)
-        ok, why = verdict(res)
+        ok, why = confirmation_verdict(res)
         rnd = Round(k, res, ok, why)
         out.append(rnd)
         if not ok and k < rounds:

@@ -79,7 +79,7 @@ def nominal_design(space) -> dict[str, float]:
     return out
 
 
-def check_value(space, name: str, value, extrapolate: bool = False) -> float:
+def check_design_value(space, name: str, value, extrapolate: bool = False) -> float:
     """``value`` of design parameter ``name`` as a float, inside the trained range."""
     dims = {d.name: d for d in space.dims}
     if name not in dims:
@@ -147,7 +147,7 @@ def design_frame(space, values: dict | None = None, extrapolate: bool = False) -
     """One design as a one-row frame: ``values`` (checked) over the nominal design."""
     d = nominal_design(space)
     for k, v in (values or {}).items():
-        d[k] = check_value(space, k, v, extrapolate)
+        d[k] = check_design_value(space, k, v, extrapolate)
     return pd.DataFrame([d], columns=space.names)
 
 
@@ -287,7 +287,7 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
     if objective not in C:
         raise ValueError(f"objective {objective!r} is not a CTQ; choose from {', '.join(C)}")
     cons = [parse_constraint(c) if isinstance(c, str) else tuple(c) for c in constraints]
-    fixed = {k: check_value(space, k, v) for k, v in (fixed or {}).items()}
+    fixed = {k: check_design_value(space, k, v) for k, v in (fixed or {}).items()}
     free = [j for j, n in enumerate(space.names) if n not in fixed]
     if not free:
         raise ValueError("every design parameter is fixed: nothing to optimise")

@@ -302,7 +302,7 @@ def _parse_correlation(entries, fields, path, lines) -> dict[tuple[str, str], fl
     return out
 
 
-def parse(text: str, path: str = "<text>") -> ToleranceFile:
+def parse_tolerances(text: str, path: str = "<text>") -> ToleranceFile:
     """A tolerance file's text; ``ToleranceFileError`` names the file, line and field."""
     try:
         data = tomllib.loads(text)
@@ -332,5 +332,5 @@ def parse(text: str, path: str = "<text>") -> ToleranceFile:
 
 
 def read(path: str | Path) -> ToleranceFile:
-    """``parse`` of a file; an unreadable file is a ``ToleranceFileError`` too."""
-    return parse(read_text(path, "tolerance file", ToleranceFileError), str(path))
+    """``parse_tolerances`` of a file; an unreadable file is a ``ToleranceFileError`` too."""
+    return parse_tolerances(read_text(path, "tolerance file", ToleranceFileError), str(path))

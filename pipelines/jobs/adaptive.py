@@ -26,7 +26,7 @@ from pipelines.tracking import store as tracking
 log = logging.getLogger("hst.adaptive")
 
 
-def load_model(ref: str, tracking_uri: str | None = None):
+def load_reference_model(ref: str, tracking_uri: str | None = None):
     """(model, info) of ``ref``: a model directory, or a registry reference."""
     tracker = None if os.path.isdir(ref) else tracking.setup(tracking_uri)
     return model_registry.load_surrogate(ref, tracker)
@@ -74,7 +74,7 @@ def adaptive_planner(directory, ref: str, tracking_uri: str | None = None,
     checked against ``manifest`` now when it is given (else at its first batch)."""
     directory = Path(directory)
     if model is None:
-        model, info = load_model(ref, tracking_uri)
+        model, info = load_reference_model(ref, tracking_uri)
     info = info or {}
     record = model_record(model, info, ref)
     checked = []

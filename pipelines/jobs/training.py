@@ -89,7 +89,7 @@ def fit_model(name: str, hyper: dict, seed: int, X, Y, space):
     return model, time.perf_counter() - t0
 
 
-def calibrate(model, data, train=None) -> dict | None:
+def calibrate_interval(model, data, train=None) -> dict | None:
     """Calibrate ``model``'s interval and attach it (``surrogate.conformal.fit_interval``;
     interior and boundary classes) on every design it can be scored on out of sample:
     the calibration halves of ``data``'s held-out designs, and the training designs
@@ -166,7 +166,7 @@ def finish_training(models: dict, data, models_dir) -> tuple:
     model's interval calibrated and the model saved again, then the per-CTQ champion
     composed and saved to ``MODELDIR/champion``. Returns (champion, choice table)."""
     for name, model in models.items():
-        if calibrate(model, data) is not None:
+        if calibrate_interval(model, data) is not None:
             model.save(os.path.join(models_dir, name))
     champ, table = compose_champion(models, data)
     champ.save(os.path.join(models_dir, "champion"))

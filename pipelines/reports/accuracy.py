@@ -57,7 +57,7 @@ def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     return headers, rows
 
 
-def table4_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+def table4_report_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     headers = ["source", "case", "pump speed [rpm]", "load [psi]", "test avg [psi]",
                "F-to-N [psi]", "F-to-N error [%]", "R-to-N [psi]", "R-to-N error [%]",
                "extrapolated in"]
@@ -343,7 +343,7 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
                 "load pressure, against the averaged test value. 'extrapolated in' names "
                 "the design parameters of that design that lie outside the space a "
                 "surrogate was trained on (its number is then an extrapolation).",
-                table4_rows(t4)))
+                table4_report_rows(t4)))
     out.append(("Speed", "Prediction time of each model, and its speed-up over one "
                 "full-model evaluation of a design (the data set's mean wall time).",
                 timing_rows(ev.timing)))
@@ -404,8 +404,8 @@ def _provenance_lines(ev) -> list[str]:
 
 
 def _summary(ev):
-    from pipelines.reports.summary import SUMMARY_TITLE, headline, summarise, summary_rows
-    rows = summarise(ev)
+    from pipelines.reports.summary import SUMMARY_TITLE, headline, summarise_ctqs, summary_rows
+    rows = summarise_ctqs(ev)
     return SUMMARY_TITLE, headline(rows), summary_rows(rows)
 
 

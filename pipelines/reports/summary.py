@@ -103,7 +103,7 @@ def verdict(s: CtqSummary) -> str:
     return f"{head}: " + "; ".join(bits)
 
 
-def summarise(ev) -> list[CtqSummary]:
+def summarise_ctqs(ev) -> list[CtqSummary]:
     """One ``CtqSummary`` per CTQ of the evaluation's held-out metrics."""
     out = []
     spot = ev.spot.metrics if ev.spot is not None else None

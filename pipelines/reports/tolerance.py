@@ -125,7 +125,7 @@ def _fmt(v, nd=4) -> str:
     return str(v)
 
 
-def summary_rows(a) -> tuple[list[str], list[list[str]]]:
+def tolerance_summary_rows(a) -> tuple[list[str], list[list[str]]]:
     head = ["CTQ", "mean", "sd", "p1", "p50", "p99", "model std", "spec", "share outside",
             "95 % interval (model error incl.)", "Cpk"]
     rows = []
@@ -200,7 +200,7 @@ def _md_table(head, rows) -> str:
 
 
 def _sections(a) -> list[tuple[str, tuple]]:
-    s = [("Per CTQ over the built units", summary_rows(a)),
+    s = [("Per CTQ over the built units", tolerance_summary_rows(a)),
          ("Tolerances and their total Sobol index (tighten the largest first)",
           tolerance_rows(a))]
     if a.verify:

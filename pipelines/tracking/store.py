@@ -111,15 +111,6 @@ def artifact_root(uri: str) -> str | None:
     return (db.parent / EMBEDDED_ARTIFACTS).resolve().as_uri()
 
 
-def add_cli_options(p, no_tracking: bool = True) -> None:
-    """``--tracking-uri`` (and ``--no-tracking``) of the commands that log to MLflow."""
-    p.add_argument("--tracking-uri", metavar="URI",
-                   help="MLflow store (default $MLFLOW_TRACKING_URI, else sqlite:///<cwd>/"
-                   "mlruns.db)")
-    if no_tracking:
-        p.add_argument("--no-tracking", action="store_true", help="do not log to MLflow")
-
-
 def ui_command(uri: str, experiment_id: str | None = None) -> str:
     """The command that opens the MLflow UI on this store (and, given the experiment,
     the page of its model runs)."""

@@ -1,5 +1,6 @@
-"""The design a command runs: ``--design FILE`` (a TOML design file, ``highfid.design_file``)
-with ``--set NAME=VALUE`` changes on top, over the calibrated nominal."""
+"""Options several commands share: the design a command runs (``--design FILE``, a TOML
+design file of ``highfid.design_file``, with ``--set NAME=VALUE`` changes on top, over the
+calibrated nominal) and the MLflow store (``--tracking-uri``, ``--no-tracking``)."""
 from __future__ import annotations
 
 from pipelines.cli.main import UsageError
@@ -35,3 +36,12 @@ def design_params(args, calibrated: bool = True):
     if getattr(args, "design", None):
         base = highfid.Params.from_toml(args.design, base)
     return base.replace(**parse_sets(getattr(args, "set", None)))
+
+
+def add_tracking_options(p, no_tracking: bool = True) -> None:
+    """``--tracking-uri`` (and ``--no-tracking``) of the commands that log to MLflow."""
+    p.add_argument("--tracking-uri", metavar="URI",
+                   help="MLflow store (default $MLFLOW_TRACKING_URI, else sqlite:///<cwd>/"
+                   "mlruns.db)")
+    if no_tracking:
+        p.add_argument("--no-tracking", action="store_true", help="do not log to MLflow")
