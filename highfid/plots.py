@@ -25,6 +25,19 @@ def _side_pressures(ax, t, sig: pd.DataFrame) -> None:
     ax.legend(loc="upper right")
 
 
+def _motor_torque(ax, t, sig: pd.DataFrame) -> None:
+    """Motor torque [N m] over time."""
+    ax.plot(t, sig["motor_torque_nm"], color="tab:red", lw=0.8)
+    ax.set_ylabel("motor torque [N m]")
+
+
+def _side_pressures_below(plt, fig, ax, t, sig: pd.DataFrame, title: str, path: str) -> None:
+    """The last panel: the side pressures with the time axis; then the figure is saved."""
+    _side_pressures(ax[-1], t, sig)
+    ax[-1].set_xlabel("time [s]")
+    _finish(plt, fig, ax, title, path)
+
+
 def _finish(plt, fig, ax, title: str, path: str) -> None:
     """Grid every panel, title the first, save at 110 dpi and close."""
     for a in ax:
@@ -42,11 +55,8 @@ def plot_validation(sig: pd.DataFrame, path: str, title: str = "validation run")
     t = sig.index.values
     ax[0].plot(t, sig["omega_m_rpm"], color="tab:blue")
     ax[0].set_ylabel("motor speed [rpm]")
-    ax[1].plot(t, sig["motor_torque_nm"], color="tab:red", lw=0.8)
-    ax[1].set_ylabel("motor torque [N m]")
-    _side_pressures(ax[2], t, sig)
-    ax[2].set_xlabel("time [s]")
-    _finish(plt, fig, ax, title, path)
+    _motor_torque(ax[1], t, sig)
+    _side_pressures_below(plt, fig, ax, t, sig, title, path)
 
 
 def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
@@ -74,13 +84,10 @@ def plot_start(sig: pd.DataFrame, path: str, peak_nm: float, title: str) -> None
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     t = sig.index.values
-    ax[0].plot(t, sig["motor_torque_nm"], color="tab:red", lw=0.8)
+    _motor_torque(ax[0], t, sig)
     ax[0].axhline(peak_nm, color="k", ls=":", label=f"starting torque {peak_nm:.0f} N m")
-    ax[0].set_ylabel("motor torque [N m]")
     ax[0].legend(loc="lower right")
-    _side_pressures(ax[1], t, sig)
-    ax[1].set_xlabel("time [s]")
-    _finish(plt, fig, ax, title, path)
+    _side_pressures_below(plt, fig, ax, t, sig, title, path)
 
 
 def plot_ripple(sig: pd.DataFrame, path: str, window: tuple, ripple_pct: float,

@@ -2,6 +2,8 @@
 data set and measure how repeatable its labels are."""
 from __future__ import annotations
 
+from pipelines.cli.options import add_command_group
+
 import argparse
 import logging
 import re
@@ -15,11 +17,9 @@ _ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s:/]+(:\d{1,5})?$")
 
 
 def add_dataset_commands(sub) -> None:
-    p = sub.add_parser("dataset", help="Latin-hypercube data sets of high-fidelity CTQs",
-                       description="Generate, inspect and summarise data sets of "
-                       "high-fidelity CTQ runs (one Parquet file per batch + manifest).")
-    ds = p.add_subparsers(dest="dataset_command", metavar="ACTION")
-    ds.required = True
+    ds = add_command_group(sub, "dataset", help="Latin-hypercube data sets of high-fidelity CTQs",
+                           description="Generate, inspect and summarise data sets of "
+                           "high-fidelity CTQ runs (one Parquet file per batch + manifest).")
 
     g = ds.add_parser("generate", help="label designs until the data set has --n of them",
                       description="Bring data set DIR to N designs: resume a batch left "

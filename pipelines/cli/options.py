@@ -45,3 +45,12 @@ def add_tracking_options(p, no_tracking: bool = True) -> None:
                    "mlruns.db)")
     if no_tracking:
         p.add_argument("--no-tracking", action="store_true", help="do not log to MLflow")
+
+
+def add_command_group(sub, name: str, help: str, description: str):
+    """``hst NAME ACTION``: a command whose actions are sub-commands (the action is
+    required and stored as ``<name>_command``); returns the actions' subparsers."""
+    p = sub.add_parser(name, help=help, description=description)
+    actions = p.add_subparsers(dest=f"{name}_command", metavar="ACTION")
+    actions.required = True
+    return actions

@@ -2,6 +2,8 @@
 ``hst params write FILE`` (a commented design file to start from)."""
 from __future__ import annotations
 
+from pipelines.cli.options import add_command_group
+
 import argparse
 import json
 import sys
@@ -11,12 +13,10 @@ from pipelines.cli.main import UsageError
 
 
 def add_params_commands(sub) -> None:
-    p = sub.add_parser("params", help="the parameter catalogue and design files",
-                       description="Every Params field with its value, unit, allowed range, "
-                       "description and paper equation; design files (TOML) to keep a "
-                       "unit's parameters beside its drawings.")
-    ps = p.add_subparsers(dest="params_command", metavar="ACTION")
-    ps.required = True
+    ps = add_command_group(sub, "params", help="the parameter catalogue and design files",
+                           description="Every Params field with its value, unit, allowed range, "
+                           "description and paper equation; design files (TOML) to keep a "
+                           "unit's parameters beside its drawings.")
     s = ps.add_parser("show", help="print the catalogue (of the nominal or a design file)",
                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     s.add_argument("--design", metavar="FILE.toml", help="show this design file's values "

@@ -1,18 +1,18 @@
 """``hst pipeline run PIPELINE.toml``: the scheduled job (cron, systemd timer, CI)."""
 from __future__ import annotations
 
+from pipelines.cli.options import add_command_group
+
 import sys
 
 from pipelines.cli.dataset import LOCKED_EXIT
 
 
 def add_pipeline_commands(sub) -> None:
-    p = sub.add_parser("pipeline", help="scheduled jobs: grow a data set (then train, "
-                       "evaluate, report)",
-                       description="Scheduled jobs described by a pipeline TOML file "
-                       "(see pipelines/example_pipeline.toml).")
-    ps = p.add_subparsers(dest="pipeline_command", metavar="ACTION")
-    ps.required = True
+    ps = add_command_group(sub, "pipeline", help="scheduled jobs: grow a data set (then train, "
+                           "evaluate, report)",
+                           description="Scheduled jobs described by a pipeline TOML file "
+                           "(see pipelines/example_pipeline.toml).")
     r = ps.add_parser("run", help="do the next step(s) of a pipeline; idempotent, locked",
                       description="Take the data set's lock, finish a batch a killed run "
                       "left, label the next batch(es) towards the target, and log what "
