@@ -3,17 +3,9 @@ whether the tree had local changes) of the code that made them."""
 from __future__ import annotations
 
 import subprocess
-from importlib import metadata
 from pathlib import Path
 
-
-def package_version() -> str:
-    """Version of the installed ``hst-surrogate`` package ('unknown' when not installed):
-    what a data set's labels and a saved model record."""
-    try:
-        return metadata.version("hst-surrogate")
-    except metadata.PackageNotFoundError:
-        return "unknown"
+from highfid.version import package_version
 
 
 def git_commit() -> dict:

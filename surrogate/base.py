@@ -13,9 +13,9 @@ Shape (scikit-learn's estimator contract, SMT's public/private predict):
   ``<ctq>_std`` when the model supports uncertainty and ``return_std=True``.
 * ``save(path)`` writes a directory: ``model.json`` (class, name, package version,
   design space, hyper-parameters, learned state) plus array files where needed; no
-  pickle. ``Surrogate.load(path)`` (or ``surrogate.registry.load_model``) reads it back,
-  the class the file names found in ``surrogate.registry``, and warns when the package
-  version differs.
+  pickle. ``surrogate.registry.load_model(path)`` reads it back (the class the file names,
+  from the registry, then that class's ``load``) and warns when the package version
+  differs.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from dataset.provenance import package_version
+from highfid.version import package_version
 
 from .data import CTQS, InputSpace
 
@@ -225,8 +225,9 @@ class Surrogate:
 
     @classmethod
     def load(cls, path: str) -> "Surrogate":
-        """Read a model saved by ``save`` (any registered class when called on the base).
-        A missing, truncated or foreign file is a ValueError that names ``path``."""
+        """Read a model of this class saved by ``save`` (a model of any class:
+        ``surrogate.registry.load_model``). A missing, truncated or foreign file is a
+        ValueError that names ``path``."""
         try:
             return cls._load(path)
         except (ValueError, KeyError, TypeError, OSError, EOFError, RuntimeError,
@@ -238,14 +239,13 @@ class Surrogate:
 
     @classmethod
     def _load(cls, path: str) -> "Surrogate":
-        from .registry import model_class      # the one registry of model classes
         doc = read_model_json(path)
-        try:
-            klass = model_class(doc["name"])
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
-        if cls is not Surrogate and not issubclass(klass, cls):
-            raise ValueError(f"{path} holds a {doc['class']}, not a {cls.__name__}")
+        if cls is Surrogate:
+            raise ValueError(f"{path}: load a saved model of any class with "
+                             "surrogate.registry.load_model")
+        if doc.get("name") != cls.name:
+            raise ValueError(f"{path} holds a {doc.get('class')}, not a {cls.__name__}")
+        klass = cls
         model = klass(**doc.get("params", {}))
         model.space_ = InputSpace.from_dict(doc["space"])
         model.version_ = doc.get("version", "0+unknown")

@@ -32,7 +32,12 @@ def make_model(name: str, **params):
 
 
 def load_model(path: str):
-    """Load any saved model (``Surrogate.load``: the class its ``model.json`` names, from
-    this registry)."""
-    from .base import Surrogate
-    return Surrogate.load(path)
+    """Load any saved model: the class its ``model.json`` names, from this registry, then
+    that class's ``Surrogate.load`` (a ValueError naming ``path`` when it is none)."""
+    from .base import read_model_json
+    name = read_model_json(path).get("name")
+    try:
+        klass = model_class(name)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return klass.load(path)

@@ -6,9 +6,9 @@ import pandas as pd
 import pytest
 import torch
 
-from surrogate.base import ExtrapolationError, NotFittedError, Surrogate
+from surrogate.base import ExtrapolationError, NotFittedError
 from surrogate.data import CTQS
-from surrogate.registry import MODEL_NAMES, make_model
+from surrogate.registry import MODEL_NAMES, load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design
 
@@ -73,7 +73,7 @@ def test_save_load_round_trip_reproduces_predictions_exactly(fitted, name, tmp_p
     model.save(str(tmp_path / name))
     doc = json.loads((tmp_path / name / "model.json").read_text())
     assert doc["version"] and [d["name"] for d in doc["space"]["space"]] == SPACE.names
-    back = Surrogate.load(str(tmp_path / name))
+    back = load_model(str(tmp_path / name))
     X = design(25, seed=8)
     kw = {"return_std": True} if model.supports_std else {}
     pd.testing.assert_frame_equal(model.predict(X, **kw), back.predict(X, **kw), check_exact=True)
@@ -92,7 +92,7 @@ def test_loading_with_another_version_warns(fitted, tmp_path):
     doc["version"] = "0.0.0-old"
     path.write_text(json.dumps(doc))
     with pytest.warns(UserWarning, match="0.0.0-old"):
-        Surrogate.load(str(tmp_path / "r"))
+        load_model(str(tmp_path / "r"))
 
 
 def test_hybrid_with_an_mlp_learner_round_trips_and_a_bad_learner_is_named(tmp_path):
@@ -101,7 +101,7 @@ def test_hybrid_with_an_mlp_learner_round_trips_and_a_bad_learner_is_named(tmp_p
     model = make_model("hybrid", learner="mlp",
                        mlp_params=dict(n_members=2, max_epochs=40, hidden=(8,))).fit(X, Y, space=SPACE)
     model.save(str(tmp_path / "h"))
-    back = Surrogate.load(str(tmp_path / "h"))
+    back = load_model(str(tmp_path / "h"))
     assert back.learner == "mlp" and (tmp_path / "h" / "mlp" / "model.json").is_file()
     Xn = design(10, seed=9)
     pd.testing.assert_frame_equal(model.predict(Xn, return_std=True),

@@ -63,8 +63,9 @@ def test_models_of_a_data_set_without_its_manifest_are_tracked_not_registered(jo
     ds = tmp_path / "ds"
     shutil.copytree(job["dataset"], ds)
     m = json.loads((ds / "_manifest.json").read_text())
-    (ds / "_manifest.json").write_text(json.dumps({"space": m["space"],
-                                                  "derived": m["derived"]}))
+    # the store's format, without what the generator pins (base design, space hash, seeds)
+    (ds / "_manifest.json").write_text(json.dumps({k: m[k] for k in (
+        "format", "format_version", "space", "derived")}))
     uri = f"sqlite:///{tmp_path}/bare.db"
     for argv in (["train", "--dataset", str(ds), "--model", "rom", "--out", str(tmp_path / "m")],
                  ["evaluate", "--dataset", str(ds), "--models", str(tmp_path / "m")]):
