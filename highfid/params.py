@@ -18,6 +18,7 @@ from typing import Iterator
 from . import design_file
 from .specs import (BAR, CC, DEG, EQUATIONS, GROUPS, NAMES, PSI, RPM, SPECS,  # noqa: F401
                     ParamSpec, _BY_NAME, check_value, group_of, spec)
+from .valve_plate import kidney_half_span
 
 CALIBRATION_FILE = "calibration.json"
 
@@ -131,7 +132,8 @@ def _check_consistency(v: dict) -> None:
     for lo, hi in pairs:
         if v[lo] > v[hi]:
             raise ValueError(f"parameter {lo} = {v[lo]:g} must not exceed {hi} = {v[hi]:g}")
-    h = 0.5 * math.pi - 0.5 * v["cylinder_port_width"] - v["notch_length"] - v["plate_lap"]
-    if h <= 0.5 * v["cylinder_port_width"]:
+    half_port = 0.5 * v["cylinder_port_width"]
+    h = kidney_half_span(half_port, v["notch_length"], v["plate_lap"])
+    if h <= half_port:
         raise ValueError("valve plate: cylinder_port_width, notch_length and plate_lap leave "
                          f"a kidney half-span of {h / DEG:.1f} deg, shorter than the port")
