@@ -2,7 +2,7 @@
 
 The state, input and aux layout is ``layout`` (paper section 2.4: "each component either
 supplies or extracts fluid from both hydraulic lines"), the packed parameters ``pack``
-(``P[K_<NAME>]``). Components (one module each)
+(``P[K.<NAME>]``). Components (one module each)
 return the flows and forces they add to the nodes they touch; ``evaluate`` sums them
 into the time derivative of every state and, for the implicit integrator, into the
 Jacobian in the block form the integrator exploits:
@@ -37,28 +37,7 @@ from .lines import pressure_rate
 from .motor import piston_torque_arm
 from .orifice import orifice_flow
 from .piston import chamber_volume, chamber_volume_rate
-from .pack import (K_AIR_FRACTION, K_BULK_MODULUS, K_CASE_PRESSURE, K_CHARGE_DISPLACEMENT,
-                   K_CHARGE_RELIEF_GRADIENT, K_CHARGE_RELIEF_PRESSURE, K_CHARGE_VOLUME,
-                   K_CHECK_AREA, K_CHECK_CRACKING_PRESSURE, K_CHECK_OPEN_BAND,
-                   K_CONTROL_ORIFICE_AREA, K_END_STOP_DAMPING, K_END_STOP_STIFFNESS,
-                   K_FLUSHING_AREA, K_IPOR_GRADIENT, K_IPOR_PRESSURE, K_KIDNEY_AREA,
-                   K_KIDNEY_HALF_SPAN, K_LINE_VOLUME, K_MOTOR_BORE_CONDUCTANCE,
-                   K_MOTOR_BREAKAWAY_TORQUE, K_MOTOR_BRISTLE_DAMPING, K_MOTOR_BRISTLE_STIFFNESS,
-                   K_MOTOR_COULOMB_TORQUE, K_MOTOR_DEAD_VOLUME, K_MOTOR_INERTIA,
-                   K_MOTOR_PISTON_AREA, K_MOTOR_PISTON_MASS, K_MOTOR_PITCH_RADIUS,
-                   K_MOTOR_PLATE_INDEX, K_MOTOR_STRIBECK_SPEED, K_MOTOR_TAN_SWASH,
-                   K_MOTOR_VISCOUS_FRICTION, K_NOTCH_AREA, K_NOTCH_LENGTH,
-                   K_ORIFICE_FLOW_COEFFICIENT, K_ORIFICE_TRANSITION_PRESSURE, K_PORT_HALF_WIDTH,
-                   K_PUMP_BORE_CONDUCTANCE, K_PUMP_DEAD_VOLUME, K_PUMP_PISTON_AREA,
-                   K_PUMP_PISTON_MASS, K_PUMP_PITCH_RADIUS, K_PUMP_PIVOT_OFFSET,
-                   K_PUMP_PLATE_INDEX, K_PUMP_TAN_MAX_SWASH, K_SERVO_AREA, K_SERVO_ARM,
-                   K_SERVO_DAMPING, K_SERVO_DEAD_VOLUME, K_SERVO_MASS, K_SERVO_MAX_STROKE,
-                   K_SERVO_NULL_OFFSET, K_SERVO_SPRING_RATE, K_SHUTTLE_BAND,
-                   K_SHUTTLE_SHIFT_PRESSURE, K_SLIPPER_DRAG_PER_SPEED, K_SMOOTH_BRISTLE_ONSET,
-                   K_SMOOTH_CHECK_BAND, K_SMOOTH_END_STOP_M, K_SMOOTH_MOTOR_SPEED_RAD_S,
-                   K_SMOOTH_PORT_EDGE_RAD, K_SMOOTH_RELIEF_PA, K_SMOOTH_SHUTTLE_BAND,
-                   K_SMOOTH_SPOOL, K_SMOOTH_VACUUM_FLOOR_PA, K_SOLENOID_FULL_CURRENT,
-                   K_SOLENOID_THRESHOLD_CURRENT)
+from .pack import K
 from .pump import piston_axial_force, swash_moment_arm
 from .relief import relief_flow
 from .swash_control import (centring_spring_force, end_stop_force, spool_command,
@@ -93,18 +72,18 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     f: out, dy/dt. dg, bk, ck, e: out, Jacobian blocks (see module docstring).
     aux: out, auxiliary outputs (AUX_NAMES), always filled.
     """
-    pcase = P[K_CASE_PRESSURE]
-    bl = P[K_BULK_MODULUS]
-    eps = P[K_AIR_FRACTION]
-    cq = P[K_ORIFICE_FLOW_COEFFICIENT]
-    dpt = P[K_ORIFICE_TRANSITION_PRESSURE]
-    ak = P[K_KIDNEY_AREA]
-    cc = P[K_PORT_HALF_WIDTH]
-    hh = P[K_KIDNEY_HALF_SPAN]
-    an = P[K_NOTCH_AREA]
-    phn = P[K_NOTCH_LENGTH]
-    ww = P[K_SMOOTH_PORT_EDGE_RAD]
-    pfl = P[K_SMOOTH_VACUUM_FLOOR_PA]
+    pcase = P[K.CASE_PRESSURE]
+    bl = P[K.BULK_MODULUS]
+    eps = P[K.AIR_FRACTION]
+    cq = P[K.ORIFICE_FLOW_COEFFICIENT]
+    dpt = P[K.ORIFICE_TRANSITION_PRESSURE]
+    ak = P[K.KIDNEY_AREA]
+    cc = P[K.PORT_HALF_WIDTH]
+    hh = P[K.KIDNEY_HALF_SPAN]
+    an = P[K.NOTCH_AREA]
+    phn = P[K.NOTCH_LENGTH]
+    ww = P[K.SMOOTH_PORT_EDGE_RAD]
+    pfl = P[K.SMOOTH_VACUUM_FLOOR_PA]
     p1 = y[P1]
     p2 = y[P2]
     pc = y[PC]
@@ -134,16 +113,16 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     vrate = 0.0
 
     # ---------------- pump rotating group (9 chambers) --------------------------------
-    arm = P[K_SERVO_ARM]
+    arm = P[K.SERVO_ARM]
     alpha = x / arm
     tan_a = math.tan(alpha)
     sec2 = 1.0 + tan_a * tan_a
     adot = v / arm
-    a_p = P[K_PUMP_PISTON_AREA]
-    rr = P[K_PUMP_PITCH_RADIUS]
-    ee = P[K_PUMP_PIVOT_OFFSET]
-    gl = P[K_PUMP_BORE_CONDUCTANCE]
-    mp = P[K_PUMP_PISTON_MASS]
+    a_p = P[K.PUMP_PISTON_AREA]
+    rr = P[K.PUMP_PITCH_RADIUS]
+    ee = P[K.PUMP_PIVOT_OFFSET]
+    gl = P[K.PUMP_BORE_CONDUCTANCE]
+    mp = P[K.PUMP_PISTON_MASS]
     thp = y[THP]
     s0 = math.sin(thp)
     c0 = math.cos(thp)
@@ -158,8 +137,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         sin_t = s0 * ci + c0 * si
         cos_t = c0 * ci - s0 * si
         th_i = thp + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K_PUMP_PLATE_INDEX])
-        psi_b = wrap_pi(th_i - math.pi - P[K_PUMP_PLATE_INDEX])
+        psi_a = wrap_pi(th_i - P[K.PUMP_PLATE_INDEX])
+        psi_b = wrap_pi(th_i - math.pi - P[K.PUMP_PLATE_INDEX])
         a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
         a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
         p = y[k]
@@ -167,7 +146,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         q_a, g_a, k_a = port_flow(a_a, da_a, p2 - p, cq, dpt)
         q_b, g_b, k_b = port_flow(a_b, da_b, p1 - p, cq, dpt)
         q_l = gl * (p - pcase)
-        vol = chamber_volume(P[K_PUMP_DEAD_VOLUME], a_p, rr, ee, tan_a, P[K_PUMP_TAN_MAX_SWASH],
+        vol = chamber_volume(P[K.PUMP_DEAD_VOLUME], a_p, rr, ee, tan_a, P[K.PUMP_TAN_MAX_SWASH],
                              sin_t)
         dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
         net = q_a + q_b - q_l - dvol
@@ -206,11 +185,11 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
             dm_dth += mp * rr * tan_a * wp * wp * cos_t * marm + fz * rr * cos_t * sec2
 
     # ---------------- motor rotating group (9 chambers) -------------------------------
-    a_m = P[K_MOTOR_PISTON_AREA]
-    rm = P[K_MOTOR_PITCH_RADIUS]
-    tb = P[K_MOTOR_TAN_SWASH]
-    glm = P[K_MOTOR_BORE_CONDUCTANCE]
-    mm = P[K_MOTOR_PISTON_MASS]
+    a_m = P[K.MOTOR_PISTON_AREA]
+    rm = P[K.MOTOR_PITCH_RADIUS]
+    tb = P[K.MOTOR_TAN_SWASH]
+    glm = P[K.MOTOR_BORE_CONDUCTANCE]
+    mm = P[K.MOTOR_PISTON_MASS]
     thm = y[THM]
     s0 = math.sin(thm)
     c0 = math.cos(thm)
@@ -225,8 +204,8 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         sin_t = s0 * ci + c0 * si
         cos_t = c0 * ci - s0 * si
         th_i = thm + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K_MOTOR_PLATE_INDEX])
-        psi_b = wrap_pi(th_i - math.pi - P[K_MOTOR_PLATE_INDEX])
+        psi_a = wrap_pi(th_i - P[K.MOTOR_PLATE_INDEX])
+        psi_b = wrap_pi(th_i - math.pi - P[K.MOTOR_PLATE_INDEX])
         a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
         a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
         p = y[k]
@@ -234,7 +213,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         q_a, g_a, k_a = port_flow(a_a, da_a, p1 - p, cq, dpt)
         q_b, g_b, k_b = port_flow(a_b, da_b, p2 - p, cq, dpt)
         q_l = glm * (p - pcase)
-        vol = chamber_volume(P[K_MOTOR_DEAD_VOLUME], a_m, rm, 0.0, tb, tb, sin_t)
+        vol = chamber_volume(P[K.MOTOR_DEAD_VOLUME], a_m, rm, 0.0, tb, tb, sin_t)
         dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
         net = q_a + q_b - q_l - dvol
         b, db = fluid.bulk_modulus(p, bl, eps, pfl)
@@ -267,31 +246,31 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
             dn2_dthm -= k_b * da_b
             dt_dw += 2.0 * mm * rm * tb * wm * sin_t * tarm
             dt_dth += mm * rm * tb * wm * wm * cos_t * tarm - fz * rm * tb * sin_t
-    torque -= Z * rm * P[K_SLIPPER_DRAG_PER_SPEED] * wm
-    dt_dw -= Z * rm * P[K_SLIPPER_DRAG_PER_SPEED]
+    torque -= Z * rm * P[K.SLIPPER_DRAG_PER_SPEED] * wm
+    dt_dw -= Z * rm * P[K.SLIPPER_DRAG_PER_SPEED]
 
     # ---------------- valves on the sides ---------------------------------------------
-    wck = P[K_SMOOTH_CHECK_BAND]
-    pcv = P[K_CHECK_CRACKING_PRESSURE]
-    bcv = P[K_CHECK_OPEN_BAND]
-    acv = P[K_CHECK_AREA]
+    wck = P[K.SMOOTH_CHECK_BAND]
+    pcv = P[K.CHECK_CRACKING_PRESSURE]
+    bcv = P[K.CHECK_OPEN_BAND]
+    acv = P[K.CHECK_AREA]
     q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, pcv, bcv, acv, cq, dpt, wck)
     q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, pcv, bcv, acv, cq, dpt, wck)
-    pip = P[K_IPOR_PRESSURE]
-    gip = P[K_IPOR_GRADIENT]
-    wrl = P[K_SMOOTH_RELIEF_PA]
+    pip = P[K.IPOR_PRESSURE]
+    gip = P[K.IPOR_GRADIENT]
+    wrl = P[K.SMOOTH_RELIEF_PA]
     q_r1, dr1 = relief_flow(p1 - pcase, pip, gip, wrl)
     q_r2, dr2 = relief_flow(p2 - pcase, pip, gip, wrl)
     # flushing: side 2 drains when p1 - p2 exceeds the shift, side 1 when p2 - p1 does
-    wsh = P[K_SMOOTH_SHUTTLE_BAND]
-    psh = P[K_SHUTTLE_SHIFT_PRESSURE]
-    bsh = P[K_SHUTTLE_BAND]
-    af = P[K_FLUSHING_AREA]
+    wsh = P[K.SMOOTH_SHUTTLE_BAND]
+    psh = P[K.SHUTTLE_SHIFT_PRESSURE]
+    bsh = P[K.SHUTTLE_BAND]
+    af = P[K.FLUSHING_AREA]
     q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, psh, bsh, af, cq, dpt, wsh)
     q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, psh, bsh, af, cq, dpt, wsh)
     net1 += q_cv1 - q_r1 + q_r2 - q_f1
     net2 += q_cv2 + q_r1 - q_r2 - q_f2
-    vl = P[K_LINE_VOLUME]
+    vl = P[K.LINE_VOLUME]
     b1, db1 = fluid.bulk_modulus(p1, bl, eps, pfl)
     b2, db2 = fluid.bulk_modulus(p2, bl, eps, pfl)
     f[P1] = b1 / vl * net1
@@ -299,24 +278,24 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     comp += net1 + net2
 
     # ---------------- charge circuit and swash control ---------------------------------
-    q_cp = charge_pump_flow(P[K_CHARGE_DISPLACEMENT], wp)
-    q_cr, dcr = relief_flow(pc - pcase, P[K_CHARGE_RELIEF_PRESSURE], P[K_CHARGE_RELIEF_GRADIENT],
+    q_cp = charge_pump_flow(P[K.CHARGE_DISPLACEMENT], wp)
+    q_cr, dcr = relief_flow(pc - pcase, P[K.CHARGE_RELIEF_PRESSURE], P[K.CHARGE_RELIEF_GRADIENT],
                             wrl)
-    wsp = P[K_SMOOTH_SPOOL]
-    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_SOLENOID_THRESHOLD_CURRENT],
-                         P[K_SOLENOID_FULL_CURRENT], wsp)
-    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_CONTROL_ORIFICE_AREA], wsp)
+    wsp = P[K.SMOOTH_SPOOL]
+    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K.SOLENOID_THRESHOLD_CURRENT],
+                         P[K.SOLENOID_FULL_CURRENT], wsp)
+    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K.CONTROL_ORIFICE_AREA], wsp)
     q_s1, g_s1, _ = orifice_flow(a_s1, pc - ps1, cq, dpt)
     q_d1, g_d1, _ = orifice_flow(a_d1, ps1 - pcase, cq, dpt)
     q_s2, g_s2, _ = orifice_flow(a_s2, pc - ps2, cq, dpt)
     q_d2, g_d2, _ = orifice_flow(a_d2, ps2 - pcase, cq, dpt)
     netc = q_cp - q_cr - q_cv1 - q_cv2 - q_s1 - q_s2
     bc, dbc = fluid.bulk_modulus(pc, bl, eps, pfl)
-    f[PC] = bc / P[K_CHARGE_VOLUME] * netc
+    f[PC] = bc / P[K.CHARGE_VOLUME] * netc
     comp += netc
-    a_s = P[K_SERVO_AREA]
-    vs0 = P[K_SERVO_DEAD_VOLUME]
-    xmax = P[K_SERVO_MAX_STROKE]
+    a_s = P[K.SERVO_AREA]
+    vs0 = P[K.SERVO_DEAD_VOLUME]
+    xmax = P[K.SERVO_MAX_STROKE]
     vs1 = vs0 + a_s * (xmax + x)   # chamber 1 is smallest at x = -x_max
     vs2 = vs0 + a_s * (xmax - x)
     nets1 = q_s1 - q_d1 - a_s * v
@@ -327,20 +306,20 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     f[PS2] = bs2 / vs2 * nets2
     comp += nets1 + nets2
 
-    msrv = P[K_SERVO_MASS]
-    f_spring, dfs_dx = centring_spring_force(x, P[K_SERVO_SPRING_RATE], P[K_SERVO_NULL_OFFSET])
-    f_stop, dst_dx, dst_dv = end_stop_force(x, v, xmax, P[K_END_STOP_STIFFNESS],
-                                            P[K_END_STOP_DAMPING], P[K_SMOOTH_END_STOP_M])
+    msrv = P[K.SERVO_MASS]
+    f_spring, dfs_dx = centring_spring_force(x, P[K.SERVO_SPRING_RATE], P[K.SERVO_NULL_OFFSET])
+    f_stop, dst_dx, dst_dv = end_stop_force(x, v, xmax, P[K.END_STOP_STIFFNESS],
+                                            P[K.END_STOP_DAMPING], P[K.SMOOTH_END_STOP_M])
     # eq 19: M x'' = A_s (p_s1 - p_s2) - K (x - x_null) - c x' + M_x / arm (+ end stops)
-    force = a_s * (ps1 - ps2) + f_spring - P[K_SERVO_DAMPING] * v + moment / arm + f_stop
+    force = a_s * (ps1 - ps2) + f_spring - P[K.SERVO_DAMPING] * v + moment / arm + f_stop
     f[X] = v
     f[V] = force / msrv
 
     zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = bristle_friction(
-        wm, y[ZM], P[K_MOTOR_COULOMB_TORQUE], P[K_MOTOR_BREAKAWAY_TORQUE],
-        P[K_MOTOR_STRIBECK_SPEED], P[K_MOTOR_BRISTLE_STIFFNESS], P[K_MOTOR_BRISTLE_DAMPING],
-        P[K_MOTOR_VISCOUS_FRICTION], P[K_SMOOTH_MOTOR_SPEED_RAD_S], P[K_SMOOTH_BRISTLE_ONSET])
-    jm = P[K_MOTOR_INERTIA]
+        wm, y[ZM], P[K.MOTOR_COULOMB_TORQUE], P[K.MOTOR_BREAKAWAY_TORQUE],
+        P[K.MOTOR_STRIBECK_SPEED], P[K.MOTOR_BRISTLE_STIFFNESS], P[K.MOTOR_BRISTLE_DAMPING],
+        P[K.MOTOR_VISCOUS_FRICTION], P[K.SMOOTH_MOTOR_SPEED_RAD_S], P[K.SMOOTH_BRISTLE_ONSET])
+    jm = P[K.MOTOR_INERTIA]
     t_load = u[U_TLOAD] + u[U_DYNO_GAIN] * (wm - y[WR])
     f[WM] = (torque - t_fr - t_load) / jm
     f[WR] = (wm - y[WR]) / DYNO_WASHOUT_S
@@ -399,7 +378,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[o2, otp] = b2 / vl * dn2_dthp
     e[o2, otm] = b2 / vl * dn2_dthm
     # charge node
-    vc = P[K_CHARGE_VOLUME]
+    vc = P[K.CHARGE_VOLUME]
     _, e[oc, oc] = pressure_rate(bc, dbc, vc, netc, -dcr - dcv1_dc - dcv2_dc - g_s1 - g_s2)
     e[oc, o1] = -bc / vc * dcv1_d1
     e[oc, o2] = -bc / vc * dcv2_d2
@@ -419,7 +398,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[ov, os1] = a_s / msrv
     e[ov, os2] = -a_s / msrv
     e[ov, ox] = (dfs_dx + dst_dx + dm_da / (arm * arm)) / msrv
-    e[ov, ov] = (-P[K_SERVO_DAMPING] + dst_dv) / msrv
+    e[ov, ov] = (-P[K.SERVO_DAMPING] + dst_dv) / msrv
     e[ov, otp] = dm_dth / arm / msrv
     # motor shaft
     owr = WR - N_CH

@@ -23,7 +23,7 @@ from ._jit import JIT
 from .circuit import evaluate
 from .layout import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0, PS1,
                      PS2, THM, THP, U_WP, V, WM, WR, X, ZM)
-from .pack import K_AIR_FRACTION
+from .pack import K
 
 STATUS_OK = 0
 STATUS_NEWTON_FAILED = 1
@@ -334,7 +334,7 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, step_angle, max_iter,
             # positivity: BDF2's history term can overshoot a fast decompression below
             # zero absolute pressure, which the exact solution never reaches; such a
             # step is retried smaller instead of being accepted (resolves cavitation)
-            for i in range(N_PRESSURE if P[K_AIR_FRACTION] > 0.0 else 0):
+            for i in range(N_PRESSURE if P[K.AIR_FRACTION] > 0.0 else 0):
                 if y[i] < -P_UNDERSHOOT:
                     lte_ok = False
                     fac = 0.5
