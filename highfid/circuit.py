@@ -16,7 +16,6 @@ Jacobian in the block form the integrator exploits:
 Sides (MODEL.md section 1): side 1 joins pump port B to motor port A, side 2 joins pump
 port A to motor port B. Pressures are absolute, SI throughout.
 """
-import math
 
 import numpy as np
 from numba import njit
@@ -34,18 +33,13 @@ from .layout import (A_COMP, A_MSWASH, A_QCP, A_QCR, A_QCTRL, A_QCV1, A_QCV2, A_
                      P1, P2, PC, PM0, PP0, PS1, PS2, PUMP_COLS, PUMP_ROWS, THM, THP, U_DYNO_GAIN,
                      U_IFWD, U_IREV, U_TLOAD, U_WP, V, WM, WR, X, Z, ZM)
 from .lines import pressure_rate
-from .motor import piston_torque_arm
 from .orifice import orifice_flow
-from .piston import chamber_volume, chamber_volume_rate
 from .pack import K
-from .pump import piston_axial_force, swash_moment_arm
 from .relief import relief_flow
+from .rotating_group import (chamber_loop, motor_group, pump_group, shaft_arm, shaft_jacobian,
+                             swash_arm, swash_jacobian)
 from .swash_control import (centring_spring_force, end_stop_force, spool_command,
                             valve_openings)
-from .valve_plate import kidney_area, wrap_pi
-
-_SIN_I = np.sin(2.0 * np.pi * np.arange(Z) / Z)   # piston i sits at theta + 2 pi i / z
-_COS_I = np.cos(2.0 * np.pi * np.arange(Z) / Z)
 
 DYNO_WASHOUT_S = 0.1
 """Time constant [s] with which the dynamometer's reference follows the motor speed.
@@ -53,15 +47,6 @@ DYNO_WASHOUT_S = 0.1
 The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/dt =
 (omega_m - omega_ref) / DYNO_WASHOUT_S: the gain G damps the line/flywheel resonance
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
-
-
-@njit(**JIT)
-def port_flow(area, d_area, dp, cq, dp_t):
-    """Orifice flow through a valve-plate port; a closed port (no area, no slope) costs
-    nothing (most chambers face only one kidney at a time)."""
-    if area == 0.0 and d_area == 0.0:
-        return 0.0, 0.0, 0.0
-    return orifice_flow(area, dp, cq, dp_t)
 
 
 @njit(**JIT)
@@ -77,13 +62,10 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     eps = P[K.AIR_FRACTION]
     cq = P[K.ORIFICE_FLOW_COEFFICIENT]
     dpt = P[K.ORIFICE_TRANSITION_PRESSURE]
-    ak = P[K.KIDNEY_AREA]
-    cc = P[K.PORT_HALF_WIDTH]
-    hh = P[K.KIDNEY_HALF_SPAN]
-    an = P[K.NOTCH_AREA]
-    phn = P[K.NOTCH_LENGTH]
-    ww = P[K.SMOOTH_PORT_EDGE_RAD]
     pfl = P[K.SMOOTH_VACUUM_FLOOR_PA]
+    oil = (pcase, bl, eps, pfl, cq, dpt)
+    plate = (P[K.KIDNEY_AREA], P[K.PORT_HALF_WIDTH], P[K.KIDNEY_HALF_SPAN], P[K.NOTCH_AREA],
+             P[K.NOTCH_LENGTH], P[K.SMOOTH_PORT_EDGE_RAD])
     p1 = y[P1]
     p2 = y[P2]
     pc = y[PC]
@@ -95,159 +77,27 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     wp = u[U_WP]
     if jac:
         e[:, :] = 0.0
-    two_pi_z = 2.0 * math.pi / Z
 
-    # side accumulators: net flow into side 1 / side 2 and their partials
-    net1 = 0.0
-    net2 = 0.0
-    dn1_dp1 = 0.0
+    # ---------------- rotating groups (9 chambers each, ``rotating_group``) -----------
+    # side sums: net flow into side 1 / side 2 and their partials, leakage, compression
+    # flow and volume rate, summed over the pump's chambers, then the motor's.
+    # Pump port A is side 2, port B side 1; motor port A is side 1, port B side 2.
+    arm = P[K.SERVO_ARM]
+    (net2, dn2_dp2), (net1, dn1_dp1), totals, (_, q_into_pump), (dn2_dthp, dn1_dthp), \
+        (moment, dm_da, dm_dth) = chamber_loop(
+            y, pump_group(P, x, v), oil, plate, y[THP], wp, p2, p1, (0.0, 0.0), (0.0, 0.0),
+            (0.0, 0.0, 0.0), swash_arm, swash_jacobian, f, dg, bk, ck, jac)
+    q_pump = -q_into_pump
+    motor = motor_group(P)
+    (net1, dn1_dp1), (net2, dn2_dp2), (leak, comp, vrate), (q_motor, _), \
+        (dn1_dthm, dn2_dthm), (torque, dt_dw, dt_dth) = chamber_loop(
+            y, motor, oil, plate, y[THM], wm, p1, p2, (net1, dn1_dp1), (net2, dn2_dp2), totals,
+            shaft_arm, shaft_jacobian, f, dg, bk, ck, jac)
+    # slipper drag (eq 24-25), the same for every piston
+    torque -= Z * motor.radius * P[K.SLIPPER_DRAG_PER_SPEED] * wm
+    dt_dw -= Z * motor.radius * P[K.SLIPPER_DRAG_PER_SPEED]
     dn1_dp2 = 0.0
     dn2_dp1 = 0.0
-    dn2_dp2 = 0.0
-    dn1_dthp = 0.0
-    dn2_dthp = 0.0
-    dn1_dthm = 0.0
-    dn2_dthm = 0.0
-    leak = 0.0
-    comp = 0.0
-    vrate = 0.0
-
-    # ---------------- pump rotating group (9 chambers) --------------------------------
-    arm = P[K.SERVO_ARM]
-    alpha = x / arm
-    tan_a = math.tan(alpha)
-    sec2 = 1.0 + tan_a * tan_a
-    adot = v / arm
-    a_p = P[K.PUMP_PISTON_AREA]
-    rr = P[K.PUMP_PITCH_RADIUS]
-    ee = P[K.PUMP_PIVOT_OFFSET]
-    gl = P[K.PUMP_BORE_CONDUCTANCE]
-    mp = P[K.PUMP_PISTON_MASS]
-    thp = y[THP]
-    s0 = math.sin(thp)
-    c0 = math.cos(thp)
-    moment = 0.0
-    dm_da = 0.0
-    dm_dth = 0.0
-    q_pump = 0.0
-    for i in range(Z):
-        k = PP0 + i
-        si = _SIN_I[i]
-        ci = _COS_I[i]
-        sin_t = s0 * ci + c0 * si
-        cos_t = c0 * ci - s0 * si
-        th_i = thp + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K.PUMP_PLATE_INDEX])
-        psi_b = wrap_pi(th_i - math.pi - P[K.PUMP_PLATE_INDEX])
-        a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
-        a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
-        p = y[k]
-        # pump port A is side 2, port B is side 1; flows are into the chamber
-        q_a, g_a, k_a = port_flow(a_a, da_a, p2 - p, cq, dpt)
-        q_b, g_b, k_b = port_flow(a_b, da_b, p1 - p, cq, dpt)
-        q_l = gl * (p - pcase)
-        vol = chamber_volume(P[K.PUMP_DEAD_VOLUME], a_p, rr, ee, tan_a, P[K.PUMP_TAN_MAX_SWASH],
-                             sin_t)
-        dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
-        net = q_a + q_b - q_l - dvol
-        b, db = fluid.bulk_modulus(p, bl, eps, pfl)
-        f[k] = b / vol * net
-        net1 -= q_b
-        net2 -= q_a
-        q_pump -= q_b
-        leak += q_l
-        comp += net
-        vrate += dvol
-        fz, dfz_dtan = piston_axial_force(a_p, p - pcase, mp, rr, tan_a, sin_t, wp)
-        marm = swash_moment_arm(rr, ee, sin_t, sec2)
-        moment += fz * marm
-        if jac:
-            bv = b / vol
-            dg[k] = (db * net + b * (-g_a - g_b - gl)) / vol
-            dv_dth = a_p * rr * cos_t * tan_a
-            ddv_dth = a_p * (rr * cos_t * sec2 * adot - rr * sin_t * tan_a * wp)
-            bk[k, 0] = bv * g_b
-            bk[k, 1] = bv * g_a
-            bk[k, 2] = bv * (k_a * da_a + k_b * da_b - ddv_dth) - bv * net / vol * dv_dth
-            dv_da = a_p * (rr * sin_t - ee) * sec2
-            ddv_da = a_p * ((rr * sin_t - ee) * 2.0 * sec2 * tan_a * adot
-                            + rr * cos_t * sec2 * wp)
-            bk[k, 3] = (-bv * ddv_da - bv * net / vol * dv_da) / arm
-            bk[k, 4] = -bv * a_p * (rr * sin_t - ee) * sec2 / arm
-            ck[k, 0] = g_b
-            ck[k, 1] = g_a
-            ck[k, 2] = a_p * marm
-            dn1_dp1 -= g_b
-            dn2_dp2 -= g_a
-            dn1_dthp -= k_b * da_b
-            dn2_dthp -= k_a * da_a
-            dm_da += dfz_dtan * sec2 * marm + fz * (rr * sin_t - ee) * 2.0 * sec2 * tan_a
-            dm_dth += mp * rr * tan_a * wp * wp * cos_t * marm + fz * rr * cos_t * sec2
-
-    # ---------------- motor rotating group (9 chambers) -------------------------------
-    a_m = P[K.MOTOR_PISTON_AREA]
-    rm = P[K.MOTOR_PITCH_RADIUS]
-    tb = P[K.MOTOR_TAN_SWASH]
-    glm = P[K.MOTOR_BORE_CONDUCTANCE]
-    mm = P[K.MOTOR_PISTON_MASS]
-    thm = y[THM]
-    s0 = math.sin(thm)
-    c0 = math.cos(thm)
-    torque = 0.0
-    dt_dw = 0.0
-    dt_dth = 0.0
-    q_motor = 0.0
-    for i in range(Z):
-        k = PM0 + i
-        si = _SIN_I[i]
-        ci = _COS_I[i]
-        sin_t = s0 * ci + c0 * si
-        cos_t = c0 * ci - s0 * si
-        th_i = thm + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K.MOTOR_PLATE_INDEX])
-        psi_b = wrap_pi(th_i - math.pi - P[K.MOTOR_PLATE_INDEX])
-        a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
-        a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
-        p = y[k]
-        # motor port A is side 1, port B is side 2
-        q_a, g_a, k_a = port_flow(a_a, da_a, p1 - p, cq, dpt)
-        q_b, g_b, k_b = port_flow(a_b, da_b, p2 - p, cq, dpt)
-        q_l = glm * (p - pcase)
-        vol = chamber_volume(P[K.MOTOR_DEAD_VOLUME], a_m, rm, 0.0, tb, tb, sin_t)
-        dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
-        net = q_a + q_b - q_l - dvol
-        b, db = fluid.bulk_modulus(p, bl, eps, pfl)
-        f[k] = b / vol * net
-        net1 -= q_a
-        net2 -= q_b
-        q_motor += q_a
-        leak += q_l
-        comp += net
-        vrate += dvol
-        fz, _ = piston_axial_force(a_m, p - pcase, mm, rm, tb, sin_t, wm)
-        tarm = piston_torque_arm(rm, tb, cos_t)
-        torque += fz * tarm
-        if jac:
-            bv = b / vol
-            dg[k] = (db * net + b * (-g_a - g_b - glm)) / vol
-            dv_dth = a_m * rm * cos_t * tb
-            ddv_dth = -a_m * rm * sin_t * tb * wm
-            bk[k, 0] = bv * g_a
-            bk[k, 1] = bv * g_b
-            bk[k, 2] = bv * (k_a * da_a + k_b * da_b - ddv_dth) - bv * net / vol * dv_dth
-            bk[k, 3] = -bv * a_m * rm * cos_t * tb
-            bk[k, 4] = 0.0
-            ck[k, 0] = g_a
-            ck[k, 1] = g_b
-            ck[k, 2] = a_m * tarm
-            dn1_dp1 -= g_a
-            dn2_dp2 -= g_b
-            dn1_dthm -= k_a * da_a
-            dn2_dthm -= k_b * da_b
-            dt_dw += 2.0 * mm * rm * tb * wm * sin_t * tarm
-            dt_dth += mm * rm * tb * wm * wm * cos_t * tarm - fz * rm * tb * sin_t
-    torque -= Z * rm * P[K.SLIPPER_DRAG_PER_SPEED] * wm
-    dt_dw -= Z * rm * P[K.SLIPPER_DRAG_PER_SPEED]
 
     # ---------------- valves on the sides ---------------------------------------------
     wck = P[K.SMOOTH_CHECK_BAND]
