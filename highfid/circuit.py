@@ -49,13 +49,18 @@ The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/d
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
 
 
-@njit(**JIT)
+@njit(_nrt=False, **JIT)
 def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     """Time derivative ``f`` of the state ``y`` under inputs ``u``; Jacobian blocks if ``jac``.
 
     y: state (layout above); u: inputs (U_*); P: packed parameters (``pack``).
     f: out, dy/dt. dg, bk, ck, e: out, Jacobian blocks (see module docstring).
     aux: out, auxiliary outputs (AUX_NAMES), always filled.
+
+    The chamber loops are ``rotating_group.chamber_loop``, inlined here. ``evaluate``
+    allocates nothing, so it is compiled without numba's reference counting
+    (``_nrt=False``): numba could not prune the count updates of the arrays handed to
+    the inlined loop, which cost more than the rest of the split.
     """
     pcase = P[K.CASE_PRESSURE]
     bl = P[K.BULK_MODULUS]

@@ -17,7 +17,10 @@ differ only in what is fixed and in what the pistons' axial force acts on:
   the forces give the torque on the shaft (eq 22-31, ``shaft_arm`` / ``shaft_jacobian``).
 
 ``chamber_loop`` takes the unit as a ``Group`` (its geometry and state) and those two
-functions, which numba compiles into it (a function argument specialises the loop).
+functions; numba inlines it into ``circuit.evaluate`` (``inline="always"``), once per
+unit, so each copy calls its unit's functions directly. Inlined, the loop compiles to
+the code the two written-out loops gave (the same results, bit for bit), and the
+functions passed in never become run-time values, which numba could not cache.
 Signs and sides as in ``circuit`` (MODEL.md section 1): side 1 joins pump port B to motor
 port A, side 2 joins pump port A to motor port B.
 """
