@@ -60,7 +60,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     The chamber loops are ``rotating_group.chamber_loop``, inlined here. ``evaluate``
     allocates nothing, so it is compiled without numba's reference counting
     (``_nrt=False``): numba could not prune the count updates of the arrays handed to
-    the inlined loop, which cost more than the rest of the split.
+    the inlined loop, which made it slower than the two loops written out.
     """
     pcase = P[K.CASE_PRESSURE]
     bl = P[K.BULK_MODULUS]
@@ -92,7 +92,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
         (moment, dm_da, dm_dth) = chamber_loop(
             y, pump_group(P, x, v), oil, plate, y[THP], wp, p2, p1, (0.0, 0.0), (0.0, 0.0),
             (0.0, 0.0, 0.0), swash_arm, swash_jacobian, f, dg, bk, ck, jac)
-    q_pump = -q_into_pump
+    q_pump = -q_into_pump         # delivered into side 1 through kidney B
     motor = motor_group(P)
     (net1, dn1_dp1), (net2, dn2_dp2), (leak, comp, vrate), (q_motor, _), \
         (dn1_dthm, dn2_dthm), (torque, dt_dw, dt_dth) = chamber_loop(
