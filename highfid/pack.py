@@ -61,6 +61,7 @@ SMOOTH_PREFIX = "smooth_"
 """Entries ``smooth_<field>`` hold the ``SmoothingScales`` field ``<field>``."""
 
 SCALES = tuple(f.name for f in fields(SmoothingScales))
+"""The ``SmoothingScales`` fields, in their order."""
 
 PACKED = (NAMES + tuple(n for n in DERIVED if n not in NAMES)
           + tuple(SMOOTH_PREFIX + s for s in SCALES))
