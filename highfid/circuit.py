@@ -2,7 +2,7 @@
 
 The state, input and aux layout is ``layout`` (paper section 2.4: "each component either
 supplies or extracts fluid from both hydraulic lines"), the packed parameters ``pack``
-(``P[K_<NAME>]``). Components (one module each)
+(``P[K.<NAME>]``). Components (one module each)
 return the flows and forces they add to the nodes they touch; ``evaluate`` sums them
 into the time derivative of every state and, for the implicit integrator, into the
 Jacobian in the block form the integrator exploits:
@@ -16,7 +16,6 @@ Jacobian in the block form the integrator exploits:
 Sides (MODEL.md section 1): side 1 joins pump port B to motor port A, side 2 joins pump
 port A to motor port B. Pressures are absolute, SI throughout.
 """
-import math
 
 import numpy as np
 from numba import njit
@@ -34,39 +33,13 @@ from .layout import (A_COMP, A_MSWASH, A_QCP, A_QCR, A_QCTRL, A_QCV1, A_QCV2, A_
                      P1, P2, PC, PM0, PP0, PS1, PS2, PUMP_COLS, PUMP_ROWS, THM, THP, U_DYNO_GAIN,
                      U_IFWD, U_IREV, U_TLOAD, U_WP, V, WM, WR, X, Z, ZM)
 from .lines import pressure_rate
-from .motor import piston_torque_arm
 from .orifice import orifice_flow
-from .piston import chamber_volume, chamber_volume_rate
-from .pack import (K_AIR_FRACTION, K_BULK_MODULUS, K_CASE_PRESSURE, K_CHARGE_DISPLACEMENT,
-                   K_CHARGE_RELIEF_GRADIENT, K_CHARGE_RELIEF_PRESSURE, K_CHARGE_VOLUME,
-                   K_CHECK_AREA, K_CHECK_CRACKING_PRESSURE, K_CHECK_OPEN_BAND,
-                   K_CONTROL_ORIFICE_AREA, K_END_STOP_DAMPING, K_END_STOP_STIFFNESS,
-                   K_FLUSHING_AREA, K_IPOR_GRADIENT, K_IPOR_PRESSURE, K_KIDNEY_AREA,
-                   K_KIDNEY_HALF_SPAN, K_LINE_VOLUME, K_MOTOR_BORE_CONDUCTANCE,
-                   K_MOTOR_BREAKAWAY_TORQUE, K_MOTOR_BRISTLE_DAMPING, K_MOTOR_BRISTLE_STIFFNESS,
-                   K_MOTOR_COULOMB_TORQUE, K_MOTOR_DEAD_VOLUME, K_MOTOR_INERTIA,
-                   K_MOTOR_PISTON_AREA, K_MOTOR_PISTON_MASS, K_MOTOR_PITCH_RADIUS,
-                   K_MOTOR_PLATE_INDEX, K_MOTOR_STRIBECK_SPEED, K_MOTOR_TAN_SWASH,
-                   K_MOTOR_VISCOUS_FRICTION, K_NOTCH_AREA, K_NOTCH_LENGTH,
-                   K_ORIFICE_FLOW_COEFFICIENT, K_ORIFICE_TRANSITION_PRESSURE, K_PORT_HALF_WIDTH,
-                   K_PUMP_BORE_CONDUCTANCE, K_PUMP_DEAD_VOLUME, K_PUMP_PISTON_AREA,
-                   K_PUMP_PISTON_MASS, K_PUMP_PITCH_RADIUS, K_PUMP_PIVOT_OFFSET,
-                   K_PUMP_PLATE_INDEX, K_PUMP_TAN_MAX_SWASH, K_SERVO_AREA, K_SERVO_ARM,
-                   K_SERVO_DAMPING, K_SERVO_DEAD_VOLUME, K_SERVO_MASS, K_SERVO_MAX_STROKE,
-                   K_SERVO_NULL_OFFSET, K_SERVO_SPRING_RATE, K_SHUTTLE_BAND,
-                   K_SHUTTLE_SHIFT_PRESSURE, K_SLIPPER_DRAG_PER_SPEED, K_SMOOTH_BRISTLE_ONSET,
-                   K_SMOOTH_CHECK_BAND, K_SMOOTH_END_STOP_M, K_SMOOTH_MOTOR_SPEED_RAD_S,
-                   K_SMOOTH_PORT_EDGE_RAD, K_SMOOTH_RELIEF_PA, K_SMOOTH_SHUTTLE_BAND,
-                   K_SMOOTH_SPOOL, K_SMOOTH_VACUUM_FLOOR_PA, K_SOLENOID_FULL_CURRENT,
-                   K_SOLENOID_THRESHOLD_CURRENT)
-from .pump import piston_axial_force, swash_moment_arm
+from .pack import K
 from .relief import relief_flow
+from .rotating_group import (chamber_loop, motor_group, pump_group, shaft_arm, shaft_jacobian,
+                             swash_arm, swash_jacobian)
 from .swash_control import (centring_spring_force, end_stop_force, spool_command,
                             valve_openings)
-from .valve_plate import kidney_area, wrap_pi
-
-_SIN_I = np.sin(2.0 * np.pi * np.arange(Z) / Z)   # piston i sits at theta + 2 pi i / z
-_COS_I = np.cos(2.0 * np.pi * np.arange(Z) / Z)
 
 DYNO_WASHOUT_S = 0.1
 """Time constant [s] with which the dynamometer's reference follows the motor speed.
@@ -76,35 +49,28 @@ The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/d
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
 
 
-@njit(**JIT)
-def port_flow(area, d_area, dp, cq, dp_t):
-    """Orifice flow through a valve-plate port; a closed port (no area, no slope) costs
-    nothing (most chambers face only one kidney at a time)."""
-    if area == 0.0 and d_area == 0.0:
-        return 0.0, 0.0, 0.0
-    return orifice_flow(area, dp, cq, dp_t)
-
-
-@njit(**JIT)
+@njit(_nrt=False, **JIT)
 def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     """Time derivative ``f`` of the state ``y`` under inputs ``u``; Jacobian blocks if ``jac``.
 
     y: state (layout above); u: inputs (U_*); P: packed parameters (``pack``).
     f: out, dy/dt. dg, bk, ck, e: out, Jacobian blocks (see module docstring).
     aux: out, auxiliary outputs (AUX_NAMES), always filled.
+
+    The chamber loops are ``rotating_group.chamber_loop``, inlined here. ``evaluate``
+    allocates nothing, so it is compiled without numba's reference counting
+    (``_nrt=False``): numba could not prune the count updates of the arrays handed to
+    the inlined loop, which made it slower than the two loops written out.
     """
-    pcase = P[K_CASE_PRESSURE]
-    bl = P[K_BULK_MODULUS]
-    eps = P[K_AIR_FRACTION]
-    cq = P[K_ORIFICE_FLOW_COEFFICIENT]
-    dpt = P[K_ORIFICE_TRANSITION_PRESSURE]
-    ak = P[K_KIDNEY_AREA]
-    cc = P[K_PORT_HALF_WIDTH]
-    hh = P[K_KIDNEY_HALF_SPAN]
-    an = P[K_NOTCH_AREA]
-    phn = P[K_NOTCH_LENGTH]
-    ww = P[K_SMOOTH_PORT_EDGE_RAD]
-    pfl = P[K_SMOOTH_VACUUM_FLOOR_PA]
+    pcase = P[K.CASE_PRESSURE]
+    bl = P[K.BULK_MODULUS]
+    eps = P[K.AIR_FRACTION]
+    cq = P[K.ORIFICE_FLOW_COEFFICIENT]
+    dpt = P[K.ORIFICE_TRANSITION_PRESSURE]
+    pfl = P[K.SMOOTH_VACUUM_FLOOR_PA]
+    oil = (pcase, bl, eps, pfl, cq, dpt)
+    plate = (P[K.KIDNEY_AREA], P[K.PORT_HALF_WIDTH], P[K.KIDNEY_HALF_SPAN], P[K.NOTCH_AREA],
+             P[K.NOTCH_LENGTH], P[K.SMOOTH_PORT_EDGE_RAD])
     p1 = y[P1]
     p2 = y[P2]
     pc = y[PC]
@@ -116,182 +82,50 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     wp = u[U_WP]
     if jac:
         e[:, :] = 0.0
-    two_pi_z = 2.0 * math.pi / Z
 
-    # side accumulators: net flow into side 1 / side 2 and their partials
-    net1 = 0.0
-    net2 = 0.0
-    dn1_dp1 = 0.0
+    # ---------------- rotating groups (9 chambers each, ``rotating_group``) -----------
+    # side sums: net flow into side 1 / side 2 and their partials, leakage, compression
+    # flow and volume rate, summed over the pump's chambers, then the motor's.
+    # Pump port A is side 2, port B side 1; motor port A is side 1, port B side 2.
+    arm = P[K.SERVO_ARM]
+    (net2, dn2_dp2), (net1, dn1_dp1), totals, (_, q_into_pump), (dn2_dthp, dn1_dthp), \
+        (moment, dm_da, dm_dth) = chamber_loop(
+            y, pump_group(P, x, v), oil, plate, y[THP], wp, p2, p1, (0.0, 0.0), (0.0, 0.0),
+            (0.0, 0.0, 0.0), swash_arm, swash_jacobian, f, dg, bk, ck, jac)
+    q_pump = -q_into_pump         # delivered into side 1 through kidney B
+    motor = motor_group(P)
+    (net1, dn1_dp1), (net2, dn2_dp2), (leak, comp, vrate), (q_motor, _), \
+        (dn1_dthm, dn2_dthm), (torque, dt_dw, dt_dth) = chamber_loop(
+            y, motor, oil, plate, y[THM], wm, p1, p2, (net1, dn1_dp1), (net2, dn2_dp2), totals,
+            shaft_arm, shaft_jacobian, f, dg, bk, ck, jac)
+    # slipper drag (eq 24-25), the same for every piston
+    torque -= Z * motor.radius * P[K.SLIPPER_DRAG_PER_SPEED] * wm
+    dt_dw -= Z * motor.radius * P[K.SLIPPER_DRAG_PER_SPEED]
     dn1_dp2 = 0.0
     dn2_dp1 = 0.0
-    dn2_dp2 = 0.0
-    dn1_dthp = 0.0
-    dn2_dthp = 0.0
-    dn1_dthm = 0.0
-    dn2_dthm = 0.0
-    leak = 0.0
-    comp = 0.0
-    vrate = 0.0
-
-    # ---------------- pump rotating group (9 chambers) --------------------------------
-    arm = P[K_SERVO_ARM]
-    alpha = x / arm
-    tan_a = math.tan(alpha)
-    sec2 = 1.0 + tan_a * tan_a
-    adot = v / arm
-    a_p = P[K_PUMP_PISTON_AREA]
-    rr = P[K_PUMP_PITCH_RADIUS]
-    ee = P[K_PUMP_PIVOT_OFFSET]
-    gl = P[K_PUMP_BORE_CONDUCTANCE]
-    mp = P[K_PUMP_PISTON_MASS]
-    thp = y[THP]
-    s0 = math.sin(thp)
-    c0 = math.cos(thp)
-    moment = 0.0
-    dm_da = 0.0
-    dm_dth = 0.0
-    q_pump = 0.0
-    for i in range(Z):
-        k = PP0 + i
-        si = _SIN_I[i]
-        ci = _COS_I[i]
-        sin_t = s0 * ci + c0 * si
-        cos_t = c0 * ci - s0 * si
-        th_i = thp + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K_PUMP_PLATE_INDEX])
-        psi_b = wrap_pi(th_i - math.pi - P[K_PUMP_PLATE_INDEX])
-        a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
-        a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
-        p = y[k]
-        # pump port A is side 2, port B is side 1; flows are into the chamber
-        q_a, g_a, k_a = port_flow(a_a, da_a, p2 - p, cq, dpt)
-        q_b, g_b, k_b = port_flow(a_b, da_b, p1 - p, cq, dpt)
-        q_l = gl * (p - pcase)
-        vol = chamber_volume(P[K_PUMP_DEAD_VOLUME], a_p, rr, ee, tan_a, P[K_PUMP_TAN_MAX_SWASH],
-                             sin_t)
-        dvol = chamber_volume_rate(a_p, rr, ee, tan_a, sec2, adot, sin_t, cos_t, wp)
-        net = q_a + q_b - q_l - dvol
-        b, db = fluid.bulk_modulus(p, bl, eps, pfl)
-        f[k] = b / vol * net
-        net1 -= q_b
-        net2 -= q_a
-        q_pump -= q_b
-        leak += q_l
-        comp += net
-        vrate += dvol
-        fz, dfz_dtan = piston_axial_force(a_p, p - pcase, mp, rr, tan_a, sin_t, wp)
-        marm = swash_moment_arm(rr, ee, sin_t, sec2)
-        moment += fz * marm
-        if jac:
-            bv = b / vol
-            dg[k] = (db * net + b * (-g_a - g_b - gl)) / vol
-            dv_dth = a_p * rr * cos_t * tan_a
-            ddv_dth = a_p * (rr * cos_t * sec2 * adot - rr * sin_t * tan_a * wp)
-            bk[k, 0] = bv * g_b
-            bk[k, 1] = bv * g_a
-            bk[k, 2] = bv * (k_a * da_a + k_b * da_b - ddv_dth) - bv * net / vol * dv_dth
-            dv_da = a_p * (rr * sin_t - ee) * sec2
-            ddv_da = a_p * ((rr * sin_t - ee) * 2.0 * sec2 * tan_a * adot
-                            + rr * cos_t * sec2 * wp)
-            bk[k, 3] = (-bv * ddv_da - bv * net / vol * dv_da) / arm
-            bk[k, 4] = -bv * a_p * (rr * sin_t - ee) * sec2 / arm
-            ck[k, 0] = g_b
-            ck[k, 1] = g_a
-            ck[k, 2] = a_p * marm
-            dn1_dp1 -= g_b
-            dn2_dp2 -= g_a
-            dn1_dthp -= k_b * da_b
-            dn2_dthp -= k_a * da_a
-            dm_da += dfz_dtan * sec2 * marm + fz * (rr * sin_t - ee) * 2.0 * sec2 * tan_a
-            dm_dth += mp * rr * tan_a * wp * wp * cos_t * marm + fz * rr * cos_t * sec2
-
-    # ---------------- motor rotating group (9 chambers) -------------------------------
-    a_m = P[K_MOTOR_PISTON_AREA]
-    rm = P[K_MOTOR_PITCH_RADIUS]
-    tb = P[K_MOTOR_TAN_SWASH]
-    glm = P[K_MOTOR_BORE_CONDUCTANCE]
-    mm = P[K_MOTOR_PISTON_MASS]
-    thm = y[THM]
-    s0 = math.sin(thm)
-    c0 = math.cos(thm)
-    torque = 0.0
-    dt_dw = 0.0
-    dt_dth = 0.0
-    q_motor = 0.0
-    for i in range(Z):
-        k = PM0 + i
-        si = _SIN_I[i]
-        ci = _COS_I[i]
-        sin_t = s0 * ci + c0 * si
-        cos_t = c0 * ci - s0 * si
-        th_i = thm + two_pi_z * i
-        psi_a = wrap_pi(th_i - P[K_MOTOR_PLATE_INDEX])
-        psi_b = wrap_pi(th_i - math.pi - P[K_MOTOR_PLATE_INDEX])
-        a_a, da_a = kidney_area(psi_a, ak, cc, hh, an, phn, ww)
-        a_b, da_b = kidney_area(psi_b, ak, cc, hh, an, phn, ww)
-        p = y[k]
-        # motor port A is side 1, port B is side 2
-        q_a, g_a, k_a = port_flow(a_a, da_a, p1 - p, cq, dpt)
-        q_b, g_b, k_b = port_flow(a_b, da_b, p2 - p, cq, dpt)
-        q_l = glm * (p - pcase)
-        vol = chamber_volume(P[K_MOTOR_DEAD_VOLUME], a_m, rm, 0.0, tb, tb, sin_t)
-        dvol = chamber_volume_rate(a_m, rm, 0.0, tb, 1.0 + tb * tb, 0.0, sin_t, cos_t, wm)
-        net = q_a + q_b - q_l - dvol
-        b, db = fluid.bulk_modulus(p, bl, eps, pfl)
-        f[k] = b / vol * net
-        net1 -= q_a
-        net2 -= q_b
-        q_motor += q_a
-        leak += q_l
-        comp += net
-        vrate += dvol
-        fz, _ = piston_axial_force(a_m, p - pcase, mm, rm, tb, sin_t, wm)
-        tarm = piston_torque_arm(rm, tb, cos_t)
-        torque += fz * tarm
-        if jac:
-            bv = b / vol
-            dg[k] = (db * net + b * (-g_a - g_b - glm)) / vol
-            dv_dth = a_m * rm * cos_t * tb
-            ddv_dth = -a_m * rm * sin_t * tb * wm
-            bk[k, 0] = bv * g_a
-            bk[k, 1] = bv * g_b
-            bk[k, 2] = bv * (k_a * da_a + k_b * da_b - ddv_dth) - bv * net / vol * dv_dth
-            bk[k, 3] = -bv * a_m * rm * cos_t * tb
-            bk[k, 4] = 0.0
-            ck[k, 0] = g_a
-            ck[k, 1] = g_b
-            ck[k, 2] = a_m * tarm
-            dn1_dp1 -= g_a
-            dn2_dp2 -= g_b
-            dn1_dthm -= k_a * da_a
-            dn2_dthm -= k_b * da_b
-            dt_dw += 2.0 * mm * rm * tb * wm * sin_t * tarm
-            dt_dth += mm * rm * tb * wm * wm * cos_t * tarm - fz * rm * tb * sin_t
-    torque -= Z * rm * P[K_SLIPPER_DRAG_PER_SPEED] * wm
-    dt_dw -= Z * rm * P[K_SLIPPER_DRAG_PER_SPEED]
 
     # ---------------- valves on the sides ---------------------------------------------
-    wck = P[K_SMOOTH_CHECK_BAND]
-    pcv = P[K_CHECK_CRACKING_PRESSURE]
-    bcv = P[K_CHECK_OPEN_BAND]
-    acv = P[K_CHECK_AREA]
+    wck = P[K.SMOOTH_CHECK_BAND]
+    pcv = P[K.CHECK_CRACKING_PRESSURE]
+    bcv = P[K.CHECK_OPEN_BAND]
+    acv = P[K.CHECK_AREA]
     q_cv1, dcv1_dc, dcv1_d1 = check_valve_flow(pc, p1, pcv, bcv, acv, cq, dpt, wck)
     q_cv2, dcv2_dc, dcv2_d2 = check_valve_flow(pc, p2, pcv, bcv, acv, cq, dpt, wck)
-    pip = P[K_IPOR_PRESSURE]
-    gip = P[K_IPOR_GRADIENT]
-    wrl = P[K_SMOOTH_RELIEF_PA]
+    pip = P[K.IPOR_PRESSURE]
+    gip = P[K.IPOR_GRADIENT]
+    wrl = P[K.SMOOTH_RELIEF_PA]
     q_r1, dr1 = relief_flow(p1 - pcase, pip, gip, wrl)
     q_r2, dr2 = relief_flow(p2 - pcase, pip, gip, wrl)
     # flushing: side 2 drains when p1 - p2 exceeds the shift, side 1 when p2 - p1 does
-    wsh = P[K_SMOOTH_SHUTTLE_BAND]
-    psh = P[K_SHUTTLE_SHIFT_PRESSURE]
-    bsh = P[K_SHUTTLE_BAND]
-    af = P[K_FLUSHING_AREA]
+    wsh = P[K.SMOOTH_SHUTTLE_BAND]
+    psh = P[K.SHUTTLE_SHIFT_PRESSURE]
+    bsh = P[K.SHUTTLE_BAND]
+    af = P[K.FLUSHING_AREA]
     q_f2, df2_dh, df2_dl = flushing_flow(p1, p2, pcase, psh, bsh, af, cq, dpt, wsh)
     q_f1, df1_dh, df1_dl = flushing_flow(p2, p1, pcase, psh, bsh, af, cq, dpt, wsh)
     net1 += q_cv1 - q_r1 + q_r2 - q_f1
     net2 += q_cv2 + q_r1 - q_r2 - q_f2
-    vl = P[K_LINE_VOLUME]
+    vl = P[K.LINE_VOLUME]
     b1, db1 = fluid.bulk_modulus(p1, bl, eps, pfl)
     b2, db2 = fluid.bulk_modulus(p2, bl, eps, pfl)
     f[P1] = b1 / vl * net1
@@ -299,24 +133,24 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     comp += net1 + net2
 
     # ---------------- charge circuit and swash control ---------------------------------
-    q_cp = charge_pump_flow(P[K_CHARGE_DISPLACEMENT], wp)
-    q_cr, dcr = relief_flow(pc - pcase, P[K_CHARGE_RELIEF_PRESSURE], P[K_CHARGE_RELIEF_GRADIENT],
+    q_cp = charge_pump_flow(P[K.CHARGE_DISPLACEMENT], wp)
+    q_cr, dcr = relief_flow(pc - pcase, P[K.CHARGE_RELIEF_PRESSURE], P[K.CHARGE_RELIEF_GRADIENT],
                             wrl)
-    wsp = P[K_SMOOTH_SPOOL]
-    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K_SOLENOID_THRESHOLD_CURRENT],
-                         P[K_SOLENOID_FULL_CURRENT], wsp)
-    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K_CONTROL_ORIFICE_AREA], wsp)
+    wsp = P[K.SMOOTH_SPOOL]
+    y_sp = spool_command(u[U_IFWD], u[U_IREV], P[K.SOLENOID_THRESHOLD_CURRENT],
+                         P[K.SOLENOID_FULL_CURRENT], wsp)
+    a_s1, a_d1, a_s2, a_d2 = valve_openings(y_sp, P[K.CONTROL_ORIFICE_AREA], wsp)
     q_s1, g_s1, _ = orifice_flow(a_s1, pc - ps1, cq, dpt)
     q_d1, g_d1, _ = orifice_flow(a_d1, ps1 - pcase, cq, dpt)
     q_s2, g_s2, _ = orifice_flow(a_s2, pc - ps2, cq, dpt)
     q_d2, g_d2, _ = orifice_flow(a_d2, ps2 - pcase, cq, dpt)
     netc = q_cp - q_cr - q_cv1 - q_cv2 - q_s1 - q_s2
     bc, dbc = fluid.bulk_modulus(pc, bl, eps, pfl)
-    f[PC] = bc / P[K_CHARGE_VOLUME] * netc
+    f[PC] = bc / P[K.CHARGE_VOLUME] * netc
     comp += netc
-    a_s = P[K_SERVO_AREA]
-    vs0 = P[K_SERVO_DEAD_VOLUME]
-    xmax = P[K_SERVO_MAX_STROKE]
+    a_s = P[K.SERVO_AREA]
+    vs0 = P[K.SERVO_DEAD_VOLUME]
+    xmax = P[K.SERVO_MAX_STROKE]
     vs1 = vs0 + a_s * (xmax + x)   # chamber 1 is smallest at x = -x_max
     vs2 = vs0 + a_s * (xmax - x)
     nets1 = q_s1 - q_d1 - a_s * v
@@ -327,20 +161,20 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     f[PS2] = bs2 / vs2 * nets2
     comp += nets1 + nets2
 
-    msrv = P[K_SERVO_MASS]
-    f_spring, dfs_dx = centring_spring_force(x, P[K_SERVO_SPRING_RATE], P[K_SERVO_NULL_OFFSET])
-    f_stop, dst_dx, dst_dv = end_stop_force(x, v, xmax, P[K_END_STOP_STIFFNESS],
-                                            P[K_END_STOP_DAMPING], P[K_SMOOTH_END_STOP_M])
+    msrv = P[K.SERVO_MASS]
+    f_spring, dfs_dx = centring_spring_force(x, P[K.SERVO_SPRING_RATE], P[K.SERVO_NULL_OFFSET])
+    f_stop, dst_dx, dst_dv = end_stop_force(x, v, xmax, P[K.END_STOP_STIFFNESS],
+                                            P[K.END_STOP_DAMPING], P[K.SMOOTH_END_STOP_M])
     # eq 19: M x'' = A_s (p_s1 - p_s2) - K (x - x_null) - c x' + M_x / arm (+ end stops)
-    force = a_s * (ps1 - ps2) + f_spring - P[K_SERVO_DAMPING] * v + moment / arm + f_stop
+    force = a_s * (ps1 - ps2) + f_spring - P[K.SERVO_DAMPING] * v + moment / arm + f_stop
     f[X] = v
     f[V] = force / msrv
 
     zr_m, dzm_dw, dzm_dz, t_fr, dtf_dw, dtf_dz = bristle_friction(
-        wm, y[ZM], P[K_MOTOR_COULOMB_TORQUE], P[K_MOTOR_BREAKAWAY_TORQUE],
-        P[K_MOTOR_STRIBECK_SPEED], P[K_MOTOR_BRISTLE_STIFFNESS], P[K_MOTOR_BRISTLE_DAMPING],
-        P[K_MOTOR_VISCOUS_FRICTION], P[K_SMOOTH_MOTOR_SPEED_RAD_S], P[K_SMOOTH_BRISTLE_ONSET])
-    jm = P[K_MOTOR_INERTIA]
+        wm, y[ZM], P[K.MOTOR_COULOMB_TORQUE], P[K.MOTOR_BREAKAWAY_TORQUE],
+        P[K.MOTOR_STRIBECK_SPEED], P[K.MOTOR_BRISTLE_STIFFNESS], P[K.MOTOR_BRISTLE_DAMPING],
+        P[K.MOTOR_VISCOUS_FRICTION], P[K.SMOOTH_MOTOR_SPEED_RAD_S], P[K.SMOOTH_BRISTLE_ONSET])
+    jm = P[K.MOTOR_INERTIA]
     t_load = u[U_TLOAD] + u[U_DYNO_GAIN] * (wm - y[WR])
     f[WM] = (torque - t_fr - t_load) / jm
     f[WR] = (wm - y[WR]) / DYNO_WASHOUT_S
@@ -399,7 +233,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[o2, otp] = b2 / vl * dn2_dthp
     e[o2, otm] = b2 / vl * dn2_dthm
     # charge node
-    vc = P[K_CHARGE_VOLUME]
+    vc = P[K.CHARGE_VOLUME]
     _, e[oc, oc] = pressure_rate(bc, dbc, vc, netc, -dcr - dcv1_dc - dcv2_dc - g_s1 - g_s2)
     e[oc, o1] = -bc / vc * dcv1_d1
     e[oc, o2] = -bc / vc * dcv2_d2
@@ -419,7 +253,7 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     e[ov, os1] = a_s / msrv
     e[ov, os2] = -a_s / msrv
     e[ov, ox] = (dfs_dx + dst_dx + dm_da / (arm * arm)) / msrv
-    e[ov, ov] = (-P[K_SERVO_DAMPING] + dst_dv) / msrv
+    e[ov, ov] = (-P[K.SERVO_DAMPING] + dst_dv) / msrv
     e[ov, otp] = dm_dth / arm / msrv
     # motor shaft
     owr = WR - N_CH
