@@ -255,12 +255,7 @@ def kernel_costs(prm, n: int = 20000) -> dict:
 
     @njit(cache=False)
     def loop(y, u, P, n, jac, solve):
-        f = np.zeros(L.N_STATE)
-        dg = np.zeros(L.N_CH)
-        bk = np.zeros((L.N_CH, 5))
-        ck = np.zeros((L.N_CH, 3))
-        e = np.zeros((L.N_OTHER, L.N_OTHER))
-        aux = np.zeros(L.N_AUX)
+        f, dg, bk, ck, e, aux = C.workspace()
         dy = np.zeros(L.N_STATE)
         s_mat = np.zeros((I.N_RED, I.N_RED))
         ro = np.zeros(I.N_RED)

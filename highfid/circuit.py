@@ -49,6 +49,16 @@ The test-bench load is T_load = T(t) + G(t) (omega_m - omega_ref), d omega_ref/d
 while, once settled, the load is exactly T(t) and the loop runs at the pressure it sets."""
 
 
+@njit(**JIT)
+def workspace():
+    """The arrays ``evaluate`` writes, allocated once per run: (f, dg, bk, ck, e, aux), the
+    right-hand side, the chambers' diagonal and their couplings (``bk`` to the five other
+    states a chamber sees, ``ck`` the three rows that see it), the other states' dense
+    block and the auxiliary signals."""
+    return (np.zeros(N_STATE), np.zeros(N_CH), np.zeros((N_CH, 5)), np.zeros((N_CH, 3)),
+            np.zeros((N_OTHER, N_OTHER)), np.zeros(N_AUX))
+
+
 @njit(_nrt=False, **JIT)
 def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     """Time derivative ``f`` of the state ``y`` under inputs ``u``; Jacobian blocks if ``jac``.

@@ -20,8 +20,8 @@ from numba import njit
 
 from ._jit import JIT
 
-from .circuit import evaluate
-from .layout import (N_AUX, N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0, PS1,
+from .circuit import evaluate, workspace
+from .layout import (N_CH, N_INPUT, N_OTHER, N_PRESSURE, N_STATE, P1, P2, PC, PM0, PS1,
                      PS2, THM, THP, U_WP, V, WM, WR, X, ZM)
 from .pack import K
 
@@ -206,12 +206,7 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, step_angle, max_iter,
     ``stats`` receives the counters (S_*); on failure ``y_fail`` holds the last state.
     """
     n = N_STATE
-    f = np.zeros(n)
-    dg = np.zeros(N_CH)
-    bk = np.zeros((N_CH, 5))
-    ck = np.zeros((N_CH, 3))
-    e = np.zeros((N_OTHER, N_OTHER))
-    aux = np.zeros(N_AUX)
+    f, dg, bk, ck, e, aux = workspace()
     res = np.zeros(n)
     dy = np.zeros(n)
     s_mat = np.zeros((N_RED, N_RED))

@@ -267,13 +267,8 @@ from ._jit import JIT  # noqa: E402
 
 @njit(**JIT)
 def _aux_kernel(y_out, t_out, table, P, aux):
-    f = np.zeros(L.N_STATE)
-    dg = np.zeros(L.N_CH)
-    bk = np.zeros((L.N_CH, 5))
-    ck = np.zeros((L.N_CH, 3))
-    e = np.zeros((L.N_OTHER, L.N_OTHER))
+    f, dg, bk, ck, e, row = C.workspace()
     u = np.zeros(L.N_INPUT)
-    row = np.zeros(L.N_AUX)
     for j in range(t_out.size):
         I.inputs_at(table, t_out[j], u)
         C.evaluate(y_out[j], u, P, f, dg, bk, ck, e, False, row)

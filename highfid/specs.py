@@ -194,20 +194,27 @@ def group_of(name: str) -> str:
     return [g for g, first in GROUPS if NAMES.index(first) <= index][-1]
 
 
-def check_value(name: str, value) -> float:
-    """Validate one value against its spec and return it as float."""
-    s = spec(name)
+def number_in_range(what: str, value, lo: float, hi: float, unit: str = "",
+                    slack: float = 0.0, where: str = "") -> float:
+    """``value`` as a float in [lo, hi] (widened by ``slack``); otherwise a ValueError that
+    names ``what``, the value and the allowed range in ``unit`` (``where``: what the range
+    is, appended to the out-of-range message)."""
+    u = f" {unit}" if unit else ""
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"parameter {name} = {value!r} is not a number "
-                         f"(allowed [{s.lo:g}, {s.hi:g}] {s.unit})") from None
+        raise ValueError(f"{what} = {value!r} is not a number (allowed [{lo:g}, {hi:g}]{u})") \
+            from None
     if not math.isfinite(v):
-        raise ValueError(f"parameter {name} = {v} is not finite "
-                         f"(allowed [{s.lo:g}, {s.hi:g}] {s.unit})")
-    if not (s.lo <= v <= s.hi):
-        raise ValueError(f"parameter {name} = {v:g} {s.unit} is out of range "
-                         f"[{s.lo:g}, {s.hi:g}] {s.unit}")
+        raise ValueError(f"{what} = {v} is not finite (allowed [{lo:g}, {hi:g}]{u})")
+    if not (lo - slack <= v <= hi + slack):
+        raise ValueError(f"{what} = {v:g}{u} is out of range [{lo:g}, {hi:g}]{u}{where}")
     return v
+
+
+def check_value(name: str, value) -> float:
+    """Validate one value against its spec and return it as float."""
+    s = spec(name)
+    return number_in_range(f"parameter {name}", value, s.lo, s.hi, s.unit)
 
 

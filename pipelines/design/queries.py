@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from highfid.specs import number_in_range
+
 CONSTRAINT_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(<=|>=|<|>)\s*([-+0-9.eE]+)\s*$")
 
 
@@ -86,20 +88,12 @@ def check_design_value(space, name: str, value, extrapolate: bool = False) -> fl
         raise ValueError(f"unknown design parameter {name!r}; the model takes "
                          f"{', '.join(dims)}")
     d = dims[name]
-    unit = f" {d.unit}" if d.unit else ""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r} is not a number (allowed range "
-                         f"[{d.lo:g}, {d.hi:g}]{unit})") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} = {value!r} is not finite (allowed range "
-                         f"[{d.lo:g}, {d.hi:g}]{unit})")
-    slack = 1e-9 * max(d.hi - d.lo, abs(d.hi))
-    if not extrapolate and not (d.lo - slack <= v <= d.hi + slack):
-        raise ValueError(f"{name} = {v:g} is out of range: allowed [{d.lo:g}, {d.hi:g}]{unit} "
-                         "(the design space the model was trained on)")
-    return v
+    if extrapolate:
+        return number_in_range(name, value, -math.inf, math.inf, d.unit)
+    return number_in_range(name, value, d.lo, d.hi, d.unit,
+                           slack=1e-9 * max(d.hi - d.lo, abs(d.hi)),
+                           where=" (the allowed range is the design space the model was "
+                           "trained on)")
 
 
 def parse_assignments(items, what: str = "--set") -> dict[str, str]:
