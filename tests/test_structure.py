@@ -100,10 +100,14 @@ def test_packages_depend_one_way():
 
 
 def test_readme_layout_table_names_every_module():
-    """The README's layout table matches the tree (issue 14): every module of the four
-    packages (besides the cmd_* commands and private ones) is named there."""
+    """The README's layout table matches the tree (issues 14, 25): every module of the four
+    packages and of their subpackages (besides private ones) is named there, every
+    subpackage has its row."""
     text = (ROOT / "README.md").read_text()
     table = text[text.index("## Layout"):text.index("\n## ", text.index("## Layout") + 3)]
-    missing = [f"{pkg}/{p.stem}" for pkg in PACKAGES for p in sorted((ROOT / pkg).glob("*.py"))
-               if not p.stem.startswith(("_", "cmd_")) and f"`{p.stem}`" not in table]
+    missing = [str(p.relative_to(ROOT).with_suffix("")) for pkg in PACKAGES
+               for p in sorted((ROOT / pkg).rglob("*.py"))
+               if not p.stem.startswith("_") and f"`{p.stem}`" not in table]
+    missing += [str(d.relative_to(ROOT)) for pkg in PACKAGES for d in (ROOT / pkg).iterdir()
+                if (d / "__init__.py").is_file() and f"`{d.relative_to(ROOT)}/`" not in table]
     assert missing == [], f"modules the README layout table does not name: {missing}"

@@ -1,0 +1,281 @@
+"""What the design explorer computes, without the page: one surrogate and its design space
+in friendly units, the CTQs of a design with their intervals, one-at-a-time curves, a
+two-parameter map, design files, and full-model checks run in a separate process.
+
+Every surrogate answer goes through ``pipelines.design.queries`` (the same checks and the
+same numbers as ``hst query``); every full-model answer through
+``queries.full_model_at`` (the data set's base design and solver settings).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from highfid.design_file import units_of
+from highfid.plots import NEUTRAL_LIMIT_PSI
+from surrogate.metrics import Z95
+
+from pipelines.design import queries as Q
+
+CURVE_POINTS = 11
+"""Points of each one-at-a-time curve (the CTQs of 11 designs per parameter)."""
+MAP_POINTS = 21
+"""Points per axis of the two-parameter map."""
+SPEC_PSI = NEUTRAL_LIMIT_PSI
+"""The neutral-pressure spec line [psi] (paper section 1)."""
+NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
+
+
+@dataclass(frozen=True)
+class Control:
+    """One design parameter as the page shows it: its range and value in ``unit``, the
+    unit's factor to the model's unit (value_model = value_shown * factor)."""
+
+    name: str
+    unit: str
+    factor: float
+    lo: float
+    hi: float
+    nominal: float
+    log: bool
+
+    def shown(self, model_value: float) -> float:
+        return model_value / self.factor
+
+    def model(self, shown_value: float) -> float:
+        return shown_value * self.factor
+
+
+def friendly_unit(name: str, unit: str, value: float) -> tuple[str, float]:
+    """(unit, factor to the model unit) a designer reads ``value`` in: the field's own
+    unit when its name carries it (``pump_speed_rpm``) or no other fits, else the first
+    unit of ``highfid.design_file.UNITS`` that shows the value between 1 and 1000
+    (``viscosity`` in mPa s, ``line_volume`` in cm^3, ``notch_length`` in deg)."""
+    own = re.search(r"_(rpm|psi|pct|nm|bar)$", name)
+    if own or value == 0.0:
+        alts = [(u, f) for u, f in units_of(unit).items() if u != unit]
+        if value == 0.0 and unit == "rad" and alts:     # an angle about zero: degrees
+            return alts[0]
+        return unit, 1.0
+    for u, f in units_of(unit).items():
+        if u != unit and 1.0 <= abs(value / f) < 1000.0:
+            return u, f
+    return unit, 1.0
+
+
+def _tidy(x: float) -> float:
+    """``x`` without the last bits of a unit conversion (55.00000000000001 -> 55.0)."""
+    return float(f"{x:.12g}")
+
+
+@dataclass
+class Check:
+    """A full-model run of one design, in the background."""
+
+    id: int
+    design: dict
+    predicted: dict
+    started: float
+    future: object = None
+    result: dict | None = None
+    error: str | None = None
+
+    @property
+    def status(self) -> str:
+        if self.result is not None:
+            return "ok" if self.error is None else "failed"
+        return "running"
+
+
+@dataclass
+class Session:
+    """The explorer's state on the server: the model, its controls, the checks."""
+
+    loaded: Q.Loaded
+    controls: list[Control] = field(default_factory=list)
+    checks: list[Check] = field(default_factory=list)
+    _pool: ProcessPoolExecutor | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _ids: itertools.count = field(default_factory=itertools.count)
+
+    @classmethod
+    def open(cls, ref: str, tracking_uri: str | None = None) -> "Session":
+        loaded = Q.load(ref, tracking_uri)
+        space = loaded.model.space_
+        nominal = Q.nominal_design(space)
+        controls = []
+        for d in space.dims:
+            unit, f = friendly_unit(d.name, d.unit or "", nominal[d.name])
+            controls.append(Control(d.name, unit, f, _tidy(d.lo / f), _tidy(d.hi / f),
+                                    _tidy(nominal[d.name] / f), d.scale == "log"))
+        return cls(loaded, controls)
+
+    # --- the design ------------------------------------------------------------------
+    @property
+    def space(self):
+        return self.loaded.model.space_
+
+    def nominal(self) -> dict[str, float]:
+        """The space's nominal design [model units]."""
+        return Q.nominal_design(self.space)
+
+    def base_fields(self) -> list[tuple[str, float]]:
+        """The fields outside the space, at the base design the model was trained around
+        (derived ones included: they follow their source)."""
+        names = set(self.space.names)
+        return [(k, float(v)) for k, v in Q.model_base(self.loaded).items() if k not in names]
+
+    def checked(self, name: str, shown_value) -> float:
+        """A value typed for control ``name`` [its unit], in model units; ValueError with
+        the range in the control's unit when it is not a number or outside the box."""
+        c = next(c for c in self.controls if c.name == name)
+        try:
+            v = float(shown_value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} = {shown_value!r} is not a number (allowed "
+                             f"[{c.lo:.6g}, {c.hi:.6g}] {c.unit})") from None
+        slack = 1e-9 * max(c.hi - c.lo, abs(c.hi))
+        if not math.isfinite(v) or not (c.lo - slack <= v <= c.hi + slack):
+            raise ValueError(f"{name} = {v:g} {c.unit} is outside the trained range "
+                             f"[{c.lo:.6g}, {c.hi:.6g}] {c.unit}")
+        return c.model(v)
+
+    def outside(self, design: dict) -> list[str]:
+        """The parameters of ``design`` [model units] outside the trained box."""
+        return [d.name for d in self.space.dims
+                if not (d.lo * (1 - 1e-12) <= design[d.name] <= d.hi * (1 + 1e-12))]
+
+    # --- the surrogate ---------------------------------------------------------------
+    def predict(self, design: dict) -> dict:
+        """``queries.point`` of the design (the CTQs with their std; extrapolated when
+        the design lies outside the box), each CTQ with its 95 % interval and the model
+        that answered it."""
+        out = self.outside(design)
+        res = Q.point(self.loaded, design, extrapolate=bool(out))
+        choice = getattr(self.loaded.model, "choice", None) or {}
+        for c, r in res["ctqs"].items():
+            s = r["std"]
+            r["lo"], r["hi"] = ((r["value"] - Z95 * s, r["value"] + Z95 * s)
+                                if s is not None else (None, None))
+            r["model"] = choice.get(c, self.loaded.model.name)
+        res["outside"] = out
+        return res
+
+    def curves(self, design: dict, points: int = CURVE_POINTS) -> pd.DataFrame:
+        """One-at-a-time curves around ``design``: each parameter over its range, the
+        others held; rows (param, x [model unit], ctq values and std)."""
+        rows = []
+        for d in self.space.dims:
+            xs = (np.geomspace(d.lo, d.hi, points) if d.scale == "log"
+                  else np.linspace(d.lo, d.hi, points))
+            for x in xs:
+                rows.append({**design, d.name: float(x), "_param": d.name, "_x": float(x)})
+        frame = pd.DataFrame(rows)
+        P = self._predict_frame(frame[self.space.names])
+        return pd.concat([frame[["_param", "_x"]].reset_index(drop=True),
+                          P.reset_index(drop=True)], axis=1)
+
+    def grid_map(self, design: dict, px: str, py: str, points: int = MAP_POINTS):
+        """(xs, ys, table) of the CTQs over parameters ``px`` x ``py`` (the others held at
+        ``design``): ``table[ctq]`` an array (len(ys), len(xs))."""
+        dims = {d.name: d for d in self.space.dims}
+        axes = []
+        for n in (px, py):
+            d = dims[n]
+            axes.append(np.geomspace(d.lo, d.hi, points) if d.scale == "log"
+                        else np.linspace(d.lo, d.hi, points))
+        xs, ys = axes
+        gx, gy = np.meshgrid(xs, ys)
+        frame = pd.DataFrame([design] * gx.size)[self.space.names]
+        frame[px], frame[py] = gx.ravel(), gy.ravel()
+        P = self._predict_frame(frame)
+        return xs, ys, {c: P[c].to_numpy().reshape(gx.shape) for c in Q._ctqs()}
+
+    def _predict_frame(self, X: pd.DataFrame) -> pd.DataFrame:
+        m = self.loaded.model
+        return m.predict(X, return_std=m.supports_std)
+
+    # --- design files ----------------------------------------------------------------
+    def params_of(self, design: dict):
+        """The whole design (``highfid.Params``): the model's base design with the
+        design's parameters and the fields derived from them."""
+        import highfid
+        changes = dict(design)
+        for r in getattr(self.space, "derived", ()):
+            v = r["factor"] * changes[r["source"]]
+            changes[r["name"]] = max(v, r["floor"]) if "floor" in r else v
+        base = {k: v for k, v in Q.model_base(self.loaded).items()
+                if k in highfid.Params.nominal().to_dict()}
+        return highfid.Params(**{**base, **changes})
+
+    def design_file(self, design: dict, name: str = "explorer design") -> str:
+        """The design as a design file (``hst params write`` format)."""
+        from highfid.design_file import dumps
+        return dumps(self.params_of(design), name)
+
+    def read_design_file(self, text: str) -> dict:
+        """The design parameters of a design file's text, checked against the model's
+        base design (``queries.values_of_design``; ValueError naming what differs)."""
+        import os
+        import tempfile
+
+        import highfid
+        fd, path = tempfile.mkstemp(suffix=".toml")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            prm = highfid.Params.from_toml(path, highfid.Params.nominal())
+        finally:
+            os.unlink(path)
+        return Q.values_of_design(self.loaded, prm)
+
+    # --- full-model checks -----------------------------------------------------------
+    def start_check(self, design: dict) -> Check:
+        """Run the full model at ``design`` in a worker process (``queries.full_model_at``);
+        the page keeps answering meanwhile."""
+        with self._lock:
+            if self._pool is None:
+                import multiprocessing as mp
+                self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+            chk = Check(next(self._ids), dict(design), self.predict(design), time.time())
+            chk.future = self._pool.submit(_full_model, dict(design), self.space,
+                                           self.loaded.info.get("manifest"))
+            self.checks.append(chk)
+        return chk
+
+    def poll(self) -> list[Check]:
+        """The checks, finished ones with their result."""
+        for c in self.checks:
+            if c.result is None and c.future is not None and c.future.done():
+                try:
+                    c.result = c.future.result()
+                    if c.result.get("status") != "ok":
+                        c.error = c.result.get("error") or "failed"
+                except Exception as exc:  # noqa: BLE001 - shown on the page
+                    c.result, c.error = {}, f"{type(exc).__name__}: {exc}"
+        return self.checks
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+
+
+def _full_model(design: dict, space, manifest: dict | None) -> dict:
+    """The full-model record at ``design`` (in the worker process): on the manifest's base
+    design and solver settings, else on the nominal with ``space``'s derived rules."""
+    return Q.full_model_at(design, Q.Loaded(_SpaceOnly(space), {"manifest": manifest}))
+
+
+@dataclass
+class _SpaceOnly:
+    """What ``queries.full_model_at`` reads of a model: its space."""
+
+    space_: object
