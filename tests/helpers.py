@@ -7,6 +7,11 @@ import io
 import math
 import os
 import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -154,3 +159,44 @@ class Sleeper:
         return {"status": "ok", "error": "", "neutral_pressure_fn_psi": 30.0,
                 "neutral_pressure_rn_psi": 31.0, "starting_torque_nm": 200.0,
                 "torque_ripple_pct": 2.5, "wall_s": float(changes["run_s"])}
+
+
+# --- servers the tests start themselves ------------------------------------------------
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_http(url: str, proc, timeout: float = 120.0) -> None:
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            raise RuntimeError(f"server exited with code {proc.returncode}")
+        try:
+            with urllib.request.urlopen(url, timeout=2) as r:
+                if r.status == 200:
+                    return
+        except OSError:
+            time.sleep(0.5)
+    raise TimeoutError(f"{url} did not answer in {timeout} s")
+
+
+def venv_env(**extra) -> dict:
+    """The environment of a subprocess: our venv first on PATH, no MLflow URI inherited
+    from this process (MLflow exports the last one it used)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI",
+                                                            "MLFLOW_REGISTRY_URI")}
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env.update(extra)
+    return env
+
+
+def stop(proc) -> None:
+    """Terminate a server we started (its whole session if it does not stop)."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, 9)
+        proc.wait()

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from helpers import champion_name, load_local, run_hst
-from test_tracking_server import free_port, stop, venv_env, wait_http
+from helpers import free_port, stop, venv_env, wait_http
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]

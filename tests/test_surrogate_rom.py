@@ -264,6 +264,7 @@ def test_surrogate_does_not_import_the_simulator():
     the same laws, imported, not copied), never the model that runs them."""
     import ast
     allowed = {"highfid.params": None, "highfid.fluid": {"bulk_modulus"},
+               "highfid.version": {"package_version"},
                "highfid.smooth": {"SMOOTHING"},
                "highfid.orifice": {"orifice_flow"},
                "highfid.piston": {"chamber_volume", "chamber_volume_rate",

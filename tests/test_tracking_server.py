@@ -1,44 +1,13 @@
 """Tracking through a real ``mlflow server`` that this test starts on loopback."""
-import os
-import socket
 import subprocess
 import sys
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_http(url: str, proc, timeout: float = 120.0) -> None:
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if proc.poll() is not None:
-            raise RuntimeError(f"server exited with code {proc.returncode}")
-        try:
-            with urllib.request.urlopen(url, timeout=2) as r:
-                if r.status == 200:
-                    return
-        except OSError:
-            time.sleep(0.5)
-    raise TimeoutError(f"{url} did not answer in {timeout} s")
-
-
-def venv_env(**extra) -> dict:
-    """The environment of a subprocess: our venv first on PATH, no MLflow URI inherited
-    from this process (MLflow exports the last one it used)."""
-    env = {k: v for k, v in os.environ.items() if k not in ("MLFLOW_TRACKING_URI",
-                                                            "MLFLOW_REGISTRY_URI")}
-    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
-    env.update(extra)
-    return env
+from helpers import free_port, stop, venv_env, wait_http
 
 
 @pytest.fixture()
@@ -49,16 +18,6 @@ def server(tmp_path):
         yield {"uri": f"http://127.0.0.1:{port}", "art": tmp_path / "art", "proc": proc}
     finally:
         stop(proc)
-
-
-def stop(proc) -> None:
-    """Terminate a server we started (its whole session if it does not stop)."""
-    proc.terminate()
-    try:
-        proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, 9)
-        proc.wait()
 
 
 def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
