@@ -26,6 +26,8 @@ def test_the_job_prints_the_report_the_ui_and_the_main_table(job):
     assert html.is_file() and (job["report"] / "report.md").is_file()
     assert f"report:    {html.resolve()}" in out
     assert f"MLflow UI: mlflow ui --backend-store-uri {job['uri']}" in out
+    champion = os.path.abspath(job["models"] / "champion")
+    assert f"explore --model {champion} " in out and os.path.isfile(f"{champion}/model.json")
     # the main table: one line per model and CTQ
     lines = [ln for ln in out.splitlines() if ln.strip().startswith(("rom ", "mlp ", "gp ",
                                                                     "hybrid "))]

@@ -11,8 +11,8 @@ import importlib
 import os
 import sys
 
-COMMAND_MODULES = ("ctq", "dataset", "evaluate", "params", "pipeline", "query", "report",
-                   "run", "serve", "sim", "sweep", "tolerance", "train")
+COMMAND_MODULES = ("ctq", "dataset", "evaluate", "explore", "params", "pipeline", "query",
+                   "report", "run", "serve", "sim", "sweep", "tolerance", "train")
 """The modules of ``pipelines.cli`` that add sub-commands, in the order of ``hst --help``."""
 
 

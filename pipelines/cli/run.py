@@ -106,6 +106,9 @@ def run_run(args) -> int:
     print(f"report:    {os.path.abspath(did['report']['html'])}")
     print(f"           {os.path.abspath(md)}")
     print(f"MLflow UI: {tracking.ui_command(tracker.uri, tracker.experiment_id)}")
+    hst = sys.argv[0] if os.path.basename(sys.argv[0]) == "hst" else "hst"
+    print(f"explorer:  {hst} explore --model {os.path.abspath(root / 'models' / 'champion')} "
+          "(then open http://127.0.0.1:8050/)")
     print(f"done in {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -27,7 +27,7 @@ from pipelines.design import queries as Q
 
 CURVE_POINTS = 11
 """Points of each one-at-a-time curve (the CTQs of 11 designs per parameter)."""
-MAP_POINTS = 21
+MAP_POINTS = 17
 """Points per axis of the two-parameter map."""
 SPEC_PSI = NEUTRAL_LIMIT_PSI
 """The neutral-pressure spec line [psi] (paper section 1)."""
@@ -182,6 +182,14 @@ class Session:
         P = self._predict_frame(frame[self.space.names])
         return pd.concat([frame[["_param", "_x"]].reset_index(drop=True),
                           P.reset_index(drop=True)], axis=1)
+
+    def strongest(self, design: dict, ctq: str) -> tuple[str, str]:
+        """The two parameters that move ``ctq`` most over their ranges around ``design``
+        (the span of its one-at-a-time curve): the map's default axes."""
+        t = self.curves(design)
+        span = t.groupby("_param", sort=False)[ctq].agg(lambda v: v.max() - v.min())
+        a, b = span.sort_values(ascending=False).index[:2]
+        return str(a), str(b)
 
     def grid_map(self, design: dict, px: str, py: str, points: int = MAP_POINTS):
         """(xs, ys, table) of the CTQs over parameters ``px`` x ``py`` (the others held at
