@@ -15,6 +15,8 @@ import pytest
 from helpers import free_port, stop, venv_env, wait_http
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+TOLERANCES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                          "pipelines", "example_tolerances.toml")
 LATENCY_TARGET_S = 0.200
 """Issue 26's target for a slider move to show the CTQs and curves; printed beside the
 measured time and ``hst query``'s (not asserted: the explorer misses it, the issue-26
@@ -30,7 +32,8 @@ def explorer(job, tmp_path_factory):
     model = str(job["models"] / "champion")
     log = open(base / "server.log", "w")
     proc = subprocess.Popen([sys.executable, "-m", "pipelines.cli", "explore", "--model", model,
-                             "--port", str(port)], stdout=log, stderr=subprocess.STDOUT,
+                             "--tolerances", TOLERANCES, "--port", str(port)],
+                            stdout=log, stderr=subprocess.STDOUT,
                             env=venv_env(), start_new_session=True, cwd=base)
     log.close()
     try:
@@ -145,3 +148,17 @@ def test_the_page_renders_its_curves_and_map(explorer):
     assert n >= page.locator("[role=slider]").count() + 2
     assert "neutral pressure over" in page.inner_text("#map")
     page.screenshot(path=os.path.join(explorer["base"], "explorer.png"), full_page=True)
+
+
+def test_the_tolerance_view_is_hst_tolerance_of_the_design(explorer):
+    """The share of built units above 30 psi and the tolerance to tighten first, for the
+    page's design: the same lines ``hst tolerance`` prints for it."""
+    page, base = explorer["page"], explorer["base"]
+    design = _design(page)
+    page.click("#tolerance")
+    page.wait_for_selector("#tolerance-result", timeout=300_000)
+    shown = json.loads(page.get_attribute("#tolerance-result", "data-headline"))
+    sets = [f"--set={k}={v!r}" for k, v in design.items()]
+    tol = _hst_json("tolerance", "--model", explorer["model"], "--tolerances", TOLERANCES,
+                    *sets, "--out", str(base / "tolerance"), "--no-tracking", "--json")
+    assert shown == tol["headline"] and any("30 psi" in line for line in shown)

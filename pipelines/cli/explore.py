@@ -20,6 +20,9 @@ def add_explore_commands(sub) -> None:
                    "directory (e.g. runs/default/models/champion)")
     p.add_argument("--design", metavar="FILE.toml",
                    help="open at this design file's design (default: the space's nominal)")
+    p.add_argument("--tolerances", metavar="FILE.toml",
+                   help="a tolerance file (`hst tolerance` format, e.g. "
+                   "pipelines/example_tolerances.toml): the page's tolerance view")
     p.add_argument("--port", type=int, default=DEFAULT_PORT,
                    help=f"port on 127.0.0.1 (default {DEFAULT_PORT})")
     add_tracking_options(p, no_tracking=False)
@@ -31,7 +34,7 @@ def run_explore(args) -> int:
         raise UsageError(f"--port = {args.port} is out of range: an integer in [1024, 65535]")
     from pipelines.explorer.app import build_app
     from pipelines.explorer.session import Session
-    session = Session.open(args.model, args.tracking_uri)
+    session = Session.open(args.model, args.tracking_uri, args.tolerances)
     design = None
     if args.design:
         from highfid.design_file import read_text

@@ -195,7 +195,7 @@ def run_tolerance(args) -> int:
     paths = tolerance_report.write(a, args.out)
     run_id = None
     if not args.no_tracking:
-        run_id = T.log_to_mlflow(a, paths, args)
+        run_id = T.log_to_mlflow(a, paths, args.tracking_uri)
     if args.json:
         d = tolerance_report.as_json(a)
         d["report"] = {k: str(v) for k, v in paths.items() if k != "plots"}

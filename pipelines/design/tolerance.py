@@ -814,14 +814,14 @@ def check_verifiable(lm) -> None:
                          f"written by `hst train`, or a registry version); {lm.label} has none")
 
 
-def log_to_mlflow(a, paths: dict, args) -> str:
+def log_to_mlflow(a, paths: dict, tracking_uri: str | None = None) -> str:
     """One MLflow run of its own (stage ``tolerance``): the file, design and settings as
     parameters, per CTQ the share, its interval, Cpk (and the full model's share and KS
     distance), the report as artifacts. Returns the run id."""
     import mlflow
 
     from pipelines.tracking import store as tracking
-    tracker = tracking.setup(args.tracking_uri)
+    tracker = tracking.setup(tracking_uri)
     name = f"tolerance {os.path.basename(a.tf.path)}"
     with tracker.run(name, "tolerance") as run:
         mlflow.log_params({"tolerance_file": os.path.abspath(a.tf.path), "model": a.model_label,

@@ -92,6 +92,13 @@ def build_app(session: Session, design: dict | None = None):
                     dcc.Interval(id="poll", interval=POLL_MS, disabled=True)]),
                 html.Table(id="checks", style={"borderCollapse": "collapse",
                                                "fontSize": "13px"}),
+                html.Div(style={"margin": "10px 0"}, children=[
+                    html.Button("tolerance view", id="tolerance",
+                                disabled=session.tolerances is None,
+                                title=(f"hst tolerance with {session.tolerances}"
+                                       if session.tolerances else
+                                       "start hst explore --tolerances FILE")),
+                    html.Div(id="tolerance-view", style={"fontSize": "13px"})]),
                 dcc.Dropdown(id="curves-ctq", options=[{"label": f"curves of {v[0]}",
                                                         "value": k}
                                                        for k, v in CTQ_LABELS.items()],
@@ -181,16 +188,30 @@ def build_app(session: Session, design: dict | None = None):
         chk = session.start_check(design)
         return False, f"full model running on design {chk.id + 1} ..."
 
+    @app.callback(Output("poll", "disabled", allow_duplicate=True),
+                  Output("tolerance-view", "children", allow_duplicate=True),
+                  Input("tolerance", "n_clicks"), State("design", "data"),
+                  prevent_initial_call=True)
+    def tolerance(_, design):
+        session.start_tolerance(design)
+        return False, "tolerance analysis running (hst tolerance on the surrogate) ..."
+
     @app.callback(Output("checks", "children"), Output("check-progress", "children"),
+                  Output("tolerance-view", "children"),
                   Output("poll", "disabled", allow_duplicate=True), Input("poll", "n_intervals"),
                   prevent_initial_call=True)
     def progress(_):
-        checks = session.poll()
+        session.poll()
+        checks, tol = session.checks, session.tolerance_runs
         running = [c for c in checks if c.status == "running"]
         text = (f"full model running ({time.time() - running[0].started:.0f} s) ..."
                 if running else (f"full model done: design {checks[-1].id + 1}"
                                  if checks else ""))
-        return _checks_table(checks), text, not running
+        view = no_update
+        if tol and tol[-1].status != "running":
+            view = _tolerance_view(tol[-1])
+        busy = running or (tol and tol[-1].status == "running")
+        return _checks_table(checks), text, view, not busy
 
     # --- design files ----------------------------------------------------------------
     @app.callback(Output("download", "data"), Input("save", "n_clicks"),
@@ -336,6 +357,18 @@ def _map_figure(session: Session, design: dict, px: str, py: str, ctq_name: str)
                       xaxis_type="log" if cx.log else "linear",
                       yaxis_type="log" if cy.log else "linear")
     return fig
+
+
+def _tolerance_view(run):
+    """The tolerance view: per spec'd CTQ the share of built units outside spec and the
+    tolerance to tighten first (``hst tolerance``'s headline), for the design it ran on."""
+    from dash import html
+    if run.error:
+        return html.Div(f"tolerance analysis failed: {run.error}", style={"color": "#b00"})
+    r = run.result
+    return html.Div(id="tolerance-result", **{"data-headline": json.dumps(r["headline"])},
+                    children=[html.Div(f"{r['n_units']} built units on the surrogate:"),
+                              html.Ul([html.Li(line) for line in r["headline"]])])
 
 
 def _checks_table(checks):

@@ -102,13 +102,24 @@ class Session:
     loaded: Q.Loaded
     controls: list[Control] = field(default_factory=list)
     checks: list[Check] = field(default_factory=list)
+    ref: str = "champion"
+    tracking_uri: str | None = None
+    tolerances: str | None = None
+    """A tolerance file (``hst tolerance`` format) for the tolerance view, or None."""
+    tolerance_runs: list = field(default_factory=list)
     _pool: ProcessPoolExecutor | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _ids: itertools.count = field(default_factory=itertools.count)
 
     @classmethod
-    def open(cls, ref: str, tracking_uri: str | None = None) -> "Session":
+    def open(cls, ref: str, tracking_uri: str | None = None,
+             tolerances: str | None = None) -> "Session":
         loaded = Q.load(ref, tracking_uri)
+        if tolerances is not None:             # a bad file is refused before the page
+            from pipelines.design import tolerance as T
+            from pipelines.design import tolerance_file
+            T.check_against_space(tolerance_file.read(tolerances), loaded.model.space_,
+                                  Q.nominal_design(loaded.model.space_))
         space = loaded.model.space_
         nominal = Q.nominal_design(space)
         controls = []
@@ -116,7 +127,8 @@ class Session:
             unit, f = friendly_unit(d.name, d.unit or "", nominal[d.name])
             controls.append(Control(d.name, unit, f, _tidy(d.lo / f), _tidy(d.hi / f),
                                     _tidy(nominal[d.name] / f), d.scale == "log"))
-        return cls(loaded, controls)
+        return cls(loaded, controls, ref=ref, tracking_uri=tracking_uri,
+                   tolerances=tolerances)
 
     # --- the design ------------------------------------------------------------------
     @property
@@ -246,26 +258,42 @@ class Session:
         return Q.values_of_design(self.loaded, prm)
 
     # --- full-model checks -----------------------------------------------------------
+    def _workers(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            import multiprocessing as mp
+            self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+        return self._pool
+
+    def start_tolerance(self, design: dict) -> Check:
+        """The tolerance view of ``design`` in the worker process: ``hst tolerance``'s
+        analysis (``pipelines.design.tolerance.analyse``, its default units and seed) of
+        the session's tolerance file; the result holds its ``headline`` and ``ctqs``."""
+        if self.tolerances is None:
+            raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
+        with self._lock:
+            run = Check(len(self.tolerance_runs), dict(design), {}, time.time())
+            run.future = self._workers().submit(_tolerance_view, self.ref, self.tracking_uri,
+                                                self.tolerances, dict(design))
+            self.tolerance_runs.append(run)
+        return run
+
     def start_check(self, design: dict) -> Check:
         """Run the full model at ``design`` in a worker process (``queries.full_model_at``);
         the page keeps answering meanwhile."""
         with self._lock:
-            if self._pool is None:
-                import multiprocessing as mp
-                self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
             chk = Check(next(self._ids), dict(design), self.predict(design), time.time())
-            chk.future = self._pool.submit(_full_model, dict(design), self.space,
+            chk.future = self._workers().submit(_full_model, dict(design), self.space,
                                            self.loaded.info.get("manifest"))
             self.checks.append(chk)
         return chk
 
     def poll(self) -> list[Check]:
-        """The checks, finished ones with their result."""
-        for c in self.checks:
+        """The checks, finished ones with their result (the tolerance runs too)."""
+        for c in self.checks + self.tolerance_runs:
             if c.result is None and c.future is not None and c.future.done():
                 try:
                     c.result = c.future.result()
-                    if c.result.get("status") != "ok":
+                    if c.result.get("status", "ok") != "ok":
                         c.error = c.result.get("error") or "failed"
                 except Exception as exc:  # noqa: BLE001 - shown on the page
                     c.result, c.error = {}, f"{type(exc).__name__}: {exc}"
@@ -274,6 +302,15 @@ class Session:
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
+
+
+def _tolerance_view(ref: str, tracking_uri: str | None, path: str, design: dict) -> dict:
+    """``hst tolerance``'s answer for ``design`` (in the worker process)."""
+    from pipelines.design import tolerance as T
+    from pipelines.design import tolerance_file
+    a = T.analyse(Q.load(ref, tracking_uri), tolerance_file.read(path), design)
+    return {"headline": a.headline(), "n_units": len(a.X),
+            "ctqs": a.summary.replace({np.nan: None}).to_dict("records")}
 
 
 def _full_model(design: dict, space, manifest: dict | None) -> dict:
