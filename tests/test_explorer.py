@@ -150,6 +150,8 @@ def test_the_page_renders_its_curves_and_map(explorer):
     page.screenshot(path=os.path.join(explorer["base"], "explorer.png"), full_page=True)
 
 
+@pytest.mark.slow     # two 100 000-unit analyses (about 2.5 min on two busy cores): it made
+# make test 9:11 instead of 6:38; the rest of this file covers the page itself
 def test_the_tolerance_view_is_hst_tolerance_of_the_design(explorer):
     """The share of built units above 30 psi and the tolerance to tighten first, for the
     page's design: the same lines ``hst tolerance`` prints for it."""
