@@ -57,7 +57,13 @@ class Params:
         """The design of a TOML design file (``highfid.design_file``): ``base`` (default
         the calibrated nominal) with the file's fields. A relation between fields that
         fails (a Coulomb torque above its breakaway torque) names the file and lines."""
-        values, _, lines = design_file.read(path)
+        return cls.from_toml_text(design_file.read_text(path), str(path), base)
+
+    @classmethod
+    def from_toml_text(cls, text: str, path: str = "<text>",
+                       base: "Params | None" = None) -> "Params":
+        """``from_toml`` of a design file's text (``path`` names it in messages)."""
+        values, _, lines = design_file.parse(text, path)
         base = base if base is not None else cls.nominal()
         try:
             return base.replace(**values)

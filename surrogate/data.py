@@ -110,6 +110,15 @@ class InputSpace:
             out[:, j] = np.clip(x, d.lo, d.hi)
         return out
 
+    def changes_for(self, values: dict) -> dict[str, float]:
+        """The ``Params.replace`` changes of one design: its values plus the derived
+        fields (``factor`` x the source, at least ``floor``)."""
+        ch = {n: float(values[n]) for n in self.names}
+        for r in self.derived:
+            v = r["factor"] * ch[r["source"]]
+            ch[r["name"]] = max(v, r["floor"]) if "floor" in r else v
+        return ch
+
     def outside(self, X: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
         """Boolean mask (n, d): the values outside [lo, hi] (with a relative slack)."""
         X = np.asarray(X, float)

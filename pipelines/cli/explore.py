@@ -38,7 +38,7 @@ def run_explore(args) -> int:
     design = None
     if args.design:
         from highfid.design_file import read_text
-        design = session.read_design_file(read_text(args.design))
+        design = session.read_design_file(read_text(args.design), args.design)
     app = build_app(session, design)
     print(f"design explorer of {session.loaded.label}: http://127.0.0.1:{args.port}/ "
           "(Ctrl-C stops it)", flush=True)

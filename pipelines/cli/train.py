@@ -70,18 +70,18 @@ def _train(cfg, data, tracking_uri, no_tracking: bool) -> int:
           f"{d['n_train']} train / {d['n_heldout']} held out "
           f"({d['n_calibration']} of them calibrate the intervals); boundary test set "
           f"{d['n_boundary']} designs; {len(ds.space.names)} design parameters")
-    tracker, not_logged = None, None
+    tracker, unreachable, not_logged = None, None, None
     if not no_tracking:        # one MLflow run per model (pipelines.tracking.log)
         try:
             tracker = tracking.setup(tracking_uri)
         except ValueError as exc:       # the store cannot be reached: train all the same
-            not_logged = str(exc)
+            unreachable = str(exc)
     try:
         trained = train(cfg, data, tracker, progress=True)
     except NotLogged as exc:
         trained, not_logged = exc.trained, exc
-    if not_logged is not None and not isinstance(not_logged, NotLogged):
-        not_logged = NotLogged(list(trained), not_logged)
+    if unreachable is not None:
+        not_logged = NotLogged(list(trained), unreachable)
     if tracker is not None and not_logged is None:
         print(f"MLflow: {len(trained)} run(s) in {tracker.uri} "
               f"({tracking.ui_command(tracker.uri, tracker.experiment_id)})")

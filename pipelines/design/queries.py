@@ -370,10 +370,7 @@ def full_model_at(design: dict, model, workers: int | None = None) -> dict:
         base, settings = base_params(manifest), manifest.get("solver_settings")
     else:
         import highfid
-        changes = dict(design)
-        for r in getattr(lm.model.space_, "derived", ()):
-            v = r["factor"] * changes[r["source"]]
-            changes[r["name"]] = max(v, r["floor"]) if "floor" in r else v
+        changes = lm.model.space_.changes_for(design)
         base, settings = highfid.Params.nominal().to_dict(), None
     rec = evaluate_design(changes, base, settings)
     rec.pop("worker", None)

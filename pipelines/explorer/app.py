@@ -125,28 +125,27 @@ def build_app(session: Session, design: dict | None = None):
                       Output("ctqs", "data-design"), Output("curves", "figure"),
                       Output("box-flag", "children")]
 
-    curves_ctq = [NEUTRAL[0]]          # the CTQ of the curves (the dropdown sets it)
-
-    def answer(design):
+    def answer(design, curves_ctq):
         res = session.predict(design)
         cards = [_card(c, r) for c, r in res["ctqs"].items()]
         flag = (f"outside the trained box: {', '.join(res['outside'])} (extrapolated)"
                 if res["outside"] else "")
         exact = {c: r["value"] for c, r in res["ctqs"].items()}
         return [cards, json.dumps(exact), json.dumps(design),
-                _curves_figure(session, design, curves_ctq[0]), flag]
+                _curves_figure(session, design, curves_ctq), flag]
 
     @app.callback(Output("design", "data"), Output({"type": "slider", "name": ALL}, "value"),
                   Output({"type": "box", "name": ALL}, "value"), Output("refused", "children"),
                   *answer_outputs,
                   Input({"type": "slider", "name": ALL}, "value"),
                   Input({"type": "box", "name": ALL}, "value"),
-                  State("design", "data"))
-    def move(sliders, boxes, design):
+                  State("design", "data"), State("curves-ctq", "value"))
+    def move(sliders, boxes, design, curves_ctq):
         trig = ctx.triggered_id
         n = len(names)
         if trig is None:                   # the page opens: the answer of the start design
-            return [no_update, [no_update] * n, [no_update] * n, ""] + answer(design)
+            return [no_update, [no_update] * n, [no_update] * n, ""] + answer(design,
+                                                                              curves_ctq)
         i = names.index(trig["name"])
         typed = (sliders if trig["type"] == "slider" else boxes)[i]
         try:
@@ -163,13 +162,12 @@ def build_app(session: Session, design: dict | None = None):
             new_boxes[i] = _round(c.shown(value))
         else:
             new_sliders[i] = c.shown(value)
-        return [design, new_sliders, new_boxes, ""] + answer(design)
+        return [design, new_sliders, new_boxes, ""] + answer(design, curves_ctq)
 
     @app.callback(Output("curves", "figure", allow_duplicate=True),
                   Input("curves-ctq", "value"), State("design", "data"),
                   prevent_initial_call=True)
     def curves_of(ctq_name, design):
-        curves_ctq[0] = ctq_name
         return _curves_figure(session, design, ctq_name)
 
     # the map follows the answer (its request starts when the CTQs are on the page)
@@ -226,16 +224,16 @@ def build_app(session: Session, design: dict | None = None):
                   *[Output(o.component_id, o.component_property, allow_duplicate=True)
                     for o in answer_outputs],
                   Input("load", "contents"), State("load", "filename"),
-                  prevent_initial_call=True)
-    def load(contents, filename):
+                  State("curves-ctq", "value"), prevent_initial_call=True)
+    def load(contents, filename, curves_ctq):
         try:
             text = base64.b64decode(contents.split(",", 1)[1]).decode()
-            design = session.read_design_file(text)
+            design = session.read_design_file(text, filename)
         except ValueError as exc:
             return [no_update] * 3 + [f"refused {filename}: {exc}"] + \
                 [no_update] * len(answer_outputs)
         shown = [c.shown(design[c.name]) for c in session.controls]
-        return [design, shown, [_round(v) for v in shown], ""] + answer(design)
+        return [design, shown, [_round(v) for v in shown], ""] + answer(design, curves_ctq)
 
     return app
 

@@ -8,8 +8,6 @@ same numbers as ``hst query``); every full-model answer through
 """
 from __future__ import annotations
 
-import itertools
-import math
 import re
 import threading
 import time
@@ -20,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from highfid.design_file import units_of
+from highfid.specs import number_in_range
 from highfid.plots import NEUTRAL_LIMIT_PSI
 from surrogate.metrics import Z95
 
@@ -78,7 +77,8 @@ def _tidy(x: float) -> float:
 
 @dataclass
 class Check:
-    """A full-model run of one design, in the background."""
+    """A run in the worker process: a full-model check of one design (``predicted``: the
+    surrogate's answer there) or a tolerance view (``predicted`` empty)."""
 
     id: int
     design: dict
@@ -109,7 +109,6 @@ class Session:
     tolerance_runs: list = field(default_factory=list)
     _pool: ProcessPoolExecutor | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
-    _ids: itertools.count = field(default_factory=itertools.count)
 
     @classmethod
     def open(cls, ref: str, tracking_uri: str | None = None,
@@ -149,21 +148,14 @@ class Session:
         """A value typed for control ``name`` [its unit], in model units; ValueError with
         the range in the control's unit when it is not a number or outside the box."""
         c = next(c for c in self.controls if c.name == name)
-        try:
-            v = float(shown_value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} = {shown_value!r} is not a number (allowed "
-                             f"[{c.lo:.6g}, {c.hi:.6g}] {c.unit})") from None
-        slack = 1e-9 * max(c.hi - c.lo, abs(c.hi))
-        if not math.isfinite(v) or not (c.lo - slack <= v <= c.hi + slack):
-            raise ValueError(f"{name} = {v:g} {c.unit} is outside the trained range "
-                             f"[{c.lo:.6g}, {c.hi:.6g}] {c.unit}")
-        return c.model(v)
+        return c.model(number_in_range(name, shown_value, c.lo, c.hi, c.unit,
+                                       slack=1e-9 * max(c.hi - c.lo, abs(c.hi)),
+                                       where=" (the model's trained range)"))
 
     def outside(self, design: dict) -> list[str]:
         """The parameters of ``design`` [model units] outside the trained box."""
-        return [d.name for d in self.space.dims
-                if not (d.lo * (1 - 1e-12) <= design[d.name] <= d.hi * (1 + 1e-12))]
+        mask = self.space.outside([[design[n] for n in self.space.names]])[0]
+        return [n for n, o in zip(self.space.names, mask) if o]
 
     # --- the surrogate ---------------------------------------------------------------
     def predict(self, design: dict) -> dict:
@@ -228,34 +220,20 @@ class Session:
         """The whole design (``highfid.Params``): the model's base design with the
         design's parameters and the fields derived from them."""
         import highfid
-        changes = dict(design)
-        for r in getattr(self.space, "derived", ()):
-            v = r["factor"] * changes[r["source"]]
-            changes[r["name"]] = max(v, r["floor"]) if "floor" in r else v
-        base = {k: v for k, v in Q.model_base(self.loaded).items()
-                if k in highfid.Params.nominal().to_dict()}
-        return highfid.Params(**{**base, **changes})
+        fields = highfid.Params.nominal().to_dict()
+        base = {k: v for k, v in Q.model_base(self.loaded).items() if k in fields}
+        return highfid.Params(**{**base, **self.space.changes_for(design)})
 
     def design_file(self, design: dict, name: str = "explorer design") -> str:
         """The design as a design file (``hst params write`` format)."""
         from highfid.design_file import dumps
         return dumps(self.params_of(design), name)
 
-    def read_design_file(self, text: str) -> dict:
+    def read_design_file(self, text: str, name: str = "<design file>") -> dict:
         """The design parameters of a design file's text, checked against the model's
         base design (``queries.values_of_design``; ValueError naming what differs)."""
-        import os
-        import tempfile
-
         import highfid
-        fd, path = tempfile.mkstemp(suffix=".toml")
-        try:
-            with os.fdopen(fd, "w") as fh:
-                fh.write(text)
-            prm = highfid.Params.from_toml(path, highfid.Params.nominal())
-        finally:
-            os.unlink(path)
-        return Q.values_of_design(self.loaded, prm)
+        return Q.values_of_design(self.loaded, highfid.Params.from_toml_text(text, name))
 
     # --- full-model checks -----------------------------------------------------------
     def _workers(self) -> ProcessPoolExecutor:
@@ -281,7 +259,7 @@ class Session:
         """Run the full model at ``design`` in a worker process (``queries.full_model_at``);
         the page keeps answering meanwhile."""
         with self._lock:
-            chk = Check(next(self._ids), dict(design), self.predict(design), time.time())
+            chk = Check(len(self.checks), dict(design), self.predict(design), time.time())
             chk.future = self._workers().submit(_full_model, dict(design), self.space,
                                            self.loaded.info.get("manifest"))
             self.checks.append(chk)
