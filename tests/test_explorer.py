@@ -48,7 +48,25 @@ def explorer(job, tmp_path_factory):
             yield {"page": page, "model": model, "base": base, "port": port}
             browser.close()
     finally:
+        workers = _children(proc.pid)       # the full-model worker the tests started
         stop(proc)
+    deadline = time.time() + 10              # a stopped explorer leaves no worker running
+    while any(_alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not [p for p in workers if _alive(p)], workers
+
+
+def _children(pid: int) -> list[int]:
+    r = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True)
+    return [int(p) for p in r.stdout.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return open(f"/proc/{pid}/stat").read().split()[2] != "Z"
 
 
 def _ctqs(page) -> dict:

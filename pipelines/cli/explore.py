@@ -6,6 +6,8 @@ check the design on the full model in the background; save and load design files
 """
 from __future__ import annotations
 
+import sys
+
 from pipelines.cli.main import UsageError
 from pipelines.cli.options import add_tracking_options
 
@@ -42,6 +44,8 @@ def run_explore(args) -> int:
     app = build_app(session, design)
     print(f"design explorer of {session.loaded.label}: http://127.0.0.1:{args.port}/ "
           "(Ctrl-C stops it)", flush=True)
+    import signal
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))   # a terminated server cleans up
     try:
         app.run(host="127.0.0.1", port=args.port, debug=False)
     finally:

@@ -8,6 +8,7 @@ same numbers as ``hst query``); every full-model answer through
 """
 from __future__ import annotations
 
+import os
 import re
 import threading
 import time
@@ -239,7 +240,9 @@ class Session:
     def _workers(self) -> ProcessPoolExecutor:
         if self._pool is None:
             import multiprocessing as mp
-            self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"))
+            self._pool = ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"),
+                                             initializer=_exit_with_parent,
+                                             initargs=(os.getpid(),))
         return self._pool
 
     def start_tolerance(self, design: dict) -> Check:
@@ -279,7 +282,18 @@ class Session:
 
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown(cancel_futures=True)
+            self._pool.shutdown(wait=False, cancel_futures=True)   # a run in flight ends
+            # with this process (the worker watches it, _exit_with_parent)
+
+
+def _exit_with_parent(ppid: int) -> None:
+    """The worker ends when the explorer does, however it ends (a killed ``hst explore``
+    runs no clean-up; its worker would run on)."""
+    def watch():
+        while os.getppid() == ppid:
+            time.sleep(1.0)
+        os._exit(0)
+    threading.Thread(target=watch, daemon=True).start()
 
 
 def _tolerance_view(ref: str, tracking_uri: str | None, path: str, design: dict) -> dict:
