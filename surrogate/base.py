@@ -10,7 +10,9 @@ Shape (scikit-learn's estimator contract, SMT's public/private predict):
   model raises ``ExtrapolationError``, unless ``extrapolate=True``, which predicts and
   adds a boolean ``extrapolated`` column. Then it calls the private ``_predict`` on the
   validated array. The result is a DataFrame of the four CTQ columns, plus
-  ``<ctq>_std`` when the model supports uncertainty and ``return_std=True``.
+  ``<ctq>_std`` when the model supports uncertainty and ``return_std=True``;
+  ``ctqs=[...]`` asks for some of them only (a model whose CTQs are separate pieces of
+  work, the reduced model's groups, then skips the others: ``skips_ctqs``).
 * ``save(path)`` writes a directory: ``model.json`` (class, name, package version,
   design space, hyper-parameters, learned state) plus array files where needed; no
   pickle. ``surrogate.registry.load_model(path)`` reads it back (the class the file names,
@@ -102,9 +104,15 @@ class Surrogate:
         raise NotImplementedError
 
     # --- predict -----------------------------------------------------------------------
+    skips_ctqs = False
+    """True when ``_predict`` takes ``wanted`` (a mask over CTQS) and leaves out the work
+    of the CTQs not wanted (their columns come back NaN)."""
+
     def predict(self, X: pd.DataFrame, return_std: bool = False,
-                extrapolate: bool = False) -> pd.DataFrame:
-        """CTQ predictions for the designs ``X`` (validated; see the module docstring)."""
+                extrapolate: bool = False, ctqs=None) -> pd.DataFrame:
+        """CTQ predictions for the designs ``X`` (validated; see the module docstring);
+        ``ctqs``: the CTQ columns wanted (default all four)."""
+        wanted = _wanted_mask(ctqs)
         space = self._fitted_space()
         X = _frame_columns(X, "X")
         Xa = self._check_array(X, space)
@@ -121,25 +129,31 @@ class Surrogate:
         if return_std and not self.supports_std:
             raise ValueError(f"model {self.name!r} gives no uncertainty (supports_std is "
                              "False); call predict without return_std")
-        mean, std = self._predict_calibrated(Xa, return_std)
-        out = pd.DataFrame(mean, columns=list(CTQS), index=X.index)
+        mean, std = self._predict_calibrated(Xa, return_std, wanted)
+        cols = [k for k in range(len(CTQS)) if wanted is None or wanted[k]]
+        # one frame of one block: four column inserts into a frame cost 3 ms (its string
+        # index is rebuilt at each), more than a one-design prediction's own work
+        names = [CTQS[k] for k in cols]
+        values = mean[:, cols]
         if return_std:
-            for k, c in enumerate(CTQS):
-                out[f"{c}_std"] = std[:, k]
+            names += [f"{CTQS[k]}_std" for k in cols]
+            values = np.hstack([values, std[:, cols]])
+        out = pd.DataFrame(values, columns=names, index=X.index)
         if extrapolate:
             out["extrapolated"] = flagged
         return out
 
-    def _predict_calibrated(self, Xa: np.ndarray, return_std: bool):
+    def _predict_calibrated(self, Xa: np.ndarray, return_std: bool, wanted=None):
         """``_predict`` with the standard deviation of the calibrated interval
         (``surrogate.conformal``) when the model has one: its own std times the
-        conformal factor, or that factor alone for a model that has no std."""
+        conformal factor, or that factor alone for a model that has no std.
+        ``wanted``: a mask over CTQS, passed on when the model ``skips_ctqs``."""
         iv = getattr(self, "interval_", None)
         if iv is None or not return_std:
-            return self._predict(Xa, return_std)
+            return self._predict_wanted(Xa, return_std, wanted)
         from .conformal import interval_factor
         own = iv["kind"] == "scaled"
-        mean, std = self._predict(Xa, own)
+        mean, std = self._predict_wanted(Xa, own, wanted)
         factor = interval_factor(iv, np.clip(self.space_.to_unit(Xa), 0.0, 1.0))
         return mean, (std * factor if own else factor)
 
@@ -168,6 +182,11 @@ class Surrogate:
     def _predict(self, X: np.ndarray, return_std: bool):
         """(mean (n, 4), std (n, 4) or None) for a validated array."""
         raise NotImplementedError
+
+    def _predict_wanted(self, X, return_std, wanted):
+        if wanted is None or not self.skips_ctqs:
+            return self._predict(X, return_std)
+        return self._predict(X, return_std, wanted=wanted)
 
     def _fitted_space(self) -> InputSpace:
         space = getattr(self, "space_", None)
@@ -401,3 +420,15 @@ class TargetTransform:
     @classmethod
     def from_dict(cls, d: dict) -> "TargetTransform":
         return cls(d["log"], d["mean"], d["scale"])
+
+
+def _wanted_mask(ctqs):
+    """None for every CTQ, else a boolean mask over CTQS of the names in ``ctqs``
+    (ValueError naming an unknown one and the choices)."""
+    if ctqs is None:
+        return None
+    names = [ctqs] if isinstance(ctqs, str) else list(ctqs)
+    unknown = [c for c in names if c not in CTQS]
+    if unknown or not names:
+        raise ValueError(f"ctqs = {names!r}: choose one or more of {', '.join(CTQS)}")
+    return np.array([c in names for c in CTQS])

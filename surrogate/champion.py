@@ -23,6 +23,7 @@ class PerCTQChampion(Surrogate):
 
     name = "champion"
     supports_std = True
+    skips_ctqs = True
 
     def __init__(self, choice: dict | None = None):
         self.choice = choice
@@ -45,19 +46,23 @@ class PerCTQChampion(Surrogate):
         m.supports_std = all(p.supports_std for p in m.parts_.values())
         return m
 
-    def _predict(self, X, return_std):
-        mean = np.empty((len(X), len(CTQS)))
-        std = np.empty((len(X), len(CTQS))) if return_std else None
+    def _predict(self, X, return_std, wanted=None):
+        mean = np.full((len(X), len(CTQS)), np.nan)
+        std = np.full((len(X), len(CTQS)), np.nan) if return_std else None
         for name, part in self.parts_.items():
-            cols = [k for k, c in enumerate(CTQS) if self.choice[c] == name]
-            m, s = part._predict_calibrated(X, return_std)
+            cols = [k for k, c in enumerate(CTQS) if self.choice[c] == name
+                    and (wanted is None or wanted[k])]
+            if not cols:
+                continue
+            part_wanted = None if wanted is None else np.isin(np.arange(len(CTQS)), cols)
+            m, s = part._predict_calibrated(X, return_std, part_wanted)
             mean[:, cols] = m[:, cols]
             if return_std:
                 std[:, cols] = s[:, cols]
         return mean, std
 
-    def _predict_calibrated(self, Xa, return_std):
-        return self._predict(Xa, return_std)     # each part applies its own interval
+    def _predict_calibrated(self, Xa, return_std, wanted=None):
+        return self._predict(Xa, return_std, wanted)   # each part applies its own interval
 
     def _save_state(self, path):
         for name, part in self.parts_.items():

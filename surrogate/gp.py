@@ -60,6 +60,7 @@ class GaussianProcess(Surrogate):
 
     name = "gp"
     supports_std = True
+    skips_ctqs = True
 
     def __init__(self, nu: float = 2.5, n_restarts: int = 5, noise: float | None = 1e-4,
                  target_transform: str = "auto", random_state: int = 0,
@@ -126,16 +127,20 @@ class GaussianProcess(Surrogate):
         # conformal calibration adds to the held-out designs (``Surrogate.out_of_fold``)
         self.oof_ = self.transform_.inverse(z_loo, s_loo)
 
-    def _predict(self, X, return_std, chunk: int = 4096):
+    def _predict(self, X, return_std, wanted=None, chunk: int = 4096):
+        """Each CTQ's own GP (``wanted``: a mask over CTQS, the others left NaN)."""
         if len(X) > chunk:    # bound the memory of k(x, X_train)
-            parts = [self._predict(X[i:i + chunk], return_std) for i in range(0, len(X), chunk)]
+            parts = [self._predict(X[i:i + chunk], return_std, wanted)
+                     for i in range(0, len(X), chunk)]
             mean = np.concatenate([m for m, _ in parts])
             return mean, (np.concatenate([s for _, s in parts]) if return_std else None)
         U = self.space_.to_unit(X)
         k_out = len(self.kernels_)
-        Zm = np.empty((len(U), k_out))
-        Zs = np.empty((len(U), k_out)) if return_std else None
+        Zm = np.full((len(U), k_out), np.nan)
+        Zs = np.full((len(U), k_out), np.nan) if return_std else None
         for k, hyper in enumerate(self.kernels_):
+            if wanted is not None and not wanted[k]:
+                continue
             kern = _kernel(hyper["constant"], hyper["length_scale"], self.nu, fixed=True)
             Ks = kern(U, self.X_train_)
             Zm[:, k] = Ks @ self.alpha_[k]

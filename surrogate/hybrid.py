@@ -36,6 +36,7 @@ class HybridROM(Surrogate):
 
     name = "hybrid"
     supports_std = True
+    skips_ctqs = True
 
     def __init__(self, learner: str = "gp", gp_params: dict | None = None,
                  mlp_params: dict | None = None, rom_params: dict | None = None,
@@ -64,9 +65,9 @@ class HybridROM(Surrogate):
         oof = self.residual_.out_of_fold()
         self.oof_ = None if oof is None else (Y - resid + oof[0], oof[1])
 
-    def _predict(self, X, return_std):
-        base = self.rom_._predict(X, False)[0]
-        corr, std = self.residual_._predict(X, return_std)
+    def _predict(self, X, return_std, wanted=None):
+        base = self.rom_._predict(X, False, wanted)[0]
+        corr, std = self.residual_._predict_wanted(X, return_std, wanted)
         return base + corr, std
 
     def _save_state(self, path):

@@ -175,6 +175,7 @@ class MeanValueROM(Surrogate):
 
     name = "rom"
     supports_std = False
+    skips_ctqs = True
 
     def __init__(self, fit_coefficients: bool = True, coefficients: dict | None = None,
                  oof_folds: int = OOF_FOLDS):
@@ -270,12 +271,17 @@ class MeanValueROM(Surrogate):
             return starting_torque(p, q, coef)[:, None]
         return torque_ripple(p, q, coef)[:, None]
 
-    def _predict(self, X, return_std):
+    def _predict(self, X, return_std, wanted=None):
+        """The groups' CTQs; with ``wanted`` (a mask over CTQS) only the groups that give
+        a wanted CTQ are computed, the others' columns are NaN."""
         p = params_of_designs(self.space_.names, X, self.space_.derived, self.base_)
         q = derived_quantities(p)
-        out = np.column_stack([self._group(g, p, q, self.coef_) for g in GROUPS])
-        order = [t for g in GROUPS.values() for t in g[1]]
-        return out[:, [order.index(c) for c in CTQS]], None
+        out = np.full((len(X), len(CTQS)), np.nan)
+        for g, (_, targets) in GROUPS.items():
+            cols = [CTQS.index(t) for t in targets]
+            if wanted is None or wanted[cols].any():
+                out[:, cols] = self._group(g, p, q, self.coef_)
+        return out, None
 
     def _save_state(self, path):
         return {"coefficients": self.coef_, "base": self.base_, "fit_report": getattr(self, "fit_report_", {}),

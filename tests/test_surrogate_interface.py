@@ -108,3 +108,25 @@ def test_hybrid_with_an_mlp_learner_round_trips_and_a_bad_learner_is_named(tmp_p
                                   back.predict(Xn, return_std=True), check_exact=True)
     with pytest.raises(ValueError, match="hybrid learner 'svm'"):
         make_model("hybrid", learner="svm")
+
+
+def _champion_of(fitted):
+    from surrogate.champion import PerCTQChampion
+    choice = dict(zip(CTQS, ("hybrid", "gp", "rom", "hybrid")))
+    return PerCTQChampion.of(choice, {n: fitted[n] for n in set(choice.values())})
+
+
+@pytest.mark.parametrize("name", [*MODEL_NAMES, "champion"])
+def test_asking_for_some_ctqs_gives_the_numbers_of_all_four(fitted, name):
+    """``predict(ctqs=[...])`` (the explorer's curves: a reduced model then computes only
+    that CTQ's group) returns those columns, equal to the full prediction's."""
+    m = _champion_of(fitted) if name == "champion" else fitted[name]
+    X = design(7, seed=8)
+    full = m.predict(X, return_std=m.supports_std)
+    for wanted in ([CTQS[0]], [CTQS[3]], [CTQS[1], CTQS[2]]):
+        part = m.predict(X, return_std=m.supports_std, ctqs=wanted)
+        cols = wanted + ([f"{c}_std" for c in wanted] if m.supports_std else [])
+        assert list(part.columns) == cols
+        pd.testing.assert_frame_equal(part, full[cols], check_exact=True)
+    with pytest.raises(ValueError, match="ctqs = \\['colour'\\]: choose one or more of"):
+        m.predict(X, ctqs=["colour"])
