@@ -18,9 +18,12 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 TOLERANCES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                           "pipelines", "example_tolerances.toml")
 LATENCY_TARGET_S = 0.200
-"""Issue 26's target for a slider move to show the CTQs and curves; printed beside the
-measured time and ``hst query``'s (not asserted: the explorer misses it, the issue-26
-note has the measurement)."""
+"""Issue 26's target for a slider move to show the CTQs and curves."""
+QUERY_S_AT_TARGET = 2.4
+"""``hst query``'s own time for one design, process start included, on the machine the
+target was met on (2.39 s in the session-12 run of this test, the move 0.12 s). The test
+checks the move as a share of the query measured beside it, at most 0.2 / 2.4 = 0.083:
+on a machine twice as slow both double (the issue allows a ratio to ``hst query``)."""
 
 
 @pytest.fixture(scope="module")
@@ -114,6 +117,7 @@ def test_a_slider_move_shows_the_ctqs_hst_query_gives(explorer):
     print(f"slider move -> CTQs and curves in the browser: median {1000 * move:.0f} ms of "
           f"{[round(1000 * t) for t in times]} (target {1000 * LATENCY_TARGET_S:.0f} ms); "
           f"hst query of the design {query_s:.2f} s (ratio {move / query_s:.3f})")
+    assert move / query_s < LATENCY_TARGET_S / QUERY_S_AT_TARGET, (move, query_s)
 
 
 def test_an_out_of_range_value_is_refused_with_the_range_and_not_sent(explorer):

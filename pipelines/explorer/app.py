@@ -29,6 +29,17 @@ CTQ_LABELS = {"neutral_pressure_fn_psi": ("F-to-N neutral pressure", "psi"),
               "torque_ripple_pct": ("torque ripple", "%")}
 POLL_MS = 500
 """How often the page asks for the full-model checks' progress."""
+MAP_AFTER_MS = 300
+"""The map follows the design once it has held still this long [ms]: a drag or a run of
+key presses asks for the CTQs and curves of each position (the 200 ms of issue 26), the
+map (289 designs and a contour, as long again as a move) only for where it stops."""
+
+_SETTLED = """function (design) {
+    // the design the map is drawn for: this one, once no newer one came for %d ms
+    window._explorerDesign = design;
+    return new Promise(resolve => setTimeout(() => resolve(
+        window._explorerDesign === design ? design : window.dash_clientside.no_update), %d));
+}""" % (MAP_AFTER_MS, MAP_AFTER_MS)
 
 
 def _slider_id(name):
@@ -71,6 +82,7 @@ def build_app(session: Session, design: dict | None = None):
         html.Div(id="box-flag", style={"color": "#b00", "fontWeight": "bold"}),
         html.Div(id="refused", role="alert", style={"color": "#b00", "minHeight": "1.2em"}),
         dcc.Store(id="design", data=start),
+        dcc.Store(id="map-design"),
         html.Div(style={"display": "flex", "gap": "24px"}, children=[
             html.Div(style={"width": "380px", "flex": "none"}, children=[
                 html.H3("design parameters"),
@@ -85,7 +97,8 @@ def build_app(session: Session, design: dict | None = None):
                                   html.Tr([html.Td(k), html.Td(f"{v:.6g}")]) for k, v in base])]),
             ]),
             html.Div(style={"flex": "1", "minWidth": "0"}, children=[
-                html.Div(id="ctqs", style={"display": "flex", "gap": "12px"}),
+                html.Div(id="ctqs", style={"display": "flex", "gap": "12px"},
+                         children=[_card(c) for c in CTQ_LABELS]),
                 html.Div(style={"margin": "10px 0"}, children=[
                     html.Button("check on the full model", id="check"),
                     html.Span(id="check-progress", style={"marginLeft": "10px"}),
@@ -121,17 +134,21 @@ def build_app(session: Session, design: dict | None = None):
     ])
 
     # --- a move: the design, then its answer (CTQs and curves) in the same response ----
-    answer_outputs = [Output("ctqs", "children"), Output("ctqs", "data-ctqs"),
+    # the cards stay on the page; a move sets their texts and colour (new components
+    # would make the page re-walk its layout)
+    card_outputs = [Output(f"ctq-{c}-{part}", prop) for c in CTQ_LABELS
+                    for part, prop in CARD_PARTS]
+    answer_outputs = [*card_outputs, Output("ctqs", "data-ctqs"),
                       Output("ctqs", "data-design"), Output("curves", "figure"),
                       Output("box-flag", "children")]
 
     def answer(design, curves_ctq):
         res = session.predict(design)
-        cards = [_card(c, r) for c, r in res["ctqs"].items()]
+        cards = [x for c, r in res["ctqs"].items() for x in _card_parts(c, r)]
         flag = (f"outside the trained box: {', '.join(res['outside'])} (extrapolated)"
                 if res["outside"] else "")
         exact = {c: r["value"] for c, r in res["ctqs"].items()}
-        return [cards, json.dumps(exact), json.dumps(design),
+        return [*cards, json.dumps(exact), json.dumps(design),
                 _curves_figure(session, design, curves_ctq), flag]
 
     @app.callback(Output("design", "data"), Output({"type": "slider", "name": ALL}, "value"),
@@ -170,8 +187,11 @@ def build_app(session: Session, design: dict | None = None):
     def curves_of(ctq_name, design):
         return _curves_figure(session, design, ctq_name)
 
-    # the map follows the answer (its request starts when the CTQs are on the page)
-    @app.callback(Output("map", "figure"), Input("ctqs", "data-design"),
+    # the map follows the answer once the design holds still (MAP_AFTER_MS)
+    app.clientside_callback(_SETTLED, Output("map-design", "data"),
+                            Input("ctqs", "data-design"))
+
+    @app.callback(Output("map", "figure"), Input("map-design", "data"),
                   Input("map-x", "value"), Input("map-y", "value"), Input("map-ctq", "value"))
     def draw_map(design_json, px, py, ctq_name):
         design = json.loads(design_json) if design_json else start
@@ -243,20 +263,35 @@ def _round(v: float) -> float:
     return float(f"{v:.6g}")
 
 
-def _card(ctq_name: str, r: dict):
+CARD_PARTS = (("box", "style"), ("value", "children"), ("band", "children"),
+              ("model", "children"))
+"""The parts of a CTQ card a move sets (``_card_parts``), as (id suffix, property)."""
+_CARD_STYLE = {"border": "1px solid #ccc", "borderRadius": "6px", "padding": "8px",
+               "minWidth": "170px", "background": "#f7f7f7"}
+
+
+def _card(ctq_name: str):
+    """The card of one CTQ, empty until the first answer (``_card_parts``)."""
     from dash import html
-    label, unit = CTQ_LABELS[ctq_name]
+    label, _ = CTQ_LABELS[ctq_name]
+    return html.Div(id=f"ctq-{ctq_name}-box", className="ctq", style=_CARD_STYLE, children=[
+        html.Div(label, style={"fontSize": "12px", "color": "#555"}),
+        html.Div(id=f"ctq-{ctq_name}-value", className="value",
+                 style={"fontSize": "22px", "fontWeight": "bold"}),
+        html.Div(id=f"ctq-{ctq_name}-band", style={"fontSize": "12px"}),
+        html.Div(id=f"ctq-{ctq_name}-model", style={"fontSize": "12px"})])
+
+
+def _card_parts(ctq_name: str, r: dict) -> list:
+    """The card's colour (red above the 30 psi spec), value, 95 % interval and the
+    model that answered, in CARD_PARTS order."""
+    _, unit = CTQ_LABELS[ctq_name]
     band = (f"95 %: [{r['lo']:.4g}, {r['hi']:.4g}]" if r["lo"] is not None else "no interval")
     over = ctq_name in NEUTRAL and r["value"] > SPEC_PSI
-    return html.Div(id=f"ctq-{ctq_name}", className="ctq", style={
-        "border": "1px solid #ccc", "borderRadius": "6px", "padding": "8px", "minWidth": "170px",
-        "background": "#fde8e8" if over else "#f7f7f7"}, children=[
-        html.Div(label, style={"fontSize": "12px", "color": "#555"}),
-        html.Div(f"{r['value']:.4g} {unit}", className="value",
-                 style={"fontSize": "22px", "fontWeight": "bold"}),
-        html.Div(band, style={"fontSize": "12px"}),
-        html.Div(f"answered by {r['model']}" + (f"; above the {SPEC_PSI:g} psi spec"
-                                                if over else ""), style={"fontSize": "12px"})])
+    style = dict(_CARD_STYLE, background="#fde8e8" if over else "#f7f7f7")
+    answered = f"answered by {r['model']}" + (f"; above the {SPEC_PSI:g} psi spec"
+                                              if over else "")
+    return [style, f"{r['value']:.4g} {unit}", band, answered]
 
 
 def _curves_figure(session: Session, design: dict, ctq_name: str) -> dict:
@@ -267,17 +302,15 @@ def _curves_figure(session: Session, design: dict, ctq_name: str) -> dict:
     pressure. A plain Plotly figure dict on one pair of axes: the browser redraws it in
     tens of ms (one panel per parameter took about 350 ms)."""
     from surrogate.metrics import Z95
-    table = session.curves(design)
+    curves = session.curves(design, ctq_name)
     label, unit = CTQ_LABELS[ctq_name]
     lines, band_x, band_y, mark_x, mark_y, mark_c = [], [], [], [], [], []
     for n, c in enumerate(session.controls):
         color = PALETTE[n % len(PALETTE)]
-        part = table[table["_param"] == c.name]
-        xv = part["_x"].to_numpy()
+        xv, y, std = curves[c.name]
         u = _position(xv, c)
-        y = part[ctq_name].to_numpy()
-        if f"{ctq_name}_std" in part:      # every band in one trace (polygons split by None)
-            s = Z95 * part[f"{ctq_name}_std"].to_numpy()
+        if std is not None:                # every band in one trace (polygons split by None)
+            s = Z95 * std
             band_x += list(u) + list(u[::-1]) + [None]
             band_y += (y + s).tolist() + (y - s)[::-1].tolist() + [None]
         lines.append({"type": "scatter", "x": u.tolist(), "y": y.tolist(), "mode": "lines",
@@ -336,8 +369,7 @@ def _map_figure(session: Session, design: dict, px: str, py: str, ctq_name: str)
         return go.Figure(layout={"title": "choose two different parameters"})
     cx = next(c for c in session.controls if c.name == px)
     cy = next(c for c in session.controls if c.name == py)
-    xs, ys, table = session.grid_map(design, px, py)
-    z = table[ctq_name]
+    xs, ys, z = session.grid_map(design, px, py, ctq_name)
     fig = go.Figure(go.Heatmap(x=xs / cx.factor, y=ys / cy.factor, z=z, colorscale="Viridis",
                                colorbar={"title": CTQ_LABELS[ctq_name][1]}))
     if ctq_name in NEUTRAL and z.min() < SPEC_PSI < z.max():

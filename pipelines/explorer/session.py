@@ -174,31 +174,39 @@ class Session:
         res["outside"] = out
         return res
 
-    def curves(self, design: dict, points: int = CURVE_POINTS) -> pd.DataFrame:
-        """One-at-a-time curves around ``design``: each parameter over its range, the
-        others held; rows (param, x [model unit], ctq values and std)."""
-        rows = []
-        for d in self.space.dims:
+    def curves(self, design: dict, ctq: str,
+               points: int = CURVE_POINTS) -> dict[str, tuple]:
+        """One-at-a-time curves of ``ctq`` around ``design``: each parameter over its
+        range, the others held. ``{name: (x [model unit], value, std or None)}``, arrays
+        of ``points``, all from one prediction (numpy rows: the frame and its filtering
+        per parameter in pandas took half a move's server time)."""
+        names = self.space.names
+        base = np.array([design[n] for n in names], float)
+        X = np.tile(base, (len(names) * points, 1))
+        axes = []
+        for j, d in enumerate(self.space.dims):
             xs = (np.geomspace(d.lo, d.hi, points) if d.scale == "log"
                   else np.linspace(d.lo, d.hi, points))
-            for x in xs:
-                rows.append({**design, d.name: float(x), "_param": d.name, "_x": float(x)})
-        frame = pd.DataFrame(rows)
-        P = self._predict_frame(frame[self.space.names])
-        return pd.concat([frame[["_param", "_x"]].reset_index(drop=True),
-                          P.reset_index(drop=True)], axis=1)
+            X[j * points:(j + 1) * points, j] = xs
+            axes.append(xs)
+        P = self._predict_frame(pd.DataFrame(X, columns=names), ctq)
+        y = P[ctq].to_numpy()
+        s = P[f"{ctq}_std"].to_numpy() if f"{ctq}_std" in P else None
+        return {n: (axes[j], y[j * points:(j + 1) * points],
+                    None if s is None else s[j * points:(j + 1) * points])
+                for j, n in enumerate(names)}
 
     def strongest(self, design: dict, ctq: str) -> tuple[str, str]:
         """The two parameters that move ``ctq`` most over their ranges around ``design``
         (the span of its one-at-a-time curve): the map's default axes."""
-        t = self.curves(design)
-        span = t.groupby("_param", sort=False)[ctq].agg(lambda v: v.max() - v.min())
-        a, b = span.sort_values(ascending=False).index[:2]
-        return str(a), str(b)
+        span = {n: float(np.ptp(y)) for n, (_, y, _) in self.curves(design, ctq).items()}
+        a, b = sorted(span, key=span.get, reverse=True)[:2]
+        return a, b
 
-    def grid_map(self, design: dict, px: str, py: str, points: int = MAP_POINTS):
-        """(xs, ys, table) of the CTQs over parameters ``px`` x ``py`` (the others held at
-        ``design``): ``table[ctq]`` an array (len(ys), len(xs))."""
+    def grid_map(self, design: dict, px: str, py: str, ctq: str,
+                 points: int = MAP_POINTS):
+        """(xs, ys, z) of ``ctq`` over parameters ``px`` x ``py`` (the others held at
+        ``design``): z an array (len(ys), len(xs))."""
         dims = {d.name: d for d in self.space.dims}
         axes = []
         for n in (px, py):
@@ -209,12 +217,15 @@ class Session:
         gx, gy = np.meshgrid(xs, ys)
         frame = pd.DataFrame([design] * gx.size)[self.space.names]
         frame[px], frame[py] = gx.ravel(), gy.ravel()
-        P = self._predict_frame(frame)
-        return xs, ys, {c: P[c].to_numpy().reshape(gx.shape) for c in Q._ctqs()}
+        P = self._predict_frame(frame, ctq)
+        return xs, ys, P[ctq].to_numpy().reshape(gx.shape)
 
-    def _predict_frame(self, X: pd.DataFrame) -> pd.DataFrame:
+    def _predict_frame(self, X: pd.DataFrame, ctq: str | None = None) -> pd.DataFrame:
+        """The model's CTQs of ``X`` (only ``ctq``'s when given: the reduced model then
+        computes only its group, a third of the work on a neutral pressure)."""
         m = self.loaded.model
-        return m.predict(X, return_std=m.supports_std)
+        return m.predict(X, return_std=m.supports_std,
+                         ctqs=None if ctq is None else [ctq])
 
     # --- design files ----------------------------------------------------------------
     def params_of(self, design: dict):
