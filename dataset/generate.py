@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import highfid
+from highfid.formulation import REFERENCE
 from highfid import CTQ_NAMES, design_file
 
 from . import store
@@ -108,14 +109,23 @@ def boundary_test_target(m: dict) -> int:
 
 
 def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
-                 batch_size: int | None, boundary: dict | None = None
-                 ) -> tuple[dict, DesignSpace]:
+                 batch_size: int | None, boundary: dict | None = None,
+                 formulation: str | None = None) -> tuple[dict, DesignSpace]:
     """Create the manifest of a new data set, or check a request against an existing one.
     ``boundary`` (``boundary_record``) is kept by a new data set, and by an existing one
-    that has none yet or is asked for other figures (they apply to its new batches)."""
-    settings = highfid.SolverSettings().to_dict()
+    that has none yet or is asked for other figures (they apply to its new batches).
+    ``formulation`` (``highfid.formulation``, default the reference) is pinned in a new
+    data set's solver settings; an existing one keeps its own, and asking for another is
+    refused, so one data set never mixes two formulations."""
+    settings = highfid.SolverSettings(
+        **({} if formulation is None else {"formulation": formulation})).to_dict()
     if store.manifest_path(directory).exists():
         m = store.read_manifest(directory)
+        have_f = m["solver_settings"].get("formulation", REFERENCE.name)
+        if formulation is not None and formulation != have_f:
+            raise ValueError(f"--formulation = {formulation} differs from the formulation "
+                             f"{have_f} of data set {directory}; leave it out to extend the "
+                             "data set, or write to a new directory")
         have = DesignSpace.from_manifest(m, source=f"{directory}/{store.MANIFEST}")
         if space is not None and space.hash != m["space_hash"]:
             raise ValueError(f"design space {space.source} (hash {space.hash}) differs from "
@@ -213,7 +223,8 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
              design_timeout: float | None = None, planner=None,
              timeout_factor: float = TIMEOUT_FACTOR,
              boundary_share: float | None = None,
-             boundary_test: float | None = None) -> GenerateResult:
+             boundary_test: float | None = None,
+             formulation: str | None = None) -> GenerateResult:
     """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch,
     then its boundary test set to ``boundary_test`` times that; ``boundary_share`` of each
     space-filling batch goes to the faces and corners. Both are recorded in the manifest's
@@ -240,6 +251,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
     ``planner(space, manifest, k, n, values, ids)`` plans a new batch (default: the
     space-filling ``plan_batch``; ``dataset.adaptive`` for the adaptive rule); its plan
     is written before labelling starts, so a killed batch resumes with its designs.
+    ``formulation`` names the CTQ runs' formulation of a new data set (``open_dataset``).
     """
     t_start = time.perf_counter()
     directory = Path(directory)
@@ -268,7 +280,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
             float(boundary_test if boundary_test is not None
                   else old.get("test_fraction", 0.0)))
     with store.lock(directory, what=f"generate --n {n} into {directory}"):
-        m, space = open_dataset(directory, space, seed, batch_size, boundary)
+        m, space = open_dataset(directory, space, seed, batch_size, boundary, formulation)
         damaged = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
         if damaged:
             raise GenerationError("damaged or missing batch files: " + "; ".join(

@@ -73,7 +73,14 @@ REFERENCE = Formulation("reference", ripple_settle_s=0.6, ripple_window_s=2.0,
 FAST = Formulation("fast", ripple_settle_s=0.3, ripple_window_s=2.0, reverse_loaded_s=0.4,
                    neutral_settle_s=1.0, neutral_window_s=1.0, neutral_dt_factor=2.0,
                    unsettled_shifts=3)
-FORMULATIONS = {f.name: f for f in (REFERENCE, FAST)}
+TRIMMED = Formulation("trimmed", ripple_settle_s=0.6, ripple_window_s=2.0,
+                      reverse_loaded_s=0.4, neutral_settle_s=2.0, neutral_window_s=1.0,
+                      neutral_dt_factor=1.0, unsettled_shifts=3)
+"""The fast trial less the three cuts that moved labels (issue 24, session 12): the
+reference's 0.6 s of loaded settling before the ripple window, its 2 s of neutral
+settling and its neutral step. It keeps the trial's 0.4 s reverse loaded phase, the 1 s
+shortest neutral window and the window moved later before it is lengthened."""
+FORMULATIONS = {f.name: f for f in (REFERENCE, FAST, TRIMMED)}
 DEFAULT = REFERENCE.name
 
 

@@ -75,6 +75,28 @@ def test_existing_data_set_keeps_its_space_and_seed(tmp_path):
         generate(tmp_path, 0, inline=True, evaluator=Fake())
 
 
+def test_a_data_set_keeps_the_formulation_it_was_made_with(tmp_path):
+    """``--formulation`` pins a new data set's formulation in its manifest and every
+    batch is labelled under it; asking an existing data set for another is refused."""
+    seen = []
+
+    def fake(changes, base, settings):
+        seen.append(settings["formulation"])
+        return Fake()(changes, base, settings)
+
+    generate(tmp_path, 3, batch_size=3, inline=True, evaluator=fake, formulation="trimmed")
+    assert store.read_manifest(tmp_path)["solver_settings"]["formulation"] == "trimmed"
+    generate(tmp_path, 6, inline=True, evaluator=fake)          # extended, its own kept
+    assert seen == ["trimmed"] * 6
+    with pytest.raises(ValueError, match="--formulation = reference differs from the "
+                                         "formulation trimmed"):
+        generate(tmp_path, 9, inline=True, evaluator=fake, formulation="reference")
+    with pytest.raises(ValueError, match="'bogus' is not a formulation; choices: "
+                                         "reference, fast, trimmed"):
+        generate(tmp_path / "new", 3, inline=True, evaluator=fake, formulation="bogus")
+    assert not (tmp_path / "new" / store.MANIFEST).exists()
+
+
 def _start_batch(directory, n, fake):
     """Plan batch 0 as generate would, and journal ``fake`` results for some designs."""
     generate(directory, 1, inline=True, evaluator=fake, max_batches=0)  # manifest only

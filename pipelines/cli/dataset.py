@@ -56,6 +56,10 @@ def add_dataset_commands(sub) -> None:
                    help="size of the boundary test set (designs on the faces and corners, "
                    "never trained on) as a fraction of the data set's designs (default 0.25 "
                    "for a new data set; 0: none; 0-1; kept in the manifest)")
+    g.add_argument("--formulation", default=None, metavar="NAME",
+                   help="formulation of the CTQ runs of a new data set (highfid/"
+                   "formulation.py: reference, the default, trimmed or fast; kept in the "
+                   "manifest); an existing data set keeps its own")
     g.add_argument("--adaptive", metavar="MODEL", default=None,
                    help="choose the new batches where this model is least sure (a model "
                    "directory of `hst train`, or champion, @ALIAS, VERSION, models:/...); "
@@ -186,6 +190,7 @@ def cmd_generate(args) -> int:
                      batch_size=args.batch_size, scheduler=args.scheduler,
                      n_workers=args.workers, progress=args.progress,
                      design_timeout=args.design_timeout, planner=planner,
+                     formulation=args.formulation,
                      **project_boundary(args.dir, args.boundary_share, args.boundary_test),
                      **({} if args.timeout_factor is None else
                         {"timeout_factor": args.timeout_factor}))
