@@ -29,17 +29,7 @@ def test_fast_labels_the_nominal_like_the_reference_in_fewer_steps():
     """Both neutral pressures within 0.2 psi and the ripple within 0.03 %-points of the
     reference (the repeatability issue 24 asks for), from at most 60 % of its steps."""
     prm = highfid.Params.nominal()
-    out = {}
-    for name in ("reference", "fast"):
-        s = highfid.SolverSettings(formulation=name)
-        fn, ok1, r1 = ctq.settled_neutral(prm, 1, s, ripple=True)
-        rn, ok2, r2 = ctq.settled_neutral(prm, -1, s)
-        a, b = r1.scenario.meta["ripple_window"]
-        rip, ok3 = ctq.settled_value(ctq.torque_ripple_pct, r1.signals, a, b, "ripple",
-                                     strict=False)
-        assert ok1 and ok2 and ok3
-        out[name] = (fn, rn, rip, r1.stats["steps"] + r2.stats["steps"])
-    ref, fast = out["reference"], out["fast"]
+    ref, fast = _labels(prm, "reference"), _labels(prm, "fast")
     assert abs(fast[0] - ref[0]) <= 0.2 and abs(fast[1] - ref[1]) <= 0.2, (ref, fast)
     assert abs(fast[2] - ref[2]) <= 0.03, (ref, fast)
     assert fast[3] <= 0.6 * ref[3], (ref[3], fast[3])
