@@ -24,6 +24,7 @@ simulation; the test values only enter the residuals.
 """
 import csv
 import datetime as _dt
+import io
 import json
 import os
 from dataclasses import dataclass
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from . import ctq
+from . import ctq, published
 from .params import CALIBRATION_FILE, Params, spec
 
 FITTED = ("servo_null_offset", "motor_coulomb_torque")
@@ -52,7 +53,7 @@ SCHEMA = 2
 
 @dataclass(frozen=True)
 class TestCase:
-    """One row of the paper's table 4 (``shared/data/neutral_pressure_tests.csv``)."""
+    """One row of the paper's table 4 (``data/neutral_pressure_tests.csv``)."""
 
     case: int
     pump_speed_rpm: float
@@ -62,44 +63,50 @@ class TestCase:
     paper_model_r_to_n_psi: float
 
 
-def find_test_data() -> Path:
-    """The table-4 CSV: $HST_SHARED_DATA, else ../shared/data beside the checkout."""
-    env = os.environ.get("HST_SHARED_DATA")
-    cands = [Path(env)] if env else []
-    here = Path(__file__).resolve()
-    cands += [p / "shared" / "data" for p in here.parents] + [Path.cwd() / ".." / "shared" / "data"]
-    for c in cands:
-        f = c / "neutral_pressure_tests.csv"
-        if f.is_file():
-            return f
-    raise FileNotFoundError("neutral_pressure_tests.csv not found: set HST_SHARED_DATA to "
-                            "the folder that holds it (shared/data)")
-
-
 TEST_COLUMNS = ("case", "pump_speed_rpm", "load_pressure_psi", "test_avg_psi",
                 "paper_model_f_to_n_psi", "paper_model_r_to_n_psi")
 """Columns of the paper's neutral-pressure tests (``data/neutral_pressure_tests.csv``)."""
 
 
 def load_tests(path: Path | None = None) -> list[TestCase]:
-    """The test cases of table 4 from ``path`` (default: the shipped copy); ValueError
-    naming the file for missing columns, non-numbers or no rows."""
-    path = Path(path) if path else find_test_data()
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory, not a CSV of the paper's tests")
-    with open(path, newline="") as fh:
-        reader = csv.DictReader(fh)
-        missing = [c for c in TEST_COLUMNS if c not in (reader.fieldnames or [])]
-        if missing:
-            raise ValueError(f"{path}: not a table of neutral-pressure tests (missing "
-                             f"columns {missing}; expected {list(TEST_COLUMNS)})")
-        out = []
-        for line, r in enumerate(reader, start=2):
-            try:
-                out.append(TestCase(int(r["case"]), *(float(r[c]) for c in TEST_COLUMNS[1:])))
-            except (TypeError, ValueError):
-                raise ValueError(f"{path}, line {line}: a value is not a number: "
-                                 f"{dict(r)}") from None
+    """The test cases of ``path`` (default: the paper's table 4 as the package ships it,
+    ``data/neutral_pressure_tests.csv``); ``#`` lines before the header are its source
+    and are skipped. ValueError naming the file for a file that cannot be read as text,
+    missing columns, non-numbers or no rows."""
+    if path is None:
+        name = f"highfid/data/{published.NEUTRAL_PRESSURE_TESTS}"
+        text = published.read_text(published.NEUTRAL_PRESSURE_TESTS)
+    else:
+        name = path = Path(path)
+        if path.is_dir():
+            raise ValueError(f"{path} is a directory, not a CSV of neutral-pressure tests")
+        try:
+            text = path.read_text()
+        except FileNotFoundError:
+            raise ValueError(f"{path}: no such file (a CSV of neutral-pressure tests, "
+                             f"columns {list(TEST_COLUMNS)})") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{path}: cannot be read as a CSV of neutral-pressure tests "
+                             f"({exc.__class__.__name__})") from None
+    body = published.strip_comments(text)[1]
+    return _parse_tests(name, body, first_line=text.count("\n") - body.count("\n") + 2)
+
+
+def _parse_tests(path, text: str, first_line: int = 2) -> list[TestCase]:
+    """The ``TestCase`` rows of CSV ``text`` (``path`` names it in errors; its first data
+    row is line ``first_line`` of the file)."""
+    reader = csv.DictReader(io.StringIO(text))
+    missing = [c for c in TEST_COLUMNS if c not in (reader.fieldnames or [])]
+    if missing:
+        raise ValueError(f"{path}: not a table of neutral-pressure tests (missing "
+                         f"columns {missing}; expected {list(TEST_COLUMNS)})")
+    out = []
+    for line, r in enumerate(reader, start=first_line):
+        try:
+            out.append(TestCase(int(r["case"]), *(float(r[c]) for c in TEST_COLUMNS[1:])))
+        except (TypeError, ValueError):
+            raise ValueError(f"{path}, line {line}: a value is not a number: "
+                             f"{dict(r)}") from None
     if not out:
         raise ValueError(f"{path}: no test cases")
     return out

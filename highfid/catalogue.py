@@ -2,8 +2,8 @@
 description and the equation of the paper (or the section of MODEL.md) it enters.
 
 ``hst params show`` prints it; ``rows(params)`` is the same as data. Equation numbers
-are the source paper's (``shared/reference``); "M2.k" is item k of MODEL.md section 2,
-"M4" its scenarios (``highfid.specs.EQUATIONS``).
+are the source paper's; "M2.k" is item k of the model reference's section 2 (the
+components, ``docs/model.md`` section 2), "M4" its scenarios (``highfid.specs.EQUATIONS``).
 """
 from __future__ import annotations
 

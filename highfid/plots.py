@@ -4,10 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .published import circuit_parameter
 from .specs import PSI
 
-NEUTRAL_LIMIT_PSI = 30.0
-"""Neutral pressure limit [psi] (paper section 1)."""
+NEUTRAL_LIMIT_PSI = circuit_parameter("neutral_pressure_limit", "psi")
+"""Neutral pressure limit [psi] (paper section 1, ``data/circuit_parameters.csv``)."""
 
 
 def _plt():

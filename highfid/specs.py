@@ -9,11 +9,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from .published import circuit_parameter
+
 DEG = math.pi / 180.0
 BAR = 1.0e5
 PSI = 6894.757293168
 RPM = 2.0 * math.pi / 60.0
 CC = 1.0e-6
+
+_TABLE3 = {"charge_displacement": circuit_parameter("charge_pump_displacement", "cc/rev") * CC,
+           "charge_relief_pressure": circuit_parameter("charge_relief_cracking_pressure",
+                                                       "bar") * BAR,
+           "ipor_pressure": circuit_parameter("ipor_relief_cracking_pressure", "bar") * BAR,
+           "shuttle_shift_pressure": circuit_parameter("shuttle_valve_cracking_pressure",
+                                                       "bar") * BAR}
+"""The nominal values of the paper's table 3, in SI, from the packaged
+``data/circuit_parameters.csv`` (``highfid.published``)."""
 
 
 @dataclass(frozen=True)
@@ -135,9 +146,10 @@ SPECS: tuple[ParamSpec, ...] = (
     _S("end_stop_damping", 2.0e3, "N s/m", 0.0, 1e5, "servo end-stop damping",
        "eq 19 end stops (M2.3)"),
     # --- charge circuit and valves (table 3) ------------------------------------------
-    _S("charge_displacement", 13.8 * CC, "m^3/rev", 4 * CC, 30 * CC, "charge pump (table 3)",
+    _S("charge_displacement", _TABLE3["charge_displacement"], "m^3/rev", 4 * CC, 30 * CC,
+       "charge pump (table 3)",
        "table 3, M2.5"),
-    _S("charge_relief_pressure", 16.0 * BAR, "Pa", 8 * BAR, 30 * BAR,
+    _S("charge_relief_pressure", _TABLE3["charge_relief_pressure"], "Pa", 8 * BAR, 30 * BAR,
        "charge relief cracking pressure over case (table 3)", "table 3, M2.5"),
     _S("charge_relief_gradient", 3.4e-9, "m^3/(s Pa)", 1e-10, 1e-7,
        "charge relief gradient: 41 L/min over 2 bar override", "M2.5"),
@@ -146,11 +158,12 @@ SPECS: tuple[ParamSpec, ...] = (
        "M2.5"),
     _S("check_open_band", 0.5 * BAR, "Pa", 0.05 * BAR, 5 * BAR, "check valve opening band", "M2.5"),
     _S("check_area", 50e-6, "m^2", 5e-6, 200e-6, "check valve full area", "M2.5, eq 3"),
-    _S("ipor_pressure", 320.0 * BAR, "Pa", 100 * BAR, 450 * BAR,
+    _S("ipor_pressure", _TABLE3["ipor_pressure"], "Pa", 100 * BAR, 450 * BAR,
        "IPOR relief cracking pressure over case (table 3)", "table 3, M2.6"),
     _S("ipor_gradient", 1.0e-9, "m^3/(s Pa)", 1e-11, 1e-7, "IPOR gradient: 60 L/min over 10 bar",
        "M2.6"),
-    _S("shuttle_shift_pressure", 10.0 * BAR, "Pa", 2 * BAR, 30 * BAR, "shuttle shift (table 3)",
+    _S("shuttle_shift_pressure", _TABLE3["shuttle_shift_pressure"], "Pa", 2 * BAR, 30 * BAR,
+       "shuttle shift (table 3)",
        "table 3, M2.7"),
     _S("shuttle_band", 2.0 * BAR, "Pa", 0.2 * BAR, 10 * BAR, "pressure band of full shift", "M2.7"),
     _S("flushing_area", 2.8e-6, "m^2", 0.0, 20e-6, "loop-flushing orifice: ~7 L/min at 15 bar",

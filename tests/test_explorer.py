@@ -14,7 +14,10 @@ import pytest
 
 from helpers import free_port, stop, venv_env, wait_http
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+BROWSER_MISSING = ("no chromium on this machine: the page tests drive Debian's chromium "
+                   "(Playwright cannot download a browser here). `make test` installs it "
+                   "when it is missing (apt-get install chromium); install it by hand where "
+                   "that could not run (no apt-get, or no root and no sudo).")
 TOLERANCES = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                           "pipelines", "example_tolerances.toml")
 LATENCY_TARGET_S = 0.200
@@ -26,10 +29,22 @@ checks the move as a share of the query measured beside it, at most 0.2 / 2.4 = 
 on a machine twice as slow both double (the issue allows a ratio to ``hst query``)."""
 
 
+def chromium() -> str | None:
+    """The browser, looked up when a test runs (not at import)."""
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def test_the_browser_the_page_tests_drive_is_installed():
+    """One failure, with what is missing and how to get it, where there is no browser; the
+    page tests then skip instead of each reporting the same error."""
+    assert chromium() is not None, BROWSER_MISSING
+
+
 @pytest.fixture(scope="module")
 def explorer(job, tmp_path_factory):
-    if CHROMIUM is None:
-        pytest.fail("no chromium on this machine: `apt-get install chromium` (.ci/run does)")
+    browser_path = chromium()
+    if browser_path is None:
+        pytest.skip("no chromium: see test_the_browser_the_page_tests_drive_is_installed")
     base = tmp_path_factory.mktemp("explorer")
     port = free_port()
     model = str(job["models"] / "champion")
@@ -43,7 +58,7 @@ def explorer(job, tmp_path_factory):
         wait_http(f"http://127.0.0.1:{port}/", proc)
         from playwright.sync_api import sync_playwright
         with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+            browser = pw.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
             page = browser.new_page(viewport={"width": 1500, "height": 1300},
                                     accept_downloads=True)
             page.goto(f"http://127.0.0.1:{port}/")

@@ -3,19 +3,30 @@ import math
 
 import pytest
 
-from highfid import Params
-from highfid.params import CC, DEG, SPECS, displacement
+from highfid import Params, published
+from highfid.params import CC, DEG, SPECS, Z_PISTONS, displacement
+from highfid.published import circuit_parameter
 
 
 def test_nominal_units_are_49cc():
     p = Params.nominal()
-    assert p.pump_displacement / CC == pytest.approx(49.0, abs=0.1)
-    assert p.motor_displacement / CC == pytest.approx(49.0, abs=0.1)
+    # the paper's 49 cc units (table 3 and section 1, as the package ships them)
+    assert p.pump_displacement / CC == pytest.approx(
+        circuit_parameter("main_pump_displacement", "cc/rev"), abs=0.1)
+    assert p.motor_displacement / CC == pytest.approx(
+        circuit_parameter("motor_displacement", "cc/rev"), abs=0.1)
+    assert Z_PISTONS == circuit_parameter("pistons_per_unit", "-")
     # MODEL.md 3: z (pi d^2 / 4) 2 R tan(18 deg) = 49.0 cc/rev
     assert displacement(17.74e-3, 33.9e-3, 18 * DEG) / CC == pytest.approx(49.0, abs=0.05)
 
 
 def test_table3_values():
+    """The packaged table 3 holds the paper's numbers, and the nominal is built from it."""
+    assert [circuit_parameter(n, u) for n, u in (
+        ("charge_pump_displacement", "cc/rev"), ("charge_relief_cracking_pressure", "bar"),
+        ("ipor_relief_cracking_pressure", "bar"),
+        ("shuttle_valve_cracking_pressure", "bar"))] == [13.8, 16.0, 320.0, 10.0]
+    assert "table 3" in published.source(published.CIRCUIT_PARAMETERS)
     p = Params.nominal()
     assert p.charge_displacement / CC == pytest.approx(13.8)
     assert p.charge_relief_pressure == pytest.approx(16e5)

@@ -4,6 +4,7 @@ Metrics are recomputed with scikit-learn from the data set's parquet files, the 
 file and the saved models; the spot check's full-model numbers are recomputed with
 ``highfid`` itself.
 """
+import io
 import json
 import math
 
@@ -128,8 +129,9 @@ def test_spot_check_table_scores_every_model_on_those_designs(job):
 
 
 def test_test_data_table_holds_both_speeds_for_the_full_model_and_every_model(job):
-    from highfid.calibration import find_test_data
-    tests = pd.read_csv(find_test_data())
+    from highfid import published
+    tests = pd.read_csv(io.StringIO(published.strip_comments(
+        published.read_text(published.NEUTRAL_PRESSURE_TESTS))[1]))
     headers, rows = md_table(job, "Paper's test data (table 4)")
     sources = [r[0] for r in rows]
     assert sources.count("full model") == len(tests) == 2

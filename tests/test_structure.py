@@ -111,3 +111,22 @@ def test_readme_layout_table_names_every_module():
     missing += [str(d.relative_to(ROOT)) for pkg in PACKAGES for d in (ROOT / pkg).iterdir()
                 if (d / "__init__.py").is_file() and f"`{d.relative_to(ROOT)}/`" not in table]
     assert missing == [], f"modules the README layout table does not name: {missing}"
+
+
+def test_the_repository_reads_no_folder_outside_itself():
+    """A clone stands on its own (issue 35): no file of the product, the tests, the build or
+    the docs names the team's reference folder beside the checkout or the variable that
+    pointed at it; the paper's numbers ship as package data."""
+    import subprocess
+    outside = ("../" + "shared", "HST_" + "SHARED_DATA")
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                           cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    hits = [f"{f}:{n}" for f in files if not f.startswith(".git")
+            and (ROOT / f).is_file() and (ROOT / f).suffix in {".py", ".md", ".toml", ".csv",
+                                                              ".cfg", ".txt", ""}
+            for n, line in enumerate((ROOT / f).read_text(errors="replace").splitlines(), 1)
+            if any(o in line for o in outside)]
+    assert hits == []
+    from highfid import published
+    for name in (published.CIRCUIT_PARAMETERS, published.NEUTRAL_PRESSURE_TESTS):
+        assert "paper" in published.source(name) and "table" in published.source(name)

@@ -26,11 +26,15 @@ def add_ctq_commands(sub) -> None:
         "calibrate", help="fit the nominal design to the paper's table 4",
         description="Fit the centring spring's mechanical null (servo_null_offset) and the "
         "motor friction level (motor_coulomb_torque, the breakaway torque at its fixed "
-        "ratio) to the averaged neutral-pressure tests (shared/data/"
-        "neutral_pressure_tests.csv, or $HST_SHARED_DATA), cross-validate (the level "
+        "ratio) to the averaged neutral-pressure tests of the paper's table 4 (shipped "
+        "with the package, highfid/data/neutral_pressure_tests.csv; --tests FILE for your "
+        "own), cross-validate (the level "
         "fitted on one speed predicts the other) and write highfid/data/calibration.json, "
         "which Params.nominal() reads. Prints both tables.")
-    c.add_argument("--tests", help="path of neutral_pressure_tests.csv")
+    c.add_argument("--tests", metavar="FILE.csv",
+                   help="your own neutral-pressure tests: a CSV with the columns of the "
+                   "packaged table 4 (case, pump_speed_rpm, load_pressure_psi, test_avg_psi, "
+                   "paper_model_f_to_n_psi, paper_model_r_to_n_psi); default: the paper's")
     c.add_argument("--check", action="store_true",
                    help="do not fit: print the table of the current calibrated nominal")
     c.add_argument("--design", metavar="FILE.toml", help="fit this design (a design file; "
