@@ -8,7 +8,8 @@ Two labelled pools: ``--lhs`` the Latin-hypercube designs of a data set made wit
 ``--boundary-share 0``, and ``--boundary`` a data set's boundary test set (each
 coordinate at a bound with probability 0.6), or, when it has none, all its designs (a
 data set of boundary designs only). One data set can be both: ``hst dataset generate
---dir P --n 400 --seed 0 --boundary-share 0 --boundary-test 0.75``, then ``--lhs P
+--dir P --n 700 --seed 0 --boundary-share 0 --boundary-test 0.4286`` (400 LHS and 300
+boundary designs), then ``--lhs P
 --boundary P`` (the session-7 numbers came from two such pools made by a script: 396 and
 298 labelled designs). Fixed test designs: the interior held-out 20 % of the LHS pool
 (``Dataset.heldout_mask``) and a hash-chosen third of the boundary pool; each half of

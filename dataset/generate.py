@@ -44,10 +44,13 @@ BOUNDARY_SHARE = 0.25
 """Default share of each space-filling batch that goes to the faces, edges and corners
 (``sample.boundary_points``). Chosen by learning curves of interior and boundary error
 (``benchmarks/boundary_share.py``; README, "Faces and corners")."""
-BOUNDARY_TEST_FRACTION = 0.25
-"""Default size of a data set's boundary test set, as a fraction of its designs: designs on
-the faces and corners (``sample.plan_boundary_test``), labelled like any batch and never
-trained on, where optimisers end and the interior held-out designs do not look."""
+BOUNDARY_TEST_SHARE = 0.2
+"""Default share of a data set's designs (all of them, the optimiser's infill batches left
+out) that form its boundary test set: designs on the faces and corners
+(``sample.plan_boundary_test``), labelled like any batch and never trained on, where
+optimisers end and the interior held-out designs do not look. ``--n 60`` labels 48
+training and held-out designs and 12 boundary test designs (before this share, data sets
+recorded a test set of 0.25 times their other designs, the same 1 in 5)."""
 TIMEOUT_FACTOR = 20.0
 """Default per-design wall-clock limit: this many times the typical design time measured
 in the run itself (``cluster.DesignTimeout``). The slowest designs of the default space
@@ -78,17 +81,55 @@ def _check_int(name: str, value, lo: int, hi: int) -> int:
     return int(value)
 
 
-def boundary_record(share: float, test_fraction: float) -> dict:
+def boundary_record(share: float, test_share: float) -> dict:
     """The manifest's ``boundary`` block: the rule of the boundary designs, the share of
-    each space-filling batch they take and the size of the boundary test set."""
+    each space-filling batch they take and the share of all designs that form the
+    boundary test set."""
     n_boundary_of(16, share)                    # range check
-    if not 0.0 <= test_fraction <= 1.0:
-        raise ValueError(f"--boundary-test = {test_fraction!r} is out of range: 0 (none) "
-                         "to 1 (as many as the data set's designs)")
+    if not 0.0 <= test_share < 1.0:
+        raise ValueError(f"--boundary-test = {test_share!r} is out of range: the share of "
+                         "the data set's designs in its boundary test set, 0 (none) to "
+                         "below 1")
     return {"rule": f"each coordinate at one of its bounds with probability {BOUNDARY_P} "
                     "(either bound equally likely), the others uniform",
             "p_bound": BOUNDARY_P, "train_share": float(share),
-            "test_fraction": float(test_fraction)}
+            "test_share": float(test_share)}
+
+
+def boundary_test_share(boundary: dict | None) -> float:
+    """The share of all designs in the boundary test set, as a manifest's ``boundary``
+    block records it. Data sets made before the share recorded ``test_fraction``, the
+    test set's size over the other designs: f / (1 + f) of all, so they keep what they
+    hold.
+
+    >>> boundary_test_share({"test_share": 0.2}), boundary_test_share({"test_fraction": 0.25})
+    (0.2, 0.2)
+    """
+    b = boundary or {}
+    if "test_share" in b:
+        return float(b["test_share"])
+    f = float(b.get("test_fraction", 0.0))
+    return f / (1.0 + f)
+
+
+def design_targets(n: int, m: dict, infill: bool = False) -> tuple[int, int]:
+    """(training and held-out designs, boundary test designs) that ``n`` designs in all
+    hold in data set ``m``: the test set is its share of the designs other than the
+    optimiser's infill batches (``infill``: the designs this call adds are infill too, so
+    the test set stays as it is).
+
+    >>> m = {"boundary": {"test_share": 0.2}, "batches": [], "n_designs": 0}
+    >>> design_targets(60, m), design_targets(48, m), design_targets(7, m)
+    ((48, 12), (38, 10), (6, 1))
+    """
+    s = boundary_test_share(m.get("boundary"))
+    have_infill = sum(r["n"] for r in m.get("batches", [])
+                      if (r.get("sampling") or {}).get("rule") == "infill")
+    n_all_now = m.get("n_designs", 0) + m.get("n_boundary_test", 0)
+    if infill:
+        have_infill += max(0, n - n_all_now)
+    n_test = int(round(s * max(0, n - have_infill)))
+    return n - n_test, n_test
 
 
 def project_boundary(directory, share: float | None, test: float | None) -> dict:
@@ -96,16 +137,7 @@ def project_boundary(directory, share: float | None, test: float | None) -> dict
     for a new data set, what the existing one keeps otherwise (unless given)."""
     new = not store.manifest_path(Path(directory)).exists()
     return {"boundary_share": share if share is not None or not new else BOUNDARY_SHARE,
-            "boundary_test": test if test is not None or not new else BOUNDARY_TEST_FRACTION}
-
-
-def boundary_test_target(m: dict) -> int:
-    """Designs the data set's boundary test set should hold: ``test_fraction`` of its
-    (training and interior held-out) designs, the optimiser's infill batches left out."""
-    b = m.get("boundary") or {}
-    infill = sum(r["n"] for r in m.get("batches", [])
-                 if (r.get("sampling") or {}).get("rule") == "infill")
-    return int(round(float(b.get("test_fraction", 0.0)) * (m.get("n_designs", 0) - infill)))
+            "boundary_test": test if test is not None or not new else BOUNDARY_TEST_SHARE}
 
 
 def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
@@ -224,13 +256,16 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
              timeout_factor: float = TIMEOUT_FACTOR,
              boundary_share: float | None = None,
              boundary_test: float | None = None,
-             formulation: str | None = None) -> GenerateResult:
-    """Bring data set ``directory`` to ``n`` designs (ok plus failed), batch by batch,
-    then its boundary test set to ``boundary_test`` times that; ``boundary_share`` of each
-    space-filling batch goes to the faces and corners. Both are recorded in the manifest's
-    ``boundary`` and kept by later calls unless given; a new data set without them has
-    neither (the commands, ``hst dataset generate`` and the jobs, pass the project's
-    defaults ``BOUNDARY_SHARE`` and ``BOUNDARY_TEST_FRACTION``: ``project_boundary``).
+             formulation: str | None = None, infill: bool = False) -> GenerateResult:
+    """Bring data set ``directory`` to ``n`` designs in all (ok plus failed), batch by
+    batch: first its training and held-out designs, then its boundary test set, the share
+    ``boundary_test`` of the ``n`` (``design_targets``); ``boundary_share`` of each
+    space-filling batch goes to the faces and corners. Both shares are recorded in the
+    manifest's ``boundary`` and kept by later calls unless given; a new data set without
+    them has neither (the commands, ``hst dataset generate`` and the jobs, pass the
+    project's defaults ``BOUNDARY_SHARE`` and ``BOUNDARY_TEST_SHARE``:
+    ``project_boundary``). ``infill``: the designs this call adds (of ``planner``) are the
+    optimiser's infill, which does not grow the boundary test set.
 
     ``design_timeout`` [s] limits the wall time of one design on Dask (0 turns it off;
     default: ``timeout_factor`` times the typical design time measured in this run, see
@@ -277,8 +312,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
         boundary = boundary_record(
             float(boundary_share if boundary_share is not None
                   else old.get("train_share", 0.0)),
-            float(boundary_test if boundary_test is not None
-                  else old.get("test_fraction", 0.0)))
+            float(boundary_test if boundary_test is not None else boundary_test_share(old)))
     with store.lock(directory, what=f"generate --n {n} into {directory}"):
         m, space = open_dataset(directory, space, seed, batch_size, boundary, formulation)
         damaged = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
@@ -288,11 +322,12 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                 + f"; run `hst dataset repair --dir {directory}` first")
         m = reconcile(directory, m)
         count = m["n_designs"]
-        result = GenerateResult(directory, count, count)
+        result = GenerateResult(directory, count + m.get("n_boundary_test", 0),
+                                count + m.get("n_boundary_test", 0))
+        n_train, n_test = design_targets(n, m, infill)
         pending = store.Work.pending(directory)
-        todo, n_batches = _work_ahead(pending, count, n, m["batch_size"], max_batches,
-                                      m.get("n_boundary_test", 0),
-                                      float((m.get("boundary") or {}).get("test_fraction", 0)))
+        todo, n_batches = _work_ahead(pending, count, n_train, m["batch_size"], max_batches,
+                                      m.get("n_boundary_test", 0), n_test)
         if n_batches == 0:
             log.info("data set %s has %d designs (requested %d): nothing to do",
                      directory, count, n)
@@ -318,17 +353,17 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                 else:
                     if max_batches is not None and len(result.batches) >= max_batches:
                         break
-                    need_test = boundary_test_target(m) - m.get("n_boundary_test", 0)
-                    if count >= n and need_test <= 0:
+                    need_test = n_test - m.get("n_boundary_test", 0)
+                    if count >= n_train and need_test <= 0:
                         break
                     k = max(store.batch_files(directory), default=-1) + 1
                     ids, values = store.existing_designs(directory, space.names)
-                    if count >= n:          # the training designs are there: the test set
+                    if count >= n_train:    # the training designs are there: the test set
                         plan = plan_boundary_test(space, m["seed"], k,
                                                   min(m["batch_size"], need_test), ids,
                                                   m["boundary"]["p_bound"])
                     else:
-                        size = min(m["batch_size"], n - count)
+                        size = min(m["batch_size"], n_train - count)
                         plan = (planner or lhs_planner)(space, m, k, size, values, ids)
                     work = store.Work(directory, k)
                     work.write_plan(plan.to_dict())
@@ -345,7 +380,7 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
                 result.batches.append(plan.batch)
                 log.info("batch %05d: written, %d designs (%d ok, %d failed) in %.1f s",
                          plan.batch, rec["n"], rec["n_ok"], rec["n_failed"], rec["wall_s"])
-        result.n_after = count
+        result.n_after = count + m.get("n_boundary_test", 0)
         result.wall_s = time.perf_counter() - t_start
         return result
 
@@ -425,9 +460,9 @@ def repair(directory: str | Path, scheduler: str | None = None, n_workers: int |
 
 
 def _work_ahead(pending, count, n, batch_size, max_batches, n_test: int = 0,
-                test_fraction: float = 0.0) -> tuple[int, int]:
-    """(evaluations, batches) this call will make: the batches in progress, then new ones,
-    then the boundary test batches."""
+                target: int = 0) -> tuple[int, int]:
+    """(evaluations, batches) this call will make: the batches in progress, then new ones
+    up to ``n`` training designs, then the boundary test batches up to ``target``."""
     evals = batches = 0
     for w in pending:
         plan = w.read_plan()
@@ -443,7 +478,6 @@ def _work_ahead(pending, count, n, batch_size, max_batches, n_test: int = 0,
         evals += size
         count += size
         batches += 1
-    target = int(round(test_fraction * count))
     while n_test < target and (max_batches is None or batches < max_batches):
         size = min(batch_size, target - n_test)
         evals += size

@@ -24,7 +24,7 @@ from pipelines.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
-N_DESIGNS = 12
+N_DESIGNS = 15
 TINY_HYPER = {"mlp": {"n_members": 2, "max_epochs": 300, "patience": 100, "hidden": [16, 16]},
               "gp": {"n_restarts": 0},
               "hybrid": {"gp_params": {"n_restarts": 0}}}

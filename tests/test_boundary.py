@@ -46,15 +46,15 @@ def test_a_batch_gives_its_boundary_share_to_the_faces_and_corners():
 @pytest.fixture(scope="module")
 def grown(tmp_path_factory):
     d = tmp_path_factory.mktemp("bnd") / "ds"
-    generate(d, 40, seed=2, batch_size=16, inline=True, evaluator=Fake(9999.0),
-             progress=False, boundary_share=0.25, boundary_test=0.25)
+    generate(d, 50, seed=2, batch_size=16, inline=True, evaluator=Fake(9999.0),
+             progress=False, boundary_share=0.25, boundary_test=0.2)
     return d
 
 
 def test_the_boundary_test_set_is_recorded_and_never_trained_on(grown):
     m = json.loads((grown / "_manifest.json").read_text())
-    assert m["boundary"]["train_share"] == 0.25 and m["boundary"]["test_fraction"] == 0.25
-    assert m["n_designs"] == 40 and m["n_boundary_test"] == 10
+    assert m["boundary"]["train_share"] == 0.25 and m["boundary"]["test_share"] == 0.2
+    assert m["n_designs"] == 40 and m["n_boundary_test"] == 10     # 50 in all, 20 % test
     test_batches = [b for b in m["batches"] if b["sampling"].get("role") == "test"]
     assert sum(b["n"] for b in test_batches) == 10
     ds, edge = read_dataset(str(grown)), read_dataset(str(grown), part="test")
@@ -76,11 +76,41 @@ def test_extending_keeps_the_share_and_grows_the_test_set(grown, tmp_path):
     import shutil
     d = tmp_path / "ds"
     shutil.copytree(grown, d)
-    generate(d, 56, inline=True, evaluator=Fake(9999.0), progress=False)
+    generate(d, 70, inline=True, evaluator=Fake(9999.0), progress=False)
     m = json.loads((d / "_manifest.json").read_text())
-    assert m["n_designs"] == 56 and m["n_boundary_test"] == 14
+    assert m["n_designs"] == 56 and m["n_boundary_test"] == 14     # 70 in all, 20 % test
     new = [b for b in m["batches"] if b["batch"] >= 4 and not b["sampling"].get("role")]
     assert new and all(b["sampling"]["n_boundary"] == 4 for b in new)
+
+
+@pytest.mark.parametrize("n", [7, 20, 48, 61])
+def test_n_designs_means_the_designs_in_all(tmp_path, n):
+    """``--n N`` labels N designs in all (issue 35), the boundary test set its stated share
+    of them: counted in the batch files, not in the manifest's own figures."""
+    import pandas as pd
+    d = tmp_path / "ds"
+    generate(d, n, seed=1, batch_size=8, inline=True, evaluator=Fake(9999.0), progress=False,
+             boundary_share=0.25, boundary_test=0.2)
+    rows = pd.concat([pd.read_parquet(p) for p in sorted(d.glob("batch-*.parquet"))])
+    m = json.loads((d / "_manifest.json").read_text())
+    tests = {b["batch"] for b in m["batches"] if b["sampling"].get("role") == "test"}
+    assert len(rows) == n and rows.sample_id.is_unique
+    assert rows.batch.isin(tests).sum() == round(0.2 * n) == m["n_boundary_test"]
+
+
+def test_a_data_set_of_the_old_test_fraction_keeps_what_it_holds(grown, tmp_path):
+    """A manifest that recorded the test set as 0.25 of the other designs (before the
+    share of all) holds 40 + 10: asked for its 50 designs, nothing is labelled."""
+    import shutil
+    d = tmp_path / "ds"
+    shutil.copytree(grown, d)
+    path = d / "_manifest.json"
+    m = json.loads(path.read_text())
+    m["boundary"]["test_fraction"] = 0.25
+    del m["boundary"]["test_share"]
+    path.write_text(json.dumps(m))
+    r = generate(d, 50, inline=True, evaluator=Fake(9999.0), progress=False)
+    assert r.nothing_to_do and r.n_after == 50
 
 
 # --- intervals -----------------------------------------------------------------------------

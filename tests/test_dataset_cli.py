@@ -62,7 +62,8 @@ def test_status_reports_counts_failures_batches_and_coverage(capsys, small_datas
     assert 0 < n_failed < 9
     rc, out, err = run(capsys, "dataset", "status", "--dir", str(small_dataset))
     assert rc == 0
-    assert f"designs: 9 ({9 - n_failed} ok, {n_failed} failed) in 3 batches" in out
+    assert (f"designs: 9 in all in 3 batches: 9 training and held-out ({9 - n_failed} ok, "
+            f"{n_failed} failed), 0 boundary test") in out
     assert f"{n_failed:5d}  NotSettledError: torque_ripple_pct has not settled: #" in out
     assert "lock: free" in out
     for name in DesignSpace.default().names:

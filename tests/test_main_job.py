@@ -37,14 +37,13 @@ def test_the_job_prints_the_report_the_ui_and_the_main_table(job):
 def test_the_data_set_is_real_and_complete(job):
     import pandas as pd
     m = json.loads((job["dataset"] / "_manifest.json").read_text())
-    assert m["n_designs"] == N_DESIGNS
     rows = pd.concat([pd.read_parquet(p) for p in sorted(job["dataset"].glob("batch-*.parquet"))])
     assert rows["sample_id"].is_unique
-    # besides its designs the data set keeps a boundary test set, 25 % as many again
+    # `--n N`: N designs in all, of which a boundary test set of 20 % (issue 35)
+    assert len(rows) == N_DESIGNS == m["n_designs"] + m["n_boundary_test"]
     edge = {b["batch"] for b in m["batches"] if b["sampling"].get("role") == "test"}
-    assert m["n_boundary_test"] == round(0.25 * N_DESIGNS) == rows.batch.isin(edge).sum()
+    assert m["n_boundary_test"] == round(0.2 * N_DESIGNS) == rows.batch.isin(edge).sum()
     rows = rows[~rows.batch.isin(edge)]
-    assert len(rows) == N_DESIGNS
     ok = rows[rows.status == "ok"]
     assert len(ok) >= 6, f"only {len(ok)} of {N_DESIGNS} designs ran through the full model"
     assert (ok["wall_s"] > 0.1).all()          # each one a real simulation
@@ -60,7 +59,8 @@ def test_a_second_run_reuses_everything(job):
     assert rc == 0 and "nothing changed" in out
     assert len(client.search_runs([exp.experiment_id], max_results=1000)) == before
     assert {p: p.stat().st_mtime for p in job["dataset"].glob("batch-*.parquet")} == files
-    assert json.loads((job["dataset"] / "_manifest.json").read_text())["n_designs"] == N_DESIGNS
+    m = json.loads((job["dataset"] / "_manifest.json").read_text())
+    assert m["n_designs"] + m["n_boundary_test"] == N_DESIGNS
 
 
 def test_bad_options_are_usage_errors(tmp_path, capsys):

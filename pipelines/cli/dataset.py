@@ -22,13 +22,15 @@ def add_dataset_commands(sub) -> None:
                            "high-fidelity CTQ runs (one Parquet file per batch + manifest).")
 
     g = ds.add_parser("generate", help="label designs until the data set has --n of them",
-                      description="Bring data set DIR to N designs: resume a batch left "
-                      "by a killed run, then plan and label new Latin-hypercube batches "
-                      "on Dask. Failed designs are recorded, never fatal.")
+                      description="Bring data set DIR to N designs in all: resume a batch "
+                      "left by a killed run, then plan and label new Latin-hypercube "
+                      "batches on Dask, then the boundary test set (its share of the N). "
+                      "Failed designs are recorded, never fatal.")
     add_dir(g)
-    g.add_argument("--n", type=int, default=16, metavar="N",
-                   help="total number of designs (ok + failed) the data set should end up "
-                   "with; a batch in progress is always finished (default 16)")
+    g.add_argument("--n", type=int, default=20, metavar="N",
+                   help="designs the data set should hold in all (ok + failed), its "
+                   "boundary test set among them; a batch in progress is always "
+                   "finished (default 20: 16 training and held-out, 4 boundary test)")
     g.add_argument("--space", metavar="FILE", default=None,
                    help="design-space TOML (default: the shipped dataset/space.toml; an "
                    "existing data set keeps its own space)")
@@ -53,9 +55,10 @@ def add_dataset_commands(sub) -> None:
                    "corners of the space (default 0.25 for a new data set, "
                    "dataset.generate.BOUNDARY_SHARE; 0 to below 1; kept in the manifest)")
     g.add_argument("--boundary-test", type=float, default=None, metavar="F",
-                   help="size of the boundary test set (designs on the faces and corners, "
-                   "never trained on) as a fraction of the data set's designs (default 0.25 "
-                   "for a new data set; 0: none; 0-1; kept in the manifest)")
+                   help="share of the N designs that form the boundary test set (designs "
+                   "on the faces and corners, never trained on; default 0.2 for a new data "
+                   "set, dataset.generate.BOUNDARY_TEST_SHARE; 0: none; 0 to below 1; kept "
+                   "in the manifest)")
     g.add_argument("--formulation", default=None, metavar="NAME",
                    help="formulation of the CTQ runs of a new data set (highfid/"
                    "formulation.py: reference, the default, trimmed or fast; kept in the "
@@ -173,7 +176,7 @@ def locked(exc) -> int:
 
 def cmd_generate(args) -> int:
     from dataset import store
-    from dataset.generate import GenerationError, generate, project_boundary
+    from dataset.generate import GenerationError, generate, project_boundary, boundary_test_share
     from dataset.space import DesignSpace
 
     check_scheduler(args.scheduler)
@@ -200,13 +203,15 @@ def cmd_generate(args) -> int:
         print(f"hst: error: {exc}", file=sys.stderr)
         return 1
     m = store.read_manifest(args.dir)
-    print(f"data set {args.dir}: {m['n_designs']} designs ({m['n_ok']} ok, "
-          f"{m['n_failed']} failed) in {len(m['batches'])} batches; this run evaluated "
-          f"{r.evaluated} ({r.failed} failed) in {r.wall_s:.1f} s")
-    if m.get("n_boundary_test"):
-        print(f"boundary test set: {m['n_boundary_test']} designs "
-              f"({m['n_boundary_test'] - m.get('n_boundary_test_failed', 0)} ok) on the faces "
-              "and corners, never trained on")
+    n_test = m.get("n_boundary_test", 0)
+    print(f"data set {args.dir}: {m['n_designs'] + n_test} designs in all in "
+          f"{len(m['batches'])} batches; this run evaluated {r.evaluated} ({r.failed} "
+          f"failed) in {r.wall_s:.1f} s")
+    print(f"  training and held-out: {m['n_designs']} ({m['n_ok']} ok, {m['n_failed']} "
+          "failed)")
+    print(f"  boundary test set:     {n_test} "
+          f"({n_test - m.get('n_boundary_test_failed', 0)} ok) on the faces and corners, "
+          f"never trained on: {boundary_test_share(m.get('boundary')):.0%} of the designs")
     return 0
 
 
@@ -274,14 +279,17 @@ def cmd_status(args) -> int:
     import json
 
     from dataset import store
+    from dataset.generate import boundary_test_share
     s = store.summary(args.dir)
     if args.json:
         print(json.dumps(s, indent=2))
         return 1 if s["problems"] else 0
     print(f"data set {s['directory']}: space {s['space_name']} ({s['n_parameters']} "
           f"parameters, hash {s['space_hash']}), seed {s['seed']}")
-    print(f"designs: {s['n_designs']} ({s['n_ok']} ok, {s['n_failed']} failed) in "
-          f"{s['n_batches']} batches; duplicate sample ids: {s['duplicates']}")
+    print(f"designs: {s['n_designs'] + s['n_boundary_test']} in all in {s['n_batches']} "
+          f"batches: {s['n_designs']} training and held-out ({s['n_ok']} ok, "
+          f"{s['n_failed']} failed), {s['n_boundary_test']} boundary test; duplicate "
+          f"sample ids: {s['duplicates']}")
     for w in s["in_progress"]:
         print(f"in progress: batch {w['batch']:05d}, {w['journalled']}/{w['planned']} designs "
               "journalled (the next generate resumes it)")
@@ -289,7 +297,7 @@ def cmd_status(args) -> int:
         b = s["boundary"]
         print(f"boundary: {b['train_share']:.0%} of each space-filling batch on the faces and "
               f"corners; test set {s['n_boundary_test']} designs ({s['n_boundary_test_ok']} "
-              f"ok; target {b['test_fraction']:.0%} of the designs); rule: {b['rule']}")
+              f"ok; target {boundary_test_share(b):.0%} of the designs in all); rule: {b['rule']}")
     print(f"lock: {s['lock'] or 'free'}")
     if s["failures_by_reason"]:
         print("failures by reason:")

@@ -26,7 +26,9 @@ def add_run_commands(sub) -> None:
                        description=__doc__.split("\n\n")[1])
     p.add_argument("--root", default="runs/default", metavar="DIR",
                    help="folder of the data set, models and report (default runs/default)")
-    p.add_argument("--n", type=int, default=48, help="designs of the data set (default 48)")
+    p.add_argument("--n", type=int, default=60,
+                   help="designs of the data set in all, the boundary test set's share "
+                   "(dataset.generate.BOUNDARY_TEST_SHARE, 20 %%) among them (default 60)")
     p.add_argument("--seed", type=int, default=0, help="seed of a new data set (default 0)")
     p.add_argument("--workers", type=int, default=2,
                    help="local Dask workers for the full model (default 2)")

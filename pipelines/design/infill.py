@@ -116,8 +116,9 @@ def _infill_batch(dataset_dir, X: np.ndarray, query: dict, workers: int | None =
                          [p["name"] for p in m["space"]]) for r in X} - ids)
     if new == 0:
         raise ValueError("every infill design is in the data set already")
-    r = generate(dataset_dir, m["n_designs"] + new, planner=planner, n_workers=workers,
-                 progress=False, batch_size=max(new, 1), **generate_kw)
+    r = generate(dataset_dir, m["n_designs"] + m.get("n_boundary_test", 0) + new,
+                 planner=planner, n_workers=workers, progress=False,
+                 batch_size=max(new, 1), infill=True, **generate_kw)
     return r.batches[0]
 
 

@@ -53,7 +53,8 @@ log = logging.getLogger("pipelines.jobs.stages")
 
 # --- generate ------------------------------------------------------------------------------
 def generate_stage(cfg: JobConfig, tracker=None, parent_run_id: str | None = None) -> dict:
-    """Bring the data set to ``cfg.n_designs`` designs (a no-op when it has them)."""
+    """Bring the data set to ``cfg.n_designs`` designs in all, its boundary test set among
+    them (a no-op when it has them)."""
     space = DesignSpace.load(cfg.space) if cfg.space else None
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")

@@ -292,7 +292,7 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
         out.append(("Boundary accuracy: the faces, edges and corners",
                     "This data set has no boundary test set, so nothing here says how the "
                     "models do on the faces and corners of the space, where optimisers end: "
-                    "`hst dataset generate --boundary-test 0.25` adds one.", ([], [])))
+                    "`hst dataset generate --boundary-test 0.2` adds one.", ([], [])))
     if getattr(ev, "choice", None) is not None and len(ev.choice):
         ch = ev.choice
         sets = [k for k in ("interior", "boundary") if f"{k}_nrmse" in ch]
