@@ -76,19 +76,23 @@ def fit_interval(U: np.ndarray, Y, P, level: float = LEVEL) -> dict | None:
     predictions (with ``<ctq>_std`` columns when it has them).
 
     Returns {"level", "kind": "scaled" | "constant", "scale": {class: {ctq: factor}},
-    "quantile": {class: {ctq: q}}, "n": {class: n}}; a class with fewer than
-    ``MIN_CALIBRATION`` designs takes the larger factor of the other; None when neither
-    has enough."""
+    "quantile": {class: {ctq: q}}, "n": {class: n}, "inside": {class: {ctq: k}}}: ``k``
+    of the ``n`` calibration designs of a class lie inside the calibrated band (the pool's
+    own coverage, at least ``level`` by construction where the quantile is finite); a
+    class with fewer than ``MIN_CALIBRATION`` designs takes the larger factor of the
+    other; None when neither has enough."""
     cls = boundary_class(U)
     has_std = all(f"{c}_std" in P for c in CTQS)
-    quant, n = {}, {}
+    quant, n, inside = {}, {}, {}
     for k, mask in zip(CLASSES, (~cls, cls)):
         n[k] = int(mask.sum())
         if n[k] < MIN_CALIBRATION:
             continue
-        quant[k] = {c: conformal_quantile(normalised_errors(
+        errs = {c: normalised_errors(
             Y[c].to_numpy(float)[mask], P[c].to_numpy(float)[mask],
-            P[f"{c}_std"].to_numpy(float)[mask] if has_std else None), level) for c in CTQS}
+            P[f"{c}_std"].to_numpy(float)[mask] if has_std else None) for c in CTQS}
+        quant[k] = {c: conformal_quantile(e, level) for c, e in errs.items()}
+        inside[k] = {c: int((e <= quant[k][c]).sum()) for c, e in errs.items()}
     if not quant:
         return None
     scale = {k: {c: q[c] / Z95 for c in CTQS} for k, q in quant.items()}
@@ -97,7 +101,8 @@ def fit_interval(U: np.ndarray, Y, P, level: float = LEVEL) -> dict | None:
             other = next(iter(scale.values()))
             scale[k] = dict(other)
     return {"level": level, "kind": "scaled" if has_std else "constant", "scale": scale,
-            "quantile": quant, "n": n, "edge": EDGE, "edge_count": EDGE_COUNT}
+            "quantile": quant, "n": n, "inside": inside, "edge": EDGE,
+            "edge_count": EDGE_COUNT}
 
 
 def interval_factor(interval: dict, U: np.ndarray) -> np.ndarray:

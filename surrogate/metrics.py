@@ -102,17 +102,20 @@ def comparison_table(models, X: pd.DataFrame, Y: pd.DataFrame) -> pd.DataFrame:
 
 
 def format_table(table: pd.DataFrame) -> str:
-    """Plain-text table: model x CTQ with R^2, RMSE, max error, time per design (and the
-    R^2 ceiling when the table has an ``r2_ceiling`` column)."""
+    """Plain-text table: model x CTQ with R^2, RMSE, max error, time per design, the
+    designs inside the 95 % band as k of n with its Clopper-Pearson interval
+    (``surrogate.share``) and the R^2 ceiling when the table has an ``r2_ceiling``
+    column."""
+    from .share import Share
     t = table.copy()
     ceiling = "r2_ceiling" in t
     cov = "coverage95" in t and bool(np.isfinite(t["coverage95"].to_numpy(float)).any())
     lines = [f"{'model':<8} {'ctq':<26} {'R^2':>8} {'RMSE':>10} {'max err':>10} "
-             f"{'us/design':>10}" + (f" {'95% cover':>9}" if cov else "")
+             f"{'us/design':>10}" + (f" {'inside 95% band (CP)':>22}" if cov else "")
              + (f" {'R^2 ceiling':>11}" if ceiling else "")]
     for _, r in t.iterrows():
-        c95 = f" {r['coverage95']:>9.3f}" if cov and np.isfinite(r["coverage95"]) else \
-            (f" {'-':>9}" if cov else "")
+        c95 = (f" {Share(int(round(r['coverage95'] * r['n'])), int(r['n'])).text:>22}"
+               if cov and np.isfinite(r["coverage95"]) else (f" {'-':>22}" if cov else ""))
         lines.append(f"{r['model']:<8} {r['ctq']:<26} {r['r2']:>8.4f} {r['rmse']:>10.4g} "
                      f"{r['max_error']:>10.4g} {r['us_per_design']:>10.3g}" + c95
                      + (f" {r['r2_ceiling']:>11.4f}" if ceiling else ""))

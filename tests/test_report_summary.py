@@ -86,3 +86,46 @@ def test_report_with_measured_label_noise_shows_the_ceiling(job, tmp_path):
     for row in srows:
         ceiling = dict(zip(sh, row))["R^2 ceiling (repeat)"]
         assert 0.0 <= float(ceiling) <= 1.0, row
+
+
+def test_the_bands_are_k_of_n_judged_by_their_interval(job):
+    """Issue 35: the first screen gives each band as "k of n (CP interval)" on the designs
+    that calibrated it and on the test designs, k and n those of the main table, and calls a
+    band too narrow only where its interval lies below 95 %."""
+    import re
+
+    from surrogate.share import Share, clopper_pearson
+    md = report_md(job)
+    sh, srows = markdown_table(md, TITLE)
+    mh, mrows = markdown_table(md, "Held-out accuracy: models x CTQs")
+    held = {(r[0], r[1]): dict(zip(mh, r)) for r in mrows}
+    pool_col = next(h for h in sh if h.startswith("95% band on its calibration designs"))
+    for row in srows:
+        s = dict(zip(sh, row))
+        main = held[(s["recommended"], s["CTQ"])].get("inside the 95% band (95% CP interval)",
+                                                      "-")
+        if main != "-":
+            assert f"interior {main}" in s["95% band on the test designs"]
+        shares = re.findall(r"(\d+) of (\d+) \(([\d.]+)-([\d.]+) %\): ([a-z ]+)",
+                            s[pool_col] + "; " + s["95% band on the test designs"])
+        for k, n, lo, hi, said in shares:
+            clo, chi = clopper_pearson(int(k), int(n))
+            assert Share(int(k), int(n)).text.endswith(f"({lo}-{hi} %)")
+            assert abs(100 * clo - float(lo)) < 1 and abs(100 * chi - float(hi)) < 1
+            assert (said.strip() == "too narrow") == (chi < 0.95)
+            if chi >= 0.95 and clo <= 0.95 and max(0.95 - clo, chi - 0.95) > 0.05:
+                assert said.strip() == "too few designs to judge"
+
+
+def test_a_band_is_failed_only_where_its_interval_lies_below_95_percent():
+    """3 of 7 inside (9.9-82 %) misses 95 % even on seven designs; 6 of 7 (42-100 %) cannot
+    be told from it; 290 of 300 (94-98 %) holds. The verdict and the table say so."""
+    from pipelines.reports.summary import summary_rows, test_band_text
+    from surrogate.share import Share
+    few, miss, many = (_summary(band_test=Share(k, n)) for k, n in ((6, 7), (3, 7), (290, 300)))
+    assert test_band_text(few) == "interior 6 of 7 (42-100 %): too few designs to judge"
+    assert test_band_text(miss) == "interior 3 of 7 (9.9-82 %): too narrow"
+    assert test_band_text(many) == "interior 290 of 300 (94-98 %): holds"
+    assert "TOO NARROW" in verdict(miss) and "TOO NARROW" not in verdict(few) + verdict(many)
+    headers, rows = summary_rows([few])
+    assert dict(zip(headers, rows[0]))["95% band on the test designs"] == test_band_text(few)

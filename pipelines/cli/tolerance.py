@@ -208,8 +208,7 @@ def run_tolerance(args) -> int:
     if a.verify:
         for c, r in a.verify["ctqs"].items():
             fs = "" if "full_share" not in r else (
-                f"; full model {100 * r['full_share']:.2f} % outside (95 % CP "
-                f"{100 * r['full_share_lo']:.2f}-{100 * r['full_share_hi']:.2f} %)")
+                f"; full model outside spec on {tolerance_report.full_share(r).text} units")
             print(f"full model, {a.verify['n_ok']} units: {c} KS {r['ks']:.3f}, RMSE "
                   f"{r['rmse']:.3g}{fs}")
         if a.verify["off"]:

@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from surrogate.metrics import Z95
+from surrogate.share import Share, clopper_pearson  # noqa: F401  (clopper_pearson: re-export)
 
 N_DEFAULT = 100_000
 SOBOL_N = 2048
@@ -186,14 +187,6 @@ class ResponseSurface:
 
 
 # --- shares and capability -------------------------------------------------------------------
-def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Exact binomial interval of a share k / n (Clopper & Pearson 1934)."""
-    from scipy.stats import beta
-    a = 1.0 - level
-    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
-    return lo, hi
-
 
 def outside(y: np.ndarray, lim: dict) -> np.ndarray:
     """Per unit: outside the spec limits ``lim`` ({"max", "min"})."""
@@ -641,13 +634,15 @@ def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
              "surrogate_mean": float(m.mean()), "surrogate_sd": float(m.std(ddof=1))}
         if f"{c}_std" in P:
             s = P[f"{c}_std"].to_numpy(float)[ok]
-            r["coverage95"] = float(np.mean(np.abs(y - m) <= Z95 * s))
+            r["inside95"] = int(np.sum(np.abs(y - m) <= Z95 * s))
+            r["coverage95"] = r["inside95"] / len(y)
             r["ks_predictive"] = ks_mixture(y, m, s)
         lim = specs.get(c)
         if lim:
             k = int(outside(y, lim).sum())
             lo, hi = clopper_pearson(k, len(y))
-            r.update(full_share=k / len(y), full_share_lo=lo, full_share_hi=hi,
+            r.update(full_outside=k, full_n=int(len(y)), full_share=k / len(y),
+                     full_share_lo=lo, full_share_hi=hi,
                      surrogate_share_same_units=float(outside(m, lim).mean()))
         out["ctqs"][c] = r
     return out

@@ -208,6 +208,8 @@ class Evaluation:
     boundary_metrics: pd.DataFrame | None = None  # the same scores on the boundary test set
     worst: pd.DataFrame | None = None          # the worst boundary designs per model, CTQ
     choice: pd.DataFrame | None = None         # the champion's per-CTQ choice table
+    pool: pd.DataFrame | None = None           # model, ctq, class, inside, n: the band on
+    #                                            the designs that calibrated it (calibration_pool)
 
     def both_sets(self) -> pd.DataFrame:
         """model, ctq, then r2 / rmse / max_error / coverage95 inside the space
@@ -336,6 +338,25 @@ def worst_designs(name: str, edge, P: pd.DataFrame, k: int = WORST_PER_CTQ) -> l
     return rows
 
 
+def calibration_pool(trained: dict[str, Trained]) -> pd.DataFrame:
+    """Per model, CTQ and class of design (interior, boundary) the designs that calibrated
+    its 95 % band (out-of-fold training designs and the calibration halves,
+    ``pipelines.jobs.training.calibrate_interval``) and how many of them lie inside it;
+    ``finite`` is False where the class had too few designs for the conformal rank (its
+    band is unbounded there)."""
+    rows = []
+    for name, t in trained.items():
+        iv = getattr(t.model, "interval_", None)
+        if not iv or "inside" not in iv:
+            continue
+        for k, n in iv["n"].items():
+            for c, q in (iv["quantile"].get(k) or {}).items():
+                rows.append({"model": name, "ctq": c, "class": k, "n": int(n),
+                             "inside": int(iv["inside"][k][c]),
+                             "finite": bool(np.isfinite(q))})
+    return pd.DataFrame(rows, columns=["model", "ctq", "class", "n", "inside", "finite"])
+
+
 def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
                     repeat: str | None = None) -> Evaluation:
     """Held-out metrics (interior test designs and the boundary test set), table-4
@@ -382,7 +403,8 @@ def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
         boundary_metrics=pd.concat(bmetrics, ignore_index=True) if bmetrics else None,
         worst=pd.DataFrame(worst) if worst else None,
         choice=(pd.DataFrame(trained["champion"].model.scores_)
-                if "champion" in trained else None))
+                if "champion" in trained else None),
+        pool=calibration_pool(trained))
     if repeat:
         ev.metrics["r2_ceiling"] = ev.metrics["ctq"].map(r2_ceilings(repeat, test.Y))
     return ev

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.reports import history
-from pipelines.reports.summary import SUMMARY_TEXT
+from pipelines.reports.summary import SUMMARY_TEXT, band_share
 from pipelines.reports.tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
 
 
@@ -47,9 +47,9 @@ def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
              fmt(r.rmse), fmt(r.mae), fmt(r.max_error), fmt(r.nrmse)]
             for r in t.itertuples()]
     if "coverage95" in t and np.isfinite(t["coverage95"].to_numpy(float)).any():
-        headers.append("95% band coverage")
-        for row, v in zip(rows, t["coverage95"]):
-            row.append(fmt(v, "r2") if np.isfinite(v) else "-")
+        headers.append("inside the 95% band (95% CP interval)")
+        for row, v, n in zip(rows, t["coverage95"], t["n"]):
+            row.append(band_share(v, n).text if np.isfinite(v) else "-")
     if "r2_ceiling" in t:    # hst report --repeat: the R^2 the label noise allows
         headers.append("R^2 ceiling")
         for row, v in zip(rows, t["r2_ceiling"]):

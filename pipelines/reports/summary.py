@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.reports.tables import UNITS, fmt
+from surrogate.share import Share, band_verdict
 
 TARGET_R2 = 0.995
 """The accuracy target of the recommended model on the held-out designs, every CTQ
@@ -49,6 +50,10 @@ class CtqSummary:
     boundary_max_error: float = math.nan
     coverage: float = math.nan             # 95 % band coverage, interior test designs
     boundary_coverage: float = math.nan
+    band_test: Share | None = None         # inside the 95 % band: interior test designs
+    band_boundary: Share | None = None     # ... boundary test designs
+    band_pool: Share | None = None         # ... the designs that calibrated the band
+    pool_unbounded: str = ""               # classes of design whose band is unbounded
 
     @property
     def meets_target(self) -> bool:
@@ -82,6 +87,45 @@ def table4_max_error_pct(table4: pd.DataFrame | None, model: str, prefix: str) -
     return float(v.max()) if len(v) and v.notna().any() else math.nan
 
 
+def band_share(coverage: float, n) -> Share | None:
+    """The designs inside a 95 % band as ``Share``, from a coverage fraction on ``n``
+    designs (None where there is no band)."""
+    if not np.isfinite(coverage) or not np.isfinite(n) or int(n) == 0:
+        return None
+    return Share(int(round(float(coverage) * int(n))), int(n))
+
+
+def pool_share(pool: pd.DataFrame | None, model: str, ctq: str) -> tuple[Share | None, str]:
+    """(inside the band of ``model`` for ``ctq`` on the designs that calibrated it, summed
+    over the classes of design whose band is bounded; the classes whose band is not)."""
+    if pool is None or not len(pool):
+        return None, ""
+    t = pool[(pool.model == model) & (pool.ctq == ctq)]
+    ok = t[t.finite.astype(bool)]
+    unbounded = ", ".join(f"{r['class']} ({r.n} designs)" for _, r in t[~t.finite.astype(bool)]
+                          .iterrows())
+    if not len(ok):
+        return None, unbounded
+    return Share(int(ok.inside.sum()), int(ok.n.sum())), unbounded
+
+
+def pool_band_text(s: CtqSummary) -> str:
+    """The 95 % band on the designs that calibrated it, "k of n (interval): verdict"
+    (``surrogate.share``), and the classes of design where it is unbounded."""
+    bits = [f"{s.band_pool.text}: {band_verdict(s.band_pool)}"] if s.band_pool else []
+    if s.pool_unbounded:
+        bits.append(f"unbounded on the {s.pool_unbounded}: too few to calibrate")
+    return "; ".join(bits) or "-"
+
+
+def test_band_text(s: CtqSummary) -> str:
+    """The 95 % band on the interior and boundary test designs, each "k of n (interval):
+    verdict"."""
+    bits = [f"{what} {sh.text}: {band_verdict(sh)}" for what, sh in
+            (("interior", s.band_test), ("boundary", s.band_boundary)) if sh is not None]
+    return "; ".join(bits) or "-"
+
+
 def verdict(s: CtqSummary) -> str:
     """One line: trust it or not, and why."""
     bits = [f"{'meets' if s.meets_target else 'BELOW'} the R^2 >= {TARGET_R2} target"]
@@ -99,6 +143,12 @@ def verdict(s: CtqSummary) -> str:
         bits.append("spot check agrees" if s.spot_max_error <= SPOT_AGREES * s.max_error
                     else f"SPOT CHECK MISSES ({s.spot_max_error:.3g} against "
                          f"{s.max_error:.3g} held out)")
+    narrow = [f"{what} {sh.text}" for what, sh in (("calibration designs", s.band_pool),
+                                                   ("interior test designs", s.band_test),
+                                                   ("boundary test designs", s.band_boundary))
+              if sh is not None and band_verdict(sh) == "too narrow"]
+    if narrow:
+        bits.append("its 95 % band is TOO NARROW on the " + " and the ".join(narrow))
     head = f"use {s.model}" if s.meets_target else f"{s.model} is the best, but check it"
     return f"{head}: " + "; ".join(bits)
 
@@ -125,6 +175,9 @@ def summarise_ctqs(ev) -> list[CtqSummary]:
             boundary_max_error=_value(bm, name, ctq, "max_error"),
             coverage=_value(ev.metrics, name, ctq, "coverage95"),
             boundary_coverage=_value(bm, name, ctq, "coverage95"))
+        s.band_test = band_share(s.coverage, _value(ev.metrics, name, ctq, "n"))
+        s.band_boundary = band_share(s.boundary_coverage, _value(bm, name, ctq, "n"))
+        s.band_pool, s.pool_unbounded = pool_share(getattr(ev, "pool", None), name, ctq)
         s.verdict = verdict(s)
         out.append(s)
     return out
@@ -148,7 +201,13 @@ SUMMARY_TEXT = ("The recommended model of each CTQ is the one the champion answe
                 "(without a boundary test set: the highest held-out R^2). Interior: held-out "
                 "designs inside the space; boundary: the boundary test set, designs on the "
                 "faces, edges and corners where optimisers end, never trained on. 95 % band: "
-                "the share of errors inside the model's calibrated interval. "
+                "the designs whose error lies inside the model's calibrated interval, as k "
+                "of n with the 95 % Clopper-Pearson interval of the share, on the designs "
+                "that calibrated it (the training designs out of fold and the calibration "
+                "halves) and on the test designs; judged by that interval: 'holds' when it "
+                "contains 95 % and is at most 5 points wide on either side, 'too few "
+                "designs to judge' when it contains 95 % but is wider, 'too narrow' when it "
+                "lies below. "
                 "R^2 ceiling: the R^2 the labels' own noise allows (`hst dataset repeat`, "
                 "`hst report --repeat`); a model at it cannot be improved by more data. "
                 "Table 4: the largest error over the paper's test cases, the model beside "
@@ -158,7 +217,8 @@ SUMMARY_TEXT = ("The recommended model of each CTQ is the one the champion answe
 def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
     """The summary table (``pipelines.reports.summary``): one row per CTQ."""
     headers = ["CTQ", "recommended", "interior R^2", "max abs err", "boundary R^2",
-               "boundary max abs err", "95% band holds (interior / boundary)",
+               "boundary max abs err", "95% band on its calibration designs (k of n inside, "
+               "95% CP interval)", "95% band on the test designs",
                "spot-check R^2", "spot max abs err", "target R^2", "R^2 ceiling (repeat)",
                "table 4 max err model / full [%]", "verdict"]
     out = []
@@ -166,12 +226,11 @@ def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
         unit = f" {UNITS.get(r.ctq, '')}"
         t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
               if np.isfinite(r.table4_full_pct) else "-")
-        cov = " / ".join(f"{v:.0%}" if np.isfinite(v) else "-"
-                         for v in (r.coverage, r.boundary_coverage))
+        cov = [pool_band_text(r), test_band_text(r)]
         out.append([r.ctq, r.model, fmt(r.r2, "r2fine"), fmt(r.max_error) + unit,
                     fmt(r.boundary_r2, "r2fine") if np.isfinite(r.boundary_r2) else "-",
                     (fmt(r.boundary_max_error) + unit) if np.isfinite(r.boundary_max_error)
-                    else "-", cov, fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
+                    else "-", *cov, fmt(r.spot_r2, "r2fine"), fmt(r.spot_max_error) + unit, f"{TARGET_R2}",
                     fmt(r.ceiling, "r2fine") if np.isfinite(r.ceiling) else "not measured",
                     t4, r.verdict])
     return headers, out

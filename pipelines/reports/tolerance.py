@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.reports.tables import UNITS
+from surrogate.share import Share
 
 
 def _plt():
@@ -154,22 +155,32 @@ def tolerance_rows(a) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
+def full_share(r: dict) -> Share:
+    """The full model's units outside spec of one CTQ of ``compare_full`` as a ``Share``."""
+    return Share(int(r["full_outside"]), int(r["full_n"]))
+
+
+def inside95(r: dict, n: int) -> int:
+    """Units inside the surrogate's 95 % interval of one CTQ of ``compare_full``."""
+    return int(r["inside95"]) if "inside95" in r else int(round(r["coverage95"] * n))
+
+
 def verify_rows(a) -> tuple[list[str], list[list[str]]]:
     v = a.verify
     head = ["CTQ", "KS distance (means / predictive law)", "full mean / sd", "surrogate mean / sd", "RMSE", "max error",
-            "95 % coverage", "full share outside (95 % CP)", "surrogate share (all units)"]
+            "inside the 95 % interval (95 % CP)", "full model outside spec (95 % CP)",
+            "surrogate share (all units)"]
     rows = []
     summ = a.summary.set_index("ctq")
     for c, r in v["ctqs"].items():
-        fs = "" if "full_share" not in r else \
-            f"{100 * r['full_share']:.2f} % ({100 * r['full_share_lo']:.2f}-" \
-            f"{100 * r['full_share_hi']:.2f} %)"
+        fs = "" if "full_share" not in r else full_share(r).text
         ss = "" if "full_share" not in r else f"{100 * summ.loc[c, 'share']:.2f} %"
         ksp = "" if "ks_predictive" not in r else f" / {r['ks_predictive']:.3f}"
         rows.append([c, f"{r['ks']:.3f}{ksp}", f"{r['full_mean']:.4g} / {r['full_sd']:.3g}",
                      f"{r['surrogate_mean']:.4g} / {r['surrogate_sd']:.3g}",
                      f"{r['rmse']:.3g}", f"{r['max_error']:.3g}",
-                     "" if "coverage95" not in r else f"{100 * r['coverage95']:.1f} %", fs, ss])
+                     "" if "coverage95" not in r else
+                     Share(inside95(r, v["n_ok"]), v["n_ok"]).text, fs, ss])
     return head, rows
 
 
@@ -227,9 +238,8 @@ def _allocation_lines(a) -> list[str]:
     if chk:
         for c, r in chk["ctqs"].items():
             if "full_share" in r:
-                lines.append(f"  full-model check on {chk['n_ok']} units: {c} "
-                             f"{100 * r['full_share']:.2f} % outside (95 % CP "
-                             f"{100 * r['full_share_lo']:.2f}-{100 * r['full_share_hi']:.2f} %)")
+                lines.append(f"  full-model check: {c} outside spec on "
+                             f"{full_share(r).text} units")
     return lines
 
 
