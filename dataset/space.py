@@ -25,8 +25,25 @@ import numpy as np
 from highfid import params as hp
 
 SCALES = ("linear", "log")
+KINDS = ("design", "operating", "fluid")
+"""What a design parameter is: a design choice (``design``), an operating condition of
+the scenarios (``operating``: pump speed, load pressure) or a property of the oil
+(``fluid``). A robust-design search moves design choices only unless told otherwise
+(``hst robust --vary``)."""
 DEFAULT_SPACE = "space.toml"
-_PARAM_KEYS = {"name", "unit", "nominal", "lo", "hi", "scale", "description"}
+_PARAM_KEYS = {"name", "unit", "nominal", "lo", "hi", "scale", "description", "kind"}
+
+
+def default_kind(name: str) -> str:
+    """The kind of a parameter a space file does not state: its section of the
+    parameter table (``highfid.specs.GROUPS``): the operating point is ``operating``, the
+    fluid ``fluid``, everything else ``design``.
+
+    >>> default_kind("pump_speed_rpm"), default_kind("viscosity"), default_kind("notch_length")
+    ('operating', 'fluid', 'design')
+    """
+    group = hp.group_of(name)
+    return {"operating_point": "operating", "fluid": "fluid"}.get(group, "design")
 _DERIVED_KEYS = {"name", "source", "factor", "description"}
 
 
@@ -41,6 +58,7 @@ class Parameter:
     hi: float
     scale: str
     description: str
+    kind: str = "design"
 
     def from_unit(self, u: np.ndarray) -> np.ndarray:
         """Map unit-cube coordinates u in [0, 1] to values in [lo, hi]."""
@@ -365,7 +383,11 @@ def _parse_parameter(e, i: int, where: str, base: dict | None = None) -> Paramet
     if not lo <= nominal <= hi:
         raise ValueError(f"{tag}: nominal = {nominal:g} {unit} is outside its bounds "
                          f"[{lo:g}, {hi:g}] {unit}")
-    return Parameter(s.name, unit, nominal, lo, hi, scale, _text(e, "description", tag))
+    kind = e.get("kind", default_kind(s.name))
+    if kind not in KINDS:
+        raise ValueError(f"{tag}: kind = {kind!r} must be one of {', '.join(KINDS)}")
+    return Parameter(s.name, unit, nominal, lo, hi, scale, _text(e, "description", tag),
+                     kind)
 
 
 def _parse_derived(e, i: int, where: str, base: dict | None = None) -> Derived:

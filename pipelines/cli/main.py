@@ -12,7 +12,7 @@ import os
 import sys
 
 COMMAND_MODULES = ("ctq", "dataset", "evaluate", "explore", "params", "pipeline", "query",
-                   "report", "run", "serve", "sim", "sweep", "tolerance", "train")
+                   "report", "robust", "run", "serve", "sim", "sweep", "tolerance", "train")
 """The modules of ``pipelines.cli`` that add sub-commands, in the order of ``hst --help``."""
 
 
@@ -38,6 +38,7 @@ OUTPUTS = {
     "train": (("out", "--out", "dir"),),
     "evaluate": (("csv", "--csv", "file"),),
     "report": (("out", "--out", "dir"),),
+    "robust": (("out", "--out", "dir"), ("design_out", "--design-out", "file")),
     "query": (("out", "--out", "file"),),
     "sensitivity": (("out", "--out", "file"), ("plot", "--plot", "file")),
     "dataset repeat": (("out", "--out", "file"),),

@@ -122,11 +122,12 @@ def _infill_batch(dataset_dir, X: np.ndarray, query: dict, workers: int | None =
     return r.batches[0]
 
 
-def add_labelled(dataset_dir, source_dir, query: dict) -> int | None:
+def add_labelled(dataset_dir, source_dir, query: dict, ids=None) -> int | None:
     """Copy the ok designs of data set ``source_dir`` (labelled by the full model on the
-    same base design and solver settings, e.g. the units of ``hst tolerance --verify``)
-    into ``dataset_dir`` as one infill batch, their labels as they are (nothing is run
-    again); returns the batch number, None when every one is there already."""
+    same base design and solver settings, e.g. the units of ``hst tolerance --verify``;
+    ``ids``: only these sample ids) into ``dataset_dir`` as one infill batch, their labels
+    as they are (nothing is run again); returns the batch number, None when every one is
+    there already."""
     from dataset import store
     from dataset.space import sample_id
 
@@ -140,6 +141,8 @@ def add_labelled(dataset_dir, source_dir, query: dict) -> int | None:
         raise ValueError(f"{source_dir} has other design parameters than {dataset_dir}")
     rows = store.load_dataset(source_dir)
     rows = rows[rows.status == "ok"].drop_duplicates("sample_id")
+    if ids is not None:
+        rows = rows[rows.sample_id.isin(set(ids))]
     have = set(store.existing_designs(dataset_dir, names)[0])
     rows = rows[~rows.sample_id.isin(have)]
     if not len(rows):
