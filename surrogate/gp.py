@@ -127,6 +127,29 @@ class GaussianProcess(Surrogate):
         # conformal calibration adds to the held-out designs (``Surrogate.out_of_fold``)
         self.oof_ = self.transform_.inverse(z_loo, s_loo)
 
+    def conditioned(self, X: np.ndarray, Y: np.ndarray) -> "GaussianProcess":
+        """A copy of this fitted GP conditioned on other designs ``X``, ``Y`` (arrays in
+        the space's order and CTQ units): the same kernels, hyper-parameters, target
+        transform and std scale, no optimiser run (a Cholesky per CTQ). What a
+        cross-fitted out-of-fold prediction needs: the GP as it was fitted, without the
+        designs of the fold."""
+        from scipy.linalg import cho_solve, cholesky
+        new = GaussianProcess(**self.get_params())
+        new.space_, new.version_ = self.space_, self.version_
+        new.transform_, new.std_scale_ = self.transform_, self.std_scale_
+        new.kernels_ = self.kernels_
+        new.log_marginal_likelihood_ = self.log_marginal_likelihood_
+        U = self.space_.to_unit(np.asarray(X, float))
+        Z = self.transform_.forward(np.asarray(Y, float))
+        new.X_train_, new.alpha_, new.L_ = U, [], []
+        for k, hyper in enumerate(self.kernels_):
+            K = _kernel(hyper["constant"], hyper["length_scale"], self.nu, fixed=True)(U)
+            K[np.diag_indices_from(K)] += hyper["noise"] + 1e-10
+            L = cholesky(K, lower=True, check_finite=False)
+            new.L_.append(L)
+            new.alpha_.append(cho_solve((L, True), Z[:, k], check_finite=False))
+        return new
+
     def _predict(self, X, return_std, wanted=None, chunk: int = 4096):
         """Each CTQ's own GP (``wanted``: a mask over CTQS, the others left NaN)."""
         if len(X) > chunk:    # bound the memory of k(x, X_train)

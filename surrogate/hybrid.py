@@ -20,6 +20,9 @@ Saved as a directory with ``model.json`` and the two parts in ``rom/`` and ``gp/
 from __future__ import annotations
 
 import os
+import warnings
+
+import numpy as np
 
 from .base import Surrogate
 from .gp import GaussianProcess
@@ -59,11 +62,37 @@ class HybridROM(Surrogate):
         self.residual_ = LEARNERS[self.learner](**params)
         self.residual_.space_, self.residual_.version_ = self.space_, self.version_
         self.residual_._fit(X, resid)
-        # out of fold: the learner's (its leave-one-out or cross-fitted residual) on the
-        # ROM fitted to every design; the ROM's few coefficients (2-3 per group on hundreds
-        # of designs) make that ROM's own optimism small beside the residual's
+        self.oof_ = self._out_of_fold(X, Y)
+
+    def _out_of_fold(self, X, Y):
+        """(mean, std): each design predicted by the hybrid refitted without its fold
+        (``OOF_FOLDS``, the reduced model's seeded folds): the reduced model refitted, the
+        GP learner conditioned on that fold-ROM's residuals with its fitted
+        hyper-parameters (``GaussianProcess.conditioned``). Taking the learner's own
+        leave-one-out on the ROM fitted to every design instead was optimistic where the
+        ROM's refit moves more than the GP's std: on a 500-design set the starting
+        torque's band, calibrated so, held 43 of 50 boundary test designs (73-94 %).
+        An MLP learner keeps its own cross-fitted residual (its groups) on the full ROM."""
+        from .rom import OOF_FOLDS
         oof = self.residual_.out_of_fold()
-        self.oof_ = None if oof is None else (Y - resid + oof[0], oof[1])
+        k = OOF_FOLDS
+        if self.learner != "gp" or len(X) < 5 * k:
+            return None if oof is None else (self.rom_._predict(X, False)[0] + oof[0], oof[1])
+        fold = np.empty(len(X), int)
+        fold[np.random.default_rng(0).permutation(len(X))] = np.arange(len(X)) % k
+        mean, std = np.empty_like(Y), np.empty_like(Y)
+        for g in range(k):
+            tr, te = fold != g, fold == g
+            rom = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
+            rom.space_, rom.version_ = self.space_, self.version_
+            with warnings.catch_warnings():    # a fold's coefficient at its bound
+                warnings.simplefilter("ignore", RuntimeWarning)
+                rom._fit(X[tr], Y[tr])
+            gp = self.residual_.conditioned(X[tr], Y[tr] - rom._predict(X[tr], False)[0])
+            corr, s = gp._predict(X[te], True)
+            mean[te] = rom._predict(X[te], False)[0] + corr
+            std[te] = s
+        return mean, std
 
     def _predict(self, X, return_std, wanted=None):
         base = self.rom_._predict(X, False, wanted)[0]

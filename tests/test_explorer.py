@@ -201,3 +201,32 @@ def test_the_tolerance_view_is_hst_tolerance_of_the_design(explorer):
     tol = _hst_json("tolerance", "--model", explorer["model"], "--tolerances", TOLERANCES,
                     *sets, "--out", str(base / "tolerance"), "--no-tracking", "--json")
     assert shown == tol["headline"] and any("30 psi" in line for line in shown)
+
+
+@pytest.mark.slow     # two robust searches on the surrogate (about 1.5 min on two cores)
+def test_make_it_robust_is_hst_robust_of_the_design_and_loads_it(explorer):
+    """The production panel (issue 36): "make it robust" from the page's design gives what
+    ``hst robust --nearest --target 0.01`` gives for it (what moved, from and to; the
+    share before and after), and "load the found design" moves the page there: the
+    design it then shows is the found one, and its neutral pressure is the found one's."""
+    page, base = explorer["page"], explorer["base"]
+    design = _design(page)
+    page.fill("#robust-target", "1")
+    page.click("#robust")
+    page.wait_for_selector("#robust-result", timeout=300_000)
+    moved = json.loads(page.get_attribute("#robust-result", "data-moved"))
+    share = json.loads(page.get_attribute("#robust-result", "data-share"))
+    sets = [f"--set={k}={v!r}" for k, v in design.items()]
+    cli = _hst_json("robust", "--model", explorer["model"], "--tolerances", TOLERANCES,
+                    *sets, "--nearest", "--target", "0.01", "--verify", "0",
+                    "--out", str(base / "robust"), "--no-tracking", "--json")
+    assert moved == cli["moved"] and moved
+    assert share["hi"] == pytest.approx(cli["share"]["hi"]) and share["hi"] <= 0.01
+    before = page.get_attribute("#ctqs", "data-ctqs")
+    page.click("#robust-load")
+    _changed(page, before)
+    now = _design(page)
+    for k, v in moved.items():
+        assert now[k] == pytest.approx(v["to"], rel=1e-9)
+    assert _ctqs(page)["neutral_pressure_fn_psi"] == pytest.approx(
+        cli["ctqs"]["neutral_pressure_fn_psi"], rel=1e-9)

@@ -196,3 +196,32 @@ def test_an_unreachable_target_says_the_lowest_share_and_where(job, tmp_path):
                            "--fix", "motor_coulomb_torque=0.92")
     assert rc == 2 and "Traceback" not in err, err
     assert "lowest share" in err and " at " in err
+
+
+def test_a_study_reports_the_answer_its_proof_and_a_design_file(linear, tf, tmp_path):
+    """The whole study on the linear case, its full model the exact function: the nearest
+    design confirmed below 1 % with 300 labels, the start's share from a plain sample
+    beside it, the --json keys, a report whose first screen says what moved, and a design
+    file that reads back to the found design."""
+    import highfid
+    from pipelines.design.queries import values_of_design
+    from pipelines.design.robust_study import RobustStudy
+    start = dict(zip(linear.model.space_.names, centre(linear, 0.93)[0]))
+    study = RobustStudy(linear, tf, start, fixed={"pump_speed_rpm": 710.0},
+                        out_dir=str(tmp_path), labeller=exact_labeller(linear))
+    r = study.nearest(0.01, 300, 1, say=lambda line: None)
+    d = r.to_dict()
+    for key in ("design", "moved", "share", "full_model", "confirmed", "rounds"):
+        assert key in d
+    assert d["confirmed"] and d["full_model"]["status"] == "confirmed"
+    assert d["full_model"]["interval"][1] <= 0.01 and d["full_model"]["units"] == 300
+    assert d["start"]["full_model"]["n"] == 200      # 26 % of the start's units outside
+    assert d["start"]["full_model"]["lo"] <= exact_share(0.93) <= d["start"]["full_model"]["hi"]
+    assert list(d["moved"]) == ["motor_coulomb_torque"] and len(d["rounds"]) == 1
+    paths = study.write_report(r)
+    first = paths["md"].read_text().split("## ")[0]
+    assert "motor_coulomb_torque 0.93 -> " in first and "CONFIRMED" in first
+    assert json.loads(paths["json"].read_text())["confirmed"] is True
+    f = study.write_design(r.design, str(tmp_path / "robust.toml"))
+    back = values_of_design(linear, highfid.Params.from_toml(f))
+    assert back["motor_coulomb_torque"] == pytest.approx(r.design["motor_coulomb_torque"])

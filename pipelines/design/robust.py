@@ -28,12 +28,13 @@ A candidate's tolerance cloud must stay inside the trained space (at most
 is narrowed by the spread its tolerance needs there (``box``).
 
 ``robust_rounds`` closes the loop on the full model for ``nearest`` (``robust_proof``):
-search, prove with K labels, and where the full model contradicts the surrogate, the
+search (the first round aims below the target by the half-width a proof of K labels can
+promise, ``expected_half_width``: 13 % below at 500), prove with K labels, and where the full model contradicts the surrogate, the
 labelled units nearest the limit state join the model's data set as an infill batch, the
 models are refitted (``infill.retrain``) and the search runs again, for at most R rounds.
 An undecided proof whose surrogate agrees with the full model (the share is right, only its
-interval too wide to decide) makes the next round aim lower: at P times P over the proof's
-upper end. Every round is kept.
+interval too wide to decide) makes the next round aim lower: the aim times P over the
+proof's upper end, and at least half the promised half-width lower. Every round is kept.
 """
 from __future__ import annotations
 
@@ -177,6 +178,8 @@ class Search:
 
     def __init__(self, lm, tf, start: dict, names: list[str], fixed: dict,
                  seed: int = 0, progress=None):
+        """``progress``: a callable given the candidates of each batch (a bar's update),
+        or None."""
         self.lm, self.tf = lm, tf
         self.model = lm.model
         self.space = self.model.space_
@@ -370,7 +373,8 @@ def search(lm, tf, start: dict, mode: str, target: float | None = None,
     t0, c0 = time.perf_counter(), time.process_time()
     fixed = dict(fixed or {})
     names = movable(lm, fixed, vary)
-    s = Search(lm, tf, start, names, fixed, seed=seed, progress=progress)
+    bar = _bar(progress, f"robust {mode}")
+    s = Search(lm, tf, start, names, fixed, seed=seed, progress=bar.update)
     first = s.candidate(s.u0[s.j])
     out = SearchResult(mode, first, None, target=target, ctq=ctq, movable=names,
                        fixed=fixed)
@@ -384,10 +388,30 @@ def search(lm, tf, start: dict, mode: str, target: float | None = None,
         out.best = out.front[0] if out.front else None
     else:
         raise ValueError(f"mode = {mode!r}: one of nearest, minimize, pareto")
+    bar.close()
     out.candidates = s.count
     out.model_evaluations = s.cs.evaluations
     out.cpu_s, out.wall_s = time.process_time() - c0, time.perf_counter() - t0
     return out
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
+def _bar(enabled: bool | None, what: str):
+    """A tqdm bar of candidates on stderr (``enabled`` None: when it is a terminal)."""
+    import sys
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+    return tqdm(desc=what, unit="candidate", dynamic_ncols=True)
 
 
 # --- the loop on the full model ----------------------------------------------------------------
@@ -423,7 +447,7 @@ def robust_rounds(load, tf, start: dict, target: float, rounds: int = ROUNDS,
     no refit, the loop stops at a contradiction)."""
     from pipelines.design import robust_proof
     out: list[Round] = []
-    aim = float(target)
+    aim = float(target) / (1.0 + expected_half_width(verify)) if verify else float(target)
     for k in range(1, rounds + 1):
         lm = load()
         res = search(lm, tf, start, "nearest", aim, fixed=fixed, vary=vary, seed=seed,
@@ -467,11 +491,26 @@ def robust_rounds(load, tf, start: dict, target: float, rounds: int = ROUNDS,
             rnd.action = (f"{p.status}; the full model contradicts the surrogate: infill "
                           f"batch {rnd.infill_batch}, models refitted")
         else:
-            aim = max(aim * target / max(p.hi, 1e-12), aim * 0.2)
+            hw = expected_half_width(verify)
+            aim = max(aim * min(target / max(p.hi, 1e-12), 1.0 / (1.0 + 0.5 * hw)), aim * 0.2)
             rnd.action = (f"{p.status}; the surrogate agrees with the full model: the next "
                           f"round aims at {100 * aim:.3g} %")
         _report(on_round, rnd)
     return out
+
+
+def expected_half_width(k: int) -> float:
+    """The relative half-width a proof of ``k`` labels can promise at a small share
+    (``robust_share.REL_VAR``): 1.96 sqrt(3 / k), 0.15 at 500. The search's first round
+    aims that much below the target, so that the proof of the design it finds can
+    confirm it.
+
+    >>> round(expected_half_width(500), 3)
+    0.152
+    """
+    from pipelines.design.robust_share import REL_VAR
+    from surrogate.metrics import Z95
+    return Z95 * math.sqrt(REL_VAR / max(int(k), 1))
 
 
 def _report(on_round, rnd) -> None:

@@ -3,19 +3,19 @@
 A plain sample cannot prove a small share: 0 of 500 units outside has a one-sided 95 %
 upper bound of 0.6 %, 2 of 500 of 1.25 %. The proof therefore labels the units where the
 share is decided: K units drawn from the same defensive mixture as the search's estimate
-(``robust_share``: a third, or 1 / (number of spec'd CTQs + 1), from the tolerance
-distribution itself, the rest around the surrogate's most probable failure point of each
-spec'd CTQ), fresh random numbers, each labelled by the full model on Dask
+(``robust_share``: ``DEFENSIVE`` of them from the tolerance distribution itself, the rest
+around the surrogate's most probable failure point of each spec'd CTQ), fresh random
+numbers, each labelled by the full model on Dask
 (``tolerance.full_model_units``: a data set of its own, resumable). The share is the
 importance-sampling mean of the full model's verdicts, ``mean(w 1[outside])``, with
-``w = phi / q <= K_ctq + 1``: unbiased whatever the surrogate's error, because the
+``w = phi / q <= 1 / DEFENSIVE``: unbiased whatever the surrogate's error, because the
 mixture covers the whole distribution; the surrogate only decides where the labels go.
 
 Its 95 % interval is the normal one, ``share +- 1.96 se``, while at least ``MIN_FAILED``
 labelled units are outside spec (about half of them are, when the surrogate's failure
 point is right). With fewer, the normal interval cannot be trusted, and the upper end is
 the weight bound times the Clopper-Pearson upper end of the count:
-``(K_ctq + 1) * CP_hi(k, n)``, valid whatever the weights of the units not seen.
+``CP_hi(k, n) / DEFENSIVE``, valid whatever the weights of the units not seen.
 
 The verdict (``status``): *confirmed* when the upper end is at most the target, *refuted*
 when the lower end is above it, *undecided* otherwise. The surrogate's estimate on the same
@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from pipelines.design.robust_share import DEFENSIVE
 from surrogate.metrics import Z95
 from surrogate.share import Share, clopper_pearson
 
@@ -110,7 +111,8 @@ def draw(cs, center: np.ndarray, n: int, seed: int, start=None) -> tuple[np.ndar
     K = zstar.shape[1]
     rng = np.random.default_rng(seed)
     E = rng.standard_normal((n, cs.d))
-    label = np.arange(n) % (K + 1)
+    n0 = max(1, int(round(DEFENSIVE * n)))
+    label = np.concatenate([np.zeros(n0, int), 1 + np.arange(n - n0) % K])
     Z, w = cs.unit_scores(zstar, E, label)
     return cs.designs(center[None, :], Z)[0], w[0]
 
@@ -136,7 +138,7 @@ def prove(cs, lm, center: dict, target: float, n: int, directory, seed: int = 1,
     Y_full = F[cs.ctqs].to_numpy(float)[ok]
     Y_sur, S_sur = cs._predict(X[ok])
     wk = w[ok]
-    w_max = len(cs.ctqs) + 1.0
+    w_max = n / max(1, int(round(DEFENSIVE * n)))
     bad = (cs.margins(Y_full) < 0).any(axis=-1)
     share, se, lo, hi, kind = weighted_share(wk, bad, w_max)
     status = verdict(lo, hi, target)

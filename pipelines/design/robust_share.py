@@ -12,10 +12,14 @@ any spec limit of the file, for many candidate designs at once:
   ``z <- ((grad g . z - g) / |grad g|^2) grad g``; ``beta = |z*|``, negative where the
   design itself is outside spec;
 * defensive mixture importance sampling (Hesterberg 1995) around those points:
-  ``q(z) = (phi(z) + sum_k phi(z - z*_k)) / (K + 1)``, each unit weighted by
-  ``w = phi(z) / q(z) <= K + 1``; the share is ``mean(w 1[outside])`` with its standard
-  error. Most units land where the share is decided, yet the estimate stays unbiased for
-  any shape of the limit state (the defensive component keeps the weights bounded);
+  ``q(z) = a_0 phi(z) + sum_k a_k phi(z - z*_k)``, a defensive share ``a_0`` (about
+  ``DEFENSIVE``) of the units drawn from the tolerance distribution itself and the rest
+  split over the failure points, each unit weighted by ``w = phi(z) / q(z) <= 1 / a_0``;
+  the share is ``mean(w 1[outside])`` with its standard error. Most units land where the
+  share is decided, yet the estimate stays unbiased for any shape of the limit state (the
+  defensive component keeps the weights bounded). On a limit state linear in the scores,
+  at beta 2.3 (a 1 % share), the relative variance of one unit's term is about 3
+  (``REL_VAR``): 500 units give the share within about +-15 % (95 %);
 * common random numbers: every candidate's units are the same base scores ``E`` (one
   scrambled Sobol' sequence per mixture component, through the normal quantile), shifted
   to its own failure points, so that the estimate is a smooth function of the design and a
@@ -40,11 +44,19 @@ import numpy as np
 
 from surrogate.metrics import Z95
 
-N_PER_COMPONENT = 1024
-"""Importance-sampling units per mixture component and candidate in a search (a power of
-two: each component's units are a whole scrambled Sobol' sequence of its own; every
-third point of one sequence is not uniform, and biased a first trial by 14 %). With two
-spec'd CTQs, 3072 units: the standard error of a 1 % share is then about 3 % of it."""
+N_PER_POINT = 1024
+"""Importance-sampling units per failure point and candidate in a search, and
+``N_DEFENSIVE`` from the distribution itself (powers of two: each component's units are
+a whole scrambled Sobol' sequence of its own; every third point of one sequence is not
+uniform, and biased a first trial by 14 %). With two spec'd CTQs, 2304 units: the
+standard error of a 1 % share is then about 4 % of it."""
+N_DEFENSIVE = 256
+DEFENSIVE = 0.1
+"""The defensive share of the proof's units (``robust_proof``)."""
+REL_VAR = 3.0
+"""Relative variance of one unit's term of the estimate (var(w 1) / share^2) at the
+failure point of a linear limit state at beta 2.3 (a 1 % share; the defensive mixture
+above): what a proof of K units can promise (``robust.expected_half_width``)."""
 FD_STEP = 0.05
 """Forward-difference step of the margin's gradient, in standard scores: the reduced
 model's regime changes make a smaller step noisy."""
@@ -86,7 +98,8 @@ class CloudShares:
     file (its ``specs`` are the event); the candidates are rows of the model's design
     parameters (``space.names`` order)."""
 
-    def __init__(self, model, tf, n_per_component: int = N_PER_COMPONENT, seed: int = 0):
+    def __init__(self, model, tf, n_per_point: int = N_PER_POINT,
+                 n_defensive: int = N_DEFENSIVE, seed: int = 0):
         from surrogate.data import CTQS
         if not tf.specs:
             raise ValueError(f"tolerance file {tf.path} has no [spec]: a share outside spec "
@@ -101,9 +114,11 @@ class CloudShares:
         self.d = len(tf.tolerances)
         self.cols = [self.names.index(t.field) for t in tf.tolerances]
         self.L = (np.linalg.cholesky(tf.correlation_matrix()) if tf.correlation else None)
-        n, K = int(n_per_component), len(self.ctqs)
-        self.E = np.vstack([normal_scores(self.d, n, seed + 7919 * k) for k in range(K + 1)])
-        self.label = np.repeat(np.arange(K + 1), n)                     # 0: defensive
+        K = len(self.ctqs)
+        sizes = [int(n_defensive)] + [int(n_per_point)] * K
+        self.E = np.vstack([normal_scores(self.d, n, seed + 7919 * k)
+                            for k, n in enumerate(sizes)])
+        self.label = np.repeat(np.arange(K + 1), sizes)                 # 0: defensive
         self.n_units = len(self.E)
         self.evaluations = 0
 
@@ -180,16 +195,18 @@ class CloudShares:
     def unit_scores(self, zstar: np.ndarray, E: np.ndarray | None = None,
                     label: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(Z (m, n, d), w (m, n)): the units' scores of the defensive mixture around each
-        candidate's failure points ``zstar`` (m, K, d), and their weights phi / q."""
+        candidate's failure points ``zstar`` (m, K, d), and their weights phi / q, the
+        mixture's shares those of the ``label`` counts (component 0: defensive)."""
         E = self.E if E is None else E
         label = self.label if label is None else label
         m, K, d = zstar.shape
+        a = np.bincount(label, minlength=K + 1) / len(label)                # (K+1,)
         shifts = np.concatenate([np.zeros((m, 1, d)), zstar], axis=1)       # (m, K+1, d)
         Z = E[None, :, :] + shifts[:, label, :]
         # phi(z - s) / phi(z) = exp(z.s - s.s / 2), per component
         ratio = np.exp(np.einsum("mnd,mkd->mnk", Z, shifts)
                        - 0.5 * (shifts ** 2).sum(-1)[:, None, :])
-        return Z, 1.0 / ratio.mean(axis=-1)
+        return Z, 1.0 / (ratio * a).sum(axis=-1)
 
     def estimate(self, C: np.ndarray, start: np.ndarray | None = None) -> list[ShareEstimate]:
         """The ``ShareEstimate`` of every candidate design (rows of ``C``)."""

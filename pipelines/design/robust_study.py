@@ -21,6 +21,8 @@ from pipelines.design import robust, robust_proof
 from pipelines.design.robust_share import CloudShares
 from surrogate.share import Share
 
+CLOUD_UNITS = 20_000
+"""Plain surrogate units of each cloud the report draws."""
 START_UNITS = 200
 """Plain full-model units of the start design's cloud (its share is large: a plain
 sample's k of n says it well)."""
@@ -49,6 +51,7 @@ class RobustResult:
     cost: dict = field(default_factory=dict)         # cpu and labels
     run_id: str | None = None
     proofs: dict = field(default_factory=dict)       # name -> Proof (frames for plots)
+    clouds: dict = field(default_factory=dict)       # start / found -> CTQ -> surrogate units
 
     @property
     def status(self) -> str:
@@ -64,10 +67,10 @@ class RobustResult:
 
     @property
     def answered(self) -> bool:
-        """A design the full model confirmed (``nearest``), or a proven answer of the
-        other two questions."""
+        """A design the full model confirmed (``nearest``; without a proof asked for, a
+        design found), or an answer of the other two questions."""
         if self.mode == "nearest":
-            return self.confirmed
+            return self.confirmed if self.full_model is not None else self.design is not None
         if self.mode == "pareto":
             return bool(self.front)
         return self.design is not None
@@ -122,7 +125,9 @@ class RobustResult:
         price = [f"{c} {self.start_ctqs[c]:.4g} -> {v:.4g}" for c, v in self.ctqs.items()
                  if c in self.start_ctqs]
         out.append("price in the nominal CTQs (surrogate): " + "; ".join(price))
-        if self.mode == "nearest" and not self.confirmed:
+        if self.mode == "nearest" and self.full_model is None:
+            out.append("not proven on the full model (no labels asked for: --verify K)")
+        elif self.mode == "nearest" and not self.confirmed:
             out.append(f"NOT an answer: the full model's proof is {self.status}")
         return out + [self.cost_line()]
 
@@ -221,7 +226,15 @@ class RobustStudy:
         return r
 
     def _finish(self, r: RobustResult, search_start, verify: int) -> RobustResult:
+        from pipelines.design.tolerance import units
         r.start = self.start_share(search_start, verify)
+        space = self.lm.model.space_
+        for key, design in (("start", search_start.design), ("found", r.design)):
+            if design is None:
+                continue
+            X = units(self.tf, space, design, CLOUD_UNITS, self.seed + 3)
+            P = self.lm.model.predict(X, extrapolate=True, ctqs=list(self.tf.specs))
+            r.clouds[key] = {c: P[c].to_numpy(float) for c in self.tf.specs}
         r.cost.update(labels=self.labels, proof_wall_s=self.proof_wall)
         return r
 

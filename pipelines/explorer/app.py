@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from pipelines.explorer import production
 from pipelines.explorer.session import NEUTRAL, SPEC_PSI, Session
 
 CTQ_LABELS = {"neutral_pressure_fn_psi": ("F-to-N neutral pressure", "psi"),
@@ -112,6 +113,7 @@ def build_app(session: Session, design: dict | None = None):
                                        if session.tolerances else
                                        "start hst explore --tolerances FILE")),
                     html.Div(id="tolerance-view", style={"fontSize": "13px"})]),
+                production.panel(session),
                 dcc.Dropdown(id="curves-ctq", options=[{"label": f"curves of {v[0]}",
                                                         "value": k}
                                                        for k, v in CTQ_LABELS.items()],
@@ -214,13 +216,25 @@ def build_app(session: Session, design: dict | None = None):
         session.start_tolerance(design)
         return False, "tolerance analysis running (hst tolerance on the surrogate) ..."
 
+    @app.callback(Output("poll", "disabled", allow_duplicate=True),
+                  Output("robust-view", "children", allow_duplicate=True),
+                  Input("robust", "n_clicks"), State("design", "data"),
+                  State("robust-target", "value"), prevent_initial_call=True)
+    def robust(_, design, target_pct):
+        try:
+            session.start_robust(design, float(target_pct) / 100.0)
+        except (TypeError, ValueError) as exc:
+            return no_update, html.Div(f"refused: {exc}", style={"color": "#b00"})
+        return False, "robust search running (hst robust --nearest on the surrogate) ..."
+
     @app.callback(Output("checks", "children"), Output("check-progress", "children"),
-                  Output("tolerance-view", "children"),
+                  Output("tolerance-view", "children"), Output("robust-view", "children"),
+                  Output("robust-design", "data"), Output("robust-load", "disabled"),
                   Output("poll", "disabled", allow_duplicate=True), Input("poll", "n_intervals"),
                   prevent_initial_call=True)
     def progress(_):
         session.poll()
-        checks, tol = session.checks, session.tolerance_runs
+        checks, tol, rob = session.checks, session.tolerance_runs, session.robust_runs
         running = [c for c in checks if c.status == "running"]
         text = (f"full model running ({time.time() - running[0].started:.0f} s) ..."
                 if running else (f"full model done: design {checks[-1].id + 1}"
@@ -228,8 +242,12 @@ def build_app(session: Session, design: dict | None = None):
         view = no_update
         if tol and tol[-1].status != "running":
             view = _tolerance_view(tol[-1])
-        busy = running or (tol and tol[-1].status == "running")
-        return _checks_table(checks), text, view, not busy
+        rview, found, no_load = no_update, no_update, no_update
+        if rob and rob[-1].status != "running":
+            rview, found = production.view(rob[-1])
+            no_load = found is None
+        busy = running or any(r and r[-1].status == "running" for r in (tol, rob))
+        return _checks_table(checks), text, view, rview, found, no_load, not busy
 
     # --- design files ----------------------------------------------------------------
     @app.callback(Output("download", "data"), Input("save", "n_clicks"),
@@ -246,14 +264,33 @@ def build_app(session: Session, design: dict | None = None):
                   Input("load", "contents"), State("load", "filename"),
                   State("curves-ctq", "value"), prevent_initial_call=True)
     def load(contents, filename, curves_ctq):
+        return _loaded(*_read_upload(contents, filename), curves_ctq)
+
+    def _read_upload(contents, filename):
         try:
             text = base64.b64decode(contents.split(",", 1)[1]).decode()
-            design = session.read_design_file(text, filename)
+            return session.read_design_file(text, filename), None
         except ValueError as exc:
-            return [no_update] * 3 + [f"refused {filename}: {exc}"] + \
-                [no_update] * len(answer_outputs)
+            return None, f"refused {filename}: {exc}"
+
+    def _loaded(design, refused, curves_ctq):
+        if design is None:
+            return [no_update] * 3 + [refused] + [no_update] * len(answer_outputs)
         shown = [c.shown(design[c.name]) for c in session.controls]
         return [design, shown, [_round(v) for v in shown], ""] + answer(design, curves_ctq)
+
+    @app.callback(Output("design", "data", allow_duplicate=True),
+                  Output({"type": "slider", "name": ALL}, "value", allow_duplicate=True),
+                  Output({"type": "box", "name": ALL}, "value", allow_duplicate=True),
+                  Output("refused", "children", allow_duplicate=True),
+                  *[Output(o.component_id, o.component_property, allow_duplicate=True)
+                    for o in answer_outputs],
+                  Input("robust-load", "n_clicks"), State("robust-design", "data"),
+                  State("curves-ctq", "value"), prevent_initial_call=True)
+    def load_robust(_, found, curves_ctq):
+        """"load the found design": the page moves to the robust design."""
+        return _loaded(dict(found), None, curves_ctq) if found else \
+            _loaded(None, "no robust design to load", curves_ctq)
 
     return app
 

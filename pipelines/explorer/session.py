@@ -108,6 +108,7 @@ class Session:
     tolerances: str | None = None
     """A tolerance file (``hst tolerance`` format) for the tolerance view, or None."""
     tolerance_runs: list = field(default_factory=list)
+    robust_runs: list = field(default_factory=list)
     _pool: ProcessPoolExecutor | None = None
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -269,6 +270,23 @@ class Session:
             self.tolerance_runs.append(run)
         return run
 
+    def start_robust(self, design: dict, target: float) -> Check:
+        """"make it robust": ``hst robust --nearest --target``'s search from ``design`` on
+        the surrogate, in the worker process (``robust_study.RobustStudy.nearest`` without
+        the full-model proof: ``hst robust --verify K`` proves it); the result is the
+        ``RobustResult`` as JSON."""
+        from highfid.specs import number_in_range
+        if self.tolerances is None:
+            raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
+        target = number_in_range("target", target, 1e-9, 1.0 - 1e-9, "",
+                                 where=" (a share: 0.01 is 1 %)")
+        with self._lock:
+            run = Check(len(self.robust_runs), dict(design), {}, time.time())
+            run.future = self._workers().submit(_robust_view, self.ref, self.tracking_uri,
+                                                self.tolerances, dict(design), target)
+            self.robust_runs.append(run)
+        return run
+
     def start_check(self, design: dict) -> Check:
         """Run the full model at ``design`` in a worker process (``queries.full_model_at``);
         the page keeps answering meanwhile."""
@@ -281,7 +299,7 @@ class Session:
 
     def poll(self) -> list[Check]:
         """The checks, finished ones with their result (the tolerance runs too)."""
-        for c in self.checks + self.tolerance_runs:
+        for c in self.checks + self.tolerance_runs + self.robust_runs:
             if c.result is None and c.future is not None and c.future.done():
                 try:
                     c.result = c.future.result()
@@ -314,6 +332,17 @@ def _tolerance_view(ref: str, tracking_uri: str | None, path: str, design: dict)
     a = T.analyse(Q.load(ref, tracking_uri), tolerance_file.read(path), design)
     return {"headline": a.headline(), "n_units": len(a.X),
             "ctqs": a.summary.replace({np.nan: None}).to_dict("records")}
+
+
+def _robust_view(ref: str, tracking_uri: str | None, path: str, design: dict,
+                 target: float) -> dict:
+    """``hst robust --nearest``'s search from ``design`` (in the worker process)."""
+    from pipelines.design import tolerance_file
+    from pipelines.design.robust_study import RobustStudy
+    lm = Q.load(ref, tracking_uri)
+    study = RobustStudy(lm, tolerance_file.read(path), design)
+    r = study.nearest(target, 0, 1, say=lambda line: None)
+    return {"answer": r.to_dict(), "lines": r.lines()}      # no "status": that is a check's
 
 
 def _full_model(design: dict, space, manifest: dict | None) -> dict:

@@ -30,38 +30,41 @@ def headline(r) -> list[str]:
 
 
 def clouds_plot(r, tf, path: Path, lm=None) -> Path | None:
-    """One panel per spec'd CTQ: the start's and the answer's clouds of built units on the
-    full model (the start's plain units; the answer's proof units, weighted by their
-    importance weights) with the spec limits."""
-    proof = r.proofs.get("after")
-    start = (r.start.get("full_model") or {}).get("values")
-    if proof is None and start is None:
+    """One panel per spec'd CTQ: the start's and the found design's clouds of built units,
+    on the surrogate (filled: ``CLOUD_UNITS`` plain units each) and on the full model
+    (outlines: the start's plain units; the found design's proof units, weighted by their
+    importance weights), with the spec limits."""
+    if not r.clouds:
         return None
     plt = _plt()
+    proof = r.proofs.get("after")
+    start = (r.start.get("full_model") or {}).get("values")
     ctqs = list(tf.specs)
-    fig, axes = plt.subplots(1, len(ctqs), figsize=(5.2 * len(ctqs), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(ctqs), figsize=(5.4 * len(ctqs), 3.5), squeeze=False)
     for ax, c in zip(axes[0], ctqs):
-        vals = []
+        allv = np.concatenate([v[c] for v in r.clouds.values()])
+        lim = tf.specs[c]
+        lo, hi = np.percentile(allv, [0.2, 99.8])
+        lo, hi = min([lo] + list(lim.values())), max([hi] + list(lim.values()))
+        pad = 0.04 * (hi - lo)
+        bins = np.linspace(lo - pad, hi + pad, 60)
+        coarse = np.linspace(lo - pad, hi + pad, 24)
+        for key, colour, what in (("start", "#999999", "start"), ("found", "#4c72b0",
+                                                                 "found design")):
+            if key in r.clouds:
+                ax.hist(r.clouds[key][c], bins=bins, density=True, color=colour, alpha=0.55,
+                        label=f"{what}, surrogate ({len(r.clouds[key][c]):,} units)")
         if start is not None:
-            vals.append(np.asarray(start[c], float))
-        f = None
+            ax.hist(start[c], bins=coarse, density=True, histtype="step", color="#444444",
+                    lw=1.5, label=f"start, full model ({len(start[c])} units)")
         if proof is not None:
             f = proof.frame[proof.frame.status == "ok"]
-            vals.append(f[c].to_numpy(float))
-        allv = np.concatenate(vals)
-        lim = tf.specs[c]
-        lo, hi = np.percentile(allv, [0.5, 99.5])
-        lo, hi = min([lo] + list(lim.values())), max([hi] + list(lim.values()))
-        bins = np.linspace(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo), 50)
-        if start is not None:
-            ax.hist(start[c], bins=bins, density=True, color="#999999", alpha=0.6,
-                    label=f"start, full model ({len(start[c])} units)")
-        if f is not None:
-            ax.hist(f[c], bins=bins, density=True, weights=f["weight"], color="#4c72b0",
-                    alpha=0.6, label=f"found design, full model ({len(f)} units, weighted)")
+            ax.hist(f[c], bins=coarse, density=True, weights=f["weight"], histtype="step",
+                    color="#1f3a93", lw=1.5,
+                    label=f"found, full model ({len(f)} units, weighted)")
         for k, v in lim.items():
             ax.axvline(v, color="#c44e52", lw=2)
-            ax.text(v, ax.get_ylim()[1] * 0.95, f" {k} {v:g}", color="#c44e52", fontsize=8,
+            ax.text(v, ax.get_ylim()[1] * 0.97, f" {k} {v:g}", color="#c44e52", fontsize=8,
                     va="top")
         ax.set_xlabel(f"{c} [{UNITS.get(c, '')}]")
         ax.set_yticks([])
