@@ -10,6 +10,7 @@ _MODELS = {
     "gp": ("surrogate.gp", "GaussianProcess"),
     "hybrid": ("surrogate.hybrid", "HybridROM"),
     "champion": ("surrogate.champion", "PerCTQChampion"),
+    "peer_sklearn_gp": ("surrogate.peer", "SklearnGP"),
 }
 MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
 """The models ``hst train`` fits; ``champion`` is composed of them (``surrogate.champion``)."""

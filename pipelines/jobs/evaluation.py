@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import os
 from dataclasses import dataclass, field
 
@@ -357,12 +358,24 @@ def calibration_pool(trained: dict[str, Trained]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["model", "ctq", "class", "n", "inside", "finite"])
 
 
+def with_peer(trained: dict[str, Trained], data: Data) -> dict[str, Trained]:
+    """``trained`` and the off-the-shelf peer (``surrogate.peer.SklearnGP``) fitted here on
+    the same training designs: scored in every report, never saved or registered."""
+    from surrogate.peer import PEER_NAME, SklearnGP
+    t0 = time.perf_counter()
+    peer = SklearnGP().fit(data.train.X, data.train.Y, space=data.ds.space)
+    return {**trained, PEER_NAME: Trained(PEER_NAME, peer, time.perf_counter() - t0, "")}
+
+
 def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
-                    repeat: str | None = None) -> Evaluation:
+                    repeat: str | None = None, peer: bool = True) -> Evaluation:
     """Held-out metrics (interior test designs and the boundary test set), table-4
     errors, timings and learning curves of every model: the one scoring of ``hst
     evaluate``, ``hst report``, ``hst run`` and the scheduled pipeline. ``repeat``: pairs
-    CSV of ``hst dataset repeat``, the interior metrics get each CTQ's R^2 ceiling."""
+    CSV of ``hst dataset repeat``, the interior metrics get each CTQ's R^2 ceiling.
+    ``peer``: score scikit-learn's GP beside them (``with_peer``)."""
+    if peer:
+        trained = with_peer(trained, data)
     test = data.test
     edge = data.boundary_test
     heldout = pd.concat([test.sample_id.rename("sample_id"), test.X, test.Y], axis=1)

@@ -127,36 +127,108 @@ def calibrate_interval(model, data, train=None) -> dict | None:
     return iv
 
 
+BOOTSTRAP = 2000
+"""Paired bootstrap resamples of the designs that tell the champion's choice from its
+runner-up (``runner_up``)."""
+
+
+def judged_designs(models: dict, data) -> dict:
+    """Class of design -> (Y, {model: predictions}) of every design the champion can be
+    chosen on: the training designs out of fold (each model's ``out_of_fold``: designs it
+    did not see) and the calibration halves of the held-out and boundary test designs, by
+    class of design (``surrogate.conformal.boundary_class``). Where a model keeps no
+    out-of-fold predictions of the training designs, every model is judged on the
+    calibration halves alone (the same designs for all)."""
+    from surrogate.conformal import CLASSES, boundary_class
+    train = data.train
+    oof = {n: m.out_of_fold() for n, m in models.items()}
+    use_oof = all(o is not None and len(o[0]) == len(train.X) for o in oof.values())
+    parts = []
+    if use_oof:
+        parts.append((train.X, train.Y, {n: pd.DataFrame(o[0], columns=list(CTQS))
+                                         for n, o in oof.items()}))
+    halves = [d for d in (data.calibration, data.boundary_calibration) if d is not None]
+    if not halves and not use_oof:      # too few designs for halves: the test designs
+        halves = [d for d in (data.test, data.boundary_test) if d is not None]
+    for d in halves:
+        parts.append((d.X, d.Y, {n: m.predict(d.X) for n, m in models.items()}))
+    X = pd.concat([p[0] for p in parts], ignore_index=True)
+    Y = pd.concat([p[1] for p in parts], ignore_index=True)
+    P = {n: pd.concat([p[2][n].reset_index(drop=True) for p in parts], ignore_index=True)
+         for n in models}
+    space = next(iter(models.values())).space_
+    cls = boundary_class(np.clip(space.to_unit(X.to_numpy(float)), 0.0, 1.0))
+    out = {}
+    for k, mask in zip(CLASSES, (~cls, cls)):
+        if mask.sum() >= 2:
+            out[k] = (Y[mask].reset_index(drop=True),
+                      {n: p[mask].reset_index(drop=True) for n, p in P.items()})
+    return out
+
+
 def choice_table(models: dict, data) -> pd.DataFrame:
-    """Per model and CTQ the scores the champion is chosen on (``Data.calibration_sets``):
-    R^2, RMSE, max error and NRMSE inside the space and on its boundary, and ``worse``,
-    the larger of the two NRMSEs."""
+    """Per model and CTQ the scores the champion is chosen on (``judged_designs``): R^2,
+    RMSE, max error and NRMSE inside the space and on its boundary, on how many designs
+    (``n_interior``, ``n_boundary``), and ``worse``, the larger of the two NRMSEs."""
     from surrogate.metrics import score_frame
     rows = []
-    sets = data.calibration_sets()
-    for name, model in models.items():
-        parts = {k: score_frame(name, d.Y, model.predict(d.X)).set_index("ctq")
-                 for k, d in sets.items()}
-        for c in parts["interior"].index:
+    sets = judged_designs(models, data)
+    for name in models:
+        parts = {k: score_frame(name, Y, P[name]).set_index("ctq") for k, (Y, P) in sets.items()}
+        for c in CTQS:
             row = {"model": name, "ctq": c}
             for k, t in parts.items():
                 row.update({f"{k}_{m}": float(t.loc[c, m])
                             for m in ("r2", "rmse", "max_error", "nrmse")})
+                row[f"n_{k}"] = int(t.loc[c, "n"])
             row["worse"] = max(row[f"{k}_nrmse"] for k in parts)
             rows.append(row)
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    table.attrs["sets"] = sets
+    return table
+
+
+def runner_up(table: pd.DataFrame, sets: dict, ctq: str, best: str,
+              seed: int = 0) -> dict:
+    """The runner-up of ``best`` for ``ctq`` and whether the designs tell them apart: the
+    share of paired bootstrap resamples of the designs (each class resampled on its own)
+    in which the runner-up's worse-of-interior-and-boundary NRMSE is not above the
+    best's (``p``; told apart when under 0.05)."""
+    t = table[table.ctq == ctq].sort_values("worse")
+    others = [m for m in t.model if m != best]
+    if not others:
+        return {"runner_up": None, "p": None, "told_apart": None}
+    ru = others[0]
+    rng = np.random.default_rng(seed)
+    worse_b, worse_r = np.zeros(BOOTSTRAP), np.zeros(BOOTSTRAP)
+    for k, (Y, P) in sets.items():
+        y = Y[ctq].to_numpy(float)
+        eb, er = (P[best][ctq].to_numpy(float) - y) ** 2, (P[ru][ctq].to_numpy(float) - y) ** 2
+        idx = rng.integers(0, len(y), (BOOTSTRAP, len(y)))
+        sd = np.maximum(y[idx].std(axis=1), 1e-300)
+        worse_b = np.maximum(worse_b, np.sqrt(eb[idx].mean(axis=1)) / sd)
+        worse_r = np.maximum(worse_r, np.sqrt(er[idx].mean(axis=1)) / sd)
+    p = float(np.mean(worse_r <= worse_b))
+    return {"runner_up": ru, "p": p, "told_apart": p < 0.05}
 
 
 def compose_champion(models: dict, data):
     """(champion, table): the ``surrogate.champion.PerCTQChampion`` that answers each CTQ
-    with the model whose worse of interior and boundary NRMSE is lowest (``choice_table``;
-    ties: the first in ``models``' order), and that table with a ``chosen`` column."""
+    with the model whose worse of interior and boundary NRMSE is lowest (``choice_table``,
+    on the training designs out of fold and the calibration halves; ties: the first in
+    ``models``' order), and that table with a ``chosen`` column and, on the chosen rows,
+    the runner-up and whether the designs tell the two apart (``runner_up``)."""
     from surrogate.champion import PerCTQChampion
     table = choice_table(models, data)
+    sets = table.attrs.pop("sets")
     key = table["worse"].astype(float).fillna(np.inf)    # a constant CTQ: NaN NRMSE
     best = table.loc[key.groupby(table["ctq"], sort=False).idxmin()]
     choice = dict(zip(best["ctq"], best["model"]))
     table["chosen"] = [choice[c] == m for m, c in zip(table["model"], table["ctq"])]
+    apart = {c: runner_up(table, sets, c, m) for c, m in choice.items()}
+    for key2 in ("runner_up", "p", "told_apart"):
+        table[key2] = [apart[c][key2] if chosen else None
+                       for c, chosen in zip(table["ctq"], table["chosen"])]
     champ = PerCTQChampion.of(choice, models, scores=table.to_dict("records"))
     return champ, table
 

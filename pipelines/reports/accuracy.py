@@ -34,6 +34,15 @@ from pipelines.reports.summary import SUMMARY_TEXT, band_share
 from pipelines.reports.tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
 
 
+def _apart(r) -> str:
+    """The runner-up cell of a chosen row of the champion's choice table."""
+    if not r.get("chosen") or r.get("runner_up") is None or \
+            (isinstance(r.get("p"), float) and not np.isfinite(r["p"])):
+        return ""
+    told = "yes" if r["told_apart"] else "no"
+    return f"{told}: {r['runner_up']} (p {r['p']:.3f})"
+
+
 def main_table(ev) -> pd.DataFrame:
     t = ev.metrics.copy()
     t["unit"] = t["ctq"].map(UNITS)
@@ -296,17 +305,23 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
     if getattr(ev, "choice", None) is not None and len(ev.choice):
         ch = ev.choice
         sets = [k for k in ("interior", "boundary") if f"{k}_nrmse" in ch]
-        headers = ["CTQ", "model", *[f"{k} R^2" for k in sets],
-                   *[f"{k} RMSE/sd" for k in sets], "worse RMSE/sd", "chosen"]
-        rows = [[r["ctq"], r["model"], *[fmt(r[f"{k}_r2"], "r2") for k in sets],
+        headers = ["CTQ", "model", *[f"{k} designs" for k in sets if f"n_{k}" in ch],
+                   *[f"{k} R^2" for k in sets], *[f"{k} RMSE/sd" for k in sets],
+                   "worse RMSE/sd", "chosen", "runner-up told apart (bootstrap p)"]
+        rows = [[r["ctq"], r["model"], *[fmt(int(r[f"n_{k}"])) for k in sets
+                                        if f"n_{k}" in ch],
+                 *[fmt(r[f"{k}_r2"], "r2") for k in sets],
                  *[fmt(r[f"{k}_nrmse"]) for k in sets], fmt(r["worse"]),
-                 "yes" if r["chosen"] else ""] for _, r in ch.iterrows()]
+                 "yes" if r["chosen"] else "", _apart(r)] for _, r in ch.iterrows()]
         out.append(("Champion per CTQ: how it was chosen",
                     "The champion answers each CTQ with the model whose worse of the interior "
-                    "and boundary RMSE/sd is lowest, on the calibration designs (a half of the "
-                    "held-out and of the boundary test designs that the tables above leave "
-                    "out; with too few designs, the test designs themselves).",
-                    (headers, rows)))
+                    "and boundary RMSE/sd is lowest, on every design that can judge it: the "
+                    "training designs out of fold (each predicted by a refit that did not see "
+                    "it) and the calibration halves of the held-out and boundary test designs, "
+                    "which the tables above leave out. The last column says whether those "
+                    "designs tell the choice from the runner-up: the share of paired "
+                    "bootstrap resamples in which the runner-up is not worse (told apart "
+                    "below 0.05).", (headers, rows)))
     if getattr(ev, "worst", None) is not None and len(ev.worst):
         w = ev.worst[ev.worst.model.isin(["champion"])] if "champion" in set(ev.worst.model) \
             else ev.worst
