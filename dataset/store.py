@@ -99,16 +99,22 @@ _HELD: dict[str, list] = {}
 
 
 @contextlib.contextmanager
-def lock(directory: str | Path, what: str = "", kind: str = "data set"):
+def lock(directory: str | Path, what: str = "", kind: str = "data set",
+         file: str | Path | None = None):
     """Hold the exclusive lock of a data set (re-entrant within this process).
 
-    A non-blocking ``flock`` on ``DIR/.lock``: a second run on the same directory gets
-    ``LockedError`` at once, naming the holder. The kernel drops the lock when the
-    holder exits, however it dies (SIGKILL included), so a stale lock cannot remain.
+    A non-blocking ``flock`` on ``DIR/.lock`` (or ``file``, for a directory that is
+    replaced whole, as a model directory is: its lock lies beside it and the directory
+    is not created): a second run on the same directory gets ``LockedError`` at once,
+    naming the holder. The kernel drops the lock when the holder exits, however it dies
+    (SIGKILL included), so a stale lock cannot remain.
     """
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    path = os.path.realpath(directory / LOCK_FILE)
+    if file is None:
+        directory.mkdir(parents=True, exist_ok=True)
+    else:
+        Path(file).parent.mkdir(parents=True, exist_ok=True)
+    path = os.path.realpath(directory / LOCK_FILE if file is None else file)
     if path in _HELD:
         _HELD[path][1] += 1
         try:
@@ -135,8 +141,22 @@ def lock(directory: str | Path, what: str = "", kind: str = "data set"):
     finally:
         _HELD.pop(path)
         os.ftruncate(fd, 0)
+        if file is not None:          # a lock beside a directory leaves nothing behind
+            with contextlib.suppress(OSError):
+                os.unlink(path)
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` of this host still runs."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _read_holder(fd: int) -> str:

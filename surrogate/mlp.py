@@ -247,8 +247,12 @@ class MLPEnsemble(Surrogate):
     # --- persistence -----------------------------------------------------------------
     def _save_state(self, path):
         import torch
+        import io
         tensors = {f"p{i}": torch.from_numpy(w) for i, w in enumerate(self.weights_)}
-        torch.save(tensors, os.path.join(path, WEIGHTS_FILE))
+        buf = io.BytesIO()              # written by Python: a full disk is an OSError
+        torch.save(tensors, buf)        # naming the file, not torch's own traceback
+        with open(os.path.join(path, WEIGHTS_FILE), "wb") as fh:
+            fh.write(buf.getbuffer())
         return {"transform": self.transform_.to_dict(), "weights_file": WEIGHTS_FILE,
                 "n_weights": len(self.weights_), "val_loss": self.val_loss_,
                 "n_epochs": self.n_epochs_, "n_val": self.n_val_, "n_groups": self.n_groups_,

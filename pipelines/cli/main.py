@@ -1,8 +1,13 @@
 """The ``hst`` command line: one sub-command per stage, each in its own module.
 
 Every module of ``COMMAND_MODULES`` exposes ``add_<module>_commands(subparsers)``, which
-adds its sub-command(s) and sets ``func`` on the parsed arguments. Bad input is reported as
-``hst: error: ...`` with exit code 2 and no traceback.
+adds its sub-command(s) and sets ``func`` on the parsed arguments.
+
+Exit codes, the same for every command (``EXIT_CODES``): 0 the work is done; 1 a fault of
+the environment (a full disk, a lost Dask scheduler, a store or server that failed) or
+an answer the full model did not confirm; 2 bad input (reported as ``hst: error: ...``
+naming the input, its value and what is allowed, with no traceback); 75 another run
+holds the data set or model directory (try again later); 130 interrupted.
 """
 from __future__ import annotations
 
@@ -16,6 +21,14 @@ COMMAND_MODULES = ("ctq", "dataset", "evaluate", "explore", "params", "pipeline"
 """The modules of ``pipelines.cli`` that add sub-commands, in the order of ``hst --help``."""
 
 
+DONE, ENVIRONMENT, BAD_INPUT, LOCKED, INTERRUPTED = 0, 1, 2, 75, 130
+EXIT_CODES = {DONE: "done", ENVIRONMENT: "a fault of the environment, or an answer the full "
+              "model did not confirm", BAD_INPUT: "bad input", LOCKED: "locked by another "
+              "run", INTERRUPTED: "interrupted"}
+ENVIRONMENT_ERRNO = (28, 27, 122, 5)
+"""ENOSPC, EFBIG (a file over ``ulimit -f``), EDQUOT, EIO: the disk, not the input."""
+
+
 class UsageError(Exception):
     """Bad input from the user: reported without a traceback, exit code 2."""
 
@@ -23,7 +36,8 @@ class UsageError(Exception):
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hst", description="Hydrostatic transmission design toolkit: high-fidelity "
-        "simulation, CTQs, data sets, surrogates and reports.")
+        "simulation, CTQs, data sets, surrogates and reports.",
+        epilog="exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()))
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for mod in COMMAND_MODULES:
@@ -83,14 +97,14 @@ def main(argv: list[str] | None = None) -> int:
         rc = args.func(args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
-        return 2
+        return BAD_INPUT
     except BrokenPipeError:      # `hst ... | head`: the reader has all it wanted
         sys.stdout = open(os.devnull, "w")
         return 0
     except OSError as exc:       # a path that cannot be read or written: named in exc
         print(f"hst: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
               file=sys.stderr)
-        return 2
+        return ENVIRONMENT if exc.errno in ENVIRONMENT_ERRNO else BAD_INPUT
     except KeyboardInterrupt:
         print("hst: interrupted", file=sys.stderr)
         return 130

@@ -50,7 +50,9 @@ def run_train(args) -> int:
                       model_seed=args.seed, split=split)
     try:
         # one writer per model directory: a second `hst train` into it refuses at once
-        with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory"):
+        from pipelines.jobs.model_dir import lock_path
+        with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory",
+                        file=lock_path(args.out)):
             return _train(cfg, data, args.tracking_uri, args.no_tracking)
     except store.LockedError as exc:
         print(f"hst: error: {exc}", file=sys.stderr)

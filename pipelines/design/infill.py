@@ -169,23 +169,28 @@ def retrain(models_dir: str) -> object:
     from pipelines.jobs.model_dir import SPLIT_FILE
     from pipelines.jobs.training import finish_training, fit_model, write_split
 
+    from pipelines.jobs import model_dir
+
     split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
     data = load_data(split["dataset"], split["test_fraction"], split["split_seed"],
                      split.get("require_settled", False))
     models = {}
-    for name in MODEL_NAMES:
-        mdir = os.path.join(models_dir, name)
-        if not os.path.isfile(os.path.join(mdir, "model.json")):
-            continue
-        params = read_model_json(mdir).get("params", {})
-        seed = params.pop("random_state", 0)
-        model, _ = fit_model(name, params, seed, data.train.X, data.train.Y, data.ds.space)
-        model.save(mdir)
-        models[name] = model
-    write_split(split["dataset"], data.ds, data.test_mask, models_dir,
-                split["test_fraction"], split["split_seed"],
-                split.get("require_settled", False), data)
-    champ, _ = finish_training(models, data, models_dir)
+    with model_dir.staging(models_dir) as tmp:     # the old models stay whole until done
+        for name in MODEL_NAMES:
+            mdir = os.path.join(models_dir, name)
+            if not os.path.isfile(os.path.join(mdir, "model.json")):
+                continue
+            params = read_model_json(mdir).get("params", {})
+            seed = params.pop("random_state", 0)
+            model, _ = fit_model(name, params, seed, data.train.X, data.train.Y,
+                                 data.ds.space)
+            model.save(os.path.join(tmp, name))
+            models[name] = model
+        write_split(split["dataset"], data.ds, data.test_mask, tmp,
+                    split["test_fraction"], split["split_seed"],
+                    split.get("require_settled", False), data)
+        champ, _ = finish_training(models, data, tmp)
+        model_dir.write_manifest(tmp, split["dataset"], data.digest, [*models, "champion"])
     return champ
 
 

@@ -461,6 +461,9 @@ def load_trained(models_dir, names=None) -> dict[str, Trained]:
     """The saved models of ``models_dir`` (``names``, default every saved one), in the
     registry's order; their runs are attached by ``pipelines.tracking.log.attach_runs``."""
     from surrogate.registry import SAVED_NAMES, load_model
+
+    from pipelines.jobs.model_dir import check_complete
+    check_complete(models_dir)              # a whole directory, one training
     names = list(SAVED_NAMES) if names is None else list(names)
     out = {}
     for name in names:

@@ -32,26 +32,30 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
     champion (``pipelines.tracking.log.log_training``: ``NotLogged`` when the store
     fails, the models saved all the same). Returns name -> Trained, the champion last."""
     from tqdm import tqdm
+
+    from pipelines.jobs import model_dir
     split = cfg.split
-    write_split(cfg.dataset_dir, data.ds, data.test_mask, cfg.models_dir, split.test_fraction,
-                split.split_seed, split.require_settled, data)
     out: dict[str, Trained] = {}
-    bar = tqdm(cfg.models, desc="train", unit="model", disable=not progress)
-    for name in bar:
-        bar.set_postfix_str(name)
-        log.info("train: %s on %d designs", name, len(data.train.X))
-        model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
-                                 data.train.X, data.train.Y, data.ds.space)
-        mdir = os.path.join(cfg.models_dir, name)
-        model.save(mdir)
-        out[name] = Trained(name, model, fit_s, mdir)
-        log.info("train: %s fitted in %.1f s", name, fit_s)
-    bar.close()
-    champ, _ = finish_training({n: t.model for n, t in out.items()}, data, cfg.models_dir)
-    log.info("train: champion per CTQ: %s", ", ".join(
-        f"{c} {m}" for c, m in champ.choice.items()))
-    out["champion"] = Trained("champion", champ, sum(t.fit_s for t in out.values()),
-                              os.path.join(cfg.models_dir, "champion"))
+    final = os.path.abspath(cfg.models_dir)
+    with model_dir.staging(final) as tmp:          # whole or not at all
+        write_split(cfg.dataset_dir, data.ds, data.test_mask, tmp, split.test_fraction,
+                    split.split_seed, split.require_settled, data)
+        bar = tqdm(cfg.models, desc="train", unit="model", disable=not progress)
+        for name in bar:
+            bar.set_postfix_str(name)
+            log.info("train: %s on %d designs", name, len(data.train.X))
+            model, fit_s = fit_model(name, cfg.hyper.get(name, {}), cfg.model_seed,
+                                     data.train.X, data.train.Y, data.ds.space)
+            model.save(os.path.join(tmp, name))
+            out[name] = Trained(name, model, fit_s, os.path.join(final, name))
+            log.info("train: %s fitted in %.1f s", name, fit_s)
+        bar.close()
+        champ, _ = finish_training({n: t.model for n, t in out.items()}, data, tmp)
+        log.info("train: champion per CTQ: %s", ", ".join(
+            f"{c} {m}" for c, m in champ.choice.items()))
+        out["champion"] = Trained("champion", champ, sum(t.fit_s for t in out.values()),
+                                  os.path.join(final, "champion"))
+        model_dir.write_manifest(tmp, os.path.abspath(cfg.dataset_dir), data.digest, out)
     if tracker is not None:
         from pipelines.tracking.log import log_training
         log_training(tracker, out, split, data, cfg.models_dir, parent_run_id)

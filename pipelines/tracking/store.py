@@ -29,6 +29,7 @@ import contextlib
 import json
 import logging
 import os
+import socket
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -159,7 +160,8 @@ class Tracker:
         """An MLflow run of this experiment (made active; nested under ``parent_run_id``)."""
         import mlflow
         activate(self)
-        all_tags = {TAG_STAGE: stage, **_commit_tags(), **(tags or {})}
+        all_tags = {TAG_STAGE: stage, **_commit_tags(), TAG_HOST: socket.gethostname(),
+                    TAG_PID: str(os.getpid()), **(tags or {})}
         with mlflow.start_run(experiment_id=self.experiment_id, run_name=name,
                               parent_run_id=parent_run_id, tags=all_tags,
                               nested=parent_run_id is not None) as r:
@@ -172,6 +174,30 @@ class Tracker:
             flt += f" and tags.`mlflow.parentRunId` = '{parent_run_id}'"
         return self.client.search_runs([self.experiment_id], filter_string=flt,
                                        max_results=1000)
+
+
+TAG_HOST, TAG_PID = "hst.host", "hst.pid"
+"""The process that started a run: a run still RUNNING whose process is gone was left so
+by a store that failed before the run ended (``fail_orphans``)."""
+
+
+def fail_orphans(client, experiment_id: str) -> list[str]:
+    """Mark FAILED the runs of the experiment still RUNNING whose process, on this host,
+    has ended: what a tracking server killed mid-run leaves behind. Returns their ids."""
+    from dataset.store import pid_alive
+    host = socket.gethostname()
+    runs = client.search_runs([experiment_id], filter_string="attributes.status = 'RUNNING'",
+                              max_results=200)
+    out = []
+    for r in runs:
+        pid = r.data.tags.get(TAG_PID)
+        if r.data.tags.get(TAG_HOST) != host or not (pid or "").isdigit() or pid_alive(int(pid)):
+            continue
+        client.set_tag(r.info.run_id, "hst.failed_because",
+                       "left RUNNING: the store failed before the run ended")
+        client.set_terminated(r.info.run_id, status="FAILED")
+        out.append(r.info.run_id)
+    return out
 
 
 def activate(tracker: Tracker) -> None:
@@ -201,20 +227,21 @@ def setup(uri: str | None = None, experiment: str = EXPERIMENT,
         db.parent.mkdir(parents=True, exist_ok=True)
     if urlparse(uri).scheme in ("http", "https"):
         _probe(uri)
-    client = MlflowClient(tracking_uri=uri, registry_uri=uri)
-    try:
+    try:       # any store failure is one ValueError: the work goes on without the store
+        client = MlflowClient(tracking_uri=uri, registry_uri=uri)
         exp = client.get_experiment_by_name(experiment)
-    except Exception as exc:  # noqa: BLE001 - unreachable server, bad database
-        raise ValueError(f"tracking URI {uri!r}: cannot reach the MLflow store "
+        if exp is None:
+            loc = artifact_root(uri)
+            if loc is not None:
+                Path(loc[len("file://"):]).mkdir(parents=True, exist_ok=True)
+            exp_id = client.create_experiment(experiment, artifact_location=loc)
+        else:
+            exp_id = exp.experiment_id
+        mark_model_training(client, exp_id, {} if exp is None else exp.tags)
+        fail_orphans(client, exp_id)
+    except Exception as exc:  # noqa: BLE001 - unreachable server, damaged or read-only store
+        raise ValueError(f"tracking URI {uri!r}: cannot use the MLflow store "
                          f"({type(exc).__name__}: {str(exc).splitlines()[0][:200]})") from None
-    if exp is None:
-        loc = artifact_root(uri)
-        if loc is not None:
-            Path(loc[len("file://"):]).mkdir(parents=True, exist_ok=True)
-        exp_id = client.create_experiment(experiment, artifact_location=loc)
-    else:
-        exp_id = exp.experiment_id
-    mark_model_training(client, exp_id, {} if exp is None else exp.tags)
     tracker = Tracker(uri, exp_id, experiment)
     activate(tracker)
     mlflow.set_experiment(experiment_id=exp_id)
