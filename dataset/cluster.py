@@ -176,6 +176,15 @@ class DesignTimeout:
                 "warm_up_design_s": self.reference_s, "limit_s": self.limit_s()}
 
 
+WARM_UP_DEADLINE_S = 900.0
+"""Longest wait for the warm-up designs (a cold numba cache compiles in about a minute)."""
+
+
+class SchedulerLost(GenerationError):
+    """The Dask scheduler went away during a run: a fault of the environment (exit 1),
+    not of the input; the journal keeps what was labelled."""
+
+
 def warm_up_workers(client, base: dict, settings: dict | None,
                     timeout: DesignTimeout | None) -> None:
     """Before the first design: load (or compile) the kernels on every worker, so a cold
@@ -184,10 +193,22 @@ def warm_up_workers(client, base: dict, settings: dict | None,
     if timeout is None or not timeout.adaptive:
         client.run(warm_up)
         return
+    from distributed import wait
     workers = list(client.scheduler_info()["workers"])
+    # one on each worker, but another takes it where that worker is lost meanwhile; a
+    # deadline, so that a cluster that lost every worker does not wait for ever
     futs = [client.submit(warm_up_design, base, settings, workers=[w],
-                          allow_other_workers=False, pure=False) for w in workers]
-    walls = client.gather(futs)
+                          allow_other_workers=True, pure=False) for w in workers]
+    try:
+        done, _ = wait(futs, timeout=WARM_UP_DEADLINE_S)
+    except TimeoutError:
+        done = set()
+    walls = [f.result() for f in done if f.status == "finished"]
+    client.cancel([f for f in futs if f not in done])
+    if not walls:
+        raise GenerationError(f"no worker finished the warm-up design within "
+                              f"{WARM_UP_DEADLINE_S:g} s (lost workers, or a cluster that "
+                              "cannot run the model); nothing was labelled")
     timeout.reference_s = max(walls)
     log.info("warm-up design on %d workers: %s s; design timeout %s", len(workers),
              ", ".join(f"{w:.2f}" for w in walls), timeout.describe())
@@ -215,8 +236,14 @@ def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
     pending = set(futures)
     poll = POLL_S if timeout is not None else None
 
-    def harvest(done) -> None:
+    def harvest(done) -> set:
+        """Record the finished designs; return the futures whose result was lost with
+        its worker after it finished (the scheduler computes it again: wait for it)."""
+        again = set()
         for fut in done:
+            if fut.status not in ("finished", "error", "cancelled"):
+                again.add(fut)        # lost and being recomputed: one recomputation
+                continue
             sid = futures.pop(fut)
             if fut.status == "finished":
                 rec = fut.result()
@@ -233,18 +260,31 @@ def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
                 # the design killed every worker that tried it (a crash of the model)
                 record(sid, failed_record(f"KilledWorker: {exc}"))
             fut.release()
+        return again
 
+    from distributed.comm.core import CommClosedError
     try:
         while pending:
             try:
                 done, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 done = set()
-            harvest(done)
+            pending |= harvest(done)
             if timeout is not None and pending:
                 _enforce_timeout(client, futures, pending, timeout, record, harvest)
+            if client.status in ("closed", "closing"):
+                raise CommClosedError("the client lost its scheduler")
+    except (CommClosedError, OSError) as exc:
+        raise SchedulerLost(f"batch {plan.batch}: the Dask scheduler "
+                            f"{getattr(client.scheduler, 'address', '')} was lost "
+                            f"({type(exc).__name__}); the {plan.n - len(futures)} designs "
+                            "labelled before are kept in the batch's journal: run the same "
+                            "command again (with a scheduler that runs) to resume") from None
     finally:
-        client.cancel(list(futures))
+        try:
+            client.cancel(list(futures))
+        except Exception:  # noqa: BLE001 - the scheduler is gone; nothing to cancel
+            pass
 
 
 def _enforce_timeout(client, futures, pending, timeout, record, harvest) -> None:

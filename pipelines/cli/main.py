@@ -86,6 +86,7 @@ def check_output(path: str, flag: str, kind: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from dataset.cluster import GenerationError
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -98,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     except (UsageError, ValueError, TypeError) as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return BAD_INPUT
+    except GenerationError as exc:   # lost scheduler, damaged batches: the environment
+        print(f"hst: error: {exc}", file=sys.stderr)
+        return ENVIRONMENT
     except BrokenPipeError:      # `hst ... | head`: the reader has all it wanted
         sys.stdout = open(os.devnull, "w")
         return 0
