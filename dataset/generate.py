@@ -288,8 +288,26 @@ def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
     is written before labelling starts, so a killed batch resumes with its designs.
     ``formulation`` names the CTQ runs' formulation of a new data set (``open_dataset``).
     """
-    t_start = time.perf_counter()
     directory = Path(directory)
+    created = not directory.exists()
+    try:
+        return _generate(directory, n, space, seed, batch_size, scheduler, n_workers,
+                         max_batches, progress, client, inline, evaluator, settings,
+                         on_result, design_timeout, planner, timeout_factor, boundary_share,
+                         boundary_test, formulation, infill)
+    except BaseException:
+        if created and directory.is_dir() and not store.batch_files(directory) \
+                and not any(store.Work.pending(directory)):
+            import shutil       # a failed first run leaves no folder of its own behind
+            shutil.rmtree(directory, ignore_errors=True)
+        raise
+
+
+def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_batches,
+              progress, client, inline, evaluator, settings, on_result, design_timeout,
+              planner, timeout_factor, boundary_share, boundary_test, formulation,
+              infill) -> GenerateResult:
+    t_start = time.perf_counter()
     n = _check_int("--n", n, 1, MAX_DESIGNS)
     if batch_size is not None:
         batch_size = _check_int("--batch-size", batch_size, 1, MAX_BATCH_SIZE)

@@ -207,11 +207,45 @@ def read_manifest(directory: str | Path) -> dict:
     except FileNotFoundError:
         raise ValueError(f"{directory} is not a data set: it has no {MANIFEST} "
                          "(make one with `hst dataset generate`)") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{p} is not a manifest: it is not text (a binary or damaged "
+                         "file)") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{p} is not valid JSON ({exc})") from None
-    if m.get("format") != FORMAT:
-        raise ValueError(f"{p} is not an {FORMAT} manifest")
+    check_manifest(m, p)
     return m
+
+
+MANIFEST_KEYS = {"space": list, "space_hash": str, "seed": int, "batches": list,
+                 "base_params": dict, "solver_settings": dict}
+"""The keys every reader of a manifest relies on, and their JSON types."""
+
+
+def check_manifest(m, path) -> None:
+    """ValueError naming ``path`` for a manifest of the wrong shape or version: not an
+    object, not this format, a version this toolkit does not read, a key readers rely on
+    missing or of the wrong type (a manifest made but never filled: an empty design
+    space)."""
+    if not isinstance(m, dict):
+        raise ValueError(f"{path} is not a data-set manifest: it holds a JSON "
+                         f"{type(m).__name__}, not an object")
+    if m.get("format") != FORMAT:
+        raise ValueError(f"{path} is not an {FORMAT} manifest (format = "
+                         f"{m.get('format')!r})")
+    v = m.get("format_version", FORMAT_VERSION)
+    if not isinstance(v, int) or isinstance(v, bool) or not 1 <= v <= FORMAT_VERSION:
+        raise ValueError(f"{path}: format_version = {v!r} is not one this toolkit reads "
+                         f"(1 to {FORMAT_VERSION}); a newer toolkit wrote it")
+    for key, kind in MANIFEST_KEYS.items():
+        if key not in m:
+            raise ValueError(f"{path} is not a whole manifest: it has no {key!r}")
+        if not isinstance(m[key], kind) or (kind is int and isinstance(m[key], bool)):
+            raise ValueError(f"{path}: {key!r} is a JSON {type(m[key]).__name__}, not "
+                             f"{'an' if kind in (int, list) else 'a'} "
+                             f"{ {list: 'array', str: 'string', int: 'integer', dict: 'object'}[kind]}")
+    if not m["space"]:
+        raise ValueError(f"{path} has an empty design space: a data set that was never "
+                         "made; remove the directory and generate it again")
 
 
 def write_manifest(directory: str | Path, manifest: dict) -> None:

@@ -25,6 +25,7 @@ import json
 import pickle
 import os
 import warnings
+import zipfile
 
 import numpy as np
 import pandas as pd
@@ -250,7 +251,7 @@ class Surrogate:
         try:
             return cls._load(path)
         except (ValueError, KeyError, TypeError, OSError, EOFError, RuntimeError,
-                pickle.UnpicklingError) as exc:
+                pickle.UnpicklingError, zipfile.BadZipFile, AttributeError) as exc:
             if str(path) in str(exc):
                 raise
             raise ValueError(f"{path}: not a readable saved model ({type(exc).__name__}: "
@@ -284,6 +285,9 @@ def read_model_json(path: str) -> dict:
     with open(fpath) as fh:
         try:
             doc = json.load(fh)
+        except UnicodeDecodeError:
+            raise ValueError(f"{fpath}: not a readable saved model (not text: a binary or "
+                             "damaged file)") from None
         except json.JSONDecodeError as exc:
             raise ValueError(f"{fpath}: not a readable saved model (truncated or not JSON: "
                              f"{exc})") from None

@@ -243,6 +243,9 @@ def sampling_of(batch: dict) -> str:
         return f"{rule['rule']} + {rule['n_boundary']} on the boundary"
     if not model:
         return rule["rule"]
+    if not isinstance(model, dict):      # an infill batch: the models directory it served
+        return f"{rule['rule']} (for {model}" + (f", round {rule['round']}"
+                                                  if rule.get("round") else "") + ")"
     return f"{rule['rule']} ({model.get('name')}, version {model.get('version') or '-'})"
 
 

@@ -34,6 +34,8 @@ def add_explore_commands(sub) -> None:
 def run_explore(args) -> int:
     if not 1024 <= args.port <= 65535:
         raise UsageError(f"--port = {args.port} is out of range: an integer in [1024, 65535]")
+    from pipelines.cli.serve import check_address
+    check_address("127.0.0.1", args.port)
     from pipelines.explorer.app import build_app
     from pipelines.explorer.session import Session
     session = Session.open(args.model, args.tracking_uri, args.tolerances)

@@ -42,7 +42,24 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for mod in COMMAND_MODULES:
         getattr(importlib.import_module(f"pipelines.cli.{mod}"), f"add_{mod}_commands")(sub)
+    for command, outs in OUTPUTS.items():       # every file output: --force to overwrite
+        if any(kind == "file" for _, _, kind in outs):
+            p = _subparser(sub, command)
+            if p is not None and "--force" not in p._option_string_actions:
+                p.add_argument("--force", action="store_true",
+                               help="overwrite an output file that exists")
     return parser
+
+
+def _subparser(sub, command: str):
+    """The parser of ``command`` ("dataset repeat": a nested one)."""
+    p = sub.choices.get(command.split()[0])
+    for word in command.split()[1:]:
+        if p is None:
+            return None
+        nested = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        p = nested[0].choices.get(word) if nested else None
+    return p
 
 
 OUTPUTS = {
@@ -52,22 +69,26 @@ OUTPUTS = {
     "train": (("out", "--out", "dir"),),
     "evaluate": (("csv", "--csv", "file"),),
     "report": (("out", "--out", "dir"),),
-    "robust": (("out", "--out", "dir"), ("design_out", "--design-out", "file")),
+    "robust": (("out", "--out", "dir"),),
     "query": (("out", "--out", "file"),),
     "sensitivity": (("out", "--out", "file"), ("plot", "--plot", "file")),
     "dataset repeat": (("out", "--out", "file"),),
     "dataset show": (("plot", "--plot", "file"),),
+    "tolerance": (("out", "--out", "dir"), ("samples_out", "--samples-out", "file")),
 }
 """Output paths of each command (attribute, flag, file or directory), checked before the
 command runs (``check_output``): bad output is found before the work, not after it."""
 
 
-def check_output(path: str, flag: str, kind: str) -> None:
+def check_output(path: str, flag: str, kind: str, force: bool = False) -> None:
     """UsageError when ``path`` cannot be written as a ``kind`` ('file' or 'dir'): a file
-    where a directory goes or the reverse, a file as a parent, no permission to write."""
+    where a directory goes or the reverse, a file as a parent, no permission to write, a
+    file that exists (without ``force``)."""
     import tempfile
     from pathlib import Path
     p = Path(path)
+    if kind == "file" and p.is_file() and not force:
+        raise UsageError(f"{flag} = {path} exists; give --force to overwrite it")
     if kind == "dir" and p.exists() and not p.is_dir():
         raise UsageError(f"{flag} = {path}: a file is there; a directory is written there")
     if kind == "file" and p.is_dir():
@@ -85,16 +106,32 @@ def check_output(path: str, flag: str, kind: str) -> None:
         raise UsageError(f"{flag} = {path}: cannot write in {anc} ({exc.strerror})") from None
 
 
+MAX_WORKERS = 4096
+
+
+def check_shared_options(args) -> None:
+    """The options many commands share, checked alike wherever they appear (the server's
+    own ``--workers``, its process count, has its own range)."""
+    w = getattr(args, "workers", None)
+    if w is not None and args.command != "serve" and not 1 <= w <= MAX_WORKERS:
+        raise UsageError(f"--workers = {w} is out of range: 1 to {MAX_WORKERS} worker "
+                         "processes")
+    seed = getattr(args, "seed", None)
+    if isinstance(seed, int) and not 0 <= seed < 2 ** 63:
+        raise UsageError(f"--seed = {seed} is out of range: 0 to 2^63 - 1")
+
+
 def main(argv: list[str] | None = None) -> int:
     from dataset.cluster import GenerationError
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         command = " ".join(filter(None, (args.command, getattr(args, "dataset_command", None))))
+        check_shared_options(args)
         for attr, flag, kind in OUTPUTS.get(command, OUTPUTS.get(args.command, ())):
             value = getattr(args, attr, None)
             if isinstance(value, str) and value:
-                check_output(value, flag, kind)
+                check_output(value, flag, kind, bool(getattr(args, "force", False)))
         rc = args.func(args)
     except (UsageError, ValueError, TypeError) as exc:
         print(f"hst: error: {exc}", file=sys.stderr)

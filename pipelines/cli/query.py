@@ -168,7 +168,15 @@ def run_optimize(args) -> int:
 
 def _optimize_rounds(args, mdir, objective, cons, fixed, rounds) -> int:
     """``hst optimize --model DIR``: rounds until the full model confirms the optimum."""
+    import json as _json
+
     from pipelines.design.infill import confirm_optimum
+    if not args.json:
+        dataset = _json.loads(open(os.path.join(mdir, "split.json")).read())["dataset"]
+        print(f"--rounds {rounds} on the models directory {mdir}: where the full model "
+              f"disagrees, the optimum and 3 designs around it are labelled into its data "
+              f"set {dataset} (an infill batch) and every model of {mdir} is refitted",
+              flush=True)
 
     def show(rnd):
         if not args.json:

@@ -26,6 +26,24 @@ def add_serve_commands(sub) -> None:
     p.set_defaults(func=run_serve)
 
 
+def check_address(host: str, port: int) -> None:
+    """UsageError for a host that does not resolve or a port another process holds: the
+    server would otherwise fail in its own process, with its own traceback."""
+    import socket
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise UsageError(f"--host = {host!r} does not resolve ({exc.strerror})") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as s:
+        try:
+            s.bind(addr)
+        except OSError as exc:
+            raise UsageError(f"--port = {port} on {host}: cannot listen there "
+                             f"({exc.strerror}: another server holds it, or the address "
+                             "is not this machine's)") from None
+
+
 def run_serve(args) -> int:
     from pipelines.tracking import serve
     from pipelines.tracking import store as tracking
@@ -33,7 +51,8 @@ def run_serve(args) -> int:
         raise UsageError(f"--port = {args.port} is out of range [1, 65535]")
     if not 1 <= args.workers <= 64:
         raise UsageError(f"--workers = {args.workers} is out of range [1, 64]")
-    tracker = tracking.setup(args.tracking_uri)
+    check_address(args.host, args.port)
+    tracker = tracking.setup(args.tracking_uri, create=False)
     uri = serve.model_uri(args.model, tracker)
     argv, env = serve.serve_process(uri, tracker.uri, args.port, args.host, args.workers)
     print(f"serving {uri} from {tracker.uri} on http://{args.host}:{args.port}/invocations "

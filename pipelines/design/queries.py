@@ -49,7 +49,7 @@ def load(ref: str = "champion", tracking_uri: str | None = None) -> Loaded:
     from pipelines.tracking import registry as model_registry
     from pipelines.tracking import store as tracking
     import os
-    tracker = None if os.path.isdir(ref) else tracking.setup(tracking_uri)
+    tracker = None if os.path.isdir(ref) else tracking.setup(tracking_uri, create=False)
     model, info = model_registry.load_surrogate(ref, tracker)
     return Loaded(model, info)
 
@@ -238,7 +238,12 @@ def parse_constraint(text: str) -> tuple[str, str, float]:
     if c not in _ctqs():
         raise ValueError(f"constraint {text!r}: {c!r} is not a CTQ; choose from "
                          f"{', '.join(_ctqs())}")
-    return c, {"<": "<=", ">": ">="}.get(op, op), v
+    if op in ("<", ">"):
+        raise ValueError(f"constraint {text!r}: a strict {op!r} cannot be told from "
+                         f"{op}= on a continuous CTQ; write {c}{op}={m.group(3)}")
+    if not math.isfinite(v):
+        raise ValueError(f"constraint {text!r}: the value {v} is not finite")
+    return c, op, v
 
 
 def _violation(Y: np.ndarray, cons, scale: np.ndarray, S: np.ndarray | None = None,
@@ -338,6 +343,12 @@ def optimize(model, objective: str, maximize: bool = False, constraints=(), fixe
             edge = sur_std[con["ctq"]] * margin
             con["interval_edge"] = sur[con["ctq"]] + (edge if con["op"] == "<=" else -edge)
     out["feasible_surrogate"] = all(c["satisfied_surrogate"] for c in out["constraints"])
+    if not out["feasible_surrogate"]:
+        why = "; ".join(f"{c['ctq']} {c['op']} {c['value']:g} (the best design found gives "
+                        f"{c['surrogate']:.4g})"
+                        for c in out["constraints"] if not c["satisfied_surrogate"])
+        raise ValueError(f"infeasible: no design of the trained space meets the constraints "
+                         f"on the surrogate: {why}")
     if verify:
         full = full_model_at(design, lm, workers=workers)
         out["full_model"] = full

@@ -112,11 +112,11 @@ class RobustResult:
         out.append(f"after: {pct(self.share)} of units outside spec on the surrogate")
         if self.full_model is not None:
             f = self.full_model
-            verdict = {"confirmed": "CONFIRMED", "refuted": "REFUTED",
-                       "undecided": "UNDECIDED"}[f["status"]]
+            verdict = {"confirmed": ": CONFIRMED", "refuted": ": REFUTED",
+                       "undecided": ": UNDECIDED"}.get(f["status"], "")
             tgt = f" (target {100 * self.target:g} %)" if self.target else ""
             out.append(f"full model: {fm_text(f)} from {f['units']} labels "
-                       f"({f['outside']} of them outside spec): {verdict}{tgt}")
+                       f"({f['outside']} of them outside spec){verdict}{tgt}")
             for why in f["why"]:
                 out.append(f"  the full model disagrees with the surrogate: {why}")
         for r in self.rounds:

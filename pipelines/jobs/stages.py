@@ -109,10 +109,15 @@ def report_models(cfg: ReportConfig, tracker=None) -> dict:
 # --- the whole job ---------------------------------------------------------------------------
 def up_to_date(state: dict, data: Data, cfg: JobConfig, tracker,
                with_report: bool = True) -> bool:
-    """The last completed run used this data set and configuration, and its report and
-    model runs are still there."""
+    """The last completed run used this data set and configuration, its model directory is
+    whole, and its report and model runs are still there."""
+    from pipelines.jobs.model_dir import check_complete
     if not state or state.get("dataset_digest") != data.digest or \
             state.get("config") != cfg.key() or state.get("tracking_uri") != tracker.uri:
+        return False
+    try:
+        check_complete(cfg.models_dir)
+    except ValueError:            # incomplete, mixed, or from before manifests: train
         return False
     html = state.get("report", {}).get("html")
     if html is not None and not Path(html).is_file():

@@ -213,9 +213,10 @@ HTTP_TIMEOUT_S = "30"
 
 
 def setup(uri: str | None = None, experiment: str = EXPERIMENT,
-          root: str | os.PathLike | None = None) -> Tracker:
+          root: str | os.PathLike | None = None, create: bool = True) -> Tracker:
     """Point MLflow at the store (see ``resolve_uri``) and make sure ``experiment``
-    exists, with its artifacts beside a SQLite database."""
+    exists, with its artifacts beside a SQLite database. ``create=False`` (a command that
+    only reads): a SQLite store that does not exist is a ValueError, not a new store."""
     import mlflow
     from mlflow import MlflowClient
     quiet_mlflow()
@@ -223,8 +224,15 @@ def setup(uri: str | None = None, experiment: str = EXPERIMENT,
     os.environ.setdefault("MLFLOW_HTTP_REQUEST_TIMEOUT", HTTP_TIMEOUT_S)
     uri = resolve_uri(uri, root)
     db = sqlite_path(uri)
+    if db is not None and not create and not db.is_file():
+        raise ValueError(f"tracking URI {uri!r}: there is no MLflow store at {db} (this "
+                         "command only reads one; `hst run` or `hst train` makes it)")
     if db is not None:
-        db.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            db.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"tracking URI {uri!r}: cannot use the MLflow store (cannot "
+                             f"create {db.parent}: {exc.strerror})") from None
     if urlparse(uri).scheme in ("http", "https"):
         _probe(uri)
     try:       # any store failure is one ValueError: the work goes on without the store
