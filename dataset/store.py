@@ -218,7 +218,8 @@ def read_manifest(directory: str | Path) -> dict:
 
 MANIFEST_KEYS = {"space": list, "space_hash": str, "seed": int, "batches": list,
                  "base_params": dict, "solver_settings": dict}
-"""The keys every reader of a manifest relies on, and their JSON types."""
+"""The keys readers of a manifest rely on, and their JSON types: ``space`` every reader
+(a data set written by another tool may hold only it), the others where present."""
 
 
 def check_manifest(m, path) -> None:
@@ -238,7 +239,10 @@ def check_manifest(m, path) -> None:
                          f"(1 to {FORMAT_VERSION}); a newer toolkit wrote it")
     for key, kind in MANIFEST_KEYS.items():
         if key not in m:
-            raise ValueError(f"{path} is not a whole manifest: it has no {key!r}")
+            if key == "space":
+                raise ValueError(f"{path} is not a whole manifest: it has no 'space' (the "
+                                 "design space its designs were drawn from)")
+            continue
         if not isinstance(m[key], kind) or (kind is int and isinstance(m[key], bool)):
             raise ValueError(f"{path}: {key!r} is a JSON {type(m[key]).__name__}, not "
                              f"{'an' if kind in (int, list) else 'a'} "

@@ -27,6 +27,7 @@ from surrogate.data import CTQS, InputSpace, Dim
 from surrogate.registry import load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design, write_dataset
+from helpers import ROOT
 
 COUNT: collections.Counter = collections.Counter()
 
@@ -86,9 +87,47 @@ def files(tmp_path_factory):
     from dataset.generate import generate
     from helpers import Fake
     generate(sds, 6, batch_size=3, inline=True, evaluator=Fake())
+    # issue 38: manifests of the wrong shape or version, damaged and mixed model
+    # directories, outputs that exist, a tolerance file without spec limits
+    import json as _json
+    man = _json.loads((sds / "_manifest.json").read_text())
+    bad_ds = {}
+    for k, text in {"list": "[1, 2]", "nospace": _json.dumps({x: v for x, v in man.items()
+                                                              if x != "space"}),
+                    "v99": _json.dumps({**man, "format_version": 99}),
+                    "emptyspace": _json.dumps({**man, "space": []}),
+                    "seedtext": _json.dumps({**man, "seed": "zero"})}.items():
+        d = base / f"ds_{k}"
+        shutil.copytree(sds, d)
+        (d / "_manifest.json").write_text(text)
+        bad_ds[k] = d
+    d = base / "ds_binary"
+    shutil.copytree(sds, d)
+    (d / "_manifest.json").write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
+    bad_ds["binary"] = d
+    binary_model = base / "binary_models"          # a model directory of its own
+    shutil.copytree(models / "rom", binary_model / "rom")
+    (binary_model / "rom" / "model.json").write_bytes(b"\xff\xfe\x00\x81 not text")
+    mixed = base / "mixed_models"
+    shutil.copytree(models, mixed)
+    sp = _json.loads((mixed / "split.json").read_text())
+    sp["test_ids"] = sp["test_ids"][:-1]
+    (mixed / "split.json").write_text(_json.dumps(sp))
+    nomanifest = base / "nomanifest_models"
+    shutil.copytree(models, nomanifest)
+    (nomanifest / "models.json").unlink()
+    exists = {ext: base / f"exists.{ext}" for ext in ("png", "parquet", "json", "csv", "toml")}
+    for f in exists.values():
+        f.write_text("an earlier result\n")
+    tol = (ROOT / "pipelines" / "example_tolerances.toml").read_text()
+    nospec = base / "nospec.toml"
+    nospec.write_text(tol[:tol.index("[spec]")])
     # tests may run as root, for whom no mode bit makes a directory read-only: /proc is
     # (nothing can be created in it)
     yield dict(base=base, ds=ds, sds=sds, models=models, corrupt=corrupt, file=a_file,
+               bad_ds=bad_ds, binary_models=binary_model, mixed=mixed,
+               nomanifest=nomanifest, exists=exists, nospec=nospec,
+               tol=ROOT / "pipelines" / "example_tolerances.toml",
                empty=empty, one=one, toml=tomls, grid_nan=grid_nan, grid_unknown=grid_unknown,
                grid_ok=grid_ok, header_only=header_only, readonly="/proc/hst-not-writable",
                missing=base / "does_not_exist")
@@ -302,6 +341,129 @@ CLI_CASES = [
     ("pipeline run", ["pipeline", "run", "{toml[not_toml]}"], ["not_toml.toml"], None),
 ]
 
+# --- issue 38: every command, each input checked where it enters -----------------------------
+_R = ["robust", "--tolerances", "{tol}", "--model", "{models}", "--no-tracking",
+      "--out", "{base}/robust"]
+CLI_CASES += [
+    ("robust", [*_R, "--nearest", "--target", "1.5"], ["--target", "1.5", "(0, 1)"], None),
+    ("robust", [*_R, "--nearest", "--target", "0"], ["--target", "0"], None),
+    ("robust", [*_R, "--nearest"], ["--nearest needs --target"], None),
+    ("robust", [*_R, "--minimize-share", "--target", "0.01"], ["--target goes with"], None),
+    ("robust", [*_R, "--pareto", "no_ctq"], ["--pareto", "no_ctq"], None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--rounds", "0"], ["--rounds", "0"],
+     None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--rounds", "11"], ["--rounds", "11"],
+     None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--verify", "-1"], ["--verify", "-1"],
+     None),
+    ("robust", [*_R, "--pareto", "torque_ripple_pct", "--verify", "50"], ["--verify", "50"],
+     None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--design-out", "{base}/d.txt"],
+     ["--design-out", ".toml"], None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--design-out", "{exists[toml]}"],
+     ["exists.toml", "--force"], None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--workers", "0"], ["--workers", "0"],
+     None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--scheduler", "localhost:8786"],
+     ["--scheduler"], None),
+    ("robust", ["robust", "--tolerances", "{missing}.toml", "--model", "{models}",
+                "--nearest", "--target", "0.01", "--no-tracking"], ["does_not_exist"], None),
+    ("robust", ["robust", "--tolerances", "{nospec}", "--model", "{models}", "--nearest",
+                "--target", "0.01", "--no-tracking"], ["nospec.toml", "[spec]"], None),
+    ("robust", [*_R, "--nearest", "--target", "0.01", "--seed", "-1"], ["--seed", "-1"], None),
+    ("robust", ["robust", "--tolerances", "{tol}", "--model", "{missing}", "--nearest",
+                "--target", "0.01", "--no-tracking"], ["does_not_exist"], None),
+    ("optimize", ["optimize", "--model", "{models}/rom", "--minimize", "torque_ripple_pct",
+                  "--constraint", "starting_torque_nm<150", "--no-verify"],
+     ["strict", "starting_torque_nm<=150"], None),
+    ("optimize", ["optimize", "--model", "{models}/rom", "--minimize", "torque_ripple_pct",
+                  "--constraint", "starting_torque_nm>150", "--no-verify"], ["strict"], None),
+    ("optimize", ["optimize", "--model", "{models}/rom", "--minimize", "torque_ripple_pct",
+                  "--constraint", "torque_ripple_pct<=-1000", "--no-verify", "--maxiter", "3"],
+     ["infeasible", "torque_ripple_pct <= -1000"], None),
+    ("optimize", ["optimize", "--model", "{models}/rom", "--minimize", "torque_ripple_pct",
+                  "--constraint", "torque_ripple_pct<=nan", "--no-verify"], ["nan"], None),
+    ("optimize", ["optimize", "--model", "{models}/rom", "--minimize", "torque_ripple_pct",
+                  "--seed", "-1", "--no-verify"], ["--seed", "-1"], None),
+    ("sim", ["sim", "start", "--out", "{exists[parquet]}"], ["exists.parquet", "--force"],
+     None),
+    ("sim", ["sim", "start", "--plot", "{exists[png]}"], ["exists.png", "--force"], None),
+    ("sweep", ["sweep", "--param", "pump_speed_rpm", "--plot", "{exists[png]}"],
+     ["exists.png", "--force"], None),
+    ("calibrate", ["calibrate", "--out", "{exists[json]}"], ["exists.json", "--force"], None),
+    ("query", ["query", "--model", "{models}/rom", "--grid", "{grid_ok}", "--out",
+               "{exists[parquet]}"], ["exists.parquet", "--force"], None),
+    ("sensitivity", ["sensitivity", "--model", "{models}/rom", "--plot", "{exists[png]}"],
+     ["exists.png", "--force"], None),
+    ("evaluate", ["evaluate", "--dataset", "{ds}", "--models", "{models}", "--csv",
+                  "{exists[csv]}", "--no-tracking"], ["exists.csv", "--force"], None),
+    ("dataset repeat", ["dataset", "repeat", "--dir", "{sds}", "--n", "2", "--out",
+                        "{exists[csv]}"], ["exists.csv", "--force"], None),
+    ("dataset show", ["dataset", "show", "--dir", "{sds}", "--plot", "{exists[png]}"],
+     ["exists.png", "--force"], None),
+    ("tolerance", ["tolerance", "--tolerances", "{tol}", "--model", "{models}",
+                   "--samples-out", "{exists[parquet]}", "--no-tracking"],
+     ["exists.parquet", "--force"], None),
+    ("run", ["run", "--root", "{base}/job", "--workers", "0"], ["--workers", "0"], None),
+    ("report", ["report", "--dataset", "{ds}", "--models", "{models}", "--workers", "0"],
+     ["--workers", "0"], None),
+    ("dataset generate", ["dataset", "generate", "--dir", "{base}/g99", "--n", "3",
+                          "--workers", "0"], ["--workers", "0"], "{base}/g99"),
+    ("dataset repair", ["dataset", "repair", "--dir", "{sds}", "--workers", "-2"],
+     ["--workers", "-2"], None),
+    ("tolerance", ["tolerance", "--tolerances", "{tol}", "--model", "{models}", "--workers",
+                   "0", "--no-tracking"], ["--workers", "0"], None),
+    ("tolerance", ["tolerance", "--tolerances", "{tol}", "--model", "{models}", "--seed",
+                   "-3", "--no-tracking"], ["--seed", "-3"], None),
+    ("sweep", ["sweep", "--param", "pump_speed_rpm", "--workers", "-1"],
+     ["--workers", "-1"], None),
+    ("dataset status", ["dataset", "status", "--dir", "{bad_ds[list]}"],
+     ["ds_list", "JSON list"], None),
+    ("dataset status", ["dataset", "status", "--dir", "{bad_ds[nospace]}"],
+     ["ds_nospace", "'space'"], None),
+    ("dataset status", ["dataset", "status", "--dir", "{bad_ds[v99]}"],
+     ["ds_v99", "format_version = 99"], None),
+    ("dataset status", ["dataset", "status", "--dir", "{bad_ds[binary]}"],
+     ["ds_binary", "not text"], None),
+    ("dataset status", ["dataset", "status", "--dir", "{bad_ds[emptyspace]}"],
+     ["ds_emptyspace", "empty design space"], None),
+    ("dataset status", ["dataset", "status", "--dir", "{bad_ds[seedtext]}"],
+     ["ds_seedtext", "'seed'"], None),
+    ("dataset show", ["dataset", "show", "--dir", "{bad_ds[list]}"], ["ds_list"], None),
+    ("dataset generate", ["dataset", "generate", "--dir", "{bad_ds[v99]}", "--n", "9"],
+     ["ds_v99", "format_version"], None),
+    ("train", ["train", "--dataset", "{bad_ds[nospace]}", "--out", "{base}/m38",
+               "--no-tracking"], ["ds_nospace"], "{base}/m38"),
+    ("evaluate", ["evaluate", "--dataset", "{bad_ds[binary]}", "--models", "{models}",
+                  "--no-tracking"], ["ds_binary"], None),
+    ("query", ["query", "--model", "{binary_models}/rom", "--set", "pump_speed_rpm=1000"],
+     ["binary_models", "not text"], None),
+    ("query", ["query", "--model", "{mixed}", "--set", "pump_speed_rpm=1000"],
+     ["mixed_models", "mixes trainings"], None),
+    ("query", ["query", "--model", "{nomanifest}/rom", "--set", "pump_speed_rpm=1000"],
+     ["nomanifest_models", "incomplete"], None),
+    ("evaluate", ["evaluate", "--dataset", "{ds}", "--models", "{mixed}", "--no-tracking"],
+     ["mixes trainings"], None),
+    ("evaluate", ["evaluate", "--dataset", "{ds}", "--models", "{nomanifest}",
+                  "--no-tracking"], ["incomplete", "models.json"], None),
+    ("report", ["report", "--dataset", "{ds}", "--models", "{mixed}", "--out",
+                "{base}/rep38", "--no-tracking"], ["mixes trainings"], "{base}/rep38"),
+    ("tolerance", ["tolerance", "--tolerances", "{tol}", "--model", "{nomanifest}",
+                   "--no-tracking"], ["incomplete"], None),
+    ("query", ["query", "--model", "champion", "--tracking-uri",
+               "sqlite:///{base}/none/mlruns.db", "--set", "pump_speed_rpm=1000"],
+     ["no MLflow store"], "{base}/none"),
+    ("sensitivity", ["sensitivity", "--model", "champion", "--tracking-uri",
+                     "sqlite:///{base}/none2/mlruns.db"], ["no MLflow store"],
+     "{base}/none2"),
+    ("serve", ["serve", "--host", "no.such.host.invalid", "--port", "5999"],
+     ["--host", "does not resolve"], None),
+    ("explore", ["explore", "--model", "{models}", "--port", "80"], ["--port", "80"], None),
+]
+
+
+CLI_COMMANDS = {c.split()[0] for c, *_ in CLI_CASES}
+
 
 def fill(arg: str, f: dict) -> str:
     return arg.format(**f) if "{" in arg else arg
@@ -436,3 +598,6 @@ def test_zz_count_of_the_bad_input_cases():
     print(f"  {'total':<20} {total}")
     if total:           # when the whole module ran
         assert total >= 80
+    cli = sum(v for k, v in COUNT.items() if k.split()[0] in CLI_COMMANDS)
+    if cli >= len(CLI_CASES):          # every CLI case ran: issue 38's >= 150
+        assert len(CLI_CASES) >= 150

@@ -49,6 +49,9 @@ def load(ref: str = "champion", tracking_uri: str | None = None) -> Loaded:
     from pipelines.tracking import registry as model_registry
     from pipelines.tracking import store as tracking
     import os
+    if not os.path.isdir(ref) and model_registry.model_uri_for(ref) is None:
+        raise ValueError(f"model {ref!r} is neither a saved model directory nor a registry "
+                         "reference (champion, @ALIAS, VERSION, models:/..., runs:/...)")
     tracker = None if os.path.isdir(ref) else tracking.setup(tracking_uri, create=False)
     model, info = model_registry.load_surrogate(ref, tracker)
     return Loaded(model, info)
