@@ -40,11 +40,19 @@ def model_uri(ref: str, tracker: tracking.Tracker) -> str:
 
 def serve_process(uri: str, tracking_uri: str, port: int, host: str = "127.0.0.1",
                   workers: int = 1) -> tuple[list[str], dict]:
-    """The argv and environment of ``mlflow models serve`` for model ``uri``, on the
-    project's interpreter and store."""
-    argv = [sys.executable, "-m", "mlflow", "models", "serve", "-m", uri,
-            "--env-manager", "local", "-h", host, "-p", str(port), "-w", str(workers)]
+    """The argv and environment of the server of model ``uri``, on the project's
+    interpreter and store: what ``mlflow models serve --env-manager local`` runs (the
+    model downloaded, ``uvicorn`` on MLflow's scoring app), with the app behind the
+    body guard of ``serve_guard`` (a deeply nested body is a 400, not a 500)."""
+    import mlflow
+    from mlflow.pyfunc import scoring_server
+    local = mlflow.artifacts.download_artifacts(artifact_uri=uri, tracking_uri=tracking_uri)
+    argv = [sys.executable, "-m", "uvicorn", "--host", host, "--port", str(port),
+            "--workers", str(workers), "pipelines.tracking.serve_guard:app"]
     env = dict(os.environ)
+    env[scoring_server._SERVER_MODEL_PATH] = local
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[2]),
+                                         env.get("PYTHONPATH", "")])
     env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
     env["MLFLOW_TRACKING_URI"] = tracking_uri
     env["MLFLOW_REGISTRY_URI"] = tracking_uri
