@@ -149,6 +149,8 @@ class DesignSpace:
         except OSError as exc:
             raise ValueError(f"design space file {str(p)!r}: cannot read it ({exc.strerror})") \
                 from None
+        except UnicodeDecodeError:
+            raise ValueError(f"design space file {str(p)!r}: not a text file") from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

@@ -119,6 +119,13 @@ def files(tmp_path_factory):
     exists = {ext: base / f"exists.{ext}" for ext in ("png", "parquet", "json", "csv", "toml")}
     for f in exists.values():
         f.write_text("an earlier result\n")
+    binary = base / "binary.toml"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
+    binary_csv = base / "binary.csv"
+    binary_csv.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
+    binary_split = base / "binary_split_models"
+    shutil.copytree(models, binary_split)
+    (binary_split / "split.json").write_bytes(b"\xff\xfe\x00")
     tol = (ROOT / "pipelines" / "example_tolerances.toml").read_text()
     nospec = base / "nospec.toml"
     nospec.write_text(tol[:tol.index("[spec]")])
@@ -126,7 +133,8 @@ def files(tmp_path_factory):
     # (nothing can be created in it)
     yield dict(base=base, ds=ds, sds=sds, models=models, corrupt=corrupt, file=a_file,
                bad_ds=bad_ds, binary_models=binary_model, mixed=mixed,
-               nomanifest=nomanifest, exists=exists, nospec=nospec,
+               nomanifest=nomanifest, exists=exists, nospec=nospec, binary=binary,
+               binary_csv=binary_csv, binary_split=binary_split,
                tol=ROOT / "pipelines" / "example_tolerances.toml",
                empty=empty, one=one, toml=tomls, grid_nan=grid_nan, grid_unknown=grid_unknown,
                grid_ok=grid_ok, header_only=header_only, readonly="/proc/hst-not-writable",
@@ -459,6 +467,20 @@ CLI_CASES += [
     ("serve", ["serve", "--host", "no.such.host.invalid", "--port", "5999"],
      ["--host", "does not resolve"], None),
     ("explore", ["explore", "--model", "{models}", "--port", "80"], ["--port", "80"], None),
+    ("dataset generate", ["dataset", "generate", "--dir", "{base}/gbin", "--n", "2",
+                          "--space", "{binary}"], ["binary.toml", "not a text file"],
+     "{base}/gbin"),
+    ("pipeline run", ["pipeline", "run", "{binary}"], ["binary.toml", "not a text file"],
+     None),
+    ("tolerance", ["tolerance", "--tolerances", "{binary}", "--model", "{models}",
+                   "--no-tracking"], ["binary.toml", "not a text file"], None),
+    ("ctq", ["ctq", "--design", "{binary}"], ["binary.toml", "not a text file"], None),
+    ("query", ["query", "--model", "{models}/rom", "--grid", "{binary_csv}"],
+     ["binary.csv", "not a table"], None),
+    ("calibrate", ["calibrate", "--tests", "{binary_csv}", "--out", "{base}/cbin.json"],
+     ["binary.csv"], "{base}/cbin.json"),
+    ("evaluate", ["evaluate", "--dataset", "{ds}", "--models", "{binary_split}",
+                  "--no-tracking"], ["split.json"], None),
 ]
 
 

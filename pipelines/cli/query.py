@@ -99,8 +99,14 @@ def run_query(args) -> int:
     if args.grid:
         if not os.path.isfile(args.grid):
             raise ValueError(f"--grid {args.grid!r}: no such file")
-        designs = (pd.read_parquet(args.grid) if args.grid.endswith(".parquet")
-                   else pd.read_csv(args.grid))
+        try:
+            designs = (pd.read_parquet(args.grid) if args.grid.endswith(".parquet")
+                       else pd.read_csv(args.grid))
+        except (UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError,
+                OSError) as exc:
+            raise ValueError(f"--grid {args.grid}: not a table of designs "
+                             f"({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") \
+                from None
         values = None
     elif not args.design:
         values = parse_assignments(args.set)

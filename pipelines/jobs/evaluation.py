@@ -431,8 +431,15 @@ def read_split(models_dir) -> dict:
     if not os.path.isfile(path):
         raise ValueError(f"{models_dir!r} has no {SPLIT_FILE}: run `hst train --out "
                          f"{models_dir}` first")
-    with open(path) as fh:
-        return json.load(fh)
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a split file of `hst train` ({type(exc).__name__}); "
+                         "train the directory again") from None
+    if not isinstance(doc, dict) or "test_ids" not in doc or "dataset" not in doc:
+        raise ValueError(f"{path}: not a split file of `hst train` (no test_ids / dataset)")
+    return doc
 
 
 def load_split_data(dataset_dir, models_dir) -> Data:

@@ -74,6 +74,8 @@ def load_pipeline(path: str | Path) -> Pipeline:
     except OSError as exc:
         raise ValueError(f"pipeline file {str(path)!r}: cannot read it ({exc.strerror})") \
             from None
+    except UnicodeDecodeError:
+        raise ValueError(f"pipeline file {str(path)!r}: not a text file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"pipeline file {str(path)!r}: not valid TOML ({exc})") from None
     where = f"pipeline file {path}"
