@@ -370,7 +370,15 @@ def load_dataset(directory: str | Path, status: str | None = "ok",
         raise ValueError(f"status = {status!r} must be one of ok, failed, all")
     m = read_manifest(directory)
     names = [p["name"] for p in m["space"]]
-    files = [f for k, f in batch_files(directory).items() if k not in set(skip)]
+    present = batch_files(directory)
+    gone = [f"batch-{int(b['batch']):05d}" for b in m.get("batches", [])
+            if isinstance(b, dict) and "batch" in b and int(b["batch"]) not in present
+            and int(b["batch"]) not in set(skip)]
+    if gone:
+        raise ValueError(f"data set {directory}: the batch file(s) {', '.join(gone)} its "
+                         "manifest lists are missing; `hst dataset repair --dir "
+                         f"{directory}` labels them again")
+    files = [f for k, f in present.items() if k not in set(skip)]
     read = None if columns is None else list(dict.fromkeys([*columns, "status"]))
     want = set(schema(names).names)
     for f in files:                # a column the manifest promises and a file lacks

@@ -86,10 +86,10 @@ def test_show_prints_a_summary_and_writes_a_pair_plot(capsys, small_dataset, tmp
     assert "starting_torque_nm" in out and "mean" in out
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rc, _, err = run(capsys, "dataset", "show", "--dir", str(small_dataset), "--plot",
-                     str(png), "--color", "mass")
+                     str(png), "--force", "--color", "mass")
     assert rc == 2 and "--color = 'mass'" in err
     rc, _, err = run(capsys, "dataset", "show", "--dir", str(small_dataset), "--plot",
-                     str(png), "--params", "pump_speed_rpm,bogus")
+                     str(png), "--force", "--params", "pump_speed_rpm,bogus")
     assert rc == 2 and "bogus" in err
 
 

@@ -114,8 +114,8 @@ def check_shared_options(args) -> None:
     own ``--workers``, its process count, has its own range)."""
     w = getattr(args, "workers", None)
     if w is not None and args.command != "serve" and not 1 <= w <= MAX_WORKERS:
-        raise UsageError(f"--workers = {w} is out of range: 1 to {MAX_WORKERS} worker "
-                         "processes")
+        raise UsageError(f"--workers = {w} is out of range: an integer in [1, "
+                         f"{MAX_WORKERS}] (worker processes)")
     seed = getattr(args, "seed", None)
     if isinstance(seed, int) and not 0 <= seed < 2 ** 63:
         raise UsageError(f"--seed = {seed} is out of range: 0 to 2^63 - 1")
