@@ -14,6 +14,7 @@ import pytest
 from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
 
 from helpers import load_local
+from surrogate.peer import PEER_NAME, SklearnGP
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]
@@ -38,6 +39,16 @@ def close(cell: str, value: float, r2: bool = False) -> bool:
     return abs(shown - value) <= 5.1e-4 * abs(value) + 1e-12
 
 
+def model_of(job, name):
+    """The saved model ``name``; the peer, which is scored and not saved, fitted afresh on
+    the training designs of the split (its fit is seeded, so it is the report's)."""
+    if name != PEER_NAME:
+        return load_local(job, name)
+    from pipelines.jobs.evaluation import load_split_data
+    data = load_split_data(str(job["dataset"]), str(job["models"]))
+    return SklearnGP().fit(data.train.X, data.train.Y, space=data.ds.space)
+
+
 def heldout(job):
     split = json.loads((job["models"] / "split.json").read_text())
     rows = dataset_rows(job)
@@ -53,10 +64,10 @@ def test_main_table_equals_metrics_recomputed_from_the_data(job):
                            "RMSE/sd"]
     test = heldout(job)
     models = sorted({r[0] for r in rows})
-    assert models == sorted(["rom", "mlp", "gp", "hybrid", "champion"])
+    assert models == sorted(["rom", "mlp", "gp", "hybrid", "champion", PEER_NAME])
     assert len(rows) == 4 * len(models)
     for model_name in models:
-        model = load_local(job, model_name)
+        model = model_of(job, model_name)
         X = test[list(model.space_.names)]
         P = model.predict(X)
         for c in CTQS:
@@ -144,7 +155,7 @@ def test_test_data_table_holds_both_speeds_for_the_full_model_and_every_model(jo
         assert fn_err == pytest.approx(100 * (fn / case.test_avg_psi - 1), abs=0.02)
         if r[0] == "full model":
             continue
-        model = load_local(job, r[0])
+        model = model_of(job, r[0])
         x = {n: base[n] for n in model.space_.names}
         x.update(pump_speed_rpm=case.pump_speed_rpm, load_pressure_psi=case.load_pressure_psi)
         p = model.predict(pd.DataFrame([x]), extrapolate=True)

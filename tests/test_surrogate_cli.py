@@ -38,7 +38,10 @@ def test_evaluate_prints_one_row_per_model_and_ctq(trained, capsys):
     assert len(rows) == 8
     champ = [ln for ln in out.splitlines() if ln.startswith("champion ")]
     assert len(champ) == 4          # the per-CTQ champion hst train composed, scored too
-    assert (trained / "t.csv").read_text().count("\n") == 13
+    peer = [ln for ln in out.splitlines() if ln.startswith("peer_sklearn_gp ")]
+    assert len(peer) == 4           # scikit-learn's GP scored beside them, not saved
+    assert not (trained / "models" / "peer_sklearn_gp").exists()
+    assert (trained / "t.csv").read_text().count("\n") == 1 + 4 * 4
 
 
 def test_evaluate_adds_the_r2_ceiling_of_the_label_noise(trained, capsys, tmp_path):
@@ -95,7 +98,9 @@ def test_a_second_train_into_the_same_model_directory_refuses(tmp_path):
     write_dataset(tmp_path / "ds", n=40)
     out = tmp_path / "models"
     hold = ("import sys, time; from dataset import store\n"
-            "with store.lock(sys.argv[1], what='another hst train', kind='model directory'):\n"
+            "from pipelines.jobs.model_dir import lock_path\n"
+            "with store.lock(sys.argv[1], what='another hst train', kind='model directory',\n"
+            "                file=lock_path(sys.argv[1])):\n"
             "    print('held', flush=True); time.sleep(60)\n")
     root = Path(__file__).resolve().parents[1]
     holder = subprocess.Popen([sys.executable, "-c", hold, str(out)], cwd=root,
@@ -109,7 +114,7 @@ def test_a_second_train_into_the_same_model_directory_refuses(tmp_path):
                        "--out", str(out), "--no-tracking"])
         assert rc == 75 and time.time() - t0 < 30
         assert "model directory" in err.getvalue() and "another hst train" in err.getvalue()
-        assert sorted(p.name for p in out.iterdir()) == [".lock"]
+        assert not out.exists()          # its lock lies beside it, nothing inside
     finally:
         holder.kill()
         holder.wait()

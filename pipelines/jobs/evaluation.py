@@ -211,6 +211,7 @@ class Evaluation:
     choice: pd.DataFrame | None = None         # the champion's per-CTQ choice table
     pool: pd.DataFrame | None = None           # model, ctq, class, inside, n: the band on
     #                                            the designs that calibrated it (calibration_pool)
+    peer: dict = field(default_factory=dict)   # peer -> class, params: scored, not saved
 
     def both_sets(self) -> pd.DataFrame:
         """model, ctq, then r2 / rmse / max_error / coverage95 inside the space
@@ -374,6 +375,7 @@ def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
     evaluate``, ``hst report``, ``hst run`` and the scheduled pipeline. ``repeat``: pairs
     CSV of ``hst dataset repeat``, the interior metrics get each CTQ's R^2 ceiling.
     ``peer``: score scikit-learn's GP beside them (``with_peer``)."""
+    from surrogate.peer import PEER_NAME
     if peer:
         trained = with_peer(trained, data)
     test = data.test
@@ -411,7 +413,9 @@ def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
                     "dir": t.dir, "run_id": t.run_id, "model_uri": t.model_uri,
                     "version": None, "champion": False,
                     "rom_fit": rom_fit_report(t.model)}
-                for n, t in trained.items()},
+                for n, t in trained.items() if n != PEER_NAME},
+        peer={n: {"class": type(t.model).__name__, "params": t.model.get_params(),
+                  "fit_s": t.fit_s} for n, t in trained.items() if n == PEER_NAME},
         commit=provenance(),
         boundary_metrics=pd.concat(bmetrics, ignore_index=True) if bmetrics else None,
         worst=pd.DataFrame(worst) if worst else None,

@@ -95,6 +95,40 @@ def check_complete(models_dir) -> dict:
     return doc
 
 
+def carry_over(final, tmp, split: dict, dataset_digest: str, skip) -> list[str]:
+    """Copy into the staging directory ``tmp`` the models of the whole directory ``final``
+    that a training of other models keeps: those trained on the same data set (its
+    fingerprint) with the same held-out designs as ``split`` (``hst train --model gp``
+    beside an earlier ``--model rom``). Models of another split or data set are not
+    copied (they would mix trainings) and are named in the log. Returns the names kept."""
+    import logging
+    import shutil
+    log = logging.getLogger("pipelines.jobs.model_dir")
+    final = Path(final)
+    if not (final / MANIFEST_FILE).is_file():
+        return []
+    try:
+        doc = check_complete(final)
+        old = json.loads((final / SPLIT_FILE).read_text())
+    except ValueError:
+        return []
+    others = [n for n in doc["parts"] if n not in set(skip)]
+    same = (doc.get("dataset_digest") == dataset_digest
+            and all(old.get(k) == split.get(k) for k in
+                    ("dataset", "test_ids", "calibration_ids", "boundary_ids")))
+    if not same:
+        if others:
+            log.warning("train: %s in %s dropped: trained on another data set or split",
+                        ", ".join(others), final)
+        return []
+    for n in others:
+        shutil.copytree(final / n, Path(tmp) / n)
+    runs = {n: r for n, r in read_tracking_file(final).items() if n in others}
+    if runs:
+        write_tracking_file(tmp, runs)
+    return others
+
+
 def part_of_models_dir(path) -> Path | None:
     """The model directory that holds model ``path`` (its parent with a split), or None."""
     p = Path(path).resolve()

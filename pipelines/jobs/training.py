@@ -38,8 +38,11 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
     out: dict[str, Trained] = {}
     final = os.path.abspath(cfg.models_dir)
     with model_dir.staging(final) as tmp:          # whole or not at all
-        write_split(cfg.dataset_dir, data.ds, data.test_mask, tmp, split.test_fraction,
-                    split.split_seed, split.require_settled, data)
+        new_split = write_split(cfg.dataset_dir, data.ds, data.test_mask, tmp,
+                                split.test_fraction, split.split_seed, split.require_settled,
+                                data)
+        kept = model_dir.carry_over(final, tmp, new_split, data.digest,
+                                    skip=[*cfg.models, "champion"])
         bar = tqdm(cfg.models, desc="train", unit="model", disable=not progress)
         for name in bar:
             bar.set_postfix_str(name)
@@ -55,7 +58,8 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
             f"{c} {m}" for c, m in champ.choice.items()))
         out["champion"] = Trained("champion", champ, sum(t.fit_s for t in out.values()),
                                   os.path.join(final, "champion"))
-        model_dir.write_manifest(tmp, os.path.abspath(cfg.dataset_dir), data.digest, out)
+        model_dir.write_manifest(tmp, os.path.abspath(cfg.dataset_dir), data.digest,
+                                 [*out, *kept])
     if tracker is not None:
         from pipelines.tracking.log import log_training
         log_training(tracker, out, split, data, cfg.models_dir, parent_run_id)

@@ -259,7 +259,7 @@ def records(df: pd.DataFrame | None) -> list[dict] | None:
 
 def _records(ev) -> dict:
     rec = records
-    d = {"dataset": ev.dataset, "models": ev.models, "commit": ev.commit,
+    d = {"dataset": ev.dataset, "models": ev.models, "peer": ev.peer, "commit": ev.commit,
          "heldout_metrics": rec(main_table(ev)), "table4": rec(ev.all_table4()),
          "boundary_metrics": rec(getattr(ev, "boundary_metrics", None)),
          "champion_choice": rec(getattr(ev, "choice", None)),
