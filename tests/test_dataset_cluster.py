@@ -58,6 +58,7 @@ def wait_for_journal(proc, d):
         time.sleep(0.05)
 
 
+@pytest.mark.slow   # 24 s; a worker killed mid-batch (below) stays in make test
 def test_sigkill_mid_batch_then_resume_completes_exactly_the_batch(tmp_path):
     d = tmp_path / "ds"
     n = 3

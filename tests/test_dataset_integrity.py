@@ -109,6 +109,7 @@ def test_repair_relabels_exactly_the_designs_of_the_bad_batch(ds, damage):
     assert repair(ds, inline=True, evaluator=fake) == [] and len(fake.calls) == 4
 
 
+@pytest.mark.slow   # 17 s; repair relabelling exactly the bad batch stays in make test
 def test_repair_with_the_simulator_gives_back_the_same_labels(tmp_path, capsys):
     """Labels are repeatable: a batch re-labelled by the full model equals the lost one."""
     d = tmp_path / "real"

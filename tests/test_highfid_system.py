@@ -174,6 +174,7 @@ def test_side_volume_compression_matches_the_net_flow_into_it(neutral_run):
     assert stored == pytest.approx(inflow, abs=1e-4 * moved)
 
 
+@pytest.mark.slow   # 21 s; the friction's solve_ivp check and the step halving stay in make test
 def test_agrees_with_radau_on_a_loaded_reversing_run():
     """Issue 2: within 0.5% of solve_ivp(Radau, rtol=1e-8) on the same equations."""
     from highfid.reference import reference_states

@@ -42,6 +42,7 @@ def hst(*args):
     return [sys.executable, "-m", "pipelines.cli", *args]
 
 
+@pytest.mark.slow   # 24 s; the locks of train and generate stay in make test
 def test_overlapping_runs_second_exits_with_a_clear_message(tmp_path):
     pipe = write_pipeline(tmp_path, target=2)
     data = tmp_path / "data"

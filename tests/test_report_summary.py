@@ -72,6 +72,7 @@ def test_verdict_says_below_target_at_the_limit_and_a_missed_spot_check():
     assert "spot check agrees" in verdict(_summary(spot_max_error=2.0))
 
 
+@pytest.mark.slow   # 20 s; hst evaluate's ceiling (test_surrogate_cli) stays in make test
 def test_report_with_measured_label_noise_shows_the_ceiling(job, tmp_path):
     from dataset import repeat
     pairs = repeat.relabel(job["dataset"], n=2, tighten=2.0, inline=True)

@@ -109,6 +109,7 @@ def registered(uri):
     return c, versions
 
 
+@pytest.mark.slow   # 27 s; a damaged and a read-only store (test_faults) stay in make test
 def test_server_down_at_the_start_saves_the_models_and_evaluate_logs_them_later(job,
                                                                                 tmp_path):
     ds, models = job["dataset"], tmp_path / "m"
