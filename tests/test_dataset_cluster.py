@@ -104,6 +104,7 @@ def test_sigkill_mid_batch_then_resume_completes_exactly_the_batch(tmp_path):
     assert {p.name: p.stat().st_mtime_ns for p in d.glob("batch-*.parquet")} == files
 
 
+@pytest.mark.slow   # 27 s; the local cluster's runs (a killed worker, the lock) stay in make test
 def test_generate_on_an_existing_dask_cluster(tmp_path):
     from distributed import Client
 

@@ -20,6 +20,7 @@ def server(tmp_path):
         stop(proc)
 
 
+@pytest.mark.slow   # 22 s; logging to a local store (test_tracking_cli) and an unreachable server stay in make test
 def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_path):
     from mlflow import MlflowClient
     from pipelines.tracking import registry as model_registry
