@@ -51,12 +51,28 @@ def pin_worker_threads() -> None:
         pass
 
 
+class _OneLine(logging.Filter):
+    """A record of distributed's with its traceback folded into its last line (a lost
+    scheduler logs the client's failed reconnects with theirs; ``run_on_dask`` says what
+    happened and how to resume)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.exc_info and record.exc_info[1] is not None:
+            exc = record.exc_info[1]
+            record.msg = f"{record.getMessage()} {type(exc).__name__}: {exc}".strip()
+            record.args, record.exc_info, record.exc_text = None, None, None
+        return True
+
+
 def quiet_distributed(level: int = logging.WARNING) -> None:
     """Keep distributed's INFO chatter (scheduler, nanny, worker start/stop) out of our
-    log; its warnings and errors still show."""
-    for name in list(logging.root.manager.loggerDict):
+    log; its warnings and errors still show, one line each (``_OneLine``)."""
+    for name in ["distributed", *list(logging.root.manager.loggerDict)]:
         if name.split(".")[0] in ("distributed", "tornado", "bokeh"):
-            logging.getLogger(name).setLevel(level)
+            lg = logging.getLogger(name)
+            lg.setLevel(level)
+            if not any(isinstance(f, _OneLine) for f in lg.filters):
+                lg.addFilter(_OneLine())
 
 
 @contextlib.contextmanager
@@ -262,6 +278,8 @@ def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
             fut.release()
         return again
 
+    from concurrent.futures import CancelledError
+
     from distributed.comm.core import CommClosedError
     try:
         while pending:
@@ -274,7 +292,7 @@ def run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
                 _enforce_timeout(client, futures, pending, timeout, record, harvest)
             if client.status in ("closed", "closing"):
                 raise CommClosedError("the client lost its scheduler")
-    except (CommClosedError, OSError) as exc:
+    except (CommClosedError, OSError, CancelledError) as exc:   # cancelled: connection lost
         raise SchedulerLost(f"batch {plan.batch}: the Dask scheduler "
                             f"{getattr(client.scheduler, 'address', '')} was lost "
                             f"({type(exc).__name__}); the {plan.n - len(futures)} designs "
