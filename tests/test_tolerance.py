@@ -339,6 +339,9 @@ def test_full_model_units_are_a_data_set_that_resumes(job, tmp_path):
     np.testing.assert_allclose(np.sort(got), np.sort(np.r_[X.pump_speed_rpm,
                                                           more.pump_speed_rpm[2:]] / 10.0))
     assert add_labelled(d, tmp_path / "v", {"purpose": "again"}) is None
+    from helpers import run_hst                 # the status of a set the tool extended
+    rc, out, err = run_hst(["dataset", "status", "--dir", str(d)])
+    assert rc == 0 and "Traceback" not in err and "infill" in out, err
 
 
 class Kink(Linear):
