@@ -38,6 +38,19 @@ def design_params(args, calibrated: bool = True):
     return base.replace(**parse_sets(getattr(args, "set", None)))
 
 
+def add_labelling_options(p, what: str) -> None:
+    """``--workers``, ``--scheduler``, ``--json`` and ``--progress`` of a command that
+    labels ``what`` on the full model (``hst tolerance --verify``, ``hst robust``)."""
+    import argparse
+    p.add_argument("--workers", type=int, default=None, metavar="W",
+                   help=f"local Dask workers of {what} (default: one per core)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help=f"label {what} on the Dask cluster of this scheduler")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help=f"progress bars of {what} (default: on a terminal)")
+
+
 def add_tracking_options(p, no_tracking: bool = True) -> None:
     """``--tracking-uri`` (and ``--no-tracking``) of the commands that log to MLflow."""
     p.add_argument("--tracking-uri", metavar="URI",

@@ -29,7 +29,7 @@ MAX_VERIFY = 100_000
 
 
 def add_robust_commands(sub) -> None:
-    from pipelines.cli.options import add_tracking_options
+    from pipelines.cli.options import add_labelling_options, add_tracking_options
     p = sub.add_parser("robust", help="the nearest design whose built units stay inside "
                        "spec (surrogate search, full-model proof)",
                        description=__doc__.split("\n\n")[2].replace("``", ""))
@@ -70,13 +70,7 @@ def add_robust_commands(sub) -> None:
     p.add_argument("--force", action="store_true", help="overwrite --design-out")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"report and proof units (default {DEFAULT_OUT})")
-    p.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="local Dask workers of the proof (default: one per core)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                   help="label the proof on the Dask cluster of this scheduler")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--progress", action=__import__("argparse").BooleanOptionalAction,
-                   default=None, help="progress bars (default: on a terminal)")
+    add_labelling_options(p, "the proof")
     add_tracking_options(p)
     p.set_defaults(func=run_robust)
 

@@ -66,15 +66,8 @@ def add_tolerance_commands(sub) -> None:
                    "<ctq>_std")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
                    help=f"report directory (default {DEFAULT_OUT})")
-    p.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="worker processes of the local Dask cluster for --verify (default: "
-                   "one per core)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                   help="with --verify: the Dask cluster of this scheduler")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--progress", action=__import__("argparse").BooleanOptionalAction,
-                   default=None, help="progress bar of --verify (default: on a terminal)")
-    from pipelines.cli.options import add_tracking_options
+    from pipelines.cli.options import add_labelling_options, add_tracking_options
+    add_labelling_options(p, "--verify")
     add_tracking_options(p)
     p.set_defaults(func=run_tolerance)
 

@@ -255,12 +255,17 @@ def build_app(session: Session, design: dict | None = None):
     def save(_, design):
         return dict(content=session.design_file(design), filename="design.toml")
 
-    @app.callback(Output("design", "data", allow_duplicate=True),
-                  Output({"type": "slider", "name": ALL}, "value", allow_duplicate=True),
-                  Output({"type": "box", "name": ALL}, "value", allow_duplicate=True),
-                  Output("refused", "children", allow_duplicate=True),
-                  *[Output(o.component_id, o.component_property, allow_duplicate=True)
-                    for o in answer_outputs],
+    def moved_design_outputs():
+        """What a design that replaces the page's sets: the design, sliders, boxes, the
+        refusal line and every answer (a loaded file, the found robust design)."""
+        return [Output("design", "data", allow_duplicate=True),
+                Output({"type": "slider", "name": ALL}, "value", allow_duplicate=True),
+                Output({"type": "box", "name": ALL}, "value", allow_duplicate=True),
+                Output("refused", "children", allow_duplicate=True),
+                *[Output(o.component_id, o.component_property, allow_duplicate=True)
+                  for o in answer_outputs]]
+
+    @app.callback(*moved_design_outputs(),
                   Input("load", "contents"), State("load", "filename"),
                   State("curves-ctq", "value"), prevent_initial_call=True)
     def load(contents, filename, curves_ctq):
@@ -279,12 +284,7 @@ def build_app(session: Session, design: dict | None = None):
         shown = [c.shown(design[c.name]) for c in session.controls]
         return [design, shown, [_round(v) for v in shown], ""] + answer(design, curves_ctq)
 
-    @app.callback(Output("design", "data", allow_duplicate=True),
-                  Output({"type": "slider", "name": ALL}, "value", allow_duplicate=True),
-                  Output({"type": "box", "name": ALL}, "value", allow_duplicate=True),
-                  Output("refused", "children", allow_duplicate=True),
-                  *[Output(o.component_id, o.component_property, allow_duplicate=True)
-                    for o in answer_outputs],
+    @app.callback(*moved_design_outputs(),
                   Input("robust-load", "n_clicks"), State("robust-design", "data"),
                   State("curves-ctq", "value"), prevent_initial_call=True)
     def load_robust(_, found, curves_ctq):
