@@ -76,7 +76,10 @@ class MLPEnsemble(Surrogate):
                  lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
                  patience: int = 300, cv_folds: int = 5,
                  target_transform: str = "auto", per_target: bool = True,
-                 random_state: int = 0, threads: int | None = 1):
+                 random_state: int = 0, threads: int | None = 1, solver: str = "adam",
+                 alpha: float = 1e-4):
+        self.solver = solver
+        self.alpha = alpha
         self.hidden = hidden
         self.n_members = n_members
         self.activation = activation
@@ -154,35 +157,20 @@ class MLPEnsemble(Surrogate):
             w_tr = train.float() / train.sum(dim=1, keepdim=True)
             w_va = val.float() / val.sum(dim=1, keepdim=True)
 
-            def forward(x):
+            def forward(x, ps=params):
                 h = x.unsqueeze(0).expand(M, -1, -1)
-                for i in range(0, len(params) - 2, 2):
-                    h = act(torch.baddbmm(params[i + 1], h, params[i]))
-                return torch.baddbmm(params[-1], h, params[-2])
+                for i in range(0, len(ps) - 2, 2):
+                    h = act(torch.baddbmm(ps[i + 1], h, ps[i]))
+                return torch.baddbmm(ps[-1], h, ps[-2])
 
-            opt = torch.optim.Adam(params, lr=self.lr, weight_decay=self.weight_decay)
-            best = torch.full((M,), float("inf"), dtype=torch.float32)
-            best_params = [p.detach().clone() for p in params]
-            since = torch.zeros(M, dtype=torch.long)
-            epochs = 0
-            for epoch in range(int(self.max_epochs)):
-                opt.zero_grad()
-                se = ((forward(Ut) - Zt) ** 2).mean(dim=2)                   # (M, n)
-                with torch.no_grad():   # the validation loss of the weights of this epoch
-                    vloss = (se * w_va).sum(dim=1)
-                    better = vloss < best
-                    best = torch.where(better, vloss, best)
-                    since = torch.where(better, torch.zeros_like(since), since + 1)
-                    if better.any():
-                        for bp, p in zip(best_params, params):
-                            bp[better] = p.detach()[better]
-                if bool((since > self.patience).all()):
-                    break
-                (se * w_tr).sum().backward()
-                opt.step()
-                epochs = epoch + 1
-                if progress is not None and epoch % 50 == 0:
-                    progress(epoch, float(best.mean()))
+            if self.solver == "lbfgs":
+                best_params, epochs = self._lbfgs(params, forward, Ut, Zt, own, groups)
+                best = torch.zeros(M)
+            elif self.solver != "adam":
+                raise ValueError(f"solver {self.solver!r} is not 'adam' or 'lbfgs'")
+            else:
+                best_params, best, epochs = self._adam(params, forward, Ut, Zt, w_tr, w_va,
+                                                       M, progress)
             self.weights_ = [p.numpy().astype(np.float32) for p in best_params]
             self.val_loss_ = best.tolist()
             self.n_epochs_ = epochs
@@ -199,6 +187,73 @@ class MLPEnsemble(Surrogate):
                     oof.mean(axis=1), c * np.sqrt(a * oof.var(axis=1) + b))
         finally:
             torch.set_num_threads(old_threads)
+
+    def _lbfgs(self, params, forward, Ut, Zt, own, groups):
+        """Full-batch L-BFGS (strong Wolfe line search) in float64 on the mean squared
+        error plus ``alpha`` / n times the squared weights (scikit-learn's ``MLPRegressor``
+        penalty), each network on its own (one line search per network) on all designs
+        but its own fold (no early stopping: the penalty regularises). Returns (weights,
+        the largest number of iterations a network took)."""
+        import torch
+        act = _activation(self.activation)
+        x = Ut.double()
+        train = (~own if groups > 1 else own)                                # (M, n)
+        out = [[] for _ in params]
+        most = 0
+        for j in range(params[0].shape[0]):
+            ps = [p.detach()[j].double().clone().requires_grad_() for p in params]
+            rows = train[j]
+            xj, zj = x[rows], Zt[j][rows].double() if Zt.dim() == 3 else Zt[rows].double()
+            n_tr = float(rows.sum())
+            opt = torch.optim.LBFGS(ps, lr=1.0, max_iter=int(self.max_epochs),
+                                    max_eval=int(1.25 * self.max_epochs), history_size=50,
+                                    tolerance_grad=1e-9, tolerance_change=1e-13,
+                                    line_search_fn="strong_wolfe")
+
+            def closure():
+                opt.zero_grad()
+                h = xj
+                for i in range(0, len(ps) - 2, 2):
+                    h = act(torch.addmm(ps[i + 1], h, ps[i]))
+                se = ((torch.addmm(ps[-1], h, ps[-2]) - zj) ** 2).mean()
+                pen = sum((W ** 2).sum() for W in ps[0::2]) / n_tr
+                loss = se + float(self.alpha) * pen
+                loss.backward()
+                return loss
+            opt.step(closure)
+            most = max(most, int(opt.state[opt._params[0]].get("n_iter", 0)))
+            for k, p in enumerate(ps):
+                out[k].append(p.detach())
+        return [torch.stack(o) for o in out], most
+
+    def _adam(self, params, forward, Ut, Zt, w_tr, w_va, M, progress):
+        """Adam with early stopping of each network on its validation fold: (its best
+        epoch's weights, their validation losses, epochs run)."""
+        import torch
+        opt = torch.optim.Adam(params, lr=self.lr, weight_decay=self.weight_decay)
+        best = torch.full((M,), float("inf"), dtype=torch.float32)
+        best_params = [p.detach().clone() for p in params]
+        since = torch.zeros(M, dtype=torch.long)
+        epochs = 0
+        for epoch in range(int(self.max_epochs)):
+            opt.zero_grad()
+            se = ((forward(Ut) - Zt) ** 2).mean(dim=2)                   # (M, n)
+            with torch.no_grad():   # the validation loss of the weights of this epoch
+                vloss = (se * w_va).sum(dim=1)
+                better = vloss < best
+                best = torch.where(better, vloss, best)
+                since = torch.where(better, torch.zeros_like(since), since + 1)
+                if better.any():
+                    for bp, p in zip(best_params, params):
+                        bp[better] = p.detach()[better]
+            if bool((since > self.patience).all()):
+                break
+            (se * w_tr).sum().backward()
+            opt.step()
+            epochs = epoch + 1
+            if progress is not None and epoch % 50 == 0:
+                progress(epoch, float(best.mean()))
+        return best_params, best, epochs
 
     # --- prediction ------------------------------------------------------------------
     def _forward_np(self, U: np.ndarray) -> np.ndarray:

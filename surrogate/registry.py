@@ -9,10 +9,11 @@ _MODELS = {
     "mlp": ("surrogate.mlp", "MLPEnsemble"),
     "gp": ("surrogate.gp", "GaussianProcess"),
     "hybrid": ("surrogate.hybrid", "HybridROM"),
+    "mlp_physics": ("surrogate.mlp_physics", "PhysicsMLP"),
     "champion": ("surrogate.champion", "PerCTQChampion"),
     "peer_sklearn_gp": ("surrogate.peer", "SklearnGP"),
 }
-MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
+MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid", "mlp_physics")
 """The models ``hst train`` fits; ``champion`` is composed of them (``surrogate.champion``)."""
 SAVED_NAMES: tuple[str, ...] = (*MODEL_NAMES, "champion")
 """The sub-directories of a models directory ``hst train`` writes, in report order."""

@@ -125,3 +125,16 @@ def test_the_95_percent_band_covers_about_95_percent_of_new_noisy_designs(name, 
     for c in CTQS[:3]:
         cov = coverage(Yt[c], P[c], P[f"{c}_std"])
         assert 0.90 <= cov <= 0.99, (c, cov)
+
+
+def test_an_mlp_trained_by_lbfgs_recovers_a_smooth_function(data):
+    """Full-batch L-BFGS (scikit-learn's MLPRegressor's solver and penalty) on the same
+    designs reaches the same R^2 floor as the Adam ensemble."""
+    X, Y, Xt, Yt = data
+    m = MLPEnsemble(solver="lbfgs", hidden=(32, 32), n_members=1, per_target=False,
+                    max_epochs=400, alpha=1e-4, random_state=0).fit(X, Y, space=SPACE)
+    pred = m.predict(Xt)
+    for c in CTQS:
+        assert r2_score(Yt[c], pred[c]) > 0.99, c
+    with pytest.raises(ValueError, match="solver"):
+        MLPEnsemble(solver="sgd").fit(X.iloc[:40], Y.iloc[:40], space=SPACE)

@@ -177,8 +177,8 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert m, err
         missed = set(m.group(1).split(", "))
         assert logged and missed and not logged & missed
-        assert logged | missed == {"rom", "mlp", "gp", "hybrid", "champion"}
-        for n in ("rom", "mlp", "gp", "hybrid", "champion"):
+        assert logged | missed == {"rom", "mlp", "gp", "hybrid", "mlp_physics", "champion"}
+        for n in ("rom", "mlp", "gp", "hybrid", "mlp_physics", "champion"):
             assert (models / n / "model.json").exists()
     finally:
         stop(proc)
@@ -191,7 +191,7 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert sorted(c.get_run(v.run_id).data.tags["hst.model"] for v in versions) == \
             ["champion", "gp", "hybrid", "mlp", "rom"]
         runs = json.loads(tracking_file.read_text())
-        assert set(runs) == {"rom", "mlp", "gp", "hybrid", "champion"}
+        assert set(runs) == {"rom", "mlp", "gp", "hybrid", "mlp_physics", "champion"}
         # evaluating again registers no second version of the same models
         rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
                                 "--tracking-uri", uri])

@@ -22,6 +22,7 @@ FAST_HYPER: dict[str, dict] = {
     "mlp": {"n_members": 2, "max_epochs": 1500, "patience": 200},
     "gp": {"n_restarts": 2},
     "hybrid": {"gp_params": {"n_restarts": 2}},
+    "mlp_physics": {"mlp_params": {"n_members": 2, "max_epochs": 1500, "patience": 200}},
 }
 """Hyper-parameters of the main job (``hst run``): sized for a small data set on two cores."""
 
@@ -89,7 +90,7 @@ class JobConfig:
     data set, ``dataset.generate.BOUNDARY_SHARE``; an existing one keeps its own)."""
     boundary_test: float | None = None
     """Boundary test set as a fraction of the designs (None: as ``boundary_share``)."""
-    models: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
+    models: tuple[str, ...] = MODEL_NAMES
     hyper: dict = field(default_factory=lambda: json.loads(json.dumps(FAST_HYPER)))
     test_fraction: float = 0.2
     split_seed: int = 0

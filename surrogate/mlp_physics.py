@@ -1,0 +1,79 @@
+"""Physics-informed MLP: an MLP ensemble that also reads the reduced model's CTQs.
+
+y = ROM(x) + N([u(x), z_ROM(x)]), where u(x) are the design parameters on [-1, 1] of
+the trained space, z_ROM(x) the reduced model's four CTQs standardised on the training
+designs, and N an ``mlp.MLPEnsemble`` trained on the residual y - ROM(x) (targets
+standardised, no log: a residual changes sign). The reduced model knows the regime the
+plain MLP has to learn from the data (the stalled motor's neutral pressure, the
+relief-held start): its CTQs carry the kink as an input, and its prediction carries the
+trend. The MLP corrects what the averaging misses; its ensemble spread, calibrated on its
+cross-fitted groups' out-of-fold residuals (``MLPEnsemble``), is the reported
+uncertainty.
+
+The difference from ``hybrid.HybridROM(learner="mlp")``: the learner sees the reduced
+model's answers as inputs as well as the design, so it can correct as a function of the
+regime (a residual that depends on how far the motor is from stalling), not of the design
+parameters alone.
+
+Saved as a directory with ``model.json`` and the two parts in ``rom/`` and ``net/``.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .base import Surrogate
+from .mlp import MLPEnsemble
+from .rom import MeanValueROM
+
+
+class PhysicsMLP(Surrogate):
+    """ROM + an MLP ensemble on [design, ROM CTQs] learning the ROM's residual.
+    ``mlp_params`` go to the ``MLPEnsemble``, ``rom_params`` to the reduced model."""
+
+    name = "mlp_physics"
+    supports_std = True
+
+    def __init__(self, mlp_params: dict | None = None, rom_params: dict | None = None,
+                 random_state: int = 0):
+        self.mlp_params = mlp_params
+        self.rom_params = rom_params
+        self.random_state = random_state
+
+    def _features(self, X: np.ndarray, rom_y: np.ndarray) -> np.ndarray:
+        """[u(x) on [-1, 1], the ROM's CTQs standardised on the training designs]."""
+        u = 2.0 * self.space_.to_unit(X) - 1.0
+        return np.hstack([u, (rom_y - self.rom_mean_) / self.rom_scale_])
+
+    def _fit(self, X, Y):
+        self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
+        self.rom_.space_, self.rom_.version_ = self.space_, self.version_
+        self.rom_._fit(X, Y)
+        rom_y = self.rom_._predict(X, False)[0]
+        self.rom_mean_ = rom_y.mean(axis=0)
+        self.rom_scale_ = np.where(rom_y.std(axis=0) > 0, rom_y.std(axis=0), 1.0)
+        params = {"target_transform": "none", "random_state": self.random_state}
+        params.update(self.mlp_params or {})
+        self.net_ = MLPEnsemble(**params)
+        self.net_.space_, self.net_.version_ = self.space_, self.version_
+        self.net_._fit_targets(self._features(X, rom_y), Y - rom_y)
+        oof = self.net_.out_of_fold()
+        self.oof_ = None if oof is None else (rom_y + oof[0], oof[1])
+
+    def _predict(self, X, return_std):
+        rom_y = self.rom_._predict(X, False)[0]
+        corr, std = self.net_._predict_scaled(self._features(X, rom_y), return_std)
+        return rom_y + corr, std
+
+    def _save_state(self, path):
+        self.rom_.save(os.path.join(path, "rom"))
+        self.net_.save(os.path.join(path, "net"))
+        return {"parts": ["rom", "net"], "rom_mean": self.rom_mean_.tolist(),
+                "rom_scale": self.rom_scale_.tolist(), "rom_coefficients": self.rom_.coef_}
+
+    def _load_state(self, state, path):
+        self.rom_ = MeanValueROM.load(os.path.join(path, "rom"))
+        self.net_ = MLPEnsemble.load(os.path.join(path, "net"))
+        self.rom_mean_ = np.asarray(state["rom_mean"], float)
+        self.rom_scale_ = np.asarray(state["rom_scale"], float)
