@@ -14,7 +14,13 @@ _MODELS = {
     "peer_sklearn_gp": ("surrogate.peer", "SklearnGP"),
 }
 MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid", "mlp_physics")
-"""The models ``hst train`` fits; ``champion`` is composed of them (``surrogate.champion``)."""
+"""The models ``hst train`` can fit (``--model all`` fits every one); ``champion`` is
+composed of those it fitted (``surrogate.champion``)."""
+DEFAULT_MODELS: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
+"""The models ``hst train`` and ``hst run`` fit unless told otherwise. ``mlp_physics`` is
+not among them yet: on the main job's ten training designs the champion, chosen on a
+few calibration designs, took it for every CTQ, and its residual network on eight inputs
+is too rough there for ``hst tolerance``'s cubic response surface (issue 37's note)."""
 SAVED_NAMES: tuple[str, ...] = (*MODEL_NAMES, "champion")
 """The sub-directories of a models directory ``hst train`` writes, in report order."""
 

@@ -15,7 +15,9 @@ from _surrogate_synth import SPACE, analytic, design
 FAST = {"mlp": dict(n_members=3, max_epochs=60, hidden=(16, 16)),
         "gp": dict(n_restarts=0),
         "hybrid": dict(gp_params=dict(n_restarts=0)),
-        "rom": dict(fit_coefficients=False)}
+        "rom": dict(fit_coefficients=False),
+        "mlp_physics": dict(mlp_params=dict(n_members=3, max_epochs=60, hidden=(16, 16)),
+                            rom_params=dict(fit_coefficients=False))}
 
 
 @pytest.fixture(scope="module")

@@ -166,7 +166,7 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
     watcher = threading.Thread(target=kill_after_the_first_run, daemon=True)
     watcher.start()
     try:
-        rc, out, err = run_hst(["train", "--dataset", ds, "--model", "all", "--out", models,
+        rc, out, err = run_hst(["train", "--dataset", ds, "--model", "default", "--out", models,
                                 "--tracking-uri", uri])
         watcher.join(timeout=60)
         assert rc == 1, err
@@ -177,8 +177,8 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert m, err
         missed = set(m.group(1).split(", "))
         assert logged and missed and not logged & missed
-        assert logged | missed == {"rom", "mlp", "gp", "hybrid", "mlp_physics", "champion"}
-        for n in ("rom", "mlp", "gp", "hybrid", "mlp_physics", "champion"):
+        assert logged | missed == {"rom", "mlp", "gp", "hybrid", "champion"}
+        for n in ("rom", "mlp", "gp", "hybrid", "champion"):
             assert (models / n / "model.json").exists()
     finally:
         stop(proc)
@@ -191,7 +191,7 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert sorted(c.get_run(v.run_id).data.tags["hst.model"] for v in versions) == \
             ["champion", "gp", "hybrid", "mlp", "rom"]
         runs = json.loads(tracking_file.read_text())
-        assert set(runs) == {"rom", "mlp", "gp", "hybrid", "mlp_physics", "champion"}
+        assert set(runs) == {"rom", "mlp", "gp", "hybrid", "champion"}
         # evaluating again registers no second version of the same models
         rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
                                 "--tracking-uri", uri])

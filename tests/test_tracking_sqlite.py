@@ -13,7 +13,7 @@ from helpers import load_local
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]
-MODELS = ["rom", "mlp", "gp", "hybrid", "mlp_physics"]
+MODELS = ["rom", "mlp", "gp", "hybrid"]
 
 
 def client_of(job):

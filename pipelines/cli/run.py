@@ -34,7 +34,9 @@ def add_run_commands(sub) -> None:
                    help="local Dask workers for the full model (default 2)")
     p.add_argument("--spot-check", type=int, default=4, metavar="K",
                    help="new designs of the report's spot check (default 4)")
-    p.add_argument("--models", default="all", help="comma-separated models (default all)")
+    p.add_argument("--models", default="default",
+                   help="comma-separated models, all, or default (rom,mlp,gp,hybrid; the "
+                   "default)")
     from pipelines.cli.options import add_tracking_options
     add_tracking_options(p, no_tracking=False)
     p.add_argument("--hyper", metavar="JSON", default=None,

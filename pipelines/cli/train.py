@@ -11,13 +11,14 @@ import sys
 
 
 def add_train_commands(subparsers) -> None:
-    from surrogate.registry import MODEL_NAMES
+    from surrogate.registry import DEFAULT_MODELS, MODEL_NAMES
     p = subparsers.add_parser("train", help="fit surrogate / reduced models on a data set",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("--dataset", required=True, metavar="DIR",
                    help="data-set directory (_manifest.json + batch-*.parquet)")
-    p.add_argument("--model", default="all", choices=[*MODEL_NAMES, "all"],
-                   help="which model to fit (default: all)")
+    p.add_argument("--model", default="default", choices=[*MODEL_NAMES, "all", "default"],
+                   help=f"which model to fit: one of them, all ({', '.join(MODEL_NAMES)}) "
+                   f"or default ({', '.join(DEFAULT_MODELS)}; the default)")
     p.add_argument("--out", default="models", metavar="MODELDIR",
                    help="directory the models and the split are written to (default: models)")
     p.add_argument("--test-fraction", type=float, default=0.2,
@@ -44,9 +45,10 @@ def run_train(args) -> int:
         if "too few for a held-out" in str(exc):
             raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
         raise
-    from surrogate.registry import MODEL_NAMES
+    from surrogate.registry import DEFAULT_MODELS, MODEL_NAMES
     cfg = TrainConfig(args.dataset, args.out,
-                      tuple(MODEL_NAMES) if args.model == "all" else (args.model,),
+                      {"all": tuple(MODEL_NAMES), "default": DEFAULT_MODELS}.get(
+                          args.model, (args.model,)),
                       model_seed=args.seed, split=split)
     try:
         # one writer per model directory: a second `hst train` into it refuses at once

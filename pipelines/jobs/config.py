@@ -11,7 +11,7 @@ import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from surrogate.registry import MODEL_NAMES
+from surrogate.registry import DEFAULT_MODELS, MODEL_NAMES
 
 STATE_FILE = "state.json"
 """``ROOT/state.json`` (``MODELDIR/state.json`` for a pipeline file): what the last
@@ -49,7 +49,7 @@ class TrainConfig:
 
     dataset_dir: Path
     models_dir: Path
-    models: tuple[str, ...] = MODEL_NAMES
+    models: tuple[str, ...] = DEFAULT_MODELS
     hyper: dict = field(default_factory=dict)
     """Per model over its defaults (``{}``: the model's own defaults)."""
     model_seed: int = 0
@@ -90,7 +90,7 @@ class JobConfig:
     data set, ``dataset.generate.BOUNDARY_SHARE``; an existing one keeps its own)."""
     boundary_test: float | None = None
     """Boundary test set as a fraction of the designs (None: as ``boundary_share``)."""
-    models: tuple[str, ...] = MODEL_NAMES
+    models: tuple[str, ...] = DEFAULT_MODELS
     hyper: dict = field(default_factory=lambda: json.loads(json.dumps(FAST_HYPER)))
     test_fraction: float = 0.2
     split_seed: int = 0
@@ -155,7 +155,8 @@ def merged_hyper(extra, where: str, replace: bool = False) -> dict:
 
 def model_list(text: str) -> list[str]:
     """``all`` or a comma-separated list of model names, checked."""
-    models = list(MODEL_NAMES) if text == "all" else text.split(",")
+    models = ({"all": list(MODEL_NAMES), "default": list(DEFAULT_MODELS)}.get(text)
+              or text.split(","))
     bad = [m for m in models if m not in MODEL_NAMES]
     if bad:
         raise ValueError(f"--models: {bad} are not models; choose from {', '.join(MODEL_NAMES)}")
@@ -183,9 +184,10 @@ def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) 
 
     if "model" in tr and "models" in tr:
         raise ValueError(f"{where}: [train] give models or model, not both")
-    models = tr.get("models", tr.get("model", list(MODEL_NAMES)))
+    models = tr.get("models", tr.get("model", list(DEFAULT_MODELS)))
     if isinstance(models, str):
-        models = list(MODEL_NAMES) if models == "all" else [models]
+        models = {"all": list(MODEL_NAMES), "default": list(DEFAULT_MODELS)}.get(
+            models, [models])
     bad = [m for m in models if m not in MODEL_NAMES]
     if bad or not models:
         raise ValueError(f"{where}: [train] models = {models!r}: choose from "
