@@ -13,8 +13,12 @@
   groups plus a constant part, so that mean +- 1.96 std holds 95 % of those residuals
   (a raw spread of a few members understates the error, and misses label noise where
   the members agree); mapped back to CTQ units by the delta method.
-* Training: Adam on the mean squared error, full batch, early stopping of each network
-  on the fold next to its group's (each keeps its best epoch). All networks train
+* Training: full-batch L-BFGS-B on the mean squared error plus a weight penalty, each
+  network on every design but its group's fold (``solver="lbfgs"``, the default); or Adam
+  with early stopping of each network on the fold next to its group's (each keeps its
+  best epoch). The default (64 x 64 tanh, four outputs per network, inputs on the unit
+  cube) was chosen on out-of-fold NRMSE of the 500-design set: 0.152 against Adam's 0.174
+  at the same inputs. All networks train
   together as one batched tensor program, so a 1000-design set trains in seconds on one
   core.
   ``random_state`` fixes the folds and every network's seed.
@@ -53,6 +57,10 @@ class MLPEnsemble(Surrogate):
     n_members : networks per fold (different initial seeds; their spread is the part
         of the uncertainty that grows where the data are sparse).
     activation : 'tanh' or 'silu'.
+    solver : 'lbfgs' (default: full-batch L-BFGS-B on all designs but the network's own
+        fold, penalty ``alpha``, as scikit-learn's ``MLPRegressor``; ``max_epochs`` is
+        its iteration budget) or 'adam' (early stopping on a validation fold).
+    alpha : L-BFGS's penalty, ``alpha`` / n times the squared weights.
     lr, weight_decay : Adam step size and L2 penalty.
     max_epochs, patience : epoch budget and early-stopping patience (epochs without a
         better validation loss).
@@ -72,11 +80,11 @@ class MLPEnsemble(Surrogate):
     name = "mlp"
     supports_std = True
 
-    def __init__(self, hidden=(32, 32), n_members: int = 2, activation: str = "tanh",
-                 lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
+    def __init__(self, hidden=(64, 64), n_members: int = 2, activation: str = "tanh",
+                 lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 5000,
                  patience: int = 300, cv_folds: int = 5,
-                 target_transform: str = "auto", per_target: bool = True,
-                 random_state: int = 0, threads: int | None = 1, solver: str = "adam",
+                 target_transform: str = "auto", per_target: bool = False,
+                 random_state: int = 0, threads: int | None = 1, solver: str = "lbfgs",
                  alpha: float = 1e-4):
         self.solver = solver
         self.alpha = alpha
@@ -95,9 +103,17 @@ class MLPEnsemble(Surrogate):
 
     # --- training ------------------------------------------------------------------
     def _inputs(self, X: np.ndarray) -> np.ndarray:
-        return 2.0 * self.space_.to_unit(X) - 1.0
+        """The design on the unit cube of the trained space (``inputs_`` "unit"), or on
+        [-1, 1] for a model saved before that ("pm1"). The unit cube is scikit-learn's
+        ``MLPRegressor`` habit and matters at this initialisation: on the 500-design set a
+        64 x 64 tanh network fitted by L-BFGS on 80 % of the designs reached interior
+        neutral R^2 0.9968 from [0, 1] and 0.9820 from [-1, 1] (twice the effective
+        first-layer weights, more saturated units)."""
+        u = self.space_.to_unit(X)
+        return u if getattr(self, "inputs_", "unit") == "unit" else 2.0 * u - 1.0
 
     def _fit(self, X, Y):
+        self.inputs_ = "unit"
         self._fit_targets(self._inputs(X), Y)
 
     def _fit_targets(self, U: np.ndarray, Y: np.ndarray, progress=None) -> None:
@@ -189,40 +205,49 @@ class MLPEnsemble(Surrogate):
             torch.set_num_threads(old_threads)
 
     def _lbfgs(self, params, forward, Ut, Zt, own, groups):
-        """Full-batch L-BFGS (strong Wolfe line search) in float64 on the mean squared
-        error plus ``alpha`` / n times the squared weights (scikit-learn's ``MLPRegressor``
-        penalty), each network on its own (one line search per network) on all designs
-        but its own fold (no early stopping: the penalty regularises). Returns (weights,
-        the largest number of iterations a network took)."""
+        """Full-batch L-BFGS-B (``scipy.optimize.minimize``, the solver of scikit-learn's
+        ``MLPRegressor``) in float64 on the mean squared error plus ``alpha`` / n times
+        the squared weights (its penalty), each network on its own, on all designs but its
+        own fold (no early stopping: the penalty regularises). Returns (weights, the
+        largest number of iterations a network took)."""
         import torch
+        from scipy.optimize import minimize
         act = _activation(self.activation)
         x = Ut.double()
         train = (~own if groups > 1 else own)                                # (M, n)
         out = [[] for _ in params]
         most = 0
         for j in range(params[0].shape[0]):
-            ps = [p.detach()[j].double().clone().requires_grad_() for p in params]
+            shapes = [p.shape[1:] for p in params]
+            sizes = [int(np.prod(sh)) for sh in shapes]
+            theta0 = np.concatenate([p.detach()[j].double().numpy().ravel() for p in params])
             rows = train[j]
-            xj, zj = x[rows], Zt[j][rows].double() if Zt.dim() == 3 else Zt[rows].double()
+            xj = x[rows]
+            zj = (Zt[j] if Zt.dim() == 3 else Zt)[rows].double()
             n_tr = float(rows.sum())
-            opt = torch.optim.LBFGS(ps, lr=1.0, max_iter=int(self.max_epochs),
-                                    max_eval=int(1.25 * self.max_epochs), history_size=50,
-                                    tolerance_grad=1e-9, tolerance_change=1e-13,
-                                    line_search_fn="strong_wolfe")
 
-            def closure():
-                opt.zero_grad()
+            def unpack(t):
+                ps, k = [], 0
+                for sh, m in zip(shapes, sizes):
+                    ps.append(t[k:k + m].view(*sh))
+                    k += m
+                return ps
+
+            def fun(theta):
+                t = torch.from_numpy(theta).requires_grad_()
+                ps = unpack(t)
                 h = xj
                 for i in range(0, len(ps) - 2, 2):
                     h = act(torch.addmm(ps[i + 1], h, ps[i]))
                 se = ((torch.addmm(ps[-1], h, ps[-2]) - zj) ** 2).mean()
-                pen = sum((W ** 2).sum() for W in ps[0::2]) / n_tr
-                loss = se + float(self.alpha) * pen
+                loss = se + float(self.alpha) * sum((W ** 2).sum() for W in ps[0::2]) / n_tr
                 loss.backward()
-                return loss
-            opt.step(closure)
-            most = max(most, int(opt.state[opt._params[0]].get("n_iter", 0)))
-            for k, p in enumerate(ps):
+                return float(loss), t.grad.numpy().copy()
+            res = minimize(fun, theta0, jac=True, method="L-BFGS-B",
+                           options={"maxiter": int(self.max_epochs), "maxfun": 3 * int(self.max_epochs),
+                                    "gtol": 1e-4})
+            most = max(most, int(res.nit))
+            for k, p in enumerate(unpack(torch.from_numpy(res.x))):
                 out[k].append(p.detach())
         return [torch.stack(o) for o in out], most
 
@@ -311,6 +336,7 @@ class MLPEnsemble(Surrogate):
         return {"transform": self.transform_.to_dict(), "weights_file": WEIGHTS_FILE,
                 "n_weights": len(self.weights_), "val_loss": self.val_loss_,
                 "n_epochs": self.n_epochs_, "n_val": self.n_val_, "n_groups": self.n_groups_,
+                "inputs": getattr(self, "inputs_", "unit"),
                 "std_model": {k: np.asarray(v).tolist() for k, v in self.std_model_.items()}}
 
     def _load_state(self, state, path):
@@ -323,6 +349,7 @@ class MLPEnsemble(Surrogate):
         self.n_epochs_ = state.get("n_epochs")
         self.n_val_ = state.get("n_val")
         self.n_groups_ = int(state.get("n_groups", 1))
+        self.inputs_ = state.get("inputs", "pm1")      # saved before the unit cube: [-1, 1]
         k = len(self.transform_.log)
         if "std_model" in state:
             self.std_model_ = {key: np.asarray(v, float) for key, v in state["std_model"].items()}

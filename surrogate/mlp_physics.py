@@ -28,6 +28,13 @@ from .mlp import MLPEnsemble
 from .rom import MeanValueROM
 
 
+NET_DEFAULTS = {"solver": "adam", "hidden": (32, 32), "per_target": True,
+                "max_epochs": 3000, "patience": 300}
+"""The residual network's settings, chosen on out-of-fold NRMSE of the 500-design set
+among Adam 32 x 32 per CTQ and L-BFGS 32 x 32 / 64 x 64 at alpha 1e-4, 1e-3, 1e-2: 0.0355
+against 0.038-0.046 (``mlp_params`` override them)."""
+
+
 class PhysicsMLP(Surrogate):
     """ROM + an MLP ensemble on [design, ROM CTQs] learning the ROM's residual.
     ``mlp_params`` go to the ``MLPEnsemble``, ``rom_params`` to the reduced model."""
@@ -53,7 +60,8 @@ class PhysicsMLP(Surrogate):
         rom_y = self.rom_._predict(X, False)[0]
         self.rom_mean_ = rom_y.mean(axis=0)
         self.rom_scale_ = np.where(rom_y.std(axis=0) > 0, rom_y.std(axis=0), 1.0)
-        params = {"target_transform": "none", "random_state": self.random_state}
+        params = {"target_transform": "none", "random_state": self.random_state,
+                  **NET_DEFAULTS}
         params.update(self.mlp_params or {})
         self.net_ = MLPEnsemble(**params)
         self.net_.space_, self.net_.version_ = self.space_, self.version_
