@@ -1,6 +1,7 @@
 """The models of a model directory against the off-the-shelf peers, on the same designs.
 
     python benchmarks/peers.py --dataset DIR --models MODELDIR [--seeds 3] [--csv FILE]
+        [--fit NAME ...]
 
 The peers a user would otherwise reach for, fitted on the training designs of
 ``MODELDIR/split.json`` with unit-cube inputs and standardised targets:
@@ -11,7 +12,9 @@ The peers a user would otherwise reach for, fitted on the training designs of
 
 Every saved model of MODELDIR and both peers are scored on the interior test designs
 (held out, not the calibration half) and on the boundary test designs (the faces and
-corners no training saw). Prints R^2 per CTQ and set, the largest neutral-pressure error on
+corners no training saw). ``--fit NAME`` also fits registry model NAME with its class
+defaults on the same training designs (``fitted NAME``: a model as today's code trains
+it, beside the saved ones). Prints R^2 per CTQ and set, the largest neutral-pressure error on
 the boundary, and which saved model beats or trails each peer on every column (issue 37's
 "at least scikit-learn's on every CTQ, inside and on the boundary"). Accuracy only: no
 time is printed.
@@ -74,6 +77,8 @@ def main(argv=None) -> int:
     ap.add_argument("--models", required=True)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--csv")
+    ap.add_argument("--fit", action="append", default=[], metavar="NAME",
+                    help="also fit this registry model with its class defaults")
     args = ap.parse_args(argv)
     from pipelines.jobs.evaluation import load_split_data, read_split
     from pipelines.jobs.model_dir import check_complete
@@ -90,6 +95,11 @@ def main(argv=None) -> int:
     for n in names:
         rows += scores(n, load_model(str(Path(args.models) / n)), sets)
     tr = data.train
+    from pipelines.jobs.training import fit_model
+    for n in args.fit:
+        model, _ = fit_model(n, {}, 0, tr.X, tr.Y, data.ds.space)
+        names.append(f"fitted {n}")
+        rows += scores(f"fitted {n}", model, sets)
     rows += scores(PEER_NAME, SklearnGP().fit(tr.X, tr.Y, space=data.ds.space), sets)
     rows += scores("sklearn_mlp", SklearnMLP(data.ds.space, args.seeds).fit(tr.X, tr.Y), sets)
     t = pd.DataFrame(rows)

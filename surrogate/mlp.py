@@ -13,12 +13,13 @@
   groups plus a constant part, so that mean +- 1.96 std holds 95 % of those residuals
   (a raw spread of a few members understates the error, and misses label noise where
   the members agree); mapped back to CTQ units by the delta method.
-* Training: full-batch L-BFGS-B on the mean squared error plus a weight penalty, each
-  network on every design but its group's fold (``solver="lbfgs"``, the default); or Adam
-  with early stopping of each network on the fold next to its group's (each keeps its
-  best epoch). The default (64 x 64 tanh, four outputs per network, inputs on the unit
-  cube) was chosen on out-of-fold NRMSE of the 500-design set: 0.152 against Adam's 0.174
-  at the same inputs. All networks train
+* Training: Adam with early stopping of each network on the fold next to its group's
+  (each keeps its best epoch), the default; or full-batch L-BFGS-B on the mean squared
+  error plus a weight penalty, each network on every design but its group's fold
+  (``solver="lbfgs"``, ``hidden=(64, 64)``, ``per_target=False``: out-of-fold NRMSE 0.157
+  against Adam's 0.174 on the 500-design set, but its band calibrated on one group's
+  out-of-fold residuals is too wide for the mean of all groups, 99.75 % on noisy labels,
+  and it costs more; not the default yet). All networks train
   together as one batched tensor program, so a 1000-design set trains in seconds on one
   core.
   ``random_state`` fixes the folds and every network's seed.
@@ -57,9 +58,9 @@ class MLPEnsemble(Surrogate):
     n_members : networks per fold (different initial seeds; their spread is the part
         of the uncertainty that grows where the data are sparse).
     activation : 'tanh' or 'silu'.
-    solver : 'lbfgs' (default: full-batch L-BFGS-B on all designs but the network's own
-        fold, penalty ``alpha``, as scikit-learn's ``MLPRegressor``; ``max_epochs`` is
-        its iteration budget) or 'adam' (early stopping on a validation fold).
+    solver : 'adam' (default: early stopping on a validation fold) or 'lbfgs' (full-batch
+        L-BFGS-B on all designs but the network's own fold, penalty ``alpha``, as
+        scikit-learn's ``MLPRegressor``; ``max_epochs`` is its iteration budget).
     alpha : L-BFGS's penalty, ``alpha`` / n times the squared weights.
     lr, weight_decay : Adam step size and L2 penalty.
     max_epochs, patience : epoch budget and early-stopping patience (epochs without a
@@ -80,11 +81,11 @@ class MLPEnsemble(Surrogate):
     name = "mlp"
     supports_std = True
 
-    def __init__(self, hidden=(64, 64), n_members: int = 2, activation: str = "tanh",
-                 lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 5000,
+    def __init__(self, hidden=(32, 32), n_members: int = 2, activation: str = "tanh",
+                 lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
                  patience: int = 300, cv_folds: int = 5,
-                 target_transform: str = "auto", per_target: bool = False,
-                 random_state: int = 0, threads: int | None = 1, solver: str = "lbfgs",
+                 target_transform: str = "auto", per_target: bool = True,
+                 random_state: int = 0, threads: int | None = 1, solver: str = "adam",
                  alpha: float = 1e-4):
         self.solver = solver
         self.alpha = alpha
