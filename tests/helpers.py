@@ -56,6 +56,19 @@ def run_hst(argv):
     return rc, out.getvalue(), err.getvalue()
 
 
+def synthetic_rom(base: Path, n: int) -> tuple[Path, Path]:
+    """(data set, model directory): ``n`` synthetic designs in ``base/ds`` and the reduced
+    model trained on them into ``base/models`` (the small world of the fault and the
+    bad-input tests)."""
+    from _surrogate_synth import write_dataset
+    ds, models = base / "ds", base / "models"
+    write_dataset(ds, n=n)
+    rc, out, err = run_hst(["train", "--dataset", str(ds), "--model", "rom", "--out",
+                            str(models), "--no-tracking"])
+    assert rc == 0, err
+    return ds, models
+
+
 def copy_job_models(job, dst: Path) -> Path:
     """A copy of the job's model directory (tests that must not touch the original)."""
     shutil.copytree(job["models"], dst)

@@ -27,7 +27,7 @@ from surrogate.data import CTQS, InputSpace, Dim
 from surrogate.registry import load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design, write_dataset
-from helpers import ROOT
+from helpers import ROOT, synthetic_rom
 
 COUNT: collections.Counter = collections.Counter()
 
@@ -36,12 +36,7 @@ COUNT: collections.Counter = collections.Counter()
 def files(tmp_path_factory):
     """A synthetic data set, a ROM trained on it, damaged copies and odd paths."""
     base = tmp_path_factory.mktemp("bad_input")
-    ds = base / "ds"
-    write_dataset(ds, n=40)
-    models = base / "models"
-    rc, out, err = run(["train", "--dataset", str(ds), "--model", "rom", "--out", str(models),
-                        "--no-tracking"])
-    assert rc == 0, err
+    ds, models = synthetic_rom(base, 40)
     corrupt = base / "corrupt_models"
     shutil.copytree(models, corrupt)
     for f in (corrupt / "rom").iterdir():

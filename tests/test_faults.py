@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from _surrogate_synth import write_dataset
-from helpers import ROOT, run_hst
+from helpers import ROOT, run_hst, synthetic_rom
 
 ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
@@ -30,12 +29,7 @@ def hst(*args):
 def trained(tmp_path_factory):
     """A synthetic data set and a model directory of the reduced model trained on it."""
     base = tmp_path_factory.mktemp("faults")
-    ds = base / "ds"
-    write_dataset(ds, n=60)
-    models = base / "models"
-    rc, out, err = run_hst(["train", "--dataset", str(ds), "--model", "rom", "--out",
-                            str(models), "--no-tracking"])
-    assert rc == 0, err
+    ds, models = synthetic_rom(base, 60)
     return {"base": base, "ds": ds, "models": models}
 
 

@@ -56,7 +56,7 @@ DEFENSIVE = 0.1
 REL_VAR = 3.0
 """Relative variance of one unit's term of the estimate (var(w 1) / share^2) at the
 failure point of a linear limit state at beta 2.3 (a 1 % share; the defensive mixture
-above): what a proof of K units can promise (``robust.expected_half_width``)."""
+above): what a proof of K units can promise (``robust_rounds.expected_half_width``)."""
 FD_STEP = 0.05
 """Forward-difference step of the margin's gradient, in standard scores: the reduced
 model's regime changes make a smaller step noisy."""

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from pipelines.design import robust, robust_proof
+from pipelines.design import robust, robust_proof, robust_rounds
 from pipelines.design.robust_share import CloudShares
 from surrogate.share import Share
 
@@ -252,7 +252,7 @@ class RobustStudy:
                    if rnd.proof is not None else "") + f"; {rnd.action}")
 
         t0 = time.perf_counter()
-        out = robust.robust_rounds(self.reload, self.tf, self.start, target, rounds, verify,
+        out = robust_rounds.robust_rounds(self.reload, self.tf, self.start, target, rounds, verify,
                                    self.out_dir, self.fixed, self.vary, self.seed,
                                    self.models_dir, self.workers, self.scheduler,
                                    self.progress, on_round, self.labeller)
