@@ -85,13 +85,12 @@ def main(argv=None) -> int:
     from surrogate.data import CTQS
     from surrogate.peer import PEER_NAME, SklearnGP
     from surrogate.registry import load_model
-    check_complete(args.models)
+    names = list(check_complete(args.models)["parts"])
     data = load_split_data(args.dataset, args.models)
     sets = {"interior": data.test}
     if data.boundary_test is not None:
         sets["boundary"] = data.boundary_test
     rows = []
-    names = [n for n in check_complete(args.models)["parts"]]
     for n in names:
         rows += scores(n, load_model(str(Path(args.models) / n)), sets)
     tr = data.train
