@@ -73,9 +73,14 @@ class GaussianProcess(Surrogate):
         self.random_state = random_state
 
     def _fit(self, X, Y):
+        self._fit_unit(self.space_.to_unit(X), Y)
+
+    def _fit_unit(self, U: np.ndarray, Y: np.ndarray) -> None:
+        """Fit on input features ``U`` (the design on the unit cube, or those and more
+        columns of a similar scale, e.g. a hybrid's ``HybridROM.features``) and CTQs
+        ``Y``."""
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.gaussian_process import GaussianProcessRegressor
-        U = self.space_.to_unit(X)
         self.transform_ = TargetTransform.fit(Y, self.target_transform)
         Z = self.transform_.forward(Y)
         d = U.shape[1]
@@ -133,13 +138,16 @@ class GaussianProcess(Surrogate):
         transform and std scale, no optimiser run (a Cholesky per CTQ). What a
         cross-fitted out-of-fold prediction needs: the GP as it was fitted, without the
         designs of the fold."""
+        return self.conditioned_unit(self.space_.to_unit(np.asarray(X, float)), Y)
+
+    def conditioned_unit(self, U: np.ndarray, Y: np.ndarray) -> "GaussianProcess":
+        """``conditioned`` on input features ``U`` (as ``_fit_unit``'s)."""
         from scipy.linalg import cho_solve, cholesky
         new = GaussianProcess(**self.get_params())
         new.space_, new.version_ = self.space_, self.version_
         new.transform_, new.std_scale_ = self.transform_, self.std_scale_
         new.kernels_ = self.kernels_
         new.log_marginal_likelihood_ = self.log_marginal_likelihood_
-        U = self.space_.to_unit(np.asarray(X, float))
         Z = self.transform_.forward(np.asarray(Y, float))
         new.X_train_, new.alpha_, new.L_ = U, [], []
         for k, hyper in enumerate(self.kernels_):
@@ -150,14 +158,17 @@ class GaussianProcess(Surrogate):
             new.alpha_.append(cho_solve((L, True), Z[:, k], check_finite=False))
         return new
 
-    def _predict(self, X, return_std, wanted=None, chunk: int = 4096):
+    def _predict(self, X, return_std, wanted=None):
         """Each CTQ's own GP (``wanted``: a mask over CTQS, the others left NaN)."""
-        if len(X) > chunk:    # bound the memory of k(x, X_train)
-            parts = [self._predict(X[i:i + chunk], return_std, wanted)
-                     for i in range(0, len(X), chunk)]
+        return self._predict_unit(self.space_.to_unit(X), return_std, wanted)
+
+    def _predict_unit(self, U, return_std, wanted=None, chunk: int = 4096):
+        """``_predict`` on input features ``U`` (as ``_fit_unit``'s)."""
+        if len(U) > chunk:    # bound the memory of k(x, X_train)
+            parts = [self._predict_unit(U[i:i + chunk], return_std, wanted)
+                     for i in range(0, len(U), chunk)]
             mean = np.concatenate([m for m, _ in parts])
             return mean, (np.concatenate([s for _, s in parts]) if return_std else None)
-        U = self.space_.to_unit(X)
         k_out = len(self.kernels_)
         Zm = np.full((len(U), k_out), np.nan)
         Zs = np.full((len(U), k_out), np.nan) if return_std else None

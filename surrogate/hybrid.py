@@ -43,10 +43,11 @@ class HybridROM(Surrogate):
 
     def __init__(self, learner: str = "gp", gp_params: dict | None = None,
                  mlp_params: dict | None = None, rom_params: dict | None = None,
-                 random_state: int = 0):
+                 random_state: int = 0, rom_inputs: bool = False):
         if learner not in LEARNERS:
             raise ValueError(f"hybrid learner {learner!r} is not one of {sorted(LEARNERS)}")
         self.learner = learner
+        self.rom_inputs = rom_inputs
         self.gp_params = gp_params
         self.mlp_params = mlp_params
         self.rom_params = rom_params
@@ -56,13 +57,43 @@ class HybridROM(Surrogate):
         self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)
-        resid = Y - self.rom_._predict(X, False)[0]
+        rom_y = self.rom_._predict(X, False)[0]
+        self.features_ = "design+rom" if self.rom_inputs else "design"
+        self.rom_mean_ = rom_y.mean(axis=0)
+        self.rom_scale_ = np.where(rom_y.std(axis=0) > 0, rom_y.std(axis=0), 1.0)
         params = {"target_transform": "none", "random_state": self.random_state}
         params.update((self.gp_params if self.learner == "gp" else self.mlp_params) or {})
         self.residual_ = LEARNERS[self.learner](**params)
         self.residual_.space_, self.residual_.version_ = self.space_, self.version_
-        self.residual_._fit(X, resid)
+        self._fit_learner(self.residual_, self.features(X, rom_y), Y - rom_y)
         self.oof_ = self._out_of_fold(X, Y)
+
+    def features(self, X: np.ndarray, rom_y: np.ndarray) -> np.ndarray:
+        """The residual learner's inputs: the design on the unit cube of the trained space
+        and, with ``rom_inputs`` (``features_`` "design+rom"), the reduced model's four CTQs
+        ``rom_y`` standardised on the training designs. The ROM's answer tells the learner
+        where it stands in the physics (how far from the stall, how strong the line
+        pulsation is against the motor's own ripple), which the design parameters carry
+        only through the ROM's nonlinearity: on the 500-design set (``--n 500 --seed 3``,
+        340 training designs) the ripple's R^2 rose from 0.9963 / 0.9949 (interior /
+        boundary test designs) to 0.9969 / 0.9974 with them (scikit-learn GP, Matern 5/2
+        ARD, on the residual)."""
+        u = self.space_.to_unit(X)
+        if getattr(self, "features_", "design") == "design":
+            return u
+        return np.hstack([u, (rom_y - self.rom_mean_) / self.rom_scale_])
+
+    def _fit_learner(self, learner, F, R) -> None:
+        if self.learner == "gp":
+            learner._fit_unit(F, R)
+        else:
+            learner.inputs_ = "unit"
+            learner._fit_targets(F, R)
+
+    def _learner_predict(self, learner, F, return_std, wanted=None):
+        if self.learner == "gp":
+            return learner._predict_unit(F, return_std, wanted)
+        return learner._predict_scaled(F, return_std)
 
     def _out_of_fold(self, X, Y):
         """(mean, std): each design predicted by the hybrid refitted without its fold
@@ -88,25 +119,38 @@ class HybridROM(Surrogate):
             with warnings.catch_warnings():    # a fold's coefficient at its bound
                 warnings.simplefilter("ignore", RuntimeWarning)
                 rom._fit(X[tr], Y[tr])
-            gp = self.residual_.conditioned(X[tr], Y[tr] - rom._predict(X[tr], False)[0])
-            corr, s = gp._predict(X[te], True)
-            mean[te] = rom._predict(X[te], False)[0] + corr
+            rom_tr, rom_te = rom._predict(X[tr], False)[0], rom._predict(X[te], False)[0]
+            gp = self.residual_.conditioned_unit(self.features(X[tr], rom_tr), Y[tr] - rom_tr)
+            corr, s = gp._predict_unit(self.features(X[te], rom_te), True)
+            mean[te] = rom_te + corr
             std[te] = s
         return mean, std
 
     def _predict(self, X, return_std, wanted=None):
-        base = self.rom_._predict(X, False, wanted)[0]
-        corr, std = self.residual_._predict_wanted(X, return_std, wanted)
+        if getattr(self, "features_", "design") == "design":
+            base = self.rom_._predict(X, False, wanted)[0]
+            corr, std = self.residual_._predict_wanted(X, return_std, wanted)
+            return base + corr, std
+        base = self.rom_._predict(X, False)[0]         # every CTQ: they are inputs
+        corr, std = self._learner_predict(self.residual_, self.features(X, base), return_std,
+                                          wanted)
         return base + corr, std
 
     def _save_state(self, path):
         self.rom_.save(os.path.join(path, "rom"))
         self.residual_.save(os.path.join(path, self.learner))
-        return {"parts": ["rom", self.learner], "learner": self.learner,
-                "rom_coefficients": self.rom_.coef_}
+        state = {"parts": ["rom", self.learner], "learner": self.learner,
+                 "rom_coefficients": self.rom_.coef_, "features": self.features_}
+        if self.features_ != "design":
+            state.update(rom_mean=self.rom_mean_.tolist(), rom_scale=self.rom_scale_.tolist())
+        return state
 
     def _load_state(self, state, path):
         # a hybrid saved before the learner was selectable has parts ["rom", "mlp"]
         self.learner = state.get("learner", "mlp")
         self.rom_ = MeanValueROM.load(os.path.join(path, "rom"))
         self.residual_ = LEARNERS[self.learner].load(os.path.join(path, self.learner))
+        self.features_ = state.get("features", "design")   # saved before ROM inputs
+        if self.features_ != "design":
+            self.rom_mean_ = np.asarray(state["rom_mean"], float)
+            self.rom_scale_ = np.asarray(state["rom_scale"], float)

@@ -73,6 +73,10 @@ class MLPEnsemble(Surrogate):
     target_transform : 'auto' (log where a CTQ spans a decade), 'log' or 'none'.
     per_target : one network per CTQ and member (each stops early on its own CTQ's
         validation loss), instead of one network with four outputs per member.
+    full_members : with ``solver="lbfgs"``, networks trained on every design (seeds of
+        their own) that give the prediction and its spread; the cross-fitted groups then
+        serve only the out-of-fold predictions that calibrate the band (0: the groups'
+        mean predicts, the default for Adam, which needs their validation folds).
     random_state : seed of the validation split and of the members' initialisation.
     threads : torch CPU threads while training (default 1: the batched tensors are
         small, more threads only contend; None leaves torch's setting).
@@ -86,8 +90,9 @@ class MLPEnsemble(Surrogate):
                  patience: int = 300, cv_folds: int = 5,
                  target_transform: str = "auto", per_target: bool = True,
                  random_state: int = 0, threads: int | None = 1, solver: str = "adam",
-                 alpha: float = 1e-4):
+                 alpha: float = 1e-4, full_members: int = 0):
         self.solver = solver
+        self.full_members = full_members
         self.alpha = alpha
         self.hidden = hidden
         self.n_members = n_members
@@ -150,7 +155,11 @@ class MLPEnsemble(Surrogate):
             gen = torch.Generator().manual_seed(int(self.random_state))
             K = Z.shape[1]
             per_net = K if self.per_target else 1          # networks per member
-            M = groups * self.n_members * per_net
+            M_groups = groups * self.n_members * per_net
+            full = int(self.full_members) if self.solver == "lbfgs" and groups > 1 else 0
+            if full < 0:
+                raise ValueError(f"full_members must be >= 0, got {self.full_members}")
+            M = M_groups + full * per_net
             sizes = [U.shape[1], *[int(h) for h in self.hidden], 1 if self.per_target else K]
             params = []
             for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
@@ -166,6 +175,7 @@ class MLPEnsemble(Surrogate):
             # fold g + 1, trains on the others but fold g, whose designs it predicts out
             # of sample for the calibration (its stopping epoch was not chosen on them;
             # one group: every design for everything)
+            # (the networks past M_groups train on every design: no fold of their own)
             group = torch.as_tensor(np.arange(M) // (self.n_members * per_net))
             of = torch.as_tensor(fold)[None, :]
             own = of == group[:, None]                                        # (M, n)
@@ -192,6 +202,7 @@ class MLPEnsemble(Surrogate):
             self.val_loss_ = best.tolist()
             self.n_epochs_ = epochs
             self.n_groups_ = groups
+            self.n_full_ = full * per_net
             self.n_val_ = int(n) if groups > 1 else 0
             self.std_model_ = {"a": np.ones(K), "b": np.zeros(K), "c": np.ones(K)}
             self.oof_ = None
@@ -306,20 +317,37 @@ class MLPEnsemble(Surrogate):
             self._tw = cache
         return cache[1]
 
-    def _group_outputs(self, U: np.ndarray) -> np.ndarray:
-        """(groups, members, n, k) network outputs in the transformed target space."""
+    def _outputs(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(groups, members, n, k) outputs of the cross-fitted groups and (members, n, k)
+        of the full-data members (None without them), in the transformed target space."""
         out = self._forward_np(U).astype(np.float64)
-        return out.reshape(self.n_groups_, -1, *out.shape[1:])
+        n_full = getattr(self, "n_full_", 0)
+        if not n_full:
+            return out.reshape(self.n_groups_, -1, *out.shape[1:]), None
+        full_members = n_full // self._per_net()
+        groups, whole = out[:-full_members], out[-full_members:]
+        return groups.reshape(self.n_groups_, -1, *out.shape[1:]), whole
+
+    def _per_net(self) -> int:
+        return len(self.transform_.log) if self.per_target else 1
+
+    def _group_outputs(self, U: np.ndarray) -> np.ndarray:
+        """(groups, members, n, k) outputs of the cross-fitted groups."""
+        return self._outputs(U)[0]
 
     def _predict_scaled(self, U: np.ndarray, return_std: bool):
-        """The mean of every network; the spread within each group (what the
-        out-of-fold calibration scaled), averaged over the groups as a variance."""
-        out = self._group_outputs(U)
-        zmean = out.mean(axis=(0, 1))
+        """The mean of the full-data members and their spread, or without them the mean
+        of every network and the spread within each group (what the out-of-fold
+        calibration scaled), averaged over the groups as a variance."""
+        out, whole = self._outputs(U)
+        if whole is not None:
+            zmean, var = whole.mean(axis=0), whole.var(axis=0)
+        else:
+            zmean, var = out.mean(axis=(0, 1)), out.var(axis=1).mean(axis=0)
         zstd = None
         if return_std:
             sm = self.std_model_
-            zstd = sm["c"] * np.sqrt(sm["a"] * out.var(axis=1).mean(axis=0) + sm["b"])
+            zstd = sm["c"] * np.sqrt(sm["a"] * var + sm["b"])
         return self.transform_.inverse(zmean, zstd)
 
     def _predict(self, X, return_std):
@@ -337,6 +365,7 @@ class MLPEnsemble(Surrogate):
         return {"transform": self.transform_.to_dict(), "weights_file": WEIGHTS_FILE,
                 "n_weights": len(self.weights_), "val_loss": self.val_loss_,
                 "n_epochs": self.n_epochs_, "n_val": self.n_val_, "n_groups": self.n_groups_,
+                "n_full": getattr(self, "n_full_", 0),
                 "inputs": getattr(self, "inputs_", "unit"),
                 "std_model": {k: np.asarray(v).tolist() for k, v in self.std_model_.items()}}
 
@@ -350,6 +379,7 @@ class MLPEnsemble(Surrogate):
         self.n_epochs_ = state.get("n_epochs")
         self.n_val_ = state.get("n_val")
         self.n_groups_ = int(state.get("n_groups", 1))
+        self.n_full_ = int(state.get("n_full", 0))
         self.inputs_ = state.get("inputs", "pm1")      # saved before the unit cube: [-1, 1]
         k = len(self.transform_.log)
         if "std_model" in state:

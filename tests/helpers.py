@@ -6,6 +6,7 @@ import json
 import io
 import math
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -213,3 +214,23 @@ def stop(proc) -> None:
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, 9)
         proc.wait()
+
+
+def markdown_table(md_text: str, title: str) -> tuple[list[str], list[list[str]]]:
+    """(headers, rows) of the table under ``## title`` of a report.md: the tests read the
+    report as a reader would (the library hands its numbers over as data)."""
+    lines = md_text.splitlines()
+    try:
+        i = lines.index(f"## {title}")
+    except ValueError:
+        raise ValueError(f"report has no section {title!r}") from None
+    rows = []
+    for ln in lines[i + 1:]:
+        if ln.startswith("## "):
+            break
+        if ln.startswith("|"):
+            cells = re.split(r"(?<!\\)\|", ln.strip()[1:-1])
+            rows.append([c.strip().replace("\\|", "|") for c in cells])
+    if not rows:
+        raise ValueError(f"section {title!r} has no table")
+    return rows[0], [r for r in rows[2:]]

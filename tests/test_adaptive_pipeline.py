@@ -9,7 +9,7 @@ from mlflow import MlflowClient
 
 from dataset import adaptive
 
-from pipelines.reports.accuracy import markdown_table
+from helpers import markdown_table
 
 from helpers import run_hst
 

@@ -223,19 +223,24 @@ def test_training_designs_calibrate_the_interval_out_of_fold():
 
 
 # --- the champion per CTQ ------------------------------------------------------------------
-def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
+def analytic_data():
+    """120 designs of the analytic test function, the first 40 held out."""
     from _surrogate_synth import SPACE, analytic, design
     from pipelines.jobs.evaluation import Data
-    from pipelines.jobs.training import compose_champion
     from surrogate.data import Dataset
-    from surrogate.registry import load_model, make_model
-
     X = design(120, seed=1)
-    Y = analytic(X)
-    ds = Dataset(X, Y, pd.Series([f"d{i}" for i in range(120)]), SPACE, "", 120, 0)
+    ds = Dataset(X, analytic(X), pd.Series([f"d{i}" for i in range(120)]), SPACE, "", 120, 0)
     test = np.zeros(120, bool)
     test[:40] = True
-    data = Data(ds, {}, test, "")
+    return Data(ds, {}, test, "")
+
+
+def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
+    from _surrogate_synth import SPACE
+    from pipelines.jobs.training import compose_champion
+    from surrogate.registry import load_model, make_model
+
+    data = analytic_data()
     rng = np.random.default_rng(0)
     good = make_model("gp", n_restarts=0).fit(data.train.X, data.train.Y, space=SPACE)
     noisy = data.train.Y.copy()
@@ -258,6 +263,30 @@ def test_the_champion_answers_each_ctq_with_its_chosen_model(tmp_path):
     from pipelines.tracking.registry import load_surrogate
     via_dir, _ = load_surrogate(str(tmp_path / "models"))
     pd.testing.assert_frame_equal(via_dir.predict(data.test.X), P)
+
+
+def test_a_choice_the_designs_cannot_make_goes_to_the_preferred_model():
+    """Two models with the same answers cannot be told apart by any designs: the one
+    listed first in PREFERENCE answers, though the tie rule of equal scores (the first in
+    the models' order) would take the other. A model trained on a noisy CTQ is told apart
+    and never answers that CTQ."""
+    from _surrogate_synth import SPACE
+    from pipelines.jobs.training import PREFERENCE, compose_champion
+    from surrogate.registry import make_model
+
+    data = analytic_data()
+    gp = make_model("gp", n_restarts=0).fit(data.train.X, data.train.Y, space=SPACE)
+    first, later = PREFERENCE[0], PREFERENCE[-1]
+    champ, table = compose_champion({later: gp, first: gp}, data)
+    assert all(champ.choice[c] == first for c in CTQS), champ.choice
+    assert set(table[table.lowest].model) == {later}
+    noisy = data.train.Y.copy()
+    noisy[CTQS[2]] += np.random.default_rng(0).normal(0, 5.0, len(noisy))
+    bad = make_model("gp", n_restarts=0, noise=None).fit(data.train.X, noisy, space=SPACE)
+    champ, table = compose_champion({first: bad, later: gp}, data)
+    assert champ.choice[CTQS[2]] == later
+    row = table[table.chosen & (table.ctq == CTQS[2])].iloc[0]
+    assert row["lowest"] and row["told_apart"]
 
 
 # --- the optimiser's confirmation ------------------------------------------------------------

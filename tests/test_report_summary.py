@@ -6,7 +6,7 @@ import math
 import pandas as pd
 import pytest
 
-from pipelines.reports.accuracy import markdown_table
+from helpers import markdown_table
 from pipelines.reports.summary import TARGET_R2, CtqSummary, verdict
 
 from helpers import run_hst

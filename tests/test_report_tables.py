@@ -22,7 +22,7 @@ MAIN = "Held-out accuracy: models x CTQs"
 
 
 def md_table(job, title):
-    from pipelines.reports.accuracy import markdown_table
+    from helpers import markdown_table
     return markdown_table((job["report"] / "report.md").read_text(), title)
 
 

@@ -71,7 +71,7 @@ def run_run(args) -> int:
     from pipelines.jobs import stages
     from pipelines.tracking import store as tracking
     from pipelines.jobs.config import STATE_FILE, JobConfig, merged_hyper, model_list
-    from pipelines.reports.accuracy import markdown_table
+    from pipelines.reports.accuracy import main_table, metric_rows
 
     t0 = time.perf_counter()
     if not 8 <= args.n <= 100_000:
@@ -99,7 +99,7 @@ def run_run(args) -> int:
         print(f"nothing changed since the run of {did.get('finished')} (data set digest "
               f"{did['dataset_digest']}); pass --force to retrain")
     else:
-        headers, rows = markdown_table(md.read_text(), "Held-out accuracy: models x CTQs")
+        headers, rows = metric_rows(main_table(did["evaluation"]))
         print("held-out accuracy (the report's main table):")
         widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
         for r in [headers, *rows]:

@@ -96,7 +96,9 @@ class JobConfig:
     split_seed: int = 0
     model_seed: int = 0
     require_settled: bool = False
-    learning_curve: tuple[float, ...] = (0.5,)
+    learning_curve: tuple[float, ...] = (0.25, 0.5, 1.0)
+    """Fractions of the training designs each model is refitted on for the learning
+    curves (``pipelines.jobs.learning``): R^2 inside and on the boundary, and the CPU."""
     spot_check: int = 4
     spot_seed: int | None = None
     tracking_uri: str | None = None
@@ -201,7 +203,7 @@ def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) 
                              f"[{lo}, {hi}]")
         return kind(v)
 
-    fractions = ev.get("learning_curve", [0.5])
+    fractions = ev.get("learning_curve", list(JobConfig.learning_curve))
     if not isinstance(fractions, list) or not all(
             isinstance(f, (int, float)) and 0 < f <= 1 for f in fractions):
         raise ValueError(f"{where}: [evaluate] learning_curve = {fractions!r} must be a list "

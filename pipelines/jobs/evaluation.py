@@ -23,9 +23,9 @@ from surrogate.conformal import MIN_CALIBRATION
 from dataset import store
 from surrogate.data import Dataset, dataset_from_rows, hash_order
 from surrogate.metrics import predict_time, score_frame
-from surrogate.registry import make_model
 
 from pipelines.tracking import store as tracking
+from pipelines.jobs.learning import COLUMNS as LEARNING_COLUMNS, learning_curve
 from pipelines.jobs.model_dir import SPLIT_FILE
 
 
@@ -199,7 +199,7 @@ class Evaluation:
     metrics: pd.DataFrame                      # model, ctq, n, r2, rmse, mae, max_error, nrmse
     table4: pd.DataFrame                       # model rows on the paper's test data
     timing: pd.DataFrame                       # model, fit_s, predict_us_per_design, ...
-    learning: pd.DataFrame                     # model, n_train, ctq, r2, rmse
+    learning: pd.DataFrame                     # pipelines.jobs.learning.COLUMNS
     models: dict[str, dict] = field(default_factory=dict)   # model -> run, version, params
     spot: object | None = None                 # pipelines.jobs.spot.SpotCheck
     full_table4: pd.DataFrame | None = None    # the full model on the paper's test data
@@ -286,28 +286,6 @@ def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
     uniform on each dimension's scale."""
     u = np.random.default_rng(seed).random((n, len(space.dims)))
     return pd.DataFrame(space.from_unit(u), columns=space.names)
-
-
-def learning_curve(name: str, model, data: Data, fractions) -> pd.DataFrame:
-    """Held-out error of the model refitted (same hyper-parameters) on nested subsets of
-    the training designs (the first k in a second hash order), and of the model itself."""
-    train, test = data.train, data.test
-    order = hash_order(train.sample_id, seed=1)
-    rows = []
-    for frac in sorted(f for f in fractions if 0 < f < 1):
-        k = max(int(round(frac * len(order))), 3)
-        if k >= len(order):
-            continue
-        sub = train.subset(np.isin(np.arange(len(order)), order[:k]))
-        params = model.get_params()
-        m = make_model(name, **params).fit(sub.X, sub.Y, space=data.ds.space)
-        t = score_frame(name, test.Y, m.predict(test.X))
-        t["n_train"] = k
-        rows.append(t)
-    t = score_frame(name, test.Y, model.predict(test.X))
-    t["n_train"] = len(train.X)
-    rows.append(t)
-    return pd.concat(rows, ignore_index=True)[["model", "n_train", "ctq", "r2", "rmse"]]
 
 
 WORST_PER_CTQ = 3
@@ -408,7 +386,7 @@ def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
         metrics=pd.concat(metrics, ignore_index=True), table4=pd.DataFrame(t4),
         timing=timing_df,
         learning=(pd.concat(learning, ignore_index=True) if learning else
-                  pd.DataFrame(columns=["model", "n_train", "ctq", "r2", "rmse"])),
+                  pd.DataFrame(columns=LEARNING_COLUMNS)),
         models={n: {"class": type(t.model).__name__, "params": t.model.get_params(),
                     "dir": t.dir, "run_id": t.run_id, "model_uri": t.model_uri,
                     "version": None, "champion": False,

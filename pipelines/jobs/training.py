@@ -135,6 +135,14 @@ def calibrate_interval(model, data, train=None) -> dict | None:
     return iv
 
 
+TOLD_APART = 0.05
+"""Two models are told apart on a CTQ when the worse one is not worse in fewer than this
+share of the bootstrap resamples (``not_worse_share``)."""
+PREFERENCE = ("rom", "hybrid", "gp", "mlp_physics", "mlp")
+"""Which model answers a CTQ when the designs cannot tell it from the lowest score
+(``preferred``): the reduced model's physics first (it extrapolates by its equations),
+then the physics with a kernel correction, the kernel alone, the physics with a network
+correction, the network alone (the roughest between designs on a small set)."""
 BOOTSTRAP = 2000
 """Paired bootstrap resamples of the designs that tell the champion's choice from its
 runner-up (``runner_up``)."""
@@ -196,42 +204,67 @@ def choice_table(models: dict, data) -> pd.DataFrame:
     return table
 
 
-def runner_up(table: pd.DataFrame, sets: dict, ctq: str, best: str,
-              seed: int = 0) -> dict:
-    """The runner-up of ``best`` for ``ctq`` and whether the designs tell them apart: the
-    share of paired bootstrap resamples of the designs (each class resampled on its own)
-    in which the runner-up's worse-of-interior-and-boundary NRMSE is not above the
-    best's (``p``; told apart when under 0.05)."""
-    t = table[table.ctq == ctq].sort_values("worse")
-    others = [m for m in t.model if m != best]
-    if not others:
-        return {"runner_up": None, "p": None, "told_apart": None}
-    ru = others[0]
+def not_worse_share(sets: dict, ctq: str, best: str, other: str, seed: int = 0) -> float:
+    """The share of paired bootstrap resamples of the designs (each class resampled on its
+    own) in which ``other``'s worse-of-interior-and-boundary NRMSE on ``ctq`` is not above
+    ``best``'s: the two are told apart when it is under ``TOLD_APART``."""
     rng = np.random.default_rng(seed)
     worse_b, worse_r = np.zeros(BOOTSTRAP), np.zeros(BOOTSTRAP)
     for k, (Y, P) in sets.items():
         y = Y[ctq].to_numpy(float)
-        eb, er = (P[best][ctq].to_numpy(float) - y) ** 2, (P[ru][ctq].to_numpy(float) - y) ** 2
+        eb = (P[best][ctq].to_numpy(float) - y) ** 2
+        er = (P[other][ctq].to_numpy(float) - y) ** 2
         idx = rng.integers(0, len(y), (BOOTSTRAP, len(y)))
         sd = np.maximum(y[idx].std(axis=1), 1e-300)
         worse_b = np.maximum(worse_b, np.sqrt(eb[idx].mean(axis=1)) / sd)
         worse_r = np.maximum(worse_r, np.sqrt(er[idx].mean(axis=1)) / sd)
-    p = float(np.mean(worse_r <= worse_b))
-    return {"runner_up": ru, "p": p, "told_apart": p < 0.05}
+    return float(np.mean(worse_r <= worse_b))
+
+
+def runner_up(table: pd.DataFrame, sets: dict, ctq: str, best: str,
+              seed: int = 0) -> dict:
+    """The runner-up of ``best`` for ``ctq`` (the next lowest worse NRMSE) and whether the
+    designs tell them apart (``not_worse_share``: ``p``, ``told_apart``)."""
+    t = table[table.ctq == ctq].sort_values("worse")
+    others = [m for m in t.model if m != best]
+    if not others:
+        return {"runner_up": None, "p": None, "told_apart": None}
+    p = not_worse_share(sets, ctq, best, others[0], seed)
+    return {"runner_up": others[0], "p": p, "told_apart": p < TOLD_APART}
+
+
+def preferred(table: pd.DataFrame, sets: dict, ctq: str, best: str) -> str:
+    """The model that answers ``ctq``: the first of ``PREFERENCE`` that the designs cannot
+    tell apart from ``best``, the lowest score (``best`` itself when it is told apart from
+    every model it is preferred below, or not in ``PREFERENCE``). On a few designs the
+    scores of a smooth physics model and of a rough network can sit in either order; the
+    one preferred then answers, because it fails more gently outside the designs (issue 37:
+    on the main job's ten training designs the physics MLP won every CTQ on a handful of
+    calibration designs and was too rough for ``hst tolerance``'s response surface)."""
+    if best not in PREFERENCE:
+        return best
+    fitted = set(table.loc[table.ctq == ctq, "model"])
+    for name in PREFERENCE[:PREFERENCE.index(best)]:
+        if name in fitted and not_worse_share(sets, ctq, best, name) >= TOLD_APART:
+            return name
+    return best
 
 
 def compose_champion(models: dict, data):
     """(champion, table): the ``surrogate.champion.PerCTQChampion`` that answers each CTQ
     with the model whose worse of interior and boundary NRMSE is lowest (``choice_table``,
     on the training designs out of fold and the calibration halves; ties: the first in
-    ``models``' order), and that table with a ``chosen`` column and, on the chosen rows,
+    ``models``' order), or with a model preferred to it that the designs cannot tell
+    apart from it (``preferred``; the table's ``lowest`` marks the lowest score), and that table with a ``chosen`` column and, on the chosen rows,
     the runner-up and whether the designs tell the two apart (``runner_up``)."""
     from surrogate.champion import PerCTQChampion
     table = choice_table(models, data)
     sets = table.attrs.pop("sets")
     key = table["worse"].astype(float).fillna(np.inf)    # a constant CTQ: NaN NRMSE
     best = table.loc[key.groupby(table["ctq"], sort=False).idxmin()]
-    choice = dict(zip(best["ctq"], best["model"]))
+    lowest = dict(zip(best["ctq"], best["model"]))
+    choice = {c: preferred(table, sets, c, m) for c, m in lowest.items()}
+    table["lowest"] = [lowest[c] == m for m, c in zip(table["model"], table["ctq"])]
     table["chosen"] = [choice[c] == m for m, c in zip(table["model"], table["ctq"])]
     apart = {c: runner_up(table, sets, c, m) for c, m in choice.items()}
     for key2 in ("runner_up", "p", "told_apart"):

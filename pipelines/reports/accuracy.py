@@ -23,13 +23,13 @@ import datetime as _dt
 import html
 import json
 import os
-import re
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from pipelines.reports import history
+from pipelines.reports.learning import learning_plot
 from pipelines.reports.summary import SUMMARY_TEXT, band_share
 from pipelines.reports.tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
 
@@ -165,25 +165,6 @@ def residual_plot(ev, name: str, path: Path) -> Path:
     return _save(plt, fig, f"error distribution: {name}", path)
 
 
-def learning_plot(ev, names, path: Path) -> Path | None:
-    """Held-out RMSE against the number of training designs."""
-    lc = ev.learning[ev.learning.model.isin(list(names))]
-    if lc.empty:
-        return None
-    plt, fig, panels = _ctq_figure(3.4)
-    for ax, c in panels:
-        for name in names:
-            t = lc[(lc.model == name) & (lc.ctq == c)].sort_values("n_train")
-            if len(t):
-                ax.plot(t.n_train, t.rmse, "o-", label=name)
-        ax.set_title(c, fontsize=9)
-        ax.set_xlabel("training designs")
-        ax.set_ylabel(f"held-out RMSE [{UNITS[c]}]")
-        ax.legend(fontsize=7)
-    return _save(plt, fig, "learning curve" + (f": {names[0]}" if len(names) == 1 else ""),
-                 path)
-
-
 def errors_plot(ev, path: Path) -> Path:
     """Error distributions of every model, per CTQ (held-out designs), as box plots."""
     names = list(ev.predictions)
@@ -205,7 +186,7 @@ def model_plots(ev, name: str, plots_dir: Path) -> list[Path]:
     plots_dir.mkdir(parents=True, exist_ok=True)
     out = [parity_plot(ev, name, plots_dir / f"parity_{name}.png"),
            residual_plot(ev, name, plots_dir / f"residuals_{name}.png")]
-    lc = learning_plot(ev, [name], plots_dir / f"learning_curve_{name}.png")
+    lc = learning_plot(ev.learning, [name], plots_dir / f"learning_curve_{name}.png")
     if lc is not None:
         out.append(lc)
     return out
@@ -222,7 +203,7 @@ def write_report(ev, out_dir) -> dict:
         for p in model_plots(ev, name, plots):
             figs.append((p.stem.replace("_", " "), p))
     figs.append(("error distributions", errors_plot(ev, plots / "errors.png")))
-    lc = learning_plot(ev, list(ev.predictions), plots / "learning_curve.png")
+    lc = learning_plot(ev.learning, list(ev.predictions), plots / "learning_curve.png")
     if lc is not None:
         figs.append(("learning curves", lc))
     grown = history.history_plot(ev.history, list(_ctqs()), plots / "history.png")
@@ -484,23 +465,3 @@ def _html(ev, sections, figs) -> str:
                     f'{data}"><figcaption>{html.escape(label)}</figcaption></figure>')
     return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>HST surrogate accuracy "
             f"report</title><style>{_CSS}</style></head><body>{''.join(body)}</body></html>\n")
-
-
-def markdown_table(md_text: str, title: str) -> tuple[list[str], list[list[str]]]:
-    """(headers, rows) of the table under ``## title`` of a report.md (for readers and
-    tests)."""
-    lines = md_text.splitlines()
-    try:
-        i = lines.index(f"## {title}")
-    except ValueError:
-        raise ValueError(f"report has no section {title!r}") from None
-    rows = []
-    for ln in lines[i + 1:]:
-        if ln.startswith("## "):
-            break
-        if ln.startswith("|"):
-            cells = re.split(r"(?<!\\)\|", ln.strip()[1:-1])
-            rows.append([c.strip().replace("\\|", "|") for c in cells])
-    if not rows:
-        raise ValueError(f"section {title!r} has no table")
-    return rows[0], [r for r in rows[2:]]

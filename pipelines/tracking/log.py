@@ -189,12 +189,11 @@ def log_evaluation(tracker, ev: Evaluation, data: Data, register: bool = True,
             continue
         metrics = [Metric(k, v, now, 0) for k, v in model_metrics(ev, name).items()]
         lc = ev.learning[ev.learning.model == name]
-        for _, r in lc.iterrows():
-            metrics.append(Metric(f"learning_curve.{r.ctq}.rmse", float(r.rmse), now,
-                                  int(r.n_train)))
+        for _, r in lc.iterrows():     # step: training designs; boundary rows named so
+            key = "learning_curve" + ("" if r.set == "interior" else f".{r.set}")
+            metrics.append(Metric(f"{key}.{r.ctq}.rmse", float(r.rmse), now, int(r.n_train)))
             if np.isfinite(r.r2):
-                metrics.append(Metric(f"learning_curve.{r.ctq}.r2", float(r.r2), now,
-                                      int(r.n_train)))
+                metrics.append(Metric(f"{key}.{r.ctq}.r2", float(r.r2), now, int(r.n_train)))
         for i in range(0, len(metrics), 500):
             client.log_batch(run_id, metrics=metrics[i:i + 500])
         for path in report.model_plots(ev, name, plots_dir):
