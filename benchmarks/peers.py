@@ -81,7 +81,7 @@ def main(argv=None) -> int:
                     help="also fit this registry model with its class defaults")
     args = ap.parse_args(argv)
     from pipelines.jobs.evaluation import load_split_data, read_split
-    from pipelines.jobs.model_dir import check_complete
+    from pipelines.tracking.model_dir import check_complete
     from surrogate.data import CTQS
     from surrogate.peer import PEER_NAME, SklearnGP
     from surrogate.registry import load_model

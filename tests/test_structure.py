@@ -99,6 +99,40 @@ def test_packages_depend_one_way():
     assert bad == []
 
 
+PIPELINE_FLOORS = ("reports", "tracking", "jobs", "design", "explorer", "cli")
+"""The floors of ``pipelines/``, lowest first (issue 39; README "Layout"): a module imports
+from its own floor or the ones below, never above. reports: tables and figures of numbers
+handed to them; tracking: where runs and models are kept (MLflow, a model directory's
+files); jobs: generate, train, evaluate, report and what each logs; design: the design-space
+answers on those models; explorer: the web page on them; cli: the command line over all."""
+
+
+def floor(module: str) -> int | None:
+    """The floor of a module of ``pipelines/`` (None outside the floors)."""
+    parts = module.split(".")
+    if parts[0] == "pipelines" and len(parts) > 2 and parts[1] in PIPELINE_FLOORS:
+        return PIPELINE_FLOORS.index(parts[1])
+    return None
+
+
+def upward(g: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """(module, what it imports) for every import that runs up a floor of ``pipelines/``."""
+    return sorted((m, d) for m, deps in g.items() for d in deps
+                  if floor(m) is not None and floor(d) is not None and floor(d) > floor(m))
+
+
+def test_the_floor_check_finds_an_import_up_the_floors():
+    g = {"pipelines.reports.a": {"pipelines.jobs.b"}, "pipelines.cli.c": {"pipelines.jobs.b"}}
+    assert upward(g) == [("pipelines.reports.a", "pipelines.jobs.b")]
+
+
+def test_no_import_runs_up_the_floors_of_pipelines():
+    found = upward(graph())
+    assert found == [], "imports up a floor: " + "; ".join(f"{m} -> {d}" for m, d in found)
+    assert {p.name for p in (ROOT / "pipelines").iterdir() if (p / "__init__.py").is_file()} \
+        == set(PIPELINE_FLOORS), "a subpackage of pipelines/ without its floor"
+
+
 def test_readme_layout_table_names_every_module():
     """The README's layout table matches the tree (issues 14, 25): every module of the four
     packages and of their subpackages (besides private ones) is named there, every

@@ -98,7 +98,7 @@ def test_a_second_train_into_the_same_model_directory_refuses(tmp_path):
     write_dataset(tmp_path / "ds", n=40)
     out = tmp_path / "models"
     hold = ("import sys, time; from dataset import store\n"
-            "from pipelines.jobs.model_dir import lock_path\n"
+            "from pipelines.tracking.model_dir import lock_path\n"
             "with store.lock(sys.argv[1], what='another hst train', kind='model directory',\n"
             "                file=lock_path(sys.argv[1])):\n"
             "    print('held', flush=True); time.sleep(60)\n")

@@ -28,7 +28,7 @@ def test_training_and_evaluation_log_through_a_tracking_server(job, server, tmp_
     from pipelines.jobs.evaluation import champion_score, evaluate_models, load_data
     from pipelines.jobs.config import JobConfig
     from pipelines.jobs.training import train
-    from pipelines.tracking.log import log_evaluation
+    from pipelines.jobs.mlflow_log import log_evaluation
     tk = tracking.setup(server["uri"])
     assert tk.uri.startswith("http://127.0.0.1:")
     cfg = JobConfig(dataset_dir=job["dataset"], models_dir=tmp_path / "models",

@@ -48,7 +48,7 @@ def run_evaluate(args) -> int:
     tracker = None
     if not args.no_tracking:   # each model's run in this store: the one `hst train` made,
         from pipelines.tracking import store as tracking   # else a new one
-        from pipelines.tracking.log import attach_runs
+        from pipelines.jobs.mlflow_log import attach_runs
         tracker = tracking.setup(args.tracking_uri)      # unreachable: a usage error
         try:
             attach_runs(tracker, trained, args.models,
@@ -76,7 +76,7 @@ def run_evaluate(args) -> int:
     if tracker is not None:     # metrics into each model's run, registry, champion rule
         from pathlib import Path
 
-        from pipelines.tracking.log import log_evaluation
+        from pipelines.jobs.mlflow_log import log_evaluation
         try:
             log_evaluation(tracker, ev, data, register=True,
                            plots_dir=Path(args.models) / "plots")

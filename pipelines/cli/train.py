@@ -52,7 +52,7 @@ def run_train(args) -> int:
                       model_seed=args.seed, split=split)
     try:
         # one writer per model directory: a second `hst train` into it refuses at once
-        from pipelines.jobs.model_dir import lock_path
+        from pipelines.tracking.model_dir import lock_path
         with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory",
                         file=lock_path(args.out)):
             return _train(cfg, data, args.tracking_uri, args.no_tracking)
@@ -66,7 +66,7 @@ def _train(cfg, data, tracking_uri, no_tracking: bool) -> int:
 
     from pipelines.jobs.training import train
     from pipelines.tracking import store as tracking
-    from pipelines.tracking.log import NotLogged
+    from pipelines.jobs.mlflow_log import NotLogged
 
     ds = data.ds
     d = data.describe()
@@ -75,7 +75,7 @@ def _train(cfg, data, tracking_uri, no_tracking: bool) -> int:
           f"({d['n_calibration']} of them calibrate the intervals); boundary test set "
           f"{d['n_boundary']} designs; {len(ds.space.names)} design parameters")
     tracker, unreachable, not_logged = None, None, None
-    if not no_tracking:        # one MLflow run per model (pipelines.tracking.log)
+    if not no_tracking:        # one MLflow run per model (pipelines.jobs.mlflow_log)
         try:
             tracker = tracking.setup(tracking_uri)
         except ValueError as exc:       # the store cannot be reached: train all the same

@@ -166,10 +166,10 @@ def retrain(models_dir: str) -> object:
     from surrogate.registry import MODEL_NAMES
 
     from pipelines.jobs.evaluation import load_data
-    from pipelines.jobs.model_dir import SPLIT_FILE
+    from pipelines.tracking.model_dir import SPLIT_FILE
     from pipelines.jobs.training import finish_training, fit_model, write_split
 
-    from pipelines.jobs import model_dir
+    from pipelines.tracking import model_dir
 
     split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
     data = load_data(split["dataset"], split["test_fraction"], split["split_seed"],
@@ -196,7 +196,7 @@ def retrain(models_dir: str) -> object:
 
 def models_dir_of(ref: str) -> str | None:
     """The models directory (with ``split.json``) behind ``--model REF``, or None."""
-    from pipelines.jobs.model_dir import SPLIT_FILE
+    from pipelines.tracking.model_dir import SPLIT_FILE
     d = os.path.abspath(ref)
     if os.path.basename(d) == "champion":
         d = os.path.dirname(d)

@@ -677,7 +677,7 @@ def check_near_limit(lm, a, directory, workers=None, scheduler=None, progress=No
                "infill_batch": None}
         if off.any() and models_dir:
             from pipelines.design.infill import add_infill
-            from pipelines.jobs.model_dir import SPLIT_FILE
+            from pipelines.tracking.model_dir import SPLIT_FILE
             split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
             try:
                 rec["infill_batch"] = add_infill(

@@ -26,7 +26,7 @@ from surrogate.metrics import predict_time, score_frame
 
 from pipelines.tracking import store as tracking
 from pipelines.jobs.learning import COLUMNS as LEARNING_COLUMNS, learning_curve
-from pipelines.jobs.model_dir import SPLIT_FILE
+from pipelines.tracking.model_dir import SPLIT_FILE
 
 
 def mean_nrmse(table: pd.DataFrame) -> float:
@@ -189,7 +189,7 @@ def rom_fit_report(model) -> dict | None:
 @dataclass
 class Evaluation:
     """Everything the report shows. ``evaluate_models`` fills in the scores; the
-    registry's decisions (``models``: version, champion; ``pipelines.tracking.log``), the
+    registry's decisions (``models``: version, champion; ``pipelines.jobs.mlflow_log``), the
     spot check, the full model on table 4, the batches and the history are added by the
     stages that produce them (``pipelines.jobs.stages.report_stage``)."""
 
@@ -448,10 +448,10 @@ def load_split_data(dataset_dir, models_dir) -> Data:
 
 def load_trained(models_dir, names=None) -> dict[str, Trained]:
     """The saved models of ``models_dir`` (``names``, default every saved one), in the
-    registry's order; their runs are attached by ``pipelines.tracking.log.attach_runs``."""
+    registry's order; their runs are attached by ``pipelines.jobs.mlflow_log.attach_runs``."""
     from surrogate.registry import SAVED_NAMES, load_model
 
-    from pipelines.jobs.model_dir import check_complete
+    from pipelines.tracking.model_dir import check_complete
     check_complete(models_dir)              # a whole directory, one training
     names = list(SAVED_NAMES) if names is None else list(names)
     out = {}

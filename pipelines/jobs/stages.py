@@ -10,7 +10,7 @@
   over the CTQ's spread for every CTQ; the error against the paper's test data (table 4,
   both speeds: the data set's base design at that pump speed and load pressure);
   prediction time and speed-up over the full model; learning curve; then
-  ``pipelines.tracking.log.log_evaluation``: parity plot and residual histogram, the
+  ``pipelines.jobs.mlflow_log.log_evaluation``: parity plot and residual histogram, the
   model registered and the alias rule applied (``pipelines.tracking.registry.register``).
 * ``report_stage``: a fresh spot check (the full model at K new designs inside the space
   and absent from the data set, ``pipelines.jobs.spot``), the full model on table 4, and the
@@ -19,7 +19,7 @@
 ``run_job`` chains them (``hst run``); ``run_planned`` runs the stages a pipeline file
 asks for after its generation (``hst pipeline run``); ``report_models`` is ``hst report``. Both skip the work when the data
 set has not changed since the last completed run (``config.STATE_FILE``). The job's
-configuration is ``pipelines.jobs.config``; the MLflow side ``pipelines.tracking.log``.
+configuration is ``pipelines.jobs.config``; the MLflow side ``pipelines.jobs.mlflow_log``.
 
 mlflow is imported inside ``run_job``: importing it takes seconds, and ``hst`` loads
 this module's callers at start-up.
@@ -45,7 +45,7 @@ from pipelines.jobs.evaluation import (Data, Evaluation, Trained, evaluate_model
                                        load_split_data, load_trained)
 from pipelines.jobs.spot import spot_check
 from pipelines.jobs.training import train
-from pipelines.tracking.log import (attach_runs, log_evaluation, log_generation, log_report,
+from pipelines.jobs.mlflow_log import (attach_runs, log_evaluation, log_generation, log_report,
                                     registry_status)
 
 log = logging.getLogger("pipelines.jobs.stages")
@@ -111,7 +111,7 @@ def up_to_date(state: dict, data: Data, cfg: JobConfig, tracker,
                with_report: bool = True) -> bool:
     """The last completed run used this data set and configuration, its model directory is
     whole, and its report and model runs are still there."""
-    from pipelines.jobs.model_dir import check_complete
+    from pipelines.tracking.model_dir import check_complete
     if not state or state.get("dataset_digest") != data.digest or \
             state.get("config") != cfg.key() or state.get("tracking_uri") != tracker.uri:
         return False

@@ -19,7 +19,7 @@ from surrogate.registry import make_model
 
 from pipelines.jobs.config import TrainConfig
 from pipelines.jobs.evaluation import Data, Trained
-from pipelines.jobs.model_dir import SPLIT_FILE
+from pipelines.tracking.model_dir import SPLIT_FILE
 
 log = logging.getLogger("pipelines.jobs.training")
 
@@ -29,11 +29,11 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
     """Fit every model of ``cfg.models`` on ``data``'s training designs and save it into
     ``cfg.models_dir``, calibrate the intervals and compose the champion
     (``finish_training``); with a ``tracker``, one MLflow run per model and one for the
-    champion (``pipelines.tracking.log.log_training``: ``NotLogged`` when the store
+    champion (``pipelines.jobs.mlflow_log.log_training``: ``NotLogged`` when the store
     fails, the models saved all the same). Returns name -> Trained, the champion last."""
     from tqdm import tqdm
 
-    from pipelines.jobs import model_dir
+    from pipelines.tracking import model_dir
     split = cfg.split
     out: dict[str, Trained] = {}
     final = os.path.abspath(cfg.models_dir)
@@ -61,7 +61,7 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
         model_dir.write_manifest(tmp, os.path.abspath(cfg.dataset_dir), data.digest,
                                  [*out, *kept])
     if tracker is not None:
-        from pipelines.tracking.log import log_training
+        from pipelines.jobs.mlflow_log import log_training
         log_training(tracker, out, split, data, cfg.models_dir, parent_run_id)
     return out
 

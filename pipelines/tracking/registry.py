@@ -178,7 +178,7 @@ def load_surrogate(ref: str, tracker: Tracker | None = None, dst: str | None = N
             os.path.isfile(os.path.join(ref, "champion", "model.json")):
         ref = os.path.join(ref, "champion")     # a models directory: its per-CTQ champion
     if os.path.isdir(ref):
-        from pipelines.jobs.model_dir import check_complete, part_of_models_dir
+        from pipelines.tracking.model_dir import check_complete, part_of_models_dir
         whole = part_of_models_dir(ref)
         if whole is not None:                 # a part of a model directory: a whole one
             check_complete(whole)

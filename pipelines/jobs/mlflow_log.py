@@ -21,12 +21,12 @@ from surrogate.metrics import score_frame
 from pipelines.jobs.config import SplitConfig
 from pipelines.jobs.evaluation import (Data, Evaluation, Trained, champion_score, mean_nrmse,
                                        rom_fit_report)
-from pipelines.jobs.model_dir import read_tracking_file, write_tracking_file
+from pipelines.tracking.model_dir import read_tracking_file, write_tracking_file
 from pipelines.reports import accuracy as report
 from pipelines.tracking import registry as model_registry
 from pipelines.tracking import store as tracking
 
-log = logging.getLogger("pipelines.tracking.log")
+log = logging.getLogger("pipelines.jobs.mlflow_log")
 
 
 def log_generation(tracker, did: dict, manifest: dict, parent_run_id: str | None,

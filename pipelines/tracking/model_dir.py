@@ -103,7 +103,7 @@ def carry_over(final, tmp, split: dict, dataset_digest: str, skip) -> list[str]:
     copied (they would mix trainings) and are named in the log. Returns the names kept."""
     import logging
     import shutil
-    log = logging.getLogger("pipelines.jobs.model_dir")
+    log = logging.getLogger("pipelines.tracking.model_dir")
     final = Path(final)
     if not (final / MANIFEST_FILE).is_file():
         return []
