@@ -1,84 +1,70 @@
-"""Held-out error against training-set size for every model, with a plot.
+"""Learning curves on a large data set: R^2 inside and on the boundary, and the training
+CPU, against the number of training designs, for every model and the peer.
 
-    python benchmarks/learning_curve.py --dataset DIR [--models rom,mlp,gp,hybrid]
-        [--sizes 100,200,400,800 | --fractions 0.25,0.5,0.75,1] [--out out/learning_curve]
+    python benchmarks/learning_curve.py --dataset DIR [--models rom,mlp,gp,hybrid,...]
+        [--sizes 100,200,400,800,1600] [--out out/learning_curve]
 
-The held-out 20% is the split of ``hst train`` (``Dataset.heldout_mask``, seed 0);
-the training subsets are nested (the first k training designs in a second hash order),
-so a point moves only because the model saw more data. Writes ``learning_curve.csv``
-(model, n_train, ctq, r2, rmse, max_error) and ``learning_curve.png`` (1 - R^2 per CTQ,
-log scale) into ``--out``.
+The split is ``hst train``'s (``pipelines.jobs.evaluation.load_data``: the held-out 20 %
+inside, the data set's boundary test set); the training subsets are nested (the first k
+training designs in one hash order, ``pipelines.jobs.learning``), so a point moves only
+because the model saw more designs. Every model is fitted with its class defaults (what
+``hst train`` fits). Writes ``learning_curve.csv`` (``pipelines.jobs.learning.COLUMNS``)
+and ``learning_curve.png`` (the accuracy report's figure) into ``--out`` and prints R^2
+per model, size and set. The CPU column is the process CPU of each fit, so the curves of
+two models drawn from one run compare as ratios; no wall time is printed.
 """
 import argparse
 import os
 import sys
+from pathlib import Path
 
-import numpy as np
-import pandas as pd
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", default=os.environ.get("HST_DATASET"))
-    ap.add_argument("--models", default="rom,mlp,gp,hybrid")
-    ap.add_argument("--fractions", default="0.25,0.5,0.75,1",
-                    help="training-set sizes as fractions of the training designs")
-    ap.add_argument("--sizes", default=None,
-                    help="training-set sizes in designs, e.g. 100,200,400,800 (instead of "
-                    "--fractions; a size above the training designs is dropped)")
-    ap.add_argument("--test-fraction", type=float, default=0.2)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--models", default="rom,mlp,gp,hybrid,mlp_physics,peer_sklearn_gp")
+    ap.add_argument("--sizes", default="100,200,400,800,1600",
+                    help="training-set sizes in designs (a size above the training designs "
+                    "is left out)")
     ap.add_argument("--out", default="out/learning_curve")
     args = ap.parse_args(argv)
     if not args.dataset:
         print("no data set: pass --dataset DIR (or set HST_DATASET); nothing to measure")
         return 0
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import pandas as pd
     from tqdm import tqdm
 
-    from surrogate.data import CTQS, hash_order, load_dataset
-    from surrogate.metrics import comparison_table
+    from pipelines.jobs.evaluation import load_data
+    from pipelines.jobs.learning import learning_curve
+    from pipelines.reports.learning import learning_plot
     from surrogate.registry import make_model
 
-    ds = load_dataset(args.dataset)
-    test_mask = ds.heldout_mask(args.test_fraction, seed=0)
-    train, test = ds.subset(~test_mask), ds.subset(test_mask)
-    order = hash_order(train.sample_id, seed=1)
-    if args.sizes:
-        sizes = [int(s) for s in args.sizes.split(",") if int(s) <= len(order)]
-    else:
-        sizes = [max(int(round(float(f) * len(order))), 8) for f in args.fractions.split(",")]
+    data = load_data(args.dataset)
+    sizes = [int(s) for s in args.sizes.split(",")]
     names = args.models.split(",")
+    bar = tqdm(total=len(names) * len(sizes), desc="learning curve", unit="fit")
     rows = []
-    jobs = [(k, n) for k in sizes for n in names]
-    for k, name in tqdm(jobs, desc="learning curve", unit="fit"):
-        sub = train.subset(np.isin(np.arange(len(order)), order[:k]))
-        model = make_model(name, **({"random_state": args.seed} if name != "rom" else {}))
-        model.fit(sub.X, sub.Y, space=ds.space)
-        t = comparison_table([model], test.X, test.Y)
-        t["n_train"] = k
-        rows.append(t)
+    for name in names:
+        model = make_model(name)
+        rows.append(learning_curve(name, model, data, sizes=sizes,
+                                   progress=lambda n, k: bar.update(1)))
+    bar.close()
     table = pd.concat(rows, ignore_index=True)
     os.makedirs(args.out, exist_ok=True)
     table.to_csv(os.path.join(args.out, "learning_curve.csv"), index=False)
-    fig, axes = plt.subplots(1, len(CTQS), figsize=(4 * len(CTQS), 3.6), sharex=True)
-    for ax, c in zip(axes, CTQS):
-        for name in names:
-            t = table[(table.model == name) & (table.ctq == c)].sort_values("n_train")
-            ax.plot(t.n_train, np.maximum(1 - t.r2, 1e-5), "o-", label=name)
-        ax.set_yscale("log")
-        ax.set_title(c, fontsize=9)
-        ax.set_xlabel("training designs")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("1 - R^2 on held-out designs")
-    axes[0].legend()
-    fig.tight_layout()
-    fig.savefig(os.path.join(args.out, "learning_curve.png"), dpi=110)
-    pivot = table.pivot_table(index=["model", "n_train"], columns="ctq", values="r2")
-    print(f"held-out designs: {len(test.X)}; R^2:")
+    learning_plot(table, names, Path(args.out) / "learning_curve.png",
+                  title=f"learning curves on {os.path.basename(os.path.abspath(args.dataset))}")
+    pivot = table.pivot_table(index=["model", "n_train"], columns=["set", "ctq"], values="r2")
+    print(f"{args.dataset}: {len(data.train.X)} training designs; interior test "
+          f"{len(data.test.X)}, boundary test "
+          f"{0 if data.boundary_test is None else len(data.boundary_test.X)}; R^2:")
     print(pivot.round(4).to_string())
+    cpu = table.drop_duplicates(["model", "n_train"]).pivot(index="n_train", columns="model",
+                                                            values="cpu_s")
+    print("training CPU relative to the reduced model's at each size (one run):")
+    print((cpu.div(cpu["rom"], axis=0) if "rom" in cpu else cpu).round(1).to_string())
     print(f"wrote {args.out}/learning_curve.csv and learning_curve.png")
     return 0
 

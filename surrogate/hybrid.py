@@ -25,12 +25,17 @@ import warnings
 import numpy as np
 
 from .base import Surrogate
+from .data import CTQS
 from .gp import GaussianProcess
 from .mlp import MLPEnsemble
 from .rom import MeanValueROM
 
 LEARNERS = {"gp": GaussianProcess, "mlp": MLPEnsemble}
 """The residual learners a hybrid can use, by name."""
+
+ROM_INPUT_CTQS = ("starting_torque_nm", "torque_ripple_pct")
+"""The CTQs whose residual learner reads the reduced model's CTQs besides the design
+(``HybridROM.features``); the neutral pressures' learner reads the design alone."""
 
 
 class HybridROM(Surrogate):
@@ -43,7 +48,7 @@ class HybridROM(Surrogate):
 
     def __init__(self, learner: str = "gp", gp_params: dict | None = None,
                  mlp_params: dict | None = None, rom_params: dict | None = None,
-                 random_state: int = 0, rom_inputs: bool = False):
+                 random_state: int = 0, rom_inputs=ROM_INPUT_CTQS):
         if learner not in LEARNERS:
             raise ValueError(f"hybrid learner {learner!r} is not one of {sorted(LEARNERS)}")
         self.learner = learner
@@ -53,33 +58,50 @@ class HybridROM(Surrogate):
         self.rom_params = rom_params
         self.random_state = random_state
 
+    def _rom_columns(self) -> list[int]:
+        """The CTQ columns whose learner reads the ROM's CTQs (``rom_inputs``: CTQ names,
+        True for all, False or () for none)."""
+        if self.rom_inputs is True:
+            return list(range(len(CTQS)))
+        unknown = [c for c in (self.rom_inputs or ()) if c not in CTQS]
+        if unknown:
+            raise ValueError(f"hybrid rom_inputs names {unknown}, not CTQs ({', '.join(CTQS)})")
+        return [k for k, c in enumerate(CTQS) if c in (self.rom_inputs or ())]
+
     def _fit(self, X, Y):
         self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)
         rom_y = self.rom_._predict(X, False)[0]
-        self.features_ = "design+rom" if self.rom_inputs else "design"
         self.rom_mean_ = rom_y.mean(axis=0)
         self.rom_scale_ = np.where(rom_y.std(axis=0) > 0, rom_y.std(axis=0), 1.0)
+        with_rom = self._rom_columns()
+        plain = [k for k in range(Y.shape[1]) if k not in with_rom]
+        self.parts_ = [(cols, rom) for cols, rom in ((plain, False), (with_rom, True)) if cols]
         params = {"target_transform": "none", "random_state": self.random_state}
         params.update((self.gp_params if self.learner == "gp" else self.mlp_params) or {})
-        self.residual_ = LEARNERS[self.learner](**params)
-        self.residual_.space_, self.residual_.version_ = self.space_, self.version_
-        self._fit_learner(self.residual_, self.features(X, rom_y), Y - rom_y)
+        self.learners_ = []
+        for cols, rom in self.parts_:
+            learner = LEARNERS[self.learner](**params)
+            learner.space_, learner.version_ = self.space_, self.version_
+            self._fit_learner(learner, self.features(X, rom_y, rom), (Y - rom_y)[:, cols])
+            self.learners_.append(learner)
         self.oof_ = self._out_of_fold(X, Y)
 
-    def features(self, X: np.ndarray, rom_y: np.ndarray) -> np.ndarray:
-        """The residual learner's inputs: the design on the unit cube of the trained space
-        and, with ``rom_inputs`` (``features_`` "design+rom"), the reduced model's four CTQs
-        ``rom_y`` standardised on the training designs. The ROM's answer tells the learner
-        where it stands in the physics (how far from the stall, how strong the line
-        pulsation is against the motor's own ripple), which the design parameters carry
-        only through the ROM's nonlinearity: on the 500-design set (``--n 500 --seed 3``,
-        340 training designs) the ripple's R^2 rose from 0.9963 / 0.9949 (interior /
-        boundary test designs) to 0.9969 / 0.9974 with them (scikit-learn GP, Matern 5/2
-        ARD, on the residual)."""
+    def features(self, X: np.ndarray, rom_y: np.ndarray, with_rom: bool) -> np.ndarray:
+        """A residual learner's inputs: the design on the unit cube of the trained space
+        and, ``with_rom``, the reduced model's four CTQs ``rom_y`` standardised on the
+        training designs. The ROM's answer tells the learner where it stands in the physics
+        (how strong the line pulsation is against the motor's own ripple, how close the
+        relief is to holding the start), which the design parameters carry only through
+        the ROM's nonlinearity. On the 500-design set (``--n 500 --seed 3``, 340 training
+        designs; 30 interior / 50 boundary test designs) with the ROM's CTQs for every
+        residual, the ripple's R^2 rose from 0.9963 / 0.9949 to 0.9969 / 0.9973 and the
+        starting torque's from 0.9999 / 0.9999 to 1.0000 / 1.0000, but the neutral
+        pressures' boundary R^2 fell from 0.9998 to 0.9996 (max error 0.41 -> 0.69 psi):
+        hence ``ROM_INPUT_CTQS``."""
         u = self.space_.to_unit(X)
-        if getattr(self, "features_", "design") == "design":
+        if not with_rom:
             return u
         return np.hstack([u, (rom_y - self.rom_mean_) / self.rom_scale_])
 
@@ -90,25 +112,34 @@ class HybridROM(Surrogate):
             learner.inputs_ = "unit"
             learner._fit_targets(F, R)
 
-    def _learner_predict(self, learner, F, return_std, wanted=None):
+    def _learner_predict(self, learner, F, return_std):
         if self.learner == "gp":
-            return learner._predict_unit(F, return_std, wanted)
+            return learner._predict_unit(F, return_std)
         return learner._predict_scaled(F, return_std)
 
     def _out_of_fold(self, X, Y):
         """(mean, std): each design predicted by the hybrid refitted without its fold
         (``OOF_FOLDS``, the reduced model's seeded folds): the reduced model refitted, the
-        GP learner conditioned on that fold-ROM's residuals with its fitted
-        hyper-parameters (``GaussianProcess.conditioned``). Taking the learner's own
-        leave-one-out on the ROM fitted to every design instead was optimistic where the
-        ROM's refit moves more than the GP's std: on a 500-design set the starting
-        torque's band, calibrated so, held 43 of 50 boundary test designs (73-94 %).
-        An MLP learner keeps its own cross-fitted residual (its groups) on the full ROM."""
+        GP learners conditioned on that fold-ROM's residuals (and, where they read them,
+        its CTQs) with their fitted hyper-parameters (``GaussianProcess.conditioned_unit``).
+        Taking the learner's own leave-one-out on the ROM fitted to every design instead
+        was optimistic where the ROM's refit moves more than the GP's std: on a 500-design
+        set the starting torque's band, calibrated so, held 43 of 50 boundary test designs
+        (73-94 %). An MLP learner keeps its own cross-fitted residual (its groups) on the
+        full ROM."""
         from .rom import OOF_FOLDS
-        oof = self.residual_.out_of_fold()
         k = OOF_FOLDS
         if self.learner != "gp" or len(X) < 5 * k:
-            return None if oof is None else (self.rom_._predict(X, False)[0] + oof[0], oof[1])
+            parts = [lr.out_of_fold() for lr in self.learners_]
+            if any(o is None for o in parts):
+                return None
+            mean = self.rom_._predict(X, False)[0].copy()
+            std = np.full_like(mean, np.nan) if any(o[1] is not None for o in parts) else None
+            for (cols, _), (m, sd) in zip(self.parts_, parts):
+                mean[:, cols] += m
+                if std is not None and sd is not None:
+                    std[:, cols] = sd
+            return mean, std
         fold = np.empty(len(X), int)
         fold[np.random.default_rng(0).permutation(len(X))] = np.arange(len(X)) % k
         mean, std = np.empty_like(Y), np.empty_like(Y)
@@ -120,37 +151,56 @@ class HybridROM(Surrogate):
                 warnings.simplefilter("ignore", RuntimeWarning)
                 rom._fit(X[tr], Y[tr])
             rom_tr, rom_te = rom._predict(X[tr], False)[0], rom._predict(X[te], False)[0]
-            gp = self.residual_.conditioned_unit(self.features(X[tr], rom_tr), Y[tr] - rom_tr)
-            corr, s = gp._predict_unit(self.features(X[te], rom_te), True)
-            mean[te] = rom_te + corr
-            std[te] = s
+            for (cols, with_rom), learner in zip(self.parts_, self.learners_):
+                gp = learner.conditioned_unit(self.features(X[tr], rom_tr, with_rom),
+                                              (Y[tr] - rom_tr)[:, cols])
+                corr, s = gp._predict_unit(self.features(X[te], rom_te, with_rom), True)
+                mean[np.ix_(te, cols)] = rom_te[:, cols] + corr
+                std[np.ix_(te, cols)] = s
         return mean, std
 
     def _predict(self, X, return_std, wanted=None):
-        if getattr(self, "features_", "design") == "design":
+        if getattr(self, "legacy_", False):      # saved before the learners per CTQ group
             base = self.rom_._predict(X, False, wanted)[0]
-            corr, std = self.residual_._predict_wanted(X, return_std, wanted)
+            corr, std = self.learners_[0]._predict_wanted(X, return_std, wanted)
             return base + corr, std
-        base = self.rom_._predict(X, False)[0]         # every CTQ: they are inputs
-        corr, std = self._learner_predict(self.residual_, self.features(X, base), return_std,
-                                          wanted)
-        return base + corr, std
+        base = self.rom_._predict(X, False)[0]         # every CTQ: they may be inputs
+        mean = base.copy()
+        std = np.full_like(base, np.nan) if return_std else None
+        for (cols, with_rom), learner in zip(self.parts_, self.learners_):
+            if wanted is not None and not np.any(np.asarray(wanted)[cols]):
+                continue
+            corr, s = self._learner_predict(learner, self.features(X, base, with_rom),
+                                            return_std)
+            mean[:, cols] += corr
+            if return_std:
+                std[:, cols] = s
+        return mean, std
 
     def _save_state(self, path):
         self.rom_.save(os.path.join(path, "rom"))
-        self.residual_.save(os.path.join(path, self.learner))
-        state = {"parts": ["rom", self.learner], "learner": self.learner,
-                 "rom_coefficients": self.rom_.coef_, "features": self.features_}
-        if self.features_ != "design":
-            state.update(rom_mean=self.rom_mean_.tolist(), rom_scale=self.rom_scale_.tolist())
-        return state
+        dirs = []
+        for (cols, with_rom), learner in zip(self.parts_, self.learners_):
+            dirs.append(f"{self.learner}_rom" if with_rom else self.learner)
+            learner.save(os.path.join(path, dirs[-1]))
+        return {"parts": ["rom", *dirs], "learner": self.learner,
+                "rom_coefficients": self.rom_.coef_,
+                "learners": [{"dir": d, "ctqs": [CTQS[k] for k in cols], "rom_inputs": r}
+                             for d, (cols, r) in zip(dirs, self.parts_)],
+                "rom_mean": self.rom_mean_.tolist(), "rom_scale": self.rom_scale_.tolist()}
 
     def _load_state(self, state, path):
         # a hybrid saved before the learner was selectable has parts ["rom", "mlp"]
         self.learner = state.get("learner", "mlp")
         self.rom_ = MeanValueROM.load(os.path.join(path, "rom"))
-        self.residual_ = LEARNERS[self.learner].load(os.path.join(path, self.learner))
-        self.features_ = state.get("features", "design")   # saved before ROM inputs
-        if self.features_ != "design":
-            self.rom_mean_ = np.asarray(state["rom_mean"], float)
-            self.rom_scale_ = np.asarray(state["rom_scale"], float)
+        if "learners" not in state:      # one learner on the design for every CTQ
+            self.legacy_ = True
+            self.parts_ = [(list(range(len(CTQS))), False)]
+            self.learners_ = [LEARNERS[self.learner].load(os.path.join(path, self.learner))]
+            return
+        self.parts_ = [([CTQS.index(c) for c in d["ctqs"]], bool(d["rom_inputs"]))
+                       for d in state["learners"]]
+        self.learners_ = [LEARNERS[self.learner].load(os.path.join(path, d["dir"]))
+                          for d in state["learners"]]
+        self.rom_mean_ = np.asarray(state["rom_mean"], float)
+        self.rom_scale_ = np.asarray(state["rom_scale"], float)

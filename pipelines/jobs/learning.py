@@ -53,19 +53,24 @@ def fit_cpu(name: str, params: dict, X, Y, space):
     return model, time.process_time() - t0
 
 
-def learning_curve(name: str, model, data, fractions) -> pd.DataFrame:
-    """Rows ``COLUMNS`` of model ``name`` (its fitted ``model`` gives the hyper-parameters)
-    refitted on the first k training designs of ``data`` in the ``SUBSET_SEED`` hash
-    order, for every k of ``subset_sizes``, scored on ``data.test`` and, when there is
-    one, ``data.boundary_test``. A fit that fails at a small k (too few designs for the
-    model) is left out of the curve, not of the evaluation."""
+def learning_curve(name: str, model, data, fractions=(), sizes=(), progress=None) -> pd.DataFrame:
+    """Rows ``COLUMNS`` of model ``name`` (``model``, fitted or not, gives the
+    hyper-parameters) refitted on the first k training designs of ``data`` in the
+    ``SUBSET_SEED`` hash order, for every k of ``subset_sizes(fractions)`` and of ``sizes``
+    (designs; those above the training designs are left out), scored on ``data.test`` and,
+    when there is one, ``data.boundary_test``. A fit that fails at a small k (too few
+    designs for the model) is left out of the curve, not of the evaluation. ``progress``:
+    called with (name, k) before each fit."""
     train = data.train
     order = hash_order(train.sample_id, seed=SUBSET_SEED)
     sets = {"interior": data.test}
     if data.boundary_test is not None:
         sets["boundary"] = data.boundary_test
     rows = []
-    for k in subset_sizes(len(order), fractions):
+    ks = set(subset_sizes(len(order), fractions)) | {int(k) for k in sizes if 3 <= k <= len(order)}
+    for k in sorted(ks):
+        if progress is not None:
+            progress(name, k)
         sub = train.subset(np.isin(np.arange(len(order)), order[:k]))
         try:
             m, cpu = fit_cpu(name, model.get_params(), sub.X, sub.Y, data.ds.space)
