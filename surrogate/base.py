@@ -38,11 +38,19 @@ FORMAT_VERSION = 1
 
 
 class ExtrapolationError(ValueError):
-    """Inputs outside the design space the model was trained on."""
+    """Inputs outside the design space the model was trained on.
+
+    Raised by ``Surrogate.predict`` unless ``extrapolate=True``; a ``ValueError``, so a
+    caller that catches bad inputs catches it too.
+    """
 
 
 class NotFittedError(RuntimeError):
-    """``predict`` or ``save`` before ``fit``."""
+    """``predict`` or ``save`` before ``fit``.
+
+    Raised by ``Surrogate.predict`` and ``Surrogate.save`` on a model without
+    ``space_`` (scikit-learn's ``NotFittedError`` contract).
+    """
 
 
 def _frame_columns(X, what: str) -> pd.DataFrame:
@@ -53,7 +61,30 @@ def _frame_columns(X, what: str) -> pd.DataFrame:
 
 
 class Surrogate:
-    """Base class: validation, persistence and the public API of every CTQ model."""
+    """Base class: validation, persistence and the public API of every CTQ model.
+
+    The contract is scikit-learn's estimator contract (module docstring): ``__init__``
+    stores hyper-parameters only, ``fit`` learns and sets the attributes ending in
+    ``_``. A subclass implements ``_fit``, ``_predict``, ``_save_state`` and
+    ``_load_state``, and is registered in ``surrogate.registry``.
+
+    Attributes
+    ----------
+    name : str
+        Registry name of the model class (``surrogate.registry``).
+    supports_std : bool
+        Whether ``predict(X, return_std=True)`` gives ``<ctq>_std`` columns.
+    skips_ctqs : bool
+        Whether ``_predict`` leaves out the work of CTQs not asked for.
+    space_ : InputSpace
+        The design space of the last ``fit`` (set by ``fit`` or ``load``).
+    version_ : str
+        Package version that fitted the model.
+    interval_ : dict or None
+        Calibration record of the 95 % band (``set_interval``), when attached.
+    oof_ : tuple or None
+        Out-of-fold predictions of the training designs (``out_of_fold``).
+    """
 
     name: str = "base"
     supports_std: bool = False
@@ -61,6 +92,14 @@ class Surrogate:
 
     # --- hyper-parameters (sklearn-style get_params from the __init__ signature) ------
     def get_params(self) -> dict:
+        """Hyper-parameters, read from the ``__init__`` signature (scikit-learn style).
+
+        Returns
+        -------
+        dict
+            ``{name: value}`` of every ``__init__`` argument, as stored on the model;
+            what ``save`` writes as ``params`` and ``load`` passes back to ``__init__``.
+        """
         import inspect
         sig = inspect.signature(type(self).__init__)
         return {k: getattr(self, k) for k in sig.parameters if k != "self"}
@@ -75,6 +114,30 @@ class Surrogate:
 
         ``space`` is the design space the data were sampled from (the data set's
         manifest); without it, the bounding box of ``X`` is the trained space.
+
+        Parameters
+        ----------
+        X : pandas.DataFrame, shape (n, d)
+            Training designs, one column per design parameter in the unit its
+            ``Dim.unit`` names (SI unless the name says otherwise, e.g. ``_rpm``).
+        Y : pandas.DataFrame, shape (n, >= 4)
+            The CTQs of those designs: the columns ``CTQS`` (psi, N m, %), finite.
+        space : InputSpace, optional
+            The sampled design space; default ``InputSpace.from_frame(X)``.
+
+        Returns
+        -------
+        Surrogate
+            ``self``, fitted (``space_``, ``version_`` and the model's own state set).
+
+        Raises
+        ------
+        TypeError
+            ``X`` or ``Y`` is not a DataFrame.
+        ValueError
+            ``Y`` lacks a CTQ column or holds a non-finite value, ``X`` and ``Y``
+            differ in length, fewer than 2 designs, or ``X`` has a column outside
+            ``space`` (or misses one, or holds a non-finite or non-numeric value).
         """
         X = _frame_columns(X, "X")
         Y = _frame_columns(Y, "Y")
@@ -112,7 +175,40 @@ class Surrogate:
     def predict(self, X: pd.DataFrame, return_std: bool = False,
                 extrapolate: bool = False, ctqs=None) -> pd.DataFrame:
         """CTQ predictions for the designs ``X`` (validated; see the module docstring);
-        ``ctqs``: the CTQ columns wanted (default all four)."""
+        ``ctqs``: the CTQ columns wanted (default all four).
+
+        Parameters
+        ----------
+        X : pandas.DataFrame, shape (n, d)
+            Designs whose columns are exactly ``space_.names`` (any order), finite, in
+            the units of the trained space.
+        return_std : bool, default False
+            Add ``<ctq>_std`` columns (CTQ units): the calibrated band's standard
+            deviation when ``set_interval`` attached one, else the model's own.
+        extrapolate : bool, default False
+            Predict designs outside the trained box too, and add a boolean
+            ``extrapolated`` column.
+        ctqs : str or sequence of str, optional
+            The CTQ columns wanted (names of ``CTQS``); default all four.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per design (``X``'s index): the wanted CTQ columns (psi, N m, %),
+            then their ``_std`` columns, then ``extrapolated`` when asked.
+
+        Raises
+        ------
+        NotFittedError
+            The model is not fitted.
+        TypeError
+            ``X`` is not a DataFrame.
+        ValueError
+            Missing, unknown, non-numeric or non-finite columns, no rows, an unknown
+            CTQ in ``ctqs``, or ``return_std`` on a model with no uncertainty.
+        ExtrapolationError
+            A design lies outside the trained box and ``extrapolate`` is False.
+        """
         wanted = _wanted_mask(ctqs)
         space = self._fitted_space()
         X = _frame_columns(X, "X")
@@ -160,7 +256,18 @@ class Surrogate:
 
     def set_interval(self, interval: dict | None) -> None:
         """Attach a calibration record (``surrogate.conformal.fit_interval``): the model
-        then reports that interval's std (a model without its own std gains one)."""
+        then reports that interval's std (a model without its own std gains one).
+
+        Parameters
+        ----------
+        interval : dict or None
+            The record ``fit_interval`` returns; None detaches it (``supports_std``
+            goes back to the class's own).
+
+        Returns
+        -------
+        None
+        """
         self.interval_ = interval
         if interval is not None:
             self.supports_std = True
@@ -173,11 +280,32 @@ class Surrogate:
         that did not see it (the GP's closed-form leave-one-out, the MLP's cross-fitted
         groups, the reduced model's K-fold refits). They add the training designs to the
         held-out ones an interval is calibrated on (``pipelines.jobs.training.calibrate_interval``:
-        cross-conformal, Vovk 2015). None for a model that keeps none (a loaded one)."""
+        cross-conformal, Vovk 2015). None for a model that keeps none (a loaded one).
+
+        Returns
+        -------
+        tuple of (numpy.ndarray, numpy.ndarray or None) or None
+            ``(mean, std)``, each of shape (n, 4) in CTQ units (psi, N m, %), std None
+            for a model without one; None when the model kept no out-of-fold
+            predictions.
+        """
         return getattr(self, "oof_", None)
 
     def predict_array(self, Xa: np.ndarray) -> np.ndarray:
-        """Means for a validated array in ``space_.names`` order (benchmarks' fast path)."""
+        """Means for a validated array in ``space_.names`` order (benchmarks' fast path).
+
+        No validation, no calibration, no DataFrame: the caller vouches for the array.
+
+        Parameters
+        ----------
+        Xa : numpy.ndarray, shape (n, d)
+            Designs, columns in ``space_.names`` order, inside the trained box.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, 4)
+            CTQ means in ``CTQS`` order (psi, N m, %).
+        """
         return self._predict(np.ascontiguousarray(Xa, float), False)[0]
 
     def _predict(self, X: np.ndarray, return_std: bool):
@@ -225,7 +353,24 @@ class Surrogate:
 
     # --- persistence -------------------------------------------------------------------
     def save(self, path: str) -> str:
-        """Write the fitted model into directory ``path`` (created); returns ``path``."""
+        """Write the fitted model into directory ``path`` (created); returns ``path``.
+
+        Parameters
+        ----------
+        path : str
+            Directory to write ``model.json`` (and any array files) into; created if
+            missing, files of the same name overwritten.
+
+        Returns
+        -------
+        str
+            ``path``.
+
+        Raises
+        ------
+        NotFittedError
+            The model is not fitted.
+        """
         space = self._fitted_space()
         os.makedirs(path, exist_ok=True)
         doc = {"format": FORMAT_VERSION, "class": type(self).__name__, "name": self.name,
@@ -247,7 +392,28 @@ class Surrogate:
     def load(cls, path: str) -> "Surrogate":
         """Read a model of this class saved by ``save`` (a model of any class:
         ``surrogate.registry.load_model``). A missing, truncated or foreign file is a
-        ValueError that names ``path``."""
+        ValueError that names ``path``.
+
+        Parameters
+        ----------
+        path : str
+            Directory written by ``save``.
+
+        Returns
+        -------
+        Surrogate
+            The fitted model, with its calibration record when one was saved.
+
+        Raises
+        ------
+        ValueError
+            ``path`` holds no readable saved model, or one of another class.
+
+        Warns
+        -----
+        UserWarning
+            The model was saved by another package version.
+        """
         try:
             return cls._load(path)
         except (ValueError, KeyError, TypeError, OSError, EOFError, RuntimeError,
@@ -279,6 +445,25 @@ class Surrogate:
 
 
 def read_model_json(path: str) -> dict:
+    """The ``model.json`` document of a saved model directory, checked for its format.
+
+    Parameters
+    ----------
+    path : str
+        Directory written by ``Surrogate.save``.
+
+    Returns
+    -------
+    dict
+        The document: ``format``, ``class``, ``name``, ``version``, ``space``,
+        ``params``, ``state`` and ``interval``.
+
+    Raises
+    ------
+    ValueError
+        No ``model.json``, a binary, truncated or non-JSON file, or a format other
+        than ``FORMAT_VERSION`` (each message names the path).
+    """
     fpath = os.path.join(path, "model.json")
     if not os.path.isfile(fpath):
         raise ValueError(f"{path!r} is not a saved model (no model.json)")
@@ -314,7 +499,32 @@ def spans_decades(y: np.ndarray) -> bool:
     with a few near 0.1 psi (data sets of an earlier model, whose centring preload
     returned some swashes exactly to neutral), is not log-scaled: a max/min rule took
     its log, and those few designs then dominated the standardised targets of every
-    model."""
+    model.
+
+    Parameters
+    ----------
+    y : array_like, shape (n,)
+        Values of one CTQ over the designs, in its unit (any unit: only the ratio
+        counts).
+
+    Returns
+    -------
+    bool
+        True when every value is positive and the 95th percentile is at least 10
+        times the 5th (``numpy.quantile``, linear interpolation).
+
+    Examples
+    --------
+    Three decades, and a range well inside one (15-35 psi with one design at 0.1 psi:
+    the 5th percentile, by linear interpolation over 21 values, is 15):
+
+    >>> spans_decades(np.array([1.0, 10.0, 100.0, 1000.0]))
+    True
+    >>> spans_decades(np.r_[0.1, np.linspace(15.0, 35.0, 20)])
+    False
+    >>> spans_decades(np.array([-1.0, 10.0, 1000.0]))     # not all positive
+    False
+    """
     y = np.asarray(y, float)
     if not np.all(y > 0):
         return False
@@ -330,9 +540,42 @@ def std_scale(residuals: np.ndarray, std: np.ndarray, floor: float = 1e-12) -> n
     errors have heavier tails than a normal law). A raw ensemble spread or a GP's latent
     variance understates the error of a new design.
 
+    Parameters
+    ----------
+    residuals : array_like, shape (n, k)
+        Out-of-sample errors y - mean, in each output's unit.
+    std : array_like, shape (n, k)
+        The model's standard deviations of those predictions, same unit.
+    floor : float, default 1e-12
+        Smallest std divided by (same unit).
+
+    Returns
+    -------
+    numpy.ndarray, shape (k,)
+        The factor s per output [-], at least 1e-6.
+
+    Examples
+    --------
+    The root-mean-square term wins: z = 1, -2, 3, -4 has rms sqrt(30 / 4) = 2.739,
+    while its 95 % quantile of |z| (linear interpolation: 3.85) over 1.96 is 1.96:
+
     >>> r = np.array([[1.0], [-2.0], [3.0], [-4.0]])
     >>> round(float(std_scale(r, np.ones((4, 1)))[0]), 3)     # sqrt(30 / 4) > 3.85 / 1.96
     2.739
+
+    Every residual exactly twice its std: rms = 2, the quantile term 2 / 1.96 = 1.02:
+
+    >>> s = np.array([[0.5], [1.0], [2.0]])
+    >>> round(float(std_scale(2.0 * s, s)[0]), 6)
+    2.0
+
+    Heavy tails, the quantile term wins: 18 of 20 errors 0 and two of 3 std give rms
+    sqrt(18 / 20) = 0.949 but a 95 % quantile of 3 (both interpolation points are 3),
+    and 3 / 1.959964 = 1.5306:
+
+    >>> r = np.r_[np.zeros(18), 3.0, 3.0][:, None]
+    >>> round(float(std_scale(r, np.ones_like(r))[0]), 4)
+    1.5306
     """
     z = np.asarray(residuals, float) / np.maximum(np.asarray(std, float), floor)
     rms = np.sqrt(np.mean(z * z, axis=0))
@@ -354,6 +597,29 @@ def spread_variance_model(residuals: np.ndarray, spread: np.ndarray,
     part on ``SPREAD_MIX_GRID`` the overall level has a closed form); ``c >= 1`` then
     widens the band just enough that mean +- 1.96 std holds 95 % of the residuals
     (heavier tails than a normal law). Returns (a, b, c).
+
+    Parameters
+    ----------
+    residuals : array_like, shape (n, k)
+        Out-of-sample errors y - mean of the model, in each output's unit.
+    spread : array_like, shape (n, k)
+        The members' spread s (standard deviation) at the same designs, same unit.
+    floor : float, default 1e-12
+        Smallest spread and variance used (same unit, squared for the variance).
+
+    Returns
+    -------
+    a : numpy.ndarray, shape (k,)
+        Weight of the spread part [-].
+    b : numpy.ndarray, shape (k,)
+        Constant variance part [output unit^2], >= 0.
+    c : numpy.ndarray, shape (k,)
+        Widening factor [-], >= 1.
+
+    Examples
+    --------
+    Residuals exactly twice the spread: all in the spread part, a = 2^2 = 4, b = 0,
+    and mean +- 1.96 std then holds every residual (c = 1):
 
     >>> s = np.array([[1.0], [1.0], [2.0], [2.0]]); r = 2.0 * s     # all in the spread
     >>> a, b, c = spread_variance_model(r, s)
@@ -384,7 +650,39 @@ def spread_variance_model(residuals: np.ndarray, spread: np.ndarray,
 class TargetTransform:
     """Per-CTQ output transform: log for positive CTQs spanning a decade or more
     (``spans_decades``), then standardisation. ``forward`` / ``inverse`` on (n, k)
-    arrays; JSON round trip."""
+    arrays; JSON round trip.
+
+    Parameters
+    ----------
+    log : list of bool, length k
+        Per output, whether it is log-transformed before standardising.
+    mean : array_like, shape (k,)
+        Mean of the (logged) outputs, subtracted by ``forward``.
+    scale : array_like, shape (k,)
+        Their standard deviation (1 where it is 0), divided by.
+
+    Examples
+    --------
+    A column spanning three decades is logged, the other is not. By hand: ln y = 0,
+    ln 10, 2 ln 10 has mean ln 10 and (population) std ln 10 sqrt(2/3); 2, 4, 6 has
+    mean 4 and std sqrt(8/3); so both columns standardise to -sqrt(3/2), 0, +sqrt(3/2)
+    = -1.2247, 0, 1.2247:
+
+    >>> Y = np.array([[1.0, 2.0], [10.0, 4.0], [100.0, 6.0]])
+    >>> t = TargetTransform.fit(Y)
+    >>> t.log
+    [True, False]
+    >>> np.round(t.forward(Y), 4) + 0.0
+    array([[-1.2247, -1.2247],
+           [ 0.    ,  0.    ],
+           [ 1.2247,  1.2247]])
+
+    The round trip, through the JSON form as well, gives back Y:
+
+    >>> back = TargetTransform.from_dict(t.to_dict())
+    >>> bool(np.allclose(back.inverse(back.forward(Y))[0], Y))
+    True
+    """
 
     def __init__(self, log: list[bool], mean: np.ndarray, scale: np.ndarray):
         self.log = [bool(b) for b in log]
@@ -393,6 +691,25 @@ class TargetTransform:
 
     @classmethod
     def fit(cls, Y: np.ndarray, mode: str = "auto") -> "TargetTransform":
+        """The transform of training outputs ``Y``.
+
+        Parameters
+        ----------
+        Y : array_like, shape (n, k)
+            Training outputs, in their units.
+        mode : {'auto', 'log', 'none'}, default 'auto'
+            'auto': log where ``spans_decades``; 'log': every output (values are
+            floored at 1e-300); 'none': standardise only.
+
+        Returns
+        -------
+        TargetTransform
+
+        Raises
+        ------
+        ValueError
+            ``mode`` is not one of the three.
+        """
         Y = np.asarray(Y, float)
         if mode == "auto":
             log = [spans_decades(y) for y in Y.T]
@@ -405,12 +722,53 @@ class TargetTransform:
         return cls(log, Z.mean(axis=0), np.where(scale > 0, scale, 1.0))
 
     def forward(self, Y: np.ndarray) -> np.ndarray:
+        """Outputs to the transformed space: (log y or y - mean) / scale.
+
+        Parameters
+        ----------
+        Y : array_like, shape (n, k)
+            Outputs in their units.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, k)
+            Standardised values [-].
+        """
         Y = np.asarray(Y, float)
         Z = np.where(self.log, np.log(np.where(self.log, np.maximum(Y, 1e-300), 1.0)), Y)
         return (Z - self.mean) / self.scale
 
     def inverse(self, Z: np.ndarray, Zstd: np.ndarray | None = None):
-        """Back to CTQ units; a std in transformed space maps by the delta method."""
+        """Back to CTQ units; a std in transformed space maps by the delta method.
+
+        For a logged output y = exp(u), so std_y = y std_u (first order); otherwise
+        std_y = std_u scale.
+
+        Parameters
+        ----------
+        Z : numpy.ndarray, shape (n, k)
+            Values in the transformed space [-].
+        Zstd : numpy.ndarray, shape (n, k), optional
+            Their standard deviations in the transformed space [-].
+
+        Returns
+        -------
+        Y : numpy.ndarray, shape (n, k)
+            Values in the outputs' units.
+        Ystd : numpy.ndarray, shape (n, k) or None
+            Their standard deviations (same units); None without ``Zstd``.
+
+        Examples
+        --------
+        At Z = 0 a logged output is exp(mean) = 10 (here mean = ln 10), and a std of
+        0.1 in the transformed space is 0.1 * scale * y = 0.1 * 0.5 * 10 = 0.5 by the
+        delta method; the plain output maps 0.1 to 0.1 * scale = 0.2:
+
+        >>> t = TargetTransform([True, False], [np.log(10.0), 3.0], [0.5, 2.0])
+        >>> y, s = t.inverse(np.zeros((1, 2)), np.full((1, 2), 0.1))
+        >>> np.round(y, 6) + 0.0, np.round(s, 6) + 0.0
+        (array([[10.,  3.]]), array([[0.5, 0.2]]))
+        """
         U = Z * self.scale + self.mean
         Y = np.where(self.log, np.exp(np.where(self.log, U, 0.0)), U)
         if Zstd is None:
@@ -419,10 +777,33 @@ class TargetTransform:
         return Y, np.where(self.log, Y * S, S)
 
     def to_dict(self) -> dict:
+        """The JSON form of the transform (``from_dict`` reads it back).
+
+        Returns
+        -------
+        dict
+            ``{"log": [bool], "mean": [float], "scale": [float]}``.
+        """
         return {"log": self.log, "mean": self.mean.tolist(), "scale": self.scale.tolist()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "TargetTransform":
+        """The transform ``to_dict`` wrote.
+
+        Parameters
+        ----------
+        d : dict
+            ``{"log", "mean", "scale"}`` as ``to_dict`` gives.
+
+        Returns
+        -------
+        TargetTransform
+
+        Raises
+        ------
+        KeyError
+            A key is missing.
+        """
         return cls(d["log"], d["mean"], d["scale"])
 
 

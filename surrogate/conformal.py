@@ -44,10 +44,30 @@ def conformal_quantile(scores: np.ndarray, level: float = LEVEL) -> float:
     """The split-conformal quantile of non-conformity ``scores``: the
     ``ceil((n + 1) level)``-th smallest (inf when n is too small for that rank).
 
+    Parameters
+    ----------
+    scores : array_like, shape (n,)
+        Non-conformity scores of the calibration designs (``normalised_errors``) [-].
+    level : float, default ``LEVEL`` (0.95)
+        Coverage aimed at.
+
+    Returns
+    -------
+    float
+        The quantile q [-] (Angelopoulos & Bates 2021, eq. 1); inf when
+        ceil((n + 1) level) > n.
+
+    Examples
+    --------
+    ceil(20 * 0.95) = 19 and ceil(40 * 0.95) = 38; with n = 18, ceil(19 * 0.95) = 19
+    exceeds n:
+
     >>> conformal_quantile(np.arange(1.0, 20.0))    # n = 19: the 19th smallest
     19.0
     >>> conformal_quantile(np.arange(1.0, 40.0))    # n = 39: the 38th
     38.0
+    >>> conformal_quantile(np.arange(1.0, 19.0))
+    inf
     """
     s = np.sort(np.asarray(scores, float))
     k = math.ceil((len(s) + 1) * level)
@@ -55,7 +75,20 @@ def conformal_quantile(scores: np.ndarray, level: float = LEVEL) -> float:
 
 
 def normalised_errors(y: np.ndarray, mean: np.ndarray, std: np.ndarray | None) -> np.ndarray:
-    """|y - mean| / std (std = 1 for a model without one; a zero std is floored)."""
+    """|y - mean| / std (std = 1 for a model without one; a zero std is floored).
+
+    Parameters
+    ----------
+    y, mean : array_like, shape (n,)
+        True values and predicted means, in the CTQ's unit.
+    std : array_like, shape (n,), or None
+        Predicted standard deviations (same unit), floored at 1e-12; None: 1.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The scores [-] (CTQ unit without a std).
+    """
     err = np.abs(np.asarray(y, float) - np.asarray(mean, float))
     if std is None:
         return err
@@ -64,7 +97,26 @@ def normalised_errors(y: np.ndarray, mean: np.ndarray, std: np.ndarray | None) -
 
 def boundary_class(U: np.ndarray) -> np.ndarray:
     """Per design (rows of unit-cube coordinates ``U``): of the boundary class
-    (``EDGE_COUNT`` or more coordinates within ``EDGE`` of a bound)."""
+    (``EDGE_COUNT`` or more coordinates within ``EDGE`` of a bound).
+
+    Parameters
+    ----------
+    U : array_like, shape (n, d) or (d,)
+        Unit-cube coordinates [-] (``InputSpace.to_unit``).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (n,)
+        True for the boundary class (with d < ``EDGE_COUNT``: every coordinate on a
+        bound).
+
+    Examples
+    --------
+    Three coordinates within 0.01 of 0 or 1 make a boundary design, two do not:
+
+    >>> boundary_class([[0.0, 1.0, 0.995, 0.5], [0.0, 1.0, 0.5, 0.5]])
+    array([ True, False])
+    """
     U = np.atleast_2d(np.asarray(U, float))
     near = (U <= EDGE) | (U >= 1.0 - EDGE)
     return near.sum(axis=1) >= min(EDGE_COUNT, U.shape[1])
@@ -80,7 +132,24 @@ def fit_interval(U: np.ndarray, Y, P, level: float = LEVEL) -> dict | None:
     of the ``n`` calibration designs of a class lie inside the calibrated band (the pool's
     own coverage, at least ``level`` by construction where the quantile is finite); a
     class with fewer than ``MIN_CALIBRATION`` designs takes the larger factor of the
-    other; None when neither has enough."""
+    other; None when neither has enough.
+
+    Parameters
+    ----------
+    U : numpy.ndarray, shape (n, d)
+        Unit-cube coordinates of the calibration designs [-].
+    Y : pandas.DataFrame
+        Their true CTQs (columns ``CTQS``).
+    P : pandas.DataFrame
+        The model's predictions of them, with ``<ctq>_std`` columns when it has them.
+    level : float, default ``LEVEL``
+        Coverage aimed at per class.
+
+    Returns
+    -------
+    dict or None
+        The record above (also ``"edge"`` and ``"edge_count"``), or None.
+    """
     cls = boundary_class(U)
     has_std = all(f"{c}_std" in P for c in CTQS)
     quant, n, inside = {}, {}, {}
@@ -106,7 +175,21 @@ def fit_interval(U: np.ndarray, Y, P, level: float = LEVEL) -> dict | None:
 
 
 def interval_factor(interval: dict, U: np.ndarray) -> np.ndarray:
-    """(n, 4) factors of a calibration record for designs at unit coordinates ``U``."""
+    """(n, 4) factors of a calibration record for designs at unit coordinates ``U``.
+
+    Parameters
+    ----------
+    interval : dict
+        A record of ``fit_interval``.
+    U : numpy.ndarray, shape (n, d)
+        Unit-cube coordinates of the designs [-].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 4)
+        Per design and CTQ, the factor q / Z95 of the design's class (multiplies the
+        model's std, or is the std of a model without one, in CTQ units).
+    """
     cls = boundary_class(U)
     a = np.array([interval["scale"]["interior"][c] for c in CTQS])
     b = np.array([interval["scale"]["boundary"][c] for c in CTQS])

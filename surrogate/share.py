@@ -25,6 +25,30 @@ are too few to judge."""
 def clopper_pearson(k: int, n: int, level: float = LEVEL) -> tuple[float, float]:
     """Exact binomial interval of a share k / n (Clopper & Pearson 1934).
 
+    lo = Beta^-1((1 - level) / 2; k, n - k + 1), hi = Beta^-1((1 + level) / 2; k + 1,
+    n - k) (``scipy.stats.beta.ppf``), with lo = 0 at k = 0 and hi = 1 at k = n.
+
+    Parameters
+    ----------
+    k : int
+        Successes (e.g. designs inside the band).
+    n : int
+        Trials; n <= 0 gives the uninformative (0, 1).
+    level : float, default ``LEVEL`` (0.95)
+        Two-sided confidence.
+
+    Returns
+    -------
+    lo, hi : float
+        Bounds of the share [-].
+
+    Examples
+    --------
+    At k = 0 the upper bound has the closed form 1 - (alpha / 2)^(1/n): for n = 10,
+    1 - 0.025^0.1 = 0.3085:
+
+    >>> round(clopper_pearson(0, 10)[1], 4)
+    0.3085
     >>> lo, hi = clopper_pearson(3, 7)
     >>> round(lo, 3), round(hi, 3)
     (0.099, 0.816)
@@ -44,6 +68,25 @@ def clopper_pearson(k: int, n: int, level: float = LEVEL) -> tuple[float, float]
 def upper_bound(k: int, n: int, level: float = LEVEL) -> float:
     """One-sided ``level`` upper bound of a share k / n (the Clopper-Pearson limit).
 
+    Parameters
+    ----------
+    k : int
+        Successes.
+    n : int
+        Trials; n <= 0 or k >= n gives 1.
+    level : float, default ``LEVEL`` (0.95)
+        One-sided confidence.
+
+    Returns
+    -------
+    float
+        Beta^-1(level; k + 1, n - k) [-].
+
+    Examples
+    --------
+    At k = 0 it is 1 - (1 - level)^(1/n): 1 - 0.05^(1/500) = 0.0060 (the "rule of
+    three", 3 / 500, to first order):
+
     >>> round(upper_bound(0, 500), 4), round(upper_bound(2, 500), 4)
     (0.006, 0.0125)
     """
@@ -56,17 +99,31 @@ def upper_bound(k: int, n: int, level: float = LEVEL) -> float:
 
 @dataclass(frozen=True)
 class Share:
-    """``k`` of ``n`` with its two-sided Clopper-Pearson interval."""
+    """``k`` of ``n`` with its two-sided Clopper-Pearson interval.
+
+    Parameters
+    ----------
+    k : int
+        Successes.
+    n : int
+        Trials (0: no designs).
+    """
 
     k: int
     n: int
 
     @property
     def value(self) -> float:
+        """The share k / n [-] (NaN when n = 0).
+
+        >>> Share(3, 4).value
+        0.75
+        """
         return self.k / self.n if self.n else math.nan
 
     @property
     def interval(self) -> tuple[float, float]:
+        """(lo, hi) of ``clopper_pearson(k, n)`` [-]."""
         return clopper_pearson(self.k, self.n)
 
     @property
@@ -84,6 +141,13 @@ class Share:
         return f"{self.k} of {self.n} ({_pct(lo)}-{_pct(hi)} %)"
 
     def to_dict(self) -> dict:
+        """The JSON form.
+
+        Returns
+        -------
+        dict
+            ``{"k", "n", "share", "lo", "hi"}`` (share and bounds as fractions).
+        """
         lo, hi = self.interval
         return {"k": self.k, "n": self.n, "share": self.value, "lo": lo, "hi": hi}
 
@@ -99,6 +163,25 @@ def band_verdict(share: Share, level: float = LEVEL,
     the share it held: "holds", "too few designs to judge" (the interval holds ``level``
     but is wider than ``half_width`` on a side), "too narrow" (the interval lies below
     ``level``) or "wider than needed" (above it).
+
+    Parameters
+    ----------
+    share : Share
+        Designs inside the band, of those judged.
+    level : float, default ``LEVEL`` (0.95)
+        Share the band is meant to hold.
+    half_width : float, default ``JUDGE_HALF_WIDTH`` (0.05)
+        Widest distance from ``level`` to a bound of the interval that still judges.
+
+    Returns
+    -------
+    str
+        One of the four verdicts, or "no designs" when n = 0.
+
+    Examples
+    --------
+    6 of 7 (42-100 %) and 3 of 7 (9.9-82 %, below 95 %); 285 of 300 (92-97 %) holds,
+    240 of 300 (75-84 %) is too narrow:
 
     >>> band_verdict(Share(6, 7)), band_verdict(Share(3, 7))
     ('too few designs to judge', 'too narrow')
