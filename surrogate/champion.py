@@ -19,7 +19,20 @@ from .data import CTQS
 
 
 class PerCTQChampion(Surrogate):
-    """Each CTQ from the model named by ``choice[ctq]``."""
+    """Each CTQ from the model named by ``choice[ctq]``.
+
+    Parameters
+    ----------
+    choice : dict, optional
+        ``{ctq: model name}`` for every CTQ of ``CTQS``.
+
+    Attributes
+    ----------
+    parts_ : dict
+        Model name -> fitted ``Surrogate``, the models ``choice`` names.
+    scores_ : list
+        The scores the choice was made on (rows of ``metrics.score_frame``).
+    """
 
     name = "champion"
     supports_std = True
@@ -30,7 +43,27 @@ class PerCTQChampion(Surrogate):
 
     @classmethod
     def of(cls, choice: dict, parts: dict, scores: list | None = None) -> "PerCTQChampion":
-        """A fitted champion from fitted ``parts`` (name -> model) that share one space."""
+        """A fitted champion from fitted ``parts`` (name -> model) that share one space.
+
+        Parameters
+        ----------
+        choice : dict
+            ``{ctq: model name}`` for every CTQ.
+        parts : dict
+            Model name -> fitted ``Surrogate`` (at least those ``choice`` names).
+        scores : list, optional
+            The scores the choice was made on, kept as ``scores_``.
+
+        Returns
+        -------
+        PerCTQChampion
+            Fitted: the space and version of the part of the first CTQ.
+
+        Raises
+        ------
+        ValueError
+            ``choice`` lacks a CTQ, or names a model not in ``parts``.
+        """
         missing = [c for c in CTQS if c not in choice]
         if missing:
             raise ValueError(f"champion choice lacks the CTQs {missing}")

@@ -33,7 +33,27 @@ META_COLUMNS = ("sample_id", "status", "error", "wall_s", "batch")
 
 @dataclass(frozen=True)
 class Dim:
-    """One design parameter: a ``highfid.Params`` field and its sampled range."""
+    """One design parameter: a ``highfid.Params`` field and its sampled range.
+
+    Parameters
+    ----------
+    name : str
+        The ``highfid.Params`` field.
+    lo, hi : float
+        Bounds of the sampled range, in the field's unit (SI unless the name says
+        otherwise, e.g. ``pump_speed_rpm``); finite, lo <= hi.
+    scale : {'linear', 'log'}, default 'linear'
+        How the range maps onto [0, 1] (``InputSpace.to_unit``); 'log' needs lo > 0.
+    unit : str, default ''
+        The unit, for messages (e.g. 'Pa', 'rpm').
+    nominal : float, optional
+        The nominal value, when the manifest records it.
+
+    Raises
+    ------
+    ValueError
+        Non-finite or reversed bounds, an unknown scale, or a log scale with lo <= 0.
+    """
 
     name: str
     lo: float
@@ -58,7 +78,38 @@ class Dim:
 class InputSpace:
     """The box a model was trained on, plus the derived-parameter rules of the data set:
     the model side's input space (the generator's design space, with its TOML, sampling
-    and units checks, is ``dataset.space.DesignSpace``)."""
+    and units checks, is ``dataset.space.DesignSpace``).
+
+    Parameters
+    ----------
+    dims : tuple of Dim
+        The sampled design parameters, in column order; names unique.
+    derived : tuple of dict, optional
+        Derived-parameter rules ``{"name", "source", "factor"[, "floor"]}``
+        (``parse_derived``).
+    fixed : tuple of (str, float), optional
+        Values of the parameters the data set held fixed (manifest ``"fixed"``).
+
+    Raises
+    ------
+    ValueError
+        A parameter is listed more than once.
+
+    Examples
+    --------
+    A unit conversion onto the unit cube: a linear 1000-2000 rpm range puts 1500 rpm
+    at 0.5; a log range 1e-6 to 1e-4 puts the geometric mean 1e-5 at 0.5 (log10: -5 is
+    halfway between -6 and -4), and 1e-4 at 1:
+
+    >>> sp = InputSpace((Dim("pump_speed_rpm", 1000.0, 2000.0, unit="rpm"),
+    ...                  Dim("notch_area", 1e-6, 1e-4, "log", "m^2")))
+    >>> U = sp.to_unit(np.array([[1500.0, 1e-5], [1000.0, 1e-4]]))
+    >>> np.round(U, 12) + 0.0
+    array([[0.5, 0.5],
+           [0. , 1. ]])
+    >>> bool(np.allclose(sp.from_unit(U), [[1500.0, 1e-5], [1000.0, 1e-4]]))
+    True
+    """
 
     dims: tuple[Dim, ...]
     derived: tuple[dict, ...] = field(default_factory=tuple)
@@ -74,18 +125,35 @@ class InputSpace:
 
     @property
     def names(self) -> list[str]:
+        """The parameter names, in column order."""
         return [d.name for d in self.dims]
 
     @property
     def lo(self) -> np.ndarray:
+        """Lower bounds, shape (d,), in the parameters' units."""
         return np.array([d.lo for d in self.dims])
 
     @property
     def hi(self) -> np.ndarray:
+        """Upper bounds, shape (d,), in the parameters' units."""
         return np.array([d.hi for d in self.dims])
 
     def to_unit(self, X: np.ndarray) -> np.ndarray:
-        """Map design values (columns in ``names`` order) into the unit cube [0, 1]^d."""
+        """Map design values (columns in ``names`` order) into the unit cube [0, 1]^d.
+
+        u = (x - lo) / (hi - lo), or (ln x - ln lo) / (ln hi - ln lo) on a log scale;
+        0.5 for a parameter whose range is a single value.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, d)
+            Design values, in the parameters' units.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, d)
+            Unit-cube coordinates [-] (outside [0, 1] for values outside the box).
+        """
         X = np.asarray(X, float)
         out = np.empty_like(X)
         for j, d in enumerate(self.dims):
@@ -99,7 +167,18 @@ class InputSpace:
 
     def from_unit(self, U: np.ndarray) -> np.ndarray:
         """Unit-cube points (n, d) to design values, the inverse of ``to_unit`` (clipped
-        to [lo, hi]: exp(log) round-off would put u = 0 an ulp outside the space)."""
+        to [lo, hi]: exp(log) round-off would put u = 0 an ulp outside the space).
+
+        Parameters
+        ----------
+        U : array_like, shape (n, d)
+            Unit-cube coordinates [-].
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, d)
+            Design values, in the parameters' units, within [lo, hi].
+        """
         U = np.asarray(U, float)
         out = np.empty_like(U)
         for j, d in enumerate(self.dims):
@@ -112,7 +191,23 @@ class InputSpace:
 
     def changes_for(self, values: dict) -> dict[str, float]:
         """The ``Params.replace`` changes of one design: its values plus the derived
-        fields (``factor`` x the source, at least ``floor``)."""
+        fields (``factor`` x the source, at least ``floor``).
+
+        Parameters
+        ----------
+        values : dict
+            ``{name: value}`` of (at least) every parameter of ``names``.
+
+        Returns
+        -------
+        dict of str to float
+            The design's values plus its derived fields, for ``Params.replace``.
+
+        Raises
+        ------
+        KeyError
+            ``values`` lacks a parameter of the space.
+        """
         ch = {n: float(values[n]) for n in self.names}
         for r in self.derived:
             v = r["factor"] * ch[r["source"]]
@@ -120,12 +215,33 @@ class InputSpace:
         return ch
 
     def outside(self, X: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
-        """Boolean mask (n, d): the values outside [lo, hi] (with a relative slack)."""
+        """Boolean mask (n, d): the values outside [lo, hi] (with a relative slack).
+
+        Parameters
+        ----------
+        X : array_like, shape (n, d)
+            Design values, in the parameters' units.
+        rtol : float, default 1e-9
+            Slack relative to max(hi - lo, |hi|) on either side.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (n, d)
+            True where a value lies outside its range.
+        """
         X = np.asarray(X, float)
         slack = rtol * np.maximum(self.hi - self.lo, np.abs(self.hi))
         return (X < self.lo - slack) | (X > self.hi + slack)
 
     def to_dict(self) -> dict:
+        """The manifest-like form (``from_dict`` reads it back).
+
+        Returns
+        -------
+        dict
+            ``{"space": [{name, lo, hi, scale, unit, nominal}], "derived": [...],
+            "fixed": {name: value}}``.
+        """
         return {"space": [dict(name=d.name, lo=d.lo, hi=d.hi, scale=d.scale, unit=d.unit,
                                nominal=d.nominal) for d in self.dims],
                 "derived": [dict(r) for r in self.derived],
@@ -133,7 +249,25 @@ class InputSpace:
 
     @classmethod
     def from_dict(cls, doc: dict) -> "InputSpace":
-        """From a manifest-like dict: ``{"space": [...], "derived": [...]}``."""
+        """From a manifest-like dict: ``{"space": [...], "derived": [...]}``.
+
+        Parameters
+        ----------
+        doc : dict
+            ``"space"``: entries with ``name``, ``lo``, ``hi`` and optionally ``scale``,
+            ``unit``, ``nominal``; optional ``"derived"`` (``parse_derived``) and
+            ``"fixed"`` (name -> value; non-numeric values are skipped).
+
+        Returns
+        -------
+        InputSpace
+
+        Raises
+        ------
+        ValueError
+            An entry lacks name, lo or hi, the space is empty, ``"fixed"`` is not a
+            mapping, or a ``Dim`` is invalid.
+        """
         try:
             dims = tuple(Dim(name=str(e["name"]), lo=float(e["lo"]), hi=float(e["hi"]),
                              scale=str(e.get("scale", "linear")), unit=str(e.get("unit", "")),
@@ -152,14 +286,42 @@ class InputSpace:
 
     @classmethod
     def from_frame(cls, X: pd.DataFrame) -> "InputSpace":
-        """The bounding box of the training designs (when no manifest space is given)."""
+        """The bounding box of the training designs (when no manifest space is given).
+
+        Parameters
+        ----------
+        X : pandas.DataFrame
+            Designs, one column per parameter.
+
+        Returns
+        -------
+        InputSpace
+            One linear ``Dim`` per column, from its minimum to its maximum.
+        """
         return cls(tuple(Dim(name=str(c), lo=float(X[c].min()), hi=float(X[c].max()))
                          for c in X.columns))
 
 
 def parse_derived(entries) -> tuple[dict, ...]:
     """Derived-parameter rules ``{"name", "source", "factor"[, "floor"]}``; other forms
-    (free-text descriptions) are ignored."""
+    (free-text descriptions) are ignored.
+
+    Parameters
+    ----------
+    entries : list of dict or object
+        The manifest's ``"derived"``; a rule may name its source ``"source"`` or
+        ``"of"``. Anything but a list gives no rules.
+
+    Returns
+    -------
+    tuple of dict
+        ``{"name", "source", "factor"[, "floor"]}`` per usable rule.
+
+    Examples
+    --------
+    >>> parse_derived([{"name": "b", "of": "a", "factor": 2}, "b is twice a"])
+    ({'name': 'b', 'source': 'a', 'factor': 2.0},)
+    """
     out = []
     if isinstance(entries, list):
         for e in entries:
@@ -175,7 +337,21 @@ def parse_derived(entries) -> tuple[dict, ...]:
 
 def infer_derived(frame: pd.DataFrame, space: InputSpace) -> tuple[dict, ...]:
     """Rules for extra Params-field columns that are a constant multiple of a design
-    parameter (e.g. ``motor_breakaway_torque = 1.667 * motor_coulomb_torque``)."""
+    parameter (e.g. ``motor_breakaway_torque = 1.667 * motor_coulomb_torque``).
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A data set's rows.
+    space : InputSpace
+        Its design space (parameters already derived are skipped).
+
+    Returns
+    -------
+    tuple of dict
+        ``{"name", "source", "factor"}`` per column that is a constant multiple (to a
+        relative 1e-9) of a design parameter.
+    """
     from highfid.params import NAMES as PARAM_NAMES
     known = {r["name"] for r in space.derived}
     rules = []
@@ -194,7 +370,32 @@ def infer_derived(frame: pd.DataFrame, space: InputSpace) -> tuple[dict, ...]:
 
 @dataclass
 class Dataset:
-    """The usable rows of a data-set directory: designs ``X``, CTQs ``Y`` and ids."""
+    """The usable rows of a data-set directory: designs ``X``, CTQs ``Y`` and ids.
+
+    Built by ``dataset_from_rows``.
+
+    Parameters
+    ----------
+    X : pandas.DataFrame
+        Designs, one column per parameter of ``space``.
+    Y : pandas.DataFrame
+        Their CTQs (columns ``CTQS``: psi, N m, %).
+    sample_id : pandas.Series of str
+        The designs' ids.
+    space : InputSpace
+        The manifest's design space.
+    path : str
+        The data set's name in messages.
+    n_rows : int
+        Rows read, failed ones included.
+    n_failed : int
+        Rows dropped (failed, unsettled or non-finite).
+    wall_s : pandas.Series, optional
+        Simulation wall time per design [s].
+    space_filling : pandas.Series of bool, optional
+        True for the space-filling (LHS) designs; None: all space-filling (the
+        field's note below).
+    """
 
     X: pd.DataFrame
     Y: pd.DataFrame
@@ -210,6 +411,18 @@ class Dataset:
     batch (its faces-and-corners designs); None: all space-filling."""
 
     def subset(self, mask) -> "Dataset":
+        """The designs selected by ``mask``, re-indexed from 0.
+
+        Parameters
+        ----------
+        mask : array_like of bool, shape (n,)
+            Which designs to keep.
+
+        Returns
+        -------
+        Dataset
+            The kept designs (``n_rows`` their number, ``n_failed`` 0).
+        """
         mask = np.asarray(mask, bool)
 
         def part(s):
@@ -220,19 +433,59 @@ class Dataset:
 
     def heldout_mask(self, test_fraction: float = 0.2, seed: int = 0) -> np.ndarray:
         """The held-out designs (``split_mask``), drawn from the space-filling ones only:
-        adaptive designs are never test designs, so accuracy figures stay comparable."""
+        adaptive designs are never test designs, so accuracy figures stay comparable.
+
+        Parameters
+        ----------
+        test_fraction : float, default 0.2
+            Share of the space-filling designs held out, in (0, 1).
+        seed : int, default 0
+            Key of the hash order.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (n,)
+            True for the held-out designs.
+
+        Raises
+        ------
+        ValueError
+            As ``split_mask``.
+        """
         return split_mask(self.sample_id, test_fraction, seed, eligible=self.space_filling)
 
 
 def test_batches(manifest: dict) -> set[int]:
-    """The batches of a manifest that make its boundary test set (never trained on)."""
+    """The batches of a manifest that make its boundary test set (never trained on).
+
+    Parameters
+    ----------
+    manifest : dict
+        A data set's manifest (``"batches"``, each with ``"sampling"``).
+
+    Returns
+    -------
+    set of int
+        Numbers of the batches whose sampling role is 'test'.
+    """
     return {int(b["batch"]) for b in manifest.get("batches", [])
             if (b.get("sampling") or {}).get("role") == "test"}
 
 
 def boundary_ids(manifest: dict) -> set[str]:
     """Sample ids of the boundary share of the training batches: the last ``n_boundary``
-    designs of each batch that has one (``dataset.sample.plan_batch``)."""
+    designs of each batch that has one (``dataset.sample.plan_batch``).
+
+    Parameters
+    ----------
+    manifest : dict
+        A data set's manifest.
+
+    Returns
+    -------
+    set of str
+        The boundary designs' sample ids.
+    """
     out = set()
     for b in manifest.get("batches", []):
         k = int((b.get("sampling") or {}).get("n_boundary") or 0)
@@ -252,6 +505,30 @@ def dataset_from_rows(rows: pd.DataFrame, manifest: dict, path: str = "",
     ``part``: 'train' (the training and interior held-out designs) or 'test' (the
     boundary test set: None when there is none). The boundary test set never enters
     'train'. ``path`` names the data set in messages and in ``Dataset.path``.
+
+    Parameters
+    ----------
+    rows : pandas.DataFrame
+        Every row of the data set's batch files.
+    manifest : dict
+        Its manifest (``"space"``, optional ``"derived"``, ``"fixed"``, ``"batches"``).
+    path : str, default ''
+        The data set's name.
+    require_settled : bool, default False
+        Drop rows whose ``<ctq>_settled`` is False.
+    part : {'train', 'test'}, default 'train'
+        Which designs.
+
+    Returns
+    -------
+    Dataset or None
+        The usable rows; None for ``part='test'`` without a boundary test set.
+
+    Raises
+    ------
+    ValueError
+        The manifest has no space, a needed column is missing, no row is usable, or a
+        sample id repeats.
     """
     if "space" not in manifest:
         raise ValueError(f"the manifest of {path} has no 'space'")
@@ -292,7 +569,18 @@ def dataset_from_rows(rows: pd.DataFrame, manifest: dict, path: str = "",
 
 
 def adaptive_batches(manifest: dict) -> set[int]:
-    """The batches of a manifest whose designs an adaptive rule chose."""
+    """The batches of a manifest whose designs an adaptive rule chose.
+
+    Parameters
+    ----------
+    manifest : dict
+        A data set's manifest.
+
+    Returns
+    -------
+    set of int
+        Batches whose sampling rule is not 'lhs' (the boundary test set excluded).
+    """
     return {int(b["batch"]) for b in manifest.get("batches", [])
             if (b.get("sampling") or {}).get("rule", "lhs") != "lhs"
             and (b.get("sampling") or {}).get("role") != "test"}
@@ -300,7 +588,21 @@ def adaptive_batches(manifest: dict) -> set[int]:
 
 def space_filling_rows(rows: pd.DataFrame, manifest: dict) -> pd.Series | None:
     """Per row: a Latin-hypercube design (None when the data set has no adaptive batch
-    and no boundary share): the interior held-out designs are drawn from these."""
+    and no boundary share): the interior held-out designs are drawn from these.
+
+    Parameters
+    ----------
+    rows : pandas.DataFrame
+        Rows with ``batch`` and ``sample_id`` columns.
+    manifest : dict
+        The data set's manifest.
+
+    Returns
+    -------
+    pandas.Series of bool or None
+        True for rows of an LHS batch outside its boundary share; None when every row
+        is space-filling (or the rows have no ``batch``).
+    """
     chosen = adaptive_batches(manifest)
     edge = boundary_ids(manifest)
     if (not chosen and not edge) or "batch" not in rows:
@@ -310,7 +612,20 @@ def space_filling_rows(rows: pd.DataFrame, manifest: dict) -> pd.Series | None:
 
 
 def hash_order(sample_ids, seed: int = 0) -> np.ndarray:
-    """Positions of ``sample_ids`` sorted by the keyed hash blake2b(f"{seed}:{id}")."""
+    """Positions of ``sample_ids`` sorted by the keyed hash blake2b(f"{seed}:{id}").
+
+    Parameters
+    ----------
+    sample_ids : iterable of str
+        The designs' ids.
+    seed : int, default 0
+        Key of the hash (``hashlib.blake2b``, 8-byte digest).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The positions in hash order (a stable sort of the hex digests).
+    """
     keys = [hashlib.blake2b(f"{seed}:{s}".encode(), digest_size=8).hexdigest()
             for s in sample_ids]
     return np.argsort(np.array(keys), kind="stable")
@@ -319,7 +634,40 @@ def hash_order(sample_ids, seed: int = 0) -> np.ndarray:
 def split_mask(sample_ids, test_fraction: float = 0.2, seed: int = 0,
                eligible=None) -> np.ndarray:
     """Boolean mask of the held-out designs: the first ``round(f n)`` in hash order of
-    the ``eligible`` ones (default all; n counts the eligible designs)."""
+    the ``eligible`` ones (default all; n counts the eligible designs).
+
+    Parameters
+    ----------
+    sample_ids : iterable of str
+        The designs' ids.
+    test_fraction : float, default 0.2
+        Share held out, in (0, 1).
+    seed : int, default 0
+        Key of the hash order (``hash_order``).
+    eligible : array_like of bool, optional
+        Designs that may be held out (default all).
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        True for the held-out designs.
+
+    Raises
+    ------
+    ValueError
+        ``test_fraction`` outside (0, 1), or too few eligible designs for at least one
+        held-out and one training design.
+
+    Examples
+    --------
+    round(0.2 * 10) = 2 of 10 designs are held out, and the same two whatever the order
+    the ids come in (the split is a function of the ids):
+
+    >>> ids = np.array([f"d{i}" for i in range(10)])
+    >>> m, r = split_mask(ids), split_mask(ids[::-1])
+    >>> int(m.sum()), sorted(ids[m]) == sorted(ids[::-1][r])
+    (2, True)
+    """
     if not 0.0 < test_fraction < 1.0:
         raise ValueError(f"test_fraction must lie in (0, 1), got {test_fraction}")
     ids = list(sample_ids)

@@ -21,7 +21,21 @@ PEER_NAME = "peer_sklearn_gp"
 
 
 class SklearnGP(Surrogate):
-    """scikit-learn's GP with an ARD RBF kernel, per CTQ (module docstring)."""
+    """scikit-learn's GP with an ARD RBF kernel, per CTQ (module docstring).
+
+    Parameters
+    ----------
+    n_restarts : int, default 3
+        Random restarts of the marginal-likelihood optimiser
+        (``GaussianProcessRegressor(n_restarts_optimizer=...)``).
+    random_state : int, default 0
+        Seed of the restarts (CTQ k uses ``random_state + k``).
+
+    Attributes
+    ----------
+    gprs_ : list of sklearn.gaussian_process.GaussianProcessRegressor
+        The fitted regressor of each CTQ.
+    """
 
     name = PEER_NAME
     supports_std = True

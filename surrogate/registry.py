@@ -26,7 +26,28 @@ SAVED_NAMES: tuple[str, ...] = (*MODEL_NAMES, "champion")
 
 
 def model_class(name: str):
-    """The class registered under ``name`` (ValueError listing the names otherwise)."""
+    """The class registered under ``name`` (ValueError listing the names otherwise).
+
+    Parameters
+    ----------
+    name : str
+        A registered model name (``MODEL_NAMES``, 'champion' or the peer's).
+
+    Returns
+    -------
+    type
+        The ``Surrogate`` subclass (its module imported on demand).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not registered.
+
+    Examples
+    --------
+    >>> model_class("rom").__name__
+    'MeanValueROM'
+    """
     try:
         mod, cls = _MODELS[name]
     except KeyError:
@@ -35,13 +56,49 @@ def model_class(name: str):
 
 
 def make_model(name: str, **params):
-    """A new, unfitted model of kind ``name`` with hyper-parameters ``params``."""
+    """A new, unfitted model of kind ``name`` with hyper-parameters ``params``.
+
+    Parameters
+    ----------
+    name : str
+        A registered model name.
+    **params
+        Keyword arguments of that class's ``__init__``.
+
+    Returns
+    -------
+    Surrogate
+        The unfitted model.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not registered.
+    TypeError
+        An argument the class does not take.
+    """
     return model_class(name)(**params)
 
 
 def load_model(path: str):
     """Load any saved model: the class its ``model.json`` names, from this registry, then
-    that class's ``Surrogate.load`` (a ValueError naming ``path`` when it is none)."""
+    that class's ``Surrogate.load`` (a ValueError naming ``path`` when it is none).
+
+    Parameters
+    ----------
+    path : str
+        Directory written by ``Surrogate.save``.
+
+    Returns
+    -------
+    Surrogate
+        The fitted model.
+
+    Raises
+    ------
+    ValueError
+        ``path`` holds no readable saved model, or one of an unregistered class.
+    """
     from .base import read_model_json
     name = read_model_json(path).get("name")
     try:
