@@ -47,8 +47,55 @@ Z = Z_PISTONS
 def ideal_ripple_ratio(z: int = Z) -> float:
     """Peak-to-peak over mean of the ideal flow or torque of ``z`` pistons [-].
 
+    The kinematic ripple of an ideal (incompressible, sharp-timed) machine: each piston
+    delivers q_i = max(0, sin(theta + 2 pi i / z)) (paper eq 8's displacement rate, or
+    eq 22's torque arm, over its high-pressure half-turn). For z >= 2 the sines sum to
+    zero, so the total is half the sum of |sin|; |sin| has period pi, and the z pistons
+    fall on an even pitch of pi / z (odd z) or in z / 2 coinciding pairs at pitch
+    2 pi / z (even z). N = z (odd) or z / 2 (even) half-sines at pitch pi / N sum, over
+    one pitch 0 <= phi <= pi / N, to cos(phi - pi / (2N)) / sin(pi / (2N)): maximum
+    1 / sin(pi / (2N)), minimum cot(pi / (2N)), mean 2N / pi, hence
+
+        (max - min) / mean = (pi / (2N)) tan(pi / (4N)),
+
+    i.e. (pi / (2z)) tan(pi / (4z)) for odd z and (pi / z) tan(pi / (2z)) for even z
+    (the textbook flow-ripple formulas of axial-piston machines). For z = 1 the sines
+    do not cancel (the true ratio of one half-sine is pi), and the odd-z formula this
+    function returns, pi / 2, does not hold.
+
+    Parameters
+    ----------
+    z : int, default ``Z`` (9)
+        Number of pistons, >= 2 for the formula to hold.
+
+    Returns
+    -------
+    float
+        Peak-to-peak over mean [-] (multiply by 100 for %).
+
+    Raises
+    ------
+    ValueError
+        ``z`` < 1.
+
+    Examples
+    --------
+    Nine pistons: (pi / 18) tan(pi / 36) = 0.174533 * 0.087489 = 0.015270, i.e.
+    1.527 %, an odd number of pistons halving the pitch of the ripple; two pistons
+    (|sin|: peak 1, mean 2 / pi) give pi / 2:
+
     >>> round(ideal_ripple_ratio(9) * 100, 3)
     1.527
+    >>> round(ideal_ripple_ratio(2), 6), round(math.pi / 2, 6)
+    (1.570796, 1.570796)
+
+    The same for nine pistons from the sum of the half-sines itself, sampled on a grid
+    that holds every dead centre (multiples of pi / 18):
+
+    >>> th = np.linspace(0.0, 2.0 * np.pi, 36 * 2000 + 1)
+    >>> q = sum(np.maximum(np.sin(th + 2.0 * np.pi * i / 9), 0.0) for i in range(9))
+    >>> round(float((q.max() - q.min()) / q.mean()), 5), round(ideal_ripple_ratio(9), 5)
+    (0.01527, 0.01527)
     """
     if z < 1:
         raise ValueError(f"number of pistons must be >= 1, got {z}")
@@ -70,7 +117,37 @@ def notch_area_integral(theta, a_notch, phi_n, a_kidney, half_port):
     """I(theta) = integral of the opening area [m^2 rad] from the notch tip to ``theta``.
 
     Area: A_n theta / phi_n over the notch, then A_n + A_k (theta - phi_n) / (2c) while
-    the cylinder port (half-width c) slides onto the kidney, then A_n + A_k.
+    the cylinder port (half-width c) slides onto the kidney, then A_n + A_k (the
+    sharp-edged trapezoid of ``highfid.valve_plate.kidney_area``, MODEL.md 2.3).
+
+    Parameters
+    ----------
+    theta : float or numpy.ndarray
+        Angle past the notch tip [rad] (negative: 0).
+    a_notch : float or numpy.ndarray
+        Notch area at its root A_n [m^2].
+    phi_n : float or numpy.ndarray
+        Notch length [rad].
+    a_kidney : float or numpy.ndarray
+        Full kidney area A_k [m^2].
+    half_port : float or numpy.ndarray
+        Cylinder port half-width c [rad].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        I(theta) [m^2 rad].
+
+    Examples
+    --------
+    At the notch root the triangle A_n phi_n / 2 = 3e-6 * 0.2 / 2 = 3e-7; once the port
+    has slid on (theta = phi_n + 2c = 0.4) add the trapezoid A_n 2c + A_k c =
+    6e-7 + 1e-5, 1.09e-5 in all:
+
+    >>> a = (3e-6, 0.2, 1e-4, 0.1)
+    >>> i = notch_area_integral(np.array([0.2, 0.4]), *a)
+    >>> np.round(i, 12)
+    array([3.00e-07, 1.09e-05])
     """
     th = np.maximum(theta, 0.0)
     t1 = np.minimum(th, phi_n)
@@ -83,7 +160,41 @@ def notch_area_integral(theta, a_notch, phi_n, a_kidney, half_port):
 
 def transition_fraction(theta, k, dp, a_notch, phi_n, a_kidney, half_port):
     """Completed fraction (0..1) of a chamber's pressure step ``dp`` [Pa] at ``theta``
-    [rad] past the notch tip, with k = B Cd sqrt(2/rho) / (V omega) (see above)."""
+    [rad] past the notch tip, with k = B Cd sqrt(2/rho) / (V omega) (see above).
+
+    The orifice law (paper eq 3) with mass conservation (eq 8, the piston's motion
+    ignored) gives sqrt(u) = sqrt(dp) - (k / 2) I(theta) for the remaining step u, so
+    f = 1 - (1 - k I / (2 sqrt(dp)))^2.
+
+    Parameters
+    ----------
+    theta : float or numpy.ndarray
+        Angle past the notch tip [rad].
+    k : float or numpy.ndarray
+        B Cd sqrt(2 / rho) / (V omega) [Pa^0.5 / (m^2 rad)]: ``rom_design.lag_k``.
+    dp : float or numpy.ndarray
+        Pressure step [Pa] (floored at 1 Pa).
+    a_notch, phi_n, a_kidney, half_port
+        The opening, as in ``notch_area_integral`` [m^2, rad, m^2, rad].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Completed fraction [-], 0 at the tip and 1 from ``transition_lag`` on.
+
+    Examples
+    --------
+    Half the opening integral the step needs, I = sqrt(dp) / k, leaves
+    sqrt(u) = sqrt(dp) / 2, so three quarters of the step are done. In the notch
+    I = A_n theta^2 / (2 phi_n) grows as theta^2, so that is at theta* / sqrt(2):
+
+    >>> k, dp, a = 2e10, 2e5, (3e-6, 0.2, 1e-4, 0.1)
+    >>> th = transition_lag(k, dp, *a)
+    >>> round(float(transition_fraction(th / np.sqrt(2.0), k, dp, *a)), 9)
+    0.75
+    >>> float(transition_fraction(th, k, dp, *a)), float(transition_fraction(0.0, k, dp, *a))
+    (1.0, 0.0)
+    """
     root = 1.0 - k * notch_area_integral(theta, a_notch, phi_n, a_kidney, half_port) \
         / (2.0 * np.sqrt(np.maximum(dp, 1.0)))
     root = np.maximum(root, 0.0)
@@ -96,7 +207,35 @@ def _area_integral_to_finish(k, dp):
 
 
 def transition_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
-    """Angle [rad] past the notch tip at which the pressure step is complete."""
+    """Angle [rad] past the notch tip at which the pressure step is complete.
+
+    The step completes when I(theta*) = 2 sqrt(dp) / k (``transition_fraction``);
+    I is inverted piecewise (notch: square root; port sliding on: the quadratic's root;
+    full opening: linear).
+
+    Parameters
+    ----------
+    k : float or numpy.ndarray
+        B Cd sqrt(2 / rho) / (V omega) [Pa^0.5 / (m^2 rad)].
+    dp : float or numpy.ndarray
+        Pressure step [Pa] (floored at 1 Pa).
+    a_notch, phi_n, a_kidney, half_port
+        The opening, as in ``notch_area_integral`` [m^2, rad, m^2, rad].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        theta* [rad].
+
+    Examples
+    --------
+    Within the notch theta* = sqrt(2 phi_n I* / A_n) with I* = 2 sqrt(dp) / k: for
+    k = 2e10, dp = 2e5 Pa, I* = 4.4721e-8 m^2 rad (below the notch's 3e-7), so
+    theta* = sqrt(2 * 0.2 * 4.4721e-8 / 3e-6) = 0.077219 rad:
+
+    >>> round(float(transition_lag(2e10, 2e5, 3e-6, 0.2, 1e-4, 0.1)), 6)
+    0.077219
+    """
     need = _area_integral_to_finish(k, dp)
     notch = a_notch * phi_n / 2.0
     # invert I piecewise: notch part, port-sliding part (quadratic), full opening
@@ -123,6 +262,25 @@ def transition_mean_lag(k, dp, a_notch, phi_n, a_kidney, half_port):
     The integrand (1 - I(theta) / I*)^2 is a polynomial of degree <= 4 on each piece of
     the opening area (notch, port sliding on, full opening), so a 3-point Gauss-Legendre
     rule per piece is exact.
+
+    Parameters
+    ----------
+    k : float or numpy.ndarray
+        B Cd sqrt(2 / rho) / (V omega) [Pa^0.5 / (m^2 rad)].
+    dp : float or numpy.ndarray
+        Pressure step [Pa].
+    a_notch, phi_n, a_kidney, half_port
+        The opening, as in ``notch_area_integral`` [m^2, rad, m^2, rad].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Mean lag [rad].
+
+    Examples
+    --------
+    Within the notch I / I* = (theta / theta*)^2, and the integral of (1 - x^2)^2 over
+    [0, 1] is 1 - 2/3 + 1/5 = 8/15 = 0.533333:
 
     >>> k, dp = 2e10, 2e5
     >>> th = transition_lag(k, dp, 3e-6, 0.2, 1e-4, 0.1)
@@ -171,6 +329,65 @@ def chamber_cycle(n, omega, v_dead, area, r, tan_a, idx, p_a, p_b, p_case, g_lea
     the flows into the chamber from A and B [m^3/s] (``highfid.circuit`` conventions:
     kidney A centred at theta = idx, cos(theta) > 0). Pump and motor differ only in
     which kidney is high.
+
+    Solves, per step, V / B dp/dt = Q_A + Q_B - Q_leak - dV/dt (paper eq 8) with
+    ``highfid.orifice.orifice_flow`` (eq 3), ``highfid.valve_plate.kidney_area`` (eq 1-2),
+    ``highfid.piston.chamber_volume`` / ``chamber_volume_rate`` (eq 7-8) and
+    ``highfid.fluid.bulk_modulus`` (MODEL.md 2.14). Compiled (numba); no return value.
+
+    Parameters
+    ----------
+    n : int
+        Steps per revolution (``N_STEPS``).
+    omega : float
+        Shaft speed [rad/s].
+    v_dead : float
+        Dead volume of the chamber [m^3].
+    area : float
+        Piston area [m^2].
+    r : float
+        Pitch radius [m].
+    tan_a : float
+        tan of the swash angle [-] (full stroke).
+    idx : float
+        Plate indexing angle [rad].
+    p_a, p_b : float
+        Pressures of kidneys A and B [Pa, absolute].
+    p_case : float
+        Case pressure [Pa, absolute].
+    g_leak : float
+        Bore leakage conductance [m^3/(s Pa)] (``highfid.piston.bore_leakage_conductance``).
+    b_liquid : float
+        Bulk modulus of the air-free oil [Pa].
+    eps0 : float
+        Free-air volume fraction at atmospheric pressure [-].
+    p_floor : float
+        Vacuum floor of the fluid law [Pa].
+    cq : float
+        Cd sqrt(2 / rho) [m^1.5 / kg^0.5].
+    dp_t : float
+        Orifice transition pressure (laminar below) [Pa].
+    a_kidney : float
+        Full kidney area [m^2].
+    c : float
+        Cylinder port half-width [rad].
+    h : float
+        Kidney half-span [rad] (``highfid.valve_plate.kidney_half_span``).
+    a_notch : float
+        Notch root area [m^2].
+    phi_n : float
+        Notch length [rad].
+    edge : float
+        Edge smoothing of the port areas [rad].
+    out_p : numpy.ndarray, shape (n,)
+        Filled with the chamber pressure [Pa].
+    out_qa, out_qb : numpy.ndarray, shape (n,)
+        Filled with the flows into the chamber from kidneys A and B [m^3/s].
+
+    Returns
+    -------
+    None
+        The results are written into ``out_p``, ``out_qa`` and ``out_qb``.
     """
     dth = 2.0 * math.pi / n
     dt = dth / abs(omega)
@@ -227,7 +444,27 @@ def chamber_cycle(n, omega, v_dead, area, r, tan_a, idx, p_a, p_b, p_case, g_lea
 
 @njit(cache=True)
 def ring_sum(x, z, pitch, out):
-    """out[k] = sum over the z pistons of x[k + i * pitch] (one pitch of the machine)."""
+    """out[k] = sum over the z pistons of x[k + i * pitch] (one pitch of the machine).
+
+    Every piston sees the same history shifted by one pitch, so the machine's total
+    (torque, flow) over one pitch is this ring sum of one chamber's revolution.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (n,)
+        One chamber's quantity over a revolution (any unit).
+    z : int
+        Number of pistons.
+    pitch : int
+        Samples per pitch (n // z).
+    out : numpy.ndarray, shape (pitch,)
+        Filled with the sum, same unit as ``x``.
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
     n = x.size
     for k in range(pitch):
         acc = 0.0
@@ -240,7 +477,29 @@ def ring_sum(x, z, pitch, out):
 def pulsation(flow, dth, omega, gain, out):
     """Pressure [Pa] of a volume fed by ``flow`` [m^3/s] over one pitch (samples dth
     [rad] apart at shaft speed omega): gain * integral of (Q - mean Q) dt, zero mean;
-    gain = B / V_side."""
+    gain = B / V_side.
+
+    The line's compressibility (MODEL.md 2.13, ``lines.pressure_rate``): dp/dt =
+    (B / V) (Q - mean Q), with dt = dth / omega.
+
+    Parameters
+    ----------
+    flow : numpy.ndarray, shape (m,)
+        Flow into the volume over one pitch [m^3/s].
+    dth : float
+        Angle between samples [rad].
+    omega : float
+        Shaft speed [rad/s].
+    gain : float
+        B / V_side [Pa/m^3].
+    out : numpy.ndarray, shape (m,)
+        Filled with the pressure pulsation [Pa], zero mean.
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
     m = flow.size
     mean = flow.mean()
     acc = 0.0
@@ -260,6 +519,32 @@ def beat_ripple(torque, sens, own, pump, ratio, k_line, k_motor, z, n_phase):
     the high-side pressure [m^3]; own / pump: the high side's pulsation [Pa] from the
     motor's and the pump's flows over one pitch of each; ratio: pump angle per motor
     angle. T = mean + k_motor (torque - mean) + k_line sens (own + pump(ratio phi + s)).
+
+    Parameters
+    ----------
+    torque : numpy.ndarray, shape (m,)
+        The motor's torque over one of its pitches [N m].
+    sens : numpy.ndarray, shape (m,)
+        Its sensitivity to the high-side pressure [m^3] (torque per Pa).
+    own : numpy.ndarray, shape (m,)
+        The high side's pulsation from the motor's flow [Pa].
+    pump : numpy.ndarray, shape (m,)
+        The high side's pulsation from the pump's flow over one pump pitch [Pa].
+    ratio : float
+        Pump angle per motor angle [-] (omega_p / omega_m).
+    k_line : float
+        Weight of the line pulsation [-] (fitted, ``surrogate.rom``).
+    k_motor : float
+        Factor on the motor's own ripple [-] (fitted).
+    z : int
+        Number of pistons (the revolution is z pitches).
+    n_phase : int
+        Relative phases averaged over (``N_PHASE``).
+
+    Returns
+    -------
+    float
+        Peak-to-peak over mean of the torque [-].
     """
     m = torque.size
     mean = torque.mean()
@@ -290,7 +575,32 @@ def beat_ripple(torque, sens, own, pump, ratio, k_line, k_motor, z, n_phase):
 def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
     """Torque ripple [-] per design (rows of P in ``RIPPLE_FIELDS`` order): the resolved
     chamber of pump and motor (``chamber_cycle``), the motor torque and the flows summed
-    over the pistons, the high side's pulsation, the phase average (``beat_ripple``)."""
+    over the pistons, the high side's pulsation, the phase average (``beat_ripple``).
+
+    Torque of a piston A (p_i - p_case) R tan(beta) cos(phi_i) (paper eq 22, 30-31).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n_designs, len(RIPPLE_FIELDS))
+        Per-design rows in ``RIPPLE_FIELDS`` order, SI (``surrogate.rom.ripple_inputs``).
+    k_line, k_motor : float
+        The fitted coefficients (``beat_ripple``) [-].
+    n : int
+        Steps per revolution (``N_STEPS``), a multiple of ``z``.
+    n_phase : int
+        Relative phases averaged over (``N_PHASE``).
+    p_floor : float
+        Vacuum floor of the fluid law [Pa].
+    z : int
+        Number of pistons per machine.
+    out : numpy.ndarray, shape (n_designs,)
+        Filled with the torque ripple [-] (peak-to-peak over mean).
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
     m = n // z
     dth = 2.0 * math.pi / n
     pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)

@@ -86,6 +86,19 @@ GROUPS = {
 
 
 def default_coefficients() -> dict:
+    """The unfitted (physical) value of every coefficient of ``COEFFICIENTS``.
+
+    Returns
+    -------
+    dict of str to float
+        ``{name: 1.0}``: each coefficient is a multiplier or weight on a physical term
+        [-].
+
+    Examples
+    --------
+    >>> sorted(default_coefficients().items())[:2]
+    [('k_cap', 1.0), ('k_leak', 1.0)]
+    """
     return {k: v[0] for k, v in COEFFICIENTS.items()}
 
 
@@ -93,7 +106,25 @@ def default_coefficients() -> dict:
 def ripple_inputs(p, q) -> np.ndarray:
     """Per-design rows of ``ripple.RIPPLE_FIELDS`` at steady full stroke and the load
     pressure: the low side at charge pressure, the motor at the speed the pump's flow
-    less the bore leakage gives it."""
+    less the bore leakage gives it.
+
+    omega_m = (D_p omega_p / (2 pi) - G (p_low + dp - p_case)) / d_m, at least 1e-3 of
+    the pump's flow over d_m; the line's bulk modulus at the mean loop pressure
+    (``rom_design.bulk_modulus_of_designs``).
+
+    Parameters
+    ----------
+    p : dict of str to numpy.ndarray
+        Every ``Params`` field over the designs (``rom_design.params_of_designs``), SI
+        except ``load_pressure_psi`` [psi].
+    q : dict of str to numpy.ndarray
+        Their derived quantities (``rom_design.derived_quantities``), SI.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, len(ripple.RIPPLE_FIELDS))
+        The rows of ``ripple.ripple_kernel``, SI (Pa, m^3, m^2, m, rad, rad/s).
+    """
     dp = p["load_pressure_psi"] * PSI
     p_low = q["p_charge"]
     b_line = bulk_modulus_of_designs(p_low + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
@@ -122,7 +153,21 @@ def ripple_inputs(p, q) -> np.ndarray:
 
 
 def torque_ripple(p, q, coef) -> np.ndarray:
-    """Torque ripple [%] at steady full stroke and the load pressure (``ripple``)."""
+    """Torque ripple [%] at steady full stroke and the load pressure (``ripple``).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``ripple_inputs``).
+    coef : dict
+        The coefficients; ``k_line`` and ``k_motor`` are used [-].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        Peak-to-peak over mean of the motor torque, in percent (100 x the ratio of
+        ``ripple.ripple_kernel``).
+    """
     P = ripple_inputs(p, q)
     out = np.empty(P.shape[0])
     R.ripple_kernel(P, coef["k_line"], coef["k_motor"], R.N_STEPS, R.N_PHASE,
@@ -138,6 +183,25 @@ def coefficient_stderr(jac: np.ndarray, residuals: np.ndarray) -> np.ndarray:
     """Standard errors of least-squares coefficients from the Jacobian at the solution:
     cov = s^2 (J^T J)^-1 with s^2 = |r|^2 / (m - n) (Gauss-Newton; a pseudo-inverse for
     a coefficient the data do not determine, which then gets an infinite error).
+
+    Parameters
+    ----------
+    jac : numpy.ndarray, shape (m, n)
+        Jacobian of the residuals at the solution (``least_squares``' ``jac``).
+    residuals : numpy.ndarray, shape (m,)
+        The residuals there (``least_squares``' ``fun``), in their (scaled) unit.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        One standard error per coefficient, in the coefficient's unit; inf for all
+        when J^T J is singular or not finite.
+
+    Examples
+    --------
+    The mean of four values: J = 1, residuals +-1, so s^2 = 4 / (4 - 1) = 4/3,
+    J^T J = 4 and the standard error is sqrt((4/3) / 4) = sqrt(1/3) = 0.5774 (the
+    standard error of a mean, s / sqrt(m)):
 
     >>> J = np.array([[1.0], [1.0], [1.0], [1.0]])
     >>> round(float(coefficient_stderr(J, np.array([1.0, -1.0, 1.0, -1.0]))[0]), 4)
@@ -164,13 +228,41 @@ each refit sees 80 % of the training designs."""
 class MeanValueROM(Surrogate):
     """Mean-value reduced model with a handful of fitted physical coefficients.
 
+    The CTQs of MODEL.md 4 from the scenario models of the module docstring (paper
+    eq 19 at neutral, the lumped start, the resolved ripple of eq 8, 22, 30-31).
+
     Parameters
     ----------
-    fit_coefficients : fit the coefficients of ``COEFFICIENTS`` with least squares
+    fit_coefficients : bool, default True
+        Fit the coefficients of ``COEFFICIENTS`` with least squares
         (False keeps the physical defaults).
-    coefficients : starting (or, unfitted, final) values; defaults from COEFFICIENTS.
-    oof_folds : folds of the out-of-fold predictions that calibrate the interval
+    coefficients : dict, optional
+        Starting (or, unfitted, final) values; defaults from COEFFICIENTS.
+    oof_folds : int, default ``OOF_FOLDS`` (5)
+        Folds of the out-of-fold predictions that calibrate the interval
         (``Surrogate.out_of_fold``; 0: none).
+
+    Attributes
+    ----------
+    coef_ : dict of str to float
+        The coefficients used [-].
+    base_ : dict of str to float
+        ``Params`` values of the fields the designs do not set (nominal, or the
+        data set's fixed values), SI.
+    fit_report_ : dict
+        Per group: the fitted coefficients, their standard errors and 95 % intervals
+        (``coefficient_stderr``), those at a bound, the RMS scaled residual before and
+        after the fit and the function evaluations.
+
+    Raises
+    ------
+    ValueError
+        On ``fit``: ``coefficients`` names an unknown coefficient.
+
+    Warns
+    -----
+    RuntimeWarning
+        On ``fit``: a coefficient ended at its bound.
     """
 
     name = "rom"

@@ -81,13 +81,43 @@ def carry_over_conductance(p, q, dp):
     from it to be compressed, and gives the same back to the low kidney when it meets it
     at the high pressure: z V dp / B carried from the high side to the low one every
     revolution, whatever the stroke (MODEL.md 2, eq 8 over a revolution). At neutral the
-    swash sits within 0.02 deg of zero, so V is the chamber's mid-stroke volume."""
+    swash sits within 0.02 deg of zero, so V is the chamber's mid-stroke volume.
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``rom_design.derived_quantities``).
+    dp : array_like
+        Loop pressure difference [Pa] (the bulk modulus is taken at charge + dp / 2).
+
+    Returns
+    -------
+    numpy.ndarray
+        z (omega_p / 2 pi) V / B [m^3/(s Pa)].
+    """
     v = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
     b = bulk_modulus_of_designs(q["p_charge"] + 0.5 * dp, p["bulk_modulus"], p["air_fraction"])
     return Z * q["omega_p"] / (2.0 * math.pi) * v / b
 
 
 def neutral_inputs(p, q) -> np.ndarray:
+    """The per-design rows of ``_neutral_kernel`` (``_NEUTRAL_FIELDS`` order).
+
+    The net spring rate is the centring spring less the piston inertia's negative
+    stiffness z m R^2 omega^2 / (2 arm^2) (paper eq 10-12 averaged), kept at 5 % of
+    the spring at least; the swivel moment per unit dp and the carry-over start at the
+    Coulomb pressure T_c / d_m (at least 1e4 Pa).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``rom_design.derived_quantities``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, len(_NEUTRAL_FIELDS))
+        SI rows (m, N/m, Pa, m^3/s, N m, rad/s).
+    """
     arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
     k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
     dp0 = np.maximum(p["motor_coulomb_torque"] / q["d_m"], 1e4)   # lag reference [Pa]
@@ -119,7 +149,22 @@ def neutral_balance(p, q, direction: int, coef: dict) -> dict:
     residual swash angle [rad], motor creep speed [rad/s] and |p1 - p2| [Pa].
 
     The swivel moment per unit dp starts at the Coulomb pressure and is then evaluated
-    at the balance's loop pressure and angle (``MOMENT_ITERATIONS``)."""
+    at the balance's loop pressure and angle (``MOMENT_ITERATIONS``).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``rom_design.derived_quantities``).
+    direction : int
+        +1 forward, -1 reverse (the equilibrium does not depend on it).
+    coef : dict
+        The coefficients; ``k_null``, ``k_swivel`` and ``k_leak`` are used [-].
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``alpha`` [rad], ``omega_m`` [rad/s] and ``dp`` [Pa], shape (n,) each.
+    """
     P = neutral_inputs(p, q)
     P[:, _NEUTRAL_FIELDS.index("g_leak")] *= coef.get("k_leak", 1.0)
     n = P.shape[0]

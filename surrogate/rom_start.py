@@ -178,7 +178,23 @@ algebraic, so nothing faster needs resolving."""
 
 
 def start_inputs(p, q) -> np.ndarray:
-    """The per-design rows of ``_start_kernel`` (``_START_FIELDS`` order)."""
+    """The per-design rows of ``_start_kernel`` (``_START_FIELDS`` order).
+
+    The solenoid's command as a fraction of its span, y = (I - I_threshold) /
+    (I_full - I_threshold) in [0, 1]; the swivel moment per unit dp at full-stroke
+    timing (``rom_design.swivel_moment`` at 1 MPa); the piston inertia's stiffness
+    z m R^2 omega^2 / (2 arm^2); the charge pump's flow D_c omega_p / (2 pi).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``rom_design.derived_quantities``).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, len(_START_FIELDS))
+        SI rows (m, N/m, Pa, m^3/s, N m, kg m^2, rad/s).
+    """
     r_p, a_p = p["pump_pitch_radius"], q["a_p"]
     span = p["solenoid_full_current"] - p["solenoid_threshold_current"]
     y_full = np.clip((p["stroke_current"] - p["solenoid_threshold_current"])
@@ -207,6 +223,22 @@ def start_inputs(p, q) -> np.ndarray:
 
 
 def starting_torque(p, q, coef) -> np.ndarray:
+    """Peak |motor torque| [N m] of the start from rest (MODEL.md 4,
+    ``starting_torque_nm``): the lumped ODE of ``_start_kernel`` over ``START_RUN_S``,
+    the stroke command ramped over ``STROKE_STEP_S`` (``highfid.scenarios``).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``rom_design.derived_quantities``).
+    coef : dict
+        The coefficients; ``k_servo``, ``k_cap`` and ``k_swivel`` are used [-].
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        The peak torque [N m].
+    """
     P = start_inputs(p, q)
     out = np.empty(P.shape[0])
     _start_kernel(P, coef["k_servo"], coef["k_cap"], coef["k_swivel"], START_RUN_S,
