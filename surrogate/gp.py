@@ -46,16 +46,43 @@ def _kernel(constant, length_scale, nu, noise=None, fixed=False):
 class GaussianProcess(Surrogate):
     """Anisotropic Matern GP per CTQ.
 
+    Kernel C * Matern(nu, ARD) + White on the unit cube (module docstring; Rasmussen &
+    Williams 2006, eq 4.14 and 2.25-2.26 for the predictive mean and variance).
+
     Parameters
     ----------
-    nu : Matern smoothness (0.5, 1.5, 2.5 or inf).
-    n_restarts : random restarts of the marginal-likelihood optimiser.
-    noise : initial white-noise level (standardised targets); None: no noise term
+    nu : float, default 2.5
+        Matern smoothness (0.5, 1.5, 2.5 or inf).
+    n_restarts : int, default 5
+        Random restarts of the marginal-likelihood optimiser.
+    noise : float or None, default 1e-4
+        Initial white-noise level (standardised targets) [-]; None: no noise term
         (only a jitter of 1e-10).
-    target_transform : 'auto', 'log' or 'none' (``base.TargetTransform``).
-    random_state : seed of the restarts (and of the hyper-parameter subset).
-    max_hyper : largest number of designs the marginal likelihood is maximised on
+    target_transform : {'auto', 'log', 'none'}, default 'auto'
+        ``base.TargetTransform``.
+    random_state : int, default 0
+        Seed of the restarts (and of the hyper-parameter subset).
+    max_hyper : int or None, default 400
+        Largest number of designs the marginal likelihood is maximised on
         (None: all of them).
+
+    Attributes
+    ----------
+    kernels_ : list of dict
+        Per CTQ: ``constant``, ``length_scale`` (per input, unit-cube units) and
+        ``noise`` of the fitted kernel (standardised targets).
+    alpha_ : list of numpy.ndarray
+        Per CTQ, K^-1 z of the training designs.
+    L_ : list of numpy.ndarray
+        Per CTQ, the lower Cholesky factor of K.
+    X_train_ : numpy.ndarray, shape (n, d)
+        The training inputs (unit cube, or a hybrid's features).
+    transform_ : TargetTransform
+        The target transform.
+    std_scale_ : numpy.ndarray, shape (k,)
+        Leave-one-out factor on the predictive std [-] (``base.std_scale``).
+    log_marginal_likelihood_ : list of float
+        Per CTQ, at the fitted hyper-parameters.
     """
 
     name = "gp"
@@ -137,11 +164,43 @@ class GaussianProcess(Surrogate):
         the space's order and CTQ units): the same kernels, hyper-parameters, target
         transform and std scale, no optimiser run (a Cholesky per CTQ). What a
         cross-fitted out-of-fold prediction needs: the GP as it was fitted, without the
-        designs of the fold."""
+        designs of the fold.
+
+        Parameters
+        ----------
+        X : numpy.ndarray, shape (m, d)
+            Designs, columns in ``space_.names`` order, in the parameters' units.
+        Y : numpy.ndarray, shape (m, k)
+            Their CTQs, in CTQ units.
+
+        Returns
+        -------
+        GaussianProcess
+            A new fitted GP; this one is unchanged.
+        """
         return self.conditioned_unit(self.space_.to_unit(np.asarray(X, float)), Y)
 
     def conditioned_unit(self, U: np.ndarray, Y: np.ndarray) -> "GaussianProcess":
-        """``conditioned`` on input features ``U`` (as ``_fit_unit``'s)."""
+        """``conditioned`` on input features ``U`` (as ``_fit_unit``'s).
+
+        Parameters
+        ----------
+        U : numpy.ndarray, shape (m, d)
+            Input features (the unit cube, or a hybrid's ``HybridROM.features``).
+        Y : numpy.ndarray, shape (m, k)
+            Targets, in CTQ units (or the hybrid's residual units).
+
+        Returns
+        -------
+        GaussianProcess
+            A new fitted GP: alpha and L recomputed on ``U`` (K + (noise + 1e-10) I,
+            its Cholesky factor and K^-1 z), everything else shared with this one.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            K is not positive definite (e.g. repeated designs without noise).
+        """
         from scipy.linalg import cho_solve, cholesky
         new = GaussianProcess(**self.get_params())
         new.space_, new.version_ = self.space_, self.version_

@@ -35,7 +35,42 @@ LEARNERS = {"gp": GaussianProcess, "mlp": MLPEnsemble}
 
 class HybridROM(Surrogate):
     """ROM + a learner on its residual. ``learner``: 'gp' (default) or 'mlp';
-    ``gp_params`` / ``mlp_params`` are passed to that learner."""
+    ``gp_params`` / ``mlp_params`` are passed to that learner.
+
+    y = ROM(x) + r(x) (module docstring).
+
+    Parameters
+    ----------
+    learner : {'gp', 'mlp'}, default 'gp'
+        The residual learner (``LEARNERS``).
+    gp_params : dict, optional
+        Keyword arguments of ``gp.GaussianProcess`` (over ``target_transform='none'``
+        and ``random_state``).
+    mlp_params : dict, optional
+        Keyword arguments of ``mlp.MLPEnsemble``, likewise.
+    rom_params : dict, optional
+        Keyword arguments of ``rom.MeanValueROM`` (its ``oof_folds`` defaults to 0).
+    random_state : int, default 0
+        Seed of the learner.
+    rom_inputs : bool, default False
+        Give the learner the ROM's four CTQs as inputs as well (``features``).
+
+    Attributes
+    ----------
+    rom_ : MeanValueROM
+        The fitted reduced model.
+    residual_ : GaussianProcess or MLPEnsemble
+        The learner fitted on the ROM's residual (CTQ units).
+    features_ : str
+        'design' or 'design+rom'.
+    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,)
+        Mean and std of the ROM's CTQs on the training designs (CTQ units).
+
+    Raises
+    ------
+    ValueError
+        ``learner`` is not one of ``LEARNERS``.
+    """
 
     name = "hybrid"
     supports_std = True
@@ -77,7 +112,21 @@ class HybridROM(Surrogate):
         only through the ROM's nonlinearity: on the 500-design set (``--n 500 --seed 3``,
         340 training designs) the ripple's R^2 rose from 0.9963 / 0.9949 (interior /
         boundary test designs) to 0.9969 / 0.9974 with them (scikit-learn GP, Matern 5/2
-        ARD, on the residual)."""
+        ARD, on the residual).
+
+        Parameters
+        ----------
+        X : numpy.ndarray, shape (n, d)
+            Designs, columns in ``space_.names`` order, in the parameters' units.
+        rom_y : numpy.ndarray, shape (n, 4)
+            The fitted ROM's CTQs at those designs (psi, N m, %).
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, d) or (n, d + 4)
+            The unit-cube coordinates [-], then (with ``rom_inputs``) the standardised
+            ROM CTQs [-].
+        """
         u = self.space_.to_unit(X)
         if getattr(self, "features_", "design") == "design":
             return u

@@ -52,34 +52,58 @@ def _activation(name: str):
 class MLPEnsemble(Surrogate):
     """Deep ensemble of MLPs with early stopping.
 
+    Lakshminarayanan et al. 2017 (module docstring); the band from
+    ``base.spread_variance_model``.
+
     Parameters
     ----------
-    hidden : widths of the hidden layers.
-    n_members : networks per fold (different initial seeds; their spread is the part
+    hidden : tuple of int, default (32, 32)
+        Widths of the hidden layers.
+    n_members : int, default 2
+        Networks per fold (different initial seeds; their spread is the part
         of the uncertainty that grows where the data are sparse).
-    activation : 'tanh' or 'silu'.
-    solver : 'adam' (default: early stopping on a validation fold) or 'lbfgs' (full-batch
-        L-BFGS-B on all designs but the network's own fold, penalty ``alpha``, as
-        scikit-learn's ``MLPRegressor``; ``max_epochs`` is its iteration budget).
-    alpha : L-BFGS's penalty, ``alpha`` / n times the squared weights.
-    lr, weight_decay : Adam step size and L2 penalty.
-    max_epochs, patience : epoch budget and early-stopping patience (epochs without a
-        better validation loss).
-    cv_folds : folds of the training designs; each fold g has its own group of
+    activation : {'tanh', 'silu'}, default 'tanh'
+        Hidden-layer activation.
+    lr : float, default 3e-3
+        Adam step size.
+    weight_decay : float, default 0.0
+        Adam's L2 penalty.
+    max_epochs : int, default 3000
+        Epoch budget (L-BFGS: its iteration budget).
+    patience : int, default 300
+        Early-stopping patience (epochs without a better validation loss).
+    cv_folds : int, default 5
+        Folds of the training designs; each fold g has its own group of
         ``n_members`` networks, stopped early on fold g + 1 and trained on the rest, and
         their out-of-fold predictions on fold g calibrate the uncertainty (5: every
         network trains on 60 % of the designs; the model holds ``cv_folds * n_members``
         networks per CTQ).
-    target_transform : 'auto' (log where a CTQ spans a decade), 'log' or 'none'.
-    per_target : one network per CTQ and member (each stops early on its own CTQ's
+    target_transform : {'auto', 'log', 'none'}, default 'auto'
+        'auto': log where a CTQ spans a decade (``base.TargetTransform``).
+    per_target : bool, default True
+        One network per CTQ and member (each stops early on its own CTQ's
         validation loss), instead of one network with four outputs per member.
-    full_members : with ``solver="lbfgs"``, networks trained on every design (seeds of
+    random_state : int, default 0
+        Seed of the validation split and of the members' initialisation.
+    threads : int or None, default 1
+        Torch CPU threads while training (1: the batched tensors are
+        small, more threads only contend; None leaves torch's setting).
+    solver : {'adam', 'lbfgs'}, default 'adam'
+        'adam': early stopping on a validation fold; 'lbfgs': full-batch
+        L-BFGS-B on all designs but the network's own fold, penalty ``alpha``, as
+        scikit-learn's ``MLPRegressor``; ``max_epochs`` is its iteration budget.
+    alpha : float, default 1e-4
+        L-BFGS's penalty, ``alpha`` / n times the squared weights.
+    full_members : int, default 0
+        With ``solver="lbfgs"``, networks trained on every design (seeds of
         their own) that give the prediction and its spread; the cross-fitted groups then
         serve only the out-of-fold predictions that calibrate the band (0: the groups'
         mean predicts, the default for Adam, which needs their validation folds).
-    random_state : seed of the validation split and of the members' initialisation.
-    threads : torch CPU threads while training (default 1: the batched tensors are
-        small, more threads only contend; None leaves torch's setting).
+
+    Raises
+    ------
+    ValueError
+        On ``fit``: an unknown ``activation``.
     """
 
     name = "mlp"

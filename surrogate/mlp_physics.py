@@ -37,7 +37,29 @@ against 0.038-0.046 (``mlp_params`` override them)."""
 
 class PhysicsMLP(Surrogate):
     """ROM + an MLP ensemble on [design, ROM CTQs] learning the ROM's residual.
-    ``mlp_params`` go to the ``MLPEnsemble``, ``rom_params`` to the reduced model."""
+    ``mlp_params`` go to the ``MLPEnsemble``, ``rom_params`` to the reduced model.
+
+    y = ROM(x) + N([u(x), z_ROM(x)]) (module docstring).
+
+    Parameters
+    ----------
+    mlp_params : dict, optional
+        Keyword arguments of ``mlp.MLPEnsemble``, over ``NET_DEFAULTS``,
+        ``target_transform='none'`` and ``random_state``.
+    rom_params : dict, optional
+        Keyword arguments of ``rom.MeanValueROM`` (its ``oof_folds`` defaults to 0).
+    random_state : int, default 0
+        Seed of the networks.
+
+    Attributes
+    ----------
+    rom_ : MeanValueROM
+        The fitted reduced model.
+    net_ : MLPEnsemble
+        The ensemble fitted on the ROM's residual (CTQ units).
+    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,)
+        Mean and std of the ROM's CTQs on the training designs (CTQ units).
+    """
 
     name = "mlp_physics"
     supports_std = True
