@@ -40,7 +40,43 @@ ROM_INPUT_CTQS = ("starting_torque_nm", "torque_ripple_pct")
 
 class HybridROM(Surrogate):
     """ROM + a learner on its residual. ``learner``: 'gp' (default) or 'mlp';
-    ``gp_params`` / ``mlp_params`` are passed to that learner."""
+    ``gp_params`` / ``mlp_params`` are passed to that learner.
+
+    y = ROM(x) + r(x) (module docstring).
+
+    Parameters
+    ----------
+    learner : {'gp', 'mlp'}, default 'gp'
+        The residual learner (``LEARNERS``).
+    gp_params : dict, optional
+        Keyword arguments of ``gp.GaussianProcess`` (over ``target_transform='none'``
+        and ``random_state``).
+    mlp_params : dict, optional
+        Keyword arguments of ``mlp.MLPEnsemble``, likewise.
+    rom_params : dict, optional
+        Keyword arguments of ``rom.MeanValueROM`` (its ``oof_folds`` defaults to 0).
+    random_state : int, default 0
+        Seed of the learner.
+    rom_inputs : sequence of str or bool, default ROM_INPUT_CTQS
+        The CTQs whose residual learner reads the ROM's four CTQs as inputs as well
+        (``features``); True for every CTQ, False or () for none.
+
+    Attributes
+    ----------
+    rom_ : MeanValueROM
+        The fitted reduced model.
+    parts_ : list of (list of int, bool)
+        Per residual learner: its CTQ columns and whether it reads the ROM's CTQs.
+    learners_ : list of GaussianProcess or MLPEnsemble
+        The learners fitted on the ROM's residual of their columns (CTQ units).
+    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,)
+        Mean and std of the ROM's CTQs on the training designs (CTQ units).
+
+    Raises
+    ------
+    ValueError
+        ``learner`` is not one of ``LEARNERS``; ``rom_inputs`` names a CTQ that is not one.
+    """
 
     name = "hybrid"
     supports_std = True
@@ -99,7 +135,23 @@ class HybridROM(Surrogate):
         residual, the ripple's R^2 rose from 0.9963 / 0.9949 to 0.9969 / 0.9973 and the
         starting torque's from 0.9999 / 0.9999 to 1.0000 / 1.0000, but the neutral
         pressures' boundary R^2 fell from 0.9998 to 0.9996 (max error 0.41 -> 0.69 psi):
-        hence ``ROM_INPUT_CTQS``."""
+        hence ``ROM_INPUT_CTQS``.
+
+        Parameters
+        ----------
+        X : numpy.ndarray, shape (n, d)
+            Designs, columns in ``space_.names`` order, in the parameters' units.
+        rom_y : numpy.ndarray, shape (n, 4)
+            The fitted ROM's CTQs at those designs (psi, N m, %).
+        with_rom : bool
+            Append the standardised ROM CTQs.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n, d) or (n, d + 4)
+            The unit-cube coordinates [-], then (``with_rom``) the standardised ROM
+            CTQs [-].
+        """
         u = self.space_.to_unit(X)
         if not with_rom:
             return u
