@@ -60,8 +60,8 @@ def ideal_ripple_ratio(z: int = Z) -> float:
 
     i.e. (pi / (2z)) tan(pi / (4z)) for odd z and (pi / z) tan(pi / (2z)) for even z
     (the textbook flow-ripple formulas of axial-piston machines). For z = 1 the sines
-    do not cancel (the true ratio of one half-sine is pi), and the odd-z formula this
-    function returns, pi / 2, does not hold.
+    do not cancel: one half-sine swings from 0 to 1 about a mean of 1 / pi, a ratio of
+    pi.
 
     Parameters
     ----------
@@ -80,6 +80,11 @@ def ideal_ripple_ratio(z: int = Z) -> float:
 
     Examples
     --------
+    One piston: pi.
+
+    >>> round(ideal_ripple_ratio(1), 6), round(math.pi, 6)
+    (3.141593, 3.141593)
+
     Nine pistons: (pi / 18) tan(pi / 36) = 0.174533 * 0.087489 = 0.015270, i.e.
     1.527 %, an odd number of pistons halving the pitch of the ripple; two pistons
     (|sin|: peak 1, mean 2 / pi) give pi / 2:
@@ -99,6 +104,8 @@ def ideal_ripple_ratio(z: int = Z) -> float:
     """
     if z < 1:
         raise ValueError(f"number of pistons must be >= 1, got {z}")
+    if z == 1:
+        return math.pi
     if z % 2:
         return math.pi / (2 * z) * math.tan(math.pi / (4 * z))
     return math.pi / z * math.tan(math.pi / (2 * z))
