@@ -2,7 +2,7 @@
 today's neutral phase; CPU ratios and neutral-pressure differences measured in one run.
 
 Run: .venv/bin/python benchmarks/settled_newton.py [--designs 10] [--seed 7] [--rounds 3]
-        [--method newton|chord|broyden|krylov] [--map-pitches 10] [--only nominal,bnd004]
+        [--method broyden|newton|chord|krylov] [--map-pitches 10] [--only nominal,bnd004]
 
 Designs: the nominal one and ``--designs`` N designs on the faces of the default space
 (``dataset.sample.boundary_points``, seed ``--seed``: ``benchmarks/ctq_speed.py
@@ -49,15 +49,26 @@ Newton iterations and the slowest multiplier of the map at the fixed point (its 
 constant); then per variant the median and the smallest ratio and the gate: median
 >= 1.5x with every |difference| <= 0.2 psi. A benchmark, not a test.
 
-Measured, two runs of ``--rounds 3`` on the 11 designs of the defaults (the gate of
-issue 40, step 1): "1 pitch" median 2.34x / 2.29x, min 1.47x / 1.61x, |diff| <= 0.119
-psi; "verified" median 1.50x / 1.56x, min 0.56x / 0.57x (5 of 11 designs below 1.5x),
-|diff| <= 0.020 psi. Only the unguarded variant clears 1.5x with a margin, and on the
-three hunting designs (bnd001, bnd002, bnd004) its single pitch is not the label's
-settled state (their consecutive pitch means differ by 0.1-0.4 psi): its 0.11-0.12 psi
-there is luck, not accuracy. Guarded, the median sits at the threshold. Where the time
-goes (pump pitches, nominal design): today 1373; the prototype 286 braking and settling,
-220 Newton (4 iterations of 5-6 ten-pitch maps), 430 two motor pitches.
+Measured (``--rounds 3``, the gate of issue 40 step 1: the defaults' 11 designs, seed 7;
+ratios today / prototype, |diff| against today's value):
+
+  method (Jacobian)                 "1 pitch" median / min   "verified" median / min
+  newton (FD every iteration), run 1    2.34x / 1.47x           1.50x / 0.56x
+  newton, run 2                         2.29x / 1.61x           1.56x / 0.57x
+  broyden, no stability check           2.44x / 1.86x           1.78x / 0.67x (*)
+  broyden + FD check (the default)      2.25x / 1.74x           1.54x / 0.62x
+  the default, seed 11                  2.60x / 0.76x           1.87x / 0.63x
+
+|diff| <= 0.120 psi ("1 pitch"), <= 0.021 psi ("verified"; seed 11: 0.048). (*) accepts
+bnd004's unstable fixed point (two pitches that agree before the hunting has grown). On
+seed 7, 5 of 11 designs stay below 1.5x verified: the three hunting designs (bnd001,
+bnd002: consecutive pitch means from the fixed point differ by 0.1-0.4 psi; bnd004:
+multiplier 1.015) fall back at 0.6-0.7x, and the 700 rpm designs, whose neutral phase
+holds few pump pitches (840-1080 against 1373 at 1525 rpm), reach 1.4-1.5x. The "1
+pitch" values on the hunting designs (0.06-0.12 psi off) are not the label's settled
+state. Where the time goes (pump pitches, nominal design, newton): today 1373; the
+prototype 286 braking and settling, 220 Newton (4 iterations of 5-6 ten-pitch maps),
+430 for the two motor pitches.
 """
 from __future__ import annotations
 
@@ -246,6 +257,19 @@ def newton_fixed_point(flow: Flow, y, method="newton", hold_speed=False):
     return y, MAX_NEWTON, False, J
 
 
+def map_jacobian(flow: Flow, y):
+    """dG/ds of the map on the slow states at ``y`` by finite differences (five maps):
+    the stability check of a fixed point found with a secant or a stale Jacobian."""
+    dur = MAP_PITCHES * flow.pitch
+    r0 = flow.run(y, 0.0, dur)[0][SLOW] - y[SLOW]
+    J = np.empty((SLOW.size, SLOW.size))
+    for c in range(SLOW.size):
+        z = y.copy()
+        z[SLOW[c]] += FD_STEP[c]
+        J[:, c] = (flow.run(z, 0.0, dur)[0][SLOW] - z[SLOW] - r0) / FD_STEP[c]
+    return J
+
+
 def _with(y, cols, s, phase=None):
     """``y`` with the slow states ``s``; with ``phase`` (a state), turned back to its
     shaft angles: the pump's chambers renumbered by the MAP_PITCHES pitches its shaft
@@ -339,11 +363,12 @@ def shooting_neutral(prm, y2, t2, table, settings, method="newton"):
     info["pitches_to_fp"] = flow.pitches
     if not ok:
         return done(None, None, "no fixed point")
-    if J is not None and method == "newton":          # a secant or stale J says nothing
-        mu = multipliers(J)
-        info["mu"] = float(abs(mu[0]))
-        info["tau_s"] = -MAP_PITCHES * flow.pitch / math.log(abs(mu[0])) \
-            if abs(mu[0]) < 1 else math.inf
+    if method != "newton" or J is None:                 # a secant or stale J says nothing
+        J = map_jacobian(flow, yf)
+    mu = multipliers(J)
+    info["mu"] = float(abs(mu[0]))
+    info["tau_s"] = -MAP_PITCHES * flow.pitch / math.log(abs(mu[0])) \
+        if abs(mu[0]) < 1 else math.inf
     dur = MAP_PITCHES * flow.pitch
     creep = abs(flow.run(yf, 0.0, dur)[0][L.THM] - yf[L.THM]) / dur
     info["creep_rad_s"] = creep
@@ -427,10 +452,11 @@ def main() -> None:
     ap.add_argument("--designs", type=int, default=10,
                     help="designs on the faces of the space besides the nominal one")
     ap.add_argument("--seed", type=int, default=7)
-    ap.add_argument("--method", default="newton",
+    ap.add_argument("--method", default="broyden",
                     choices=("newton", "chord", "broyden", "krylov"),
-                    help="newton: finite-difference Jacobian every iteration (the stability "
-                    "check needs it); chord / broyden: reused / updated; krylov: "
+                    help="newton: finite-difference Jacobian every iteration; chord / "
+                    "broyden: reused / updated (refreshed where a full step is refused), "
+                    "the stability check's Jacobian taken at the fixed point; krylov: "
                     "scipy newton_krylov (its 'iterations' are map evaluations)")
     ap.add_argument("--map-pitches", type=int, default=MAP_PITCHES,
                     help="pump pitches of the map whose fixed point Newton solves for")
