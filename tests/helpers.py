@@ -28,7 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 N_DESIGNS = 15
 TINY_HYPER = {"mlp": {"n_members": 2, "max_epochs": 300, "patience": 100, "hidden": [16, 16]},
               "gp": {"n_restarts": 0},
-              "hybrid": {"gp_params": {"n_restarts": 0}}}
+              "hybrid": {"gp_params": {"n_restarts": 0}},
+              "mlp_physics": {"mlp_params": {"n_members": 2, "max_epochs": 300, "patience": 100,
+                                             "hidden": [16, 16]}}}
 _CACHE: dict = {}
 
 
