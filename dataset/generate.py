@@ -11,46 +11,35 @@ Default cluster: a ``LocalCluster`` with one single-threaded worker process per 
 (numba and BLAS pinned to one thread). ``scheduler='tcp://HOST:PORT'`` uses an existing
 cluster; its workers need this package installed and should run with
 ``NUMBA_NUM_THREADS=1`` and ``--nthreads 1``.
+
+The data set opened for a run (its manifest made or checked, the boundary block,
+``reconcile``) is ``_open``; labelling one batch ``_batch``; ``repair`` is ``_repair``;
+this module holds the run and names the others' public parts.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
-import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-import highfid
-from highfid.formulation import REFERENCE
-from highfid import CTQ_NAMES, design_file
-
 from . import store
-from .cluster import DesignTimeout, GenerationError, dask_client, run_on_dask, warm_up_workers
+from ._batch import GenerateResult, label_batch, progress_bar
+from ._open import (BOUNDARY_SHARE, BOUNDARY_TEST_SHARE, DEFAULT_BATCH_SIZE,  # noqa: F401
+                    boundary_record, boundary_test_share, design_targets, open_dataset,
+                    project_boundary, reconcile)
+from ._repair import FIGURES, repair, replan  # noqa: F401
+from .cluster import DesignTimeout, GenerationError, dask_client, warm_up_workers
 from .label import evaluate_design
-from .provenance import provenance
-from .sample import (BOUNDARY_P, LHS_RULE, BatchPlan, is_test_batch, latin_hypercube,
-                     n_boundary_of, plan_batch, plan_boundary_test)
-from .space import DesignSpace, sample_id
+from .sample import BOUNDARY_P, BatchPlan, is_test_batch, plan_batch, plan_boundary_test
+from .space import DesignSpace
 
 log = logging.getLogger("dataset.generate")
 
-DEFAULT_BATCH_SIZE = 16
 MAX_DESIGNS = 1_000_000
 MAX_BATCH_SIZE = 100_000
-BOUNDARY_SHARE = 0.25
-"""Default share of each space-filling batch that goes to the faces, edges and corners
-(``sample.boundary_points``). Chosen by learning curves of interior and boundary error
-(``benchmarks/boundary_share.py``; README, "Faces and corners")."""
-BOUNDARY_TEST_SHARE = 0.2
-"""Default share of a data set's designs (all of them, the optimiser's infill batches left
-out) that form its boundary test set: designs on the faces and corners
-(``sample.plan_boundary_test``), labelled like any batch and never trained on, where
-optimisers end and the interior held-out designs do not look. ``--n 60`` labels 48
-training and held-out designs and 12 boundary test designs (before this share, data sets
-recorded a test set of 0.25 times their other designs, the same 1 in 5)."""
 TIMEOUT_FACTOR = 20.0
 """Default per-design wall-clock limit: this many times the typical design time measured
 in the run itself (``cluster.DesignTimeout``). The slowest designs of the default space
@@ -58,192 +47,11 @@ take about 5.5 times the nominal design's time (a slow creep lengthens the neutr
 window); 20 leaves room for the machine's load to change after the measurement."""
 
 
-# --- the run ---------------------------------------------------------------------------------
-@dataclass
-class GenerateResult:
-    directory: Path
-    n_before: int
-    n_after: int
-    batches: list[int] = field(default_factory=list)
-    evaluated: int = 0
-    failed: int = 0
-    wall_s: float = 0.0
-
-    @property
-    def nothing_to_do(self) -> bool:
-        return not self.batches
-
-
 def _check_int(name: str, value, lo: int, hi: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
             or not lo <= value <= hi:
         raise ValueError(f"{name} = {value!r} is out of range: an integer in [{lo}, {hi}]")
     return int(value)
-
-
-def boundary_record(share: float, test_share: float) -> dict:
-    """The manifest's ``boundary`` block: the rule of the boundary designs, the share of
-    each space-filling batch they take and the share of all designs that form the
-    boundary test set."""
-    n_boundary_of(16, share)                    # range check
-    if not 0.0 <= test_share < 1.0:
-        raise ValueError(f"--boundary-test = {test_share!r} is out of range: the share of "
-                         "the data set's designs in its boundary test set, 0 (none) to "
-                         "below 1")
-    return {"rule": f"each coordinate at one of its bounds with probability {BOUNDARY_P} "
-                    "(either bound equally likely), the others uniform",
-            "p_bound": BOUNDARY_P, "train_share": float(share),
-            "test_share": float(test_share)}
-
-
-def boundary_test_share(boundary: dict | None) -> float:
-    """The share of all designs in the boundary test set, as a manifest's ``boundary``
-    block records it. Data sets made before the share recorded ``test_fraction``, the
-    test set's size over the other designs: f / (1 + f) of all, so they keep what they
-    hold.
-
-    >>> boundary_test_share({"test_share": 0.2}), boundary_test_share({"test_fraction": 0.25})
-    (0.2, 0.2)
-    """
-    b = boundary or {}
-    if "test_share" in b:
-        return float(b["test_share"])
-    f = float(b.get("test_fraction", 0.0))
-    return f / (1.0 + f)
-
-
-def design_targets(n: int, m: dict, infill: bool = False) -> tuple[int, int]:
-    """(training and held-out designs, boundary test designs) that ``n`` designs in all
-    hold in data set ``m``: the test set is its share of the designs other than the
-    optimiser's infill batches (``infill``: the designs this call adds are infill too, so
-    the test set stays as it is).
-
-    >>> m = {"boundary": {"test_share": 0.2}, "batches": [], "n_designs": 0}
-    >>> design_targets(60, m), design_targets(48, m), design_targets(7, m)
-    ((48, 12), (38, 10), (6, 1))
-    """
-    s = boundary_test_share(m.get("boundary"))
-    have_infill = sum(r["n"] for r in m.get("batches", [])
-                      if (r.get("sampling") or {}).get("rule") == "infill")
-    n_all_now = m.get("n_designs", 0) + m.get("n_boundary_test", 0)
-    if infill:
-        have_infill += max(0, n - n_all_now)
-    n_test = int(round(s * max(0, n - have_infill)))
-    return n - n_test, n_test
-
-
-def project_boundary(directory, share: float | None, test: float | None) -> dict:
-    """The boundary arguments of ``generate`` the commands pass: the project's defaults
-    for a new data set, what the existing one keeps otherwise (unless given)."""
-    new = not store.manifest_path(Path(directory)).exists()
-    return {"boundary_share": share if share is not None or not new else BOUNDARY_SHARE,
-            "boundary_test": test if test is not None or not new else BOUNDARY_TEST_SHARE}
-
-
-def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
-                 batch_size: int | None, boundary: dict | None = None,
-                 formulation: str | None = None) -> tuple[dict, DesignSpace]:
-    """Create the manifest of a new data set, or check a request against an existing one.
-    ``boundary`` (``boundary_record``) is kept by a new data set, and by an existing one
-    that has none yet or is asked for other figures (they apply to its new batches).
-    ``formulation`` (``highfid.formulation``, default the reference) is pinned in a new
-    data set's solver settings; an existing one keeps its own, and asking for another is
-    refused, so one data set never mixes two formulations."""
-    settings = highfid.SolverSettings(
-        **({} if formulation is None else {"formulation": formulation})).to_dict()
-    if store.manifest_path(directory).exists():
-        m = store.read_manifest(directory)
-        have_f = m["solver_settings"].get("formulation", REFERENCE.name)
-        if formulation is not None and formulation != have_f:
-            raise ValueError(f"--formulation = {formulation} differs from the formulation "
-                             f"{have_f} of data set {directory}; leave it out to extend the "
-                             "data set, or write to a new directory")
-        have = DesignSpace.from_manifest(m, source=f"{directory}/{store.MANIFEST}")
-        if space is not None and space.hash != m["space_hash"]:
-            raise ValueError(f"design space {space.source} (hash {space.hash}) differs from "
-                             f"the space of data set {directory} (hash {m['space_hash']}); "
-                             "write it to a new directory")
-        if seed is not None and seed != m["seed"]:
-            raise ValueError(f"--seed = {seed} differs from the seed {m['seed']} of data set "
-                             f"{directory}; leave it out to extend the data set, or write "
-                             "to a new directory")
-        if space is not None and space.base is not None and \
-                space.base.sha256 != design_file.digest(m["base_params"]):
-            raise ValueError(f"base design {space.base.source} of space {space.source} "
-                             f"differs from the base design data set {directory} was made "
-                             "around; write it to a new directory")
-        # today's values of the base: the pinned design file's, else the calibrated nominal
-        _check_pinned(m, directory, settings, have.base_params().to_dict())
-        if batch_size is not None:
-            m["batch_size"] = batch_size
-        if boundary is not None:
-            m["boundary"] = boundary
-        return m, have
-    space = space or DesignSpace.default()
-    base = space.base_params().to_dict()
-    m = {"format": store.FORMAT, "format_version": store.FORMAT_VERSION,
-         "space_name": space.name, "space_source": space.source,
-         "space": space.parameters_list(), "derived": space.derived_list(),
-         "space_hash": space.hash, "seed": 0 if seed is None else seed,
-         "batch_size": batch_size or DEFAULT_BATCH_SIZE, "seeds": [], "batches": [],
-         "ctq_names": list(CTQ_NAMES), "columns": store.columns(space.names),
-         **provenance(), "solver_settings": settings, "base_params": base,
-         "base_design": space.base.record() if space.base is not None else None,
-         "boundary": boundary or boundary_record(0.0, 0.0), "created": store.now()}
-    store.write_manifest(directory, m)
-    return m, space
-
-
-def _check_pinned(m: dict, directory: Path, settings: dict, base: dict) -> None:
-    """A data set keeps the base design and solver settings it was created with, so all
-    its batches are comparable. Check the model still accepts them; log differences
-    from today's defaults."""
-    try:
-        highfid.Params(m["base_params"])
-        highfid.SolverSettings.from_dict(m["solver_settings"])
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"data set {directory} was made with base parameters or solver "
-                         f"settings this model no longer accepts ({exc}); write to a new "
-                         "directory") from None
-    for key, now_val in (("solver_settings", settings), ("base_params", base)):
-        old = m[key]
-        diff = sorted(k for k in set(old) | set(now_val) if old.get(k) != now_val.get(k))
-        if diff:
-            log.warning("%s of data set %s differ from the model's defaults in %s; the "
-                        "data set keeps its own", key, directory, ", ".join(diff[:8]))
-
-
-def reconcile(directory: Path, m: dict) -> dict:
-    """Make the manifest agree with the batch files (the files are the truth) and drop
-    the work of batches whose file was already written (a run killed after the rename)."""
-    store.remove_temporaries(directory)
-    files = store.batch_files(directory)
-    for w in store.Work.pending(directory):
-        if w.k in files:
-            w.remove()
-    known = {b["batch"]: b for b in m["batches"]}
-    batches = []
-    for k, path in files.items():
-        rec = known.get(k)
-        if rec is None:
-            rec = dict(store.read_batch_record(path), sha256=store.file_sha256(path))
-            log.warning("batch %05d: file present but missing from the manifest; restored "
-                        "from the file's metadata", k)
-        batches.append(rec)
-    lost = sorted(set(known) - set(files))
-    if lost:
-        log.warning("batches %s are in the manifest but their files are gone; dropped", lost)
-    m["batches"] = batches
-    m["seeds"] = [b["seed"] for b in batches]
-    train = [b for b in batches if not is_test_batch(b)]
-    test = [b for b in batches if is_test_batch(b)]
-    m["n_designs"] = sum(b["n"] for b in train)
-    m["n_ok"] = sum(b["n_ok"] for b in train)
-    m["n_failed"] = sum(b["n_failed"] for b in train)
-    m["n_boundary_test"] = sum(b["n"] for b in test)
-    m["n_boundary_test_failed"] = sum(b["n_failed"] for b in test)
-    store.write_manifest(directory, m)
-    return m
 
 
 def generate(directory: str | Path, n: int, space: DesignSpace | None = None,
@@ -359,7 +167,7 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
                 warm_up_workers(client, m["base_params"],
                                 m["solver_settings"] if settings is None else settings,
                                 timeout)
-            bar = stack.enter_context(_progress(todo, progress))
+            bar = stack.enter_context(progress_bar(todo, progress))
             while True:
                 if pending:
                     work = pending.pop(0)
@@ -389,7 +197,7 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
                              "%.4g, min distance %.3g)", k, plan.n, plan.rule["rule"],
                              plan.seed, plan.figures["discrepancy_cd"],
                              plan.figures["min_distance"] or float("nan"))
-                rec = _run_batch(directory, space, m, plan, work, client, evaluator,
+                rec = label_batch(directory, space, m, plan, work, client, evaluator,
                                  settings, bar, on_result, result, timeout)
                 m["batches"].append(rec)
                 m = reconcile(directory, m)
@@ -410,71 +218,6 @@ def lhs_planner(space: DesignSpace, m: dict, k: int, n: int, values, ids) -> Bat
     return plan_batch(space, m["seed"], k, n, values, ids,
                       boundary_share=float(b.get("train_share", 0.0)),
                       p_bound=float(b.get("p_bound", BOUNDARY_P)))
-
-
-FIGURES = ("discrepancy_cd", "min_distance", "min_distance_to_existing",
-           "dataset_discrepancy_cd", "dataset_min_distance")
-"""Space-filling figures of a batch record (``sample.plan_batch``)."""
-
-
-def replan(space: DesignSpace, rec: dict) -> BatchPlan:
-    """The designs of a written batch drawn again from its record: ``plan_batch`` drew
-    them as ``latin_hypercube(d, n, seed)`` with the batch seed it records; an adaptive
-    batch (chosen by a model) keeps its designs' values in the record. The ids are
-    checked against the ones the manifest kept (a different scipy could draw others)."""
-    x = (np.asarray(rec["values"], float) if rec.get("values") is not None else
-         space.from_unit(latin_hypercube(space.d, int(rec["n"]), int(rec["seed"]))))
-    ids = [sample_id(dict(zip(space.names, row)), space.names) for row in x]
-    if rec.get("sample_ids") is not None and list(rec["sample_ids"]) != ids:
-        raise GenerationError(f"batch {rec['batch']:05d}: its seed no longer draws the designs "
-                              "the manifest lists (another scipy?); it cannot be repaired here")
-    return BatchPlan(int(rec["batch"]), int(rec["seed"]), int(rec.get("draw", 0)), space.hash,
-                     list(space.names), ids, [[float(v) for v in row] for row in x],
-                     {k: rec[k] for k in FIGURES if k in rec},
-                     dict(rec.get("sampling") or LHS_RULE))
-
-
-def repair(directory: str | Path, scheduler: str | None = None, n_workers: int | None = None,
-           progress: bool | None = None, client=None, inline: bool = False,
-           evaluator=evaluate_design) -> list[dict]:
-    """Re-label exactly the designs of every damaged or missing batch file of
-    ``directory`` (``store.verify``): the batch's designs are drawn again from its seed
-    (``replan``) and labelled on the data set's pinned base parameters and solver
-    settings, so a repeatable label comes back as it was. The damaged file is moved to
-    ``_damaged-<name>`` (invisible to readers) and deleted once the batch is re-written;
-    a killed repair resumes from its journal. Returns the problems repaired."""
-    directory = Path(directory)
-    with store.lock(directory, what=f"repair {directory}"):
-        m = store.read_manifest(directory)
-        space = DesignSpace.from_manifest(m, source=str(store.manifest_path(directory)))
-        bad = [p for p in store.verify(directory, m) if p["problem"] != "unlisted"]
-        if not bad:
-            return []
-        recs = {b["batch"]: b for b in m["batches"]}
-        plans = [(p, replan(space, recs[p["batch"]])) for p in bad]
-        result = GenerateResult(directory, m["n_designs"], m["n_designs"])
-        with contextlib.ExitStack() as stack:
-            if client is None and not inline:
-                client = stack.enter_context(dask_client(scheduler, n_workers))
-            bar = stack.enter_context(_progress(sum(pl.n for _, pl in plans), progress))
-            for p, plan in plans:
-                path = Path(p["file"])
-                aside = directory / f"_damaged-{path.name}"
-                if path.exists():
-                    os.replace(path, aside)
-                work = store.Work(directory, plan.batch)
-                if not work.plan_path.exists():
-                    work.write_plan(plan.to_dict())
-                log.info("batch %05d: %s; re-labelling its %d designs", plan.batch,
-                         p["problem"], plan.n)
-                rec = _run_batch(directory, space, m, plan, work, client, evaluator, None,
-                                 bar, None, result)
-                m["batches"] = [rec if b["batch"] == plan.batch else b for b in m["batches"]]
-                store.write_manifest(directory, m)
-                work.remove()
-                aside.unlink(missing_ok=True)
-        reconcile(directory, m)
-        return bad
 
 
 def _work_ahead(pending, count, n, batch_size, max_batches, n_test: int = 0,
@@ -502,91 +245,3 @@ def _work_ahead(pending, count, n, batch_size, max_batches, n_test: int = 0,
         n_test += size
         batches += 1
     return evals, batches
-
-
-class _NoBar:
-    def update(self, k=1):
-        pass
-
-    def set_postfix_str(self, s, refresh=True):
-        pass
-
-
-@contextlib.contextmanager
-def _progress(total: int, enabled: bool | None):
-    """A tqdm bar (designs done, failures, ETA) on stderr; off when not a terminal."""
-    import sys
-    from tqdm import tqdm
-    if enabled is None:
-        enabled = sys.stderr.isatty()
-    if not enabled:
-        yield _NoBar()
-        return
-    with tqdm(total=total, unit="design", dynamic_ncols=True, smoothing=0.1) as bar:
-        yield bar
-
-
-def _run_batch(directory, space, m, plan, work, client, evaluator, settings, bar,
-               on_result, result, timeout: DesignTimeout | None = None) -> dict:
-    """Evaluate the designs of ``plan`` the journal lacks, then write the batch file."""
-    t0 = time.perf_counter()
-    started = store.now()
-    base = m["base_params"]
-    settings = m["solver_settings"] if settings is None else settings
-    done = work.records()
-    todo = [i for i, sid in enumerate(plan.sample_ids) if sid not in done]
-    failed = sum(1 for sid in plan.sample_ids if done.get(sid, {}).get("status") == "failed")
-
-    def record(sid, rec):
-        nonlocal failed
-        rec = dict(rec, sample_id=sid)
-        work.append(rec)
-        done[sid] = rec
-        result.evaluated += 1
-        if rec["status"] == "failed":
-            failed += 1
-            result.failed += 1
-            log.debug("batch %05d: design %s failed: %s", plan.batch, sid, rec["error"])
-        bar.set_postfix_str(f"batch {plan.batch}, failed {failed}", refresh=False)
-        bar.update(1)
-        if on_result is not None:
-            on_result(plan.batch, sid, rec)
-
-    if client is None:  # inline
-        for i in todo:
-            record(plan.sample_ids[i],
-                   evaluator(space.changes_for(plan.design(i)), base, settings))
-    elif todo:
-        if timeout is not None:
-            timeout.start_batch()
-        run_on_dask(client, plan, space, todo, base, settings, evaluator, record,
-                    None if timeout is None or timeout.fixed_s == 0 else timeout)
-    missing = [sid for sid in plan.sample_ids if sid not in done]
-    if missing:
-        raise GenerationError(f"batch {plan.batch}: {len(missing)} designs have no result")
-    rows = []
-    for i, sid in enumerate(plan.sample_ids):
-        r = done[sid]
-        rows.append({"sample_id": sid, **plan.design(i),
-                     **{k: (np.nan if r.get(k) is None else float(r[k])) for k in CTQ_NAMES},
-                     "status": r["status"], "error": r.get("error") or "",
-                     "wall_s": float(r.get("wall_s") or 0.0), "batch": plan.batch})
-    n_failed = sum(r["status"] == "failed" for r in rows)
-    rec = {"batch": plan.batch, "file": store.batch_name(plan.batch), "n": plan.n,
-           "n_ok": plan.n - n_failed, "n_failed": n_failed, "seed": plan.seed,
-           "draw": plan.draw, **plan.figures, "sampling": plan.rule, "started": started, "finished": store.now(),
-           "wall_s": time.perf_counter() - t0, "solver_settings": m["solver_settings"],
-           "scheduler": None if client is None else client.scheduler.address,
-           "design_timeout": timeout.record() if client is not None and timeout else None,
-           "workers": sorted({w for sid in plan.sample_ids
-                              if (w := done[sid].get("worker")) is not None}),
-           **provenance()}
-    path = store.write_batch(directory, plan.batch, rows, space.names, rec)
-    # the manifest's copy also holds the file's checksum (``store.verify``) and the
-    # designs' ids (``repair`` re-draws exactly these; an adaptive batch's values too)
-    values = ({"values": plan.values} if plan.rule.get("rule") != LHS_RULE["rule"]
-              or plan.rule.get("n_boundary") else {})
-    return dict(rec, sample_ids=list(plan.sample_ids), sha256=store.file_sha256(path),
-                **values)
-
-

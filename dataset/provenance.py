@@ -1,11 +1,19 @@
 """Provenance of a data set's labels: the package version and the git commit (and
-whether the tree had local changes) of the code that made them."""
+whether the tree had local changes) of the code that made them, and the UTC time
+stamps of the records (``now``)."""
 from __future__ import annotations
 
+import datetime as _dt
 import subprocess
 from pathlib import Path
 
 from highfid.version import package_version
+
+
+def now() -> str:
+    """The UTC time to the second, ISO 8601 (``2026-12-24T01:40:00+00:00``): the time
+    stamps of manifests, batch records and lock holders."""
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
 def git_commit() -> dict:
