@@ -30,17 +30,31 @@ repeats with the pump shaft."""
 
 
 class NotSettledError(SimulationError):
-    """A CTQ window that has not settled: doubling it moves the value by more than 1%."""
+    """A CTQ window that has not settled: doubling it moves the value by more than 1%.
+
+    Notes
+    -----
+    Raised by the estimators (a window without a whole cycle, a start whose peak has not
+    passed) and by the settling guard (``_ctq_settling.settled_value``); a subclass of
+    ``SimulationError``, so a data set records the design as failed.
+    """
 
 
 class CreepTooSlowError(NotSettledError):
     """The motor creeps but turns by less than MIN_PITCHES in the window; ``needed_s`` is
-    the window [s] that holds them at the measured creep speed."""
+    the window [s] that holds them at the measured creep speed.
+
+    Parameters
+    ----------
+    message : str
+        What was measured, in words.
+    needed_s : float
+        The neutral window [s] that would hold MIN_PITCHES at the measured creep speed.
+    """
 
     def __init__(self, message, needed_s):
         super().__init__(message)
         self.needed_s = needed_s
-
 
 
 def hann_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
@@ -55,6 +69,22 @@ def hann_mean(t: np.ndarray, x: np.ndarray, t0: float, t1: float) -> float:
     hunt at its own frequency is its mean over whole cycles of all of them, without
     having to know the cycles of each. ``t`` need not be uniform (trapezoidal weights).
 
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s], increasing (need not be uniform).
+    x : numpy.ndarray
+        The signal at ``t`` (any unit).
+    t0, t1 : float
+        The window [s], t0 < t1.
+
+    Returns
+    -------
+    float
+        The weighted mean, in the unit of ``x``.
+
+    Examples
+    --------
     A mean of 3 with a unit sine of 7.3 cycles in the span: the plain mean is off by 3 %
     of the amplitude, the Hann mean by 0.05 %, and by nothing at 7 whole cycles:
 
@@ -76,7 +106,31 @@ def whole_cycles(t: np.ndarray, theta: np.ndarray, t_start: float, t_end: float,
                  period: float = 2.0 * math.pi, min_cycles: int = 1):
     """Mask of the samples in the longest span ending at ``t_end`` that starts at or after
     ``t_start`` and covers a whole number (>= ``min_cycles``) of ``period`` [rad] of
-    ``theta``."""
+    ``theta``.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s].
+    theta : numpy.ndarray
+        A shaft angle (or angle difference) at ``t`` [rad]; need not be monotonic.
+    t_start, t_end : float
+        The window [s].
+    period : float
+        The cycle [rad], default one revolution.
+    min_cycles : int
+        Whole cycles the span must hold at least.
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        The samples of the span.
+
+    Raises
+    ------
+    NotSettledError
+        The window holds fewer than ``min_cycles`` cycles.
+    """
     t = np.asarray(t)
     theta = np.asarray(theta)
     th_end = np.interp(t_end, t, theta)
@@ -100,14 +154,50 @@ def whole_cycles(t: np.ndarray, theta: np.ndarray, t_start: float, t_end: float,
 
 
 def whole_revolutions(t: np.ndarray, theta: np.ndarray, t_start: float, t_end: float):
-    """``whole_cycles`` of one revolution of ``theta`` [rad]."""
+    """``whole_cycles`` of one revolution of ``theta`` [rad].
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s].
+    theta : numpy.ndarray
+        Shaft angle at ``t`` [rad].
+    t_start, t_end : float
+        The window [s].
+
+    Returns
+    -------
+    numpy.ndarray of bool
+        The samples of the span (``whole_cycles`` with period 2 pi).
+    """
     return whole_cycles(t, theta, t_start, t_end, 2.0 * math.pi)
 
 
 def neutral_regime(signals: pd.DataFrame, t_start: float, t_end: float) -> tuple[str, float]:
     """('creeping' | 'stalled', mean motor speed [rad/s]) over [t_start, t_end].
 
-    Raises ``CreepTooSlowError`` for a motor that creeps by less than one pitch."""
+    Raises ``CreepTooSlowError`` for a motor that creeps by less than one pitch.
+
+    Parameters
+    ----------
+    signals : pandas.DataFrame
+        A run's signals indexed by time [s], with ``theta_m_rad``.
+    t_start, t_end : float
+        The neutral window [s].
+
+    Returns
+    -------
+    regime : str
+        ``"creeping"`` (the motor turns by MIN_PITCHES pitches or more) or ``"stalled"``
+        (by at most STALLED_PITCH_FRACTION of a pitch).
+    speed : float
+        The motor's mean speed over the window [rad/s], its absolute value.
+
+    Raises
+    ------
+    CreepTooSlowError
+        The motor creeps by more than a stall and less than MIN_PITCHES pitches.
+    """
     t = signals.index.values
     thm = signals["theta_m_rad"].values
     advance = abs(np.interp(t_end, t, thm) - np.interp(t_start, t, thm))
@@ -136,6 +226,28 @@ def neutral_pressure_psi(signals: pd.DataFrame, t_start: float, t_end: float,
     A motor that creeps by less than a pitch raises ``CreepTooSlowError``, or with
     ``sub_pitch`` gets the sub-pitch estimate (``pitch_fit.sub_pitch_neutral``, on the
     motor's valve-plate index ``plate_index``).
+
+    Parameters
+    ----------
+    signals : pandas.DataFrame
+        A run's signals indexed by time [s]: ``p1_bar``, ``p2_bar`` [bar], ``theta_m_rad``,
+        ``theta_p_rad`` [rad].
+    t_start, t_end : float
+        The neutral window [s].
+    sub_pitch : bool
+        Give a motor creeping by less than a pitch the sub-pitch estimate instead of raising.
+    plate_index : float
+        The motor's valve-plate index (``Params.motor_plate_index``).
+
+    Returns
+    -------
+    float
+        The neutral pressure [psi] (|p1 - p2| [bar] times 1e5 / PSI).
+
+    Raises
+    ------
+    CreepTooSlowError
+        The motor creeps by less than a pitch and ``sub_pitch`` is False.
     """
     t = signals.index.values
     dp = np.abs(signals["p1_bar"].values - signals["p2_bar"].values)
@@ -178,6 +290,24 @@ def torque_ripple_pct(signals: pd.DataFrame, t_start: float, t_end: float) -> fl
     one weighted by the fraction of it inside the span (it may begin up to one
     revolution before ``t_start``). A window holding less than one beat (a motor without
     slip) takes the whole revolutions inside it.
+
+    Parameters
+    ----------
+    signals : pandas.DataFrame
+        A run's signals indexed by time [s]: ``motor_torque_nm`` [N m], ``theta_m_rad`` and
+        ``theta_p_rad`` [rad].
+    t_start, t_end : float
+        The steady loaded window [s].
+
+    Returns
+    -------
+    float
+        The ripple [%]: mean peak-to-peak of the revolutions over |mean torque| times 100.
+
+    Raises
+    ------
+    NotSettledError
+        The window holds less than one motor revolution.
     """
     t = signals.index.values
     thm = signals["theta_m_rad"].values
@@ -212,6 +342,21 @@ def starting_torque_nm(signals: pd.DataFrame) -> float:
 
     Guard: the start transient must be over by the end of the run (the last tenth of it
     stays below 90% of the peak), else the run was too short to contain the peak.
+
+    Parameters
+    ----------
+    signals : pandas.DataFrame
+        The start run's signals, with ``motor_torque_nm`` [N m].
+
+    Returns
+    -------
+    float
+        The peak |motor torque| [N m].
+
+    Raises
+    ------
+    NotSettledError
+        The last tenth of the run is still at 90 % of the peak or more.
     """
     tq = np.abs(signals["motor_torque_nm"].values)
     peak = float(tq.max())
@@ -220,4 +365,3 @@ def starting_torque_nm(signals: pd.DataFrame) -> float:
         raise NotSettledError(f"starting torque still at {tail.max():.1f} of its peak "
                               f"{peak:.1f} N m at the end of the run")
     return peak
-

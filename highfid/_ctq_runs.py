@@ -30,7 +30,20 @@ def run_start(params: Params, settings=None):
     """The start from rest (``scenarios.start_from_rest``), ended once its peak has passed:
     continued (``simulate.extend``) in START_CHUNK_S pieces until the torque has stayed
     below START_BELOW_PEAK of its peak for START_AFTER_PEAK_S, at most to the scenario's
-    end (START_RUN_S)."""
+    end (START_RUN_S).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    settings : SolverSettings, optional
+        The solver settings (default ``SolverSettings()``).
+
+    Returns
+    -------
+    Result
+        The start run, from rest to its end (at most START_RUN_S).
+    """
     sc = S.start_from_rest(params)
     t = min(S.STROKE_STEP_S[1] + START_CHUNK_S, sc.t_end)
     res = simulate(params, dataclasses.replace(sc, t_end=t), settings)
@@ -47,7 +60,6 @@ def run_start(params: Params, settings=None):
     return res
 
 
-
 RIPPLE_LTE_FACTOR = 1.0 / 3.0
 """Factor on the chamber pressures' local-error tolerance inside the ripple window.
 
@@ -59,7 +71,18 @@ window), not over the whole run."""
 
 
 def ripple_settings(settings: SolverSettings | None) -> SolverSettings:
-    """``settings`` with the chamber tolerance of the ripple window (RIPPLE_LTE_FACTOR)."""
+    """``settings`` with the chamber tolerance of the ripple window (RIPPLE_LTE_FACTOR).
+
+    Parameters
+    ----------
+    settings : SolverSettings or None
+        The run's settings (None: the defaults).
+
+    Returns
+    -------
+    SolverSettings
+        ``settings`` with ``lte_pressure_chamber`` [Pa] times RIPPLE_LTE_FACTOR.
+    """
     s = settings or SolverSettings()
     return dataclasses.replace(s, lte_pressure_chamber=s.lte_pressure_chamber
                                * RIPPLE_LTE_FACTOR)
@@ -67,7 +90,22 @@ def ripple_settings(settings: SolverSettings | None) -> SolverSettings:
 
 def run_with_ripple_window(params: Params, scenario, settings=None):
     """Run ``scenario`` with the ripple window (``meta['ripple_window']``) integrated at
-    the ripple's tolerance (``ripple_settings``) and the rest at ``settings``."""
+    the ripple's tolerance (``ripple_settings``) and the rest at ``settings``.
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    scenario : Scenario
+        A scenario with ``meta['ripple_window']`` (start, end) [s].
+    settings : SolverSettings, optional
+        The settings outside the ripple window.
+
+    Returns
+    -------
+    Result
+        The run to ``scenario.t_end``.
+    """
     a, b = scenario.meta["ripple_window"]
     # the first revolution of the ripple may begin one motor revolution before the window
     rev_s = 2.0 * math.pi / max(abs(scenario.initial_motor_speed_rpm) * RPM, 1.0)
@@ -82,7 +120,22 @@ def run_with_ripple_window(params: Params, scenario, settings=None):
 def extend_to_neutral(res, scenario, settings=None):
     """``res`` continued to the end of ``scenario`` at ``settings``, its neutral phase
     (from ``meta['neutral_start']``) at the neutral settings (``SolverSettings.neutral``:
-    the formulation's largest step). A reference formulation runs it in one piece."""
+    the formulation's largest step). A reference formulation runs it in one piece.
+
+    Parameters
+    ----------
+    res : Result
+        A run of ``scenario`` up to some time before its end.
+    scenario : Scenario
+        A to-neutral scenario (``meta['neutral_start']`` [s], where the neutral phase starts).
+    settings : SolverSettings, optional
+        The settings before the neutral phase.
+
+    Returns
+    -------
+    Result
+        ``res`` continued to ``scenario.t_end``.
+    """
     s = settings or SolverSettings()
     t2 = scenario.meta.get("neutral_start")
     neutral = s.neutral()
@@ -97,7 +150,24 @@ def extend_to_neutral(res, scenario, settings=None):
 def run_to_neutral(params: Params, scenario, settings=None, ripple: bool = False):
     """Run a to-neutral ``scenario``: with ``ripple`` its ripple window at the ripple's
     tolerance (``run_with_ripple_window``); its neutral phase at the neutral settings
-    (``extend_to_neutral``)."""
+    (``extend_to_neutral``).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    scenario : Scenario
+        A to-neutral scenario (``scenarios.to_neutral``).
+    settings : SolverSettings, optional
+        The run's settings (default ``SolverSettings()``).
+    ripple : bool
+        Integrate the ripple window at the ripple's tolerance too.
+
+    Returns
+    -------
+    Result
+        The whole run.
+    """
     if ripple:
         return run_with_ripple_window(params, scenario, settings)
     s = settings or SolverSettings()

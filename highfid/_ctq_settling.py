@@ -50,14 +50,56 @@ LOG = logging.getLogger("highfid.ctq")
 
 def settled_pair(v1: float, v2: float, abs_tol: float = 0.0) -> bool:
     """The settling guard: the window's value ``v1`` and the doubled window's ``v2`` differ
-    by at most SETTLE_TOL of ``v1`` (or ``abs_tol``, if larger)."""
+    by at most SETTLE_TOL of ``v1`` (or ``abs_tol``, if larger).
+
+    Parameters
+    ----------
+    v1, v2 : float
+        The value over the window and over the doubled window (the CTQ's unit).
+    abs_tol : float
+        An absolute floor of the tolerance (the CTQ's unit).
+
+    Returns
+    -------
+    bool
+        Whether ``|v1 - v2| <= max(SETTLE_TOL |v1|, abs_tol, 1e-12)``.
+    """
     return abs(v1 - v2) <= max(SETTLE_TOL * abs(v1), abs_tol, 1e-12)
 
 
 def settled_value(fn, signals, t_start: float, t_end: float, name: str, strict: bool,
                   abs_tol: float = 0.0):
     """``fn`` over the window and over the doubled window; guard the difference (SETTLE_TOL
-    of the value, or ``abs_tol`` in the CTQ's unit if that is larger)."""
+    of the value, or ``abs_tol`` in the CTQ's unit if that is larger).
+
+    Parameters
+    ----------
+    fn : callable
+        An estimator ``fn(signals, t_start, t_end) -> float`` (``neutral_pressure_psi``,
+        ``torque_ripple_pct``).
+    signals : pandas.DataFrame
+        The run's signals.
+    t_start, t_end : float
+        The window [s]; the doubled window ends at ``t_end`` too.
+    name : str
+        The CTQ's name, for the error.
+    strict : bool
+        Raise when the guard fails, else return the flag.
+    abs_tol : float
+        Absolute floor of the tolerance (the CTQ's unit).
+
+    Returns
+    -------
+    value : float
+        ``fn`` over the window.
+    settled : bool
+        Whether it passed the guard (``settled_pair``).
+
+    Raises
+    ------
+    NotSettledError
+        With ``strict``, the guard failed.
+    """
     v1 = fn(signals, t_start, t_end)
     v2 = fn(signals, t_end - 2.0 * (t_end - t_start), t_end)
     ok = settled_pair(v1, v2, abs_tol)
@@ -84,6 +126,24 @@ def settled_sub_pitch(signals: pd.DataFrame, t_start: float, t_end: float,
     a window in which it has come to rest keeps the stalled mean (estimate None). The
     doubled window's value, for the guard (``settled_pair``), is its whole-cycle mean
     where that exists, else its own sub-pitch estimate.
+
+    Parameters
+    ----------
+    signals : pandas.DataFrame
+        The run's signals.
+    t_start, t_end : float
+        The (longest) neutral window [s].
+    plate_index : float
+        The motor's valve-plate index.
+
+    Returns
+    -------
+    value : float
+        The neutral pressure [psi].
+    settled : bool
+        The settling guard's verdict.
+    estimate : SubPitchEstimate or None
+        The sub-pitch estimate, or None where the motor has come to rest in the window.
     """
     try:
         neutral_regime(signals, t_start, t_end)
@@ -120,6 +180,39 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
     ``"whole cycles"``), ``error_bound_psi`` (the sub-pitch estimate's bound, NaN for a
     whole-cycle mean, whose accuracy is the settling guard's) and ``estimate`` (the
     SubPitchEstimate or None).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    direction : int
+        +1 forward-to-neutral, -1 reverse-to-neutral.
+    settings : SolverSettings, optional
+        The solver settings and formulation (default ``SolverSettings()``).
+    strict : bool
+        Raise when the window never settles, else return it flagged.
+    ripple : bool
+        Integrate the ripple window at the ripple's tolerance (the forward run gives the
+        torque ripple too).
+    info : dict, optional
+        Receives ``method``, ``error_bound_psi`` [psi] and ``estimate`` (and ``levels_psi``
+        for a stalled motor).
+
+    Returns
+    -------
+    value : float
+        The neutral pressure [psi].
+    settled : bool
+        Whether it passed the settling guard.
+    result : Result
+        The last run.
+
+    Raises
+    ------
+    NotSettledError
+        With ``strict``, no window up to MAX_NEUTRAL_WINDOW_S settled.
+    SimulationError
+        A run failed.
     """
     if info is not None:
         info.update(method="whole cycles", error_bound_psi=math.nan, estimate=None)
@@ -177,7 +270,25 @@ def stalled_levels(params: Params, result, name: str, settings=None):
     """The two levels [psi] of a motor stalled at neutral (``stalled``): the settled
     neutral state of ``result`` continued with the motor turned to each level's angle.
     Returns ((level_a, level_b), settled), or None where the motor does not stay stalled
-    at one of the angles (it breaks away there: a design at the stall boundary)."""
+    at one of the angles (it breaks away there: a design at the stall boundary).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    result : Result
+        The settled neutral run of a motor stalled in the window.
+    name : str
+        The CTQ's name, for the guard's messages.
+    settings : SolverSettings, optional
+        The run's settings (their neutral settings continue it).
+
+    Returns
+    -------
+    tuple or None
+        ((level_a, level_b) [psi], settled), or None where the motor breaks away at one of
+        the level angles.
+    """
     theta = float(result.signals["theta_m_rad"].values[-1])
     levels, settled = [], True
     for angle in stalled.level_angles(theta, params.motor_plate_index):
@@ -238,7 +349,29 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
     """Torque ripple [%] from a longer steady loaded run, for designs whose loaded phase
     of the forward run has not settled: a slowly decaying line/flywheel oscillation, or
     a beat of pump and motor ripple that a short window averages poorly. Run and window
-    grow together (SETTLE_TRIES). Returns (value, settled)."""
+    grow together (SETTLE_TRIES). Returns (value, settled).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    settings : SolverSettings, optional
+        The solver settings and formulation.
+    strict : bool
+        Raise when no window settles, else return it flagged.
+
+    Returns
+    -------
+    value : float
+        The torque ripple [%].
+    settled : bool
+        Whether it passed the settling guard.
+
+    Raises
+    ------
+    NotSettledError
+        With ``strict``, the longest window (SETTLE_TRIES[-1]) has not settled.
+    """
     f = (settings or SolverSettings()).phases()
     for mult in SETTLE_TRIES[1:]:
         sc = S.ripple(params, window_s=f.ripple_window_s * mult, phases=f)
@@ -252,4 +385,3 @@ def settled_ripple(params: Params, settings=None, strict: bool = True):
         raise NotSettledError(f"torque_ripple_pct has not settled over a "
                               f"{f.ripple_window_s * SETTLE_TRIES[-1]:.1f} s window")
     return value, ok
-

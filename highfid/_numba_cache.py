@@ -14,6 +14,14 @@ import numba
 
 
 def configure() -> str:
+    """Point numba's cache at a folder keyed by every source file of ``highfid``.
+
+    Returns
+    -------
+    str
+        The folder: ``$HST_NUMBA_CACHE`` (default ``~/.cache/hst-highfid``) / the first 16
+        hex digits of the sources' SHA-256.
+    """
     here = Path(__file__).resolve().parent
     h = hashlib.sha256(numba.__version__.encode())
     for f in sorted(here.glob("*.py")):

@@ -13,7 +13,18 @@ from .specs import EQUATIONS
 
 def rows(params: Params | None = None) -> list[dict]:
     """One row per field: name, group, value (of ``params``, default the calibrated
-    nominal), nominal, unit, lo, hi, description, equation."""
+    nominal), nominal, unit, lo, hi, description, equation.
+
+    Parameters
+    ----------
+    params : Params, optional
+        The design (default the calibrated nominal).
+
+    Returns
+    -------
+    list of dict
+        One row per field.
+    """
     params = params if params is not None else Params.nominal()
     return [{"name": s.name, "group": group_of(s.name), "value": getattr(params, s.name),
              "nominal": s.nominal, "unit": s.unit, "lo": s.lo, "hi": s.hi,
@@ -21,7 +32,20 @@ def rows(params: Params | None = None) -> list[dict]:
 
 
 def format_catalogue(table: list[dict], changed: set[str] = frozenset()) -> str:
-    """The catalogue as text, one section per group; ``*`` marks the ``changed`` fields."""
+    """The catalogue as text, one section per group; ``*`` marks the ``changed`` fields.
+
+    Parameters
+    ----------
+    table : list of dict
+        The rows (``rows``).
+    changed : set of str
+        Fields to mark.
+
+    Returns
+    -------
+    str
+        The catalogue.
+    """
     out, group = [], None
     for r in table:
         if r["group"] != group:

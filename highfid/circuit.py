@@ -54,7 +54,14 @@ def workspace():
     """The arrays ``evaluate`` writes, allocated once per run: (f, dg, bk, ck, e, aux), the
     right-hand side, the chambers' diagonal and their couplings (``bk`` to the five other
     states a chamber sees, ``ck`` the three rows that see it), the other states' dense
-    block and the auxiliary signals."""
+    block and the auxiliary signals.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (f, dg, bk, ck, e, aux): shapes (N_STATE,), (N_CH,), (N_CH, 5), (N_CH, 3),
+        (N_OTHER, N_OTHER) and (N_AUX,), zeros.
+    """
     return (np.zeros(N_STATE), np.zeros(N_CH), np.zeros((N_CH, 5)), np.zeros((N_CH, 3)),
             np.zeros((N_OTHER, N_OTHER)), np.zeros(N_AUX))
 
@@ -71,6 +78,28 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
     allocates nothing, so it is compiled without numba's reference counting
     (``_nrt=False``): numba could not prune the count updates of the arrays handed to
     the inlined loop, which made it slower than the two loops written out.
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        The state (``layout``), SI units.
+    u : numpy.ndarray
+        The inputs (U_*: currents [A], pump speed [rad/s], load torque [N m]).
+    P : numpy.ndarray
+        The packed parameters (``pack.pack``).
+    f : numpy.ndarray
+        Out: dy/dt.
+    dg, bk, ck, e : numpy.ndarray
+        Out: the Jacobian blocks (module docstring), written when ``jac``.
+    jac : bool
+        Whether to fill the Jacobian blocks.
+    aux : numpy.ndarray
+        Out: the auxiliary signals (AUX_NAMES).
+
+    Returns
+    -------
+    None
+        Everything goes to the output arrays.
     """
     pcase = P[K.CASE_PRESSURE]
     bl = P[K.BULK_MODULUS]
@@ -287,14 +316,44 @@ def evaluate(y, u, P, f, dg, bk, ck, e, jac, aux):
 
 
 def rhs(y, u, P):
-    """dy/dt as a new array (Python convenience around ``evaluate``)."""
+    """dy/dt as a new array (Python convenience around ``evaluate``).
+
+    Parameters
+    ----------
+    y : array_like
+        The state.
+    u : array_like
+        The inputs.
+    P : numpy.ndarray
+        The packed parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        dy/dt, shape (N_STATE,).
+    """
     f = np.zeros(N_STATE)
     _scratch_eval(y, u, P, f, False)
     return f
 
 
 def dense_jacobian(y, u, P):
-    """The full N_STATE x N_STATE Jacobian assembled from the blocks of ``evaluate``."""
+    """The full N_STATE x N_STATE Jacobian assembled from the blocks of ``evaluate``.
+
+    Parameters
+    ----------
+    y : array_like
+        The state.
+    u : array_like
+        The inputs.
+    P : numpy.ndarray
+        The packed parameters.
+
+    Returns
+    -------
+    numpy.ndarray
+        d(dy/dt)/dy, shape (N_STATE, N_STATE).
+    """
     f = np.zeros(N_STATE)
     dg, bk, ck, e = _scratch_eval(y, u, P, f, True)
     jm = np.zeros((N_STATE, N_STATE))

@@ -51,11 +51,36 @@ GROUP_NAMES = tuple(g for g, _ in hp.GROUPS)
 
 
 class DesignFileError(ValueError):
-    """A bad design file: the message names the file, the line, the field and the value."""
+    """A bad design file: the message names the file, the line, the field and the value.
+
+    Notes
+    -----
+    A ``ValueError``, so the command line reports it as bad input (exit 2).
+    """
 
 
 def units_of(unit: str) -> dict[str, float]:
-    """The units accepted for a field of model unit ``unit`` (factor to it)."""
+    """The units accepted for a field of model unit ``unit`` (factor to it).
+
+    Parameters
+    ----------
+    unit : str
+        A model unit (``ParamSpec.unit``).
+
+    Returns
+    -------
+    dict
+        Accepted unit -> factor to ``unit``.
+
+    Examples
+    --------
+    A psi is a pound-force per square inch: 4.4482216152605 N / 0.0254^2 m^2 =
+    4.4482216152605 / 6.4516e-4 = 6894.757 Pa; a bar is 1e5 Pa:
+
+    >>> f = units_of("Pa")
+    >>> round(f["psi"], 3), f["bar"]
+    (6894.757, 100000.0)
+    """
     return UNITS.get(unit, {unit: 1.0})
 
 
@@ -141,7 +166,29 @@ def _number(field: str, value, unit: str, factor: float, path, line) -> float:
 def parse(text: str, path: str = "<text>") -> tuple[dict[str, float], dict, dict]:
     """The field values (in the fields' units), the ``[design]`` metadata and the line of
     each field of a design file's text; ``DesignFileError`` names the file, line, field
-    and value of any fault."""
+    and value of any fault.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    path : str
+        Its name in messages.
+
+    Returns
+    -------
+    values : dict
+        Field -> value in the field's unit.
+    meta : dict
+        The ``[design]`` table.
+    lines : dict
+        Field -> line number.
+
+    Raises
+    ------
+    DesignFileError
+        A fault, named with its file, line, field and value.
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -176,7 +223,27 @@ def parse(text: str, path: str = "<text>") -> tuple[dict[str, float], dict, dict
 
 def read_text(path: str | Path, what: str = "design file", error=None) -> str:
     """The text of a TOML input file; an unreadable file raises ``error`` (default
-    ``DesignFileError``) naming ``what`` and the path."""
+    ``DesignFileError``) naming ``what`` and the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    what : str
+        What it is, for the message.
+    error : type, optional
+        The exception raised.
+
+    Returns
+    -------
+    str
+        The text.
+
+    Raises
+    ------
+    DesignFileError
+        (or ``error``) The file cannot be read.
+    """
     error = error or DesignFileError
     p = Path(path)
     try:
@@ -188,20 +255,64 @@ def read_text(path: str | Path, what: str = "design file", error=None) -> str:
 
 
 def read(path: str | Path) -> tuple[dict[str, float], dict, dict]:
-    """``parse`` of a file; an unreadable file is a ``DesignFileError`` too."""
+    """``parse`` of a file; an unreadable file is a ``DesignFileError`` too.
+
+    Parameters
+    ----------
+    path : str or Path
+        The design file.
+
+    Returns
+    -------
+    tuple
+        As ``parse``.
+
+    Raises
+    ------
+    DesignFileError
+        The file cannot be read or holds a fault.
+    """
     return parse(read_text(path), str(path))
 
 
 def located(exc: ValueError, path, values: dict, lines: dict) -> DesignFileError:
     """A relation between fields that failed (``Params`` raised ``exc``), with the file
-    and the lines of the fields it names."""
+    and the lines of the fields it names.
+
+    Parameters
+    ----------
+    exc : ValueError
+        What ``Params`` raised.
+    path : str or Path
+        The file.
+    values : dict
+        The file's fields.
+    lines : dict
+        Their lines.
+
+    Returns
+    -------
+    DesignFileError
+        The error, with the file and lines.
+    """
     named = sorted({lines[n] for n in values if n in str(exc) and lines.get(n)})
     at = f", line {', '.join(map(str, named))}" if named else ""
     return DesignFileError(f"design file {path}{at}: {exc}")
 
 
 def digest(values: dict[str, float]) -> str:
-    """sha256 of a design's full field values (the identity a manifest records)."""
+    """sha256 of a design's full field values (the identity a manifest records).
+
+    Parameters
+    ----------
+    values : dict
+        Every field's value.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     text = json.dumps({k: float(values[k]) for k in hp.NAMES}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -218,7 +329,22 @@ def _friendly(value: float, unit: str) -> str:
 def dumps(params, name: str = "nominal", only_changed_from=None) -> str:
     """A commented design file of ``params``: every field in its own unit (``repr``
     floats, so the file reads back to the identical design), a comment with its unit,
-    range, description and equation, one section per group."""
+    range, description and equation, one section per group.
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    name : str
+        Its name in the file.
+    only_changed_from : Params, optional
+        Write only the fields that differ from this design.
+
+    Returns
+    -------
+    str
+        The file's text.
+    """
     out = ["# HST design file: highfid.Params fields, each in its own unit (SI unless the",
            "# name says). Leave a field out to keep the calibrated nominal; give another",
            "# unit as name_<unit> = v (notch_length_deg = 12) or { value = v, unit = \"u\" }.",
@@ -241,7 +367,22 @@ def dumps(params, name: str = "nominal", only_changed_from=None) -> str:
 
 
 def write(params, path: str | Path, name: str = "nominal") -> Path:
-    """Write ``dumps(params)`` to ``path`` (atomically: a temporary file, then renamed)."""
+    """Write ``dumps(params)`` to ``path`` (atomically: a temporary file, then renamed).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    path : str or Path
+        The file.
+    name : str
+        The design's name.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     p = Path(path)
     tmp = p.with_name(f".{p.name}.tmp")
     tmp.write_text(dumps(params, name))

@@ -34,6 +34,26 @@ def bulk_modulus(p, b_liquid, eps0, p_floor):
     cavitating volume's pressure decays towards zero but cannot cross it); the
     integrator rejects steps that overshoot below it.
 
+    Parameters
+    ----------
+    p : float
+        Absolute pressure [Pa].
+    b_liquid : float
+        Bulk modulus of the air-free liquid [Pa].
+    eps0 : float
+        Free-air volume fraction at atmospheric pressure [-].
+    p_floor : float
+        Width of the smooth floor at zero absolute pressure [Pa].
+
+    Returns
+    -------
+    b : float
+        Effective bulk modulus [Pa].
+    db_dp : float
+        Its derivative with respect to ``p`` [-].
+
+    Examples
+    --------
     >>> round(bulk_modulus(1e7, 1.5e9, 0.0, 10.0)[0] / 1e9, 3)
     1.5
     """

@@ -21,6 +21,32 @@ def flushing_flow(p_high, p_low, p_case, p_shift, band, area_max, cq, dp_t, w):
     Returns (Q, dQ/dp_high, dQ/dp_low); p_high / p_low are the two sides as seen by one
     half of the spool (call it once for each direction). Shut below the shift pressure;
     ``w`` blends the corners (fraction of ``band``).
+
+    Parameters
+    ----------
+    p_high, p_low : float
+        The two sides of the loop as one half of the shuttle spool sees them [Pa].
+    p_case : float
+        Case pressure [Pa], where the flushing flow goes.
+    p_shift : float
+        Pressure difference [Pa] at which the spool starts to shift.
+    band : float
+        Pressure rise [Pa] from the shift to full opening.
+    area_max : float
+        Full flow area [m^2].
+    cq : float
+        Flow coefficient Cd sqrt(2 / rho) [m^1.5 kg^-0.5].
+    dp_t : float
+        Laminar transition pressure [Pa].
+    w : float
+        Corner blend, a fraction of ``band``.
+
+    Returns
+    -------
+    q : float
+        Flow [m^3/s] from the low side to case.
+    dq_dp_high, dq_dp_low : float
+        Its derivatives [m^3/(s Pa)].
     """
     s, ds = closing_clamp01((p_high - p_low - p_shift) / band, w)
     q, dq, k = orifice_flow(area_max * s, p_low - p_case, cq, dp_t)

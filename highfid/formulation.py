@@ -52,7 +52,19 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Formulation:
-    """Phase lengths [s] of the CTQ runs and the neutral phase's step factor."""
+    """Phase lengths [s] of the CTQ runs and the neutral phase's step factor.
+
+    Attributes
+    ----------
+    name : str
+        Its name.
+    ripple_settle_s, ripple_window_s, reverse_loaded_s, neutral_settle_s, neutral_window_s : float
+        The phase lengths [s] (above).
+    neutral_dt_factor : float
+        Factor on the neutral phase's largest step.
+    unsettled_shifts : int
+        Window shifts before lengthening.
+    """
 
     name: str
     ripple_settle_s: float
@@ -74,7 +86,13 @@ class Formulation:
 
     @property
     def ripple_loaded_s(self) -> float:
-        """Loaded phase of the run that gives the ripple: settling plus the doubled window."""
+        """Loaded phase of the run that gives the ripple: settling plus the doubled window.
+
+        Returns
+        -------
+        float
+            ripple_settle_s + 2 ripple_window_s [s].
+        """
         return self.ripple_settle_s + 2.0 * self.ripple_window_s
 
 
@@ -107,7 +125,23 @@ DEFAULT = REFERENCE.name
 
 
 def formulation(name: str) -> Formulation:
-    """The formulation called ``name`` (ValueError naming the choices otherwise)."""
+    """The formulation called ``name`` (ValueError naming the choices otherwise).
+
+    Parameters
+    ----------
+    name : str
+        ``reference``, ``fast`` or ``trimmed``.
+
+    Returns
+    -------
+    Formulation
+        The formulation.
+
+    Raises
+    ------
+    ValueError
+        An unknown name (the choices listed).
+    """
     try:
         return FORMULATIONS[name]
     except (KeyError, TypeError):

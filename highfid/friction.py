@@ -36,7 +36,24 @@ design sets its friction to zero (the force is then at most this, negligible).""
 
 @njit(**JIT)
 def stribeck_level(v, f_coulomb, f_static, v_s):
-    """g(v) [N or N m] and dg/dv: the steady sliding friction without viscous part."""
+    """g(v) [N or N m] and dg/dv: the steady sliding friction without viscous part.
+
+    Parameters
+    ----------
+    v : float
+        Sliding speed [m/s or rad/s].
+    f_coulomb, f_static : float
+        Coulomb and static (breakaway) level [N or N m].
+    v_s : float
+        Stribeck speed [m/s or rad/s].
+
+    Returns
+    -------
+    g : float
+        G_FLOOR + f_coulomb + (f_static - f_coulomb) exp(-(v / v_s)^2) [N or N m].
+    dg_dv : float
+        Its derivative with respect to ``v``.
+    """
     x = v / v_s
     ex = math.exp(-x * x)
     g = G_FLOOR + f_coulomb + (f_static - f_coulomb) * ex
@@ -48,6 +65,33 @@ def bristle_friction(v, z, f_coulomb, f_static, v_s, sigma0, sigma1, b, v_eps, w
     """Elasto-plastic bristle rate and friction force.
 
     Returns (dz/dt, d(dz/dt)/dv, d(dz/dt)/dz, F, dF/dv, dF/dz).
+
+    Parameters
+    ----------
+    v : float
+        Sliding speed [m/s or rad/s].
+    z : float
+        Bristle deflection [m or rad].
+    f_coulomb, f_static : float
+        Coulomb and static level [N or N m].
+    v_s : float
+        Stribeck speed.
+    sigma0 : float
+        Bristle stiffness [N/m or N m/rad].
+    sigma1 : float
+        Bristle damping at rest [N s/m or N m s/rad].
+    b : float
+        Viscous coefficient [N s/m or N m s/rad].
+    v_eps : float
+        Width of the smoothed |v| and sign(v) at zero speed.
+    w_onset : float
+        Blend of the elasto-plastic onset.
+
+    Returns
+    -------
+    tuple of float
+        (dz/dt, d(dz/dt)/dv, d(dz/dt)/dz, F, dF/dv, dF/dz): the bristle rate and the
+        friction force [N or N m] with their derivatives.
     """
     g, dg = stribeck_level(v, f_coulomb, f_static, v_s)
     av, dav = smooth_abs(v, v_eps)

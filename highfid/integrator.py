@@ -53,7 +53,22 @@ limit the check was written for)."""
 def step_limit(h_max, step_angle, omega_p, omega_m):
     """Largest step [s]: ``h_max``, and the time the faster shaft takes to turn through
     ``step_angle`` [rad] (the valve-plate timing: the port transitions, the fastest
-    events of the model, pass at the shaft speed). ``step_angle`` <= 0: h_max."""
+    events of the model, pass at the shaft speed). ``step_angle`` <= 0: h_max.
+
+    Parameters
+    ----------
+    h_max : float
+        The largest step [s].
+    step_angle : float
+        Shaft angle per step [rad]; <= 0 turns the limit off.
+    omega_p, omega_m : float
+        Pump and motor shaft speeds [rad/s].
+
+    Returns
+    -------
+    float
+        The step limit [s].
+    """
     w = max(abs(omega_p), abs(omega_m))
     if step_angle <= 0.0 or w <= 0.0:
         return h_max
@@ -69,7 +84,22 @@ N_STATS = 7
 def inputs_at(prof, t, u):
     """Interpolate the input profiles (row 0 times, rows 1.. values) at time t, held
     constant outside (``np.interp``'s rule). The profiles have a handful of points: a
-    linear search costs a tenth of ``np.interp``'s checks, once per step."""
+    linear search costs a tenth of ``np.interp``'s checks, once per step.
+
+    Parameters
+    ----------
+    prof : numpy.ndarray
+        The profile table (``Inputs.table``): row 0 times [s], rows 1.. the inputs.
+    t : float
+        The time [s].
+    u : numpy.ndarray
+        Out: the inputs at ``t``.
+
+    Returns
+    -------
+    None
+        The inputs go to ``u``.
+    """
     times = prof[0]
     m = times.size
     if t <= times[0]:
@@ -91,7 +121,20 @@ def inputs_at(prof, t, u):
 
 @njit(**JIT)
 def solve_dense(a, b):
-    """Solve a x = b in place (Gaussian elimination, partial pivoting); returns x in b."""
+    """Solve a x = b in place (Gaussian elimination, partial pivoting); returns x in b.
+
+    Parameters
+    ----------
+    a : numpy.ndarray
+        The (n, n) matrix, overwritten.
+    b : numpy.ndarray
+        The right-hand side (n,), overwritten with the solution.
+
+    Returns
+    -------
+    None
+        The solution is in ``b``.
+    """
     n = b.size
     for col in range(n):
         piv = col
@@ -139,6 +182,24 @@ def newton_solve(gamma, res, dg, bk, ck, e, dy, s_mat, ro):
     The angle rows must have zero residual (the caller sets theta_p and theta_m from
     the BDF relation), so d theta_p = 0 and d theta_m = gamma * d omega_m. The diagonal
     chamber block is eliminated by its Schur complement, leaving a dense 10 x 10 solve.
+
+    Parameters
+    ----------
+    gamma : float
+        The BDF2 coefficient times the step [s].
+    res : numpy.ndarray
+        The Newton residual.
+    dg, bk, ck, e : numpy.ndarray
+        The Jacobian blocks of ``circuit.evaluate``.
+    dy : numpy.ndarray
+        Out: the Newton correction.
+    s_mat, ro : numpy.ndarray
+        Scratch of the reduced 10 x 10 system.
+
+    Returns
+    -------
+    None
+        The correction is in ``dy``.
     """
     for r in range(N_RED):
         orr = _RED[r]
@@ -204,6 +265,44 @@ def integrate(y0, t0, t_end, P, prof, t_out, h_max, h_min, step_angle, max_iter,
     max_i LTE_i / (lte_atol_i + lte_rtol |y_i|) <= 1, with the step at most
     ``step_limit(h_max, step_angle, ...)``: the valve-plate timing of the faster shaft.
     ``stats`` receives the counters (S_*); on failure ``y_fail`` holds the last state.
+
+    Parameters
+    ----------
+    y0 : numpy.ndarray
+        The state at ``t0``.
+    t0, t_end : float
+        The span [s].
+    P : numpy.ndarray
+        The packed parameters.
+    prof : numpy.ndarray
+        The input profile table.
+    t_out : numpy.ndarray
+        The output times [s].
+    h_max, h_min : float
+        Largest and smallest step [s].
+    step_angle : float
+        Shaft angle per step [rad] (``step_limit``).
+    max_iter : int
+        Newton iterations per step at most.
+    atol : numpy.ndarray
+        Per-state absolute Newton tolerance (SI unit of each state).
+    rtol : float
+        Relative Newton tolerance.
+    lte_atol : numpy.ndarray
+        Per-state absolute local-error tolerance.
+    lte_rtol : float
+        Relative local-error tolerance.
+    y_out : numpy.ndarray
+        Out: the states at ``t_out``, shape (len(t_out), N_STATE).
+    stats : numpy.ndarray
+        Out: the counters (S_*), S_STATUS 0 on success.
+    y_fail : numpy.ndarray
+        Out: the last state where the run failed.
+
+    Returns
+    -------
+    None
+        Everything goes to the output arrays.
     """
     n = N_STATE
     f, dg, bk, ck, e, aux = workspace()

@@ -23,7 +23,22 @@ from ._jit import JIT
 
 @njit(**JIT)
 def piston_torque_arm(r, tan_b, cos_t):
-    """Arm [m] turning a piston's axial force into shaft torque: R tan(beta) cos(phi)."""
+    """Arm [m] turning a piston's axial force into shaft torque: R tan(beta) cos(phi).
+
+    Parameters
+    ----------
+    r : float
+        Pitch radius of the pistons R [m].
+    tan_b : float
+        tan(beta) of the motor's fixed plate angle [-].
+    cos_t : float
+        cos(phi) of the piston's angle [-].
+
+    Returns
+    -------
+    float
+        The arm R tan(beta) cos(phi) [m].
+    """
     return r * tan_b * cos_t
 
 
@@ -34,6 +49,26 @@ def slipper_drag_force(mu, omega, r, r_outer, r_inner, film):
     A Couette film of thickness h_g under a slipper land of radii r_i..r_o sliding at
     omega R: F = mu omega R pi (r_o^2 - r_i^2) / h_g. The paper calls R_g the inner
     and r_g the outer radius; the area is the land's, so the outer radius comes first.
+
+    Parameters
+    ----------
+    mu : float
+        Oil viscosity [Pa s].
+    omega : float
+        Shaft speed [rad/s].
+    r : float
+        Pitch radius R [m].
+    r_outer, r_inner : float
+        Slipper land radii [m].
+    film : float
+        Film thickness h_g [m].
+
+    Returns
+    -------
+    force : float
+        The drag [N].
+    d_domega : float
+        Its derivative per unit omega [N s].
     """
     k = mu * r * 3.141592653589793 * (r_outer * r_outer - r_inner * r_inner) / film
     return k * omega, k

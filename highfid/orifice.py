@@ -20,10 +20,28 @@ from ._jit import JIT
 def orifice_flow(area, dp, cq, dp_t):
     """Flow [m^3/s] through an orifice and its derivatives.
 
-    area: flow area [m^2]; dp: pressure drop upstream minus downstream [Pa];
-    cq = Cd * sqrt(2 / rho) [m^1.5 kg^-0.5]; dp_t: laminar transition pressure [Pa].
-    Returns (Q, dQ/d(dp), dQ/d(area)).
+    Parameters
+    ----------
+    area : float
+        Flow area [m^2].
+    dp : float
+        Pressure drop, upstream minus downstream [Pa].
+    cq : float
+        Cd sqrt(2 / rho) [m^1.5 kg^-0.5].
+    dp_t : float
+        Laminar transition pressure [Pa].
 
+    Returns
+    -------
+    q : float
+        Flow [m^3/s], eq (3) A cq dp / (dp^2 + dp_t^2)^(1/4).
+    dq_ddp : float
+        dQ/d(dp) [m^3/(s Pa)].
+    k : float
+        dQ/d(area) [m/s].
+
+    Examples
+    --------
     With Cd = 0.7, rho = 870 kg/m^3, A = 1 mm^2, dp = 100 bar (>> dp_t) eq (3) gives
     0.7e-6 * sqrt(2e7 / 870) = 1.0613e-4 m^3/s:
 

@@ -92,7 +92,20 @@ _check_layout()
 
 def pack(prm: Params, smoothing: SmoothingScales = SMOOTHING) -> np.ndarray:
     """Flatten ``Params`` into the array the compiled kernels read (SI, derived values),
-    with the numerical ``smoothing`` scales (``smooth.SMOOTHING`` unless given)."""
+    with the numerical ``smoothing`` scales (``smooth.SMOOTHING`` unless given).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    smoothing : SmoothingScales
+        The numerical smoothing scales.
+
+    Returns
+    -------
+    numpy.ndarray
+        The packed parameters (order ``PACKED``), SI.
+    """
     values = prm.to_dict()
     values.update((name, f(prm)) for name, f in DERIVED.items())
     values.update((SMOOTH_PREFIX + s, getattr(smoothing, s)) for s in SCALES)

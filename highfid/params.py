@@ -24,7 +24,14 @@ CALIBRATION_FILE = "calibration.json"
 
 
 def load_calibration() -> dict:
-    """The calibration record of ``data/calibration.json`` ({} when there is none)."""
+    """The calibration record of ``data/calibration.json`` ({} when there is none).
+
+    Returns
+    -------
+    dict
+        The record (``calibration.calibrate``): ``fitted`` values with their units, the
+        table 4 rows, the cross-validation.
+    """
     try:
         text = resources.files("highfid").joinpath("data", CALIBRATION_FILE).read_text()
     except (FileNotFoundError, OSError):
@@ -33,7 +40,21 @@ def load_calibration() -> dict:
 
 
 class Params:
-    """An immutable, validated set of physical parameters (SI unless the name says)."""
+    """An immutable, validated set of physical parameters (SI unless the name says).
+
+    Parameters
+    ----------
+    values : dict, optional
+        Field values (SI unless the name says), the others nominal (``specs.SPECS``).
+    **changes : float
+        More field values, over ``values``.
+
+    Raises
+    ------
+    ValueError
+        An unknown field, a value outside its range (``specs.check_value``), or values that
+        break a relation between fields (a Coulomb torque above the breakaway torque).
+    """
 
     __slots__ = ("_v",)
 
@@ -48,7 +69,18 @@ class Params:
 
     @classmethod
     def nominal(cls, calibrated: bool = True) -> "Params":
-        """MODEL.md section 3 nominal design, with the calibrated values if present."""
+        """MODEL.md section 3 nominal design, with the calibrated values if present.
+
+        Parameters
+        ----------
+        calibrated : bool
+            With the fitted values of ``data/calibration.json``.
+
+        Returns
+        -------
+        Params
+            The nominal design.
+        """
         fitted = load_calibration().get("fitted", {}) if calibrated else {}
         return cls({k: v["value"] for k, v in fitted.items()})
 
@@ -56,13 +88,51 @@ class Params:
     def from_toml(cls, path, base: "Params | None" = None) -> "Params":
         """The design of a TOML design file (``highfid.design_file``): ``base`` (default
         the calibrated nominal) with the file's fields. A relation between fields that
-        fails (a Coulomb torque above its breakaway torque) names the file and lines."""
+        fails (a Coulomb torque above its breakaway torque) names the file and lines.
+
+        Parameters
+        ----------
+        path : str or Path
+            The design file.
+        base : Params, optional
+            The design the file's fields go over (default the calibrated nominal).
+
+        Returns
+        -------
+        Params
+            The design.
+
+        Raises
+        ------
+        highfid.design_file.DesignFileError
+            The file cannot be read or holds a bad field (named with its line).
+        """
         return cls.from_toml_text(design_file.read_text(path), str(path), base)
 
     @classmethod
     def from_toml_text(cls, text: str, path: str = "<text>",
                        base: "Params | None" = None) -> "Params":
-        """``from_toml`` of a design file's text (``path`` names it in messages)."""
+        """``from_toml`` of a design file's text (``path`` names it in messages).
+
+        Parameters
+        ----------
+        text : str
+            A design file's text.
+        path : str
+            Its name in messages.
+        base : Params, optional
+            The design the fields go over (default the calibrated nominal).
+
+        Returns
+        -------
+        Params
+            The design.
+
+        Raises
+        ------
+        highfid.design_file.DesignFileError
+            A bad field (named with its line).
+        """
         values, _, lines = design_file.parse(text, path)
         base = base if base is not None else cls.nominal()
         try:
@@ -71,14 +141,45 @@ class Params:
             raise design_file.located(exc, path, values, lines) from None
 
     def to_toml(self, path, name: str = "design") -> None:
-        """Write this design as a commented design file (reads back identical)."""
+        """Write this design as a commented design file (reads back identical).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file written.
+        name : str
+            The design's name in the file.
+        """
         design_file.write(self, path, name)
 
     def replace(self, **changes) -> "Params":
-        """A copy with ``changes`` applied (validated)."""
+        """A copy with ``changes`` applied (validated).
+
+        Parameters
+        ----------
+        **changes : float
+            Field values.
+
+        Returns
+        -------
+        Params
+            The changed copy.
+
+        Raises
+        ------
+        ValueError
+            As ``Params``.
+        """
         return Params(self._v, **changes)
 
     def to_dict(self) -> dict[str, float]:
+        """Every field's value by name (SI unless the name says).
+
+        Returns
+        -------
+        dict
+            Field name -> value.
+        """
         return dict(self._v)
 
     def __getattr__(self, name):
@@ -106,13 +207,25 @@ class Params:
     # derived quantities used at the edges -----------------------------------------
     @property
     def pump_displacement(self) -> float:
-        """Full-stroke pump displacement [m^3/rev]: z (pi d^2/4) 2 R tan(alpha_max)."""
+        """Full-stroke pump displacement [m^3/rev]: z (pi d^2/4) 2 R tan(alpha_max).
+
+        Returns
+        -------
+        float
+            The displacement [m^3/rev] (``displacement``).
+        """
         return displacement(self.pump_piston_diameter, self.pump_pitch_radius,
                             self.pump_max_swash_angle)
 
     @property
     def motor_displacement(self) -> float:
-        """Motor displacement [m^3/rev]: z (pi d^2/4) 2 R tan(beta)."""
+        """Motor displacement [m^3/rev]: z (pi d^2/4) 2 R tan(beta).
+
+        Returns
+        -------
+        float
+            The displacement [m^3/rev] (``displacement``).
+        """
         return displacement(self.motor_piston_diameter, self.motor_pitch_radius,
                             self.motor_swash_angle)
 
@@ -124,6 +237,24 @@ Z_PISTONS = 9
 def displacement(d_p: float, r: float, angle: float, z: int = Z_PISTONS) -> float:
     """Geometric displacement [m^3/rev] of a swash-plate unit (MODEL.md section 3).
 
+    Parameters
+    ----------
+    d_p : float
+        Piston diameter [m].
+    r : float
+        Pitch radius R [m].
+    angle : float
+        Swash angle [rad].
+    z : int
+        Pistons.
+
+    Returns
+    -------
+    float
+        z (pi d^2 / 4) 2 R tan(angle) [m^3/rev].
+
+    Examples
+    --------
     >>> round(displacement(17.74e-3, 33.9e-3, 18 * DEG) / CC, 1)
     49.0
     """

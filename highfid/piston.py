@@ -23,13 +23,57 @@ from ._jit import JIT
 
 @njit(**JIT)
 def chamber_volume(v_dead, a_p, r, e, tan_a, tan_amax, sin_t):
-    """Chamber volume [m^3] (eq 7 in this project's sign convention)."""
+    """Chamber volume [m^3] (eq 7 in this project's sign convention).
+
+    Parameters
+    ----------
+    v_dead : float
+        Dead volume [m^3].
+    a_p : float
+        Piston area [m^2].
+    r : float
+        Pitch radius [m].
+    e : float
+        Offset of the swash pivot [m].
+    tan_a, tan_amax : float
+        tan of the swash angle and of its largest value [-].
+    sin_t : float
+        sin of the piston's angle [-].
+
+    Returns
+    -------
+    float
+        The chamber volume [m^3].
+    """
     return v_dead + a_p * ((r + abs(e)) * tan_amax + (r * sin_t - e) * tan_a)
 
 
 @njit(**JIT)
 def chamber_volume_rate(a_p, r, e, tan_a, sec2_a, alpha_dot, sin_t, cos_t, omega):
-    """Chamber volume rate dV/dt [m^3/s] (eq 8 in this project's sign convention)."""
+    """Chamber volume rate dV/dt [m^3/s] (eq 8 in this project's sign convention).
+
+    Parameters
+    ----------
+    a_p : float
+        Piston area [m^2].
+    r : float
+        Pitch radius [m].
+    e : float
+        Offset of the swash pivot [m].
+    tan_a, sec2_a : float
+        tan and sec^2 of the swash angle [-].
+    alpha_dot : float
+        Swash angle rate [rad/s].
+    sin_t, cos_t : float
+        sin and cos of the piston's angle [-].
+    omega : float
+        Shaft speed [rad/s].
+
+    Returns
+    -------
+    float
+        dV/dt [m^3/s].
+    """
     return a_p * ((r * sin_t - e) * sec2_a * alpha_dot + r * cos_t * tan_a * omega)
 
 
@@ -39,6 +83,22 @@ def piston_acceleration(r, tan_a, sin_t, omega):
 
     The axial coordinate grows with the chamber (toward the swash plate); the paper's
     eq (12) gives the inertia force ``-m * acc`` with its own sign of the stroke.
+
+    Parameters
+    ----------
+    r : float
+        Pitch radius [m].
+    tan_a : float
+        tan of the swash angle [-].
+    sin_t : float
+        sin of the piston's angle [-].
+    omega : float
+        Shaft speed [rad/s].
+
+    Returns
+    -------
+    float
+        The axial acceleration [m/s^2].
     """
     return -r * tan_a * omega * omega * sin_t
 
@@ -49,5 +109,30 @@ def bore_leakage_conductance(d_p, clearance, length, mu):
 
     Concentric annulus of diameter d, radial clearance h, length L (MODEL.md 2.1):
     Q = pi d h^3 / (12 mu L) * dp.
+
+    Parameters
+    ----------
+    d_p : float
+        Piston diameter [m].
+    clearance : float
+        Radial clearance h [m].
+    length : float
+        Gap length L [m].
+    mu : float
+        Oil viscosity [Pa s].
+
+    Returns
+    -------
+    float
+        The conductance [m^3/(s Pa)].
+
+    Examples
+    --------
+    A 20 mm piston with 10 um clearance over 30 mm in oil of 0.03 Pa s:
+    pi 0.02 (1e-5)^3 / (12 0.03 0.03) = 6.2832e-17 / 0.0108 = 5.8178e-15 m^3/(s Pa), so
+    100 bar leak 5.8e-8 m^3/s (3.5 cm^3/min):
+
+    >>> round(bore_leakage_conductance(0.02, 1e-5, 0.03, 0.03) * 1e15, 4)
+    5.8178
     """
     return 3.141592653589793 * d_p * clearance ** 3 / (12.0 * mu * length)

@@ -82,7 +82,25 @@ GRID = 4001
 
 @dataclass(frozen=True)
 class SubPitchEstimate:
-    """A sub-pitch neutral pressure: ``value_psi`` +- ``bound_psi``."""
+    """A sub-pitch neutral pressure: ``value_psi`` +- ``bound_psi``.
+
+    Attributes
+    ----------
+    value_psi : float
+        The neutral pressure [psi].
+    bound_psi : float
+        Its error bound [psi].
+    angle_mean_psi : float
+        The pitch-angle mean [psi].
+    kappa_rad_s_psi : float
+        Slope of the creep speed against dp [rad/(s psi)].
+    stalls : bool
+        Whether the flow balance stops the motor within a pitch.
+    pitches : float
+        Motor advance in the window [pitches].
+    method : str
+        SUB_PITCH_METHOD.
+    """
 
     value_psi: float
     bound_psi: float
@@ -99,7 +117,22 @@ class SubPitchEstimate:
 
 def revolution_means(t, theta_p, theta_m, dp):
     """Means of ``t``, ``theta_m`` and ``dp`` over each whole pump revolution of the samples
-    (the pump's ripple averages out exactly; the last, partial revolution is dropped)."""
+    (the pump's ripple averages out exactly; the last, partial revolution is dropped).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times [s].
+    theta_p, theta_m : numpy.ndarray
+        Pump and motor shaft angles [rad].
+    dp : numpy.ndarray
+        |p1 - p2| [psi].
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        The means of t [s], theta_m [rad] and dp [psi], one per whole pump revolution.
+    """
     k = np.floor(np.abs(theta_p - theta_p[0]) / (2.0 * math.pi)).astype(int)
     keep = k < k.max()
     k = k[keep]
@@ -111,7 +144,20 @@ def revolution_means(t, theta_p, theta_m, dp):
 def pitch_offset(theta_m, plate_index: float = 0.0):
     """phi [rad] in [-pitch/2, pitch/2): offset of the high-pressure piston set's centre
     from the kidney centre (``motor_plate_index``); +-pitch/2 where a piston crosses a
-    dead centre."""
+    dead centre.
+
+    Parameters
+    ----------
+    theta_m : float or numpy.ndarray
+        Motor angle [rad].
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        phi [rad].
+    """
     x = np.asarray(theta_m) - plate_index
     return x - PITCH_RAD * np.floor(x / PITCH_RAD + 0.5)
 
@@ -119,13 +165,47 @@ def pitch_offset(theta_m, plate_index: float = 0.0):
 def kinematic_ripple(theta_m, plate_index: float = 0.0):
     """k = cos(index + phi): the motor's torque per unit dp at angle ``theta_m`` relative to
     its largest value (the sum of cos(theta_i) over the pistons on one kidney is
-    M cos(index + phi) with the same M for 4 and for 5 pistons)."""
+    M cos(index + phi) with the same M for 4 and for 5 pistons).
+
+    Parameters
+    ----------
+    theta_m : float or numpy.ndarray
+        Motor angle [rad].
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    float or numpy.ndarray
+        k in [cos(pi / 18), 1] for 9 pistons.
+
+    Examples
+    --------
+    A piston set centred on its kidney (phi = 0) gives the largest torque per dp; half a
+    pitch off it (pi / 18 = 10 deg) cos(10 deg) = 0.984808 of it: the 9-piston motor's
+    kinematic torque ripple, 1 - cos(pi / 18) = 1.52 % of the peak:
+
+    >>> round(float(kinematic_ripple(0.0)), 6), round(float(kinematic_ripple(PITCH_RAD / 2)), 6)
+    (1.0, 0.984808)
+    """
     return np.cos(plate_index + pitch_offset(theta_m, plate_index))
 
 
 def mean_inverse_ripple(plate_index: float = 0.0) -> float:
     """Mean of 1 / k over a pitch: (1/p) [ln(sec x + tan x)] from index - p/2 to index + p/2.
 
+    Parameters
+    ----------
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    float
+        mean(1 / k) over a pitch [-].
+
+    Examples
+    --------
     >>> round(mean_inverse_ripple(), 6)       # +0.51 % over the least dp of the pitch
     1.005116
     """
@@ -135,7 +215,26 @@ def mean_inverse_ripple(plate_index: float = 0.0) -> float:
 
 def friction_level(theta_m, dp, plate_index: float = 0.0, t=None) -> tuple[float, float]:
     """C of dp = C / k(theta_m), least squares; with ``t``, C = c0 + c1 (t - t[-1]) (a
-    friction level still drifting) and C at the last sample. Returns (C, rms residual)."""
+    friction level still drifting) and C at the last sample. Returns (C, rms residual).
+
+    Parameters
+    ----------
+    theta_m : numpy.ndarray
+        Motor angle [rad].
+    dp : numpy.ndarray
+        |p1 - p2| [psi].
+    plate_index : float
+        The motor's valve-plate index [rad].
+    t : numpy.ndarray, optional
+        Times [s]: fit a drifting level.
+
+    Returns
+    -------
+    level : float
+        C [psi].
+    rms : float
+        The rms residual [psi].
+    """
     s = 1.0 / kinematic_ripple(theta_m, plate_index)
     cols = [s] if t is None else [s, s * (np.asarray(t) - t[-1])]
     x = np.column_stack(cols)
@@ -147,7 +246,26 @@ def flow_balance(t, theta_m, dp, plate_index: float = 0.0) -> tuple[float, float
     """(a, kappa) of the creep speed omega = a - kappa dp [rad/s, dp in psi], least squares
     over the samples, with a step in a where a piston crosses a dead centre (the creep
     speed jumps there) and CUSP_EXCLUSION of a pitch around it left out; ``a`` is averaged
-    over the samples. kappa >= 0 (leakage grows with dp)."""
+    over the samples. kappa >= 0 (leakage grows with dp).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times [s].
+    theta_m : numpy.ndarray
+        Motor angle [rad].
+    dp : numpy.ndarray
+        |p1 - p2| [psi].
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    a : float
+        The creep speed at dp = 0 [rad/s].
+    kappa : float
+        Its slope [rad/(s psi)], >= 0.
+    """
     sense = 1.0 if theta_m[-1] >= theta_m[0] else -1.0
     omega = sense * np.gradient(theta_m, t)
     u = sense * (np.asarray(theta_m) - plate_index - PITCH_RAD / 2) / PITCH_RAD
@@ -170,6 +288,26 @@ def time_weighted_pitch_mean(level: float, a: float, kappa: float,
     speed reaches zero within the pitch the motor stalls at dp = a / kappa. Returns
     (mean [psi], stalls), bounded by the least and the largest dp of the pitch.
 
+    Parameters
+    ----------
+    level : float
+        The friction level C [psi].
+    a : float
+        Creep speed at dp = 0 [rad/s].
+    kappa : float
+        Its slope [rad/(s psi)].
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    mean : float
+        The time mean of dp [psi].
+    stalls : bool
+        Whether the motor stops within the pitch.
+
+    Examples
+    --------
     A flow balance with no speed left anywhere (a <= 0 with kappa = 0, a fit over a motor
     at rest) stalls at the least dp of the pitch (it once divided by zero):
 
@@ -201,6 +339,26 @@ def sub_pitch_neutral(t, theta_p, theta_m, dp_psi, t_start: float, t_end: float,
     the pitch-periodic part removed (MODEL.md 4; method in the module docstring), with
     its error bound.
 
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times [s].
+    theta_p, theta_m : numpy.ndarray
+        Pump and motor shaft angles [rad].
+    dp_psi : numpy.ndarray
+        |p1 - p2| [psi].
+    t_start, t_end : float
+        The window [s].
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    SubPitchEstimate
+        The estimate and its bound.
+
+    Examples
+    --------
     Synthetic creep at a steady speed: friction level 30 psi (pitch mean of dp
     30.1535 psi) drifting by 0.01 psi over 30 s, the motor turning 0.6 of a pitch
     across the least dp of the pitch, a pump ripple of 0.3 psi at 25 rev/s. The plain
@@ -235,7 +393,22 @@ def sub_pitch_neutral(t, theta_p, theta_m, dp_psi, t_start: float, t_end: float,
 
 def sub_pitch_neutral_of(signals, t_start: float, t_end: float,
                          plate_index: float = 0.0) -> SubPitchEstimate:
-    """``sub_pitch_neutral`` of a run's signals (|p1 - p2| in bar, angles in rad)."""
+    """``sub_pitch_neutral`` of a run's signals (|p1 - p2| in bar, angles in rad).
+
+    Parameters
+    ----------
+    signals : pandas.DataFrame
+        The run's signals.
+    t_start, t_end : float
+        The window [s].
+    plate_index : float
+        The motor's valve-plate index [rad].
+
+    Returns
+    -------
+    SubPitchEstimate
+        The estimate and its bound.
+    """
     dp = np.abs(signals["p1_bar"].values - signals["p2_bar"].values) * 1e5 / PSI
     return sub_pitch_neutral(signals.index.values, signals["theta_p_rad"].values,
                              signals["theta_m_rad"].values, dp, t_start, t_end, plate_index)

@@ -17,7 +17,20 @@ from .params import RPM
 
 @dataclass(frozen=True)
 class Profile:
-    """Piecewise-linear signal through ``(times[i], values[i])``; constant outside."""
+    """Piecewise-linear signal through ``(times[i], values[i])``; constant outside.
+
+    Parameters
+    ----------
+    times : sequence of float
+        Times [s], not decreasing.
+    values : sequence of float
+        The values there (the signal's unit).
+
+    Raises
+    ------
+    ValueError
+        Unequal or empty sequences, a value that is not finite, decreasing times.
+    """
 
     times: tuple
     values: tuple
@@ -36,11 +49,34 @@ class Profile:
 
     @classmethod
     def constant(cls, value: float) -> "Profile":
+        """A constant signal.
+
+        Parameters
+        ----------
+        value : float
+            Its value.
+
+        Returns
+        -------
+        Profile
+            The profile.
+        """
         return cls((0.0,), (value,))
 
     @classmethod
     def points(cls, *tv) -> "Profile":
-        """Profile.points((t0, v0), (t1, v1), ...)."""
+        """Profile.points((t0, v0), (t1, v1), ...).
+
+        Parameters
+        ----------
+        *tv : tuple of float
+            (time [s], value) pairs.
+
+        Returns
+        -------
+        Profile
+            The profile.
+        """
         return cls(tuple(p[0] for p in tv), tuple(p[1] for p in tv))
 
     def __call__(self, t):
@@ -58,6 +94,17 @@ class Inputs:
     dyno_gain: gain [N m s/rad] of the test-bench dynamometer, which adds the torque
         dyno_gain * (omega_m - omega_ref) with a reference that slowly follows the motor
         speed (``circuit.DYNO_WASHOUT_S``): it damps transients, not the mean load.
+
+    Attributes
+    ----------
+    forward_current, reverse_current : Profile
+        Solenoid currents [A].
+    load_torque : Profile
+        Load torque on the motor shaft [N m].
+    pump_speed_rpm : Profile
+        Pump shaft speed [rpm].
+    dyno_gain : Profile
+        Dynamometer gain [N m s/rad].
     """
 
     forward_current: Profile = field(default_factory=lambda: Profile.constant(0.0))
@@ -68,7 +115,21 @@ class Inputs:
 
     def table(self) -> np.ndarray:
         """Rows: times, forward and reverse current [A], load torque [N m], pump speed
-        [rad/s], dyno gain [N m s/rad] (``circuit.U_*`` order)."""
+        [rad/s], dyno gain [N m s/rad] (``circuit.U_*`` order).
+
+        Returns
+        -------
+        numpy.ndarray
+            The table, shape (6, number of breakpoints), SI (the pump speed in rad/s).
+
+        Examples
+        --------
+        The pump speed goes in as rpm and comes out in rad/s: 1525 rpm is
+        1525 / 60 = 25.417 rev/s, times 2 pi = 159.698 rad/s:
+
+        >>> round(float(Inputs(pump_speed_rpm=Profile.constant(1525.0)).table()[4, 0]), 3)
+        159.698
+        """
         profs = (self.forward_current, self.reverse_current, self.load_torque,
                  self.pump_speed_rpm, self.dyno_gain)
         t = np.unique(np.concatenate([np.asarray(p.times) for p in profs]))

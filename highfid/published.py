@@ -24,13 +24,38 @@ NEUTRAL_PRESSURE_TESTS = "neutral_pressure_tests.csv"
 
 
 def read_text(name: str) -> str:
-    """The text of package data file ``name`` (``highfid/data/<name>``)."""
+    """The text of package data file ``name`` (``highfid/data/<name>``).
+
+    Parameters
+    ----------
+    name : str
+        The file's name.
+
+    Returns
+    -------
+    str
+        Its text.
+    """
     return resources.files("highfid").joinpath("data", name).read_text()
 
 
 def strip_comments(text: str) -> tuple[str, str]:
     """(the header comment without its ``#``, the CSV below it) of a data file's text.
 
+    Parameters
+    ----------
+    text : str
+        A data file's text.
+
+    Returns
+    -------
+    source : str
+        The header comment.
+    csv : str
+        The CSV.
+
+    Examples
+    --------
     >>> strip_comments("# from table 4\\na,b\\n1,2\\n")
     ('from table 4', 'a,b\\n1,2\\n')
     """
@@ -42,12 +67,34 @@ def strip_comments(text: str) -> tuple[str, str]:
 
 
 def rows(name: str) -> list[dict]:
-    """The rows of package data file ``name`` as dicts of strings."""
+    """The rows of package data file ``name`` as dicts of strings.
+
+    Parameters
+    ----------
+    name : str
+        The file's name.
+
+    Returns
+    -------
+    list of dict
+        The rows, column -> string.
+    """
     return list(csv.DictReader(io.StringIO(strip_comments(read_text(name))[1])))
 
 
 def source(name: str) -> str:
-    """The header comment of package data file ``name``: where its numbers come from."""
+    """The header comment of package data file ``name``: where its numbers come from.
+
+    Parameters
+    ----------
+    name : str
+        The file's name.
+
+    Returns
+    -------
+    str
+        The source.
+    """
     return strip_comments(read_text(name))[0]
 
 
@@ -55,6 +102,27 @@ def circuit_parameter(parameter: str, unit: str) -> float:
     """The value of one row of ``circuit_parameters.csv`` (the paper's table 3 and text),
     in ``unit``, which must be the unit the file gives (no conversion here).
 
+    Parameters
+    ----------
+    parameter : str
+        The row's ``parameter``.
+    unit : str
+        The unit the file gives it in.
+
+    Returns
+    -------
+    float
+        The value, in ``unit``.
+
+    Raises
+    ------
+    ValueError
+        The file gives it in another unit.
+    KeyError
+        No such row.
+
+    Examples
+    --------
     >>> circuit_parameter("charge_pump_displacement", "cc/rev")
     13.8
     >>> circuit_parameter("neutral_pressure_limit", "psi")

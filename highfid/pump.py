@@ -22,12 +22,54 @@ from ._jit import JIT
 
 @njit(**JIT)
 def piston_axial_force(a_p, dp_case, m_p, r, tan_a, sin_t, omega):
-    """Axial force [N] of one piston on the swash plate (eq 10-12), and dF/d(tan alpha)."""
+    """Axial force [N] of one piston on the swash plate (eq 10-12), and dF/d(tan alpha).
+
+    Parameters
+    ----------
+    a_p : float
+        Piston area [m^2].
+    dp_case : float
+        Chamber pressure over case pressure [Pa].
+    m_p : float
+        Mass of a piston and its slipper [kg].
+    r : float
+        Pitch radius [m].
+    tan_a : float
+        tan of the swash angle [-].
+    sin_t : float
+        sin of the piston's angle [-].
+    omega : float
+        Shaft speed [rad/s].
+
+    Returns
+    -------
+    force : float
+        The axial force [N].
+    df_dtan : float
+        Its derivative with respect to tan(alpha) [N].
+    """
     inertia = m_p * r * omega * omega * sin_t
     return a_p * dp_case + inertia * tan_a, inertia
 
 
 @njit(**JIT)
 def swash_moment_arm(r, e, sin_t, sec2_a):
-    """Arm [m] that turns the axial piston force into the moment on the swash (eq 14)."""
+    """Arm [m] that turns the axial piston force into the moment on the swash (eq 14).
+
+    Parameters
+    ----------
+    r : float
+        Pitch radius [m].
+    e : float
+        Offset of the swash pivot [m].
+    sin_t : float
+        sin of the piston's angle [-].
+    sec2_a : float
+        sec^2 of the swash angle [-].
+
+    Returns
+    -------
+    float
+        The arm (R sin(theta) - e) sec^2(alpha) [m].
+    """
     return (r * sin_t - e) * sec2_a

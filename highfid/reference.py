@@ -26,6 +26,32 @@ def reference_states(prm: Params, scenario, method: str = "Radau", rtol: float =
     """Integrate ``scenario`` with ``solve_ivp``; returns (t_out, states, info dict).
 
     atol defaults to 1 Pa on pressures and 1e-10 (SI) on the mechanical states.
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    scenario : Scenario
+        The run.
+    method : str
+        The ``solve_ivp`` method.
+    rtol : float
+        Relative tolerance.
+    atol : numpy.ndarray, optional
+        Per-state absolute tolerances (SI).
+    t_end : float, optional
+        End [s] (default the scenario's).
+    t_out : numpy.ndarray, optional
+        Output times [s] (default the scenario's).
+
+    Returns
+    -------
+    t_out : numpy.ndarray
+        The output times [s].
+    states : numpy.ndarray
+        The states there (SI).
+    info : dict
+        The solver's counters.
     """
     P = pack(prm)
     table = scenario.inputs.table()

@@ -63,7 +63,22 @@ none).
 @njit(**JIT)
 def pump_group(P, x, v):
     """The pump's ``Group`` at servo position ``x`` [m] and velocity ``v`` [m/s]:
-    alpha = x / arm (eq 19)."""
+    alpha = x / arm (eq 19).
+
+    Parameters
+    ----------
+    P : numpy.ndarray
+        The packed parameters.
+    x : float
+        Servo piston position [m].
+    v : float
+        Servo piston velocity [m/s].
+
+    Returns
+    -------
+    Group
+        The pump's rotating group.
+    """
     arm = P[K.SERVO_ARM]
     tan_a = math.tan(x / arm)
     return Group(PP0, P[K.PUMP_PISTON_AREA], P[K.PUMP_PITCH_RADIUS], P[K.PUMP_PIVOT_OFFSET],
@@ -74,7 +89,18 @@ def pump_group(P, x, v):
 
 @njit(**JIT)
 def motor_group(P):
-    """The motor's ``Group``: fixed swash angle beta, no pivot offset (2.2, eq 30-31)."""
+    """The motor's ``Group``: fixed swash angle beta, no pivot offset (2.2, eq 30-31).
+
+    Parameters
+    ----------
+    P : numpy.ndarray
+        The packed parameters.
+
+    Returns
+    -------
+    Group
+        The motor's rotating group.
+    """
     tb = P[K.MOTOR_TAN_SWASH]
     return Group(PM0, P[K.MOTOR_PISTON_AREA], P[K.MOTOR_PITCH_RADIUS], 0.0, tb, tb,
                  1.0 + tb * tb, 0.0, P[K.MOTOR_DEAD_VOLUME], P[K.MOTOR_BORE_CONDUCTANCE],
@@ -84,7 +110,26 @@ def motor_group(P):
 @njit(**JIT)
 def port_flow(area, d_area, dp, cq, dp_t):
     """Orifice flow through a valve-plate port; a closed port (no area, no slope) costs
-    nothing (most chambers face only one kidney at a time)."""
+    nothing (most chambers face only one kidney at a time).
+
+    Parameters
+    ----------
+    area : float
+        Port flow area [m^2].
+    d_area : float
+        Its derivative by the shaft angle [m^2/rad].
+    dp : float
+        Pressure drop [Pa].
+    cq : float
+        Cd sqrt(2 / rho) [m^1.5 kg^-0.5].
+    dp_t : float
+        Laminar transition pressure [Pa].
+
+    Returns
+    -------
+    q, dq_ddp, k : float
+        As ``orifice.orifice_flow``; zeros for a closed port.
+    """
     if area == 0.0 and d_area == 0.0:
         return 0.0, 0.0, 0.0
     return orifice_flow(area, dp, cq, dp_t)
@@ -92,7 +137,20 @@ def port_flow(area, d_area, dp, cq, dp_t):
 
 @njit(**JIT)
 def swash_arm(g, sin_t, cos_t):
-    """Arm [m] of a pump piston's axial force about the swash pivot (eq 14)."""
+    """Arm [m] of a pump piston's axial force about the swash pivot (eq 14).
+
+    Parameters
+    ----------
+    g : Group
+        The pump's group.
+    sin_t, cos_t : float
+        sin and cos of the piston's angle [-].
+
+    Returns
+    -------
+    float
+        The arm [m].
+    """
     return swash_moment_arm(g.radius, g.offset, sin_t, g.sec2)
 
 
@@ -104,6 +162,30 @@ def swash_jacobian(g, omega, sin_t, cos_t, fz, dfz_dtan, marm, bv, net, vol):
     velocity columns (alpha = x / arm); and this piston's parts of dM/dalpha and
     dM/dtheta of the swash moment M (eq 14-15; ``fz``, ``dfz_dtan`` from
     ``pump.piston_axial_force``, ``marm`` from ``swash_arm``).
+
+    Parameters
+    ----------
+    g : Group
+        The pump's group.
+    omega : float
+        Shaft speed [rad/s].
+    sin_t, cos_t : float
+        sin and cos of the piston's angle [-].
+    fz, dfz_dtan : float
+        The piston's axial force [N] and its derivative by tan(alpha) [N].
+    marm : float
+        Its moment arm [m].
+    bv : float
+        Bulk modulus over chamber volume [Pa/m^3].
+    net : float
+        Net flow into the chamber [m^3/s].
+    vol : float
+        Chamber volume [m^3].
+
+    Returns
+    -------
+    tuple of float
+        (d(dV/dt)/dtheta, d(dp/dt)/dx, d(dp/dt)/dv, dM/dalpha, dM/dtheta).
     """
     a_p, rr, ee, tan_a, sec2, adot = g.area, g.radius, g.offset, g.tan, g.sec2, g.angle_rate
     ddv_dth = a_p * (rr * cos_t * sec2 * adot - rr * sin_t * tan_a * omega)
@@ -119,7 +201,20 @@ def swash_jacobian(g, omega, sin_t, cos_t, fz, dfz_dtan, marm, bv, net, vol):
 @njit(**JIT)
 def shaft_arm(g, sin_t, cos_t):
     """Arm [m] of a motor piston's axial force about the shaft: R tan(beta) cos(phi)
-    (eq 22, 30)."""
+    (eq 22, 30).
+
+    Parameters
+    ----------
+    g : Group
+        The motor's group.
+    sin_t, cos_t : float
+        sin and cos of the piston's angle [-].
+
+    Returns
+    -------
+    float
+        The arm [m].
+    """
     return piston_torque_arm(g.radius, g.tan, cos_t)
 
 
@@ -131,6 +226,30 @@ def shaft_jacobian(g, omega, sin_t, cos_t, fz, dfz_dtan, tarm, bv, net, vol):
     the unused fifth column); and this piston's parts of dT/domega and dT/dtheta of the
     shaft torque T (eq 30-31; ``fz`` from ``pump.piston_axial_force``, ``tarm`` from
     ``shaft_arm``).
+
+    Parameters
+    ----------
+    g : Group
+        The motor's group.
+    omega : float
+        Shaft speed [rad/s].
+    sin_t, cos_t : float
+        sin and cos of the piston's angle [-].
+    fz, dfz_dtan : float
+        The piston's axial force [N] and its derivative by tan(beta) [N].
+    tarm : float
+        Its torque arm [m].
+    bv : float
+        Bulk modulus over chamber volume [Pa/m^3].
+    net : float
+        Net flow into the chamber [m^3/s].
+    vol : float
+        Chamber volume [m^3].
+
+    Returns
+    -------
+    tuple of float
+        (d(dV/dt)/dtheta, d(dp/dt)/domega, 0, dT/domega, dT/dtheta).
     """
     a_m, rm, tb = g.area, g.radius, g.tan
     ddv_dth = -a_m * rm * sin_t * tb * omega
@@ -163,6 +282,33 @@ def chamber_loop(y, g, oil, plate, theta, omega, p_a, p_b, sums_a, sums_b, total
     (d net_a / d theta, d net_b / d theta), (the summed moment or torque of the pistons'
     axial forces, its derivative by the unit's other kinematic variable, alpha for the
     pump or omega for the motor, and by theta)).
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        The state.
+    g : Group
+        The rotating group.
+    oil, plate : tuple of float
+        The oil's and the valve plate's parameters (above).
+    theta, omega : float
+        Shaft angle [rad] and speed [rad/s].
+    p_a, p_b : float
+        Pressures of the sides of kidneys A and B [Pa].
+    sums_a, sums_b, totals : tuple of float
+        The running sums (above).
+    arm_of, jacobian_of : callable
+        The unit's arm and Jacobian terms.
+    f, dg, bk, ck : numpy.ndarray
+        Out: the rates and the Jacobian blocks.
+    jac : bool
+        Whether to fill the Jacobian blocks.
+
+    Returns
+    -------
+    tuple
+        (sums_a, sums_b, totals, the flows in from kidneys A and B, their derivatives by
+        theta, the pistons' summed moment or torque and its derivatives), as above.
     """
     pcase, bl, eps, pfl, cq, dpt = oil
     ak, cc, hh, an, phn, ww = plate

@@ -18,7 +18,30 @@ from .profiles import Inputs, Profile
 
 @dataclass(frozen=True)
 class Scenario:
-    """A test-bench sequence: what is applied, for how long, and what is recorded."""
+    """A test-bench sequence: what is applied, for how long, and what is recorded.
+
+    Attributes
+    ----------
+    name : str
+        The scenario's name (``SCENARIOS``).
+    inputs : Inputs
+        The input profiles.
+    t_end : float
+        End of the run [s].
+    output_dt : float
+        Output step [s] of the fine grid.
+    coarse_after, coarse_dt, fine_span
+        Where the output grid is coarse, and its step [s] (above).
+    initial_motor_speed_rpm : float
+        Motor speed at the start [rpm].
+    initial_stroke, initial_side_dp
+        The swash and the loop pressure at the start (above).
+    description : str
+        In words, for titles.
+    meta : dict
+        The windows of its CTQs (``neutral_window``, ``ripple_window``, ``neutral_start``
+        [s]) and what made them.
+    """
 
     name: str
     inputs: Inputs
@@ -41,7 +64,13 @@ class Scenario:
 
     def output_times(self) -> np.ndarray:
         """The output grid: ``output_dt`` over ``fine_span`` (default: up to
-        ``coarse_after``, or all of the run), ``coarse_dt`` elsewhere."""
+        ``coarse_after``, or all of the run), ``coarse_dt`` elsewhere.
+
+        Returns
+        -------
+        numpy.ndarray
+            The output times [s], increasing, from 0 to ``t_end``.
+        """
         if self.fine_span is not None:
             a, b = (min(max(v, 0.0), self.t_end) for v in self.fine_span)
         else:
@@ -73,6 +102,29 @@ def load_torque_for_pressure(prm: Params, dp: float, omega_m: float = 0.0) -> fl
     that speed: Coulomb and viscous shaft friction and the slipper drag (paper eq 24),
     so that the loop, not the load, sees ``dp`` (MODEL.md 4: "the loop runs at the load
     pressure").
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    dp : float
+        The loop pressure difference [Pa].
+    omega_m : float
+        Motor speed [rad/s].
+
+    Returns
+    -------
+    float
+        The load torque [N m], not below 0.
+
+    Examples
+    --------
+    The nominal motor, 9 pi / 4 17.74e-3^2 2 33.9e-3 tan(18 deg) = 4.9006e-5 m^3/rev
+    (``params.displacement``), at 100 bar: D dp / (2 pi) = 4.9006e-5 1e7 / (2 pi) =
+    77.99 N m, all of it at rest, where the losses are nil:
+
+    >>> round(load_torque_for_pressure(Params.nominal(calibrated=False), 1e7), 2)
+    77.99
     """
     from .motor import slipper_drag_force
     ideal = prm.motor_displacement * dp / (2.0 * math.pi)
@@ -91,6 +143,16 @@ def validation(prm: Params) -> Scenario:
     Open-loop solenoid profiles like figure 12: forward current ramps from the threshold
     to the full-stroke current, holds, ramps back; then the reverse current does the same.
     Negligible external load (only shaft friction).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+
+    Returns
+    -------
+    Scenario
+        The validation run.
     """
     i0 = prm.solenoid_threshold_current
     i1 = prm.stroke_current
@@ -167,6 +229,29 @@ def to_neutral(prm: Params, direction: int, window_s: float = None,
     it, coarse (``coarse_dt``) elsewhere: nothing else needs the fine grid. The phase
     lengths are those of ``phases`` (default: the default formulation, ``formulation``;
     the constants of this module are the reference formulation's).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    direction : int
+        +1 forward, -1 reverse.
+    window_s : float, optional
+        The neutral window [s].
+    loaded_s : float, optional
+        The loaded phase [s].
+    phases : Formulation, optional
+        The phase lengths.
+
+    Returns
+    -------
+    Scenario
+        The run, its windows in ``meta``.
+
+    Raises
+    ------
+    ValueError
+        ``window_s`` not a time > 0, or ``direction`` not +-1.
     """
     f = phases or formulation(DEFAULT_FORMULATION)
     window_s = f.neutral_window_s if window_s is None else window_s
@@ -206,13 +291,39 @@ def to_neutral(prm: Params, direction: int, window_s: float = None,
 
 def forward_to_neutral(prm: Params, phases: Formulation | None = None) -> Scenario:
     """Forward full stroke at the load pressure, then to neutral (``to_neutral``); its
-    loaded phase (``Formulation.ripple_loaded_s``) also gives the torque ripple."""
+    loaded phase (``Formulation.ripple_loaded_s``) also gives the torque ripple.
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    phases : Formulation, optional
+        The phase lengths.
+
+    Returns
+    -------
+    Scenario
+        The run.
+    """
     f = phases or formulation(DEFAULT_FORMULATION)
     return to_neutral(prm, 1, loaded_s=f.ripple_loaded_s, phases=f)
 
 
 def reverse_to_neutral(prm: Params, phases: Formulation | None = None) -> Scenario:
-    """Reverse full stroke at the load pressure, then to neutral (``to_neutral``)."""
+    """Reverse full stroke at the load pressure, then to neutral (``to_neutral``).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    phases : Formulation, optional
+        The phase lengths.
+
+    Returns
+    -------
+    Scenario
+        The run.
+    """
     return to_neutral(prm, -1, phases=phases)
 
 
@@ -221,6 +332,16 @@ def start_from_rest(prm: Params) -> Scenario:
 
     The forward current steps (over 10 ms) to ``stroke_current`` at 20 ms; the high side
     rises until the motor breaks away and accelerates the flywheel (paper figures 15-16).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+
+    Returns
+    -------
+    Scenario
+        The start, START_RUN_S long.
     """
     i = Profile.points((0.0, 0.0), (STROKE_STEP_S[0], 0.0), (STROKE_STEP_S[1], prm.stroke_current))
     inputs = Inputs(forward_current=i, pump_speed_rpm=Profile.constant(prm.pump_speed_rpm))
@@ -232,7 +353,24 @@ def ripple(prm: Params, loaded_s: float = None, window_s: float = None,
            phases: Formulation | None = None) -> Scenario:
     """Steady full stroke at the load pressure (the loaded phase of ``forward_to_neutral``);
     the ripple window (default RIPPLE_WINDOW_S) closes at its end, held for ``loaded_s``
-    (default RIPPLE_SETTLE_S plus twice the window)."""
+    (default RIPPLE_SETTLE_S plus twice the window).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    loaded_s : float, optional
+        The run's length [s].
+    window_s : float, optional
+        The ripple window [s].
+    phases : Formulation, optional
+        The phase lengths.
+
+    Returns
+    -------
+    Scenario
+        The run, its window in ``meta['ripple_window']``.
+    """
     f = phases or formulation(DEFAULT_FORMULATION)
     window_s = f.ripple_window_s if window_s is None else window_s
     loaded_s = f.ripple_settle_s + 2.0 * window_s if loaded_s is None else loaded_s
@@ -258,7 +396,20 @@ def reversal(prm: Params, t_end: float = 0.15) -> Scenario:
     """A loaded run that reverses: forward full stroke at the load pressure, then the
     swash is driven through neutral to full reverse while the flywheel still turns
     forward, so the loop pressure reverses (hydrostatic braking). Short enough for the
-    stiff reference solver (``reference``): the check of the compiled integrator."""
+    stiff reference solver (``reference``): the check of the compiled integrator.
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    t_end : float
+        The run's length [s].
+
+    Returns
+    -------
+    Scenario
+        The run.
+    """
     full = forward_to_neutral(prm)
     i1 = prm.stroke_current
     fwd = Profile.points((0.0, i1), (0.02, i1), (0.06, 0.0))

@@ -2,29 +2,36 @@
 
 The run is the compiled BDF2 integration of ``circuit.evaluate`` (``integrator``); the
 result's signals are the states at the output times plus the flows, torque and moment
-re-evaluated from them, converted to the units in the column names.
+re-evaluated from them, converted to the units in the column names. The run's
+``SolverSettings`` are ``_solver_settings``.
 """
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from . import circuit as C
 from . import layout as L
-from .pack import pack
 from . import integrator as I
-from .formulation import DEFAULT as DEFAULT_FORMULATION, REFERENCE, Formulation
-from .formulation import formulation as get_formulation
 from .params import BAR, DEG, Params, RPM
-from .smooth import SMOOTHING
+from ._solver_settings import SolverSettings
 
 
 class SimulationError(RuntimeError):
-    """A run that failed: a non-finite state or a step whose Newton iteration diverged."""
+    """A run that failed: a non-finite state or a step whose Newton iteration diverged.
+
+    Parameters
+    ----------
+    message : str
+        What failed.
+    t : float, optional
+        When [s].
+    state : dict, optional
+        The state there, by state name (SI).
+    """
 
     def __init__(self, message, t=None, state=None):
         super().__init__(message)
@@ -32,122 +39,27 @@ class SimulationError(RuntimeError):
         self.state = state
 
 
-@dataclass(frozen=True)
-class SolverSettings:
-    """Integrator settings (SI).
-
-    dt is the largest step: 5e-5 s, where MODEL.md 7 finds Newton still converging at
-    the port openings; the local-error control (``lte_*``) shortens it through fast
-    events (port transitions under pressure, cavitation, valve openings).
-    ``step_angle`` > 0 also caps a step at the time the faster shaft takes to turn
-    through that angle (the valve-plate timing). It is off: with 0.46 deg (5e-5 s at
-    1525 rpm) and a 2e-4 s cap, low-speed designs took up to 2.2x longer steps (about
-    10 % less CPU per design) and 3 of 33 designs of the default space moved by more
-    than their repeatability (neutral pressure 0.25 psi at 700 rpm and 0.09 psi at
-    1228 rpm, ripple 0.026 % at 831 rpm): the transitions' compressibility, not only
-    the angle, sets the step the CTQs need. At 1525 rpm doubling the step of the
-    neutral window moves its pressure by 0.05 psi, quadrupling by 0.35 psi (the chamber
-    transitions set the mean swivel moment: a step that lags
-    them shifts the swash's equilibrium and the creep speed). Newton
-    tolerances are ``atol_*`` / ``rtol`` (``integrator.integrate``). ``smoothing``
-    multiplies every numerical smoothing scale of the model (``smooth.SMOOTHING``): a
-    well-posed CTQ does not move when it is halved or doubled (MODEL.md 6).
-
-    ``lte_pressure_chamber`` (0.3 bar) resolves the chamber pressures through the port
-    transitions well enough for the torque ripple, a peak-to-peak: halving the step and
-    every tolerance moves the nominal ripple by 0.3 % (0.1 % at 0.1 bar, which costs a
-    fifth more steps of a loaded run; 0.5 bar, the earlier value, 0.45 %).
-    """
-
-    dt: float = 5e-5
-    dt_min: float = 1e-9
-    step_angle: float = 0.0
-    max_iter: int = 30
-    rtol: float = 1e-5
-    atol_pressure: float = 500.0
-    atol_position: float = 1e-8
-    atol_velocity: float = 1e-6
-    atol_speed: float = 1e-4
-    atol_angle: float = 1e-9
-    lte_rtol: float = 3e-4
-    lte_pressure_line: float = 5e3
-    lte_pressure_chamber: float = 3e4
-    lte_position: float = 1e-6
-    lte_velocity: float = 1e-3
-    lte_speed: float = 1e-2
-    smoothing: float = 1.0
-    formulation: str = DEFAULT_FORMULATION
-    """Phase lengths of the CTQ runs and the neutral step (``formulation``)."""
-
-    def __post_init__(self):
-        for name, value in self.__dict__.items():
-            if name == "formulation":
-                get_formulation(value)                  # ValueError naming the choices
-                continue
-            if name == "max_iter":
-                if not (isinstance(value, int) and 1 <= value <= 1000):
-                    raise ValueError(f"SolverSettings.max_iter = {value!r} is out of range: "
-                                     "an integer in [1, 1000]")
-                continue
-            if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise TypeError(f"SolverSettings.{name} = {value!r} is not a number")
-            low_ok = value >= 0.0 if name == "step_angle" else value > 0.0
-            if not (math.isfinite(value) and low_ok):
-                raise ValueError(f"SolverSettings.{name} = {value!r} is out of range: a finite "
-                                 f"number {'>= 0' if name == 'step_angle' else '> 0'}")
-        if self.dt_min > self.dt:
-            raise ValueError(f"SolverSettings.dt_min = {self.dt_min:g} s exceeds dt = "
-                             f"{self.dt:g} s")
-
-    def phases(self) -> Formulation:
-        """The ``Formulation`` these settings name."""
-        return get_formulation(self.formulation)
-
-    def neutral(self) -> "SolverSettings":
-        """The settings of a neutral phase: the largest step times the formulation's
-        ``neutral_dt_factor``."""
-        f = self.phases().neutral_dt_factor
-        return self if f == 1.0 else replace(self, dt=self.dt * f)
-
-    def packed(self, prm: Params) -> np.ndarray:
-        """``prm`` packed for the kernels with this run's smoothing scales."""
-        return pack(prm, SMOOTHING.scaled(self.smoothing))
-
-    def lte_atol(self) -> np.ndarray:
-        """Per-state absolute local-error tolerances (SI)."""
-        a = np.full(L.N_STATE, self.lte_pressure_line)
-        a[:L.N_CH] = self.lte_pressure_chamber
-        a[L.X] = self.lte_position
-        a[L.V] = self.lte_velocity
-        a[L.WM] = a[L.WR] = self.lte_speed
-        a[L.ZM] = a[L.THM] = a[L.THP] = self.lte_position
-        return a
-
-    def atol(self) -> np.ndarray:
-        a = np.full(L.N_STATE, self.atol_pressure)
-        a[L.X] = self.atol_position
-        a[L.V] = self.atol_velocity
-        a[L.WM] = self.atol_speed
-        a[L.WR] = self.atol_speed
-        a[L.ZM] = self.atol_angle
-        a[L.THM] = self.atol_angle
-        a[L.THP] = self.atol_angle
-        return a
-
-    def to_dict(self) -> dict:
-        return dict(self.__dict__)
-
-    @classmethod
-    def from_dict(cls, pinned: dict) -> "SolverSettings":
-        """The settings a data set's manifest pinned (``to_dict``). A manifest written
-        before the ``formulation`` field existed was labelled by the reference
-        formulation, and keeps it."""
-        return cls(**{"formulation": REFERENCE.name, **pinned})
-
-
 @dataclass
 class Result:
-    """Outcome of one run: ``signals`` indexed by time [s], plus solver statistics."""
+    """Outcome of one run: ``signals`` indexed by time [s], plus solver statistics.
+
+    Attributes
+    ----------
+    signals : pandas.DataFrame
+        The signals (``signals_from_states``), units in their names.
+    params : Params
+        The design.
+    scenario : Scenario
+        The scenario run.
+    stats : dict
+        Solver counters (steps, Newton iterations, rejected steps, realtime factor).
+    wall_s : float
+        Wall time [s].
+    states : numpy.ndarray or None
+        The states at the output times (SI).
+    settings : SolverSettings or None
+        The settings of the run's last part.
+    """
 
     signals: pd.DataFrame
     params: Params
@@ -161,7 +73,24 @@ class Result:
 def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
                   side_dp: float = 0.0) -> np.ndarray:
     """Loop and chambers at charge pressure (the high side ``side_dp`` above), servo
-    chambers at case, swash at ``alpha`` [rad], motor at ``omega_m`` [rad/s]."""
+    chambers at case, swash at ``alpha`` [rad], motor at ``omega_m`` [rad/s].
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    omega_m : float
+        Motor speed [rad/s].
+    alpha : float
+        Swash angle [rad].
+    side_dp : float
+        p1 - p2 [Pa] at the start.
+
+    Returns
+    -------
+    numpy.ndarray
+        The state (``layout``), SI.
+    """
     y = np.zeros(L.N_STATE)
     p_ch = prm.case_pressure + prm.charge_relief_pressure
     y[:L.N_CH] = p_ch
@@ -182,7 +111,37 @@ def initial_state(prm: Params, omega_m: float = 0.0, alpha: float = 0.0,
 def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
                y0: np.ndarray, settings: SolverSettings = SolverSettings(), t0: float = 0.0):
     """Integrate from ``y0`` at ``t0`` and return (states at t_out, stats dict); raise
-    SimulationError on failure."""
+    SimulationError on failure.
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    table : numpy.ndarray
+        The input table (``Inputs.table``).
+    t_end : float
+        End [s].
+    t_out : numpy.ndarray
+        Output times [s].
+    y0 : numpy.ndarray
+        The state at ``t0``.
+    settings : SolverSettings
+        The settings.
+    t0 : float
+        Start [s].
+
+    Returns
+    -------
+    states : numpy.ndarray
+        The states at ``t_out``.
+    stats : dict
+        The solver counters.
+
+    Raises
+    ------
+    SimulationError
+        The integration failed (its time and state attached).
+    """
     P = settings.packed(prm)
     y_out = np.zeros((t_out.size, L.N_STATE))
     stats = np.zeros(I.N_STATS)
@@ -210,7 +169,29 @@ def run_states(prm: Params, table: np.ndarray, t_end: float, t_out: np.ndarray,
 def signals_from_states(prm: Params, table: np.ndarray, t_out: np.ndarray,
                         y_out: np.ndarray, per_piston: bool = False,
                         settings: SolverSettings = SolverSettings()) -> pd.DataFrame:
-    """Signals with units in their names, recomputed from the states at ``t_out``."""
+    """Signals with units in their names, recomputed from the states at ``t_out``.
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    table : numpy.ndarray
+        The input table.
+    t_out : numpy.ndarray
+        Output times [s].
+    y_out : numpy.ndarray
+        The states there.
+    per_piston : bool
+        Also every chamber pressure.
+    settings : SolverSettings
+        The settings (their smoothing).
+
+    Returns
+    -------
+    pandas.DataFrame
+        The signals indexed by time [s]: pressures in gauge bar, speeds in rpm, angles in
+        rad or deg, torques in N m, flows in l/min, currents in A, as their names say.
+    """
     P = settings.packed(prm)
     n = t_out.size
     aux = np.zeros((n, L.N_AUX))
@@ -277,7 +258,22 @@ def _aux_kernel(y_out, t_out, table, P, aux):
 
 def check_run_arguments(params, scenario=None, settings=None) -> None:
     """TypeError naming the argument when ``simulate`` / ``evaluate_ctqs`` get something
-    that is not a Params, a scenario (``scenarios.Scenario``) or SolverSettings."""
+    that is not a Params, a scenario (``scenarios.Scenario``) or SolverSettings.
+
+    Parameters
+    ----------
+    params : object
+        Should be a Params.
+    scenario : object, optional
+        Should be a Scenario.
+    settings : object, optional
+        Should be SolverSettings.
+
+    Raises
+    ------
+    TypeError
+        One of them is not what it should be.
+    """
     if not isinstance(params, Params):
         raise TypeError(f"params must be a highfid.Params, got {type(params).__name__} "
                         f"({params!r:.60}); e.g. Params.nominal().replace(...)")
@@ -296,6 +292,29 @@ def simulate(params: Params, scenario, settings: SolverSettings | None = None,
     """Run ``scenario`` (see ``scenarios``) on ``params`` and return its ``Result``.
 
     Raises SimulationError with the time and state when the integration fails.
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    scenario : Scenario
+        The run.
+    settings : SolverSettings, optional
+        The solver settings (default ``SolverSettings()``).
+    per_piston : bool
+        Also record every chamber pressure.
+
+    Returns
+    -------
+    Result
+        The run.
+
+    Raises
+    ------
+    SimulationError
+        The integration failed.
+    TypeError
+        An argument of the wrong type.
     """
     check_run_arguments(params, scenario, settings)
     settings = settings or SolverSettings()
@@ -321,6 +340,25 @@ def extend(result: Result, scenario, settings: SolverSettings | None = None) -> 
     (its first step is BDF1, as at any start), so the signals up to the old end are kept
     as they were and the new ones follow; solver statistics add up. ``settings`` (default
     the run's own) apply to the new part and become the result's.
+
+    Parameters
+    ----------
+    result : Result
+        The run so far.
+    scenario : Scenario
+        The same inputs, a later ``t_end``.
+    settings : SolverSettings, optional
+        The settings of the new part.
+
+    Returns
+    -------
+    Result
+        The longer run.
+
+    Raises
+    ------
+    SimulationError
+        The integration failed.
     """
     old = result.scenario
     if scenario.t_end <= old.t_end:

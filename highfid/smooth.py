@@ -37,6 +37,25 @@ class SmoothingScales:
     feature it smooths, and a CTQ must not depend on it (MODEL.md 6: halving or doubling
     any smoothing scale moves no CTQ by more than 0.5 %): ``scaled(f)`` multiplies all
     of them, and ``SolverSettings.smoothing`` passes such a factor to a run.
+
+    Attributes
+    ----------
+    port_edge_rad : float
+        Valve-plate port and notch edges [rad].
+    motor_speed_rad_s : float
+        |omega| and sign(omega) of the motor friction [rad/s].
+    bristle_onset : float
+        Onset of plastic sliding, a fraction of the bristle span [-].
+    spool : float
+        Solenoid current and spool edges, a fraction of full travel [-].
+    check_band, shuttle_band : float
+        Check-valve opening and shuttle shift, fractions of their bands [-].
+    relief_pa : float
+        Cracking corner of the relief valves [Pa].
+    end_stop_m : float
+        Contact of the servo end stops [m].
+    vacuum_floor_pa : float
+        Floor of the fluid law at zero absolute pressure [Pa].
     """
 
     port_edge_rad: float = 0.25 * math.pi / 180.0
@@ -62,7 +81,23 @@ class SmoothingScales:
     """Floor of the fluid law at zero absolute pressure [Pa] (``fluid``)."""
 
     def scaled(self, factor: float) -> "SmoothingScales":
-        """Every scale multiplied by ``factor`` (> 0)."""
+        """Every scale multiplied by ``factor`` (> 0).
+
+        Parameters
+        ----------
+        factor : float
+            The multiplier, > 0.
+
+        Returns
+        -------
+        SmoothingScales
+            The scaled scales.
+
+        Raises
+        ------
+        ValueError
+            ``factor`` is not a finite number > 0.
+        """
         if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0):
             raise ValueError(f"smoothing factor = {factor!r} is out of range: a number > 0")
         return replace(self, **{f.name: getattr(self, f.name) * factor for f in fields(self)})
@@ -76,6 +111,20 @@ SMOOTHING = SmoothingScales()
 def ramp(u, w):
     """C1 ramp: 0 for u <= -w, u for u >= w, (u + w)^2 / (4 w) between.
 
+    Parameters
+    ----------
+    u : float
+        The argument.
+    w : float
+        Half-width of the blend, > 0.
+
+    Returns
+    -------
+    value, slope : float
+        The ramp and its derivative.
+
+    Examples
+    --------
     >>> ramp(2.0, 0.5)
     (2.0, 1.0)
     >>> ramp(0.0, 0.5)
@@ -96,6 +145,20 @@ def closing_ramp(u, w):
     Between, u^2 / w - u^3 / (4 w^2): value and slope match at both ends, it rises
     monotonically and never exceeds u, so a closed opening is exactly closed.
 
+    Parameters
+    ----------
+    u : float
+        The argument.
+    w : float
+        Half of the blend's width (the blend spans [0, 2 w]), > 0.
+
+    Returns
+    -------
+    value, slope : float
+        The ramp and its derivative.
+
+    Examples
+    --------
     >>> closing_ramp(-1e-3, 0.5)
     (0.0, 0.0)
     >>> closing_ramp(1.0, 0.5)
@@ -115,6 +178,20 @@ def closing_ramp(u, w):
 def clamp01(u, w):
     """C1 saturation of ``u`` to [0, 1] (ramp(u) - ramp(u - 1)); requires w < 0.5.
 
+    Parameters
+    ----------
+    u : float
+        The argument.
+    w : float
+        Half-width of each corner's blend, < 0.5.
+
+    Returns
+    -------
+    value, slope : float
+        The saturation and its derivative.
+
+    Examples
+    --------
     >>> clamp01(0.5, 0.1)
     (0.5, 1.0)
     >>> clamp01(3.0, 0.1)
@@ -132,6 +209,20 @@ def closing_clamp01(u, w):
     opening is shut when its geometry is and fully open when it is, and a switch reaches
     its full value where the ideal law does. Requires w <= 1/4.
 
+    Parameters
+    ----------
+    u : float
+        The argument.
+    w : float
+        Half-width of each corner's blend, <= 1/4.
+
+    Returns
+    -------
+    value, slope : float
+        The saturation and its derivative.
+
+    Examples
+    --------
     >>> closing_clamp01(0.0, 0.1)
     (0.0, 0.0)
     >>> closing_clamp01(0.5, 0.1)
@@ -147,13 +238,39 @@ def closing_clamp01(u, w):
 
 @njit(**JIT)
 def smooth_abs(u, eps):
-    """sqrt(u^2 + eps^2) - eps: zero at u = 0, |u| for |u| >> eps, smooth."""
+    """sqrt(u^2 + eps^2) - eps: zero at u = 0, |u| for |u| >> eps, smooth.
+
+    Parameters
+    ----------
+    u : float
+        The argument.
+    eps : float
+        Width of the smooth core, > 0.
+
+    Returns
+    -------
+    value, slope : float
+        sqrt(u^2 + eps^2) - eps and its derivative u / sqrt(u^2 + eps^2).
+    """
     r = math.sqrt(u * u + eps * eps)
     return r - eps, u / r
 
 
 @njit(**JIT)
 def smooth_sign(u, eps):
-    """u / sqrt(u^2 + eps^2), a sign function with a linear core of width eps."""
+    """u / sqrt(u^2 + eps^2), a sign function with a linear core of width eps.
+
+    Parameters
+    ----------
+    u : float
+        The argument.
+    eps : float
+        Width of the linear core, > 0.
+
+    Returns
+    -------
+    value, slope : float
+        u / sqrt(u^2 + eps^2) and its derivative eps^2 / (u^2 + eps^2)^(3/2).
+    """
     r = math.sqrt(u * u + eps * eps)
     return u / r, eps * eps / (r * r * r)

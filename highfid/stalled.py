@@ -42,7 +42,20 @@ STALLED_WINDOW_S = 0.5
 def level_angles(theta_m: float, plate_index: float = 0.0) -> tuple[float, float]:
     """The two motor angles [rad] next to ``theta_m`` where the high-pressure piston set
     is centred on its kidney, one with each set size: plate_index + 2 n pitch and
-    plate_index + (2 n + 1) pitch."""
+    plate_index + (2 n + 1) pitch.
+
+    Parameters
+    ----------
+    theta_m : float
+        The motor's stop angle [rad].
+    plate_index : float
+        Its valve-plate index [rad].
+
+    Returns
+    -------
+    tuple of float
+        The two angles [rad].
+    """
     n = math.floor((theta_m - plate_index) / (2.0 * PITCH_RAD))
     a = plate_index + 2.0 * n * PITCH_RAD
     return a, a + PITCH_RAD
@@ -50,7 +63,20 @@ def level_angles(theta_m: float, plate_index: float = 0.0) -> tuple[float, float
 
 def turned_to(result: Result, theta_m: float) -> Result:
     """``result`` reduced to its last state with the motor shaft at ``theta_m`` [rad] and
-    at rest (the state a restart from there needs; ``simulate.extend`` continues it)."""
+    at rest (the state a restart from there needs; ``simulate.extend`` continues it).
+
+    Parameters
+    ----------
+    result : Result
+        A run with its states.
+    theta_m : float
+        The motor angle [rad].
+
+    Returns
+    -------
+    Result
+        One sample: the last state turned and at rest.
+    """
     y = result.states[-1].copy()
     y[L.THM] = theta_m
     y[L.WM] = 0.0
@@ -59,7 +85,22 @@ def turned_to(result: Result, theta_m: float) -> Result:
 
 def level_run(result: Result, theta_m: float, settings=None) -> Result:
     """The neutral state of ``result`` continued with the motor turned to ``theta_m``, over
-    STALLED_SETTLE_S plus the doubled STALLED_WINDOW_S."""
+    STALLED_SETTLE_S plus the doubled STALLED_WINDOW_S.
+
+    Parameters
+    ----------
+    result : Result
+        The settled neutral run of a stalled motor.
+    theta_m : float
+        The motor angle [rad] (``level_angles``).
+    settings : SolverSettings, optional
+        The settings of the continuation.
+
+    Returns
+    -------
+    Result
+        The run from the turned state.
+    """
     sc = result.scenario
     longer = dataclasses.replace(sc, t_end=sc.t_end + STALLED_SETTLE_S
                                  + 2.0 * STALLED_WINDOW_S)
@@ -67,6 +108,17 @@ def level_run(result: Result, theta_m: float, settings=None) -> Result:
 
 
 def level_window(run: Result) -> tuple[float, float]:
-    """The window (start, end) [s] of a level run (``level_run``)."""
+    """The window (start, end) [s] of a level run (``level_run``).
+
+    Parameters
+    ----------
+    run : Result
+        A level run.
+
+    Returns
+    -------
+    tuple of float
+        (start, end) [s].
+    """
     end = run.scenario.t_end
     return end - STALLED_WINDOW_S, end

@@ -32,7 +32,22 @@ from .smooth import closing_clamp01, closing_ramp
 @njit(**JIT)
 def spool_command(i_fwd, i_rev, i_threshold, i_full, w):
     """Normalised spool position y in [-1, 1] from the solenoid currents [A]; ``w`` is
-    the blend of the threshold and saturation corners (fraction of the current span)."""
+    the blend of the threshold and saturation corners (fraction of the current span).
+
+    Parameters
+    ----------
+    i_fwd, i_rev : float
+        Forward and reverse solenoid currents [A].
+    i_threshold, i_full : float
+        Current where the spool starts to move and where it is fully over [A].
+    w : float
+        Corner blend, a fraction of i_full - i_threshold.
+
+    Returns
+    -------
+    float
+        The spool position y [-], +1 fully forward, -1 fully reverse.
+    """
     span = i_full - i_threshold
     yf, _ = closing_clamp01((i_fwd - i_threshold) / span, w)
     yr, _ = closing_clamp01((i_rev - i_threshold) / span, w)
@@ -43,7 +58,22 @@ def spool_command(i_fwd, i_rev, i_threshold, i_full, w):
 def valve_openings(y, area_max, w):
     """Areas [m^2] of the four metering edges: (supply->S1, S1->case, supply->S2, S2->case).
 
-    A covered edge is shut (``closing_clamp01``, blend ``w`` of the spool travel)."""
+    A covered edge is shut (``closing_clamp01``, blend ``w`` of the spool travel).
+
+    Parameters
+    ----------
+    y : float
+        Normalised spool position [-].
+    area_max : float
+        Full area of an edge [m^2].
+    w : float
+        Blend, a fraction of the spool travel.
+
+    Returns
+    -------
+    tuple of float
+        The four areas [m^2].
+    """
     a_s1, _ = closing_clamp01(y, w)
     a_d1, _ = closing_clamp01(1.0 - y, w)
     a_s2, _ = closing_clamp01(-y, w)
@@ -55,6 +85,24 @@ def valve_openings(y, area_max, w):
 def centring_spring_force(x, k, x_null):
     """Restoring force [N] of the centring spring (eq 17, F = -K (x - x_null)) and dF/dx.
 
+    Parameters
+    ----------
+    x : float
+        Servo piston position [m].
+    k : float
+        Spring rate K [N/m].
+    x_null : float
+        Mechanical null [m].
+
+    Returns
+    -------
+    force : float
+        The force [N].
+    df_dx : float
+        Its derivative [N/m], -K.
+
+    Examples
+    --------
     >>> centring_spring_force(4e-5, 6e4, 4e-5)
     (0.0, -60000.0)
     """
@@ -64,7 +112,30 @@ def centring_spring_force(x, k, x_null):
 @njit(**JIT)
 def end_stop_force(x, v, x_max, k_stop, c_stop, w):
     """Force [N] of the stiff, damped end stops at +-x_max, with dF/dx and dF/dv; ``w`` is
-    the contact blend [m] (no force before contact)."""
+    the contact blend [m] (no force before contact).
+
+    Parameters
+    ----------
+    x, v : float
+        Servo piston position [m] and velocity [m/s].
+    x_max : float
+        Position of the stops [m].
+    k_stop : float
+        Stop stiffness [N/m].
+    c_stop : float
+        Stop damping [N s/m].
+    w : float
+        Contact blend [m].
+
+    Returns
+    -------
+    force : float
+        The force [N].
+    df_dx : float
+        dF/dx [N/m].
+    df_dv : float
+        dF/dv [N s/m].
+    """
     rp, drp = closing_ramp(x - x_max, w)
     rn, drn = closing_ramp(-x - x_max, w)
     f = -k_stop * (rp - rn) - c_stop * v * (drp + drn)

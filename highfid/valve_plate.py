@@ -38,13 +38,39 @@ needs <= 1/4): keeps a short notch well defined under a coarse edge scale."""
 
 @njit(**JIT)
 def wrap_pi(a):
-    """Angle wrapped into [-pi, pi)."""
+    """Angle wrapped into [-pi, pi).
+
+    Parameters
+    ----------
+    a : float
+        An angle [rad].
+
+    Returns
+    -------
+    float
+        The same angle in [-pi, pi) [rad].
+    """
     return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
 
 
 @njit(**JIT)
 def kidney_half_span(port_half_width, notch_length, lap):
-    """Half-span h [rad] of a kidney's full opening (ideal timing at lap = 0)."""
+    """Half-span h [rad] of a kidney's full opening (ideal timing at lap = 0).
+
+    Parameters
+    ----------
+    port_half_width : float
+        Cylinder port half-width [rad].
+    notch_length : float
+        Notch length [rad].
+    lap : float
+        Overlap of port and kidney land [rad] (0: ideal timing).
+
+    Returns
+    -------
+    float
+        The half-span h [rad].
+    """
     return 0.5 * math.pi - port_half_width - notch_length - lap
 
 
@@ -52,11 +78,32 @@ def kidney_half_span(port_half_width, notch_length, lap):
 def kidney_area(psi, a_kidney, c, h, a_notch, phi_n, w):
     """Flow area [m^2] between the cylinder port at ``psi`` [rad] and one kidney.
 
-    psi: port centre relative to the kidney centre, in [-pi, pi); a_kidney: full kidney
-    area [m^2]; c: cylinder port half-width [rad]; h: kidney half-span [rad];
-    a_notch: notch area at its root [m^2]; phi_n: notch length [rad]; w: edge
-    smoothing [rad]. Returns (A, dA/dpsi).
+    Parameters
+    ----------
+    psi : float
+        Port centre relative to the kidney centre [rad], in [-pi, pi).
+    a_kidney : float
+        Full kidney area [m^2].
+    c : float
+        Cylinder port half-width [rad].
+    h : float
+        Kidney half-span [rad].
+    a_notch : float
+        Notch area at its root [m^2].
+    phi_n : float
+        Notch length [rad].
+    w : float
+        Edge smoothing [rad].
 
+    Returns
+    -------
+    area : float
+        The flow area [m^2].
+    da_dpsi : float
+        Its derivative [m^2/rad].
+
+    Examples
+    --------
     A port in the middle of the kidney sees the full area, one past the notch tip none:
 
     >>> round(kidney_area(0.0, 119e-6, 0.26, 1.1, 3e-6, 0.14, 0.005)[0] * 1e6, 6)

@@ -6,7 +6,13 @@ from importlib import metadata
 
 
 def package_version() -> str:
-    """Version of the installed ``hst-surrogate`` package ('unknown' when not installed)."""
+    """Version of the installed ``hst-surrogate`` package ('unknown' when not installed).
+
+    Returns
+    -------
+    str
+        The version, or ``'unknown'``.
+    """
     try:
         return metadata.version("hst-surrogate")
     except metadata.PackageNotFoundError:
