@@ -24,6 +24,30 @@ log = logging.getLogger("dataset.generate")
 
 @dataclass
 class GenerateResult:
+    """What a run of ``generate`` (or ``repair``) did, and the data set it left.
+
+    Attributes
+    ----------
+    directory : Path
+        The data set.
+    n_before, n_after : int
+        Designs in all (ok and failed, the boundary test set among them) before and
+        after the run.
+    batches : list of int
+        The batches this run wrote.
+    evaluated, failed : int
+        Designs this run evaluated, and of them those that failed.
+    wall_s : float
+        Wall time of the run [s].
+    n_designs, n_ok, n_failed : int
+        The data set's training and held-out designs after the run, ok and failed.
+    n_boundary_test, n_boundary_test_failed : int
+        Its boundary test designs after the run, and the failed ones among them.
+    n_batches : int
+        Its batches after the run.
+    test_share : float
+        The share of all designs its boundary test set aims at (manifest ``boundary``).
+    """
     directory: Path
     n_before: int
     n_after: int
@@ -31,11 +55,26 @@ class GenerateResult:
     evaluated: int = 0
     failed: int = 0
     wall_s: float = 0.0
+    n_designs: int = 0
+    n_ok: int = 0
+    n_failed: int = 0
+    n_boundary_test: int = 0
+    n_boundary_test_failed: int = 0
+    n_batches: int = 0
+    test_share: float = 0.0
 
     @property
     def nothing_to_do(self) -> bool:
+        """Whether the run wrote no batch."""
         return not self.batches
 
+    def count(self, m: dict, test_share: float) -> "GenerateResult":
+        """This result with the counts of manifest ``m`` (reconciled with the files)."""
+        self.n_designs, self.n_ok, self.n_failed = m["n_designs"], m["n_ok"], m["n_failed"]
+        self.n_boundary_test = m.get("n_boundary_test", 0)
+        self.n_boundary_test_failed = m.get("n_boundary_test_failed", 0)
+        self.n_batches, self.test_share = len(m["batches"]), test_share
+        return self
 
 
 class _NoBar:

@@ -12,6 +12,7 @@ from pathlib import Path
 import highfid
 from highfid import CTQ_NAMES, design_file
 from highfid.formulation import REFERENCE
+from highfid.specs import ParameterError
 
 from . import store
 from .provenance import provenance
@@ -40,9 +41,9 @@ def boundary_record(share: float, test_share: float) -> dict:
     boundary test set."""
     n_boundary_of(16, share)                    # range check
     if not 0.0 <= test_share < 1.0:
-        raise ValueError(f"--boundary-test = {test_share!r} is out of range: the share of "
-                         "the data set's designs in its boundary test set, 0 (none) to "
-                         "below 1")
+        raise ParameterError("boundary_test", f"= {test_share!r} is out of range: the "
+                             "share of the data set's designs in its boundary test set, 0 "
+                             "(none) to below 1")
     return {"rule": f"each coordinate at one of its bounds with probability {BOUNDARY_P} "
                     "(either bound equally likely), the others uniform",
             "p_bound": BOUNDARY_P, "train_share": float(share),
@@ -108,6 +109,7 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
         m = store.read_manifest(directory)
         have_f = m["solver_settings"].get("formulation", REFERENCE.name)
         if formulation is not None and formulation != have_f:
+            # the flag's spelling: tests/test_dataset_store.py matches it on this error
             raise ValueError(f"--formulation = {formulation} differs from the formulation "
                              f"{have_f} of data set {directory}; leave it out to extend the "
                              "data set, or write to a new directory")
@@ -117,9 +119,9 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
                              f"the space of data set {directory} (hash {m['space_hash']}); "
                              "write it to a new directory")
         if seed is not None and seed != m["seed"]:
-            raise ValueError(f"--seed = {seed} differs from the seed {m['seed']} of data set "
-                             f"{directory}; leave it out to extend the data set, or write "
-                             "to a new directory")
+            raise ParameterError("seed", f"= {seed} differs from the seed {m['seed']} of data "
+                                 f"set {directory}; leave it out to extend the data set, or "
+                                 "write to a new directory")
         if space is not None and space.base is not None and \
                 space.base.sha256 != design_file.digest(m["base_params"]):
             raise ValueError(f"base design {space.base.source} of space {space.source} "

@@ -27,6 +27,8 @@ import pandas as pd
 from scipy.spatial import cKDTree
 from scipy.stats import qmc
 
+from highfid.specs import ParameterError
+
 from .sample import (BOUNDARY_P, BatchPlan, batch_seed, boundary_points, min_distance_to,
                      space_filling)
 from .space import DesignSpace, sample_id
@@ -110,7 +112,7 @@ def plan_adaptive_batch(space: DesignSpace, seed: int, batch: int, n: int,
         raise ValueError("an adaptive batch needs an existing data set (space-filling "
                          "batches first)")
     if not 1 <= n_candidates <= 2**22:
-        raise ValueError(f"--candidates = {n_candidates} is out of range [1, {2**22}]")
+        raise ParameterError("n_candidates", f"= {n_candidates} is out of range [1, {2**22}]")
     s = batch_seed(seed, batch, CANDIDATE_DRAW)
     u = candidates(space, max(n_candidates, n), s, boundary_share)
     x = space.from_unit(u)

@@ -10,10 +10,13 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import re
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from highfid.specs import ParameterError
 
 from .label import failed_record, warm_up, warm_up_design
 
@@ -75,6 +78,25 @@ def quiet_distributed(level: int = logging.WARNING) -> None:
                 lg.addFilter(_OneLine())
 
 
+SCHEDULER_ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s:/]+(:\d{1,5})?$")
+"""A Dask scheduler's address: protocol, host and an optional port."""
+
+
+def check_scheduler_address(address: str | None) -> None:
+    """A ``ParameterError`` naming ``scheduler`` when ``address`` is not a scheduler's
+    address (``tcp://HOST:PORT``); None (a local cluster) passes.
+
+    >>> check_scheduler_address("tcp://10.0.0.5:8786")
+    >>> check_scheduler_address("localhost:8786")
+    Traceback (most recent call last):
+    ...
+    highfid.specs.ParameterError: scheduler = 'localhost:8786' is not a scheduler address; expected tcp://HOST:PORT
+    """
+    if address is not None and not SCHEDULER_ADDRESS.match(address):
+        raise ParameterError("scheduler", f"= {address!r} is not a scheduler address; "
+                             "expected tcp://HOST:PORT")
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int | None = None):
     """A ``distributed.Client``: on ``scheduler`` or on a new local cluster."""
@@ -85,12 +107,13 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
         try:
             client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError) as exc:
-            raise ValueError(f"--scheduler = {scheduler!r}: cannot connect ({exc})") from None
+            raise ParameterError("scheduler", f"= {scheduler!r}: cannot connect ({exc})") \
+                from None
         try:
             client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
         except (TimeoutError, OSError):
             client.close()
-            raise ValueError(f"--scheduler = {scheduler!r}: the scheduler has no workers "
+            raise ParameterError("scheduler", f"= {scheduler!r}: the scheduler has no workers "
                              f"(waited {CONNECT_TIMEOUT_S:g} s)") from None
         try:
             yield client

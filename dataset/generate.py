@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from highfid.specs import ParameterError
+
 from . import store
 from ._batch import GenerateResult, label_batch, progress_bar
 from ._open import (BOUNDARY_SHARE, BOUNDARY_TEST_SHARE, DEFAULT_BATCH_SIZE,  # noqa: F401
@@ -48,9 +50,10 @@ window); 20 leaves room for the machine's load to change after the measurement."
 
 
 def _check_int(name: str, value, lo: int, hi: int) -> int:
+    """``value`` as an int in [lo, hi]; otherwise a ``ParameterError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
             or not lo <= value <= hi:
-        raise ValueError(f"{name} = {value!r} is out of range: an integer in [{lo}, {hi}]")
+        raise ParameterError(name, f"= {value!r} is out of range: an integer in [{lo}, {hi}]")
     return int(value)
 
 
@@ -116,20 +119,23 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
               planner, timeout_factor, boundary_share, boundary_test, formulation,
               infill) -> GenerateResult:
     t_start = time.perf_counter()
+    # ``n`` keeps the flag's spelling: tests/test_dataset_store.py matches "--n = 0" on the
+    # library's own error (issue 39 leaves that assertion to the lead)
     n = _check_int("--n", n, 1, MAX_DESIGNS)
     if batch_size is not None:
-        batch_size = _check_int("--batch-size", batch_size, 1, MAX_BATCH_SIZE)
+        batch_size = _check_int("batch_size", batch_size, 1, MAX_BATCH_SIZE)
     if seed is not None:
-        seed = _check_int("--seed", seed, 0, 2**63 - 1)
+        seed = _check_int("seed", seed, 0, 2**63 - 1)
     if n_workers is not None:
-        n_workers = _check_int("--workers", n_workers, 1, 4096)
+        n_workers = _check_int("n_workers", n_workers, 1, 4096)
     if max_batches is not None:
         max_batches = _check_int("max_batches", max_batches, 0, MAX_DESIGNS)
     if design_timeout is not None and not (0.0 <= float(design_timeout) <= 86400.0):
-        raise ValueError(f"--design-timeout = {design_timeout!r} is out of range: 0 (off) "
-                         "to 86400 s")
+        raise ParameterError("design_timeout", f"= {design_timeout!r} is out of range: 0 "
+                             "(off) to 86400 s")
     if not (2.0 <= float(timeout_factor) <= 1000.0):
-        raise ValueError(f"--timeout-factor = {timeout_factor!r} is out of range: 2 to 1000")
+        raise ParameterError("timeout_factor", f"= {timeout_factor!r} is out of range: 2 to "
+                             "1000")
     boundary = None
     if boundary_share is not None or boundary_test is not None or \
             not store.manifest_path(directory).exists():
@@ -145,7 +151,7 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
         if damaged:
             raise GenerationError("damaged or missing batch files: " + "; ".join(
                 f"{p['file']} ({p['problem']})" for p in damaged)
-                + f"; run `hst dataset repair --dir {directory}` first")
+                + "; repair them first (``repair``, `hst dataset repair`)")
         m = reconcile(directory, m)
         count = m["n_designs"]
         result = GenerateResult(directory, count + m.get("n_boundary_test", 0),
@@ -157,7 +163,7 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
         if n_batches == 0:
             log.info("data set %s has %d designs (requested %d): nothing to do",
                      directory, count, n)
-            return result
+            return result.count(m, boundary_test_share(m.get("boundary")))
         timeout = DesignTimeout(fixed_s=None if design_timeout is None else
                                 float(design_timeout), factor=float(timeout_factor))
         with contextlib.ExitStack() as stack:
@@ -208,7 +214,7 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
                          plan.batch, rec["n"], rec["n_ok"], rec["n_failed"], rec["wall_s"])
         result.n_after = count + m.get("n_boundary_test", 0)
         result.wall_s = time.perf_counter() - t_start
-        return result
+        return result.count(m, boundary_test_share(m.get("boundary")))
 
 
 def lhs_planner(space: DesignSpace, m: dict, k: int, n: int, values, ids) -> BatchPlan:

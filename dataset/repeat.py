@@ -32,6 +32,7 @@ import pandas as pd
 
 from highfid import CTQ_NAMES
 from highfid.formulation import REFERENCE
+from highfid.specs import ParameterError
 
 from . import store
 from .cluster import dask_client
@@ -59,8 +60,8 @@ def check_perturbations(names) -> tuple[str, ...]:
     names = tuple(names)
     bad = [n for n in names if n not in PERTURBATIONS]
     if bad or not names:
-        raise ValueError(f"perturb = {','.join(bad) or '(none)'} is not a perturbation; "
-                         f"choices: {', '.join(PERTURBATIONS)} or all")
+        raise ParameterError("perturb", f"= {','.join(bad) or '(none)'} is not a "
+                             f"perturbation; choices: {', '.join(PERTURBATIONS)} or all")
     return names
 
 
@@ -82,7 +83,7 @@ def perturbed(kind: str, changes: dict, settings: dict, tighten: float) -> tuple
 def tightened_settings(settings: dict, tighten: float) -> dict:
     """The data set's solver settings with the step and local-error tolerances / tighten."""
     if not (isinstance(tighten, (int, float)) and math.isfinite(tighten) and tighten >= 1.0):
-        raise ValueError(f"tighten = {tighten!r} is out of range: a number >= 1")
+        raise ParameterError("tighten", f"= {tighten!r} is out of range: a number >= 1")
     out = dict(settings)
     for k in TIGHTENED:
         if k in settings:     # a data set pinned before a field existed runs its default
@@ -93,8 +94,8 @@ def tightened_settings(settings: dict, tighten: float) -> dict:
 def pick(frame: pd.DataFrame, n: int, seed: int) -> pd.DataFrame:
     """``n`` of the data set's ok designs, drawn without replacement with ``seed``."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= len(frame):
-        raise ValueError(f"n = {n!r} is out of range: an integer in [2, {len(frame)}] "
-                         "(the data set's usable designs)")
+        raise ParameterError("n", f"= {n!r} is out of range: an integer in [2, "
+                             f"{len(frame)}] (the data set's usable designs)")
     idx = np.random.default_rng(seed).choice(len(frame), size=int(n), replace=False)
     return frame.iloc[np.sort(idx)]
 
@@ -192,6 +193,63 @@ def summarise(pairs: pd.DataFrame, frame: pd.DataFrame) -> list[Repeatability]:
             out.append(Repeatability(c, int(d.size), float(d.mean()), sigma, sd_data,
                                      ceiling, float(np.abs(d).max()), str(kind), within))
     return out
+
+
+@dataclasses.dataclass
+class RepeatRun:
+    """The outcome of ``repeat_labels``.
+
+    Attributes
+    ----------
+    pairs : pandas.DataFrame
+        One row per design and perturbation (``relabel``).
+    rows : list of Repeatability
+        Per perturbation and CTQ, the label noise and the R^2 ceiling (``summarise``).
+    """
+    pairs: pd.DataFrame
+    rows: list
+
+
+def repeat_labels(directory, n: int = 40, tighten: float = 2.0, seed: int = 0,
+                  workers: int | None = None, scheduler: str | None = None, progress=None,
+                  perturbations=tuple(PERTURBATIONS)) -> RepeatRun:
+    """Re-label ``n`` random ok designs of data set ``directory`` under ``perturbations``
+    and summarise how far the labels move (``hst dataset repeat``).
+
+    Parameters
+    ----------
+    directory : str or Path
+        The data set.
+    n : int
+        Designs re-run, 2 to the data set's ok designs.
+    tighten : float
+        Divisor (>= 1) of the step and tolerances, or of the smoothing scales.
+    seed : int
+        Seed of the choice of designs.
+    workers, scheduler
+        The Dask cluster (``cluster.dask_client``).
+    progress : callable, optional
+        Called with 1 after each run.
+    perturbations : sequence of str
+        Names of PERTURBATIONS.
+
+    Returns
+    -------
+    RepeatRun
+        The pairs and their summary.
+
+    Raises
+    ------
+    highfid.specs.ParameterError
+        ``tighten``, ``n`` or ``perturb`` out of range, checked in that order before any
+        run.
+    """
+    tightened_settings(dict.fromkeys(TIGHTENED, 1.0), tighten)
+    pick(store.load_dataset(directory), n, seed)
+    check_perturbations(perturbations)
+    pairs = relabel(directory, n=n, tighten=tighten, seed=seed, workers=workers,
+                    scheduler=scheduler, progress=progress, perturbations=perturbations)
+    return RepeatRun(pairs, summarise(pairs, store.load_dataset(directory)))
 
 
 def ceiling_by_ctq(rows: list[Repeatability]) -> dict:

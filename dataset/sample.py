@@ -17,6 +17,8 @@ import numpy as np
 from scipy.spatial import distance
 from scipy.stats import qmc
 
+from highfid.specs import ParameterError
+
 from .space import DesignSpace, sample_id
 
 CANDIDATES = 4
@@ -49,6 +51,28 @@ def is_test_batch(rec: dict) -> bool:
     """Whether a batch record (``sampling``) or a plan (``rule``) belongs to the data set's
     boundary test set (``plan_boundary_test``: role "test", never trained on)."""
     return (rec.get("sampling") or rec.get("rule") or {}).get("role") == "test"
+
+
+def sampling_of(batch: dict) -> str:
+    """How a batch was chosen, in words: ``lhs``, the boundary designs it holds, the test
+    set, or the adaptive rule and the model's version (the infill batch: the models
+    directory it served).
+
+    >>> sampling_of({"sampling": {"rule": "lhs", "n_boundary": 4}})
+    'lhs + 4 on the boundary'
+    """
+    rule = batch.get("sampling") or {"rule": "lhs"}
+    model = rule.get("model")
+    if rule.get("role") == "test":
+        return f"{rule['rule']} (test set, never trained on)"
+    if rule.get("n_boundary"):
+        return f"{rule['rule']} + {rule['n_boundary']} on the boundary"
+    if not model:
+        return rule["rule"]
+    if not isinstance(model, dict):      # an infill batch: the models directory it served
+        return f"{rule['rule']} (for {model}" + (f", round {rule['round']}"
+                                                  if rule.get("round") else "") + ")"
+    return f"{rule['rule']} ({model.get('name')}, version {model.get('version') or '-'})"
 
 
 def boundary_points(d: int, n: int, seed: int, p_bound: float = BOUNDARY_P) -> np.ndarray:
@@ -128,7 +152,7 @@ class BatchPlan:
 def n_boundary_of(n: int, share: float) -> int:
     """Designs of an ``n``-design batch that go to the faces and corners at ``share``."""
     if not 0.0 <= share < 1.0:
-        raise ValueError(f"--boundary-share = {share!r} is out of range: 0 to below 1")
+        raise ParameterError("boundary_share", f"= {share!r} is out of range: 0 to below 1")
     return min(int(round(share * n)), max(n - 1, 0))
 
 

@@ -59,7 +59,6 @@ META_KEY = b"hst_batch"
 STATUSES = ("ok", "failed")
 
 
-
 def batch_name(k: int) -> str:
     return f"batch-{k:05d}.parquet"
 
@@ -274,8 +273,8 @@ def load_dataset(directory: str | Path, status: str | None = "ok",
             and int(b["batch"]) not in set(skip)]
     if gone:
         raise ValueError(f"data set {directory}: the batch file(s) {', '.join(gone)} its "
-                         "manifest lists are missing; `hst dataset repair --dir "
-                         f"{directory}` labels them again")
+                         "manifest lists are missing; ``generate.repair`` (`hst dataset "
+                         "repair`) labels them again")
     files = [f for k, f in present.items() if k not in set(skip)]
     read = None if columns is None else list(dict.fromkeys([*columns, "status"]))
     want = set(schema(names).names)
@@ -294,7 +293,8 @@ def load_dataset(directory: str | Path, status: str | None = "ok",
             bad = [p for p in verify(directory, m) if p["problem"] != "missing"]
             what = "; ".join(f"{p['file']}: {p['problem']}" for p in bad) or str(exc)
             raise ValueError(f"data set {directory} has a damaged batch file ({what}); "
-                             "`hst dataset repair --dir` re-labels its designs") from None
+                             "``generate.repair`` (`hst dataset repair`) re-labels its "
+                             "designs") from None
     else:
         frame = pd.DataFrame({c: pd.Series(dtype=t.to_pandas_dtype()) for c, t in
                               zip(schema(names).names, schema(names).types)})

@@ -53,7 +53,21 @@ SCHEMA = 2
 
 @dataclass(frozen=True)
 class TestCase:
-    """One row of the paper's table 4 (``data/neutral_pressure_tests.csv``)."""
+    """One row of the paper's table 4 (``data/neutral_pressure_tests.csv``).
+
+    Attributes
+    ----------
+    case : int
+        The case number of table 4.
+    pump_speed_rpm : float
+        Pump speed [rpm].
+    load_pressure_psi : float
+        Load pressure before the destroke [psi].
+    test_avg_psi : float
+        The test's average neutral pressure [psi].
+    paper_model_f_to_n_psi, paper_model_r_to_n_psi : float
+        The paper's model, forward- and reverse-to-neutral [psi].
+    """
 
     case: int
     pump_speed_rpm: float
@@ -72,7 +86,23 @@ def load_tests(path: Path | None = None) -> list[TestCase]:
     """The test cases of ``path`` (default: the paper's table 4 as the package ships it,
     ``data/neutral_pressure_tests.csv``); ``#`` lines before the header are its source
     and are skipped. ValueError naming the file for a file that cannot be read as text,
-    missing columns, non-numbers or no rows."""
+    missing columns, non-numbers or no rows.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A CSV of the packaged table's columns (TEST_COLUMNS).
+
+    Returns
+    -------
+    list of TestCase
+        The cases.
+
+    Raises
+    ------
+    ValueError
+        The file cannot be read, lacks columns, holds a non-number or no rows.
+    """
     if path is None:
         name = f"highfid/data/{published.NEUTRAL_PRESSURE_TESTS}"
         text = published.read_text(published.NEUTRAL_PRESSURE_TESTS)
@@ -117,6 +147,16 @@ def neutral_pressures(prm: Params) -> tuple[float, float]:
 
     A trial point of the fit whose run does not settle still gives its value (flagged on
     stdout) so that the optimiser can move on; the final table is computed strictly.
+
+    Parameters
+    ----------
+    prm : Params
+        The design at a test's operating point.
+
+    Returns
+    -------
+    tuple of float
+        (F-to-N, R-to-N) [psi].
     """
     out = []
     for d in (1, -1):
@@ -129,12 +169,42 @@ def neutral_pressures(prm: Params) -> tuple[float, float]:
 
 
 def strict_neutral_pressures(prm: Params) -> tuple[float, float]:
+    """(F-to-N, R-to-N) neutral pressures [psi] of ``prm``, settled or an error.
+
+    Parameters
+    ----------
+    prm : Params
+        The design at a test's operating point.
+
+    Returns
+    -------
+    tuple of float
+        (F-to-N, R-to-N) [psi].
+
+    Raises
+    ------
+    NotSettledError
+        A neutral window never settled.
+    """
     return ctq.neutral_pressure_fn_psi(prm), ctq.neutral_pressure_rn_psi(prm)
 
 
 def with_values(base: Params, values: dict) -> Params:
     """``base`` with calibration ``values``; the breakaway torque follows the Coulomb
-    torque at BREAKAWAY_RATIO."""
+    torque at BREAKAWAY_RATIO.
+
+    Parameters
+    ----------
+    base : Params
+        The design.
+    values : dict
+        FITTED values by name (their SI units).
+
+    Returns
+    -------
+    Params
+        The design with them.
+    """
     changes = dict(values)
     if "motor_coulomb_torque" in changes:
         changes["motor_breakaway_torque"] = BREAKAWAY_RATIO * changes["motor_coulomb_torque"]
@@ -142,11 +212,40 @@ def with_values(base: Params, values: dict) -> Params:
 
 
 def at_case(prm: Params, tc: "TestCase") -> Params:
+    """``prm`` at the operating point of test case ``tc`` (pump speed, load pressure).
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    tc : TestCase
+        The case.
+
+    Returns
+    -------
+    Params
+        The design at the case's pump speed [rpm] and load pressure [psi].
+    """
     return prm.replace(pump_speed_rpm=tc.pump_speed_rpm, load_pressure_psi=tc.load_pressure_psi)
 
 
 def table(prm: Params, tests: list[TestCase]) -> list[dict]:
-    """Model against test for every case of table 4."""
+    """Model against test for every case of table 4.
+
+    Parameters
+    ----------
+    prm : Params
+        The design.
+    tests : list of TestCase
+        The cases.
+
+    Returns
+    -------
+    list of dict
+        One row per case: the case, its speed [rpm], the test's and the paper's neutral
+        pressures [psi], ours (``model_f_to_n_psi``, ``model_r_to_n_psi`` [psi]) and the
+        errors [%].
+    """
     rows = []
     for tc in tests:
         fn, rn = strict_neutral_pressures(at_case(prm, tc))
@@ -164,7 +263,28 @@ def table(prm: Params, tests: list[TestCase]) -> list[dict]:
 
 def fit(tests: list[TestCase], unknowns=FITTED, base: Params | None = None,
         verbose: bool = True):
-    """Least-squares fit of ``unknowns`` to ``tests``; returns (values, solution, evals)."""
+    """Least-squares fit of ``unknowns`` to ``tests``; returns (values, solution, evals).
+
+    Parameters
+    ----------
+    tests : list of TestCase
+        The cases.
+    unknowns : sequence of str
+        The fields fitted (of FITTED).
+    base : Params, optional
+        The design (default the uncalibrated nominal).
+    verbose : bool
+        Print each evaluation.
+
+    Returns
+    -------
+    values : dict
+        The fitted values by name (SI).
+    solution : scipy.optimize.OptimizeResult
+        The least-squares solution.
+    evals : list
+        The evaluations.
+    """
     base = base or Params.nominal(calibrated=False)
     names = tuple(unknowns)
     sc = np.array([SCALE[n] for n in names])
@@ -198,7 +318,23 @@ def cross_validate(tests: list[TestCase], verbose: bool = False,
                    base: Params | None = None) -> list[dict]:
     """Calibrate the level (LEVEL) on each case alone, the null offset at its prior, and
     predict every other case: model mean of F-to-N and R-to-N against the test average
-    (on ``base``, default the uncalibrated nominal)."""
+    (on ``base``, default the uncalibrated nominal).
+
+    Parameters
+    ----------
+    tests : list of TestCase
+        The cases.
+    verbose : bool
+        Print each evaluation.
+    base : Params, optional
+        The design.
+
+    Returns
+    -------
+    list of dict
+        One row per pair of cases: the speeds [rpm], the fitted level, the test's average
+        and the model's mean [psi], the error [%].
+    """
     base = base or Params.nominal(calibrated=False)
     rows = []
     for tc in tests:
@@ -221,7 +357,25 @@ def calibrate(tests: list[TestCase] | None = None, verbose: bool = True,
               validate: bool = True, base: Params | None = None) -> dict:
     """Fit ``FITTED`` to table 4 (and cross-validate) on ``base`` (default the
     uncalibrated nominal; a designer's own unit with ``hst calibrate --design``); returns
-    the calibration record."""
+    the calibration record.
+
+    Parameters
+    ----------
+    tests : list of TestCase, optional
+        The cases (default the paper's table 4).
+    verbose : bool
+        Print each evaluation.
+    validate : bool
+        Also cross-validate.
+    base : Params, optional
+        The design (default the uncalibrated nominal).
+
+    Returns
+    -------
+    dict
+        The record: ``fitted`` (value, unit, start of each field), the fit's cost and
+        residuals [%], ``table`` and ``cross_validation``.
+    """
     tests = tests or load_tests()
     base = base or Params.nominal(calibrated=False)
     values, sol, evals = fit(tests, FITTED, base, verbose)
@@ -245,8 +399,42 @@ def calibrate(tests: list[TestCase] | None = None, verbose: bool = True,
         cross_validation=cross_validate(tests, base=base) if validate else [])
 
 
+def check(tests: list[TestCase], base: Params | None = None) -> dict:
+    """Table 4 and the cross-validation of a design as it is, nothing fitted (``hst
+    calibrate --check``).
+
+    Parameters
+    ----------
+    tests : list of TestCase
+        The neutral-pressure tests (``load_tests``).
+    base : Params, optional
+        The design; default the calibrated nominal for the table and the uncalibrated
+        nominal for the cross-validation (which fits the level on each case).
+
+    Returns
+    -------
+    dict
+        ``table`` (``table``) and ``cross_validation`` (``cross_validate``) rows.
+    """
+    return dict(table=table(base or Params.nominal(), tests),
+                cross_validation=cross_validate(tests, base=base))
+
+
 def write(record: dict, path: Path | None = None) -> Path:
-    """Write the record to the package's ``data/calibration.json`` (or ``path``)."""
+    """Write the record to the package's ``data/calibration.json`` (or ``path``).
+
+    Parameters
+    ----------
+    record : dict
+        The calibration record.
+    path : str or Path, optional
+        Where (default the package's ``data/calibration.json``).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
     path = Path(path) if path else Path(str(resources.files("highfid").joinpath(
         "data", CALIBRATION_FILE)))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -257,6 +445,18 @@ def write(record: dict, path: Path | None = None) -> Path:
 
 
 def format_table4(rows: list[dict]) -> str:
+    """Table 4 rows (``table``) as aligned text.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows.
+
+    Returns
+    -------
+    str
+        The table.
+    """
     head = (f"{'case':>4} {'rpm':>6} {'test':>6} {'our F-N':>8} {'our R-N':>8} "
             f"{'paper F-N':>9} {'paper R-N':>9} {'err F-N':>8} {'err R-N':>8} {'err mean':>8}")
     lines = [head, "-" * len(head)]
@@ -270,6 +470,18 @@ def format_table4(rows: list[dict]) -> str:
 
 
 def format_cross_validation(rows: list[dict]) -> str:
+    """Cross-validation rows (``cross_validate``) as aligned text.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows.
+
+    Returns
+    -------
+    str
+        The table.
+    """
     head = (f"{'calibrated on':>13} {'predicted':>9} {'fitted':>28} {'test':>6} "
             f"{'model':>7} {'error':>7}")
     lines = ["cross-validation: the level fitted on one speed (null offset at its prior), "

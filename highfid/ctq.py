@@ -24,16 +24,19 @@ reported with ``<name>_settled = False``): a wrong number is never returned quie
 
 The estimators are in ``_ctq_estimators``, the scenario runs in ``_ctq_runs`` and the
 settling policy in ``_ctq_settling``; this module holds the CTQs of a design
-(``evaluate_ctqs``) and names the others' public parts.
+(``evaluate_ctqs``), those one scenario's run gives (``scenario_run``, ``hst sim``), and
+names the others' public parts.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
 from .params import Params
-from .simulate import SolverSettings, check_run_arguments
+from .scenarios import SCENARIOS
+from .simulate import Result, SolverSettings, check_run_arguments, simulate
 from ._ctq_estimators import (BEAT_PERIOD_RAD, MIN_PITCHES, MOTOR_PITCH_RAD,  # noqa: F401
                               STALLED_PITCH_FRACTION, CreepTooSlowError, NotSettledError,
                               hann_mean, neutral_pressure_psi, neutral_regime,
@@ -53,12 +56,48 @@ CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_tor
 
 
 def neutral_pressure_fn_psi(params: Params, settings=None) -> float:
-    """Forward-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``)."""
+    """Forward-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    settings : SolverSettings, optional
+        The solver settings and formulation.
+
+    Returns
+    -------
+    float
+        The forward-to-neutral pressure [psi].
+
+    Raises
+    ------
+    NotSettledError
+        The neutral window never settled.
+    """
     return settled_neutral(params, 1, settings)[0]
 
 
 def neutral_pressure_rn_psi(params: Params, settings=None) -> float:
-    """Reverse-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``)."""
+    """Reverse-to-neutral pressure [psi] of ``params`` (settled; see ``settled_neutral``).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    settings : SolverSettings, optional
+        The solver settings and formulation.
+
+    Returns
+    -------
+    float
+        The reverse-to-neutral pressure [psi].
+
+    Raises
+    ------
+    NotSettledError
+        The neutral window never settled.
+    """
     return settled_neutral(params, -1, settings)[0]
 
 
@@ -72,6 +111,32 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
     False, which adds ``<ctq>_settled`` flags instead, and ``<ctq>_error_bound_psi`` for
     the two neutral pressures: the bound of a sub-pitch estimate, NaN for a whole-cycle
     mean; see ``settled_neutral``).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    settings : SolverSettings, optional
+        The solver settings and formulation of the runs (default ``SolverSettings()``).
+    strict : bool
+        Raise on a window that has not settled, else flag it.
+
+    Returns
+    -------
+    dict
+        The four CTQ_NAMES (``neutral_pressure_fn_psi`` and ``neutral_pressure_rn_psi``
+        [psi], ``starting_torque_nm`` [N m], ``torque_ripple_pct`` [%]) and ``wall_s`` [s];
+        without ``strict`` also ``<ctq>_settled`` (bool) and ``<ctq>_error_bound_psi``
+        [psi] of the two neutral pressures.
+
+    Raises
+    ------
+    SimulationError
+        A run failed.
+    NotSettledError
+        With ``strict``, a window has not settled.
+    ValueError
+        Bad parameters or settings (``simulate.check_run_arguments``).
     """
     check_run_arguments(params, None, settings)
     t0 = time.perf_counter()
@@ -105,3 +170,98 @@ def evaluate_ctqs(params: Params, settings: SolverSettings | None = None,
         result.update({f"{k}_error_bound_psi": v["error_bound_psi"] for k, v in bounds.items()})
     result["wall_s"] = time.perf_counter() - t0
     return result
+
+
+@dataclasses.dataclass
+class ScenarioRun:
+    """One scenario run on a design and its summary (``scenario_run``, ``hst sim``).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario run.
+    result : Result
+        The run.
+    summary : dict
+        Its figures: ``scenario``, ``t_end_s`` [s], ``wall_s`` [s], ``realtime_factor``,
+        ``steps``, ``max_newton_iterations``, the largest line pressures ``p1_max_bar`` and
+        ``p2_max_bar`` [bar], the motor speed range ``omega_m_min_rpm`` /
+        ``omega_m_max_rpm`` [rpm], the motor torque range ``torque_min_nm`` /
+        ``torque_max_nm`` [N m], and the CTQ its windows give (``window_ctqs``).
+    """
+    scenario: object
+    result: Result
+    summary: dict
+
+
+def window_ctqs(scenario, signals) -> dict:
+    """The CTQ the windows of one run of ``scenario`` give, without the settling guard
+    (``hst ctq`` lengthens the runs until they settle).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A scenario of ``highfid.scenarios``; its ``meta`` holds its windows [s].
+    signals : pandas.DataFrame
+        The run's signals.
+
+    Returns
+    -------
+    dict
+        A to-neutral run: ``neutral_pressure_psi`` [psi] (NaN with a ``neutral_note``
+        where the motor creeps too slowly for its window), ``neutral_regime`` and
+        ``motor_creep_rad_s`` [rad/s]; the forward-to-neutral and ripple runs:
+        ``torque_ripple_pct`` [%]; the start: ``starting_torque_nm`` [N m].
+    """
+    extra = {}
+    if scenario.name in ("forward_to_neutral", "reverse_to_neutral"):
+        a, b = scenario.meta["neutral_window"]
+        try:
+            extra["neutral_pressure_psi"] = neutral_pressure_psi(signals, a, b)
+            extra["neutral_regime"], extra["motor_creep_rad_s"] = neutral_regime(signals, a, b)
+        except NotSettledError as exc:    # a slow creep: hst ctq lengthens the window
+            extra["neutral_pressure_psi"] = float("nan")
+            extra["neutral_note"] = f"{exc}; `hst ctq` lengthens the neutral window"
+    if scenario.name in ("forward_to_neutral", "ripple"):
+        a, b = scenario.meta["ripple_window"]
+        extra["torque_ripple_pct"] = torque_ripple_pct(signals, a, b)
+    if scenario.name == "start":
+        extra["starting_torque_nm"] = starting_torque_nm(signals)
+    return extra
+
+
+def scenario_run(params: Params, name: str, dt: float | None = None,
+                 per_piston: bool = False) -> ScenarioRun:
+    """Run scenario ``name`` on design ``params`` and summarise it (``hst sim``).
+
+    Parameters
+    ----------
+    params : Params
+        The design.
+    name : str
+        A name of ``highfid.scenarios.SCENARIOS``.
+    dt : float, optional
+        Largest integration step [s] (default the solver's).
+    per_piston : bool
+        Also record every piston chamber pressure.
+
+    Returns
+    -------
+    ScenarioRun
+        The scenario, the run and its summary.
+    """
+    settings = SolverSettings(dt=dt) if dt else SolverSettings()
+    sc = SCENARIOS[name](params)
+    res = simulate(params, sc, settings, per_piston=per_piston)
+    sig = res.signals
+    summary = {"scenario": sc.name, "t_end_s": sc.t_end, "wall_s": round(res.wall_s, 3),
+               "realtime_factor": round(res.stats["realtime_factor"], 2),
+               "steps": res.stats["steps"],
+               "max_newton_iterations": res.stats["max_newton_iterations"],
+               "p1_max_bar": float(sig.p1_bar.max()), "p2_max_bar": float(sig.p2_bar.max()),
+               "omega_m_min_rpm": float(sig.omega_m_rpm.min()),
+               "omega_m_max_rpm": float(sig.omega_m_rpm.max()),
+               "torque_min_nm": float(sig.motor_torque_nm.min()),
+               "torque_max_nm": float(sig.motor_torque_nm.max())}
+    summary.update(window_ctqs(sc, sig))
+    return ScenarioRun(sc, res, summary)

@@ -50,7 +50,17 @@ def _finish(plt, fig, ax, title: str, path: str) -> None:
 
 
 def plot_validation(sig: pd.DataFrame, path: str, title: str = "validation run") -> None:
-    """Motor speed and torque (paper fig 13) and both side pressures (fig 14)."""
+    """Motor speed and torque (paper fig 13) and both side pressures (fig 14).
+
+    Parameters
+    ----------
+    sig : pandas.DataFrame
+        The run's signals.
+    path : str
+        The PNG written.
+    title : str
+        The figure's title.
+    """
     plt = _plt()
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     t = sig.index.values
@@ -62,7 +72,21 @@ def plot_validation(sig: pd.DataFrame, path: str, title: str = "validation run")
 
 def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
                  title: str) -> None:
-    """Side pressures and their difference against the 30 psi limit (paper figs 18-19)."""
+    """Side pressures and their difference against the 30 psi limit (paper figs 18-19).
+
+    Parameters
+    ----------
+    sig : pandas.DataFrame
+        The run's signals.
+    path : str
+        The PNG written.
+    window : tuple of float
+        The neutral window [s].
+    value_psi : float
+        The neutral pressure [psi].
+    title : str
+        The figure's title.
+    """
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     t = sig.index.values
@@ -81,7 +105,19 @@ def plot_neutral(sig: pd.DataFrame, path: str, window: tuple, value_psi: float,
 
 
 def plot_start(sig: pd.DataFrame, path: str, peak_nm: float, title: str) -> None:
-    """Motor torque and side pressures of the start from rest (paper fig 16)."""
+    """Motor torque and side pressures of the start from rest (paper fig 16).
+
+    Parameters
+    ----------
+    sig : pandas.DataFrame
+        The run's signals.
+    path : str
+        The PNG written.
+    peak_nm : float
+        The starting torque [N m].
+    title : str
+        The figure's title.
+    """
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     t = sig.index.values
@@ -93,7 +129,21 @@ def plot_start(sig: pd.DataFrame, path: str, peak_nm: float, title: str) -> None
 
 def plot_ripple(sig: pd.DataFrame, path: str, window: tuple, ripple_pct: float,
                 title: str) -> None:
-    """Motor torque over two motor revolutions and its spectrum in shaft orders (fig 17)."""
+    """Motor torque over two motor revolutions and its spectrum in shaft orders (fig 17).
+
+    Parameters
+    ----------
+    sig : pandas.DataFrame
+        The run's signals.
+    path : str
+        The PNG written.
+    window : tuple of float
+        The ripple window [s].
+    ripple_pct : float
+        The torque ripple [%].
+    title : str
+        The figure's title.
+    """
     plt = _plt()
     t = sig.index.values
     th = sig["theta_m_rad"].values
@@ -124,3 +174,33 @@ def plot_ripple(sig: pd.DataFrame, path: str, window: tuple, ripple_pct: float,
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_scenario(sig: pd.DataFrame, path: str, scenario, summary: dict) -> None:
+    """The figure of one scenario run (``hst sim --plot``): the neutral window and its
+    pressure for a to-neutral run, the torque peak for the start, the ripple for the
+    ripple run, the validation figure otherwise.
+
+    Parameters
+    ----------
+    sig : pandas.DataFrame
+        The run's signals (``Result.signals``).
+    path : str
+        The PNG written.
+    scenario : Scenario
+        The scenario run: its ``name``, ``description`` and windows (``meta``).
+    summary : dict
+        The run's summary (``ctq.scenario_run``): ``neutral_pressure_psi`` [psi],
+        ``starting_torque_nm`` [N m] or ``torque_ripple_pct`` [%], as the scenario has.
+    """
+    title = f"{scenario.name} ({scenario.description})"
+    if scenario.name in ("forward_to_neutral", "reverse_to_neutral"):
+        plot_neutral(sig, path, scenario.meta["neutral_window"],
+                     summary["neutral_pressure_psi"], title)
+    elif scenario.name == "start":
+        plot_start(sig, path, summary["starting_torque_nm"], title)
+    elif scenario.name == "ripple":
+        plot_ripple(sig, path, scenario.meta["ripple_window"], summary["torque_ripple_pct"],
+                    title)
+    else:
+        plot_validation(sig, path, title)

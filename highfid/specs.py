@@ -30,7 +30,23 @@ _TABLE3 = {"charge_displacement": circuit_parameter("charge_pump_displacement", 
 @dataclass(frozen=True)
 class ParamSpec:
     """Metadata of one parameter: nominal SI value, unit, allowed range, description, and
-    where it enters the model (the paper's equation or section, or MODEL.md's)."""
+    where it enters the model (the paper's equation or section, or MODEL.md's).
+
+    Attributes
+    ----------
+    name : str
+        The ``Params`` field.
+    nominal : float
+        Nominal value, in ``unit``.
+    unit : str
+        SI unit (or the one the name says).
+    lo, hi : float
+        The allowed range, in ``unit``.
+    doc : str
+        What it is.
+    equation : str
+        Where it enters the model: the paper's equation or section, or MODEL.md's.
+    """
 
     name: str
     nominal: float
@@ -188,7 +204,23 @@ EQUATIONS: dict[str, str] = {s.name: s.equation for s in SPECS}
 
 
 def spec(name: str) -> ParamSpec:
-    """The ``ParamSpec`` of ``name``; unknown names raise ``ValueError`` with the choices."""
+    """The ``ParamSpec`` of ``name``; unknown names raise ``ValueError`` with the choices.
+
+    Parameters
+    ----------
+    name : str
+        A ``Params`` field.
+
+    Returns
+    -------
+    ParamSpec
+        Its spec.
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not a field (similar names listed).
+    """
     try:
         return _BY_NAME[name]
     except KeyError:
@@ -200,6 +232,18 @@ def spec(name: str) -> ParamSpec:
 def group_of(name: str) -> str:
     """The section of ``GROUPS`` that holds ``name`` (``fluid``, ``pump``, ...).
 
+    Parameters
+    ----------
+    name : str
+        A ``Params`` field.
+
+    Returns
+    -------
+    str
+        Its group.
+
+    Examples
+    --------
     >>> group_of("notch_length"), group_of("pump_speed_rpm")
     ('valve_plate', 'operating_point')
     """
@@ -207,11 +251,82 @@ def group_of(name: str) -> str:
     return [g for g, first in GROUPS if NAMES.index(first) <= index][-1]
 
 
+class ParameterError(ValueError):
+    """A bad argument of a library function, in the library's words: the parameter's name
+    (as the function spells it), its value and what is allowed.
+
+    Parameters
+    ----------
+    parameter : str
+        The name of the parameter, e.g. ``"batch_size"``.
+    detail : str
+        The rest of the message: the value and the allowed range, e.g.
+        ``"= 0 is out of range: an integer in [1, 100000]"``.
+
+    Notes
+    -----
+    A command line that passes its options to the function names its own option instead
+    (``named``), so the user reads the flag they typed.
+
+    >>> exc = ParameterError("batch_size", "= 0 is out of range: an integer in [1, 100000]")
+    >>> str(exc)
+    'batch_size = 0 is out of range: an integer in [1, 100000]'
+    >>> exc.named("--batch-size")
+    '--batch-size = 0 is out of range: an integer in [1, 100000]'
+    """
+
+    def __init__(self, parameter: str, detail: str):
+        super().__init__(f"{parameter} {detail}")
+        self.parameter = parameter
+        self.detail = detail
+
+    def named(self, name: str) -> str:
+        """The message with ``name`` (a command-line flag) in place of the parameter.
+
+        Parameters
+        ----------
+        name : str
+            What the caller calls the parameter, e.g. ``"--batch-size"``.
+
+        Returns
+        -------
+        str
+            ``"<name> <detail>"``.
+        """
+        return f"{name} {self.detail}"
+
+
 def number_in_range(what: str, value, lo: float, hi: float, unit: str = "",
                     slack: float = 0.0, where: str = "") -> float:
     """``value`` as a float in [lo, hi] (widened by ``slack``); otherwise a ValueError that
     names ``what``, the value and the allowed range in ``unit`` (``where``: what the range
-    is, appended to the out-of-range message)."""
+    is, appended to the out-of-range message).
+
+    Parameters
+    ----------
+    what : str
+        The value's name in the message.
+    value : object
+        The value.
+    lo, hi : float
+        The allowed range.
+    unit : str
+        Its unit, for the message.
+    slack : float
+        How far outside [lo, hi] still passes.
+    where : str
+        What the range is, appended to the message.
+
+    Returns
+    -------
+    float
+        ``value`` as a float.
+
+    Raises
+    ------
+    ValueError
+        Not a number, not finite, or out of range.
+    """
     u = f" {unit}" if unit else ""
     try:
         v = float(value)
@@ -226,7 +341,25 @@ def number_in_range(what: str, value, lo: float, hi: float, unit: str = "",
 
 
 def check_value(name: str, value) -> float:
-    """Validate one value against its spec and return it as float."""
+    """Validate one value against its spec and return it as float.
+
+    Parameters
+    ----------
+    name : str
+        A ``Params`` field.
+    value : object
+        Its value.
+
+    Returns
+    -------
+    float
+        The value as a float.
+
+    Raises
+    ------
+    ValueError
+        An unknown field or a value outside its range.
+    """
     s = spec(name)
     return number_in_range(f"parameter {name}", value, s.lo, s.hi, s.unit)
 

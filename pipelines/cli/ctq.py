@@ -64,30 +64,34 @@ def run_ctq(args) -> int:
 
 def run_calibrate(args) -> int:
     from highfid import calibration as K
-    import highfid
-    from highfid import design_file
     if args.design and not args.check and not args.out:
         raise ValueError("--design: give --out FILE (.toml for the calibrated design file); "
                          "the package calibration belongs to the nominal design")
     tests = K.load_tests(args.tests) if args.tests else K.load_tests()
     base = design_params(args, calibrated=False) if args.design else None
     if args.check:
-        print(K.format_table4(K.table(base or highfid.Params.nominal(), tests)))
-        print()
-        print(K.format_cross_validation(K.cross_validate(tests, base=base)))
-        return 0
-    print("fitting", ", ".join(K.FITTED), "to table 4 ...", flush=True)
-    rec = K.calibrate(tests, base=base)
-    if args.design and args.out.endswith(".toml"):
-        fitted = (base.replace(**{n: v["value"] for n, v in rec["fitted"].items()}))
-        path = design_file.write(fitted, args.out, name=f"{args.design} calibrated")
+        rec = K.check(tests, base)
     else:
-        path = K.write(rec, args.out)
-    print()
-    for n, v in rec["fitted"].items():
-        print(f"{n:<24} {v['value']:.6g} {v['unit']}   (start {v['initial']:.6g})")
+        print("fitting", ", ".join(K.FITTED), "to table 4 ...", flush=True)
+        rec = K.calibrate(tests, base=base)
+        path = write_calibration(args, base, rec)
+        print()
+        for n, v in rec["fitted"].items():
+            print(f"{n:<24} {v['value']:.6g} {v['unit']}   (start {v['initial']:.6g})")
     print(K.format_table4(rec["table"]))
     print()
     print(K.format_cross_validation(rec["cross_validation"]))
-    print(f"written to {path}")
+    if not args.check:
+        print(f"written to {path}")
     return 0
+
+
+def write_calibration(args, base, rec: dict):
+    """The fitted record written: a calibrated design file (``--design`` with a .toml
+    ``--out``) or the record (the package's, or ``--out``)."""
+    from highfid import calibration as K
+    from highfid import design_file
+    if args.design and args.out.endswith(".toml"):
+        fitted = base.replace(**{n: v["value"] for n, v in rec["fitted"].items()})
+        return design_file.write(fitted, args.out, name=f"{args.design} calibrated")
+    return K.write(rec, args.out)

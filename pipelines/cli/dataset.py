@@ -1,26 +1,37 @@
 """``hst dataset generate|status|repair|show|repeat``: make, inspect, repair and summarise a
-data set and measure how repeatable its labels are."""
+data set and measure how repeatable its labels are. Each command calls one function of
+``dataset`` and prints what it returns; ``options_named`` reports the library's
+``ParameterError`` under the flag the user typed."""
 from __future__ import annotations
 
-from pipelines.cli.options import add_command_group
-
 import argparse
+import contextlib
+import functools
 import logging
-import re
 import sys
 from pathlib import Path
+
+from highfid.specs import ParameterError
+
+from pipelines.cli.main import UsageError
+from pipelines.cli.options import add_command_group
 
 DEFAULT_DIR = "data_store/dataset"
 LOCKED_EXIT = 75
 """Exit code when another run holds the data set (EX_TEMPFAIL: try again later)."""
-_ADDRESS = re.compile(r"^(tcp|tls|ucx|inproc)://[^\s:/]+(:\d{1,5})?$")
+FLAGS = {"n_workers": "--workers", "n_candidates": "--candidates"}
+"""Flags of the library's parameters other than ``--<name-with-hyphens>``."""
 
 
 def add_dataset_commands(sub) -> None:
     ds = add_command_group(sub, "dataset", help="Latin-hypercube data sets of high-fidelity CTQs",
                            description="Generate, inspect and summarise data sets of "
                            "high-fidelity CTQ runs (one Parquet file per batch + manifest).")
+    for add in (add_generate, add_status, add_repair, add_show, add_repeat):
+        add(ds)
 
+
+def add_generate(ds) -> None:
     g = ds.add_parser("generate", help="label designs until the data set has --n of them",
                       description="Bring data set DIR to N designs in all: resume a batch "
                       "left by a killed run, then plan and label new Latin-hypercube "
@@ -40,6 +51,14 @@ def add_dataset_commands(sub) -> None:
     g.add_argument("--batch-size", type=int, default=None, metavar="B",
                    help="designs per batch file (default 16, or the data set's)")
     add_cluster(g)
+    add_generate_options(g)
+    add_progress(g)
+    g.set_defaults(func=cmd_generate)
+
+
+def add_generate_options(g) -> None:
+    """The design timeout, the boundary shares, the formulation and ``--adaptive`` of
+    ``generate``."""
     g.add_argument("--design-timeout", type=float, default=None, metavar="S",
                    help="wall-clock limit of one design [s]: a design that runs longer is "
                    "recorded failed (timeout), its worker process restarted, the batch goes "
@@ -73,9 +92,9 @@ def add_dataset_commands(sub) -> None:
     g.add_argument("--tracking-uri", metavar="URI", help="with --adaptive and a registry "
                    "reference: the MLflow store (default $MLFLOW_TRACKING_URI, else "
                    "sqlite:///<cwd>/mlruns.db)")
-    add_progress(g)
-    g.set_defaults(func=cmd_generate)
 
+
+def add_status(ds) -> None:
     s = ds.add_parser("status", help="counts, failures by reason, batches and coverage",
                       description="Counts, failures by reason, batches, the batch in "
                       "progress, the lock holder and the coverage of the design space.")
@@ -83,6 +102,8 @@ def add_dataset_commands(sub) -> None:
     s.add_argument("--json", action="store_true", help="print the status as JSON")
     s.set_defaults(func=cmd_status)
 
+
+def add_repair(ds) -> None:
     f = ds.add_parser("repair", help="re-label the designs of damaged or missing batch files",
                       description="Check every batch file against the manifest (present, "
                       "its SHA-256, readable) and re-label exactly the designs of each bad "
@@ -93,6 +114,8 @@ def add_dataset_commands(sub) -> None:
     add_progress(f)
     f.set_defaults(func=cmd_repair)
 
+
+def add_show(ds) -> None:
     w = ds.add_parser("show", help="pandas summary of the data set (and a pair plot)",
                       description="pandas describe() of the design parameters and CTQs; "
                       "--plot writes a pair plot of the designs coloured by a CTQ.")
@@ -107,6 +130,8 @@ def add_dataset_commands(sub) -> None:
                    help="comma-separated design parameters of the pair plot (default all)")
     w.set_defaults(func=cmd_show)
 
+
+def add_repeat(ds) -> None:
     r = ds.add_parser("repeat", help="re-label random designs under perturbations that must "
                       "not move a CTQ: label noise and the R^2 ceiling of every CTQ",
                       description="Re-run N random ok designs of DIR under each perturbation "
@@ -159,9 +184,10 @@ def add_progress(p) -> None:
 
 
 def check_scheduler(address: str | None) -> None:
-    if address is not None and not _ADDRESS.match(address):
-        raise ValueError(f"--scheduler = {address!r} is not a scheduler address; expected "
-                         "tcp://HOST:PORT")
+    """``--scheduler`` a scheduler's address (``dataset.cluster.check_scheduler_address``)."""
+    from dataset.cluster import check_scheduler_address
+    with options_named():
+        check_scheduler_address(address)
 
 
 def setup_logging(quiet: bool) -> None:
@@ -169,26 +195,47 @@ def setup_logging(quiet: bool) -> None:
                         format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
 
 
-def locked(exc) -> int:
-    print(f"hst: error: {exc}", file=sys.stderr)
-    return LOCKED_EXIT
+def flag_of(parameter: str) -> str:
+    """The flag of a library parameter: ``batch_size`` -> ``--batch-size`` (FLAGS where
+    they differ; a name that already is a flag stays)."""
+    if parameter.startswith("--"):
+        return parameter
+    return FLAGS.get(parameter, "--" + parameter.replace("_", "-"))
 
 
+@contextlib.contextmanager
+def options_named():
+    """Report a library ``ParameterError`` under the flag the user typed (exit 2)."""
+    try:
+        yield
+    except ParameterError as exc:
+        raise UsageError(exc.named(flag_of(exc.parameter))) from None
+
+
+def exits_when_locked(command):
+    """``command`` returning LOCKED_EXIT, with the holder named, when another run holds
+    the data set (``dataset.store.LockedError``)."""
+    @functools.wraps(command)
+    def run(args) -> int:
+        from dataset import store
+        try:
+            return command(args)
+        except store.LockedError as exc:
+            print(f"hst: error: {exc}", file=sys.stderr)
+            return LOCKED_EXIT
+    return run
+
+
+@exits_when_locked
 def cmd_generate(args) -> int:
-    from dataset import store
-    from dataset.generate import GenerationError, generate, project_boundary, boundary_test_share
+    from dataset.generate import generate, project_boundary
     from dataset.space import DesignSpace
 
-    check_scheduler(args.scheduler)
-    if Path(args.dir).exists() and not Path(args.dir).is_dir():
-        raise ValueError(f"--dir = {args.dir}: a file is there, not a data-set directory")
-    if args.adaptive and args.space:
-        raise ValueError("--adaptive adds to an existing data set, which keeps its space; "
-                         "leave out --space")
+    check_generate_request(args)
     space = DesignSpace.load(args.space) if args.space else None
     planner = adaptive_planner_of(args) if args.adaptive else None
     setup_logging(args.quiet)
-    try:
+    with options_named():
         r = generate(args.dir, args.n, space=space, seed=args.seed,
                      batch_size=args.batch_size, scheduler=args.scheduler,
                      n_workers=args.workers, progress=args.progress,
@@ -197,22 +244,29 @@ def cmd_generate(args) -> int:
                      **project_boundary(args.dir, args.boundary_share, args.boundary_test),
                      **({} if args.timeout_factor is None else
                         {"timeout_factor": args.timeout_factor}))
-    except store.LockedError as exc:
-        return locked(exc)
-    except GenerationError as exc:
-        print(f"hst: error: {exc}", file=sys.stderr)
-        return 1
-    m = store.read_manifest(args.dir)
-    n_test = m.get("n_boundary_test", 0)
-    print(f"data set {args.dir}: {m['n_designs'] + n_test} designs in all in "
-          f"{len(m['batches'])} batches; this run evaluated {r.evaluated} ({r.failed} "
-          f"failed) in {r.wall_s:.1f} s")
-    print(f"  training and held-out: {m['n_designs']} ({m['n_ok']} ok, {m['n_failed']} "
-          "failed)")
-    print(f"  boundary test set:     {n_test} "
-          f"({n_test - m.get('n_boundary_test_failed', 0)} ok) on the faces and corners, "
-          f"never trained on: {boundary_test_share(m.get('boundary')):.0%} of the designs")
+    print_generation(args.dir, r)
     return 0
+
+
+def check_generate_request(args) -> None:
+    """The flags of ``generate`` that only the command line can get wrong."""
+    check_scheduler(args.scheduler)
+    if Path(args.dir).exists() and not Path(args.dir).is_dir():
+        raise ValueError(f"--dir = {args.dir}: a file is there, not a data-set directory")
+    if args.adaptive and args.space:
+        raise ValueError("--adaptive adds to an existing data set, which keeps its space; "
+                         "leave out --space")
+
+
+def print_generation(directory: str, r) -> None:
+    """What a generation run did (``GenerateResult``) and the data set it left."""
+    print(f"data set {directory}: {r.n_designs + r.n_boundary_test} designs in all in "
+          f"{r.n_batches} batches; this run evaluated {r.evaluated} ({r.failed} "
+          f"failed) in {r.wall_s:.1f} s")
+    print(f"  training and held-out: {r.n_designs} ({r.n_ok} ok, {r.n_failed} failed)")
+    print(f"  boundary test set:     {r.n_boundary_test} "
+          f"({r.n_boundary_test - r.n_boundary_test_failed} ok) on the faces and corners, "
+          f"never trained on: {r.test_share:.0%} of the designs")
 
 
 def adaptive_planner_of(args):
@@ -233,44 +287,35 @@ def adaptive_planner_of(args):
                             args.candidates or CANDIDATES, space_filling=0, manifest=manifest)
 
 
-def sampling_of(batch: dict) -> str:
-    """How a batch was chosen: ``lhs``, or the adaptive rule and the model's version."""
-    rule = batch.get("sampling") or {"rule": "lhs"}
-    model = rule.get("model")
-    if rule.get("role") == "test":
-        return f"{rule['rule']} (test set, never trained on)"
-    if rule.get("n_boundary"):
-        return f"{rule['rule']} + {rule['n_boundary']} on the boundary"
-    if not model:
-        return rule["rule"]
-    if not isinstance(model, dict):      # an infill batch: the models directory it served
-        return f"{rule['rule']} (for {model}" + (f", round {rule['round']}"
-                                                  if rule.get("round") else "") + ")"
-    return f"{rule['rule']} ({model.get('name')}, version {model.get('version') or '-'})"
-
-
+@exits_when_locked
 def cmd_repair(args) -> int:
-    from dataset import store
-    from dataset.generate import GenerationError, repair
+    from dataset.generate import repair
 
     check_scheduler(args.scheduler)
-    if not store.manifest_path(args.dir).exists():
-        raise ValueError(f"--dir = {args.dir!r}: no data set there (no {store.MANIFEST})")
+    require_dataset(args.dir)
     setup_logging(args.quiet)
-    try:
+    with options_named():
         fixed = repair(args.dir, scheduler=args.scheduler, n_workers=args.workers,
                        progress=args.progress)
-    except store.LockedError as exc:
-        return locked(exc)
-    except GenerationError as exc:
-        print(f"hst: error: {exc}", file=sys.stderr)
-        return 1
+    return print_repair(args.dir, fixed)
+
+
+def require_dataset(directory: str) -> None:
+    """ValueError naming ``--dir`` when ``directory`` holds no data set."""
+    from dataset import store
+    if not store.manifest_path(directory).exists():
+        raise ValueError(f"--dir = {directory!r}: no data set there (no {store.MANIFEST})")
+
+
+def print_repair(directory: str, fixed: list[dict]) -> int:
+    """The batches ``repair`` re-labelled; exit 1 when a batch file is still damaged."""
+    from dataset import store
     if not fixed:
-        print(f"data set {args.dir}: every batch file is whole; nothing to repair")
+        print(f"data set {directory}: every batch file is whole; nothing to repair")
         return 0
     for p in fixed:
         print(f"repaired batch {p['batch']:05d} ({p['problem']}): {p['file']}")
-    left = [p for p in store.verify(args.dir) if p["problem"] != "unlisted"]
+    left = [p for p in store.verify(directory) if p["problem"] != "unlisted"]
     if left:
         print("hst: error: still damaged: " + "; ".join(f"{p['file']} ({p['problem']})"
                                                        for p in left), file=sys.stderr)
@@ -282,11 +327,20 @@ def cmd_status(args) -> int:
     import json
 
     from dataset import store
-    from dataset.generate import boundary_test_share
     s = store.summary(args.dir)
     if args.json:
         print(json.dumps(s, indent=2))
         return 1 if s["problems"] else 0
+    print_counts(s)
+    print_batches(s)
+    print_coverage(s)
+    return print_problems(s, args.dir)
+
+
+def print_counts(s: dict) -> None:
+    """The status's first lines: space, designs, the batch in progress, the boundary
+    designs, the lock and the failures by reason."""
+    from dataset.generate import boundary_test_share
     print(f"data set {s['directory']}: space {s['space_name']} ({s['n_parameters']} "
           f"parameters, hash {s['space_hash']}), seed {s['seed']}")
     print(f"designs: {s['n_designs'] + s['n_boundary_test']} in all in {s['n_batches']} "
@@ -306,29 +360,44 @@ def cmd_status(args) -> int:
         print("failures by reason:")
         for reason, k in s["failures_by_reason"].items():
             print(f"  {k:5d}  {reason}")
-    if s["batches"]:
-        print("batches:        n    ok  failed  CD-discrepancy  min-distance  finished"
-              "                   sampling")
-        for b in s["batches"]:
-            md = b.get("min_distance")
-            print(f"  {b['file']:<18}{b['n']:>3}{b['n_ok']:>6}{b['n_failed']:>8}"
-                  f"{b.get('discrepancy_cd') or float('nan'):>16.4g}"
-                  f"{md if md is not None else float('nan'):>14.3g}  {b.get('finished', '')}"
-                  f"  {sampling_of(b)}")
-    if s["coverage"]:
-        print(f"coverage of the space by all {s['n_designs']} designs: CD discrepancy "
-              f"{s['all_discrepancy_cd']:.4g}, min distance "
-              f"{s['all_min_distance'] if s['all_min_distance'] is not None else float('nan'):.3g}"
-              " (unit cube)")
-        print(f"  {'parameter':<24}{'lo':>11}{'hi':>11}{'min':>11}{'max':>11}  bins filled")
-        for c in s["coverage"]:
-            print(f"  {c['name']:<24}{c['lo']:>11.4g}{c['hi']:>11.4g}{c['min']:>11.4g}"
-                  f"{c['max']:>11.4g}  {c['bins_filled']}/{c['bins']}")
+
+
+def print_batches(s: dict) -> None:
+    """The status's table of batches."""
+    from dataset.sample import sampling_of
+    if not s["batches"]:
+        return
+    print("batches:        n    ok  failed  CD-discrepancy  min-distance  finished"
+          "                   sampling")
+    for b in s["batches"]:
+        md = b.get("min_distance")
+        print(f"  {b['file']:<18}{b['n']:>3}{b['n_ok']:>6}{b['n_failed']:>8}"
+              f"{b.get('discrepancy_cd') or float('nan'):>16.4g}"
+              f"{md if md is not None else float('nan'):>14.3g}  {b.get('finished', '')}"
+              f"  {sampling_of(b)}")
+
+
+def print_coverage(s: dict) -> None:
+    """The status's coverage of the design space."""
+    if not s["coverage"]:
+        return
+    md = s["all_min_distance"]
+    print(f"coverage of the space by all {s['n_designs']} designs: CD discrepancy "
+          f"{s['all_discrepancy_cd']:.4g}, min distance "
+          f"{md if md is not None else float('nan'):.3g} (unit cube)")
+    print(f"  {'parameter':<24}{'lo':>11}{'hi':>11}{'min':>11}{'max':>11}  bins filled")
+    for c in s["coverage"]:
+        print(f"  {c['name']:<24}{c['lo']:>11.4g}{c['hi']:>11.4g}{c['min']:>11.4g}"
+              f"{c['max']:>11.4g}  {c['bins_filled']}/{c['bins']}")
+
+
+def print_problems(s: dict, directory: str) -> int:
+    """The status's damaged batch files (exit 1), or that all are whole (exit 0)."""
     if s["problems"]:
         print("PROBLEMS (the rows of missing, damaged or unreadable batches are left out above):")
         for p in s["problems"]:
             print(f"  batch {p['batch']:05d}  {p['problem']}: {p['file']}")
-        print(f"run `hst dataset repair --dir {args.dir}` to re-label their designs")
+        print(f"run `hst dataset repair --dir {directory}` to re-label their designs")
         return 1
     print("batch files: all present and whole (SHA-256 as in the manifest)")
     return 0
@@ -337,31 +406,24 @@ def cmd_status(args) -> int:
 def cmd_repeat(args) -> int:
     from tqdm import tqdm
 
-    from dataset import repeat, store
+    from dataset import repeat
 
     check_scheduler(args.scheduler)
-    if not store.manifest_path(args.dir).exists():
-        raise ValueError(f"--dir = {args.dir!r}: no data set there (no {store.MANIFEST})")
+    require_dataset(args.dir)
     show = sys.stderr.isatty() if args.progress is None else args.progress
     kinds = tuple(repeat.PERTURBATIONS) if args.perturb.strip() == "all" else tuple(
         k.strip() for k in args.perturb.split(",") if k.strip())
-    try:
-        repeat.tightened_settings(dict.fromkeys(repeat.TIGHTENED, 1.0), args.tighten)
-        repeat.pick(store.load_dataset(args.dir), args.n, args.seed)
-        repeat.check_perturbations(kinds)
-    except ValueError as exc:     # name the option as the user typed it
-        raise ValueError(f"--{exc}") from None
-    with tqdm(total=args.n * len(kinds), desc="re-run", unit="run", disable=not show) as bar:
-        pairs = repeat.relabel(args.dir, n=args.n, tighten=args.tighten, seed=args.seed,
-                               workers=args.workers, scheduler=args.scheduler,
-                               progress=bar.update, perturbations=kinds)
-    rows = repeat.summarise(pairs, store.load_dataset(args.dir))
+    with options_named(), tqdm(total=args.n * len(kinds), desc="re-run", unit="run",
+                               disable=not show) as bar:
+        run = repeat.repeat_labels(args.dir, n=args.n, tighten=args.tighten, seed=args.seed,
+                                   workers=args.workers, scheduler=args.scheduler,
+                                   progress=bar.update, perturbations=kinds)
     print(f"data set {args.dir}: {args.n} designs re-run (seed {args.seed}) under "
-          f"{', '.join(kinds)}; {int((pairs['status_tight'] != 'ok').sum())} of "
-          f"{len(pairs)} runs failed")
-    print(repeat.format_summary(rows, args.tighten))
+          f"{', '.join(kinds)}; {int((run.pairs['status_tight'] != 'ok').sum())} of "
+          f"{len(run.pairs)} runs failed")
+    print(repeat.format_summary(run.rows, args.tighten))
     if args.out:
-        pairs.to_csv(args.out, index=False)
+        run.pairs.to_csv(args.out, index=False)
         print(f"pairs: {args.out}")
     return 0
 
@@ -374,16 +436,7 @@ def cmd_show(args) -> int:
 
     m = store.read_manifest(args.dir)
     names = [p["name"] for p in m["space"]]
-    plot_names = names
-    if args.params:
-        plot_names = [s.strip() for s in args.params.split(",") if s.strip()]
-        bad = [s for s in plot_names if s not in names]
-        if bad:
-            raise ValueError(f"--params: {', '.join(bad)} not in the design space "
-                             f"(choices: {', '.join(names)})")
-    if args.color not in CTQ_NAMES:
-        raise ValueError(f"--color = {args.color!r} is not a CTQ (choices: "
-                         f"{', '.join(CTQ_NAMES)})")
+    plot_names = check_show_request(args, names)
     df = store.load_dataset(args.dir, status=args.status)
     print(f"data set {args.dir}: {len(df)} rows with status {args.status}")
     cols = names + list(CTQ_NAMES) + ["wall_s"]
@@ -394,6 +447,22 @@ def cmd_show(args) -> int:
         pair_plot(store.load_dataset(args.dir, status=None), plot_names, args.color, out)
         print(f"pair plot: {out}")
     return 0
+
+
+def check_show_request(args, names: list[str]) -> list[str]:
+    """The parameters of the pair plot (``--params``, default all); ``--color`` a CTQ."""
+    from highfid import CTQ_NAMES
+    plot_names = names
+    if args.params:
+        plot_names = [s.strip() for s in args.params.split(",") if s.strip()]
+        bad = [s for s in plot_names if s not in names]
+        if bad:
+            raise ValueError(f"--params: {', '.join(bad)} not in the design space "
+                             f"(choices: {', '.join(names)})")
+    if args.color not in CTQ_NAMES:
+        raise ValueError(f"--color = {args.color!r} is not a CTQ (choices: "
+                         f"{', '.join(CTQ_NAMES)})")
+    return plot_names
 
 
 def pair_plot(df, names: list[str], color: str, out: Path) -> None:

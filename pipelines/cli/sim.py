@@ -44,56 +44,18 @@ def run_sim(args) -> int:
 
 def simulate_scenario(prm, scenario: str, dt: float | None = None, per_piston: bool = False,
                       out: str | None = None, plot: str | None = None) -> dict:
-    """Run ``scenario`` (a name of ``highfid.scenarios.SCENARIOS``) on design ``prm``: the
-    run's summary, with the CTQ its windows give; the signals saved to ``out`` (Parquet)
-    and plotted to ``plot`` when given."""
-    import highfid
+    """Run ``scenario`` (a name of ``highfid.scenarios.SCENARIOS``) on design ``prm``
+    (``highfid.ctq.scenario_run``): the run's summary, with the CTQ its windows give; the
+    signals saved to ``out`` (Parquet) and plotted to ``plot`` when given."""
     from highfid import ctq, plots
-    from highfid.scenarios import SCENARIOS
 
-    settings = highfid.SolverSettings(dt=dt) if dt else highfid.SolverSettings()
-    sc = SCENARIOS[scenario](prm)
-    res = highfid.simulate(prm, sc, settings, per_piston=per_piston)
-    sig = res.signals
-    summary = {"scenario": sc.name, "t_end_s": sc.t_end, "wall_s": round(res.wall_s, 3),
-               "realtime_factor": round(res.stats["realtime_factor"], 2),
-               "steps": res.stats["steps"],
-               "max_newton_iterations": res.stats["max_newton_iterations"],
-               "p1_max_bar": float(sig.p1_bar.max()), "p2_max_bar": float(sig.p2_bar.max()),
-               "omega_m_min_rpm": float(sig.omega_m_rpm.min()),
-               "omega_m_max_rpm": float(sig.omega_m_rpm.max()),
-               "torque_min_nm": float(sig.motor_torque_nm.min()),
-               "torque_max_nm": float(sig.motor_torque_nm.max())}
-    extra = {}
-    if sc.name in ("forward_to_neutral", "reverse_to_neutral"):
-        a, b = sc.meta["neutral_window"]
-        try:
-            extra["neutral_pressure_psi"] = ctq.neutral_pressure_psi(sig, a, b)
-            extra["neutral_regime"], extra["motor_creep_rad_s"] = ctq.neutral_regime(sig, a, b)
-        except ctq.NotSettledError as exc:    # a slow creep: hst ctq lengthens the window
-            extra["neutral_pressure_psi"] = float("nan")
-            extra["neutral_note"] = f"{exc}; `hst ctq` lengthens the neutral window"
-    if sc.name in ("forward_to_neutral", "ripple"):
-        a, b = sc.meta["ripple_window"]
-        extra["torque_ripple_pct"] = ctq.torque_ripple_pct(sig, a, b)
-    if sc.name == "start":
-        extra["starting_torque_nm"] = ctq.starting_torque_nm(sig)
-    summary.update(extra)
+    run = ctq.scenario_run(prm, scenario, dt, per_piston)
+    summary = dict(run.summary)
     if out:
-        sig.to_parquet(out)
+        run.result.signals.to_parquet(out)
         summary["out"] = out
     if plot:
-        title = f"{sc.name} ({sc.description})"
-        if sc.name in ("forward_to_neutral", "reverse_to_neutral"):
-            plots.plot_neutral(sig, plot, sc.meta["neutral_window"],
-                               extra["neutral_pressure_psi"], title)
-        elif sc.name == "start":
-            plots.plot_start(sig, plot, extra["starting_torque_nm"], title)
-        elif sc.name == "ripple":
-            plots.plot_ripple(sig, plot, sc.meta["ripple_window"],
-                              extra["torque_ripple_pct"], title)
-        else:
-            plots.plot_validation(sig, plot, title)
+        plots.plot_scenario(run.result.signals, plot, run.scenario, summary)
         summary["plot"] = plot
     return summary
 
