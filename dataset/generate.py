@@ -13,7 +13,7 @@ cluster; its workers need this package installed and should run with
 ``NUMBA_NUM_THREADS=1`` and ``--nthreads 1``.
 
 The data set opened for a run (its manifest made or checked, the boundary block,
-``reconcile``) is ``_open``; labelling one batch ``_batch``; ``repair`` is ``_repair``;
+``reconcile``) is ``opening``; labelling one batch ``batch``; ``repair`` is ``repair``;
 this module holds the run and names the others' public parts.
 """
 from __future__ import annotations
@@ -28,11 +28,11 @@ import numpy as np
 from highfid.specs import ParameterError
 
 from . import store
-from ._batch import GenerateResult, label_batch, progress_bar
-from ._open import (BOUNDARY_SHARE, BOUNDARY_TEST_SHARE, DEFAULT_BATCH_SIZE,  # noqa: F401
+from .batch import GenerateResult, label_batch, progress_bar
+from .opening import (BOUNDARY_SHARE, BOUNDARY_TEST_SHARE, DEFAULT_BATCH_SIZE,  # noqa: F401
                     boundary_record, boundary_test_share, design_targets, open_dataset,
                     project_boundary, reconcile)
-from ._repair import FIGURES, repair, replan  # noqa: F401
+from .repair import FIGURES, repair, replan  # noqa: F401
 from .cluster import DesignTimeout, GenerationError, dask_client, warm_up_workers
 from .label import evaluate_design
 from .sample import BOUNDARY_P, BatchPlan, is_test_batch, plan_batch, plan_boundary_test

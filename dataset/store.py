@@ -45,7 +45,7 @@ import pyarrow.parquet as pq
 
 from highfid import CTQ_NAMES
 
-from ._lock import LOCK_FILE, LockedError, lock, lock_holder, pid_alive  # noqa: F401
+from .file_lock import LOCK_FILE, LockedError, lock, lock_holder, pid_alive  # noqa: F401
 from .provenance import now  # noqa: F401  (the stores' timestamps)
 
 MANIFEST = "_manifest.json"

@@ -22,8 +22,8 @@ Settling guard: each windowed CTQ is also computed over the window of twice the 
 settled and ``NotSettledError`` is raised (or, with ``strict=False``, the CTQ is
 reported with ``<name>_settled = False``): a wrong number is never returned quietly.
 
-The estimators are in ``_ctq_estimators``, the scenario runs in ``_ctq_runs`` and the
-settling policy in ``_ctq_settling``; this module holds the CTQs of a design
+The estimators are in ``ctq_estimators``, the scenario runs in ``ctq_runs`` and the
+settling policy in ``settling``; this module holds the CTQs of a design
 (``evaluate_ctqs``), those one scenario's run gives (``scenario_run``, ``hst sim``), and
 names the others' public parts.
 """
@@ -37,15 +37,15 @@ import numpy as np
 from .params import Params
 from .scenarios import SCENARIOS
 from .simulate import Result, SolverSettings, check_run_arguments, simulate
-from ._ctq_estimators import (BEAT_PERIOD_RAD, MIN_PITCHES, MOTOR_PITCH_RAD,  # noqa: F401
+from .ctq_estimators import (BEAT_PERIOD_RAD, MIN_PITCHES, MOTOR_PITCH_RAD,  # noqa: F401
                               STALLED_PITCH_FRACTION, CreepTooSlowError, NotSettledError,
                               hann_mean, neutral_pressure_psi, neutral_regime,
                               starting_torque_nm, torque_ripple_pct, whole_cycles,
                               whole_revolutions)
-from ._ctq_runs import (RIPPLE_LTE_FACTOR, START_AFTER_PEAK_S,  # noqa: F401
+from .ctq_runs import (RIPPLE_LTE_FACTOR, START_AFTER_PEAK_S,  # noqa: F401
                         START_BELOW_PEAK, START_CHUNK_S, extend_to_neutral, ripple_settings,
                         run_start, run_to_neutral, run_with_ripple_window)
-from ._ctq_settling import (HANN_PITCHES, MAX_NEUTRAL_WINDOW_S,  # noqa: F401
+from .settling import (HANN_PITCHES, MAX_NEUTRAL_WINDOW_S,  # noqa: F401
                             NEUTRAL_SETTLE_ABS_PSI, NEUTRAL_WINDOW_GROWTH, SETTLE_TOL,
                             SETTLE_TRIES, STALLED_METHOD, settled_neutral, settled_pair,
                             settled_ripple, settled_sub_pitch, settled_value,

@@ -3,7 +3,7 @@
 The run is the compiled BDF2 integration of ``circuit.evaluate`` (``integrator``); the
 result's signals are the states at the output times plus the flows, torque and moment
 re-evaluated from them, converted to the units in the column names. The run's
-``SolverSettings`` are ``_solver_settings``.
+``SolverSettings`` are ``solver_settings``.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from . import circuit as C
 from . import layout as L
 from . import integrator as I
 from .params import BAR, DEG, Params, RPM
-from ._solver_settings import SolverSettings
+from .solver_settings import SolverSettings
 
 
 class SimulationError(RuntimeError):

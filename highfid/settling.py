@@ -18,9 +18,9 @@ from . import stalled
 from .params import Params
 from .pitch_fit import SUB_PITCH_METHOD
 from .simulate import SolverSettings
-from ._ctq_estimators import (MOTOR_PITCH_RAD, CreepTooSlowError, NotSettledError,
+from .ctq_estimators import (MOTOR_PITCH_RAD, CreepTooSlowError, NotSettledError,
                               neutral_pressure_psi, neutral_regime, torque_ripple_pct)
-from ._ctq_runs import extend_to_neutral, run_to_neutral, run_with_ripple_window
+from .ctq_runs import extend_to_neutral, run_to_neutral, run_with_ripple_window
 
 SETTLE_TOL = 0.01
 """Largest relative change of a CTQ when its window is doubled (MODEL.md 4: under 1%)."""

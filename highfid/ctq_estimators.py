@@ -1,7 +1,7 @@
 """The CTQ estimators (MODEL.md section 4): each CTQ as a number of a window of one run's
 signals, over whole cycles of what repeats in it (motor pitches, pump revolutions, the
-beat of pump and motor ripple). The runs that give the windows are ``_ctq_runs``; the
-guard that the windows have settled and the lengthening of the runs is ``_ctq_settling``;
+beat of pump and motor ripple). The runs that give the windows are ``ctq_runs``; the
+guard that the windows have settled and the lengthening of the runs is ``settling``;
 ``highfid.ctq`` is the public face of all three.
 """
 from __future__ import annotations
@@ -35,7 +35,7 @@ class NotSettledError(SimulationError):
     Notes
     -----
     Raised by the estimators (a window without a whole cycle, a start whose peak has not
-    passed) and by the settling guard (``_ctq_settling.settled_value``); a subclass of
+    passed) and by the settling guard (``settling.settled_value``); a subclass of
     ``SimulationError``, so a data set records the design as failed.
     """
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from . import store
-from ._batch import GenerateResult, label_batch, progress_bar
-from ._open import reconcile
+from .batch import GenerateResult, label_batch, progress_bar
+from .opening import reconcile
 from .cluster import GenerationError, dask_client
 from .label import evaluate_design
 from .sample import LHS_RULE, BatchPlan, latin_hypercube

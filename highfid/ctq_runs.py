@@ -1,7 +1,7 @@
 """The scenario runs of the CTQs: the start from rest ended once its peak has passed, the
 ripple window at the ripple's tolerance, the neutral phase at the formulation's neutral
 settings. They return ``simulate.Result``s; the numbers are taken from them by
-``_ctq_estimators`` and guarded by ``_ctq_settling``.
+``ctq_estimators`` and guarded by ``settling``.
 """
 from __future__ import annotations
 
