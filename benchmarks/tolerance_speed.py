@@ -4,7 +4,7 @@ measured in one run (issue 23: 10^6 units in less CPU than one full-model design
     python benchmarks/tolerance_speed.py --model MODELS_DIR [--n 1000000] [--tolerances FILE]
         [--set pump_speed_rpm=710]
 
-Prints the CPU seconds of ``pipelines.design.tolerance.analyse`` on N units (sampling, the
+Prints the CPU seconds of ``pipelines.design.tolerance.analysis.analyse`` on N units (sampling, the
 response surface fitted and checked on the model, the units, the Sobol ranking) and of the
 full model's four CTQs at the same design, and their ratio; the model is loaded and
 warmed (one prediction, one small analysis for the imports, the numba kernels
@@ -26,17 +26,16 @@ def main():
     a = p.parse_args()
     import pandas as pd
 
-    from pipelines.design import tolerance as T
+    from pipelines.cli.options import parse_assignments
     from pipelines.design import tolerance_file
-    from pipelines.design.queries import check_design_value, load, nominal_design, parse_assignments
+    from pipelines.design.queries import design_center, load
+    from pipelines.design.tolerance import analysis as T
+    from pipelines.design.tolerance import full_model
     lm = load(a.model)
-    space = lm.model.space_
-    center = nominal_design(space)
-    for k, v in parse_assignments(a.set).items():
-        center[k] = check_design_value(space, k, v)
+    center = design_center(lm, values=parse_assignments(a.set))
     tf = tolerance_file.read(a.tolerances)
     lm.model.predict(pd.DataFrame([center]))                       # warm
-    T.full_model_units                                              # noqa: B018
+    full_model.full_model_units                                     # noqa: B018
     from dataset.label import evaluate_design
     from dataset.space import DesignSpace
     from pipelines.jobs.evaluation import base_params

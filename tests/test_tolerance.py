@@ -11,8 +11,11 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from pipelines.design import tolerance as T
+from pipelines.design import tolerance_file
+from pipelines.design.tolerance import (allocation, analysis, full_model, sampling,
+                                        sensitivity, surface)
 from pipelines.design.tolerance_file import ToleranceFileError, parse_tolerances as parse
+from surrogate.share import clopper_pearson
 from surrogate.base import Surrogate
 from surrogate.data import CTQS, Dim, InputSpace
 
@@ -126,16 +129,16 @@ rho = 0.5
 def test_a_tolerance_the_model_does_not_vary_is_refused():
     tf = parse(FILE + '[bulk_modulus]\ndistribution = "normal"\nsd_pct = 2\n', "t.toml")
     with pytest.raises(ValueError, match="bulk_modulus.*not a design parameter"):
-        T.check_against_space(tf, SPACE, {**CENTER, "bulk_modulus": 1.5e9})
+        tolerance_file.check_against_space(tf, SPACE, {**CENTER, "bulk_modulus": 1.5e9})
     wide = parse(FILE.replace("sd_pct = 5.0", "sd_pct = 40.0"), "t.toml")
     with pytest.raises(ValueError, match="outside the trained range"):
-        T.check_against_space(wide, SPACE, CENTER)
+        tolerance_file.check_against_space(wide, SPACE, CENTER)
 
 
 # --- the units -------------------------------------------------------------------------------
 def test_units_follow_each_fields_distribution():
     tf = parse(FILE)
-    X = T.units(tf, SPACE, CENTER, 20000, seed=1)
+    X = sampling.units(tf, SPACE, CENTER, 20000, seed=1)
     assert (X.pump_speed_rpm == 710.0).all()
     m = X.motor_coulomb_torque
     assert m.mean() == pytest.approx(0.92, abs=1e-4) and m.std() == pytest.approx(0.046, rel=0.01)
@@ -150,7 +153,7 @@ def test_units_follow_each_fields_distribution():
 def test_a_correlation_is_kept_between_the_normal_scores():
     tf = parse(FILE + '[[correlation]]\nfields = ["motor_coulomb_torque", "viscosity"]\n'
                'rho = -0.6\n')
-    X = T.units(tf, SPACE, CENTER, 20000, seed=2)
+    X = sampling.units(tf, SPACE, CENTER, 20000, seed=2)
     u = stats.norm.ppf(np.clip((X.viscosity - 0.023) / 0.006, 1e-9, 1 - 1e-9))
     z = (X.motor_coulomb_torque - 0.92) / 0.046
     assert np.corrcoef(z, u)[0, 1] == pytest.approx(-0.6, abs=0.02)
@@ -169,7 +172,7 @@ neutral_pressure_fn_psi = {{ max = 30.0 }}
 
 def test_the_share_above_spec_is_that_of_the_normal_law_with_the_model_error_around_it():
     """CTQ = 28 + 30 (T - 0.92): sd 30 x 0.046 = 1.38 psi, share above 30 = 1 - Phi(2 / 1.38)."""
-    a = T.analyse(Loaded(Linear(0.1)), _normal_only(), CENTER, n=2 ** 16, sobol_n=256)
+    a = analysis.analyse(Loaded(Linear(0.1)), _normal_only(), CENTER, n=2 ** 16, sobol_n=256)
     r = a.summary.set_index("ctq").loc[CTQS[0]]
     exact = stats.norm.sf(2.0 / 1.38)
     assert r["share"] == pytest.approx(exact, abs=2e-3)
@@ -181,21 +184,21 @@ def test_the_share_above_spec_is_that_of_the_normal_law_with_the_model_error_aro
 
 
 def test_without_a_model_std_the_interval_is_the_sampling_error_alone():
-    a = T.analyse(Loaded(Linear(None)), _normal_only(), CENTER, n=4000, sobol_n=64)
+    a = analysis.analyse(Loaded(Linear(None)), _normal_only(), CENTER, n=4000, sobol_n=64)
     r = a.summary.set_index("ctq").loc[CTQS[0]]
-    lo, hi = T.clopper_pearson(r["n_outside"], 4000)
+    lo, hi = clopper_pearson(r["n_outside"], 4000)
     assert (r["share_lo"], r["share_hi"]) == (lo, hi)
 
 
 def test_clopper_pearson_none_of_n():
-    lo, hi = T.clopper_pearson(0, 500)
+    lo, hi = clopper_pearson(0, 500)
     assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 500), rel=1e-9)
 
 
 def test_the_tolerance_ranking_is_the_share_of_variance_of_each_field():
     """Linear CTQ: the variance share of field i is (a_i sd_i)^2 / sum."""
     tf = parse(FILE)
-    a = T.analyse(Loaded(Linear(0.1)), tf, CENTER, n=2000, sobol_n=4096)
+    a = analysis.analyse(Loaded(Linear(0.1)), tf, CENTER, n=2000, sobol_n=4096)
     var = {"motor_coulomb_torque": (30 * 0.046) ** 2,
            "viscosity": (100 * 0.003) ** 2 / 3,
            "servo_null_offset": (2e4 * stats.truncnorm(-10 / 6, 10 / 6, scale=6e-6).std()) ** 2}
@@ -204,19 +207,19 @@ def test_the_tolerance_ranking_is_the_share_of_variance_of_each_field():
     for k, v in var.items():
         assert s.loc[k, "ST"] == pytest.approx(v / tot, abs=0.03)
         assert s.loc[k, "S1"] == pytest.approx(v / tot, abs=0.03)
-    assert T.ranking(a.sobol, CTQS[0])[0] == "motor_coulomb_torque"
+    assert sensitivity.ranking(a.sobol, CTQS[0])[0] == "motor_coulomb_torque"
 
 
 def test_allocation_finds_the_width_that_meets_the_target():
     """Share above 30 = sf(2 / (30 sd)) = 1 %: sd = 2 / (30 z_0.99) = 0.02866 N m."""
     tf = _normal_only(10.0)
-    res = T.allocate(Loaded(Linear(None)), tf, CENTER, "motor_coulomb_torque",
+    res = allocation.allocate(Loaded(Linear(None)), tf, CENTER, "motor_coulomb_torque",
                      [CTQS[0]], 0.01, n=2 ** 15, conservative=False)
     sd = res["tolerance"].width(0.92)
     assert res["feasible"] and sd == pytest.approx(2.0 / (30 * stats.norm.isf(0.01)), rel=0.01)
     assert res["share"] <= 0.01
     # with the model's error (std 0.1 psi) taken as an offset the width is narrower
-    cons = T.allocate(Loaded(Linear(0.1)), tf, CENTER, "motor_coulomb_torque",
+    cons = allocation.allocate(Loaded(Linear(0.1)), tf, CENTER, "motor_coulomb_torque",
                       [CTQS[0]], 0.01, n=2 ** 15)
     assert cons["tolerance"].width(0.92) == pytest.approx(
         (2.0 - 0.196) / (30 * stats.norm.isf(0.01)), rel=0.02)
@@ -224,7 +227,7 @@ def test_allocation_finds_the_width_that_meets_the_target():
 
 def test_allocation_says_when_another_tolerance_decides_the_share():
     tf = parse(FILE.replace("sd_pct = 5.0", "sd_pct = 9.0"))   # friction alone: 7 % above
-    res = T.allocate(Loaded(Linear(None)), tf, CENTER, "servo_null_offset", [CTQS[0]], 0.01,
+    res = allocation.allocate(Loaded(Linear(None)), tf, CENTER, "servo_null_offset", [CTQS[0]], 0.01,
                      n=2 ** 14, conservative=False)
     assert not res["feasible"] and "other tolerances" in res["why"]
 
@@ -233,7 +236,7 @@ def test_full_model_comparison_of_identical_samples_is_exact():
     P = pd.DataFrame({c: np.linspace(25, 35, 200) for c in CTQS})
     F = P.copy()
     F["status"] = "ok"
-    out = T.compare_full(P, F, {CTQS[0]: {"max": 30.0}})
+    out = full_model.compare_full(P, F, {CTQS[0]: {"max": 30.0}})
     r = out["ctqs"][CTQS[0]]
     assert r["ks"] == 0.0 and r["rmse"] == 0.0
     assert r["full_share"] == pytest.approx(0.5) and r["full_share_lo"] < 0.5 < r["full_share_hi"]
@@ -246,7 +249,7 @@ def test_a_small_share_is_found_by_importance_sampling_at_the_failure_point():
     tf = parse(FILE.replace("max = 30.0", "max = 34.0"))
     tf.tolerances = [t for t in tf.tolerances if t.field == "motor_coulomb_torque"]
     tf.lines = {"motor_coulomb_torque": None}
-    a = T.analyse(Loaded(Linear(0.1)), tf, CENTER, n=10_000, sobol_n=64)
+    a = analysis.analyse(Loaded(Linear(0.1)), tf, CENTER, n=10_000, sobol_n=64)
     sm = a.small[CTQS[0]]
     assert sm["beta"] == pytest.approx(6.0 / 1.38, rel=1e-3)
     assert sm["share"] == pytest.approx(stats.norm.sf(6.0 / 1.38), rel=0.05)
@@ -282,7 +285,7 @@ def test_the_command_reports_the_models_own_answer_and_logs_a_run(job, tmp_path)
     srf = res["response_surface"]        # the units went through the checked surface
     assert srf["used"]
     for c in CTQS:                       # within the bound its check held it to
-        bound = T.SURFACE_TOL * srf["check"][c]["reference"]
+        bound = surface.SURFACE_TOL * srf["check"][c]["reference"]
         assert np.max(np.abs(U[c] - P[c])) <= bound
     share = float((U.neutral_pressure_fn_psi > 30.0).mean())
     fn = next(r for r in res["ctqs"] if r["ctq"] == CTQS[0])
@@ -306,17 +309,17 @@ def test_full_model_units_are_a_data_set_that_resumes(job, tmp_path):
     tf = parse(FILE)
     center = {d.name: d.nominal if d.nominal is not None else 0.5 * (d.lo + d.hi)
               for d in lm.model.space_.dims}
-    X = T.units(tf, lm.model.space_, center, 6, seed=3)
+    X = sampling.units(tf, lm.model.space_, center, 6, seed=3)
     fake = Fake()
-    F = T.full_model_units(lm, X, tmp_path / "v", evaluator=fake, inline=True, progress=False)
+    F = full_model.full_model_units(lm, X, tmp_path / "v", evaluator=fake, inline=True, progress=False)
     assert list(F.status) == ["ok"] * 6 and len(fake.calls) == 6
     np.testing.assert_allclose(F.starting_torque_nm, X.pump_speed_rpm / 10.0)
-    again = T.full_model_units(lm, X, tmp_path / "v", evaluator=fake, inline=True,
+    again = full_model.full_model_units(lm, X, tmp_path / "v", evaluator=fake, inline=True,
                                progress=False)
     assert len(fake.calls) == 6
     pd.testing.assert_frame_equal(F, again)
-    more = pd.concat([X.iloc[:2], T.units(tf, lm.model.space_, center, 3, seed=9)])
-    F3 = T.full_model_units(lm, more, tmp_path / "v", evaluator=fake, inline=True,
+    more = pd.concat([X.iloc[:2], sampling.units(tf, lm.model.space_, center, 3, seed=9)])
+    F3 = full_model.full_model_units(lm, more, tmp_path / "v", evaluator=fake, inline=True,
                             progress=False)
     assert len(fake.calls) == 9 and list(F3.status) == ["ok"] * 5      # 3 new units
     # the labelled units join the model's data set as an infill batch, labels as they are
@@ -356,12 +359,12 @@ class Kink(Linear):
 
 def test_the_response_surface_is_used_only_where_it_follows_the_model():
     tf = _normal_only()
-    smooth = T.ResponseSurface(Linear(0.1), tf, SPACE, CENTER)
+    smooth = surface.ResponseSurface(Linear(0.1), tf, SPACE, CENTER)
     assert smooth.ok and smooth.check[CTQS[0]]["ratio"] < 1e-6
-    kink = T.ResponseSurface(Kink(0.1), tf, SPACE, CENTER)
-    assert not kink.ok and kink.check[CTQS[0]]["ratio"] > T.SURFACE_TOL
-    X = T.units(tf, SPACE, CENTER, 3000, seed=4)
-    P, _ = T.predict(Kink(0.1), X, kink)          # refused: the model itself answers
+    kink = surface.ResponseSurface(Kink(0.1), tf, SPACE, CENTER)
+    assert not kink.ok and kink.check[CTQS[0]]["ratio"] > surface.SURFACE_TOL
+    X = sampling.units(tf, SPACE, CENTER, 3000, seed=4)
+    P, _ = surface.predict(Kink(0.1), X, kink)          # refused: the model itself answers
     np.testing.assert_array_equal(P[CTQS[0]], Kink(0.1).predict(X)[CTQS[0]])
 
 
@@ -374,7 +377,7 @@ def test_the_predictive_ks_distance_counts_the_models_spread():
     y = mean + rng.normal(0.0, 2.0, 2000)
     from scipy.stats import ks_2samp
     assert ks_2samp(y, mean).statistic > 0.1
-    assert T.ks_mixture(y, mean, np.full(2000, 2.0)) < 1.36 / math.sqrt(2000)
+    assert full_model.ks_mixture(y, mean, np.full(2000, 2.0)) < 1.36 / math.sqrt(2000)
 
 
 def test_a_local_correction_learns_what_the_model_misses_inside_the_cloud():
@@ -393,9 +396,9 @@ def test_a_local_correction_learns_what_the_model_misses_inside_the_cloud():
         P["status"] = "ok"
         return pd.concat([X.reset_index(drop=True), P.reset_index(drop=True)], axis=1)
 
-    train = full(T.units(tf, SPACE, CENTER, 300, seed=11))
+    train = full(sampling.units(tf, SPACE, CENTER, 300, seed=11))
     lc = LocalCorrection(base, tf, CENTER, train)
-    Xn = T.units(tf, SPACE, CENTER, 2000, seed=12)
+    Xn = sampling.units(tf, SPACE, CENTER, 2000, seed=12)
     truth = full(Xn)[CTQS[0]].to_numpy()
     raw = base.predict(Xn)[CTQS[0]].to_numpy()
     P = lc.predict(Xn, return_std=True)
@@ -411,6 +414,6 @@ def test_a_local_correction_learns_what_the_model_misses_inside_the_cloud():
 
 def test_a_ks_distance_counts_against_the_surrogate_only_beyond_its_sampling_noise():
     r = {"ks": 0.2}
-    assert not T.surrogate_is_off({"n_ok": 20, "ctqs": {CTQS[0]: r}})      # crit 0.30
-    assert T.surrogate_is_off({"n_ok": 500, "ctqs": {CTQS[0]: r}})         # crit 0.061
-    assert not T.surrogate_is_off({"n_ok": 500, "ctqs": {CTQS[0]: {"ks": 0.05}}})
+    assert not full_model.surrogate_is_off({"n_ok": 20, "ctqs": {CTQS[0]: r}})      # crit 0.30
+    assert full_model.surrogate_is_off({"n_ok": 500, "ctqs": {CTQS[0]: r}})         # crit 0.061
+    assert not full_model.surrogate_is_off({"n_ok": 500, "ctqs": {CTQS[0]: {"ks": 0.05}}})

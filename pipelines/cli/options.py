@@ -1,6 +1,8 @@
 """Options several commands share: the design a command runs (``--design FILE``, a TOML
 design file of ``highfid.design_file``, with ``--set NAME=VALUE`` changes on top, over the
-calibrated nominal) and the MLflow store (``--tracking-uri``, ``--no-tracking``)."""
+calibrated nominal) and the MLflow store (``--tracking-uri``, ``--no-tracking``); and the
+call of a library function whose option errors (``pipelines.design.options.OptionError``,
+in the library's words) are reported with the command's flags (``call_library``)."""
 from __future__ import annotations
 
 from pipelines.cli.main import UsageError
@@ -20,6 +22,18 @@ def parse_sets(items: list[str] | None) -> dict:
             out[k.strip()] = float(v)
         except ValueError:
             raise UsageError(f"--set {k.strip()}: value {v!r} is not a number") from None
+    return out
+
+
+def parse_assignments(items: list[str] | None, flag: str = "--set") -> dict[str, str]:
+    """``["NAME=VALUE", ...]`` of a repeatable ``flag`` to ``{NAME: VALUE}`` (the values
+    still text: the library reads them as numbers, naming the parameter)."""
+    out = {}
+    for it in items or []:
+        if "=" not in it:
+            raise UsageError(f"{flag} {it!r} must be NAME=VALUE")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
     return out
 
 
@@ -67,3 +81,19 @@ def add_command_group(sub, name: str, help: str, description: str):
     actions = p.add_subparsers(dest=f"{name}_command", metavar="ACTION")
     actions.required = True
     return actions
+
+
+def flag_of(option: str, flags: dict | None = None) -> str:
+    """The flag of a library option: ``flags[option]``, else ``--`` and the option's name
+    with dashes (``sobol_n`` -> ``--sobol-n``)."""
+    return (flags or {}).get(option, "--" + option.replace("_", "-"))
+
+
+def call_library(function, flags: dict | None, *args, **kw):
+    """``function(*args, **kw)``, a command's one library call: an ``OptionError`` it
+    raises becomes a ``UsageError`` naming the command's flags (``flag_of``)."""
+    from pipelines.design.options import OptionError
+    try:
+        return function(*args, **kw)
+    except OptionError as exc:
+        raise UsageError(exc.worded({n: flag_of(n, flags) for n in exc.names})) from None

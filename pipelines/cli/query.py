@@ -91,7 +91,8 @@ def _load(args):
 
 def run_query(args) -> int:
     import pandas as pd
-    from pipelines.design.queries import grid, parse_assignments, point
+    from pipelines.cli.options import parse_assignments
+    from pipelines.design.queries import grid, point
     if args.grid and args.set:
         raise ValueError("give either --set NAME=VALUE ... or --grid FILE, not both")
     if args.out and not args.grid:
@@ -149,7 +150,8 @@ def run_query(args) -> int:
 
 
 def run_optimize(args) -> int:
-    from pipelines.design.queries import optimize, parse_assignments, parse_constraint
+    from pipelines.cli.options import parse_assignments
+    from pipelines.design.queries import optimize, parse_constraint
     cons = [parse_constraint(c) for c in args.constraint]
     fixed = parse_assignments(args.fix, "--fix")
     objective = args.minimize or args.maximize

@@ -16,16 +16,17 @@ points, the model's band in it. Then --verify K full-model labels (default 500, 
 prove the found design's share with a stated interval: confirmed, refuted or undecided.
 With --model DIR, a full model that contradicts the surrogate sends the units near the
 limit into the data set, the models are refitted and the search runs again (--rounds).
-See ``pipelines/design/robust.py``.
+The study is ``pipelines.design.robust_study.robust_study``; this module parses its options
+and prints.
 """
 from __future__ import annotations
 
 import json
 import os
-import sys
+
+from pipelines.cli.options import call_library
 
 DEFAULT_OUT = os.path.join("data_store", "robust")
-MAX_VERIFY = 100_000
 
 
 def add_robust_commands(sub) -> None:
@@ -75,98 +76,35 @@ def add_robust_commands(sub) -> None:
     p.set_defaults(func=run_robust)
 
 
-def check_args(args) -> None:
-    """The options' values and combinations (exit 2 with the option named)."""
-    from pipelines.cli.dataset import check_scheduler
-    if args.nearest and args.target is None:
-        raise ValueError("--nearest needs --target P, the largest share outside spec "
-                         "(e.g. 0.01)")
-    if args.target is not None and not args.nearest:
-        raise ValueError("--target goes with --nearest")
-    if args.target is not None and not 0.0 < args.target < 1.0:
-        raise ValueError(f"--target = {args.target!r} is out of range: a share in (0, 1), "
-                         "e.g. 0.01 for 1 %")
-    if not 0 <= args.verify <= MAX_VERIFY:
-        raise ValueError(f"--verify = {args.verify} is out of range: 0 to {MAX_VERIFY}")
-    if args.pareto and 0 < args.verify < 100:
-        raise ValueError(f"--verify = {args.verify} is out of range with --pareto: 0, or "
-                         "at least 100 (split over the front's designs)")
-    if not 1 <= args.rounds <= 10:
-        raise ValueError(f"--rounds = {args.rounds} is out of range: 1 to 10")
-    if args.workers is not None and not 1 <= args.workers <= 4096:
-        raise ValueError(f"--workers = {args.workers} is out of range: 1 to 4096")
-    check_scheduler(args.scheduler)
-    if args.pareto:
-        from surrogate.data import CTQS
-        if args.pareto not in CTQS:
-            raise ValueError(f"--pareto = {args.pareto!r} is not a CTQ; choose from "
-                             f"{', '.join(CTQS)}")
-    if args.design_out:
-        if not args.design_out.endswith(".toml"):
-            raise ValueError(f"--design-out = {args.design_out}: give a .toml file")
-        if os.path.exists(args.design_out) and not args.force:
-            raise ValueError(f"--design-out = {args.design_out} exists; give --force to "
-                             "overwrite it")
+def options_of(args):
+    """``hst robust``'s flags as the study's ``RobustOptions``."""
+    from pipelines.cli.options import design_params, parse_assignments
+    from pipelines.design.robust_study import RobustOptions
+    return RobustOptions(
+        args.tolerances, args.model, args.tracking_uri,
+        design=design_params(args) if args.design else None,
+        values=parse_assignments(args.set), nearest=args.nearest,
+        minimize_share=args.minimize_share, pareto=args.pareto, target=args.target,
+        fixed=parse_assignments(args.fix, "--fix"),
+        vary=[v.strip() for v in args.vary.split(",") if v.strip()], verify=args.verify,
+        rounds=args.rounds, seed=args.seed, design_out=args.design_out, force=args.force,
+        out=args.out, workers=args.workers, scheduler=args.scheduler,
+        progress=args.progress, tracking=not args.no_tracking)
 
 
 def run_robust(args) -> int:
-    from pipelines.design import robust
-    from pipelines.design import tolerance_file
-    from pipelines.design.queries import check_design_value, load, parse_assignments
-    check_args(args)
-    tf = tolerance_file.read(args.tolerances)
-    if not tf.specs:
-        raise ValueError(f"--tolerances = {tf.path} has no [spec]: a share outside spec "
-                         "needs spec limits, e.g. [spec] neutral_pressure_fn_psi = "
-                         "{ max = 30.0 }")
-    lm = load(args.model, args.tracking_uri)
-    space = lm.model.space_
-    from pipelines.cli.tolerance import design_center
-    start = design_center(lm, args)
-    fixed = {}
-    for k, v in parse_assignments(args.fix, "--fix").items():
-        fixed[k] = check_design_value(space, k, v)
-    vary = [v.strip() for v in args.vary.split(",") if v.strip()]
-    try:
-        names = robust.movable(lm, fixed, vary)
-    except ValueError as exc:
-        raise ValueError(f"--fix/--vary: {exc}") from None
-    from pipelines.design.tolerance import check_against_space
-    check_against_space(tf, space, {**start, **fixed})
-    if args.verify:
-        from pipelines.design.tolerance import check_verifiable
-        check_verifiable(lm)
-    from pipelines.design.infill import models_dir_of
-    mdir = models_dir_of(args.model)
-    os.makedirs(args.out, exist_ok=True)
-    from pipelines.design.robust_study import RobustStudy
-    study = RobustStudy(lm, tf, start, fixed=fixed, vary=vary, seed=args.seed,
-                        models_dir=mdir, out_dir=args.out, workers=args.workers,
-                        scheduler=args.scheduler, progress=args.progress,
-                        reload=(lambda: load(args.model, args.tracking_uri)))
+    from pipelines.cli.dataset import check_scheduler
+    from pipelines.design.robust_study import robust_study
+    check_scheduler(args.scheduler)
     say = (lambda line: None) if args.json else (lambda line: print(line, flush=True))
-    say(f"searching on {lm.label}: moves {', '.join(names)}"
-        + (f"; fixed {', '.join(fixed)}" if fixed else ""))
-    if args.nearest:
-        result = study.nearest(args.target, args.verify, args.rounds, say)
-    elif args.minimize_share:
-        result = study.minimize(args.verify, say)
-    else:
-        result = study.pareto(args.pareto, args.verify, say)
-    if result.infeasible:
-        raise ValueError(f"--target = {args.target:g}: {result.note}")
-    paths = study.write_report(result)
-    if args.design_out and result.design is not None:
-        study.write_design(result.design, args.design_out)
-    if not args.no_tracking:
-        result.run_id = study.log(result, paths, args.tracking_uri)
+    result = call_library(robust_study, None, options_of(args), say)
     if args.json:
         d = result.to_dict()
-        d["report"] = {k: str(v) for k, v in paths.items()}
+        d["report"] = {k: str(v) for k, v in result.paths.items()}
         print(json.dumps(d, indent=1, default=str))
     else:
         for line in result.lines():
             print(line)
-        print(f"report: {paths['html']}" + (f"; design file: {args.design_out}"
-                                             if args.design_out else ""))
+        print(f"report: {result.paths['html']}" + (f"; design file: {args.design_out}"
+                                                    if args.design_out else ""))
     return 0 if result.answered else 1

@@ -99,17 +99,6 @@ def check_design_value(space, name: str, value, extrapolate: bool = False) -> fl
                            "trained on)")
 
 
-def parse_assignments(items, what: str = "--set") -> dict[str, str]:
-    """``["NAME=VALUE", ...]`` to ``{NAME: VALUE}`` (values still text)."""
-    out = {}
-    for it in items or []:
-        if "=" not in it:
-            raise ValueError(f"{what} {it!r} must be NAME=VALUE")
-        k, v = it.split("=", 1)
-        out[k.strip()] = v.strip()
-    return out
-
-
 def model_base(model) -> dict[str, float]:
     """The base design a model was trained around: its data set's pinned ``base_params``
     (the calibrated nominal for a model whose manifest is not known)."""
@@ -138,6 +127,40 @@ def values_of_design(model, prm) -> dict[str, float]:
             "Generate a data set around this design (a space file with base = \"FILE\") "
             "and train on it")
     return {n: float(getattr(prm, n)) for n in space.names}
+
+
+def design_center(model, design=None, values: dict | None = None) -> dict[str, float]:
+    """The design a study starts from: the model's nominal, the design parameters of a
+    whole design (``values_of_design``), then single values on top (checked).
+
+    Parameters
+    ----------
+    model : Loaded or str
+        The surrogate (its design space and base design).
+    design : highfid.Params, optional
+        A whole design (a design file's); every field that is not a design parameter of
+        the model must be its base design's.
+    values : dict, optional
+        Design-parameter values (numbers, or text read as numbers) on top.
+
+    Returns
+    -------
+    dict
+        Every design parameter of the model's space, in its units.
+
+    Raises
+    ------
+    ValueError
+        An unknown parameter, a value outside the trained range, a design of another base.
+    """
+    lm = _as_loaded(model)
+    space = lm.model.space_
+    center = nominal_design(space)
+    if design is not None:
+        center.update(values_of_design(lm, design))
+    for k, v in (values or {}).items():
+        center[k] = check_design_value(space, k, v)
+    return center
 
 
 def design_frame(space, values: dict | None = None, extrapolate: bool = False) -> pd.DataFrame:

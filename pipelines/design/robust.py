@@ -24,7 +24,7 @@ parameters, less ``fixed``, plus what ``vary`` names):
   least ``FRONT_MIN`` designs along it.
 
 A candidate's tolerance cloud must stay inside the trained space (at most
-``tolerance.OUTSIDE_MAX`` of its units outside), so each toleranced parameter's search box
+``tolerance_file.OUTSIDE_MAX`` of its units outside), so each toleranced parameter's search box
 is narrowed by the spread its tolerance needs there (``box``).
 
 The loop on the full model (search, prove, refit) is ``robust_rounds``.
@@ -86,8 +86,8 @@ def movable(lm, fixed: dict, vary=()) -> list[str]:
 def box(lm, tf, center: dict, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) in unit coordinates of each parameter of ``names``: the trained range,
     narrowed for a toleranced parameter so that its cloud stays inside (at most
-    ``tolerance.OUTSIDE_MAX`` of the units outside on each side, at the edge's value)."""
-    from pipelines.design.tolerance import OUTSIDE_MAX
+    ``tolerance_file.OUTSIDE_MAX`` of the units outside on each side, at the edge's value)."""
+    from pipelines.design.tolerance_file import OUTSIDE_MAX
     space = lm.model.space_
     dims = {d.name: d for d in space.dims}
     tol = {t.field: t for t in tf.tolerances}

@@ -124,7 +124,7 @@ def prove(cs, lm, center: dict, target: float, n: int, directory, seed: int = 1,
     ``directory`` and judge its share outside spec against ``target`` (module
     docstring). ``labeller(X) -> frame of CTQs and status`` replaces the full model
     (tests); default ``tolerance.full_model_units`` on Dask."""
-    from pipelines.design.tolerance import full_model_units
+    from pipelines.design.tolerance.full_model import full_model_units
     names = cs.names
     c = np.array([float(center[k]) for k in names])
     X, w = draw(cs, c, n, seed)

@@ -88,7 +88,7 @@ def normal_scores(d: int, n: int, seed: int) -> np.ndarray:
     """(n, d) standard-normal scores of a scrambled Sobol' sequence (seeded)."""
     from scipy.special import ndtri
 
-    from pipelines.design.tolerance import unit_cube_sample
+    from pipelines.design.tolerance.sampling import unit_cube_sample
     return ndtri(unit_cube_sample(d, n, seed))
 
 

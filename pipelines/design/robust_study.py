@@ -2,10 +2,12 @@
 the search on the surrogate (``robust``), the full-model proof (``robust_proof``), the
 start design's share on the full model, the report, the design file and the MLflow run.
 
-``RobustStudy(lm, tf, start, ...)`` holds what every question shares; ``nearest``,
-``minimize`` and ``pareto`` each return a ``RobustResult``: the found design, what moved,
-its share on the surrogate and on the full model with their intervals, the rounds, and
-what it all cost.
+``robust_study(RobustOptions(...))`` is the whole study as the command runs it: it reads
+the tolerance file, loads the model, finds the start design, checks the options and asks
+the question. ``RobustStudy(lm, tf, start, ...)`` holds what every question shares;
+``nearest``, ``minimize`` and ``pareto`` each return a ``RobustResult``
+(``robust_result``): the found design, what moved, its share on the surrogate and on the
+full model with their intervals, the rounds, and what it all cost.
 """
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ import numpy as np
 import pandas as pd
 
 from pipelines.design import robust, robust_proof, robust_rounds
+from pipelines.design.options import OptionError, count_in_range, share_option
+from pipelines.design.robust_result import RobustResult, fm_text, pct
 from pipelines.design.robust_share import CloudShares
 from surrogate.share import Share
 
@@ -26,128 +30,8 @@ CLOUD_UNITS = 20_000
 START_UNITS = 200
 """Plain full-model units of the start design's cloud (its share is large: a plain
 sample's k of n says it well)."""
-
-
-@dataclass
-class RobustResult:
-    """The answer of one robust-design question."""
-
-    mode: str
-    target: float | None
-    start: dict                       # design, surrogate share, full-model share
-    design: dict | None               # the answer (None where no design meets the target)
-    moved: dict = field(default_factory=dict)
-    share: dict = field(default_factory=dict)        # surrogate: share, lo, hi, ...
-    full_model: dict | None = None                   # robust_proof.Proof.to_dict()
-    ctqs: dict = field(default_factory=dict)         # nominal CTQs of the answer
-    start_ctqs: dict = field(default_factory=dict)
-    rounds: list = field(default_factory=list)
-    front: list = field(default_factory=list)        # pareto: one entry per design
-    ctq: str | None = None
-    infeasible: bool = False
-    note: str = ""
-    movable: list = field(default_factory=list)
-    fixed: dict = field(default_factory=dict)
-    cost: dict = field(default_factory=dict)         # cpu and labels
-    run_id: str | None = None
-    proofs: dict = field(default_factory=dict)       # name -> Proof (frames for plots)
-    clouds: dict = field(default_factory=dict)       # start / found -> CTQ -> surrogate units
-
-    @property
-    def status(self) -> str:
-        if self.mode == "pareto":
-            return "front"
-        if self.full_model is None:
-            return "not proven"
-        return self.full_model["status"]
-
-    @property
-    def confirmed(self) -> bool:
-        return self.status == "confirmed"
-
-    @property
-    def answered(self) -> bool:
-        """A design the full model confirmed (``nearest``; without a proof asked for, a
-        design found), or an answer of the other two questions."""
-        if self.mode == "nearest":
-            return self.confirmed if self.full_model is not None else self.design is not None
-        if self.mode == "pareto":
-            return bool(self.front)
-        return self.design is not None
-
-    def to_dict(self) -> dict:
-        fm = None
-        if self.full_model is not None:
-            f = self.full_model
-            fm = {"units": f["units"], "outside": f["outside"], "share": f["share"],
-                  "interval": [f["lo"], f["hi"]], "status": f["status"],
-                  "agrees": f["agrees"], "why": f["why"]}
-        return {"mode": self.mode, "target": self.target, "design": self.design,
-                "moved": self.moved, "share": self.share, "full_model": fm,
-                "confirmed": self.confirmed, "status": self.status, "rounds": self.rounds,
-                "front": self.front, "ctq": self.ctq, "start": self.start,
-                "ctqs": self.ctqs, "start_ctqs": self.start_ctqs, "note": self.note,
-                "movable": self.movable, "fixed": self.fixed, "cost": self.cost,
-                "mlflow_run_id": self.run_id}
-
-    def lines(self) -> list[str]:
-        """What the command prints: the answer first, as it is."""
-        out = []
-        st = self.start
-        out.append(f"start: {pct(st['share'])} of units outside spec on the surrogate"
-                   + (f"; full model {st['full_model']['text']}" if st.get("full_model")
-                      else ""))
-        if self.mode == "pareto":
-            out.append(f"front of the share against {self.ctq} ({len(self.front)} designs):")
-            for f in self.front:
-                fm = f.get("full_model")
-                out.append(f"  {self.ctq} {f['ctq_value']:.4g}: surrogate {pct(f['share'])}"
-                           + (f", full model {fm_text(fm)} ({fm['units']} labels)"
-                              if fm else ""))
-            return out + [self.cost_line()]
-        if self.design is None:
-            return out + [f"no design found: {self.note}", self.cost_line()]
-        out.append("moved: " + (", ".join(f"{k} {v['from']:.4g} -> {v['to']:.4g}"
-                                          for k, v in self.moved.items()) or "nothing"))
-        out.append(f"after: {pct(self.share)} of units outside spec on the surrogate")
-        if self.full_model is not None:
-            f = self.full_model
-            verdict = {"confirmed": ": CONFIRMED", "refuted": ": REFUTED",
-                       "undecided": ": UNDECIDED"}.get(f["status"], "")
-            tgt = f" (target {100 * self.target:g} %)" if self.target else ""
-            out.append(f"full model: {fm_text(f)} from {f['units']} labels "
-                       f"({f['outside']} of them outside spec){verdict}{tgt}")
-            for why in f["why"]:
-                out.append(f"  the full model disagrees with the surrogate: {why}")
-        for r in self.rounds:
-            out.append(f"round {r['round']}: aimed at {100 * r['target']:.3g} %: "
-                       f"{r['action']}")
-        price = [f"{c} {self.start_ctqs[c]:.4g} -> {v:.4g}" for c, v in self.ctqs.items()
-                 if c in self.start_ctqs]
-        out.append("price in the nominal CTQs (surrogate): " + "; ".join(price))
-        if self.mode == "nearest" and self.full_model is None:
-            out.append("not proven on the full model (no labels asked for: --verify K)")
-        elif self.mode == "nearest" and not self.confirmed:
-            out.append(f"NOT an answer: the full model's proof is {self.status}")
-        return out + [self.cost_line()]
-
-    def cost_line(self) -> str:
-        c = self.cost
-        return (f"cost: search {c.get('search_cpu_s', 0):.0f} s CPU "
-                f"({c.get('candidates', 0)} candidates, {c.get('model_evaluations', 0)} "
-                f"surrogate evaluations); full model {c.get('labels', 0)} labels, "
-                f"{c.get('proof_wall_s', 0):.0f} s")
-
-
-def pct(share: dict) -> str:
-    """A surrogate share with its interval."""
-    return (f"{100 * share['share']:.3g} % ({100 * share['lo']:.3g}-"
-            f"{100 * share['hi']:.3g} %)")
-
-
-def fm_text(f: dict) -> str:
-    """A full-model share with its interval."""
-    return f"{100 * f['share']:.3g} % ({100 * f['lo']:.3g}-{100 * f['hi']:.3g} %)"
+DEFAULT_OUT = os.path.join("data_store", "robust")
+MAX_VERIFY = 100_000
 
 
 class RobustStudy:
@@ -172,7 +56,7 @@ class RobustStudy:
         if self.labeller is not None:
             F = self.labeller(X)
         else:
-            from pipelines.design.tolerance import full_model_units
+            from pipelines.design.tolerance.full_model import full_model_units
             F = full_model_units(self.lm, X, directory, workers=self.workers,
                                  scheduler=self.scheduler, progress=self.progress)
         self.labels += len(X)
@@ -195,7 +79,8 @@ class RobustStudy:
     def start_share(self, search_start, verify: int) -> dict:
         """The start design: its surrogate share and, with ``verify``, a plain full-model
         sample of its cloud (``START_UNITS``): k of n with the Clopper-Pearson interval."""
-        from pipelines.design.tolerance import outside, units
+        from pipelines.design.tolerance.sampling import units
+        from pipelines.design.tolerance.share import outside
         est = search_start.estimate
         out = {"design": dict(search_start.design), "share": est.to_dict()}
         if not verify:
@@ -226,7 +111,7 @@ class RobustStudy:
         return r
 
     def _finish(self, r: RobustResult, search_start, verify: int) -> RobustResult:
-        from pipelines.design.tolerance import units
+        from pipelines.design.tolerance.sampling import units
         r.start = self.start_share(search_start, verify)
         space = self.lm.model.space_
         for key, design in (("start", search_start.design), ("found", r.design)):
@@ -350,3 +235,190 @@ class RobustStudy:
                   f"{str(exc).splitlines()[0][:200]}); the report is in {self.out_dir}",
                   file=sys.stderr)
             return None
+
+
+# --- the study as the command runs it -------------------------------------------------------
+@dataclass
+class RobustOptions:
+    """What a robust-design study is asked (``hst robust``'s flags, in the library's words).
+
+    Parameters
+    ----------
+    tolerances : str
+        The tolerance file; it must have a ``[spec]``.
+    model : str
+        ``champion``, ``@ALIAS``, a registry version, ``models:/...`` or a models
+        directory (needed for refits).
+    tracking_uri : str, optional
+        The MLflow store of the registry and of the study's run.
+    design : highfid.Params, optional
+        The start's whole design (a design file's); None: the model's nominal.
+    values : dict
+        Design-parameter values of the start on top of ``design``.
+    nearest, minimize_share : bool
+        The question: the nearest design whose share is at most ``target``, or the
+        design of least share; ``pareto`` names a CTQ for the front of the share
+        against it. Exactly one is asked.
+    pareto : str, optional
+    target : float, optional
+        With ``nearest``: the largest share outside spec, in (0, 1).
+    fixed : dict
+        Design parameters held at a value (numbers or text).
+    vary : list of str
+        Operating conditions or oil properties moved too.
+    verify : int
+        Full-model labels of the proof (0 to ``MAX_VERIFY``; with ``pareto`` 0 or at
+        least 100).
+    rounds : int
+        With ``nearest`` and a models directory: search, prove and refit rounds (1-10).
+    seed : int
+    design_out : str, optional
+        A ``.toml`` design file the found design is written to.
+    force : bool
+        Overwrite ``design_out``.
+    out : str, optional
+        The report and proof units' directory; None: no report.
+    workers, scheduler, progress
+        The full model's labelling.
+    tracking : bool
+        Log the study as an MLflow run.
+    """
+
+    tolerances: str
+    model: str = "champion"
+    tracking_uri: str | None = None
+    design: object | None = None
+    values: dict = field(default_factory=dict)
+    nearest: bool = False
+    minimize_share: bool = False
+    pareto: str | None = None
+    target: float | None = None
+    fixed: dict = field(default_factory=dict)
+    vary: list = field(default_factory=list)
+    verify: int = 500
+    rounds: int = 3
+    seed: int = 0
+    design_out: str | None = None
+    force: bool = False
+    out: str | None = DEFAULT_OUT
+    workers: int | None = None
+    scheduler: str | None = None
+    progress: bool | None = None
+    tracking: bool = True
+
+    def check(self) -> None:
+        """The options' values and combinations.
+
+        Raises
+        ------
+        OptionError
+            Naming the option, its value and what is allowed.
+        """
+        if self.nearest and self.target is None:
+            raise OptionError("{nearest} needs {target} P, the largest share outside spec "
+                              "(e.g. 0.01)", "nearest", "target")
+        if self.target is not None and not self.nearest:
+            raise OptionError("{target} goes with {nearest}", "target", "nearest")
+        if self.target is not None:
+            share_option("target", self.target)
+        count_in_range("verify", self.verify, 0, MAX_VERIFY, "")
+        if self.pareto and 0 < self.verify < 100:
+            raise OptionError(f"{{verify}} = {self.verify} is out of range with {{pareto}}: "
+                              "0, or at least 100 (split over the front's designs)",
+                              "verify", "pareto")
+        count_in_range("rounds", self.rounds, 1, 10, "")
+        if self.workers is not None:
+            count_in_range("workers", self.workers, 1, 4096, "")
+        if self.pareto:
+            from surrogate.data import CTQS
+            if self.pareto not in CTQS:
+                raise OptionError(f"{{pareto}} = {self.pareto!r} is not a CTQ; choose from "
+                                  f"{', '.join(CTQS)}", "pareto")
+        if self.design_out:
+            if not self.design_out.endswith(".toml"):
+                raise OptionError(f"{{design_out}} = {self.design_out}: give a .toml file",
+                                  "design_out")
+            if os.path.exists(self.design_out) and not self.force:
+                raise OptionError(f"{{design_out}} = {self.design_out} exists; give {{force}} "
+                                  "to overwrite it", "design_out", "force")
+
+
+def _quiet(line: str) -> None:
+    """A ``say`` that says nothing."""
+
+
+def robust_study(opts: RobustOptions, say=_quiet, refuse_infeasible: bool = True
+                 ) -> RobustResult:
+    """Run the robust-design study ``opts`` asks for: the search, the proof, the report,
+    the design file and the MLflow run (module docstring).
+
+    Parameters
+    ----------
+    opts : RobustOptions
+    say : callable, optional
+        Called with a line of each step (the search, each round).
+    refuse_infeasible : bool
+        A target no design meets raises ``OptionError`` before any report is written;
+        False returns the result with ``infeasible`` and its ``note`` (the explorer
+        shows it).
+
+    Returns
+    -------
+    RobustResult
+        With ``paths``, the report's files (empty without a report).
+
+    Raises
+    ------
+    OptionError
+        An option out of its range, at odds with the file or the model, or a target no
+        design meets.
+    """
+    from pipelines.design import tolerance_file
+    from pipelines.design.infill import models_dir_of
+    from pipelines.design.queries import check_design_value, design_center, load
+    from pipelines.design.tolerance.full_model import check_verifiable
+    opts.check()
+    tf = tolerance_file.read(opts.tolerances)
+    if not tf.specs:
+        raise OptionError(f"{{tolerances}} = {tf.path} has no [spec]: a share outside spec "
+                          "needs spec limits, e.g. [spec] neutral_pressure_fn_psi = "
+                          "{ max = 30.0 }", "tolerances")
+    lm = load(opts.model, opts.tracking_uri)
+    space = lm.model.space_
+    start = design_center(lm, opts.design, opts.values)
+    fixed = {k: check_design_value(space, k, v) for k, v in opts.fixed.items()}
+    try:
+        names = robust.movable(lm, fixed, opts.vary)
+    except ValueError as exc:
+        raise OptionError(f"{{fixed}}/{{vary}}: {exc}", "fixed", "vary") from None
+    tolerance_file.check_against_space(tf, space, {**start, **fixed})
+    if opts.verify:
+        check_verifiable(lm)
+    if opts.out:
+        os.makedirs(opts.out, exist_ok=True)
+    study = RobustStudy(lm, tf, start, fixed=fixed, vary=opts.vary, seed=opts.seed,
+                        models_dir=models_dir_of(opts.model), out_dir=opts.out or ".",
+                        workers=opts.workers, scheduler=opts.scheduler,
+                        progress=opts.progress,
+                        reload=(lambda: load(opts.model, opts.tracking_uri)))
+    say(f"searching on {lm.label}: moves {', '.join(names)}"
+        + (f"; fixed {', '.join(fixed)}" if fixed else ""))
+    result = ask(study, opts, say)
+    if result.infeasible and refuse_infeasible:
+        raise OptionError(f"{{target}} = {opts.target:g}: {result.note}", "target")
+    if opts.out:
+        result.paths = study.write_report(result)
+    if opts.design_out and result.design is not None:
+        study.write_design(result.design, opts.design_out)
+    if opts.tracking and opts.out:
+        result.run_id = study.log(result, result.paths, opts.tracking_uri)
+    return result
+
+
+def ask(study: RobustStudy, opts: RobustOptions, say=_quiet) -> RobustResult:
+    """The question of ``opts`` put to ``study``."""
+    if opts.nearest:
+        return study.nearest(opts.target, opts.verify, opts.rounds, say)
+    if opts.minimize_share:
+        return study.minimize(opts.verify, say)
+    return study.pareto(opts.pareto, opts.verify, say)

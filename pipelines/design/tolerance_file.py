@@ -24,6 +24,10 @@ varies from unit to unit, centred on the design's value::
 
     [tolerances]                        # optional metadata: name, notes
     name = "production"
+
+``check_against_space`` checks a file against a model's design space and a design (every
+field a design parameter, the units inside the trained range): every check of a tolerance
+file is here.
 """
 from __future__ import annotations
 
@@ -334,3 +338,38 @@ def parse_tolerances(text: str, path: str = "<text>") -> ToleranceFile:
 def read(path: str | Path) -> ToleranceFile:
     """``parse_tolerances`` of a file; an unreadable file is a ``ToleranceFileError`` too."""
     return parse_tolerances(read_text(path, "tolerance file", ToleranceFileError), str(path))
+
+
+OUTSIDE_MAX = 0.01
+"""Largest share of sampled units outside the trained space that an analysis accepts
+(those few are predicted with the extrapolation flag and counted in the report)."""
+
+
+def check_against_space(tf, space, center: dict) -> None:
+    """Every toleranced field is a design parameter of the model; a truncnormal's bounds
+    hold the design's value; the distribution leaves at most ``OUTSIDE_MAX`` of the units
+    outside the trained space. Errors name the file, line and field."""
+    dims = {d.name: d for d in space.dims}
+    derived = {r["name"]: r["source"] for r in getattr(space, "derived", ())}
+    for t in tf.tolerances:
+        line = tf.lines.get(t.field)
+        if t.field in derived:
+            raise _fail(tf.path, line, f"[{t.field}] follows {derived[t.field]} in the model's "
+                        f"design space (a derived field); give the tolerance to "
+                        f"{derived[t.field]}")
+        if t.field not in dims:
+            raise _fail(tf.path, line, f"[{t.field}] is not a design parameter of the model "
+                        f"(it keeps the base design's value); the model varies "
+                        f"{', '.join(dims)}")
+        d, x0 = dims[t.field], center[t.field]
+        if t.kind == "truncnormal" and not t.lo < x0 < t.hi:
+            raise _fail(tf.path, line, f"[{t.field}] the design's value {x0:g} is not inside "
+                        f"lo = {t.lo:g}, hi = {t.hi:g}")
+        dist = t.frozen(x0)
+        out = float(dist.cdf(d.lo) + dist.sf(d.hi))
+        if out > OUTSIDE_MAX:
+            raise _fail(tf.path, line, f"[{t.field}] {t.describe(x0)} around {x0:g} puts "
+                        f"{100 * out:.2g} % of the units outside the trained range "
+                        f"[{d.lo:g}, {d.hi:g}]{' ' + d.unit if d.unit else ''}; narrow it, "
+                        f"truncate it (truncnormal with lo and hi) or train on a space that "
+                        "holds it")

@@ -117,10 +117,10 @@ class Session:
              tolerances: str | None = None) -> "Session":
         loaded = Q.load(ref, tracking_uri)
         if tolerances is not None:             # a bad file is refused before the page
-            from pipelines.design import tolerance as T
             from pipelines.design import tolerance_file
-            T.check_against_space(tolerance_file.read(tolerances), loaded.model.space_,
-                                  Q.nominal_design(loaded.model.space_))
+            tolerance_file.check_against_space(tolerance_file.read(tolerances),
+                                               loaded.model.space_,
+                                               Q.nominal_design(loaded.model.space_))
         space = loaded.model.space_
         nominal = Q.nominal_design(space)
         controls = []
@@ -259,8 +259,9 @@ class Session:
 
     def start_tolerance(self, design: dict) -> Check:
         """The tolerance view of ``design`` in the worker process: ``hst tolerance``'s
-        analysis (``pipelines.design.tolerance.analyse``, its default units and seed) of
-        the session's tolerance file; the result holds its ``headline`` and ``ctqs``."""
+        study (``pipelines.design.tolerance.study.tolerance_study``, its default units and
+        seed, without the full model, report or run) of the session's tolerance file; the
+        result holds its ``headline`` and ``ctqs``."""
         if self.tolerances is None:
             raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
         with self._lock:
@@ -272,9 +273,9 @@ class Session:
 
     def start_robust(self, design: dict, target: float) -> Check:
         """"make it robust": ``hst robust --nearest --target``'s search from ``design`` on
-        the surrogate, in the worker process (``robust_study.RobustStudy.nearest`` without
-        the full-model proof: ``hst robust --verify K`` proves it); the result is the
-        ``RobustResult`` as JSON."""
+        the surrogate, in the worker process (``robust_study.robust_study`` without the
+        full-model proof, report or run: ``hst robust --verify K`` proves it); the result
+        is the ``RobustResult`` as JSON."""
         from highfid.specs import number_in_range
         if self.tolerances is None:
             raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
@@ -327,9 +328,9 @@ def _exit_with_parent(ppid: int) -> None:
 
 def _tolerance_view(ref: str, tracking_uri: str | None, path: str, design: dict) -> dict:
     """``hst tolerance``'s answer for ``design`` (in the worker process)."""
-    from pipelines.design import tolerance as T
-    from pipelines.design import tolerance_file
-    a = T.analyse(Q.load(ref, tracking_uri), tolerance_file.read(path), design)
+    from pipelines.design.tolerance.study import ToleranceOptions, tolerance_study
+    a = tolerance_study(ToleranceOptions(path, ref, tracking_uri, values=design, out=None,
+                                         tracking=False)).analysis
     return {"headline": a.headline(), "n_units": len(a.X),
             "ctqs": a.summary.replace({np.nan: None}).to_dict("records")}
 
@@ -337,11 +338,10 @@ def _tolerance_view(ref: str, tracking_uri: str | None, path: str, design: dict)
 def _robust_view(ref: str, tracking_uri: str | None, path: str, design: dict,
                  target: float) -> dict:
     """``hst robust --nearest``'s search from ``design`` (in the worker process)."""
-    from pipelines.design import tolerance_file
-    from pipelines.design.robust_study import RobustStudy
-    lm = Q.load(ref, tracking_uri)
-    study = RobustStudy(lm, tolerance_file.read(path), design)
-    r = study.nearest(target, 0, 1, say=lambda line: None)
+    from pipelines.design.robust_study import RobustOptions, robust_study
+    r = robust_study(RobustOptions(path, ref, tracking_uri, values=design, nearest=True,
+                                   target=target, verify=0, rounds=1, out=None,
+                                   tracking=False), refuse_infeasible=False)
     return {"answer": r.to_dict(), "lines": r.lines()}      # no "status": that is a check's
 
 
