@@ -9,12 +9,18 @@
 ``--model`` is ``champion`` (default), ``@ALIAS``, a registry version, ``models:/...`` or a
 directory written by ``hst train``. Bad input (an unknown parameter, a value outside
 the trained range) is reported with the parameter, its value and the allowed range,
-exit code 2.
+exit code 2. The work is ``pipelines.design.query_study`` (``query``, ``optimum``,
+``sensitivity_study``); this module parses its options and prints.
 """
 from __future__ import annotations
 
 import json
 import os
+
+from pipelines.cli.options import call_library
+
+FLAGS = {"values": "--set"}
+"""The options whose flag is not ``--`` and their name."""
 
 
 def _common(p) -> None:
@@ -84,56 +90,18 @@ def add_query_commands(sub) -> None:
     s.set_defaults(func=run_sensitivity)
 
 
-def _load(args):
-    from pipelines.design.queries import load
-    return load(args.model, args.tracking_uri)
-
-
 def run_query(args) -> int:
-    import pandas as pd
-    from pipelines.cli.options import parse_assignments
-    from pipelines.design.queries import grid, point
-    if args.grid and args.set:
-        raise ValueError("give either --set NAME=VALUE ... or --grid FILE, not both")
+    from pipelines.cli.options import design_params, parse_assignments
+    from pipelines.design.query_study import QueryOptions, query
     if args.out and not args.grid:
         raise ValueError("--out needs --grid FILE")
-    if args.grid:
-        if not os.path.isfile(args.grid):
-            raise ValueError(f"--grid {args.grid!r}: no such file")
-        try:
-            designs = (pd.read_parquet(args.grid) if args.grid.endswith(".parquet")
-                       else pd.read_csv(args.grid))
-        except (UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError,
-                OSError) as exc:
-            raise ValueError(f"--grid {args.grid}: not a table of designs "
-                             f"({type(exc).__name__}: {str(exc).splitlines()[0][:120]})") \
-                from None
-        values = None
-    elif not args.design:
-        values = parse_assignments(args.set)
-    if args.grid and args.design:
-        raise ValueError("give either --design FILE or --grid FILE, not both")
-    lm = _load(args)
-    if args.design:
-        from pipelines.cli.options import design_params
-        from pipelines.design.queries import values_of_design
-        values = values_of_design(lm, design_params(args))
-    if args.grid:
-        try:
-            res = grid(lm, designs, extrapolate=args.extrapolate)
-        except ValueError as exc:
-            raise ValueError(f"--grid {args.grid}: {exc}") from None
-        out = args.out or os.path.splitext(args.grid)[0] + "_results.parquet"
-        if out.endswith(".csv"):
-            res.to_csv(out, index=False)
-        else:
-            res.to_parquet(out, index=False)
-        if args.json:
-            print(json.dumps({"model": lm.label, "rows": len(res), "out": out}))
-        else:
-            print(f"{len(res)} designs predicted by {lm.label} -> {out}")
-        return 0
-    res = point(lm, values, extrapolate=args.extrapolate)
+    opts = QueryOptions(args.model, args.tracking_uri, values=parse_assignments(args.set),
+                        design=design_params(args) if args.design else None,
+                        grid=args.grid, extrapolate=args.extrapolate)
+    answer = call_library(query, FLAGS, opts)
+    if answer.table is not None:
+        return _write_grid(args, answer)
+    res = answer.point
     if args.json:
         print(json.dumps(res, indent=1))
         return 0
@@ -149,69 +117,60 @@ def run_query(args) -> int:
     return 0
 
 
+def _write_grid(args, answer) -> int:
+    """A grid's predictions into ``--out`` (default beside the grid), and what was done."""
+    res = answer.table
+    out = args.out or os.path.splitext(args.grid)[0] + "_results.parquet"
+    if out.endswith(".csv"):
+        res.to_csv(out, index=False)
+    else:
+        res.to_parquet(out, index=False)
+    if args.json:
+        print(json.dumps({"model": answer.model, "rows": len(res), "out": out}))
+    else:
+        print(f"{len(res)} designs predicted by {answer.model} -> {out}")
+    return 0
+
+
 def run_optimize(args) -> int:
     from pipelines.cli.options import parse_assignments
-    from pipelines.design.queries import optimize, parse_constraint
-    cons = [parse_constraint(c) for c in args.constraint]
-    fixed = parse_assignments(args.fix, "--fix")
+    from pipelines.design.query_study import OptimumOptions, optimum
     objective = args.minimize or args.maximize
-    if not 1 <= args.maxiter <= 100000:
-        raise ValueError(f"--maxiter = {args.maxiter} is out of range: [1, 100000] generations")
-    from pipelines.design.infill import ROUNDS, models_dir_of
-    if args.rounds is not None and not 1 <= args.rounds <= 20:
-        raise ValueError(f"--rounds = {args.rounds} is out of range: 1 to 20")
-    mdir = models_dir_of(args.model)
-    if mdir is not None and not args.no_verify and (args.rounds or ROUNDS) > 1:
-        return _optimize_rounds(args, mdir, objective, cons, fixed, args.rounds or ROUNDS)
-    if args.rounds is not None and args.rounds > 1:
-        raise ValueError(f"--rounds = {args.rounds} needs --model DIR, a models directory "
-                         "written by `hst train` (its data set takes the infill designs), "
-                         f"and the full-model check; --model is {args.model!r}")
-    lm = _load(args)
-    res = optimize(lm, objective, maximize=bool(args.maximize), constraints=cons,
-                   fixed=fixed, verify=not args.no_verify, seed=args.seed,
-                   maxiter=args.maxiter)
-    return _print_optimum(args, res, objective)
-
-
-def _optimize_rounds(args, mdir, objective, cons, fixed, rounds) -> int:
-    """``hst optimize --model DIR``: rounds until the full model confirms the optimum."""
-    import json as _json
-
-    from pipelines.design.infill import confirm_optimum
-    if not args.json:
-        dataset = _json.loads(open(os.path.join(mdir, "split.json")).read())["dataset"]
-        print(f"--rounds {rounds} on the models directory {mdir}: where the full model "
-              f"disagrees, the optimum and 3 designs around it are labelled into its data "
-              f"set {dataset} (an infill batch) and every model of {mdir} is refitted",
-              flush=True)
-
-    def show(rnd):
-        if not args.json:
-            print(f"== round {rnd.number}")
-            _print_optimum(args, rnd.result, objective)
-            if rnd.confirmed:
-                print(f"round {rnd.number}: CONFIRMED: the full model's CTQs lie inside the "
-                      "surrogate's intervals (neutral pressures within 0.5 psi) and meet "
-                      "every constraint")
-            else:
-                print(f"round {rnd.number}: not confirmed: " + "; ".join(rnd.reasons))
-                if rnd.infill_batch is not None:
-                    print(f"round {rnd.number}: infill batch {rnd.infill_batch:05d} labelled "
-                          f"into the data set; refitting every model of {mdir}")
-
-    out = confirm_optimum(mdir, objective, maximize=bool(args.maximize), constraints=cons,
-                          fixed=fixed, rounds=rounds, seed=args.seed, maxiter=args.maxiter,
-                          on_round=show)
-    last = out[-1]
+    opts = OptimumOptions(objective, maximize=bool(args.maximize),
+                          constraints=list(args.constraint),
+                          fixed=parse_assignments(args.fix, "--fix"), model=args.model,
+                          tracking_uri=args.tracking_uri, verify=not args.no_verify,
+                          seed=args.seed, maxiter=args.maxiter, rounds=args.rounds)
+    quiet = args.json
+    answer = call_library(optimum, FLAGS, opts,
+                          on_round=None if quiet else (lambda rnd: _print_round(args, rnd)),
+                          say=None if quiet else (lambda line: print(line, flush=True)))
+    if not answer.rounds:
+        return _print_optimum(args, answer.result, objective)
     if args.json:
         print(json.dumps({"rounds": [{"round": r.number, "confirmed": r.confirmed,
                                       "reasons": r.reasons, "infill_batch": r.infill_batch,
-                                      **r.result} for r in out]}, indent=1, default=str))
+                                      **r.result} for r in answer.rounds]},
+                         indent=1, default=str))
     else:
-        print(f"{'confirmed' if last.confirmed else 'NOT confirmed'} after {len(out)} "
-              f"round(s); the design above is the full model's answer")
-    return 0 if last.confirmed else 1
+        print(f"{'confirmed' if answer.confirmed else 'NOT confirmed'} after "
+              f"{len(answer.rounds)} round(s); the design above is the full model's answer")
+    return 0 if answer.confirmed else 1
+
+
+def _print_round(args, rnd) -> None:
+    """One round of ``hst optimize --model DIR``, as it ends."""
+    print(f"== round {rnd.number}")
+    _print_optimum(args, rnd.result, args.minimize or args.maximize)
+    if rnd.confirmed:
+        print(f"round {rnd.number}: CONFIRMED: the full model's CTQs lie inside the "
+              "surrogate's intervals (neutral pressures within 0.5 psi) and meet every "
+              "constraint")
+    else:
+        print(f"round {rnd.number}: not confirmed: " + "; ".join(rnd.reasons))
+        if rnd.infill_batch is not None:
+            print(f"round {rnd.number}: infill batch {rnd.infill_batch:05d} labelled into "
+                  "the data set; refitting every model of the directory")
 
 
 def _print_optimum(args, res, objective) -> int:
@@ -249,20 +208,18 @@ def _print_optimum(args, res, objective) -> int:
 
 
 def run_sensitivity(args) -> int:
-    from pipelines.design.queries import sensitivity
+    from pipelines.design.query_study import SensitivityOptions, sensitivity_study
     from pipelines.reports.accuracy import records
-    if args.n < 8 or args.n & (args.n - 1):
-        raise ValueError(f"--n = {args.n} must be a power of two >= 8 (the Sobol' sequence's "
-                         "base sample size)")
-    lm = _load(args)
-    t = sensitivity(lm, n=args.n, seed=args.seed, ctqs=args.ctq, plot=args.plot or None)
+    label, t = call_library(sensitivity_study, FLAGS, SensitivityOptions(
+        args.model, args.tracking_uri, n=args.n, seed=args.seed, ctqs=args.ctq,
+        plot=args.plot or None))
     if args.out:
         t.to_csv(args.out, index=False)
     if args.json:
-        print(json.dumps({"model": lm.label, "n_designs": t.attrs.get("n_designs"),
+        print(json.dumps({"model": label, "n_designs": t.attrs.get("n_designs"),
                           "indices": records(t)}, indent=1))
         return 0
-    print(f"Sobol indices on {lm.label} ({t.attrs.get('n_designs')} surrogate evaluations)")
+    print(f"Sobol indices on {label} ({t.attrs.get('n_designs')} surrogate evaluations)")
     for c in dict.fromkeys(t.ctq):
         print(f"{c}:")
         for r in t[t.ctq == c].head(6).itertuples():

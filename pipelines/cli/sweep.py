@@ -1,4 +1,7 @@
-"""``hst sweep --param NAME``: the four CTQs of the full model over one parameter's range."""
+"""``hst sweep --param NAME``: the four CTQs of the full model over one parameter's range.
+
+The work is ``pipelines.design.sweep.sweep_study``; this module parses its options and
+prints."""
 from __future__ import annotations
 
 import argparse
@@ -7,7 +10,7 @@ import math
 import sys
 
 from pipelines.cli.main import UsageError
-from pipelines.cli.options import add_design_arguments, design_params, parse_sets
+from pipelines.cli.options import add_design_arguments, call_library, design_params, parse_sets
 
 
 def add_sweep_commands(sub) -> None:
@@ -39,64 +42,59 @@ def add_sweep_commands(sub) -> None:
 
 
 def run_sweep(args) -> int:
-    import numpy as np
     from tqdm import tqdm
 
-    import highfid
-    from dataset.space import DesignSpace
-    from highfid.params import spec
-    from pipelines.design import sweep as SW
-
-    if not 3 <= args.points <= 201:
-        raise UsageError(f"--points = {args.points} is out of range [3, 201]")
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers = {args.workers} is out of range: at least 1")
-    s = spec(args.param)
+    from pipelines.design.sweep import SweepOptions, plot_sweep, sweep_study
     if args.param in {k for k in parse_sets(args.set)}:
         raise UsageError(f"--set {args.param} conflicts with --param {args.param}")
-    base = design_params(args)
-    space = DesignSpace.load(args.space)
-    lo, hi = SW.sweep_range(args.param, base, space, args.lo, args.hi)
-    values = np.linspace(lo, hi, args.points)
-    derived = [d for d in space.derived if d.source == args.param]
+    opts = SweepOptions(args.param, args.points, args.lo, args.hi, args.space,
+                        design_params(args), args.workers)
     show = not args.quiet and not args.json and sys.stderr.isatty()
-    with tqdm(total=len(values), desc=f"sweep {args.param}", unit="point",
+    with tqdm(total=args.points, desc=f"sweep {args.param}", unit="point",
               disable=not show) as bar:
-        frame = SW.sweep(args.param, values, base, derived, args.workers, bar.update)
-    found = SW.jumps(frame, args.param)
+        res = call_library(sweep_study, None, opts, bar.update)
     if args.out:
-        frame.to_csv(args.out, index=False)
+        res.frame.to_csv(args.out, index=False)
     if args.plot:
-        SW.plot_sweep(frame, args.param, s.unit, args.plot, found)
+        plot_sweep(res.frame, args.param, res.unit, args.plot, res.jumps)
     if args.json:
-        rows = json.loads(frame.to_json(orient="records"))
-        json.dump({"param": args.param, "unit": s.unit, "lo": lo, "hi": hi, "rows": rows,
-                   "jumps": found}, sys.stdout, indent=2)
+        json.dump(res.to_dict(), sys.stdout, indent=2)
         print()
         return 0
-    cols = [args.param, *highfid.CTQ_NAMES]
-    head = f"{args.param + ' [' + s.unit + ']':>28} " + " ".join(f"{c:>24}" for c in cols[1:])
-    print(head)
-    for _, r in frame.iterrows():
-        cells = []
-        for c in cols[1:]:
-            v = r[c]
-            flag = "*" if r.get(f"{c}_settled", True) == False else ""  # noqa: E712
-            cells.append(f"{v:>23.4f}{flag or ' '}" if math.isfinite(v) else f"{'failed':>24}")
-        print(f"{r[args.param]:>28.6g} " + " ".join(cells))
-    failed = frame[frame["error"] != ""]
-    for _, r in failed.iterrows():
-        print(f"  {args.param} = {r[args.param]:.6g}: {r['error']}")
-    if (frame[[f"{c}_settled" for c in highfid.CTQ_NAMES]] == False).any().any():  # noqa: E712
-        print("  * not settled (value of the longest window)")
-    if found:
-        print("jumps (a step over 3x both neighbouring steps):")
-        for j in found:
-            print(f"  {j['ctq']}: {j['step']:.4g} between {j['between'][0]:.6g} and "
-                  f"{j['between'][1]:.6g} (neighbouring step {j['neighbour_step']:.3g})")
-    else:
-        print("no jumps: every CTQ is continuous over the sweep")
+    print_table(res)
+    print_jumps(res.jumps)
     for what, path in (("table", args.out), ("plot", args.plot)):
         if path:
             print(f"{what} written to {path}")
     return 0
+
+
+def print_table(res) -> None:
+    """One line a point: the value and the four CTQs (``*``: not settled), then the
+    points that failed."""
+    import highfid
+    name, frame = res.param, res.frame
+    print(f"{name + ' [' + res.unit + ']':>28} "
+          + " ".join(f"{c:>24}" for c in highfid.CTQ_NAMES))
+    for _, r in frame.iterrows():
+        cells = []
+        for c in highfid.CTQ_NAMES:
+            v = r[c]
+            flag = "*" if r.get(f"{c}_settled", True) == False else ""  # noqa: E712
+            cells.append(f"{v:>23.4f}{flag or ' '}" if math.isfinite(v) else f"{'failed':>24}")
+        print(f"{r[name]:>28.6g} " + " ".join(cells))
+    for _, r in frame[frame["error"] != ""].iterrows():
+        print(f"  {name} = {r[name]:.6g}: {r['error']}")
+    if (frame[[f"{c}_settled" for c in highfid.CTQ_NAMES]] == False).any().any():  # noqa: E712
+        print("  * not settled (value of the longest window)")
+
+
+def print_jumps(found: list) -> None:
+    """The jumps of a sweep, or that there are none."""
+    if not found:
+        print("no jumps: every CTQ is continuous over the sweep")
+        return
+    print("jumps (a step over 3x both neighbouring steps):")
+    for j in found:
+        print(f"  {j['ctq']}: {j['step']:.4g} between {j['between'][0]:.6g} and "
+              f"{j['between'][1]:.6g} (neighbouring step {j['neighbour_step']:.3g})")

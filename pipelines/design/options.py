@@ -1,11 +1,11 @@
 """The options of the design studies, checked in one place and named in the library's words.
 
-A study (``tolerance.study``, ``robust_study``, ``queries``, ``sweep``) takes typed options;
+A study (``tolerance.study``, ``robust_study``, ``query_study``, ``sweep``) takes typed options;
 a value out of its range raises ``OptionError``, whose message names the option as the
 library calls it (``sobol_n = 100 must be a power of two >= 64``). The command line maps
 the names to its flags (``OptionError.worded``: ``--sobol-n = 100 ...``), the explorer and
 a notebook read them as they are. The checks of one kind (a count in a range, a share in
-(0, 1), options that go together) are written once here.
+(0, 1)) are written once here.
 """
 from __future__ import annotations
 
@@ -88,15 +88,3 @@ def share_option(name: str, value: float) -> float:
         raise OptionError(f"{{{name}}} = {value!r} is out of range: a share in (0, 1), "
                           "e.g. 0.01 for 1 %", name)
     return float(value)
-
-
-def together(first: str, given_first: bool, second: str, given_second: bool) -> None:
-    """Two options that are given both or neither.
-
-    Raises
-    ------
-    OptionError
-        When one is given without the other.
-    """
-    if given_first != given_second:
-        raise OptionError(f"{{{first}}} and {{{second}}} go together", first, second)

@@ -5,12 +5,15 @@ a continuous function of each design parameter except at a named physical thresh
 ``sweep`` runs ``highfid.evaluate_ctqs`` at evenly spaced values of one ``Params`` field
 (every other field at the base design) in worker processes; ``jumps`` flags the steps
 between neighbouring points that stand out from their neighbours' steps.
+``sweep_study(SweepOptions(...))`` is the whole sweep as ``hst sweep`` runs it: the range,
+the points, the CTQs and the jumps, as one ``SweepResult``.
 """
 from __future__ import annotations
 
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -158,3 +161,101 @@ def plot_sweep(frame: pd.DataFrame, name: str, unit: str, path: str,
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+POINTS = (3, 201)
+"""The allowed number of points of a sweep."""
+
+
+@dataclass
+class SweepOptions:
+    """What a sweep asks (``hst sweep``'s flags, in the library's words).
+
+    Parameters
+    ----------
+    param : str
+        The ``Params`` field swept.
+    points : int
+        Evenly spaced values (3 to 201).
+    lo, hi : float, optional
+        The range's ends in the field's unit (default the design space's bounds, else
+        the base value +-``DEFAULT_SPAN``).
+    space : str, optional
+        A design-space TOML whose bounds and derived rules apply (default the shipped one).
+    base : highfid.Params, optional
+        The design every other field keeps (default the calibrated nominal).
+    workers : int, optional
+        Worker processes (default one per core).
+    """
+
+    param: str
+    points: int = 21
+    lo: float | None = None
+    hi: float | None = None
+    space: str | None = None
+    base: Params | None = None
+    workers: int | None = None
+
+    def check(self) -> None:
+        """The options' ranges (the parameter's own range: ``sweep_range``).
+
+        Raises
+        ------
+        OptionError
+        """
+        from pipelines.design.options import OptionError, count_in_range
+        if not POINTS[0] <= self.points <= POINTS[1]:
+            raise OptionError(f"{{points}} = {self.points} is out of range [{POINTS[0]}, "
+                              f"{POINTS[1]}]", "points")
+        if self.workers is not None:
+            count_in_range("workers", self.workers, 1, None, "")
+
+
+@dataclass
+class SweepResult:
+    """A sweep's answer: the parameter, its unit and range, one row a point (``sweep``'s
+    frame) and the jumps (``jumps``)."""
+
+    param: str
+    unit: str
+    lo: float
+    hi: float
+    frame: pd.DataFrame
+    jumps: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """The sweep as JSON-ready data (rows as records)."""
+        import json
+        return {"param": self.param, "unit": self.unit, "lo": self.lo, "hi": self.hi,
+                "rows": json.loads(self.frame.to_json(orient="records")),
+                "jumps": self.jumps}
+
+
+def sweep_study(opts: SweepOptions, progress=None) -> SweepResult:
+    """Run the sweep ``opts`` asks for.
+
+    Parameters
+    ----------
+    opts : SweepOptions
+    progress : callable, optional
+        Called with 1 as each point finishes.
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    OptionError, ValueError
+        An option out of range, an unknown parameter or a range outside its allowed one.
+    """
+    from dataset.space import DesignSpace
+    opts.check()
+    s = spec(opts.param)
+    base = opts.base if opts.base is not None else Params.nominal()
+    space = DesignSpace.load(opts.space)
+    lo, hi = sweep_range(opts.param, base, space, opts.lo, opts.hi)
+    derived = [d for d in space.derived if d.source == opts.param]
+    frame = sweep(opts.param, np.linspace(lo, hi, opts.points), base, derived,
+                  opts.workers, progress)
+    return SweepResult(opts.param, s.unit, lo, hi, frame, jumps(frame, opts.param))
