@@ -195,7 +195,8 @@ def retrain(models_dir: str) -> object:
 
 
 def models_dir_of(ref: str) -> str | None:
-    """The models directory (with ``split.json``) behind ``--model REF``, or None."""
+    """The models directory (with ``split.json``) behind the model reference ``ref``, or
+    None (a registry reference)."""
     from pipelines.jobs.model_dir import SPLIT_FILE
     d = os.path.abspath(ref)
     if os.path.basename(d) == "champion":

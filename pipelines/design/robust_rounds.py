@@ -90,7 +90,7 @@ def robust_rounds(load, tf, start: dict, target: float, rounds: int = ROUNDS,
         if not p.agrees:
             if models_dir is None:
                 rnd.action = (f"{p.status}; the full model contradicts the surrogate, and a "
-                              "registry model cannot be refitted here (give --model DIR)")
+                              "registry model cannot be refitted here (a models directory can)")
                 _report(on_round, rnd)
                 break
             rnd.infill_batch = infill_from_proof(p, CloudShares(lm.model, tf), models_dir,

@@ -348,7 +348,21 @@ OUTSIDE_MAX = 0.01
 def check_against_space(tf, space, center: dict) -> None:
     """Every toleranced field is a design parameter of the model; a truncnormal's bounds
     hold the design's value; the distribution leaves at most ``OUTSIDE_MAX`` of the units
-    outside the trained space. Errors name the file, line and field."""
+    outside the trained space. Errors name the file, line and field.
+
+    Parameters
+    ----------
+    tf : ToleranceFile
+    space : InputSpace
+        The model's design space (its ``derived`` rules too).
+    center : dict
+        The design.
+
+    Raises
+    ------
+    ToleranceFileError
+        Naming the file, the line and the field.
+    """
     dims = {d.name: d for d in space.dims}
     derived = {r["name"]: r["source"] for r in getattr(space, "derived", ())}
     for t in tf.tolerances:

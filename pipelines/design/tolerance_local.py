@@ -117,11 +117,19 @@ class LocalCorrection:
 
 
 def load_units(directory) -> pd.DataFrame:
-    """The labelled units of a units data set (``--verify``'s ``verify_units``)."""
+    """The labelled units of a units data set (a full-model check's ``verify_units``).
+
+    Raises
+    ------
+    OptionError
+        Of ``local_correction``: ``directory`` is not such a data set.
+    """
     import os
 
     from dataset import store
     if not os.path.isfile(os.path.join(directory, store.MANIFEST)):
-        raise ValueError(f"--local-correction {directory}: not a data set of labelled units "
-                         "(give the verify_units directory of an earlier --verify)")
+        from pipelines.design.options import OptionError
+        raise OptionError(f"{{local_correction}} {directory}: not a data set of labelled "
+                          "units (give the verify_units directory of an earlier {verify})",
+                          "local_correction", "verify")
     return store.load_dataset(directory)

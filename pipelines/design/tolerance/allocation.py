@@ -20,7 +20,36 @@ def allocate(lm, tf, center: dict, fieldname: str, ctqs, target: float,
     (``conservative``: the model's error included) or on the share of the means. The
     same units (seed) at every width, so the share is monotone in it. Returns
     {"feasible", "factor", "tolerance", "share", "share_lo", "share_hi", "tf", ...} with
-    the shares of the worst of ``ctqs``."""
+    the shares of the worst of ``ctqs``.
+
+    Parameters
+    ----------
+    lm : queries.Loaded
+    tf : tolerance_file.ToleranceFile
+    center : dict
+        The design.
+    fieldname : str
+        The toleranced field whose tolerance is widened or narrowed.
+    ctqs : list of str
+        The CTQs ``target`` limits; each needs a spec in ``tf``.
+    target : float
+        The largest share outside spec, in (0, 1).
+    n, seed : int
+        The units and their seed.
+    conservative : bool
+        Hold the interval's upper end (True) or the share of the means to ``target``.
+    iterations : int
+        Bisection steps at most.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    OptionError
+        ``target`` outside (0, 1), a CTQ of ``ctqs`` without a spec.
+    """
     if not 0.0 < target < 1.0:
         raise OptionError(f"{{target}} = {target!r} is out of range: a share in (0, 1)",
                           "target")

@@ -75,7 +75,32 @@ class Analysis:
 def analyse(lm, tf, center: dict, n: int = N_DEFAULT, seed: int = 0,
             sobol_n: int = SOBOL_N) -> Analysis:
     """Sample ``n`` units of the tolerance file ``tf`` around design ``center`` (the
-    model's design parameters) and predict them on ``lm`` (a ``queries.Loaded``)."""
+    model's design parameters) and predict them on ``lm`` (a ``queries.Loaded``).
+
+    Parameters
+    ----------
+    lm : queries.Loaded
+        The model and where it came from.
+    tf : tolerance_file.ToleranceFile
+    center : dict
+        The design: every design parameter of the model's space.
+    n : int
+        Units (at least 2).
+    seed : int
+    sobol_n : int
+        Base samples of the tolerance Sobol indices.
+
+    Returns
+    -------
+    Analysis
+
+    Raises
+    ------
+    OptionError
+        ``n`` below 2.
+    tolerance_file.ToleranceFileError
+        The file does not fit the model's space (``check_against_space``).
+    """
     if n < 2:
         raise OptionError(f"{{n}} = {n} is out of range: at least 2 units", "n")
     model = lm.model

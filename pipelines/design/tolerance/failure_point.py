@@ -28,7 +28,24 @@ def most_probable_failure(model, tf, space, center: dict, ctq: str, seed: int = 
     """The most probable failure point (FORM, Hasofer & Lind 1974): the standard-normal
     point of least norm on the limit state, the surrogate's mean at the spec limit
     (SLSQP from several starts). Returns {"z", "beta", "design"} or None when the
-    optimiser finds no point outside spec."""
+    optimiser finds no point outside spec.
+
+    Parameters
+    ----------
+    model : Surrogate
+    tf : tolerance_file.ToleranceFile
+    space : InputSpace
+    center : dict
+        The design.
+    ctq : str
+        A CTQ with a spec in ``tf``.
+    seed : int
+        Seed of the optimiser's random starts.
+
+    Returns
+    -------
+    dict or None
+    """
     from scipy.optimize import minimize
 
     from surrogate.data import CTQS
@@ -59,7 +76,22 @@ def importance_share(model, tf, space, center: dict, ctq: str, mpp: dict,
     drawn around the most probable failure point ``mpp`` (a unit normal shifted there)
     and weighted by phi(z) / phi(z - z*). Returns the share of the means and, with the
     model's std, of mean -+ 1.96 std (the same offsets as ``share_outside``), each with
-    its standard error."""
+    its standard error.
+
+    Parameters
+    ----------
+    model, tf, space, center, ctq
+        As ``most_probable_failure``.
+    mpp : dict
+        Its answer.
+    n, seed : int
+        The importance-sampling units and their seed.
+
+    Returns
+    -------
+    dict
+        ``share, se, share_lo, se_lo, share_hi, se_hi, lo, hi, n, beta, ctq``.
+    """
     from surrogate.data import CTQS
     lim, k = tf.specs[ctq], CTQS.index(ctq)
     zs = mpp["z"]

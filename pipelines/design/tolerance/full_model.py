@@ -29,7 +29,31 @@ def full_model_units(lm, X: pd.DataFrame, directory, workers: int | None = None,
     """The full model's CTQs of units ``X`` (rows in order, ``status``): labelled as a data
     set of their own in ``directory`` (``dataset.generate``: on Dask, every unit written
     as it finishes, a rerun resumes), on the model's data-set base design and solver
-    settings."""
+    settings.
+
+    Parameters
+    ----------
+    lm : queries.Loaded
+        A model with its data-set manifest.
+    X : pandas.DataFrame
+        The units, one row each of the model's design parameters.
+    directory : path
+        The units' data set.
+    workers, progress, evaluator, inline, scheduler
+        ``dataset.generate``'s labelling.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The CTQs and ``status``, a row per unit of ``X`` in order.
+
+    Raises
+    ------
+    ValueError
+        The model has no data-set manifest.
+    RuntimeError
+        A unit was not labelled.
+    """
     from dataset import store
     from dataset.generate import generate
     from dataset.label import evaluate_design
@@ -109,7 +133,22 @@ def compare_full(P: pd.DataFrame, F: pd.DataFrame, specs: dict) -> dict:
     """Surrogate predictions ``P`` against the full model ``F`` on the same units: per
     CTQ the KS distance of the two samples, the share outside spec of each (the full
     model's with its Clopper-Pearson interval), and each unit's error against its 95 %
-    interval."""
+    interval.
+
+    Parameters
+    ----------
+    P : pandas.DataFrame
+        The surrogate's means (and ``<ctq>_std``) of the units.
+    F : pandas.DataFrame
+        The full model's CTQs and ``status`` of the same units.
+    specs : dict
+        Spec limits per CTQ.
+
+    Returns
+    -------
+    dict
+        ``n``, ``n_ok`` and per CTQ (``ctqs``) the distances, errors and shares.
+    """
     from scipy.stats import ks_2samp
 
     from surrogate.data import CTQS
@@ -210,7 +249,13 @@ def one_at_a_time(lm, tf, center: dict, workers: int | None = None, evaluator=No
 
 
 def check_verifiable(lm) -> None:
-    """A full-model check needs the model's data-set manifest (base design, settings)."""
+    """A full-model check needs the model's data-set manifest (base design, settings).
+
+    Raises
+    ------
+    OptionError
+        Of ``verify``, when ``lm`` has no data-set manifest.
+    """
     m = lm.info.get("manifest")
     if not m or "space" not in m:
         raise OptionError("{verify} needs the model's data-set manifest (a models "

@@ -36,7 +36,21 @@ def to_fields(tf, center: dict, u: np.ndarray) -> np.ndarray:
 
 def units(tf, space, center: dict, n: int, seed: int = 0) -> pd.DataFrame:
     """``n`` built units: one row each, the model's design parameters (``space.names``),
-    the toleranced ones drawn, the others at the design's value."""
+    the toleranced ones drawn, the others at the design's value.
+
+    Parameters
+    ----------
+    tf : tolerance_file.ToleranceFile
+    space : InputSpace
+        The model's design space.
+    center : dict
+        The design.
+    n, seed : int
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
     return units_from_cube(tf, space, center, unit_cube_sample(len(tf.tolerances), n, seed))
 
 

@@ -22,7 +22,30 @@ def tolerance_sobol(model, tf, space, center: dict, n: int = SOBOL_N, seed: int 
     """First-order and total Sobol indices of each tolerance for each CTQ over the
     tolerance distribution (SALib's Saltelli/Sobol' design on the unit cube, mapped by
     ``to_fields``). The indices assume independent fields: with correlations the copula
-    is applied to the design (the variance shares then include the correlated part)."""
+    is applied to the design (the variance shares then include the correlated part).
+
+    Parameters
+    ----------
+    model : Surrogate
+    tf : tolerance_file.ToleranceFile
+    space : InputSpace
+        The model's design space.
+    center : dict
+        The design.
+    n : int
+        SALib's base samples (a power of two).
+    seed : int
+    ctqs : list of str, optional
+        Only these CTQs (default all).
+    surface : surface.ResponseSurface, optional
+        Predict on it when it passed its check.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Rows ``ctq, field, S1, S1_conf, ST, ST_conf``, the largest ``ST`` first per CTQ;
+        ``attrs["n_evaluations"]``.
+    """
     from SALib.analyze import sobol as sobol_analyze
     from SALib.sample import sobol as sobol_sample
 

@@ -29,7 +29,23 @@ def outside(y: np.ndarray, lim: dict) -> np.ndarray:
 def share_outside(mean: np.ndarray, std: np.ndarray | None, lim: dict) -> dict:
     """The share of units outside spec: of the means (``share``), expected under the
     model's predictive law (``expected``), and its 95 % interval with the model's error
-    as one offset (``lo``, ``hi``: module docstring) and the sampling error."""
+    as one offset (``lo``, ``hi``: module docstring) and the sampling error.
+
+    Parameters
+    ----------
+    mean : numpy.ndarray
+        The model's mean of each unit.
+    std : numpy.ndarray or None
+        Its standard deviation (None: a model without one; the interval is then the
+        sampling error's alone).
+    lim : dict
+        ``{"max": ..., "min": ...}`` (either or both).
+
+    Returns
+    -------
+    dict
+        ``share, n_outside, n, expected, lo, hi, model_error``.
+    """
     from scipy.special import ndtr
     n = len(mean)
     k = int(outside(mean, lim).sum())
@@ -76,7 +92,20 @@ PERCENTILES = (1, 5, 50, 95, 99)
 
 def ctq_summary(P: pd.DataFrame, specs: dict) -> pd.DataFrame:
     """Per CTQ of predictions ``P`` (``<ctq>`` and ``<ctq>_std``): mean, sd, percentiles,
-    the model's median std, and against its spec the share outside and Cpk."""
+    the model's median std, and against its spec the share outside and Cpk.
+
+    Parameters
+    ----------
+    P : pandas.DataFrame
+        Predictions of the units.
+    specs : dict
+        Spec limits per CTQ.
+
+    Returns
+    -------
+    pandas.DataFrame
+        A row per CTQ.
+    """
     from surrogate.data import CTQS
     rows = []
     for c in CTQS:

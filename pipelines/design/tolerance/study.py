@@ -288,7 +288,19 @@ def record(study: ToleranceStudy, opts: ToleranceOptions) -> ToleranceStudy:
 def log_to_mlflow(a, paths: dict, tracking_uri: str | None = None) -> str:
     """One MLflow run of its own (stage ``tolerance``): the file, design and settings as
     parameters, per CTQ the share, its interval, Cpk (and the full model's share and KS
-    distance), the report as artifacts. Returns the run id."""
+    distance), the report as artifacts. Returns the run id.
+
+    Parameters
+    ----------
+    a : analysis.Analysis
+    paths : dict
+        The report's files (``pipelines.reports.tolerance.write``).
+    tracking_uri : str, optional
+
+    Returns
+    -------
+    str
+    """
     import mlflow
 
     from pipelines.tracking import store as tracking

@@ -84,7 +84,19 @@ class ResponseSurface:
 def predict(model, X: pd.DataFrame, surface: "ResponseSurface | None" = None
             ) -> tuple[pd.DataFrame, int]:
     """(predictions with ``<ctq>_std`` where the model has them, units extrapolated): on
-    ``surface`` when it is given and passed its check, else on the model itself."""
+    ``surface`` when it is given and passed its check, else on the model itself.
+
+    Parameters
+    ----------
+    model : Surrogate
+    X : pandas.DataFrame
+        The units.
+    surface : ResponseSurface, optional
+
+    Returns
+    -------
+    (pandas.DataFrame, int)
+    """
     if surface is not None and surface.ok:     # only the toleranced fields move
         dims = {d.name: d for d in model.space_.dims}
         out = np.zeros(len(X), bool)
