@@ -16,8 +16,10 @@ points, the model's band in it. Then --verify K full-model labels (default 500, 
 prove the found design's share with a stated interval: confirmed, refuted or undecided.
 With --model DIR, a full model that contradicts the surrogate sends the units near the
 limit into the data set, the models are refitted and the search runs again (--rounds).
+See ``pipelines/design/robust.py``.
+
 The study is ``pipelines.design.robust_study.robust_study``; this module parses its options
-and prints.
+(``RobustOptions``) and prints its answer.
 """
 from __future__ import annotations
 

@@ -12,8 +12,10 @@ that includes the model's error, Cpk, and the tolerance to tighten first (Sobol 
 the tolerance distribution). ``--verify K`` labels K of the units with the full model (a
 data set of their own under ``--out``, on Dask; a rerun resumes) and ranks the tolerances
 on the full model one at a time. ``--allocate FIELD --target P`` finds the widest
-tolerance of FIELD that keeps the share at or below P. The study is
-``pipelines.design.tolerance.study.tolerance_study``; this module parses its options and prints.
+tolerance of FIELD that keeps the share at or below P. See ``pipelines/design/tolerance/``.
+
+The study is ``pipelines.design.tolerance.study.tolerance_study``; this module parses its
+options (``ToleranceOptions``) and prints its answer.
 """
 from __future__ import annotations
 

@@ -276,11 +276,10 @@ class Session:
         the surrogate, in the worker process (``robust_study.robust_study`` without the
         full-model proof, report or run: ``hst robust --verify K`` proves it); the result
         is the ``RobustResult`` as JSON."""
-        from highfid.specs import number_in_range
+        from pipelines.design.options import share_option
         if self.tolerances is None:
             raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
-        target = number_in_range("target", target, 1e-9, 1.0 - 1e-9, "",
-                                 where=" (a share: 0.01 is 1 %)")
+        target = share_option("target", target)       # as robust_study checks it
         with self._lock:
             run = Check(len(self.robust_runs), dict(design), {}, time.time())
             run.future = self._workers().submit(_robust_view, self.ref, self.tracking_uri,
