@@ -51,9 +51,9 @@ def main(argv=None) -> int:
             try:
                 urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2)
                 break
-            except OSError:
+            except OSError as exc:
                 if time.time() - t0 > 120 or proc.poll() is not None:
-                    raise RuntimeError("hst explore did not start")
+                    raise RuntimeError("hst explore did not start") from exc
                 time.sleep(0.5)
         from playwright.sync_api import sync_playwright
         with sync_playwright() as pw:

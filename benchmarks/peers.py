@@ -80,7 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--fit", action="append", default=[], metavar="NAME",
                     help="also fit this registry model with its class defaults")
     args = ap.parse_args(argv)
-    from pipelines.jobs.evaluation import load_split_data, read_split
+    from pipelines.jobs.evaluation import load_split_data
+    from pipelines.tracking.model_dir import read_split
     from pipelines.tracking.model_dir import check_complete
     from surrogate.data import CTQS
     from surrogate.peer import PEER_NAME, SklearnGP

@@ -15,7 +15,6 @@ designs only) and do not grow the boundary test set.
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -166,12 +165,10 @@ def retrain(models_dir: str) -> object:
     from surrogate.registry import MODEL_NAMES
 
     from pipelines.jobs.evaluation import load_data
-    from pipelines.tracking.model_dir import SPLIT_FILE
     from pipelines.jobs.training import finish_training, fit_model, write_split
-
     from pipelines.tracking import model_dir
 
-    split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
+    split = model_dir.read_split(models_dir)
     data = load_data(split["dataset"], split["test_fraction"], split["split_seed"],
                      split.get("require_settled", False))
     models = {}
@@ -217,7 +214,8 @@ def confirm_optimum(models_dir: str, objective: str, maximize: bool = False,
     from pipelines.design.queries import load, optimize
 
     out: list[Round] = []
-    split = json.loads(open(os.path.join(models_dir, "split.json")).read())
+    from pipelines.tracking.model_dir import read_split
+    split = read_split(models_dir)
     for k in range(1, rounds + 1):
         lm = load(os.path.join(models_dir, "champion"))
         res = optimize(lm, objective, maximize=maximize, constraints=constraints,

@@ -218,16 +218,16 @@ def optimum(opts: OptimumOptions, on_round=None, say=None) -> OptimumAnswer:
     ValueError
         A bad constraint, objective or fixed value (named).
     """
-    import json
 
     from pipelines.design.infill import ROUNDS, confirm_optimum, models_dir_of
+    from pipelines.tracking.model_dir import read_split
     from pipelines.design.queries import load, optimize, parse_constraint
     opts.check()
     cons = [parse_constraint(c) if isinstance(c, str) else c for c in opts.constraints]
     rounds = opts.rounds or ROUNDS
     mdir = models_dir_of(opts.model)
     if mdir is not None and opts.verify and rounds > 1:
-        dataset = json.loads(open(os.path.join(mdir, "split.json")).read())["dataset"]
+        dataset = read_split(mdir)["dataset"]
         if say is not None:
             say(f"{rounds} rounds at most on the models directory {mdir}: where the full "
                 f"model disagrees, the optimum and 3 designs around it are labelled into "

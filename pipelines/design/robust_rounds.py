@@ -136,7 +136,7 @@ def infill_from_proof(proof, cs, models_dir: str, units_dir: str, query: dict) -
     from dataset.space import sample_id
     from pipelines.design.infill import add_labelled
     from pipelines.design.robust_proof import near_limit_ids
-    from pipelines.jobs.evaluation import read_split
+    from pipelines.tracking.model_dir import read_split
     pick = near_limit_ids(proof, cs, INFILL_UNITS)
     names = cs.names
     ids = [sample_id(dict(zip(names, r)), names) for r in pick[names].to_numpy(float)]

@@ -162,7 +162,7 @@ def _quantity(fname: str, key: str, value, path, line) -> tuple[str, float, bool
     """(key without unit, value in the field's unit, relative) of a spread or bound key."""
     s = hp.spec(fname)
     if key.endswith("_pct") and key[:-4] in ("sd", "plusminus"):
-        unit, factor, rel, base = "%", 1.0, True, key[:-4]
+        factor, rel, base = 1.0, True, key[:-4]
     else:
         m = _QTY.match(key)
         if not m:
@@ -178,7 +178,7 @@ def _quantity(fname: str, key: str, value, path, line) -> tuple[str, float, bool
             if isinstance(value, dict):
                 raise _fail(path, line, f"[{fname}] {key}: a unit suffix and a table value; "
                             "give one")
-            unit, factor = m.group("unit"), suffixes[m.group("unit")]
+            factor = suffixes[m.group("unit")]
         elif isinstance(value, dict):
             if set(value) != {"value", "unit"}:
                 raise _fail(path, line, f"[{fname}] {key} = {value!r}: a table value needs "
@@ -187,9 +187,9 @@ def _quantity(fname: str, key: str, value, path, line) -> tuple[str, float, bool
             if value["unit"] not in allowed:
                 raise _fail(path, line, f"[{fname}] {key}: unit {value['unit']!r} is not a unit "
                             f"of {fname} (its unit is {s.unit}; allowed: {', '.join(allowed)})")
-            unit, factor, value = value["unit"], allowed[value["unit"]], value["value"]
+            factor, value = allowed[value["unit"]], value["value"]
         else:
-            unit, factor = s.unit, 1.0
+            factor = 1.0
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(float(value)):
         raise _fail(path, line, f"[{fname}] {key} = {value!r} is not a finite number")

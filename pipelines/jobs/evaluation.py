@@ -6,7 +6,6 @@ metrics (``surrogate.metrics.score_frame``), the errors against the paper's test
 what the report shows)."""
 from __future__ import annotations
 
-import json
 import math
 import time
 import os
@@ -26,7 +25,7 @@ from surrogate.metrics import predict_time, score_frame
 
 from pipelines.tracking import store as tracking
 from pipelines.jobs.learning import COLUMNS as LEARNING_COLUMNS, learning_curve
-from pipelines.tracking.model_dir import SPLIT_FILE
+from pipelines.tracking.model_dir import SPLIT_FILE, read_split
 
 
 def mean_nrmse(table: pd.DataFrame) -> float:
@@ -34,15 +33,26 @@ def mean_nrmse(table: pd.DataFrame) -> float:
     return float(table["nrmse"].mean())
 
 
+def worse_nrmse(*nrmse):
+    """The score rule of the champion and of the registry: of a model's NRMSE on each
+    test set (inside the space, on its faces and corners), the worse, i.e. the larger
+    (NaN, a constant CTQ, propagates). Scalars or aligned arrays.
+
+    >>> float(worse_nrmse(0.01, 0.03))
+    0.03
+    """
+    return np.maximum.reduce([np.asarray(v, float) for v in nrmse])
+
+
 def champion_score(interior: pd.DataFrame, boundary: pd.DataFrame | None) -> float:
     """The registry's score (``tracking.SCORE``, lower is better): the mean over the CTQs
-    of the worse of the interior and the boundary NRMSE (the interior alone when the data
-    set has no boundary test set)."""
+    of ``worse_nrmse`` of the interior and the boundary NRMSE (the interior alone when
+    the data set has no boundary test set)."""
     if boundary is None or not len(boundary):
         return mean_nrmse(interior)
     b = boundary.set_index("ctq")["nrmse"]
     i = interior.set_index("ctq")["nrmse"]
-    return float(np.maximum(i, b.reindex(i.index)).mean())
+    return float(worse_nrmse(i, b.reindex(i.index)).mean())
 
 
 def calibration_mask(sample_ids, eligible=None, seed: int = 0) -> np.ndarray | None:
@@ -407,21 +417,6 @@ def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
 
 
 # --- the split and the models of a model directory ----------------------------------------
-def read_split(models_dir) -> dict:
-    """``MODELDIR/split.json`` (ValueError when the directory has none)."""
-    path = os.path.join(models_dir, SPLIT_FILE)
-    if not os.path.isfile(path):
-        raise ValueError(f"{models_dir!r} has no {SPLIT_FILE}: run `hst train --out "
-                         f"{models_dir}` first")
-    try:
-        with open(path) as fh:
-            doc = json.load(fh)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a split file of `hst train` ({type(exc).__name__}); "
-                         "train the directory again") from None
-    if not isinstance(doc, dict) or "test_ids" not in doc or "dataset" not in doc:
-        raise ValueError(f"{path}: not a split file of `hst train` (no test_ids / dataset)")
-    return doc
 
 
 def load_split_data(dataset_dir, models_dir) -> Data:

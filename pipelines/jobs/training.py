@@ -18,7 +18,7 @@ from surrogate.data import CTQS
 from surrogate.registry import make_model
 
 from pipelines.jobs.config import TrainConfig
-from pipelines.jobs.evaluation import Data, Trained
+from pipelines.jobs.evaluation import Data, Trained, worse_nrmse
 from pipelines.tracking.model_dir import SPLIT_FILE
 
 log = logging.getLogger("pipelines.jobs.training")
@@ -197,7 +197,7 @@ def choice_table(models: dict, data) -> pd.DataFrame:
                 row.update({f"{k}_{m}": float(t.loc[c, m])
                             for m in ("r2", "rmse", "max_error", "nrmse")})
                 row[f"n_{k}"] = int(t.loc[c, "n"])
-            row["worse"] = max(row[f"{k}_nrmse"] for k in parts)
+            row["worse"] = float(worse_nrmse(*(row[f"{k}_nrmse"] for k in parts)))
             rows.append(row)
     table = pd.DataFrame(rows)
     table.attrs["sets"] = sets
@@ -216,8 +216,8 @@ def not_worse_share(sets: dict, ctq: str, best: str, other: str, seed: int = 0) 
         er = (P[other][ctq].to_numpy(float) - y) ** 2
         idx = rng.integers(0, len(y), (BOOTSTRAP, len(y)))
         sd = np.maximum(y[idx].std(axis=1), 1e-300)
-        worse_b = np.maximum(worse_b, np.sqrt(eb[idx].mean(axis=1)) / sd)
-        worse_r = np.maximum(worse_r, np.sqrt(er[idx].mean(axis=1)) / sd)
+        worse_b = worse_nrmse(worse_b, np.sqrt(eb[idx].mean(axis=1)) / sd)
+        worse_r = worse_nrmse(worse_r, np.sqrt(er[idx].mean(axis=1)) / sd)
     return float(np.mean(worse_r <= worse_b))
 
 

@@ -14,6 +14,25 @@ SPLIT_FILE = "split.json"
 TRACKING_FILE = "tracking.json"
 
 
+def read_split(models_dir) -> dict:
+    """``MODELDIR/split.json``: the data set, the split settings and the held-out ids that
+    ``hst train`` wrote (``pipelines.jobs.training.write_split``). ValueError when the
+    directory has none or it is not a split file."""
+    path = os.path.join(models_dir, SPLIT_FILE)
+    if not os.path.isfile(path):
+        raise ValueError(f"{models_dir!r} has no {SPLIT_FILE}: run `hst train --out "
+                         f"{models_dir}` first")
+    try:
+        with open(path) as fh:
+            doc = json.load(fh)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a split file of `hst train` ({type(exc).__name__}); "
+                         "train the directory again") from None
+    if not isinstance(doc, dict) or "test_ids" not in doc or "dataset" not in doc:
+        raise ValueError(f"{path}: not a split file of `hst train` (no test_ids / dataset)")
+    return doc
+
+
 def read_tracking_file(models_dir) -> dict:
     """Model name -> its run (``run_id``, ``model_uri``, ``tracking_uri``); {} if none."""
     p = Path(models_dir) / TRACKING_FILE

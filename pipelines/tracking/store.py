@@ -33,9 +33,13 @@ import socket
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
 from dataset.provenance import provenance
+
+if TYPE_CHECKING:                 # pandas is imported where a frame is built
+    import pandas as pd
 
 log = logging.getLogger("pipelines.tracking.store")
 
@@ -318,7 +322,7 @@ def _commit_tags() -> dict:
 
 
 # --- what: data set, model, metrics --------------------------------------------------------
-def dataset_frame(ds) -> "pd.DataFrame":
+def dataset_frame(ds) -> pd.DataFrame:
     """Ids, design parameters and CTQs of a ``surrogate.data.Dataset`` as one frame."""
     import pandas as pd
     return pd.concat([ds.sample_id.rename("sample_id"), ds.X, ds.Y], axis=1)

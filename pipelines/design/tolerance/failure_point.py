@@ -92,8 +92,7 @@ def importance_share(model, tf, space, center: dict, ctq: str, mpp: dict,
     dict
         ``share, se, share_lo, se_lo, share_hi, se_hi, lo, hi, n, beta, ctq``.
     """
-    from surrogate.data import CTQS
-    lim, k = tf.specs[ctq], CTQS.index(ctq)
+    lim = tf.specs[ctq]
     zs = mpp["z"]
     rng = np.random.default_rng(seed)
     z = zs + rng.standard_normal((n, len(zs)))

@@ -56,7 +56,6 @@ def full_model_units(lm, X: pd.DataFrame, directory, workers: int | None = None,
     """
     from dataset import store
     from dataset.generate import generate
-    from dataset.label import evaluate_design
     from dataset.sample import BatchPlan, space_filling
     from dataset.space import DesignSpace, sample_id
 
@@ -183,9 +182,7 @@ def check_near_limit(lm, a, directory, workers=None, scheduler=None, progress=No
     interval, add those units to the model's data set as an infill batch (with
     ``models_dir``, a models directory written by ``hst train``) so that the next
     training sees the limit state. Returns per CTQ the units' errors and the batch."""
-    import json
 
-    from surrogate.data import CTQS
     out = {}
     space = lm.model.space_
     for c, sm in a.small.items():
@@ -205,8 +202,8 @@ def check_near_limit(lm, a, directory, workers=None, scheduler=None, progress=No
                "infill_batch": None}
         if off.any() and models_dir:
             from pipelines.design.infill import add_infill
-            from pipelines.tracking.model_dir import SPLIT_FILE
-            split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
+            from pipelines.tracking.model_dir import read_split
+            split = read_split(models_dir)
             try:
                 rec["infill_batch"] = add_infill(
                     split["dataset"], X[list(space.names)].to_numpy(float),

@@ -14,7 +14,6 @@ Options out of their range raise ``options.OptionError`` named in these words (`
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 
@@ -257,7 +256,8 @@ def verify(a: Analysis, lm, opts: ToleranceOptions, models_dir: str | None) -> N
     a.verify["frame"], a.verify["pred"] = F, Pk
     if opts.infill and a.verify["off"]:
         from pipelines.design.infill import add_labelled
-        split = json.loads(open(os.path.join(models_dir, "split.json")).read())
+        from pipelines.tracking.model_dir import read_split
+        split = read_split(models_dir)
         a.verify["infill_batch"] = add_labelled(
             split["dataset"], os.path.join(out, "verify_units"),
             {"purpose": "tolerance verify", "tolerance_file": os.path.abspath(tf.path),
