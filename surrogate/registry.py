@@ -16,11 +16,11 @@ _MODELS = {
 MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid", "mlp_physics")
 """The models ``hst train`` can fit (``--model all`` fits every one); ``champion`` is
 composed of those it fitted (``surrogate.champion``)."""
-DEFAULT_MODELS: tuple[str, ...] = MODEL_NAMES
-"""The models ``hst train`` and ``hst run`` fit unless told otherwise: every one, so that
-every report shows both MLPs beside the kernel and physics models (issue 37). Which of
-them answers each CTQ is the champion's choice (``pipelines.jobs.training``), with a
-preference for the smoother models where the designs cannot tell them apart."""
+DEFAULT_MODELS: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
+"""The models ``hst train`` and ``hst run`` fit unless told otherwise. ``mlp_physics`` is
+not among them yet: on the main job's ten training designs the champion, chosen on a
+few calibration designs, took it for every CTQ, and its residual network on eight inputs
+is too rough there for ``hst tolerance``'s cubic response surface (issue 37's note)."""
 SAVED_NAMES: tuple[str, ...] = (*MODEL_NAMES, "champion")
 """The sub-directories of a models directory ``hst train`` writes, in report order."""
 

@@ -34,65 +34,41 @@ def add_scoring_options(p) -> None:
 
 
 def run_evaluate(args) -> int:
-    import pandas as pd
-
     from surrogate.metrics import format_table
-    from surrogate.registry import SAVED_NAMES
 
-    from pipelines.jobs.config import SplitConfig
-    from pipelines.jobs.evaluation import evaluate_models, load_split_data, load_trained, \
-        read_split
+    from pipelines.jobs.scoring import ScoreOptions, score_directory
 
-    data = load_split_data(args.dataset, args.models)   # the split of these models
-    trained = load_trained(args.models, SAVED_NAMES if args.model == "all" else [args.model])
-    tracker = None
-    if not args.no_tracking:   # each model's run in this store: the one `hst train` made,
-        from pipelines.tracking import store as tracking   # else a new one
-        from pipelines.jobs.mlflow_log import attach_runs
-        tracker = tracking.setup(args.tracking_uri)      # unreachable: a usage error
-        try:
-            attach_runs(tracker, trained, args.models,
-                        SplitConfig.from_split_file(read_split(args.models)), data)
-        except Exception as exc:  # noqa: BLE001 - the store failed on the way
-            return _store_failed(exc, "nothing is scored yet")
-    ev = evaluate_models(trained, data, repeat=args.repeat)
-    table = _score_table(ev.metrics, ev)
+    res = score_directory(ScoreOptions(
+        args.dataset, args.models, None if args.model == "all" else [args.model],
+        repeat=args.repeat, tracking_uri=args.tracking_uri, tracking=not args.no_tracking))
+    if res.evaluation is None:
+        return _store_failed(*res.store_failed)
+    data, tables = res.data, res.tables()
     print(f"interior test designs (held out{', not the calibration half' if data.calib_mask is not None else ''}): {len(data.test.X)}")
-    print(format_table(table))
-    edge = data.boundary_test
-    if edge is not None:
-        btable = _score_table(ev.boundary_metrics, ev)
+    print(format_table(tables["interior"]))
+    if "boundary" in tables:
         print(f"\nboundary test designs (faces and corners, never trained on"
               f"{', not the calibration half' if data.boundary_calib_mask is not None else ''}"
-              f"): {len(edge.X)}")
-        print(format_table(btable))
-        table = pd.concat([table.assign(set="interior"), btable.assign(set="boundary")],
-                          ignore_index=True)
+              f"): {len(data.boundary_test.X)}")
+        print(format_table(tables["boundary"]))
     else:
         print("\nthis data set has no boundary test set (`hst dataset generate "
               "--boundary-test F` adds one)")
     if args.csv:
-        table.to_csv(args.csv, index=False)
-    if tracker is not None:     # metrics into each model's run, registry, champion rule
-        from pathlib import Path
-
-        from pipelines.jobs.mlflow_log import log_evaluation
-        try:
-            log_evaluation(tracker, ev, data, register=True,
-                           plots_dir=Path(args.models) / "plots")
-        except Exception as exc:  # noqa: BLE001 - the store failed on the way
-            return _store_failed(exc, "the scores above are computed")
-        for name, info in ev.models.items():
-            print(f"MLflow: {name}: run {info['run_id']}; {info.get('decision', '')}")
+        _write_csv(tables, args.csv)
+    if res.store_failed is not None:
+        return _store_failed(*res.store_failed)
+    for name, info in res.logged.items():
+        print(f"MLflow: {name}: run {info['run_id']}; {info.get('decision', '')}")
     return 0
 
 
-def _score_table(metrics, ev):
-    """The printed table of one test set: its scores and each model's prediction time."""
-    us = ev.timing.set_index("model")["predict_us_per_design"]
-    t = metrics.drop(columns="r2_ceiling", errors="ignore")
-    t = t.assign(us_per_design=t["model"].map(us))
-    return t.assign(r2_ceiling=metrics["r2_ceiling"]) if "r2_ceiling" in metrics else t
+def _write_csv(tables: dict, path: str) -> None:
+    """The score tables as one CSV (a ``set`` column when there are two test sets)."""
+    import pandas as pd
+    t = (tables["interior"] if len(tables) == 1 else
+         pd.concat([t.assign(set=k) for k, t in tables.items()], ignore_index=True))
+    t.to_csv(path, index=False)
 
 
 def _store_failed(exc, done: str) -> int:

@@ -1,7 +1,7 @@
 """Options several commands share: the design a command runs (``--design FILE``, a TOML
 design file of ``highfid.design_file``, with ``--set NAME=VALUE`` changes on top, over the
 calibrated nominal) and the MLflow store (``--tracking-uri``, ``--no-tracking``); and the
-call of a library function whose option errors (``pipelines.design.options.OptionError``,
+call of a library function whose option errors (``pipelines.jobs.options.OptionError``,
 in the library's words) are reported with the command's flags (``call_library``)."""
 from __future__ import annotations
 
@@ -92,7 +92,7 @@ def flag_of(option: str, flags: dict | None = None) -> str:
 def call_library(function, flags: dict | None, *args, **kw):
     """``function(*args, **kw)``, a command's one library call: an ``OptionError`` it
     raises becomes a ``UsageError`` naming the command's flags (``flag_of``)."""
-    from pipelines.design.options import OptionError
+    from pipelines.jobs.options import OptionError
     try:
         return function(*args, **kw)
     except OptionError as exc:

@@ -13,7 +13,6 @@ completed run, nothing is retrained (``--force`` does it anyway).
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import os
 import sys
@@ -68,45 +67,49 @@ def _log_to_stderr():
 
 
 def run_run(args) -> int:
+    from pipelines.cli.options import call_library
     from pipelines.jobs import stages
+    from pipelines.jobs.config import STATE_FILE, main_job_config
     from pipelines.tracking import store as tracking
-    from pipelines.jobs.config import STATE_FILE, JobConfig, merged_hyper, model_list
-    from pipelines.reports.accuracy import main_table, metric_rows
 
     t0 = time.perf_counter()
-    if not 8 <= args.n <= 100_000:
-        raise ValueError(f"--n = {args.n} is out of range: an integer in [8, 100000]")
-    models = model_list(args.models)
-    try:
-        extra = json.loads(args.hyper) if args.hyper else {}
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--hyper {args.hyper!r} is not valid JSON ({exc})") from None
-    hyper = merged_hyper(extra, "--hyper")
     root = Path(args.root)
-    cfg = JobConfig(dataset_dir=root / "dataset", models_dir=root / "models",
-                    report_dir=root / "report", n_designs=args.n, seed=args.seed,
-                    workers=args.workers, models=tuple(models), hyper=hyper,
-                    spot_check=args.spot_check, tracking_uri=args.tracking_uri)
+    cfg = call_library(main_job_config, {"n_designs": "--n"}, root, n_designs=args.n,
+                       seed=args.seed, workers=args.workers, models=args.models,
+                       hyper=args.hyper, spot_check=args.spot_check,
+                       tracking_uri=args.tracking_uri)
     tracking.resolve_uri(args.tracking_uri)           # a bad URI fails before any work
     with _log_to_stderr():
         did = stages.run_job(cfg, root / STATE_FILE, force=args.force)
         if args.validation_plot:
             _validation(root)
-    tracker = did["tracker"]
-    md = Path(did["report"]["md"])
     print()
     if did["skipped"]:
         print(f"nothing changed since the run of {did.get('finished')} (data set digest "
               f"{did['dataset_digest']}); pass --force to retrain")
     else:
-        headers, rows = metric_rows(main_table(did["evaluation"]))
-        print("held-out accuracy (the report's main table):")
-        widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
-        for r in [headers, *rows]:
-            print("  " + "  ".join(c.rjust(w) if i > 2 else c.ljust(w)
-                                   for i, (c, w) in enumerate(zip(r, widths))))
-        champ = did.get("champion") or []
-        print(f"champion: {', '.join(champ) if champ else 'unchanged (an earlier version)'}")
+        _print_accuracy(did)
+    _print_where(did, root, t0)
+    return 0
+
+
+def _print_accuracy(did: dict) -> None:
+    """The report's main table (its numbers as data: ``main_table``) and the champion."""
+    from pipelines.reports.accuracy import main_table, metric_rows
+    headers, rows = metric_rows(main_table(did["evaluation"]))
+    print("held-out accuracy (the report's main table):")
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
+    for r in [headers, *rows]:
+        print("  " + "  ".join(c.rjust(w) if i > 2 else c.ljust(w)
+                               for i, (c, w) in enumerate(zip(r, widths))))
+    champ = did.get("champion") or []
+    print(f"champion: {', '.join(champ) if champ else 'unchanged (an earlier version)'}")
+
+
+def _print_where(did: dict, root: Path, t0: float) -> None:
+    """Where the report, the MLflow UI and the explorer are, and the job's time."""
+    from pipelines.tracking import store as tracking
+    tracker, md = did["tracker"], Path(did["report"]["md"])
     print(f"report:    {os.path.abspath(did['report']['html'])}")
     print(f"           {os.path.abspath(md)}")
     print(f"MLflow UI: {tracking.ui_command(tracker.uri, tracker.experiment_id)}")
@@ -114,7 +117,6 @@ def run_run(args) -> int:
     print(f"explorer:  {hst} explore --model {os.path.abspath(root / 'models' / 'champion')} "
           "(then open http://127.0.0.1:8050/)")
     print(f"done in {time.perf_counter() - t0:.0f} s")
-    return 0
 
 
 def _validation(root: Path) -> None:

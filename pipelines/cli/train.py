@@ -33,87 +33,69 @@ def add_train_commands(subparsers) -> None:
 
 
 def run_train(args) -> int:
-    from dataset import store
-    from pipelines.jobs.config import SplitConfig, TrainConfig
-    from pipelines.jobs.evaluation import load_data
+    import pandas as pd
 
-    split = SplitConfig(args.test_fraction, args.split_seed, args.require_settled)
-    try:
-        data = load_data(args.dataset, split.test_fraction, split.split_seed,
-                         split.require_settled)
-    except ValueError as exc:
-        if "too few for a held-out" in str(exc):
-            raise ValueError(f"--dataset {args.dataset}: {exc} (--test-fraction)") from None
-        raise
+    from dataset import store
     from surrogate.registry import DEFAULT_MODELS, MODEL_NAMES
-    cfg = TrainConfig(args.dataset, args.out,
-                      {"all": tuple(MODEL_NAMES), "default": DEFAULT_MODELS}.get(
-                          args.model, (args.model,)),
-                      model_seed=args.seed, split=split)
+
+    from pipelines.cli.options import call_library
+    from pipelines.jobs.config import SplitConfig, TrainConfig
+    from pipelines.jobs.training import train_directory
+
+    models = {"all": tuple(MODEL_NAMES), "default": DEFAULT_MODELS}.get(args.model,
+                                                                       (args.model,))
+    cfg = TrainConfig(args.dataset, args.out, models, model_seed=args.seed,
+                      split=SplitConfig(args.test_fraction, args.split_seed,
+                                        args.require_settled))
     try:
-        # one writer per model directory: a second `hst train` into it refuses at once
-        from pipelines.tracking.model_dir import lock_path
-        with store.lock(args.out, what=f"hst train into {args.out}", kind="model directory",
-                        file=lock_path(args.out)):
-            return _train(cfg, data, args.tracking_uri, args.no_tracking)
+        res = call_library(train_directory, None, cfg, args.tracking_uri,
+                           tracking=not args.no_tracking, progress=True,
+                           on_data=lambda data: _print_data(cfg, data))
     except store.LockedError as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return 75
-
-
-def _train(cfg, data, tracking_uri, no_tracking: bool) -> int:
-    import pandas as pd
-
-    from pipelines.jobs.training import train
-    from pipelines.tracking import store as tracking
-    from pipelines.jobs.mlflow_log import NotLogged
-
-    ds = data.ds
-    d = data.describe()
-    print(f"data set {cfg.dataset_dir}: {ds.n_rows} rows, {len(ds.X)} usable, "
-          f"{d['n_train']} train / {d['n_heldout']} held out "
-          f"({d['n_calibration']} of them calibrate the intervals); boundary test set "
-          f"{d['n_boundary']} designs; {len(ds.space.names)} design parameters")
-    tracker, unreachable, not_logged = None, None, None
-    if not no_tracking:        # one MLflow run per model (pipelines.jobs.mlflow_log)
-        try:
-            tracker = tracking.setup(tracking_uri)
-        except ValueError as exc:       # the store cannot be reached: train all the same
-            unreachable = str(exc)
-    try:
-        trained = train(cfg, data, tracker, progress=True)
-    except NotLogged as exc:
-        trained, not_logged = exc.trained, exc
-    if unreachable is not None:
-        not_logged = NotLogged(list(trained), unreachable)
-    if tracker is not None and not_logged is None:
-        print(f"MLflow: {len(trained)} run(s) in {tracker.uri} "
-              f"({tracking.ui_command(tracker.uri, tracker.experiment_id)})")
-    for name, t in trained.items():
+    if res.tracker is not None and res.not_logged is None:
+        from pipelines.tracking import store as tracking
+        print(f"MLflow: {len(res.trained)} run(s) in {res.tracker.uri} "
+              f"({tracking.ui_command(res.tracker.uri, res.tracker.experiment_id)})")
+    for name, t in res.trained.items():
         print(f"{name:<7} fitted in {t.fit_s:7.1f} s -> {os.path.join(cfg.models_dir, name)}")
-        rom = t.model if name == "rom" else getattr(t.model, "rom_", None)
-        if rom is not None:
-            for group, rep in rom.fit_report_.items():
-                ci = rep.get("ci95", {})
-                coefs = ", ".join(
-                    f"{k} = {v:.4g}" + (f" [{ci[k][0]:.4g}, {ci[k][1]:.4g}]" if k in ci else "")
-                    for k, v in rep["coefficients"].items())
-                print(f"        {group:<8} {coefs}   (rms scaled residual "
-                      f"{rep['rms_scaled_residual_unfitted']:.3f} -> "
-                      f"{rep['rms_scaled_residual_fitted']:.3f})")
-                for k in rep.get("at_bound", []):
-                    print(f"        WARNING: {k} ended at its bound: the data want a value "
-                          "outside its physical range")
-    print_choice(pd.DataFrame(trained["champion"].model.scores_))
-    if not_logged is not None:
-        names = not_logged.names
+        _print_fit_report(t.model if name == "rom" else getattr(t.model, "rom_", None))
+    print_choice(pd.DataFrame(res.trained["champion"].model.scores_))
+    if res.not_logged is not None:
+        names = res.not_logged.names
         print(f"hst: error: the models are saved in {cfg.models_dir}, but {', '.join(names)} "
               f"{'was' if len(names) == 1 else 'were'} not logged to MLflow: "
-              f"{not_logged.why}. Once the store answers, `hst evaluate --dataset "
+              f"{res.not_logged.why}. Once the store answers, `hst evaluate --dataset "
               f"{cfg.dataset_dir} --models {cfg.models_dir}` logs and registers them.",
               file=sys.stderr)
         return 1
     return 0
+
+
+def _print_data(cfg, data) -> None:
+    """The data set's rows and its split, before the fits start."""
+    d = data.describe()
+    print(f"data set {cfg.dataset_dir}: {data.ds.n_rows} rows, {len(data.ds.X)} usable, "
+          f"{d['n_train']} train / {d['n_heldout']} held out "
+          f"({d['n_calibration']} of them calibrate the intervals); boundary test set "
+          f"{d['n_boundary']} designs; {len(data.ds.space.names)} design parameters")
+
+
+def _print_fit_report(rom) -> None:
+    """The reduced model's fitted coefficients per group, their 95 % intervals, and a
+    warning for each one that ended at its bound."""
+    for group, rep in ({} if rom is None else rom.fit_report_).items():
+        ci = rep.get("ci95", {})
+        coefs = ", ".join(
+            f"{k} = {v:.4g}" + (f" [{ci[k][0]:.4g}, {ci[k][1]:.4g}]" if k in ci else "")
+            for k, v in rep["coefficients"].items())
+        print(f"        {group:<8} {coefs}   (rms scaled residual "
+              f"{rep['rms_scaled_residual_unfitted']:.3f} -> "
+              f"{rep['rms_scaled_residual_fitted']:.3f})")
+        for k in rep.get("at_bound", []):
+            print(f"        WARNING: {k} ended at its bound: the data want a value "
+                  "outside its physical range")
 
 
 def print_choice(table) -> None:

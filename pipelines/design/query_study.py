@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from pipelines.design.options import OptionError, count_in_range
+from pipelines.jobs.options import OptionError, count_in_range
 
 
 # --- a point or a grid --------------------------------------------------------------------

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from pipelines.design import robust, robust_proof, robust_rounds
-from pipelines.design.options import OptionError, count_in_range, share_option
+from pipelines.jobs.options import OptionError, count_in_range, share_option
 from pipelines.design.robust_result import RobustResult, fm_text, pct
 from pipelines.design.robust_share import CloudShares
 from surrogate.share import Share

@@ -203,7 +203,7 @@ class SweepOptions:
         ------
         OptionError
         """
-        from pipelines.design.options import OptionError, count_in_range
+        from pipelines.jobs.options import OptionError, count_in_range
         if not POINTS[0] <= self.points <= POINTS[1]:
             raise OptionError(f"{{points}} = {self.points} is out of range [{POINTS[0]}, "
                               f"{POINTS[1]}]", "points")

@@ -128,7 +128,7 @@ def load_units(directory) -> pd.DataFrame:
 
     from dataset import store
     if not os.path.isfile(os.path.join(directory, store.MANIFEST)):
-        from pipelines.design.options import OptionError
+        from pipelines.jobs.options import OptionError
         raise OptionError(f"{{local_correction}} {directory}: not a data set of labelled "
                           "units (give the verify_units directory of an earlier {verify})",
                           "local_correction", "verify")

@@ -276,7 +276,7 @@ class Session:
         the surrogate, in the worker process (``robust_study.robust_study`` without the
         full-model proof, report or run: ``hst robust --verify K`` proves it); the result
         is the ``RobustResult`` as JSON."""
-        from pipelines.design.options import share_option
+        from pipelines.jobs.options import share_option
         if self.tolerances is None:
             raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
         target = share_option("target", target)       # as robust_study checks it

@@ -156,13 +156,59 @@ def merged_hyper(extra, where: str, replace: bool = False) -> dict:
 
 
 def model_list(text: str) -> list[str]:
-    """``all`` or a comma-separated list of model names, checked."""
+    """``all``, ``default`` or a comma-separated list of model names, checked
+    (``OptionError`` naming the option ``models``)."""
+    from pipelines.jobs.options import OptionError
     models = ({"all": list(MODEL_NAMES), "default": list(DEFAULT_MODELS)}.get(text)
               or text.split(","))
     bad = [m for m in models if m not in MODEL_NAMES]
     if bad:
-        raise ValueError(f"--models: {bad} are not models; choose from {', '.join(MODEL_NAMES)}")
+        raise OptionError(f"{{models}}: {bad} are not models; choose from "
+                          f"{', '.join(MODEL_NAMES)}", "models")
     return models
+
+
+def main_job_config(root, n_designs: int = 60, seed: int = 0, workers: int = 2,
+                    models: str = "default", hyper: str | None = None, spot_check: int = 4,
+                    tracking_uri: str | None = None) -> JobConfig:
+    """The main job's configuration (``hst run``, ``make run``) under the folder ``root``:
+    its data set, models and report in ``root/dataset``, ``root/models``, ``root/report``.
+
+    Parameters
+    ----------
+    root : path
+    n_designs : int
+        Designs of the data set in all (8 to 100000).
+    seed, workers, spot_check : int
+        Seed of a new data set, local Dask workers, new designs of the report's spot check.
+    models : str
+        ``default``, ``all`` or comma-separated model names (``model_list``).
+    hyper : str or None
+        JSON: hyper-parameters per model over the main job's (``merged_hyper``).
+    tracking_uri : str or None
+
+    Raises
+    ------
+    OptionError
+        An option out of its range, unknown models or hyper-parameters that are not JSON.
+    """
+    from pipelines.jobs.options import OptionError
+    if not 8 <= n_designs <= 100_000:
+        raise OptionError(f"{{n_designs}} = {n_designs} is out of range: an integer in "
+                          "[8, 100000]", "n_designs")
+    try:
+        extra = json.loads(hyper) if hyper else {}
+    except json.JSONDecodeError as exc:
+        raise OptionError(f"{{hyper}} {hyper!r} is not valid JSON ({exc})", "hyper") from None
+    try:
+        merged = merged_hyper(extra, "{hyper}")
+    except ValueError as exc:
+        raise OptionError(str(exc), "hyper") from None
+    root = Path(root)
+    return JobConfig(dataset_dir=root / "dataset", models_dir=root / "models",
+                     report_dir=root / "report", n_designs=n_designs, seed=seed,
+                     workers=workers, models=tuple(model_list(models)), hyper=merged,
+                     spot_check=spot_check, tracking_uri=tracking_uri)
 
 
 def parse_stage_tables(tables: dict, base: Path, where: str, dataset_dir: Path) -> JobConfig:

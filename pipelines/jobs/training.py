@@ -9,6 +9,7 @@ import json
 import logging
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -284,3 +285,83 @@ def finish_training(models: dict, data, models_dir) -> tuple:
     champ, table = compose_champion(models, data)
     champ.save(os.path.join(models_dir, "champion"))
     return champ, table
+
+
+@dataclass
+class TrainResult:
+    """What ``train_directory`` did: ``data`` (the data set and its split), ``trained``
+    (name -> Trained, the champion last), ``tracker`` (None without tracking) and
+    ``not_logged`` (``NotLogged``: models saved but not logged, and why; None when all
+    were logged or tracking was off)."""
+
+    data: Data
+    trained: dict
+    tracker: object | None = None
+    not_logged: object | None = None
+
+
+def train_directory(cfg: TrainConfig, tracking_uri: str | None = None, tracking: bool = True,
+                    progress: bool = False, on_data=None) -> TrainResult:
+    """``hst train``'s one call: load ``cfg.dataset_dir`` with its split, then, holding
+    the model directory's lock, ``train`` every model of ``cfg`` into ``cfg.models_dir``
+    and log it to the MLflow store at ``tracking_uri``. A store that cannot be reached or
+    fails on the way costs no model: they are saved and ``not_logged`` says which.
+
+    Parameters
+    ----------
+    cfg : TrainConfig
+    tracking_uri : str or None
+    tracking : bool
+        Log to MLflow (one run per model).
+    progress : bool
+        A progress bar over the models.
+    on_data : callable or None
+        Called with the loaded ``Data`` before the fits start (the command prints it).
+
+    Returns
+    -------
+    TrainResult
+
+    Raises
+    ------
+    OptionError
+        ``test_fraction`` leaves too few designs for a held-out set.
+    dataset.store.LockedError
+        Another training writes into ``cfg.models_dir``.
+    """
+    from dataset import store
+
+    from pipelines.jobs.evaluation import load_data
+    from pipelines.jobs.mlflow_log import NotLogged
+    from pipelines.jobs.options import OptionError
+    from pipelines.tracking import store as tracking_store
+    from pipelines.tracking.model_dir import lock_path
+
+    split = cfg.split
+    try:
+        data = load_data(cfg.dataset_dir, split.test_fraction, split.split_seed,
+                         split.require_settled)
+    except ValueError as exc:
+        if "too few for a held-out" in str(exc):
+            raise OptionError(f"{{dataset}} {cfg.dataset_dir}: {exc} ({{test_fraction}})",
+                              "dataset", "test_fraction") from None
+        raise
+    if on_data is not None:
+        on_data(data)
+    # one writer per model directory: a second training into it refuses at once
+    with store.lock(cfg.models_dir, what=f"hst train into {cfg.models_dir}",
+                    kind="model directory", file=lock_path(cfg.models_dir)):
+        tracker, unreachable = None, None
+        if tracking:
+            try:
+                tracker = tracking_store.setup(tracking_uri)
+            except ValueError as exc:     # the store cannot be reached: train all the same
+                unreachable = str(exc)
+        out = TrainResult(data, {}, tracker)
+        try:
+            out.trained = train(cfg, data, tracker, progress=progress)
+        except NotLogged as exc:
+            out.trained, out.not_logged = exc.trained, exc
+        if unreachable is not None:
+            out.not_logged = NotLogged(list(out.trained), unreachable)
+    return out

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from pipelines.design.options import OptionError
+from pipelines.jobs.options import OptionError
 from pipelines.design.tolerance.analysis import N_DEFAULT
 from pipelines.design.tolerance_file import check_against_space
 from pipelines.design.tolerance.sampling import unit_cube_sample, units_from_cube

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from pipelines.design.options import OptionError
+from pipelines.jobs.options import OptionError
 from pipelines.design.tolerance.failure_point import small_shares
 from pipelines.design.tolerance.sampling import units
 from pipelines.design.tolerance.sensitivity import SOBOL_N, ranking, tolerance_sobol

@@ -16,7 +16,7 @@ import os
 import numpy as np
 import pandas as pd
 
-from pipelines.design.options import OptionError
+from pipelines.jobs.options import OptionError
 from pipelines.design.tolerance.failure_point import near_limit_units
 from pipelines.design.tolerance.share import outside
 from pipelines.design.tolerance.surface import predict

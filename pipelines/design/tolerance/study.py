@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipelines.design.options import OptionError, count_in_range, share_option
+from pipelines.jobs.options import OptionError, count_in_range, share_option
 from pipelines.design.tolerance.analysis import N_DEFAULT, Analysis, analyse, samples_frame
 from pipelines.design.tolerance.sensitivity import SOBOL_N
 

@@ -1,7 +1,8 @@
-"""The options of the design studies, checked in one place and named in the library's words.
+"""The options of the jobs and design studies, checked in one place and named in the
+library's words.
 
-A study (``tolerance.study``, ``robust_study``, ``query_study``, ``sweep``) takes typed options;
-a value out of its range raises ``OptionError``, whose message names the option as the
+A job or study (``config.main_job_config``, ``tolerance.study``, ``robust_study``,
+``query_study``, ``sweep``) takes typed options; a value out of its range raises ``OptionError``, whose message names the option as the
 library calls it (``sobol_n = 100 must be a power of two >= 64``). The command line maps
 the names to its flags (``OptionError.worded``: ``--sobol-n = 100 ...``), the explorer and
 a notebook read them as they are. The checks of one kind (a count in a range, a share in
