@@ -90,7 +90,7 @@ class PerCTQChampion(Surrogate):
             part_wanted = None if wanted is None else np.isin(np.arange(len(CTQS)), cols)
             m, s = part._predict_calibrated(X, return_std, part_wanted)
             mean[:, cols] = m[:, cols]
-            if return_std:
+            if return_std and s is not None:    # a part without a std leaves NaN
                 std[:, cols] = s[:, cols]
         return mean, std
 

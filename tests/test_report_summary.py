@@ -30,6 +30,13 @@ def test_report_opens_with_the_summary(job):
 
 
 def test_recommended_model_is_the_champions_choice_best_on_the_worse_of_both_sets(job):
+    """The champion chooses on every design that can judge it (issue 37: the training
+    designs out of fold and the calibration halves), not on the held-out test tables: the
+    recommended model is its choice, the lowest worse-of-both-sets NRMSE on those designs
+    or a model the rule prefers (``PREFERENCE``) that they cannot tell apart from it; the
+    summary's R^2 are that model's in the held-out tables."""
+    from pipelines.jobs.training import PREFERENCE
+    from surrogate.registry import load_model
     md = report_md(job)
     sh, srows = markdown_table(md, TITLE)
     mh, mrows = markdown_table(md, "Held-out accuracy: models x CTQs")
@@ -38,14 +45,17 @@ def test_recommended_model_is_the_champions_choice_best_on_the_worse_of_both_set
     edge = pd.DataFrame(brows, columns=bh).astype({"R^2": float, "RMSE/sd": float})
     assert len(srows) == 4 and len(edge) == len(held)
     both = held.merge(edge, on=["model", "CTQ"], suffixes=("", " boundary"))
-    both = both[both.model != "champion"]
-    both["worse"] = both[["RMSE/sd", "RMSE/sd boundary"]].max(axis=1)
+    champ = load_model(str(job["models"] / "champion"))
+    judged = pd.DataFrame(champ.scores_)
     for row in srows:
         s = dict(zip(sh, row))
-        t = both[both.CTQ == s["CTQ"]]
-        # the tables round RMSE/sd to 4 digits: the chosen one is the lowest within that
-        assert t[t.model == s["recommended"]]["worse"].iloc[0] <= t["worse"].min() * 1.001, s
-        r = t[t.model == s["recommended"]].iloc[0]
+        assert s["recommended"] == champ.choice[s["CTQ"]], s
+        t = judged[judged.ctq == s["CTQ"]].set_index("model")
+        lowest = t["worse"].astype(float).idxmin()
+        chosen = s["recommended"]
+        assert chosen == lowest or (PREFERENCE.index(chosen) < PREFERENCE.index(lowest)
+                                    and t.loc[chosen, "worse"] >= t.loc[lowest, "worse"]), s
+        r = both[(both.CTQ == s["CTQ"]) & (both.model == chosen)].iloc[0]
         assert float(s["interior R^2"]) == pytest.approx(r["R^2"], abs=5e-5)
         assert float(s["boundary R^2"]) == pytest.approx(r["R^2 boundary"], abs=5e-5)
         meets = float(s["interior R^2"]) >= TARGET_R2

@@ -143,7 +143,8 @@ class CloudShares:
         mean, std = self.model._predict_calibrated(Xa, True, self.wanted)
         self.evaluations += len(Xa)
         k = self.k_of
-        std = np.zeros_like(mean) if std is None else std
+        # no std (a model, or a champion's part, without an interval): no model error
+        std = np.zeros_like(mean) if std is None else np.nan_to_num(std, nan=0.0)
         return (mean[:, k].reshape(*shape, len(k)), std[:, k].reshape(*shape, len(k)))
 
     def margins(self, Y: np.ndarray, shift: np.ndarray | None = None) -> np.ndarray:
