@@ -119,9 +119,7 @@ def _generate(directory, n, space, seed, batch_size, scheduler, n_workers, max_b
               planner, timeout_factor, boundary_share, boundary_test, formulation,
               infill) -> GenerateResult:
     t_start = time.perf_counter()
-    # ``n`` keeps the flag's spelling: tests/test_dataset_store.py matches "--n = 0" on the
-    # library's own error (issue 39 leaves that assertion to the lead)
-    n = _check_int("--n", n, 1, MAX_DESIGNS)
+    n = _check_int("n", n, 1, MAX_DESIGNS)
     if batch_size is not None:
         batch_size = _check_int("batch_size", batch_size, 1, MAX_BATCH_SIZE)
     if seed is not None:

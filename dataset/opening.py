@@ -109,10 +109,9 @@ def open_dataset(directory: Path, space: DesignSpace | None, seed: int | None,
         m = store.read_manifest(directory)
         have_f = m["solver_settings"].get("formulation", REFERENCE.name)
         if formulation is not None and formulation != have_f:
-            # the flag's spelling: tests/test_dataset_store.py matches it on this error
-            raise ValueError(f"--formulation = {formulation} differs from the formulation "
-                             f"{have_f} of data set {directory}; leave it out to extend the "
-                             "data set, or write to a new directory")
+            raise ParameterError("formulation", f"= {formulation} differs from the "
+                                 f"formulation {have_f} of data set {directory}; leave it "
+                                 "out to extend the data set, or write to a new directory")
         have = DesignSpace.from_manifest(m, source=f"{directory}/{store.MANIFEST}")
         if space is not None and space.hash != m["space_hash"]:
             raise ValueError(f"design space {space.source} (hash {space.hash}) differs from "

@@ -71,7 +71,7 @@ def test_existing_data_set_keeps_its_space_and_seed(tmp_path):
     d["parameter"][0]["hi"] = 1700.0
     with pytest.raises(ValueError, match="differs from the space"):
         generate(tmp_path, 4, space=DesignSpace.from_dict(d), inline=True, evaluator=Fake())
-    with pytest.raises(ValueError, match="--n = 0"):
+    with pytest.raises(ValueError, match="^n = 0 is out of range"):
         generate(tmp_path, 0, inline=True, evaluator=Fake())
 
 
@@ -88,7 +88,7 @@ def test_a_data_set_keeps_the_formulation_it_was_made_with(tmp_path):
     assert store.read_manifest(tmp_path)["solver_settings"]["formulation"] == "trimmed"
     generate(tmp_path, 6, inline=True, evaluator=fake)          # extended, its own kept
     assert seen == ["trimmed"] * 6
-    with pytest.raises(ValueError, match="--formulation = reference differs from the "
+    with pytest.raises(ValueError, match="formulation = reference differs from the "
                                          "formulation trimmed"):
         generate(tmp_path, 9, inline=True, evaluator=fake, formulation="reference")
     with pytest.raises(ValueError, match="'bogus' is not a formulation; choices: "

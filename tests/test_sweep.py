@@ -37,7 +37,7 @@ def test_sweep_range_from_the_space_the_base_or_the_user():
     assert SW.sweep_range("servo_damping", base, space) == (p.lo, p.hi)
     lo, hi = SW.sweep_range("servo_mass", base, space)
     assert (lo, hi) == pytest.approx((0.8 * base.servo_mass, 1.2 * base.servo_mass))
-    with pytest.raises(ValueError, match="give --lo and --hi"):
+    with pytest.raises(ValueError, match="give lo and hi"):
         SW.sweep_range("pump_pivot_offset", base, space)
     with pytest.raises(ValueError, match=r"out of its allowed range \[300, 3600\]"):
         SW.sweep_range("pump_speed_rpm", base, space, lo=100.0, hi=900.0)

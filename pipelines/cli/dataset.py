@@ -14,7 +14,7 @@ from pathlib import Path
 from highfid.specs import ParameterError
 
 from pipelines.cli.main import UsageError
-from pipelines.cli.options import add_command_group
+from pipelines.cli.options import add_command_group, flag_of
 
 DEFAULT_DIR = "data_store/dataset"
 LOCKED_EXIT = 75
@@ -195,21 +195,13 @@ def setup_logging(quiet: bool) -> None:
                         format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
 
 
-def flag_of(parameter: str) -> str:
-    """The flag of a library parameter: ``batch_size`` -> ``--batch-size`` (FLAGS where
-    they differ; a name that already is a flag stays)."""
-    if parameter.startswith("--"):
-        return parameter
-    return FLAGS.get(parameter, "--" + parameter.replace("_", "-"))
-
-
 @contextlib.contextmanager
 def options_named():
     """Report a library ``ParameterError`` under the flag the user typed (exit 2)."""
     try:
         yield
     except ParameterError as exc:
-        raise UsageError(exc.named(flag_of(exc.parameter))) from None
+        raise UsageError(exc.named(flag_of(exc.parameter, FLAGS))) from None
 
 
 def exits_when_locked(command):

@@ -123,6 +123,9 @@ def check_shared_options(args) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     from dataset.cluster import GenerationError
+    from highfid.specs import ParameterError
+
+    from pipelines.cli.options import in_flags
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -133,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(value, str) and value:
                 check_output(value, flag, kind, bool(getattr(args, "force", False)))
         rc = args.func(args)
+    except ParameterError as exc:    # the library's words, its options called by their flags
+        print(f"hst: error: {in_flags(exc, args)}", file=sys.stderr)
+        return BAD_INPUT
     except (UsageError, ValueError, TypeError) as exc:
         print(f"hst: error: {exc}", file=sys.stderr)
         return BAD_INPUT

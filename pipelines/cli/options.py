@@ -85,15 +85,32 @@ def add_command_group(sub, name: str, help: str, description: str):
 
 def flag_of(option: str, flags: dict | None = None) -> str:
     """The flag of a library option: ``flags[option]``, else ``--`` and the option's name
-    with dashes (``sobol_n`` -> ``--sobol-n``)."""
+    with dashes (``sobol_n`` -> ``--sobol-n``); a name that already is a flag stays."""
+    if option.startswith("--"):
+        return option
     return (flags or {}).get(option, "--" + option.replace("_", "-"))
 
 
+def in_flags(exc, args) -> str:
+    """The message of a library error in the library's words (``ParameterError``,
+    ``OptionError``) with each parameter it names that is an option of the parsed command
+    (an attribute of ``args``) called by its flag; the others keep their names."""
+    from pipelines.jobs.options import OptionError
+    if isinstance(exc, OptionError):
+        return exc.worded({n: flag_of(n) for n in exc.names if hasattr(args, n)})
+    return exc.named(flag_of(exc.parameter)) if hasattr(args, exc.parameter) else str(exc)
+
+
 def call_library(function, flags: dict | None, *args, **kw):
-    """``function(*args, **kw)``, a command's one library call: an ``OptionError`` it
-    raises becomes a ``UsageError`` naming the command's flags (``flag_of``)."""
+    """``function(*args, **kw)``, a command's one library call: an error in the library's
+    words it raises (``highfid.specs.ParameterError``, ``OptionError``) becomes a
+    ``UsageError`` naming the command's flags (``flag_of``)."""
+    from highfid.specs import ParameterError
+
     from pipelines.jobs.options import OptionError
     try:
         return function(*args, **kw)
     except OptionError as exc:
         raise UsageError(exc.worded({n: flag_of(n, flags) for n in exc.names})) from None
+    except ParameterError as exc:
+        raise UsageError(exc.named(flag_of(exc.parameter, flags))) from None

@@ -21,6 +21,8 @@ import pandas as pd
 from highfid import CTQ_NAMES, Params
 from highfid.params import spec
 
+from pipelines.jobs.options import OptionError
+
 JUMP_FACTOR = 3.0
 """A step between neighbouring points is a jump when it exceeds this many times the
 larger of its two neighbouring steps (issue 7)."""
@@ -47,18 +49,19 @@ def sweep_range(name: str, base: Params, space=None, lo: float | None = None,
         else:
             v = getattr(base, name)
             if v == 0.0:
-                raise ValueError(f"--param {name}: its base value is 0 and the design space "
-                                 f"does not bound it; give --lo and --hi (allowed "
-                                 f"[{s.lo:g}, {s.hi:g}] {s.unit})")
+                raise OptionError(f"{{param}} {name}: its base value is 0 and the design "
+                                  f"space does not bound it; give {{lo}} and {{hi}} (allowed "
+                                  f"[{s.lo:g}, {s.hi:g}] {s.unit})", "param", "lo", "hi")
             d = abs(v) * DEFAULT_SPAN
             lo = max(v - d, s.lo) if lo is None else lo
             hi = min(v + d, s.hi) if hi is None else hi
-    for what, v in (("--lo", lo), ("--hi", hi)):
+    for what, v in (("lo", lo), ("hi", hi)):
         if not (math.isfinite(v) and s.lo <= v <= s.hi):
-            raise ValueError(f"{what} = {v:g} {s.unit} for {name} is out of its allowed range "
-                             f"[{s.lo:g}, {s.hi:g}] {s.unit}")
+            raise OptionError(f"{{{what}}} = {v:g} {s.unit} for {name} is out of its allowed "
+                              f"range [{s.lo:g}, {s.hi:g}] {s.unit}", what)
     if not lo < hi:
-        raise ValueError(f"sweep of {name}: --lo = {lo:g} must be below --hi = {hi:g} {s.unit}")
+        raise OptionError(f"sweep of {name}: {{lo}} = {lo:g} must be below {{hi}} = {hi:g} "
+                          f"{s.unit}", "lo", "hi")
     return float(lo), float(hi)
 
 
@@ -203,7 +206,7 @@ class SweepOptions:
         ------
         OptionError
         """
-        from pipelines.jobs.options import OptionError, count_in_range
+        from pipelines.jobs.options import count_in_range
         if not POINTS[0] <= self.points <= POINTS[1]:
             raise OptionError(f"{{points}} = {self.points} is out of range [{POINTS[0]}, "
                               f"{POINTS[1]}]", "points")

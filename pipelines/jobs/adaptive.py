@@ -18,6 +18,7 @@ import numpy as np
 from dataset import store
 from dataset.adaptive import CANDIDATES, plan_adaptive_batch
 from dataset.generate import lhs_planner
+from highfid.specs import ParameterError
 from surrogate.data import CTQS
 
 from pipelines.tracking import registry as model_registry
@@ -38,17 +39,17 @@ def check_model(model, info: dict, manifest: dict, ref: str) -> None:
     if not model.supports_std or (iv is not None and iv.get("kind") == "constant"):
         # a calibrated constant (the reduced model's conformal band) is one number per
         # class of design: it says nothing about where the model is unsure
-        raise ValueError(f"--adaptive {ref}: model {model.name!r} gives no uncertainty of "
-                         "its own (at most a calibrated constant band); use a model that "
-                         "does (gp, mlp or hybrid)")
+        raise ParameterError("adaptive", f"{ref}: model {model.name!r} gives no uncertainty "
+                             "of its own (at most a calibrated constant band); use a model "
+                             "that does (gp, mlp or hybrid)")
     names = [p["name"] for p in manifest["space"]]
     if list(model.space_.names) != names:
-        raise ValueError(f"--adaptive {ref}: the model takes {list(model.space_.names)}, the "
-                         f"data set's design parameters are {names}")
+        raise ParameterError("adaptive", f"{ref}: the model takes {list(model.space_.names)}, "
+                             f"the data set's design parameters are {names}")
     theirs = (info.get("manifest") or {}).get("space_hash")
     if theirs is not None and theirs != manifest["space_hash"]:
-        raise ValueError(f"--adaptive {ref}: the model was trained on design space "
-                         f"{theirs}, the data set's is {manifest['space_hash']}")
+        raise ParameterError("adaptive", f"{ref}: the model was trained on design space "
+                             f"{theirs}, the data set's is {manifest['space_hash']}")
 
 
 def model_record(model, info: dict, ref: str) -> dict:

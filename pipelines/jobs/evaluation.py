@@ -18,6 +18,7 @@ import highfid
 from dataset.provenance import provenance
 from dataset.repeat import ceiling_by_ctq, summarise
 from highfid.calibration import load_tests
+from highfid.specs import ParameterError
 from surrogate.conformal import MIN_CALIBRATION
 from dataset import store
 from surrogate.data import Dataset, dataset_from_rows, hash_order
@@ -463,11 +464,11 @@ def load_trained(models_dir, names=None) -> dict[str, Trained]:
 def r2_ceilings(pairs_csv: str, Y) -> dict:
     """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
     if not os.path.isfile(pairs_csv):
-        raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
-                         "`hst dataset repeat --out`)")
+        raise ParameterError("repeat", f"= {pairs_csv!r}: no such file (write it with "
+                             "`hst dataset repeat --out`)")
     pairs = pd.read_csv(pairs_csv)
     missing = [c for c in Y.columns if c not in pairs or f"{c}_tight" not in pairs]
     if missing:
-        raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
-                         f"no {missing[0]} / {missing[0]}_tight columns")
+        raise ParameterError("repeat", f"= {pairs_csv!r} is not a file of `hst dataset "
+                             f"repeat`: no {missing[0]} / {missing[0]}_tight columns")
     return ceiling_by_ctq(summarise(pairs, Y))

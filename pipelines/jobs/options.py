@@ -13,9 +13,12 @@ from __future__ import annotations
 import math
 import re
 
+from highfid.specs import ParameterError
 
-class OptionError(ValueError):
-    """A study's option with a value out of its range, or options that do not go together.
+
+class OptionError(ParameterError):
+    """A study's option with a value out of its range, or options that do not go together:
+    the library's ``highfid.specs.ParameterError`` for messages that name several options.
 
     Parameters
     ----------
@@ -28,7 +31,12 @@ class OptionError(ValueError):
 
     def __init__(self, text: str, *names: str):
         self.text, self.names = text, names
-        super().__init__(self.worded({}))
+        ValueError.__init__(self, self.worded({}))
+        self.parameter, self.detail = (names[0] if names else ""), self.worded({})
+
+    def named(self, name: str) -> str:
+        """The message with the first option it names called ``name``."""
+        return self.worded({self.parameter: name})
 
     def worded(self, words: dict[str, str]) -> str:
         """The message with each option named by ``words`` (an option missing there keeps

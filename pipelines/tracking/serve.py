@@ -14,6 +14,8 @@ import os
 import sys
 from pathlib import Path
 
+from highfid.specs import ParameterError
+
 from pipelines.tracking import registry as model_registry
 from pipelines.tracking import store as tracking
 
@@ -26,15 +28,16 @@ def model_uri(ref: str, tracker: tracking.Tracker) -> str:
     missing alias or version is a ``ValueError`` that says what there is."""
     uri = model_registry.model_uri_for(ref)
     if uri is None:
-        raise ValueError(f"--model {ref!r}: not a registry reference (champion, @ALIAS, "
-                         f"VERSION, {tracking.REGISTERED_MODEL}/VERSION, models:/..., "
-                         "runs:/...); a saved model directory is served by `hst query`")
+        raise ParameterError("model", f"{ref!r}: not a registry reference (champion, "
+                             f"@ALIAS, VERSION, {tracking.REGISTERED_MODEL}/VERSION, "
+                             "models:/..., runs:/...); a saved model directory is served "
+                             "by `hst query`")
     try:
         model_registry.model_version(tracker, uri)
     except Exception as exc:  # noqa: BLE001 - MLflow raises its own RESOURCE_DOES_NOT_EXIST
-        raise ValueError(f"--model {ref!r}: {uri} is not in the registry of "
-                         f"{tracker.uri} ({str(exc).splitlines()[0][:160]}); "
-                         "`hst train` registers models, `hst run` does all") from None
+        raise ParameterError("model", f"{ref!r}: {uri} is not in the registry of "
+                             f"{tracker.uri} ({str(exc).splitlines()[0][:160]}); "
+                             "`hst train` registers models, `hst run` does all") from None
     return uri
 
 

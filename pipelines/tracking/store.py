@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
 from dataset.provenance import provenance
+from highfid.specs import ParameterError
 
 if TYPE_CHECKING:                 # pandas is imported where a frame is built
     import pandas as pd
@@ -310,9 +311,9 @@ def _probe(uri: str, timeout: float = 10.0) -> None:
     except urllib.error.HTTPError:
         pass                  # it answers; a proxy may not route /health
     except (OSError, ValueError) as exc:
-        raise ValueError(f"tracking URI {uri!r}: cannot reach the MLflow server "
-                         f"({getattr(exc, 'reason', exc)}); start it with `mlflow server` "
-                         "or leave --tracking-uri out for the embedded SQLite store") from None
+        raise ParameterError("tracking_uri", f"{uri!r}: cannot reach the MLflow server "
+                             f"({getattr(exc, 'reason', exc)}); start it with `mlflow "
+                             "server` or leave it out for the embedded SQLite store") from None
 
 
 def _commit_tags() -> dict:
