@@ -33,6 +33,13 @@ def _common(p) -> None:
 
 
 def add_query_commands(sub) -> None:
+    """``hst query``, ``hst optimize`` and ``hst sensitivity``."""
+    _add_query(sub)
+    _add_optimize(sub)
+    _add_sensitivity(sub)
+
+
+def _add_query(sub) -> None:
     q = sub.add_parser("query", help="CTQs of designs from a surrogate (point or grid)",
                        description="Predict the four CTQs of one design (--set, with "
                        "uncertainty where the model gives it) or of a grid of designs "
@@ -50,6 +57,8 @@ def add_query_commands(sub) -> None:
     _common(q)
     q.set_defaults(func=run_query)
 
+
+def _add_optimize(sub) -> None:
     o = sub.add_parser("optimize", help="optimise a CTQ on the surrogate, check it with the "
                        "full model",
                        description="Minimise or maximise one CTQ over the design space on "
@@ -75,6 +84,8 @@ def add_query_commands(sub) -> None:
     _common(o)
     o.set_defaults(func=run_optimize)
 
+
+def _add_sensitivity(sub) -> None:
     s = sub.add_parser("sensitivity", help="Sobol indices of the design parameters "
                        "(SALib, on the surrogate)",
                        description="First-order and total Sobol indices of every design "
