@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 
 SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: run test test-slow bench install browser clean
+.PHONY: run test test-slow bench install browser clean lint
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -29,8 +29,12 @@ browser:
 run: $(STAMP)
 	$(BIN)/hst run
 
-test: $(STAMP) browser
+test: $(STAMP) browser lint
 	$(BIN)/python -m pytest -q
+
+# ruff (pinned in the test extra; its rules in pyproject.toml) on the whole tree
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 test-slow: $(STAMP) browser
 	$(BIN)/python -m pytest -q -m slow

@@ -12,7 +12,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import io
-import math
 import os
 import shutil
 
@@ -23,7 +22,7 @@ import pytest
 import highfid
 from highfid import Params, scenarios as S
 from pipelines.cli.main import main
-from surrogate.data import CTQS, InputSpace, Dim
+from surrogate.data import InputSpace, Dim
 from surrogate.registry import load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design, write_dataset

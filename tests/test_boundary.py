@@ -184,8 +184,10 @@ def test_gp_leave_one_out_is_a_gp_that_never_saw_the_design():
                                          alpha=1e-10, optimizer=None).fit(U[rest], Z[rest, k])
             zm, zs = g.predict(U[[i]], return_std=True)
             zs = np.sqrt(zs ** 2 + 1e-10)     # a new label: plus the jitter alpha
-            z = np.zeros((1, 4)); z[0, k] = zm[0]
-            s = np.ones((1, 4)); s[0, k] = zs[0] * gp.std_scale_[k]
+            z = np.zeros((1, 4))
+            z[0, k] = zm[0]
+            s = np.ones((1, 4))
+            s[0, k] = zs[0] * gp.std_scale_[k]
             ym, ys = gp.transform_.inverse(z, s)
             assert mean[i, k] == pytest.approx(ym[0, k], rel=1e-6, abs=1e-9)
             # a noise-free CTQ's leave-one-out variance is near the 1e-10 jitter: a

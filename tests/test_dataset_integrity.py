@@ -1,9 +1,6 @@
 """A data-set directory that Parquet readers take as it is, checksums of its batch files,
 and the repair of a damaged or missing batch (issue 13, item 2)."""
-import json
-import shutil
 
-import numpy as np
 import pandas as pd
 import pyarrow.dataset as pads
 import pytest

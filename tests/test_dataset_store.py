@@ -2,28 +2,24 @@
 
 ``assert_valid_dataset`` is shared with the cluster and pipeline tests.
 """
-import json
-import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pyarrow.parquet as pq
 import pytest
 
 from highfid import CTQ_NAMES
 from dataset import store
 from dataset.generate import generate
-from dataset.label import evaluate_design, failed_record
+from dataset.label import evaluate_design
 from dataset.sample import BatchPlan, plan_batch
 from dataset.space import DesignSpace
 
-from helpers import ROOT, Fake, assert_valid_dataset  # noqa: F401
+from helpers import ROOT, Fake, assert_valid_dataset
 
-ROOT = Path(__file__).resolve().parents[1]
+
 def test_batches_rows_and_failures(tmp_path):
     fake = Fake()
     r = generate(tmp_path, 10, batch_size=4, inline=True, evaluator=fake, seed=5)

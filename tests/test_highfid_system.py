@@ -11,7 +11,7 @@ import highfid
 from highfid import Params, SimulationError, SolverSettings, scenarios as S, simulate
 from highfid.ctq import whole_revolutions
 from highfid.fluid import bulk_modulus
-from highfid.params import CC, RPM
+from highfid.params import RPM
 from highfid.profiles import Inputs, Profile
 from highfid.scenarios import Scenario
 from highfid.smooth import SMOOTHING

@@ -5,15 +5,9 @@ local Dask cluster of 2 workers, every model trained with small hyper-parameters
 MLflow on a SQLite store in tmp, a 2-design spot check and the report. The tracking,
 report, query and serving tests read what it made (the ``job`` fixture of ``conftest.py``).
 """
-import contextlib
-import io
 import json
 import os
-import shutil
-import time
-from pathlib import Path
 
-import pytest
 
 from pipelines.cli.main import main
 

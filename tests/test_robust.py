@@ -6,7 +6,6 @@ The known cases are a linear "model" of the neutral pressures in the motor's fri
 (the field the example tolerances make dominant): with a normal friction of sd 5 % of its
 value, the share above 30 psi is a normal tail, exact."""
 import json
-import math
 
 import numpy as np
 import pandas as pd
