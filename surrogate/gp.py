@@ -17,7 +17,7 @@ mean = k(x, X) alpha, var = k(x, x) - |L^-1 k(X, x)|^2 + noise (the variance of 
 label). The reported ``<ctq>_std`` is that std times a per-CTQ factor calibrated on the
 closed-form leave-one-out residuals (Rasmussen & Williams 2006, sec. 5.4.2: r_i =
 alpha_i / [K^-1]_ii, var_i = 1 / [K^-1]_ii), so that mean +- 1.96 std holds 95 % of
-designs the GP did not see (``base.std_scale``).
+designs the GP did not see (``std_calibration.std_scale``).
 """
 from __future__ import annotations
 
@@ -27,7 +27,9 @@ import warnings
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from .base import Surrogate, TargetTransform, std_scale
+from .base import Surrogate
+from .std_calibration import std_scale
+from .target_transform import TargetTransform
 
 ARRAYS_FILE = "gp.npz"
 
@@ -59,7 +61,7 @@ class GaussianProcess(Surrogate):
         Initial white-noise level (standardised targets) [-]; None: no noise term
         (only a jitter of 1e-10).
     target_transform : {'auto', 'log', 'none'}, default 'auto'
-        ``base.TargetTransform``.
+        ``target_transform.TargetTransform``.
     random_state : int, default 0
         Seed of the restarts (and of the hyper-parameter subset).
     max_hyper : int or None, default 400
@@ -80,7 +82,7 @@ class GaussianProcess(Surrogate):
     transform_ : TargetTransform
         The target transform.
     std_scale_ : numpy.ndarray, shape (k,)
-        Leave-one-out factor on the predictive std [-] (``base.std_scale``).
+        Leave-one-out factor on the predictive std [-] (``std_calibration.std_scale``).
     log_marginal_likelihood_ : list of float
         Per CTQ, at the fitted hyper-parameters.
     """

@@ -3,14 +3,15 @@
 * Inputs: each design parameter mapped onto [-1, 1] over the trained design space
   (log-scaled where the space says so).
 * Outputs: the four CTQs, log-transformed where a CTQ is positive and spans a decade or
-  more, then standardised (``base.TargetTransform``); one network predicts all four.
+  more, then standardised (``target_transform.TargetTransform``); one network predicts
+  all four.
 * Ensemble: per fold of a ``cv_folds``-fold split of the training designs, a group of
   ``n_members`` networks that differ only in their initialisation seed
   (Lakshminarayanan et al., NeurIPS 2017) trains on the other folds. The prediction is
   the mean of all networks. The reported uncertainty (``<ctq>_std``) is a variance
   model fitted per CTQ on the out-of-fold predictions of every training design
-  (``base.spread_variance_model``): a part proportional to the spread within the
-  groups plus a constant part, so that mean +- 1.96 std holds 95 % of those residuals
+  (``std_calibration.spread_variance_model``): a part proportional to the spread within
+  the groups plus a constant part, so that mean +- 1.96 std holds 95 % of those residuals
   (a raw spread of a few members understates the error, and misses label noise where
   the members agree); mapped back to CTQ units by the delta method.
 * Training: Adam with early stopping of each network on the fold next to its group's
@@ -36,7 +37,9 @@ import os
 
 import numpy as np
 
-from .base import Surrogate, TargetTransform, spread_variance_model
+from .base import Surrogate
+from .std_calibration import spread_variance_model
+from .target_transform import TargetTransform
 
 WEIGHTS_FILE = "weights.pt"
 
@@ -53,7 +56,7 @@ class MLPEnsemble(Surrogate):
     """Deep ensemble of MLPs with early stopping.
 
     Lakshminarayanan et al. 2017 (module docstring); the band from
-    ``base.spread_variance_model``.
+    ``std_calibration.spread_variance_model``.
 
     Parameters
     ----------
@@ -79,7 +82,7 @@ class MLPEnsemble(Surrogate):
         network trains on 60 % of the designs; the model holds ``cv_folds * n_members``
         networks per CTQ).
     target_transform : {'auto', 'log', 'none'}, default 'auto'
-        'auto': log where a CTQ spans a decade (``base.TargetTransform``).
+        'auto': log where a CTQ spans a decade (``target_transform.TargetTransform``).
     per_target : bool, default True
         One network per CTQ and member (each stops early on its own CTQ's
         validation loss), instead of one network with four outputs per member.
@@ -153,11 +156,12 @@ class MLPEnsemble(Surrogate):
         stops early on fold g + 1 and trains on the other folds but g, so every design
         is predicted out of sample by one group (cross-fitting) that chose none of its
         settings on it. Those out-of-fold predictions, one per design, calibrate the
-        predictive variance (``base.spread_variance_model``): n residuals instead of one
-        validation split's, so the band no longer rests on a few dozen designs (a
-        30-design split left its 95 % band between 0.89 and 0.97 from one training seed
-        to the next). Below ``5 * cv_folds`` designs there is one group, trained and
-        stopped on every design, and the std is its raw, uncalibrated spread."""
+        predictive variance (``std_calibration.spread_variance_model``): n residuals
+        instead of one validation split's, so the band no longer rests on a few dozen
+        designs (a 30-design split left its 95 % band between 0.89 and 0.97 from one
+        training seed to the next). Below ``5 * cv_folds`` designs there is one group,
+        trained and stopped on every design, and the std is its raw, uncalibrated
+        spread."""
         import torch
         if self.n_members < 1:
             raise ValueError(f"n_members must be >= 1, got {self.n_members}")

@@ -3,7 +3,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from surrogate.base import TargetTransform
+from surrogate.target_transform import TargetTransform
 from surrogate.data import CTQS, InputSpace, Dim
 from surrogate.gp import GaussianProcess
 from surrogate.metrics import r2_score
