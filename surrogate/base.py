@@ -33,6 +33,7 @@ import pandas as pd
 from highfid.version import package_version
 
 from .data import CTQS, InputSpace
+from .jsonable import write_json
 
 FORMAT_VERSION = 1
 
@@ -377,8 +378,7 @@ class Surrogate:
                "version": self.version_, "space": space.to_dict(),
                "params": self.get_params(), "state": self._save_state(path),
                "interval": getattr(self, "interval_", None)}
-        with open(os.path.join(path, "model.json"), "w") as fh:
-            json.dump(doc, fh, indent=1, default=_json_default)
+        write_json(os.path.join(path, "model.json"), doc, strict=True)
         return path
 
     def _save_state(self, path: str) -> dict:
@@ -480,16 +480,6 @@ def read_model_json(path: str) -> dict:
         raise ValueError(f"{fpath}: unknown model format "
                          f"{doc.get('format') if isinstance(doc, dict) else type(doc).__name__!r}")
     return doc
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, tuple):
-        return list(o)
-    raise TypeError(f"cannot write {type(o).__name__} to JSON")
 
 
 def _wanted_mask(ctqs):

@@ -32,6 +32,8 @@ from pipelines.reports import history
 from pipelines.reports.learning import learning_plot
 from pipelines.reports.summary import SUMMARY_TEXT, band_share
 from pipelines.reports.tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
+from surrogate.jsonable import frame_records as records  # the name pipelines.cli.query imports
+from surrogate.jsonable import write_json
 
 
 def _apart(r) -> str:
@@ -212,30 +214,9 @@ def write_report(ev, out_dir) -> dict:
     sections = _sections(ev)
     (out / "report.md").write_text(_markdown(ev, sections, figs, out))
     (out / "report.html").write_text(_html(ev, sections, figs))
-    (out / "report.json").write_text(json.dumps(_records(ev), indent=1, default=_json))
+    write_json(out / "report.json", _records(ev))
     return {"dir": out, "md": out / "report.md", "html": out / "report.html",
             "json": out / "report.json"}
-
-
-def _json(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, (np.bool_,)):
-        return bool(o)
-    if isinstance(o, Path):
-        return str(o)
-    return str(o)
-
-
-def records(df: pd.DataFrame | None) -> list[dict] | None:
-    """Rows as JSON-ready dicts at full precision (NaN as None)."""
-    if df is None:
-        return None
-    out = []
-    for r in df.to_dict(orient="records"):
-        out.append({k: (None if isinstance(v, float) and not np.isfinite(v) else
-                        v.item() if isinstance(v, np.generic) else v) for k, v in r.items()})
-    return out
 
 
 def _records(ev) -> dict:

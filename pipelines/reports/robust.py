@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 from pathlib import Path
 
 import numpy as np
 
 from pipelines.reports.tables import UNITS, _html_table, _md_table
+from surrogate.jsonable import write_json
 
 TITLE = "Robust design"
 
@@ -178,11 +178,5 @@ def write(r, out_dir, tf) -> dict:
     for t, (h, rows) in secs:
         md += [f"## {t}", "", _md_table(h, rows), ""]
     (out / "robust.md").write_text("\n".join(md))
-    (out / "robust.json").write_text(json.dumps(r.to_dict(), indent=1, default=_json))
+    write_json(out / "robust.json", r.to_dict())
     return {"html": out / "robust.html", "md": out / "robust.md", "json": out / "robust.json"}
-
-
-def _json(o):
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    return str(o)

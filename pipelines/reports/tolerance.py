@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from pipelines.reports.tables import UNITS
+from surrogate.jsonable import to_jsonable, write_json
 from surrogate.share import Share
 
 
@@ -291,17 +291,13 @@ def write(a, out_dir) -> dict:
     for t, (h, rows) in sections:
         md += [f"## {t}", "", _md_table(h, rows), ""]
     (out / "tolerance.md").write_text("\n".join(md))
-    (out / "tolerance.json").write_text(json.dumps(as_json(a), indent=1, default=_json))
+    write_json(out / "tolerance.json", as_json(a))
     return {"html": out / "tolerance.html", "md": out / "tolerance.md",
             "json": out / "tolerance.json", "plots": figs}
 
 
-def _json(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    return str(o)
+_json = to_jsonable
+"""The ``json.dumps`` hook of ``hst tolerance --json`` (``pipelines.cli.tolerance``)."""
 
 
 def as_json(a) -> dict:
