@@ -61,6 +61,7 @@ from highfid.valve_plate import kidney_half_span
 from . import ripple as R
 from .base import Surrogate
 from .data import CTQS
+from .metrics import Z95
 from .rom_design import Z, bulk_modulus_of_designs, derived_quantities, params_of_designs
 from .rom_neutral import neutral_balance
 from .rom_start import starting_torque
@@ -173,10 +174,6 @@ def torque_ripple(p, q, coef) -> np.ndarray:
     R.ripple_kernel(P, coef["k_line"], coef["k_motor"], R.N_STEPS, R.N_PHASE,
                     SMOOTHING.vacuum_floor_pa, Z, out)
     return 100.0 * out
-
-
-Z95 = 1.959963984540054
-"""Half-width of a two-sided 95 % normal interval, in standard errors."""
 
 
 def coefficient_stderr(jac: np.ndarray, residuals: np.ndarray) -> np.ndarray:
