@@ -32,7 +32,8 @@ import pandas as pd
 
 from highfid.version import package_version
 
-from .data import CTQS, InputSpace
+from .data import CTQS
+from .space import InputSpace
 from .jsonable import write_json
 
 FORMAT_VERSION = 1

@@ -32,7 +32,7 @@ def params_of_designs(names, X: np.ndarray, derived=(), base: dict | None = None
     X : numpy.ndarray, shape (n, len(names))
         Designs, in the fields' units (SI unless the name says otherwise).
     derived : iterable of dict, optional
-        Rules ``{"name", "source", "factor"[, "floor"]}`` (``data.parse_derived``).
+        Rules ``{"name", "source", "factor"[, "floor"]}`` (``space.parse_derived``).
     base : dict, optional
         Values of the other fields; default ``Params.nominal().to_dict()``.
 

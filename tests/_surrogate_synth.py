@@ -8,7 +8,8 @@ import os
 import numpy as np
 import pandas as pd
 
-from surrogate.data import CTQS, InputSpace, Dim
+from surrogate.data import CTQS
+from surrogate.space import InputSpace, Dim
 
 SPACE = InputSpace((Dim("pump_speed_rpm", 700.0, 1800.0, unit="rpm"),
                      Dim("load_pressure_psi", 600.0, 1500.0, unit="psi"),

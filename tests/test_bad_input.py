@@ -23,7 +23,8 @@ import pytest
 import highfid
 from highfid import Params, scenarios as S
 from pipelines.cli.main import main
-from surrogate.data import CTQS, InputSpace, Dim
+from surrogate.data import CTQS
+from surrogate.space import InputSpace, Dim
 from surrogate.registry import load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design, write_dataset

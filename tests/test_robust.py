@@ -18,7 +18,8 @@ from pipelines.design import robust, robust_proof, tolerance_file
 from pipelines.design.queries import Loaded, nominal_design
 from pipelines.design.robust_share import CloudShares
 from surrogate.base import Surrogate
-from surrogate.data import CTQS, Dim, InputSpace
+from surrogate.data import CTQS
+from surrogate.space import Dim, InputSpace
 
 from helpers import ROOT, run_hst
 

@@ -5,7 +5,8 @@ import os
 import numpy as np
 import pytest
 
-from surrogate.data import InputSpace, split_mask
+from surrogate.data import split_mask
+from surrogate.space import InputSpace
 from pipelines.jobs.evaluation import read_dataset
 
 from _surrogate_synth import write_dataset

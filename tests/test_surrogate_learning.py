@@ -4,7 +4,8 @@ import pandas as pd
 import pytest
 
 from surrogate.target_transform import TargetTransform
-from surrogate.data import CTQS, InputSpace, Dim
+from surrogate.data import CTQS
+from surrogate.space import InputSpace, Dim
 from surrogate.gp import GaussianProcess
 from surrogate.metrics import r2_score
 from surrogate.mlp import MLPEnsemble

@@ -13,7 +13,8 @@ from surrogate import rom as RM
 from surrogate import rom_design as RD
 from surrogate import rom_neutral as RN
 from surrogate import rom_start as RS
-from surrogate.data import CTQS, InputSpace, Dim
+from surrogate.data import CTQS
+from surrogate.space import InputSpace, Dim
 
 SPACE = InputSpace((
     Dim("pump_speed_rpm", 700.0, 1800.0), Dim("load_pressure_psi", 600.0, 1500.0),

@@ -17,7 +17,8 @@ from pipelines.design.tolerance import (allocation, analysis, full_model, sampli
 from pipelines.design.tolerance_file import ToleranceFileError, parse_tolerances as parse
 from surrogate.share import clopper_pearson
 from surrogate.base import Surrogate
-from surrogate.data import CTQS, Dim, InputSpace
+from surrogate.data import CTQS
+from surrogate.space import Dim, InputSpace
 
 SPACE = InputSpace((Dim("pump_speed_rpm", 700.0, 1800.0, unit="rpm"),
                     Dim("motor_coulomb_torque", 0.5, 1.4, unit="N m"),
