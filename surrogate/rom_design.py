@@ -14,7 +14,7 @@ from highfid.fluid import bulk_modulus as fluid_bulk_modulus
 from highfid.params import Z_PISTONS, Params
 from highfid.smooth import SMOOTHING
 
-from . import ripple as R
+from .transition_lag import transition_mean_lag
 
 Z = Z_PISTONS
 
@@ -159,7 +159,7 @@ def derived_quantities(p: dict) -> dict:
 
 
 def lag_k(p, q, volume, omega, p_mean):
-    """k = B Cd sqrt(2/rho) / (V omega) of a port transition (``ripple``).
+    """k = B Cd sqrt(2/rho) / (V omega) of a port transition (``transition_lag``).
 
     Parameters
     ----------
@@ -175,7 +175,7 @@ def lag_k(p, q, volume, omega, p_mean):
     Returns
     -------
     numpy.ndarray
-        k [Pa^0.5 / (m^2 rad)] (``ripple.transition_fraction``).
+        k [Pa^0.5 / (m^2 rad)] (``transition_lag.transition_fraction``).
     """
     b = bulk_modulus_of_designs(p_mean, p["bulk_modulus"], p["air_fraction"])
     return b * q["cq"] / (volume * np.maximum(np.abs(omega), 1e-6))
@@ -189,7 +189,7 @@ def swivel_moment(p, q, dp, tan_a):
     M = z A_p R dp (sin(d_r + s) + sin(d_d + s)) / (2 pi); a pivot offset e adds
     -e z A_p (p_mean - p_case) in the sense of increasing angle (sign of stroke below).
     A gradual transition shifts the arc's edge by its mean lag
-    (``ripple.transition_mean_lag``), not by the angle at which it completes: at neutral
+    (``transition_lag.transition_mean_lag``), not by the angle at which it completes: at neutral
     (stalled motor, swash at 0.005-0.013 deg) the full model's swivel moment gives a lag of
     0.49-0.52 of the completion angle on the ten stalled designs of a 400-design set, and
     the completion angle overstated the moment by up to 26 % at 1800 rpm.
@@ -215,8 +215,8 @@ def swivel_moment(p, q, dp, tan_a):
     v_small = p["pump_dead_volume"] + a_p * r * np.maximum(q["tan_amax"] - np.abs(tan_a), 0.0)
     pm = q["p_charge"] + 0.5 * dp
     args = (dp, p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
-    lag_r = R.transition_mean_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
-    lag_d = R.transition_mean_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
+    lag_r = transition_mean_lag(lag_k(p, q, v_big, q["omega_p"], pm), *args)
+    lag_d = transition_mean_lag(lag_k(p, q, v_small, q["omega_p"], pm), *args)
     return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
 
 

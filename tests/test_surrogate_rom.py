@@ -13,6 +13,7 @@ from surrogate import rom as RM
 from surrogate import rom_design as RD
 from surrogate import rom_neutral as RN
 from surrogate import rom_start as RS
+from surrogate import transition_lag as TL
 from surrogate.data import CTQS
 from surrogate.space import InputSpace, Dim
 
@@ -147,14 +148,14 @@ def test_mean_lag_of_a_notch_transition_is_8_15_of_its_completion_angle():
     unfinished fraction is (1 - s^2)^2 with s = theta / theta*: its integral is 8/15."""
     k, dp = np.array([1e10, 3e10]), np.array([1.5e5, 3e5])
     args = (3e-6, 0.25, 1e-4, 0.1)
-    th = R.transition_lag(k, dp, *args)
+    th = TL.transition_lag(k, dp, *args)
     assert np.all(np.sqrt(dp) * 2 / k <= 3e-6 * 0.25 / 2)        # both inside the notch
-    np.testing.assert_allclose(R.transition_mean_lag(k, dp, *args) / th, 8 / 15, rtol=1e-9)
+    np.testing.assert_allclose(TL.transition_mean_lag(k, dp, *args) / th, 8 / 15, rtol=1e-9)
     # a step that completes past the notch spent the notch barely started: a larger
     # share of its angle is unfinished (and never more than all of it)
     k_slow = np.array([2e8])
     assert np.sqrt(dp[0]) * 2 / k_slow[0] > 3e-6 * 0.25 / 2        # past the notch
-    slow = R.transition_mean_lag(k_slow, dp[:1], *args) / R.transition_lag(k_slow, dp[:1], *args)
+    slow = TL.transition_mean_lag(k_slow, dp[:1], *args) / TL.transition_lag(k_slow, dp[:1], *args)
     assert 8 / 15 < slow[0] < 1.0
 
 
