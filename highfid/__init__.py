@@ -8,8 +8,8 @@ from .params import Params, ParamSpec, SPECS
 from .profiles import Inputs, Profile
 from .scenarios import Scenario
 from .simulate import Result, SimulationError, SolverSettings, simulate
-from .ctq import CTQ_NAMES, NotSettledError, evaluate_ctqs
+from .ctq import CTQ_NAMES, CTQ_UNITS, NEUTRAL_CTQS, NotSettledError, evaluate_ctqs
 
 __all__ = ["Params", "ParamSpec", "SPECS", "Inputs", "Profile", "Scenario", "Result",
-           "SimulationError", "SolverSettings", "simulate", "CTQ_NAMES", "NotSettledError",
-           "evaluate_ctqs"]
+           "SimulationError", "SolverSettings", "simulate", "CTQ_NAMES", "CTQ_UNITS",
+           "NEUTRAL_CTQS", "NotSettledError", "evaluate_ctqs"]

@@ -51,8 +51,14 @@ from .settling import (HANN_PITCHES, MAX_NEUTRAL_WINDOW_S,  # noqa: F401
                             settled_ripple, settled_sub_pitch, settled_value,
                             stalled_levels)
 
-CTQ_NAMES = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
-             "torque_ripple_pct")
+NEUTRAL_CTQS = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
+"""The two neutral pressures (forward- and reverse-to-neutral), the CTQs of the neutral
+runs."""
+CTQ_NAMES = (*NEUTRAL_CTQS, "starting_torque_nm", "torque_ripple_pct")
+"""The four CTQs every model of the project predicts, in this order."""
+CTQ_UNITS = {"neutral_pressure_fn_psi": "psi", "neutral_pressure_rn_psi": "psi",
+             "starting_torque_nm": "N m", "torque_ripple_pct": "%"}
+"""The unit of each CTQ, as tables, plots and messages write it."""
 
 
 def neutral_pressure_fn_psi(params: Params, settings=None) -> float:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from highfid.ctq import NEUTRAL_CTQS
 from pipelines.reports.tables import UNITS, fmt
 from surrogate.share import Share, band_verdict
 
@@ -28,7 +29,7 @@ SPOT_AGREES = 2.0
 """The spot check agrees when its max |error| is at most this many times the held-out max
 |error| (K fresh designs: a handful, so only a gross miss is a finding)."""
 
-TABLE4_CTQ = {"neutral_pressure_fn_psi": "fn", "neutral_pressure_rn_psi": "rn"}
+TABLE4_CTQ = dict(zip(NEUTRAL_CTQS, ("fn", "rn")))
 """The CTQs the paper's table 4 measures, and the prefix of their table-4 columns."""
 
 

@@ -1,13 +1,14 @@
 """Table cells and tables of the report and the summary: numbers formatted once, the
-CTQ units, Markdown and HTML tables."""
+CTQ units (``highfid.ctq.CTQ_UNITS``), Markdown and HTML tables."""
 from __future__ import annotations
 
 import html
 
 import numpy as np
 
-UNITS = {"neutral_pressure_fn_psi": "psi", "neutral_pressure_rn_psi": "psi",
-         "starting_torque_nm": "N m", "torque_ripple_pct": "%"}
+# UNITS: the reports' name of the CTQ units
+from highfid.ctq import CTQ_UNITS as UNITS  # noqa: F401
+
 MAIN_COLUMNS = ["model", "ctq", "unit", "n", "r2", "rmse", "mae", "max_error", "nrmse"]
 
 
