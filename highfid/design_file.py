@@ -24,7 +24,7 @@ from pathlib import Path
 
 from . import specs as hp
 
-UNITS: dict[str, dict[str, float]] = {
+UNIT_CONVERSIONS: dict[str, dict[str, float]] = {
     "Pa": {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9, "bar": hp.BAR, "psi": hp.PSI},
     "psi": {"psi": 1.0, "bar": hp.BAR / hp.PSI, "Pa": 1.0 / hp.PSI, "kPa": 1e3 / hp.PSI,
             "MPa": 1e6 / hp.PSI},
@@ -81,7 +81,7 @@ def units_of(unit: str) -> dict[str, float]:
     >>> round(f["psi"], 3), f["bar"]
     (6894.757, 100000.0)
     """
-    return UNITS.get(unit, {unit: 1.0})
+    return UNIT_CONVERSIONS.get(unit, {unit: 1.0})
 
 
 def _suffix_units(unit: str) -> dict[str, float]:
@@ -318,7 +318,7 @@ def digest(values: dict[str, float]) -> str:
 
 
 def _friendly(value: float, unit: str) -> str:
-    """The value in the first alternative unit of ``UNITS`` (for the comments)."""
+    """The value in the first alternative unit of ``UNIT_CONVERSIONS`` (for the comments)."""
     alts = [(u, f) for u, f in units_of(unit).items() if u != unit]
     if not alts or value == 0.0:
         return ""
