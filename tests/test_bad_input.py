@@ -22,7 +22,7 @@ import pytest
 import highfid
 from highfid import Params, scenarios as S
 from pipelines.cli.main import main
-from surrogate.data import InputSpace, Dim
+from surrogate.space import InputSpace, Dim
 from surrogate.registry import load_model, make_model
 
 from _surrogate_synth import SPACE, analytic, design, write_dataset

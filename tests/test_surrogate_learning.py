@@ -3,8 +3,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from surrogate.base import TargetTransform
-from surrogate.data import CTQS, InputSpace, Dim
+from surrogate.target_transform import TargetTransform
+from surrogate.data import CTQS
+from surrogate.space import InputSpace, Dim
 from surrogate.gp import GaussianProcess
 from surrogate.metrics import r2_score
 from surrogate.mlp import MLPEnsemble
