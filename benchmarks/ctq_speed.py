@@ -41,12 +41,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 
 import highfid  # noqa: E402
-from highfid import scenarios as S  # noqa: E402
+from highfid import CTQ_NAMES, scenarios as S  # noqa: E402
 
 TARGET_S = 0.8
 CEILING_S = 3.0
-CTQS = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
-        "torque_ripple_pct")
+CTQS = CTQ_NAMES
 
 
 def simulated_seconds(prm, formulation: str | None = None) -> float:

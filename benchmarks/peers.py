@@ -28,7 +28,6 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
 
 
 class SklearnMLP:
@@ -58,6 +57,7 @@ def scores(name: str, model, sets: dict) -> list[dict]:
     """R^2 per CTQ and set, and the largest neutral error on each set."""
     from sklearn.metrics import r2_score
 
+    from highfid.ctq import NEUTRAL_CTQS
     from surrogate.data import CTQS
     rows = []
     for k, d in sets.items():
@@ -66,7 +66,7 @@ def scores(name: str, model, sets: dict) -> list[dict]:
         for c in CTQS:
             row[c] = r2_score(d.Y[c].to_numpy(), P[c].to_numpy())
         row["max_neutral_err_psi"] = max(float(np.max(np.abs(P[c].to_numpy() - d.Y[c].to_numpy())))
-                                         for c in NEUTRAL)
+                                         for c in NEUTRAL_CTQS)
         rows.append(row)
     return rows
 
@@ -81,8 +81,7 @@ def main(argv=None) -> int:
                     help="also fit this registry model with its class defaults")
     args = ap.parse_args(argv)
     from pipelines.jobs.evaluation import load_split_data
-    from pipelines.tracking.model_dir import read_split
-    from pipelines.tracking.model_dir import check_complete
+    from pipelines.tracking.model_dir import check_complete, read_split
     from surrogate.data import CTQS
     from surrogate.peer import PEER_NAME, SklearnGP
     from surrogate.registry import load_model

@@ -30,7 +30,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from highfid import CTQ_NAMES
+from highfid import CTQ_NAMES, NEUTRAL_CTQS
 from highfid.formulation import REFERENCE
 from highfid.specs import ParameterError
 
@@ -43,7 +43,6 @@ TIGHTENED = ("dt", "step_angle", "lte_rtol", "lte_pressure_line", "lte_pressure_
              "lte_position", "lte_velocity", "lte_speed")
 """SolverSettings fields divided by ``tighten`` (perturbation ``step``)."""
 
-NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
 PERTURBATIONS = {
     "step": "step and local-error tolerances / F",
     "smoothing": "every smoothing scale / F",
@@ -52,7 +51,7 @@ PERTURBATIONS = {
     "reference": "reference formulation (highfid.formulation)",
 }
 """Perturbations of ``relabel``, with the line the summary prints for each."""
-COMPARED = {"load600": NEUTRAL, "load1500": NEUTRAL}
+COMPARED = {"load600": NEUTRAL_CTQS, "load1500": NEUTRAL_CTQS}
 """CTQs a perturbation compares (default: all of them)."""
 
 

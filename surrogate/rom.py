@@ -53,6 +53,7 @@ import warnings
 import numpy as np
 from scipy.optimize import least_squares
 
+from highfid.ctq import NEUTRAL_CTQS
 from highfid.params import PSI, Params
 from highfid.piston import bore_leakage_conductance
 from highfid.smooth import SMOOTHING
@@ -79,8 +80,7 @@ COEFFICIENTS = {
                 "transitions at fixed kidney pressures)"),
 }
 GROUPS = {
-    "neutral": (("k_null", "k_swivel", "k_leak"),
-                ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
+    "neutral": (("k_null", "k_swivel", "k_leak"), NEUTRAL_CTQS),
     "start": (("k_servo", "k_cap"), ("starting_torque_nm",)),
     "ripple": (("k_line", "k_motor"), ("torque_ripple_pct",)),
 }

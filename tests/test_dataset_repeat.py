@@ -4,6 +4,7 @@ import pandas as pd
 import pytest
 
 from dataset import repeat
+from highfid import NEUTRAL_CTQS
 from dataset.generate import generate
 from pipelines.cli import main as cli
 
@@ -95,7 +96,7 @@ def test_every_perturbation_reruns_every_design_and_compares_what_it_should(nois
     frame = pd.read_parquet(sorted(noisy_dataset.glob("batch-*.parquet")))
     rows = repeat.summarise(pairs, frame)
     assert {(r.perturbation, r.ctq) for r in rows if r.perturbation.startswith("load")} == {
-        (k, c) for k in ("load600", "load1500") for c in repeat.NEUTRAL}
+        (k, c) for k in ("load600", "load1500") for c in NEUTRAL_CTQS}
     assert "loaded phase at 600 psi" in repeat.format_summary(rows, 2.0)
     with pytest.raises(ValueError, match="not a perturbation"):
         repeat.check_perturbations(["stepp"])

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from highfid.ctq import NEUTRAL_CTQS
 from surrogate.data import CTQS
 from surrogate.metrics import Z95
 
@@ -35,7 +36,6 @@ STEP = 0.04
 """Standard deviation of the infill designs' offsets, in the unit cube of the space."""
 NEUTRAL_TOL_PSI = 0.5
 """Largest full-model/surrogate difference on a neutral pressure for a confirmation."""
-NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
 
 
 @dataclass
@@ -62,7 +62,7 @@ def confirmation_verdict(res: dict) -> tuple[bool, list[str]]:
         if sd is not None and math.isfinite(sd) and abs(d) > Z95 * sd:
             why.append(f"{c}: full model {full[c]:.4g}, surrogate {s:.4g} +- {Z95 * sd:.2g} "
                        "(outside its 95 % interval)")
-        if c in NEUTRAL and abs(d) > NEUTRAL_TOL_PSI:
+        if c in NEUTRAL_CTQS and abs(d) > NEUTRAL_TOL_PSI:
             why.append(f"{c}: full model {full[c]:.4g}, surrogate {s:.4g} (more than "
                        f"{NEUTRAL_TOL_PSI} psi off)")
     for con in res.get("constraints", []):

@@ -21,8 +21,10 @@ import time
 
 import numpy as np
 
+from highfid.ctq import NEUTRAL_CTQS
+
 from pipelines.explorer import production
-from pipelines.explorer.session import NEUTRAL, SPEC_PSI, Session
+from pipelines.explorer.session import SPEC_PSI, Session
 
 CTQ_LABELS = {"neutral_pressure_fn_psi": ("F-to-N neutral pressure", "psi"),
               "neutral_pressure_rn_psi": ("R-to-N neutral pressure", "psi"),
@@ -59,7 +61,7 @@ def build_app(session: Session, design: dict | None = None):
     start = dict(session.nominal(), **(design or {}))
     app = dash.Dash(__name__, title="HST design explorer", update_title=None)
     names = [c.name for c in session.controls]
-    px, py = session.strongest(start, NEUTRAL[0])
+    px, py = session.strongest(start, NEUTRAL_CTQS[0])
 
     def control_row(c):
         v = c.shown(start[c.name])
@@ -117,7 +119,7 @@ def build_app(session: Session, design: dict | None = None):
                 dcc.Dropdown(id="curves-ctq", options=[{"label": f"curves of {v[0]}",
                                                         "value": k}
                                                        for k, v in CTQ_LABELS.items()],
-                             value=NEUTRAL[0], clearable=False, style={"width": "360px"}),
+                             value=NEUTRAL_CTQS[0], clearable=False, style={"width": "360px"}),
                 dcc.Graph(id="curves", config={"displayModeBar": False}),
                 html.Div(id="curves-key", style={"fontSize": "11px"}, children=[
                     html.Span(c.name, style={"color": PALETTE[n % len(PALETTE)],
@@ -128,7 +130,7 @@ def build_app(session: Session, design: dict | None = None):
                                  style={"width": "240px"}),
                     dcc.Dropdown(id="map-y", options=names, value=py, clearable=False,
                                  style={"width": "240px"}),
-                    dcc.Dropdown(id="map-ctq", options=list(CTQ_LABELS), value=NEUTRAL[0],
+                    dcc.Dropdown(id="map-ctq", options=list(CTQ_LABELS), value=NEUTRAL_CTQS[0],
                                  clearable=False, style={"width": "260px"})]),
                 dcc.Graph(id="map", config={"displayModeBar": False}),
             ]),
@@ -324,7 +326,7 @@ def _card_parts(ctq_name: str, r: dict) -> list:
     model that answered, in CARD_PARTS order."""
     _, unit = CTQ_LABELS[ctq_name]
     band = (f"95 %: [{r['lo']:.4g}, {r['hi']:.4g}]" if r["lo"] is not None else "no interval")
-    over = ctq_name in NEUTRAL and r["value"] > SPEC_PSI
+    over = ctq_name in NEUTRAL_CTQS and r["value"] > SPEC_PSI
     style = dict(_CARD_STYLE, background="#fde8e8" if over else "#f7f7f7")
     answered = f"answered by {r['model']}" + (f"; above the {SPEC_PSI:g} psi spec"
                                               if over else "")
@@ -369,7 +371,7 @@ def _curves_figure(session: Session, design: dict, ctq_name: str) -> dict:
                    "marker": {"color": mark_c, "size": 8, "line": {"color": "black",
                                                                    "width": 1}},
                    "name": "the design", "hoverinfo": "skip"})
-    if ctq_name in NEUTRAL:
+    if ctq_name in NEUTRAL_CTQS:
         traces.append({"type": "scatter", "x": [0, 1], "y": [SPEC_PSI, SPEC_PSI],
                        "mode": "lines", "name": f"{SPEC_PSI:g} psi spec",
                        "line": {"color": "#b00", "dash": "dash", "width": 1.5}})
@@ -409,7 +411,7 @@ def _map_figure(session: Session, design: dict, px: str, py: str, ctq_name: str)
     xs, ys, z = session.grid_map(design, px, py, ctq_name)
     fig = go.Figure(go.Heatmap(x=xs / cx.factor, y=ys / cy.factor, z=z, colorscale="Viridis",
                                colorbar={"title": CTQ_LABELS[ctq_name][1]}))
-    if ctq_name in NEUTRAL and z.min() < SPEC_PSI < z.max():
+    if ctq_name in NEUTRAL_CTQS and z.min() < SPEC_PSI < z.max():
         fig.add_trace(go.Contour(x=xs / cx.factor, y=ys / cy.factor, z=z, showscale=False,
                                  contours={"start": SPEC_PSI, "end": SPEC_PSI, "size": 1,
                                            "coloring": "none", "showlabels": True},

@@ -31,7 +31,6 @@ MAP_POINTS = 17
 """Points per axis of the two-parameter map."""
 SPEC_PSI = NEUTRAL_LIMIT_PSI
 """The neutral-pressure spec line [psi] (paper section 1)."""
-NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
 
 
 @dataclass(frozen=True)
