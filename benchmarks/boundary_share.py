@@ -46,13 +46,13 @@ def main(argv=None):
         print("pass --lhs DIR and --boundary DIR (labelled pools); nothing to measure")
         return 0
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-    from pipelines.jobs.evaluation import Data, calibration_mask
+    from pipelines.jobs.evaluation import Data, calibration_mask, read_dataset
     from pipelines.jobs.training import calibrate_interval, compose_champion, fit_model
-    from surrogate.data import Dataset, hash_order, load_boundary_test, load_dataset
+    from surrogate.data import Dataset, hash_order
     from surrogate.metrics import score_frame
 
-    lhs = load_dataset(args.lhs)
-    edge_all = load_boundary_test(args.boundary) or load_dataset(args.boundary)
+    lhs = read_dataset(args.lhs)
+    edge_all = read_dataset(args.boundary, part="test") or read_dataset(args.boundary)
     held = lhs.heldout_mask(0.2, 0)
     lhs_train = lhs.subset(~held)
     order = hash_order(edge_all.sample_id, seed=5)

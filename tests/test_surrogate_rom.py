@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from highfid.params import PSI, Params
+from highfid.params import Params
 from surrogate import ripple as R
 from surrogate import rom as RM
 from surrogate import rom_design as RD
@@ -273,7 +273,7 @@ def test_surrogate_does_not_import_the_simulator():
                                   "bore_leakage_conductance"},
                "highfid.valve_plate": {"kidney_area", "kidney_half_span", "wrap_pi"},
                "highfid.scenarios": {"START_RUN_S", "STROKE_STEP_S"},
-               "highfid.ctq": {"CTQ_NAMES"}}
+               "highfid.ctq": {"CTQ_NAMES", "NEUTRAL_CTQS"}}   # the CTQs' names only
     src = pathlib.Path(RM.__file__).parent
     for f in src.glob("*.py"):
         for node in ast.walk(ast.parse(f.read_text())):

@@ -116,7 +116,7 @@ def run_query(args) -> int:
     if args.json:
         print(json.dumps(res, indent=1))
         return 0
-    from pipelines.reports.accuracy import UNITS
+    from highfid.ctq import CTQ_UNITS
     print(f"model: {res['model']}")
     print("design:" + ("" if res["set"] else " (nominal)"))
     for k, v in res["design"].items():
@@ -124,7 +124,7 @@ def run_query(args) -> int:
     print("CTQs:")
     for c, v in res["ctqs"].items():
         unc = f" +- {v['std']:.3g}" if v["std"] is not None else ""
-        print(f"  {c:<26} {v['value']:10.4g}{unc} {UNITS.get(c, '')}")
+        print(f"  {c:<26} {v['value']:10.4g}{unc} {CTQ_UNITS.get(c, '')}")
     return 0
 
 
@@ -188,7 +188,7 @@ def _print_optimum(args, res, objective) -> int:
     if args.json:
         print(json.dumps(res, indent=1, default=str))
         return 0
-    from pipelines.reports.accuracy import UNITS
+    from highfid.ctq import CTQ_UNITS
     print(f"{res['sense']}imise {objective} on {res['model']} ({res['evaluations']} surrogate "
           "evaluations)")
     for c in res["constraints"]:
@@ -205,7 +205,7 @@ def _print_optimum(args, res, objective) -> int:
         std = res["surrogate_std"][c] if res["surrogate_std"] else None
         sv = f"{v:.4g}" + (f"+-{std:.2g}" if std is not None else "")
         print(f"  {c:<26} {sv:>12} {('n/a' if fv is None else f'{fv:.4g}'):>12} "
-              f"{('' if fv is None else f'{fv - v:+.3g}'):>11} {UNITS.get(c, '')}")
+              f"{('' if fv is None else f'{fv - v:+.3g}'):>11} {CTQ_UNITS.get(c, '')}")
     if full is None:
         print("full model: not run (--no-verify)")
     elif full.get("status") != "ok":
@@ -220,7 +220,7 @@ def _print_optimum(args, res, objective) -> int:
 
 def run_sensitivity(args) -> int:
     from pipelines.design.query_study import SensitivityOptions, sensitivity_study
-    from pipelines.reports.accuracy import records
+    from surrogate.jsonable import frame_records as records
     label, t = call_library(sensitivity_study, FLAGS, SensitivityOptions(
         args.model, args.tracking_uri, n=args.n, seed=args.seed, ctqs=args.ctq,
         plot=args.plot or None))

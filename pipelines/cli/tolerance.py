@@ -96,11 +96,13 @@ def options_of(args):
 
 def run_tolerance(args) -> int:
     from pipelines.design.tolerance.study import tolerance_study
+    from surrogate.jsonable import to_jsonable
+
     from pipelines.reports import tolerance as tolerance_report
     study = call_library(tolerance_study, FLAGS, options_of(args),
                          say=lambda line: print(line, file=sys.stderr))
     if args.json:
-        print(json.dumps(study.to_dict(), indent=1, default=tolerance_report._json))
+        print(json.dumps(study.to_dict(), indent=1, default=to_jsonable))
         return 0
     a = study.analysis
     for line in (a.headline() + tolerance_report._allocation_lines(a) + verify_lines(a, args)

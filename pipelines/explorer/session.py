@@ -56,7 +56,7 @@ class Control:
 def friendly_unit(name: str, unit: str, value: float) -> tuple[str, float]:
     """(unit, factor to the model unit) a designer reads ``value`` in: the field's own
     unit when its name carries it (``pump_speed_rpm``) or no other fits, else the first
-    unit of ``highfid.design_file.UNITS`` that shows the value between 1 and 1000
+    unit of ``highfid.design_file.UNIT_CONVERSIONS`` that shows the value between 1 and 1000
     (``viscosity`` in mPa s, ``line_volume`` in cm^3, ``notch_length`` in deg)."""
     own = re.search(r"_(rpm|psi|pct|nm|bar)$", name)
     if own or value == 0.0:

@@ -293,7 +293,7 @@ def timing_of(model, space, n: int = 1024, seed: int = 0, repeats: int = 3) -> d
 
 
 def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
-    """``n`` random designs inside a model's space (``surrogate.data.InputSpace``),
+    """``n`` random designs inside a model's space (``surrogate.space.InputSpace``),
     uniform on each dimension's scale."""
     u = np.random.default_rng(seed).random((n, len(space.dims)))
     return pd.DataFrame(space.from_unit(u), columns=space.names)

@@ -31,8 +31,8 @@ import pandas as pd
 from pipelines.reports import history
 from pipelines.reports.learning import learning_plot
 from pipelines.reports.summary import SUMMARY_TEXT, band_share
-from pipelines.reports.tables import MAIN_COLUMNS, UNITS, _html_table, _md_table, fmt  # noqa: F401
-from surrogate.jsonable import frame_records as records  # the name pipelines.cli.query imports
+from highfid.ctq import CTQ_UNITS
+from pipelines.reports.tables import MAIN_COLUMNS, _html_table, _md_table, fmt  # noqa: F401
 from surrogate.jsonable import write_json
 
 
@@ -47,14 +47,14 @@ def _apart(r) -> str:
 
 def main_table(ev) -> pd.DataFrame:
     t = ev.metrics.copy()
-    t["unit"] = t["ctq"].map(UNITS)
+    t["unit"] = t["ctq"].map(CTQ_UNITS)
     return t[MAIN_COLUMNS + (["coverage95"] if "coverage95" in t else [])
              + (["r2_ceiling"] if "r2_ceiling" in t else [])]
 
 
 def metric_rows(t: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
     headers = ["model", "CTQ", "unit", "n", "R^2", "RMSE", "MAE", "max abs err", "RMSE/sd"]
-    rows = [[r.model, r.ctq, UNITS.get(r.ctq, ""), fmt(int(r.n)), fmt(r.r2, "r2"),
+    rows = [[r.model, r.ctq, CTQ_UNITS.get(r.ctq, ""), fmt(int(r.n)), fmt(r.r2, "r2"),
              fmt(r.rmse), fmt(r.mae), fmt(r.max_error), fmt(r.nrmse)]
             for r in t.itertuples()]
     if "coverage95" in t and np.isfinite(t["coverage95"].to_numpy(float)).any():
@@ -143,8 +143,8 @@ def parity_plot(ev, name: str, path: Path) -> Path:
         ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], "k-", lw=0.8)
         r2 = ev.metrics[(ev.metrics.model == name) & (ev.metrics.ctq == c)]["r2"].iloc[0]
         ax.set_title(f"{c}\nheld-out R^2 = {fmt(r2, 'r2')}", fontsize=9)
-        ax.set_xlabel(f"full model [{UNITS[c]}]")
-        ax.set_ylabel(f"{name} [{UNITS[c]}]")
+        ax.set_xlabel(f"full model [{CTQ_UNITS[c]}]")
+        ax.set_ylabel(f"{name} [{CTQ_UNITS[c]}]")
         ax.legend(fontsize=7)
     return _save(plt, fig, f"parity: {name}", path)
 
@@ -162,7 +162,7 @@ def residual_plot(ev, name: str, path: Path) -> Path:
                     label="spot check")
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_title(c, fontsize=9)
-        ax.set_xlabel(f"error [{UNITS[c]}]")
+        ax.set_xlabel(f"error [{CTQ_UNITS[c]}]")
         ax.legend(fontsize=7)
     return _save(plt, fig, f"error distribution: {name}", path)
 
@@ -178,7 +178,7 @@ def errors_plot(ev, path: Path) -> Path:
         ax.set_xticks(range(1, len(names) + 1), names)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.set_title(c, fontsize=9)
-        ax.set_ylabel(f"model - full model [{UNITS[c]}]")
+        ax.set_ylabel(f"model - full model [{CTQ_UNITS[c]}]")
     return _save(plt, fig, "error distributions on the held-out designs", path)
 
 
@@ -220,7 +220,7 @@ def write_report(ev, out_dir) -> dict:
 
 
 def _records(ev) -> dict:
-    rec = records
+    from surrogate.jsonable import frame_records as rec
     d = {"dataset": ev.dataset, "models": ev.models, "peer": ev.peer, "commit": ev.commit,
          "heldout_metrics": rec(main_table(ev)), "table4": rec(ev.all_table4()),
          "boundary_metrics": rec(getattr(ev, "boundary_metrics", None)),
@@ -258,7 +258,7 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
                     "data set's boundary test set (each coordinate at a bound with probability "
                     f"{(d.get('boundary') or {}).get('p_bound', 0.6)}, the rest uniform: where "
                     "optimisers end), never trained on. Same scores as above.",
-                    metric_rows(bm.assign(unit=bm.ctq.map(UNITS)))))
+                    metric_rows(bm.assign(unit=bm.ctq.map(CTQ_UNITS)))))
     else:
         out.append(("Boundary accuracy: the faces, edges and corners",
                     "This data set has no boundary test set, so nothing here says how the "
@@ -307,7 +307,7 @@ def _sections(ev) -> list[tuple[str, str, tuple]]:
         if len(sp.metrics):
             out.append(("Spot check: new designs, full model against every model", text,
                         metric_rows(sp.metrics.assign(
-                            unit=sp.metrics.ctq.map(UNITS)))))
+                            unit=sp.metrics.ctq.map(CTQ_UNITS)))))
         else:
             out.append(("Spot check: new designs", text, ([], [])))
         headers = ["sample_id", "status", *C]

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipelines.reports.tables import UNITS, _html_table, _md_table
+from highfid.ctq import CTQ_UNITS
+from pipelines.reports.tables import _html_table, _md_table
 from surrogate.jsonable import write_json
 
 TITLE = "Robust design"
@@ -66,7 +67,7 @@ def clouds_plot(r, tf, path: Path, lm=None) -> Path | None:
             ax.axvline(v, color="#c44e52", lw=2)
             ax.text(v, ax.get_ylim()[1] * 0.97, f" {k} {v:g}", color="#c44e52", fontsize=8,
                     va="top")
-        ax.set_xlabel(f"{c} [{UNITS.get(c, '')}]")
+        ax.set_xlabel(f"{c} [{CTQ_UNITS.get(c, '')}]")
         ax.set_yticks([])
         ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
@@ -95,7 +96,7 @@ def front_plot(r, path: Path) -> Path | None:
                     mfc="none", color="black", label="full model (95 % interval)")
     ax.set_xscale("log")
     ax.set_xlabel("share of built units outside spec")
-    ax.set_ylabel(f"{r.ctq} [{UNITS.get(r.ctq, '')}] (nominal)")
+    ax.set_ylabel(f"{r.ctq} [{CTQ_UNITS.get(r.ctq, '')}] (nominal)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -114,7 +115,7 @@ def sections(r) -> list[tuple[str, tuple[list[str], list[list[str]]]]]:
         out.append(("The price in the nominal CTQs (surrogate)",
                     (["CTQ", "start", "found", "change"],
                      [[c, f"{r.start_ctqs[c]:.4g}", f"{v:.4g}",
-                       f"{v - r.start_ctqs[c]:+.3g} {UNITS.get(c, '')}"]
+                       f"{v - r.start_ctqs[c]:+.3g} {CTQ_UNITS.get(c, '')}"]
                       for c, v in r.ctqs.items() if c in r.start_ctqs])))
     if r.rounds:
         out.append(("Rounds", (["round", "aimed at", "moved", "surrogate share",

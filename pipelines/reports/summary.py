@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from highfid.ctq import NEUTRAL_CTQS
-from pipelines.reports.tables import UNITS, fmt
+from highfid.ctq import CTQ_UNITS, NEUTRAL_CTQS
+from pipelines.reports.tables import fmt
 from surrogate.share import Share, band_verdict
 
 TARGET_R2 = 0.995
@@ -224,7 +224,7 @@ def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
                "table 4 max err model / full [%]", "verdict"]
     out = []
     for r in rows:
-        unit = f" {UNITS.get(r.ctq, '')}"
+        unit = f" {CTQ_UNITS.get(r.ctq, '')}"
         t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
               if np.isfinite(r.table4_full_pct) else "-")
         cov = [pool_band_text(r), test_band_text(r)]

@@ -6,9 +6,6 @@ import html
 
 import numpy as np
 
-# UNITS: the reports' name of the CTQ units
-from highfid.ctq import CTQ_UNITS as UNITS  # noqa: F401
-
 MAIN_COLUMNS = ["model", "ctq", "unit", "n", "r2", "rmse", "mae", "max_error", "nrmse"]
 
 

@@ -8,10 +8,9 @@ import html
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from pipelines.reports.tables import UNITS
-from surrogate.jsonable import to_jsonable, write_json
+from highfid.ctq import CTQ_UNITS
+from surrogate.jsonable import write_json
 from surrogate.share import Share
 
 
@@ -60,7 +59,7 @@ def histograms(a, path: Path) -> Path:
             title += f"\n{100 * row['share']:.2f} % outside ({100 * row['share_lo']:.2f}-" \
                      f"{100 * row['share_hi']:.2f} %)"
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel(UNITS.get(c, ""), fontsize=8)
+        ax.set_xlabel(CTQ_UNITS.get(c, ""), fontsize=8)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=7, loc="upper left")
     return _save(plt, fig, path)
@@ -90,7 +89,7 @@ def verify_plot(a, path: Path) -> Path | None:
         ax.axhline(0.0, color="black", lw=0.6)
         ax.set_title(f"{c}: {100 * inside.mean():.0f} % inside", fontsize=9)
         ax.set_xlabel("verified units, by interval width", fontsize=8)
-        ax.set_ylabel(f"full - surrogate [{UNITS.get(c, '')}]", fontsize=8)
+        ax.set_ylabel(f"full - surrogate [{CTQ_UNITS.get(c, '')}]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=6, loc="upper left")
     return _save(plt, fig, path)
@@ -296,7 +295,6 @@ def write(a, out_dir) -> dict:
             "json": out / "tolerance.json", "plots": figs}
 
 
-_json = to_jsonable
 """The ``json.dumps`` hook of ``hst tolerance --json`` (``pipelines.cli.tolerance``)."""
 
 

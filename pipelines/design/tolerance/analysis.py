@@ -48,7 +48,7 @@ class Analysis:
     def headline(self) -> list[str]:
         """The answer, a line per spec'd CTQ: share outside, its interval, Cpk, and the
         tolerance to tighten first."""
-        from pipelines.reports.tables import UNITS
+        from highfid.ctq import CTQ_UNITS
         out = []
         for _, r in self.summary.iterrows():
             if not r["spec"]:
@@ -59,12 +59,12 @@ class Analysis:
             cp = "n/a" if r["cpk"] is None else f"{r['cpk']:.2f}"
             sm = self.small.get(r["ctq"])
             if sm and "se" in sm:      # a small share: the importance-sampling estimate
-                share = (f"{100 * sm['share']:.3g} % of units {lim} {UNITS.get(r['ctq'], '')} "
+                share = (f"{100 * sm['share']:.3g} % of units {lim} {CTQ_UNITS.get(r['ctq'], '')} "
                          f"(importance sampling at the most probable failure point, beta "
                          f"{sm['beta']:.2f}; 95 % interval with the model's error "
                          f"{100 * sm['lo']:.3g}-{100 * sm['hi']:.3g} %)")
             else:
-                share = (f"{100 * r['share']:.2f} % of units {lim} {UNITS.get(r['ctq'], '')} "
+                share = (f"{100 * r['share']:.2f} % of units {lim} {CTQ_UNITS.get(r['ctq'], '')} "
                          f"(95 % interval with the model's error "
                          f"{100 * r['share_lo']:.2f}-{100 * r['share_hi']:.2f} %)")
             out.append(f"{r['ctq']}: {share}, Cpk {cp}; tighten first: "
