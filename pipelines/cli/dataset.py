@@ -13,8 +13,8 @@ from pathlib import Path
 
 from highfid.specs import ParameterError
 
-from pipelines.cli.main import UsageError
-from pipelines.cli.options import add_command_group, flag_of
+from pipelines.cli.main import UsageError, flag_of
+from pipelines.cli.options import add_command_group
 
 DEFAULT_DIR = "data_store/dataset"
 LOCKED_EXIT = 75

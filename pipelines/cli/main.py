@@ -121,11 +121,27 @@ def check_shared_options(args) -> None:
         raise UsageError(f"--seed = {seed} is out of range: 0 to 2^63 - 1")
 
 
+def flag_of(option: str, flags: dict | None = None) -> str:
+    """The flag of a library option: ``flags[option]``, else ``--`` and the option's name
+    with dashes (``sobol_n`` -> ``--sobol-n``); a name that already is a flag stays."""
+    if option.startswith("--"):
+        return option
+    return (flags or {}).get(option, "--" + option.replace("_", "-"))
+
+
+def in_flags(exc, args) -> str:
+    """The message of a library error in the library's words (``ParameterError``,
+    ``OptionError``) with each parameter it names that is an option of the parsed command
+    (an attribute of ``args``) called by its flag; the others keep their names."""
+    from pipelines.jobs.options import OptionError
+    if isinstance(exc, OptionError):
+        return exc.worded({n: flag_of(n) for n in exc.names if hasattr(args, n)})
+    return exc.named(flag_of(exc.parameter)) if hasattr(args, exc.parameter) else str(exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     from dataset.cluster import GenerationError
     from highfid.specs import ParameterError
-
-    from pipelines.cli.options import in_flags
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

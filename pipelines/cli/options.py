@@ -5,7 +5,7 @@ call of a library function whose option errors (``pipelines.jobs.options.OptionE
 in the library's words) are reported with the command's flags (``call_library``)."""
 from __future__ import annotations
 
-from pipelines.cli.main import UsageError
+from pipelines.cli.main import UsageError, flag_of
 
 DESIGN_HELP = ("a design file (TOML of Params fields, see `hst params write`); fields "
                "left out keep the calibrated nominal")
@@ -81,24 +81,6 @@ def add_command_group(sub, name: str, help: str, description: str):
     actions = p.add_subparsers(dest=f"{name}_command", metavar="ACTION")
     actions.required = True
     return actions
-
-
-def flag_of(option: str, flags: dict | None = None) -> str:
-    """The flag of a library option: ``flags[option]``, else ``--`` and the option's name
-    with dashes (``sobol_n`` -> ``--sobol-n``); a name that already is a flag stays."""
-    if option.startswith("--"):
-        return option
-    return (flags or {}).get(option, "--" + option.replace("_", "-"))
-
-
-def in_flags(exc, args) -> str:
-    """The message of a library error in the library's words (``ParameterError``,
-    ``OptionError``) with each parameter it names that is an option of the parsed command
-    (an attribute of ``args``) called by its flag; the others keep their names."""
-    from pipelines.jobs.options import OptionError
-    if isinstance(exc, OptionError):
-        return exc.worded({n: flag_of(n) for n in exc.names if hasattr(args, n)})
-    return exc.named(flag_of(exc.parameter)) if hasattr(args, exc.parameter) else str(exc)
 
 
 def call_library(function, flags: dict | None, *args, **kw):
