@@ -53,6 +53,7 @@ import warnings
 import numpy as np
 from scipy.optimize import least_squares
 
+from highfid.ctq import NEUTRAL_CTQS
 from highfid.params import PSI, Params
 from highfid.piston import bore_leakage_conductance
 from highfid.smooth import SMOOTHING
@@ -61,6 +62,7 @@ from highfid.valve_plate import kidney_half_span
 from . import ripple as R
 from .base import Surrogate
 from .data import CTQS
+from .metrics import Z95
 from .rom_design import Z, bulk_modulus_of_designs, derived_quantities, params_of_designs
 from .rom_neutral import neutral_balance
 from .rom_start import starting_torque
@@ -78,8 +80,7 @@ COEFFICIENTS = {
                 "transitions at fixed kidney pressures)"),
 }
 GROUPS = {
-    "neutral": (("k_null", "k_swivel", "k_leak"),
-                ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")),
+    "neutral": (("k_null", "k_swivel", "k_leak"), NEUTRAL_CTQS),
     "start": (("k_servo", "k_cap"), ("starting_torque_nm",)),
     "ripple": (("k_line", "k_motor"), ("torque_ripple_pct",)),
 }
@@ -173,10 +174,6 @@ def torque_ripple(p, q, coef) -> np.ndarray:
     R.ripple_kernel(P, coef["k_line"], coef["k_motor"], R.N_STEPS, R.N_PHASE,
                     SMOOTHING.vacuum_floor_pa, Z, out)
     return 100.0 * out
-
-
-Z95 = 1.959963984540054
-"""Half-width of a two-sided 95 % normal interval, in standard errors."""
 
 
 def coefficient_stderr(jac: np.ndarray, residuals: np.ndarray) -> np.ndarray:

@@ -6,7 +6,6 @@ The known cases are a linear "model" of the neutral pressures in the motor's fri
 (the field the example tolerances make dominant): with a normal friction of sd 5 % of its
 value, the share above 30 psi is a normal tail, exact."""
 import json
-import math
 
 import numpy as np
 import pandas as pd
@@ -18,7 +17,8 @@ from pipelines.design import robust, robust_proof, tolerance_file
 from pipelines.design.queries import Loaded, nominal_design
 from pipelines.design.robust_share import CloudShares
 from surrogate.base import Surrogate
-from surrogate.data import CTQS, Dim, InputSpace
+from surrogate.data import CTQS
+from surrogate.space import Dim, InputSpace
 
 from helpers import ROOT, run_hst
 

@@ -1,11 +1,11 @@
 """Options several commands share: the design a command runs (``--design FILE``, a TOML
 design file of ``highfid.design_file``, with ``--set NAME=VALUE`` changes on top, over the
 calibrated nominal) and the MLflow store (``--tracking-uri``, ``--no-tracking``); and the
-call of a library function whose option errors (``pipelines.design.options.OptionError``,
+call of a library function whose option errors (``pipelines.jobs.options.OptionError``,
 in the library's words) are reported with the command's flags (``call_library``)."""
 from __future__ import annotations
 
-from pipelines.cli.main import UsageError
+from pipelines.cli.main import UsageError, flag_of
 
 DESIGN_HELP = ("a design file (TOML of Params fields, see `hst params write`); fields "
                "left out keep the calibrated nominal")
@@ -83,17 +83,16 @@ def add_command_group(sub, name: str, help: str, description: str):
     return actions
 
 
-def flag_of(option: str, flags: dict | None = None) -> str:
-    """The flag of a library option: ``flags[option]``, else ``--`` and the option's name
-    with dashes (``sobol_n`` -> ``--sobol-n``)."""
-    return (flags or {}).get(option, "--" + option.replace("_", "-"))
-
-
 def call_library(function, flags: dict | None, *args, **kw):
-    """``function(*args, **kw)``, a command's one library call: an ``OptionError`` it
-    raises becomes a ``UsageError`` naming the command's flags (``flag_of``)."""
-    from pipelines.design.options import OptionError
+    """``function(*args, **kw)``, a command's one library call: an error in the library's
+    words it raises (``highfid.specs.ParameterError``, ``OptionError``) becomes a
+    ``UsageError`` naming the command's flags (``flag_of``)."""
+    from highfid.specs import ParameterError
+
+    from pipelines.jobs.options import OptionError
     try:
         return function(*args, **kw)
     except OptionError as exc:
         raise UsageError(exc.worded({n: flag_of(n, flags) for n in exc.names})) from None
+    except ParameterError as exc:
+        raise UsageError(exc.named(flag_of(exc.parameter, flags))) from None

@@ -33,6 +33,13 @@ def _common(p) -> None:
 
 
 def add_query_commands(sub) -> None:
+    """``hst query``, ``hst optimize`` and ``hst sensitivity``."""
+    _add_query(sub)
+    _add_optimize(sub)
+    _add_sensitivity(sub)
+
+
+def _add_query(sub) -> None:
     q = sub.add_parser("query", help="CTQs of designs from a surrogate (point or grid)",
                        description="Predict the four CTQs of one design (--set, with "
                        "uncertainty where the model gives it) or of a grid of designs "
@@ -50,6 +57,8 @@ def add_query_commands(sub) -> None:
     _common(q)
     q.set_defaults(func=run_query)
 
+
+def _add_optimize(sub) -> None:
     o = sub.add_parser("optimize", help="optimise a CTQ on the surrogate, check it with the "
                        "full model",
                        description="Minimise or maximise one CTQ over the design space on "
@@ -75,6 +84,8 @@ def add_query_commands(sub) -> None:
     _common(o)
     o.set_defaults(func=run_optimize)
 
+
+def _add_sensitivity(sub) -> None:
     s = sub.add_parser("sensitivity", help="Sobol indices of the design parameters "
                        "(SALib, on the surrogate)",
                        description="First-order and total Sobol indices of every design "
@@ -105,7 +116,7 @@ def run_query(args) -> int:
     if args.json:
         print(json.dumps(res, indent=1))
         return 0
-    from pipelines.reports.accuracy import UNITS
+    from highfid.ctq import CTQ_UNITS
     print(f"model: {res['model']}")
     print("design:" + ("" if res["set"] else " (nominal)"))
     for k, v in res["design"].items():
@@ -113,7 +124,7 @@ def run_query(args) -> int:
     print("CTQs:")
     for c, v in res["ctqs"].items():
         unc = f" +- {v['std']:.3g}" if v["std"] is not None else ""
-        print(f"  {c:<26} {v['value']:10.4g}{unc} {UNITS.get(c, '')}")
+        print(f"  {c:<26} {v['value']:10.4g}{unc} {CTQ_UNITS.get(c, '')}")
     return 0
 
 
@@ -177,7 +188,7 @@ def _print_optimum(args, res, objective) -> int:
     if args.json:
         print(json.dumps(res, indent=1, default=str))
         return 0
-    from pipelines.reports.accuracy import UNITS
+    from highfid.ctq import CTQ_UNITS
     print(f"{res['sense']}imise {objective} on {res['model']} ({res['evaluations']} surrogate "
           "evaluations)")
     for c in res["constraints"]:
@@ -194,7 +205,7 @@ def _print_optimum(args, res, objective) -> int:
         std = res["surrogate_std"][c] if res["surrogate_std"] else None
         sv = f"{v:.4g}" + (f"+-{std:.2g}" if std is not None else "")
         print(f"  {c:<26} {sv:>12} {('n/a' if fv is None else f'{fv:.4g}'):>12} "
-              f"{('' if fv is None else f'{fv - v:+.3g}'):>11} {UNITS.get(c, '')}")
+              f"{('' if fv is None else f'{fv - v:+.3g}'):>11} {CTQ_UNITS.get(c, '')}")
     if full is None:
         print("full model: not run (--no-verify)")
     elif full.get("status") != "ok":
@@ -209,7 +220,7 @@ def _print_optimum(args, res, objective) -> int:
 
 def run_sensitivity(args) -> int:
     from pipelines.design.query_study import SensitivityOptions, sensitivity_study
-    from pipelines.reports.accuracy import records
+    from surrogate.jsonable import frame_records as records
     label, t = call_library(sensitivity_study, FLAGS, SensitivityOptions(
         args.model, args.tracking_uri, n=args.n, seed=args.seed, ctqs=args.ctq,
         plot=args.plot or None))

@@ -15,7 +15,6 @@ designs only) and do not grow the boundary test set.
 """
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -23,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from highfid.ctq import NEUTRAL_CTQS
 from surrogate.data import CTQS
 from surrogate.metrics import Z95
 
@@ -36,7 +36,6 @@ STEP = 0.04
 """Standard deviation of the infill designs' offsets, in the unit cube of the space."""
 NEUTRAL_TOL_PSI = 0.5
 """Largest full-model/surrogate difference on a neutral pressure for a confirmation."""
-NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
 
 
 @dataclass
@@ -63,7 +62,7 @@ def confirmation_verdict(res: dict) -> tuple[bool, list[str]]:
         if sd is not None and math.isfinite(sd) and abs(d) > Z95 * sd:
             why.append(f"{c}: full model {full[c]:.4g}, surrogate {s:.4g} +- {Z95 * sd:.2g} "
                        "(outside its 95 % interval)")
-        if c in NEUTRAL and abs(d) > NEUTRAL_TOL_PSI:
+        if c in NEUTRAL_CTQS and abs(d) > NEUTRAL_TOL_PSI:
             why.append(f"{c}: full model {full[c]:.4g}, surrogate {s:.4g} (more than "
                        f"{NEUTRAL_TOL_PSI} psi off)")
     for con in res.get("constraints", []):
@@ -166,12 +165,10 @@ def retrain(models_dir: str) -> object:
     from surrogate.registry import MODEL_NAMES
 
     from pipelines.jobs.evaluation import load_data
-    from pipelines.tracking.model_dir import SPLIT_FILE
     from pipelines.jobs.training import finish_training, fit_model, write_split
-
     from pipelines.tracking import model_dir
 
-    split = json.loads(open(os.path.join(models_dir, SPLIT_FILE)).read())
+    split = model_dir.read_split(models_dir)
     data = load_data(split["dataset"], split["test_fraction"], split["split_seed"],
                      split.get("require_settled", False))
     models = {}
@@ -217,7 +214,8 @@ def confirm_optimum(models_dir: str, objective: str, maximize: bool = False,
     from pipelines.design.queries import load, optimize
 
     out: list[Round] = []
-    split = json.loads(open(os.path.join(models_dir, "split.json")).read())
+    from pipelines.tracking.model_dir import read_split
+    split = read_split(models_dir)
     for k in range(1, rounds + 1):
         lm = load(os.path.join(models_dir, "champion"))
         res = optimize(lm, objective, maximize=maximize, constraints=constraints,

@@ -31,7 +31,6 @@ MAP_POINTS = 17
 """Points per axis of the two-parameter map."""
 SPEC_PSI = NEUTRAL_LIMIT_PSI
 """The neutral-pressure spec line [psi] (paper section 1)."""
-NEUTRAL = ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi")
 
 
 @dataclass(frozen=True)
@@ -57,7 +56,7 @@ class Control:
 def friendly_unit(name: str, unit: str, value: float) -> tuple[str, float]:
     """(unit, factor to the model unit) a designer reads ``value`` in: the field's own
     unit when its name carries it (``pump_speed_rpm``) or no other fits, else the first
-    unit of ``highfid.design_file.UNITS`` that shows the value between 1 and 1000
+    unit of ``highfid.design_file.UNIT_CONVERSIONS`` that shows the value between 1 and 1000
     (``viscosity`` in mPa s, ``line_volume`` in cm^3, ``notch_length`` in deg)."""
     own = re.search(r"_(rpm|psi|pct|nm|bar)$", name)
     if own or value == 0.0:
@@ -276,7 +275,7 @@ class Session:
         the surrogate, in the worker process (``robust_study.robust_study`` without the
         full-model proof, report or run: ``hst robust --verify K`` proves it); the result
         is the ``RobustResult`` as JSON."""
-        from pipelines.design.options import share_option
+        from pipelines.jobs.options import share_option
         if self.tolerances is None:
             raise ValueError("no tolerance file: start `hst explore --tolerances FILE`")
         target = share_option("target", target)       # as robust_study checks it

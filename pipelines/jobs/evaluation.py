@@ -6,7 +6,6 @@ metrics (``surrogate.metrics.score_frame``), the errors against the paper's test
 what the report shows)."""
 from __future__ import annotations
 
-import json
 import math
 import time
 import os
@@ -19,6 +18,7 @@ import highfid
 from dataset.provenance import provenance
 from dataset.repeat import ceiling_by_ctq, summarise
 from highfid.calibration import load_tests
+from highfid.specs import ParameterError
 from surrogate.conformal import MIN_CALIBRATION
 from dataset import store
 from surrogate.data import Dataset, dataset_from_rows, hash_order
@@ -26,7 +26,7 @@ from surrogate.metrics import predict_time, score_frame
 
 from pipelines.tracking import store as tracking
 from pipelines.jobs.learning import COLUMNS as LEARNING_COLUMNS, learning_curve
-from pipelines.tracking.model_dir import SPLIT_FILE
+from pipelines.tracking.model_dir import SPLIT_FILE, read_split
 
 
 def mean_nrmse(table: pd.DataFrame) -> float:
@@ -34,15 +34,26 @@ def mean_nrmse(table: pd.DataFrame) -> float:
     return float(table["nrmse"].mean())
 
 
+def worse_nrmse(*nrmse):
+    """The score rule of the champion and of the registry: of a model's NRMSE on each
+    test set (inside the space, on its faces and corners), the worse, i.e. the larger
+    (NaN, a constant CTQ, propagates). Scalars or aligned arrays.
+
+    >>> float(worse_nrmse(0.01, 0.03))
+    0.03
+    """
+    return np.maximum.reduce([np.asarray(v, float) for v in nrmse])
+
+
 def champion_score(interior: pd.DataFrame, boundary: pd.DataFrame | None) -> float:
     """The registry's score (``tracking.SCORE``, lower is better): the mean over the CTQs
-    of the worse of the interior and the boundary NRMSE (the interior alone when the data
-    set has no boundary test set)."""
+    of ``worse_nrmse`` of the interior and the boundary NRMSE (the interior alone when
+    the data set has no boundary test set)."""
     if boundary is None or not len(boundary):
         return mean_nrmse(interior)
     b = boundary.set_index("ctq")["nrmse"]
     i = interior.set_index("ctq")["nrmse"]
-    return float(np.maximum(i, b.reindex(i.index)).mean())
+    return float(worse_nrmse(i, b.reindex(i.index)).mean())
 
 
 def calibration_mask(sample_ids, eligible=None, seed: int = 0) -> np.ndarray | None:
@@ -282,7 +293,7 @@ def timing_of(model, space, n: int = 1024, seed: int = 0, repeats: int = 3) -> d
 
 
 def uniform_designs(space, n: int, seed: int = 0) -> pd.DataFrame:
-    """``n`` random designs inside a model's space (``surrogate.data.InputSpace``),
+    """``n`` random designs inside a model's space (``surrogate.space.InputSpace``),
     uniform on each dimension's scale."""
     u = np.random.default_rng(seed).random((n, len(space.dims)))
     return pd.DataFrame(space.from_unit(u), columns=space.names)
@@ -407,21 +418,6 @@ def evaluate_models(trained: dict[str, Trained], data: Data, fractions=(),
 
 
 # --- the split and the models of a model directory ----------------------------------------
-def read_split(models_dir) -> dict:
-    """``MODELDIR/split.json`` (ValueError when the directory has none)."""
-    path = os.path.join(models_dir, SPLIT_FILE)
-    if not os.path.isfile(path):
-        raise ValueError(f"{models_dir!r} has no {SPLIT_FILE}: run `hst train --out "
-                         f"{models_dir}` first")
-    try:
-        with open(path) as fh:
-            doc = json.load(fh)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a split file of `hst train` ({type(exc).__name__}); "
-                         "train the directory again") from None
-    if not isinstance(doc, dict) or "test_ids" not in doc or "dataset" not in doc:
-        raise ValueError(f"{path}: not a split file of `hst train` (no test_ids / dataset)")
-    return doc
 
 
 def load_split_data(dataset_dir, models_dir) -> Data:
@@ -468,11 +464,11 @@ def load_trained(models_dir, names=None) -> dict[str, Trained]:
 def r2_ceilings(pairs_csv: str, Y) -> dict:
     """CTQ -> R^2 ceiling on the held-out CTQs ``Y`` from the label noise of the pairs."""
     if not os.path.isfile(pairs_csv):
-        raise ValueError(f"--repeat = {pairs_csv!r}: no such file (write it with "
-                         "`hst dataset repeat --out`)")
+        raise ParameterError("repeat", f"= {pairs_csv!r}: no such file (write it with "
+                             "`hst dataset repeat --out`)")
     pairs = pd.read_csv(pairs_csv)
     missing = [c for c in Y.columns if c not in pairs or f"{c}_tight" not in pairs]
     if missing:
-        raise ValueError(f"--repeat = {pairs_csv!r} is not a file of `hst dataset repeat`: "
-                         f"no {missing[0]} / {missing[0]}_tight columns")
+        raise ParameterError("repeat", f"= {pairs_csv!r} is not a file of `hst dataset "
+                             f"repeat`: no {missing[0]} / {missing[0]}_tight columns")
     return ceiling_by_ctq(summarise(pairs, Y))

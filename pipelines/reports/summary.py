@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pipelines.reports.tables import UNITS, fmt
+from highfid.ctq import CTQ_UNITS, NEUTRAL_CTQS
+from pipelines.reports.tables import fmt
 from surrogate.share import Share, band_verdict
 
 TARGET_R2 = 0.995
@@ -28,7 +29,7 @@ SPOT_AGREES = 2.0
 """The spot check agrees when its max |error| is at most this many times the held-out max
 |error| (K fresh designs: a handful, so only a gross miss is a finding)."""
 
-TABLE4_CTQ = {"neutral_pressure_fn_psi": "fn", "neutral_pressure_rn_psi": "rn"}
+TABLE4_CTQ = dict(zip(NEUTRAL_CTQS, ("fn", "rn")))
 """The CTQs the paper's table 4 measures, and the prefix of their table-4 columns."""
 
 
@@ -223,7 +224,7 @@ def summary_rows(rows) -> tuple[list[str], list[list[str]]]:
                "table 4 max err model / full [%]", "verdict"]
     out = []
     for r in rows:
-        unit = f" {UNITS.get(r.ctq, '')}"
+        unit = f" {CTQ_UNITS.get(r.ctq, '')}"
         t4 = (f"{fmt(r.table4_model_pct)} / {fmt(r.table4_full_pct)}"
               if np.isfinite(r.table4_full_pct) else "-")
         cov = [pool_band_text(r), test_band_text(r)]

@@ -33,9 +33,14 @@ import socket
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import urlparse
 
 from dataset.provenance import provenance
+from highfid.specs import ParameterError
+
+if TYPE_CHECKING:                 # pandas is imported where a frame is built
+    import pandas as pd
 
 log = logging.getLogger("pipelines.tracking.store")
 
@@ -306,9 +311,9 @@ def _probe(uri: str, timeout: float = 10.0) -> None:
     except urllib.error.HTTPError:
         pass                  # it answers; a proxy may not route /health
     except (OSError, ValueError) as exc:
-        raise ValueError(f"tracking URI {uri!r}: cannot reach the MLflow server "
-                         f"({getattr(exc, 'reason', exc)}); start it with `mlflow server` "
-                         "or leave --tracking-uri out for the embedded SQLite store") from None
+        raise ParameterError("tracking_uri", f"{uri!r}: cannot reach the MLflow server "
+                             f"({getattr(exc, 'reason', exc)}); start it with `mlflow "
+                             "server` or leave it out for the embedded SQLite store") from None
 
 
 def _commit_tags() -> dict:
@@ -318,7 +323,7 @@ def _commit_tags() -> dict:
 
 
 # --- what: data set, model, metrics --------------------------------------------------------
-def dataset_frame(ds) -> "pd.DataFrame":
+def dataset_frame(ds) -> pd.DataFrame:
     """Ids, design parameters and CTQs of a ``surrogate.data.Dataset`` as one frame."""
     import pandas as pd
     return pd.concat([ds.sample_id.rename("sample_id"), ds.X, ds.Y], axis=1)

@@ -1,7 +1,8 @@
-"""The options of the design studies, checked in one place and named in the library's words.
+"""The options of the jobs and design studies, checked in one place and named in the
+library's words.
 
-A study (``tolerance.study``, ``robust_study``, ``query_study``, ``sweep``) takes typed options;
-a value out of its range raises ``OptionError``, whose message names the option as the
+A job or study (``config.main_job_config``, ``tolerance.study``, ``robust_study``,
+``query_study``, ``sweep``) takes typed options; a value out of its range raises ``OptionError``, whose message names the option as the
 library calls it (``sobol_n = 100 must be a power of two >= 64``). The command line maps
 the names to its flags (``OptionError.worded``: ``--sobol-n = 100 ...``), the explorer and
 a notebook read them as they are. The checks of one kind (a count in a range, a share in
@@ -12,9 +13,12 @@ from __future__ import annotations
 import math
 import re
 
+from highfid.specs import ParameterError
 
-class OptionError(ValueError):
-    """A study's option with a value out of its range, or options that do not go together.
+
+class OptionError(ParameterError):
+    """A study's option with a value out of its range, or options that do not go together:
+    the library's ``highfid.specs.ParameterError`` for messages that name several options.
 
     Parameters
     ----------
@@ -27,7 +31,12 @@ class OptionError(ValueError):
 
     def __init__(self, text: str, *names: str):
         self.text, self.names = text, names
-        super().__init__(self.worded({}))
+        ValueError.__init__(self, self.worded({}))
+        self.parameter, self.detail = (names[0] if names else ""), self.worded({})
+
+    def named(self, name: str) -> str:
+        """The message with the first option it names called ``name``."""
+        return self.worded({self.parameter: name})
 
     def worded(self, words: dict[str, str]) -> str:
         """The message with each option named by ``words`` (an option missing there keeps
