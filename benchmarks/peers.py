@@ -14,12 +14,13 @@ Every saved model of MODELDIR and both peers are scored on the interior test des
 (held out, not the calibration half) and on the boundary test designs (the faces and
 corners no training saw). ``--fit NAME`` also fits registry model NAME with its class
 defaults on the same training designs (``fitted NAME``: a model as today's code trains
-it, beside the saved ones). Prints R^2 per CTQ and set, the largest neutral-pressure error on
+it, beside the saved ones); ``--fit NAME:JSON`` with those hyper-parameters. Prints R^2 per CTQ and set, the largest neutral-pressure error on
 the boundary, and which saved model beats or trails each peer on every column (issue 37's
 "at least scikit-learn's on every CTQ, inside and on the boundary"). Accuracy only: no
 time is printed.
 """
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -77,8 +78,9 @@ def main(argv=None) -> int:
     ap.add_argument("--models", required=True)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--csv")
-    ap.add_argument("--fit", action="append", default=[], metavar="NAME",
-                    help="also fit this registry model with its class defaults")
+    ap.add_argument("--fit", action="append", default=[], metavar="NAME[:JSON]",
+                    help="also fit this registry model with its class defaults, or with "
+                    "the hyper-parameters JSON, e.g. 'mlp:{\"solver\": \"lbfgs\"}'")
     args = ap.parse_args(argv)
     from pipelines.jobs.evaluation import load_split_data
     from pipelines.tracking.model_dir import check_complete, read_split
@@ -95,10 +97,12 @@ def main(argv=None) -> int:
         rows += scores(n, load_model(str(Path(args.models) / n)), sets)
     tr = data.train
     from pipelines.jobs.training import fit_model
-    for n in args.fit:
-        model, _ = fit_model(n, {}, 0, tr.X, tr.Y, data.ds.space)
-        names.append(f"fitted {n}")
-        rows += scores(f"fitted {n}", model, sets)
+    for spec in args.fit:
+        n, _, hyper = spec.partition(":")
+        model, _ = fit_model(n, json.loads(hyper) if hyper else {}, 0, tr.X, tr.Y,
+                             data.ds.space)
+        names.append(f"fitted {spec}")
+        rows += scores(f"fitted {spec}", model, sets)
     rows += scores(PEER_NAME, SklearnGP().fit(tr.X, tr.Y, space=data.ds.space), sets)
     rows += scores("sklearn_mlp", SklearnMLP(data.ds.space, args.seeds).fit(tr.X, tr.Y), sets)
     t = pd.DataFrame(rows)
