@@ -13,7 +13,7 @@ from pathlib import Path
 
 from highfid.specs import ParameterError
 
-from pipelines.cli.main import UsageError, flag_of
+from pipelines.cli.main import UsageError, in_flags
 from pipelines.cli.options import add_command_group
 
 DEFAULT_DIR = "data_store/dataset"
@@ -201,7 +201,7 @@ def options_named():
     try:
         yield
     except ParameterError as exc:
-        raise UsageError(exc.named(flag_of(exc.parameter, FLAGS))) from None
+        raise UsageError(in_flags(exc, flags=FLAGS)) from None
 
 
 def exits_when_locked(command):

@@ -129,14 +129,17 @@ def flag_of(option: str, flags: dict | None = None) -> str:
     return (flags or {}).get(option, "--" + option.replace("_", "-"))
 
 
-def in_flags(exc, args) -> str:
+def in_flags(exc, args=None, flags: dict | None = None) -> str:
     """The message of a library error in the library's words (``ParameterError``,
-    ``OptionError``) with each parameter it names that is an option of the parsed command
-    (an attribute of ``args``) called by its flag; the others keep their names."""
+    ``OptionError``) with each parameter it names called by its flag (``flag_of`` with
+    ``flags``): every one, or with ``args`` only those that are options of the parsed
+    command (attributes of ``args``); the others keep their names."""
     from pipelines.jobs.options import OptionError
+    names = exc.names if isinstance(exc, OptionError) else (exc.parameter,)
+    words = {n: flag_of(n, flags) for n in names if args is None or hasattr(args, n)}
     if isinstance(exc, OptionError):
-        return exc.worded({n: flag_of(n) for n in exc.names if hasattr(args, n)})
-    return exc.named(flag_of(exc.parameter)) if hasattr(args, exc.parameter) else str(exc)
+        return exc.worded(words)
+    return exc.named(words[exc.parameter]) if exc.parameter in words else str(exc)
 
 
 def main(argv: list[str] | None = None) -> int:

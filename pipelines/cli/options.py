@@ -5,7 +5,7 @@ call of a library function whose option errors (``pipelines.jobs.options.OptionE
 in the library's words) are reported with the command's flags (``call_library``)."""
 from __future__ import annotations
 
-from pipelines.cli.main import UsageError, flag_of
+from pipelines.cli.main import UsageError, in_flags
 
 DESIGN_HELP = ("a design file (TOML of Params fields, see `hst params write`); fields "
                "left out keep the calibrated nominal")
@@ -88,11 +88,7 @@ def call_library(function, flags: dict | None, *args, **kw):
     words it raises (``highfid.specs.ParameterError``, ``OptionError``) becomes a
     ``UsageError`` naming the command's flags (``flag_of``)."""
     from highfid.specs import ParameterError
-
-    from pipelines.jobs.options import OptionError
     try:
         return function(*args, **kw)
-    except OptionError as exc:
-        raise UsageError(exc.worded({n: flag_of(n, flags) for n in exc.names})) from None
-    except ParameterError as exc:
-        raise UsageError(exc.named(flag_of(exc.parameter, flags))) from None
+    except ParameterError as exc:             # OptionError too
+        raise UsageError(in_flags(exc, flags=flags)) from None
