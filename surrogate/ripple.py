@@ -22,11 +22,24 @@ high side:
    dp_1 = (B / V_side) * integral of (Q - mean Q) dt. The pump turns faster than the motor
    by its slip, so the pump's part arrives at every phase; the CTQ's per-revolution
    peak-to-peak is averaged over the relative phase.
+4. The low side: the pump's intake and the motor's outlet flow into a line that the
+   charge node feeds through check valve 2 and the flushing orifice drains
+   (``low_side``); the valve shuts where the side would rise and opens where it would
+   dip, so the pulsation is a third of a capacitive one. The motor's pistons over the
+   low kidney turn it with the opposite sign.
 
-Two coefficients are fitted (``surrogate.rom``): the weight of the line pulsation
-(``k_line``: the low side held by the charge circuit, the line's distributed dynamics)
-and a factor on the motor's own ripple (``k_motor``: its coupling to the shaft and the
-kidneys, which this reduction holds at fixed pressure).
+Two coefficients are fitted (``surrogate.rom``): the weight of the high side's
+pulsation (``k_line``: the line's distributed dynamics) and a factor on the motor's own
+ripple (``k_motor``: its coupling to the shaft and the kidneys, which this reduction
+holds at fixed pressure).
+
+What the reduction leaves out, measured against the full model (issue 37): the swash
+moment's ripple drives the servo piston on its end stop, whose chambers breathe in and
+out of the charge node (5-7 l/min peak to peak at full stroke); with a stiff end stop
+the full model's ripple rises by 0.08-0.18 pp. Modelled one way (the charge node held at
+its mean for the servo), that path reproduced the flow to 10 % and the ripple's change
+to half, and worsened the fit (training rms 0.044 -> 0.049 pp): the servo's chambers and
+the charge node would have to be solved together.
 """
 from __future__ import annotations
 
@@ -40,6 +53,8 @@ from highfid.orifice import orifice_flow
 from highfid.params import Z_PISTONS
 from highfid.piston import chamber_volume, chamber_volume_rate
 from highfid.valve_plate import kidney_area, wrap_pi
+
+from .low_side import low_side_pulsation
 
 Z = Z_PISTONS
 
@@ -126,7 +141,9 @@ RIPPLE_FIELDS = ("dp", "p_low", "p_case", "b_liquid", "air_fraction", "cq", "dp_
                  "a_kidney", "half_port", "half_span", "a_notch", "notch_length", "edge",
                  "b_line", "v_side",
                  "p_omega", "p_vd", "p_area", "p_r", "p_tan", "p_idx", "p_gl",
-                 "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl")
+                 "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl",
+                 "v_charge", "q_charge", "cv_crack", "cv_band", "cv_area", "cv_w",
+                 "fl_shift", "fl_band", "fl_area", "fl_w", "cr_set", "cr_grad", "rl_w")
 
 
 @njit(cache=True)
@@ -322,14 +339,57 @@ def pulsation(flow, dth, omega, gain, out):
 
 
 @njit(cache=True)
-def beat_ripple(torque, sens, own, pump, ratio, k_line, k_motor, z, n_phase):
-    """Per-revolution peak-to-peak over mean of the motor torque [-], averaged over the
+def phase_series(motor, pump, ratio, j, n_phase, z, out):
+    """One motor revolution of a quantity with a motor-locked and a pump-locked part:
+    out[i] = motor[i mod m] + pump(ratio i + j m / n_phase), the pump's part linearly
+    interpolated (the pump turns ``ratio`` times as fast; ``j`` of ``n_phase`` sets
+    their relative phase).
+
+    Parameters
+    ----------
+    motor, pump : numpy.ndarray, shape (m,)
+        The parts over one pitch of each machine (any unit, the same).
+    ratio : float
+        Pump angle per motor angle [-].
+    j, n_phase : int
+        The relative phase, j / n_phase of a pitch.
+    z : int
+        Number of pistons (the revolution is z pitches).
+    out : numpy.ndarray, shape (m * z,)
+        Filled with the sum over the revolution.
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
+    m = motor.size
+    x = j * m / n_phase                  # pump sample index, advancing by ratio
+    i = 0
+    for k in range(m * z):
+        i0 = int(x)
+        w = x - i0
+        i1 = i0 + 1 if i0 + 1 < m else 0
+        out[k] = motor[i] + pump[i0] * (1.0 - w) + pump[i1] * w
+        x += ratio
+        while x >= m:
+            x -= m
+        i += 1
+        if i == m:
+            i = 0
+
+
+@njit(cache=True)
+def beat_ripple(torque, sens, high, low, k_line, k_motor):
+    """Peak-to-peak over mean of the motor torque over one revolution [-] at one
     relative phase of the pump.
 
     torque: the motor's torque over one of its pitches [N m]; sens: its sensitivity to
-    the high-side pressure [m^3]; own / pump: the high side's pulsation [Pa] from the
-    motor's and the pump's flows over one pitch of each; ratio: pump angle per motor
-    angle. T = mean + k_motor (torque - mean) + k_line sens (own + pump(ratio phi + s)).
+    the high side's pressure [m^3]; high / low: the high side's pulsation over the
+    revolution and the low side's over a pitch [Pa] (``phase_series``, ``low_side.low_side_pulsation``). The
+    pistons over the low kidney turn the other way than those over the high one (their
+    torque arms sum to minus the high side's: the nine arms of eq 22 sum to zero), so
+    T = mean + k_motor (torque - mean) + sens (k_line high - low).
 
     Parameters
     ----------
@@ -337,20 +397,15 @@ def beat_ripple(torque, sens, own, pump, ratio, k_line, k_motor, z, n_phase):
         The motor's torque over one of its pitches [N m].
     sens : numpy.ndarray, shape (m,)
         Its sensitivity to the high-side pressure [m^3] (torque per Pa).
-    own : numpy.ndarray, shape (m,)
-        The high side's pulsation from the motor's flow [Pa].
-    pump : numpy.ndarray, shape (m,)
-        The high side's pulsation from the pump's flow over one pump pitch [Pa].
-    ratio : float
-        Pump angle per motor angle [-] (omega_p / omega_m).
+    high : numpy.ndarray, shape (m * z,)
+        The pulsation of the high side over a motor revolution [Pa].
+    low : numpy.ndarray, shape (m,)
+        The pulsation of the low side over one pitch [Pa] (it repeats every pitch:
+        ``low_side.low_side_pulsation``).
     k_line : float
-        Weight of the line pulsation [-] (fitted, ``surrogate.rom``).
+        Weight of the high side's pulsation [-] (fitted, ``surrogate.rom``).
     k_motor : float
         Factor on the motor's own ripple [-] (fitted).
-    z : int
-        Number of pistons (the revolution is z pitches).
-    n_phase : int
-        Relative phases averaged over (``N_PHASE``).
 
     Returns
     -------
@@ -359,34 +414,25 @@ def beat_ripple(torque, sens, own, pump, ratio, k_line, k_motor, z, n_phase):
     """
     m = torque.size
     mean = torque.mean()
-    total = 0.0
-    for j in range(n_phase):
-        lo, hi = 1e300, -1e300
-        x = j * m / n_phase                  # pump sample index, advancing by ratio
-        i = 0
-        for _ in range(m * z):
-            i0 = int(x)
-            w = x - i0
-            i1 = i0 + 1 if i0 + 1 < m else 0
-            t = mean + k_motor * (torque[i] - mean) \
-                + k_line * sens[i] * (own[i] + pump[i0] * (1.0 - w) + pump[i1] * w)
-            lo = min(lo, t)
-            hi = max(hi, t)
-            x += ratio
-            while x >= m:
-                x -= m
-            i += 1
-            if i == m:
-                i = 0
-        total += hi - lo
-    return total / n_phase / abs(mean)
+    lo, hi = 1e300, -1e300
+    i = 0
+    for k in range(high.size):
+        t = mean + k_motor * (torque[i] - mean) + sens[i] * (k_line * high[k] - low[i])
+        lo = min(lo, t)
+        hi = max(hi, t)
+        i += 1
+        if i == m:
+            i = 0
+    return (hi - lo) / abs(mean)
 
 
 @njit(cache=True)
 def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
     """Torque ripple [-] per design (rows of P in ``RIPPLE_FIELDS`` order): the resolved
     chamber of pump and motor (``chamber_cycle``), the motor torque and the flows summed
-    over the pistons, the high side's pulsation, the phase average (``beat_ripple``).
+    over the pistons, the high side's pulsation (``pulsation``), the low side's
+    (``low_side.low_side_pulsation``), the peak-to-peak per revolution averaged over the
+    relative phase of the pump (``beat_ripple``).
 
     Torque of a piston A (p_i - p_case) R tan(beta) cos(phi_i) (paper eq 22, 30-31).
 
@@ -417,13 +463,18 @@ def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
     pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
     tq_i, tq = np.empty(n), np.empty(m)
     flow, own, pump, sens = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    own_2, pump_2 = np.empty(m), np.empty(m)
+    high, flow_2, low = np.empty(m * z), np.empty(m), np.empty(m)
     for j in range(P.shape[0]):
         (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
          wp, p_vd, p_area, p_r, p_tan, p_idx, p_gl,
-         wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl) = P[j]
+         wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl,
+         v_c, q_c, cv_crack, cv_band, cv_area, cv_w, fl_shift, fl_band, fl_area, fl_w,
+         cr_set, cr_grad, rl_w) = P[j]
         p_high = p_low + dp
         gain = b_line / v_side
-        # motor: kidney A high (its intake), torque of every piston, flow drawn from side 1
+        # motor: kidney A high (its intake), torque of every piston, flow drawn from side 1,
+        # flow returned into side 2
         chamber_cycle(n, wm, m_vd, m_area, m_r, m_tan, m_idx, p_high, p_low, p_case, m_gl,
                       bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
         for k in range(n):
@@ -435,10 +486,24 @@ def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
         ring_sum(qa, z, m, flow)
         flow *= -1.0
         pulsation(flow, dth, wm, gain, own)
-        # pump: kidney B high (its delivery), flow delivered into side 1
+        ring_sum(qb, z, m, own_2)
+        own_2 *= -1.0
+        # pump: kidney B high (its delivery), flow delivered into side 1, drawn from side 2
         chamber_cycle(n, wp, p_vd, p_area, p_r, p_tan, p_idx, p_low, p_high, p_case, p_gl,
                       bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
         ring_sum(qb, z, m, flow)
         flow *= -1.0
         pulsation(flow, dth, wp, gain, pump)
-        out[j] = beat_ripple(tq, sens, own, pump, wp / wm, k_line, k_motor, z, n_phase)
+        ring_sum(qa, z, m, pump_2)
+        pump_2 *= -1.0
+        total = 0.0
+        for ph in range(n_phase):
+            phase_series(own, pump, wp / wm, ph, n_phase, z, high)
+            phase_series(own_2, pump_2, wp / wm, ph, n_phase, 1, flow_2)
+            flow_2 -= flow_2.mean()
+            low_side_pulsation(flow_2, dth / wm, v_side, v_c, bl, eps, p_floor, p_high,
+                               p_low, p_case, q_c, cv_crack, cv_band, cv_area, cv_w,
+                               fl_shift, fl_band, fl_area, fl_w, cr_set, cr_grad, rl_w, cq,
+                               dpt, low)
+            total += beat_ripple(tq, sens, high, low, k_line, k_motor)
+        out[j] = total / n_phase

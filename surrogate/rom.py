@@ -27,7 +27,8 @@ scenario of MODEL.md 4:
   its port transitions between kidneys at the loop pressures (the simulator's area,
   orifice, volume and fluid laws), the motor torque and the flows summed over the 9
   pistons, the high side's pulsation from the pump's and the motor's flow waveforms,
-  and the per-revolution peak-to-peak averaged over the pump's relative phase.
+  the low side's behind its check valve and the charge node (``low_side``), and the
+  per-revolution peak-to-peak averaged over the pump's relative phase.
 
 The scenario models are ``rom_neutral``, ``rom_start`` and ``ripple`` (its inputs from
 ``ripple_inputs`` here), on the design arrays of ``rom_design``; this module fits the
@@ -106,8 +107,9 @@ def default_coefficients() -> dict:
 # --- torque ripple -------------------------------------------------------------------------
 def ripple_inputs(p, q) -> np.ndarray:
     """Per-design rows of ``ripple.RIPPLE_FIELDS`` at steady full stroke and the load
-    pressure: the low side at charge pressure, the motor at the speed the pump's flow
-    less the bore leakage gives it.
+    pressure: the low side at charge pressure (its pulsation from its check valve,
+    flushing orifice and the charge circuit, ``low_side``), the motor at the speed the
+    pump's flow less the bore leakage gives it.
 
     omega_m = (D_p omega_p / (2 pi) - G (p_low + dp - p_case)) / d_m, at least 1e-3 of
     the pump's flow over d_m; the line's bulk modulus at the mean loop pressure
@@ -147,7 +149,14 @@ def ripple_inputs(p, q) -> np.ndarray:
         p_gl=gl("pump"),
         m_omega=omega_m, m_vd=p["motor_dead_volume"], m_area=q["a_m"],
         m_r=p["motor_pitch_radius"], m_tan=q["tan_b"], m_idx=p["motor_plate_index"],
-        m_gl=gl("motor"))
+        m_gl=gl("motor"),
+        v_charge=p["charge_volume"], q_charge=p["charge_displacement"] * q["omega_p"]
+        / (2.0 * math.pi), cv_crack=p["check_cracking_pressure"],
+        cv_band=p["check_open_band"], cv_area=p["check_area"], cv_w=SMOOTHING.check_band,
+        fl_shift=p["shuttle_shift_pressure"], fl_band=p["shuttle_band"],
+        fl_area=p["flushing_area"], fl_w=SMOOTHING.shuttle_band,
+        cr_set=p["charge_relief_pressure"], cr_grad=p["charge_relief_gradient"],
+        rl_w=SMOOTHING.relief_pa)
     n = len(dp)
     return np.ascontiguousarray(np.column_stack(
         [np.broadcast_to(np.asarray(cols[f], float), (n,)) for f in R.RIPPLE_FIELDS]))

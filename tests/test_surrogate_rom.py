@@ -269,6 +269,10 @@ def test_surrogate_does_not_import_the_simulator():
                "highfid.version": {"package_version"},
                "highfid.smooth": {"SMOOTHING"},
                "highfid.orifice": {"orifice_flow"},
+               "highfid.check_valve": {"check_valve_flow"},
+               "highfid.flushing": {"flushing_flow"},
+               "highfid.relief": {"relief_flow"},
+               "highfid": {"_numba_cache"},      # the compiled code's cache folder
                "highfid.piston": {"chamber_volume", "chamber_volume_rate",
                                   "bore_leakage_conductance"},
                "highfid.valve_plate": {"kidney_area", "kidney_half_span", "wrap_pi"},
