@@ -1,7 +1,7 @@
 """The models of a model directory against the off-the-shelf peers, on the same designs.
 
     python benchmarks/peers.py --dataset DIR --models MODELDIR [--seeds 3] [--csv FILE]
-        [--fit NAME ...]
+        [--fit NAME ...] [--verify DIR2]
 
 The peers a user would otherwise reach for, fitted on the training designs of
 ``MODELDIR/split.json`` with unit-cube inputs and standardised targets:
@@ -14,7 +14,10 @@ Every saved model of MODELDIR and both peers are scored on the interior test des
 (held out, not the calibration half) and on the boundary test designs (the faces and
 corners no training saw). ``--fit NAME`` also fits registry model NAME with its class
 defaults on the same training designs (``fitted NAME``: a model as today's code trains
-it, beside the saved ones); ``--fit NAME:JSON`` with those hyper-parameters. Prints R^2 per CTQ and set, the largest neutral-pressure error on
+it, beside the saved ones); ``--fit NAME:JSON`` with those hyper-parameters.
+``--verify DIR2`` also scores everything on a second data set of the same design space
+that neither the training nor any choice saw: its designs (``verify interior``) and its
+boundary test set (``verify boundary``), every one of them. Prints R^2 per CTQ and set, the largest neutral-pressure error on
 the boundary, and which saved model beats or trails each peer on every column (issue 37's
 "at least scikit-learn's on every CTQ, inside and on the boundary"). Accuracy only: no
 time is printed.
@@ -81,8 +84,10 @@ def main(argv=None) -> int:
     ap.add_argument("--fit", action="append", default=[], metavar="NAME[:JSON]",
                     help="also fit this registry model with its class defaults, or with "
                     "the hyper-parameters JSON, e.g. 'mlp:{\"solver\": \"lbfgs\"}'")
+    ap.add_argument("--verify", metavar="DIR2",
+                    help="a second data set of the same space, scored whole")
     args = ap.parse_args(argv)
-    from pipelines.jobs.evaluation import load_split_data
+    from pipelines.jobs.evaluation import load_data, load_split_data
     from pipelines.tracking.model_dir import check_complete, read_split
     from surrogate.data import CTQS
     from surrogate.peer import PEER_NAME, SklearnGP
@@ -92,6 +97,14 @@ def main(argv=None) -> int:
     sets = {"interior": data.test}
     if data.boundary_test is not None:
         sets["boundary"] = data.boundary_test
+    if args.verify:
+        v = load_data(args.verify)
+        if v.manifest.get("space_hash") != data.manifest.get("space_hash"):
+            raise SystemExit(f"--verify {args.verify}: its design space differs from "
+                             f"{args.dataset}'s")
+        sets["verify interior"] = v.ds
+        if v.boundary is not None:
+            sets["verify boundary"] = v.boundary
     rows = []
     for n in names:
         rows += scores(n, load_model(str(Path(args.models) / n)), sets)
