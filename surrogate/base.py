@@ -92,7 +92,30 @@ class Surrogate:
     supports_std: bool = False
     """Whether ``predict(X, return_std=True)`` gives ``<ctq>_std`` columns."""
 
+    params_before: dict = {}
+    """Hyper-parameters that a model saved before they were among its saved ``params`` was
+    trained with: the behaviour of its time, where today's default differs. ``load`` and
+    ``saved_params`` fill them in where ``model.json`` has none, so a changed default
+    changes neither what an old model reports nor what a refit of its ``params`` fits."""
+
     # --- hyper-parameters (sklearn-style get_params from the __init__ signature) ------
+    @classmethod
+    def saved_params(cls, params: dict) -> dict:
+        """The hyper-parameters of a saved model: its ``model.json`` ``params`` over
+        ``params_before``.
+
+        Parameters
+        ----------
+        params : dict
+            The ``params`` of a ``model.json`` (``read_model_json``).
+
+        Returns
+        -------
+        dict
+            Keyword arguments of ``__init__`` that make the model the file describes.
+        """
+        return {**cls.params_before, **params}
+
     def get_params(self) -> dict:
         """Hyper-parameters, read from the ``__init__`` signature (scikit-learn style).
 
@@ -433,7 +456,7 @@ class Surrogate:
         if doc.get("name") != cls.name:
             raise ValueError(f"{path} holds a {doc.get('class')}, not a {cls.__name__}")
         klass = cls
-        model = klass(**doc.get("params", {}))
+        model = klass(**klass.saved_params(doc.get("params", {})))
         model.space_ = InputSpace.from_dict(doc["space"])
         model.version_ = doc.get("version", "0+unknown")
         if model.version_ != package_version():

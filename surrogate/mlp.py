@@ -111,6 +111,9 @@ class MLPEnsemble(Surrogate):
 
     name = "mlp"
     supports_std = True
+    params_before = {"solver": "adam", "alpha": 1e-4, "full_members": 0}
+    """Adam (``solver`` arrived with L-BFGS), no full-data members (``full_members``
+    arrived later): the ensemble a ``model.json`` without those keys holds."""
 
     def __init__(self, hidden=(32, 32), n_members: int = 2, activation: str = "tanh",
                  lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,

@@ -87,6 +87,29 @@ def test_mlp_weights_load_without_pickle(fitted, tmp_path):
     assert all(isinstance(t, torch.Tensor) for t in tensors.values())
 
 
+def test_an_mlp_saved_before_lbfgs_was_the_default_loads_as_the_adam_model_it_is(tmp_path):
+    """A ``model.json`` from before ``solver``, ``alpha`` and ``full_members`` were saved
+    (Adam, no full-data members) loads as that model, not with today's L-BFGS defaults
+    (``MLPEnsemble.params_before``), and predicts what it predicted; a refit of its
+    ``params`` (``saved_params``, what ``hst infill``'s retraining reads) is Adam too."""
+    from surrogate.mlp import MLPEnsemble
+    X = design(40, seed=3)
+    old = make_model("mlp", solver="adam", alpha=1e-4, full_members=0, n_members=2,
+                     max_epochs=60, hidden=(16, 16)).fit(X, analytic(X), space=SPACE)
+    old.save(str(tmp_path / "m"))
+    path = tmp_path / "m" / "model.json"
+    doc = json.loads(path.read_text())
+    for key in ("solver", "alpha", "full_members"):
+        del doc["params"][key]
+    path.write_text(json.dumps(doc))
+    back = load_model(str(tmp_path / "m"))
+    assert back.get_params() == old.get_params() | {"hidden": [16, 16]}
+    assert MLPEnsemble.saved_params(doc["params"])["solver"] == "adam"
+    Xn = design(25, seed=8)
+    pd.testing.assert_frame_equal(old.predict(Xn, return_std=True),
+                                  back.predict(Xn, return_std=True), check_exact=True)
+
+
 def test_loading_with_another_version_warns(fitted, tmp_path):
     fitted["rom"].save(str(tmp_path / "r"))
     path = tmp_path / "r" / "model.json"

@@ -162,7 +162,7 @@ def retrain(models_dir: str) -> object:
     model's hyper-parameters as ``hst train`` wrote them), calibrate and compose the
     champion again (``training.finish_training``); returns the champion."""
     from surrogate.base import read_model_json
-    from surrogate.registry import MODEL_NAMES
+    from surrogate.registry import MODEL_NAMES, model_class
 
     from pipelines.jobs.evaluation import load_data
     from pipelines.jobs.training import finish_training, fit_model, write_split
@@ -177,7 +177,7 @@ def retrain(models_dir: str) -> object:
             mdir = os.path.join(models_dir, name)
             if not os.path.isfile(os.path.join(mdir, "model.json")):
                 continue
-            params = read_model_json(mdir).get("params", {})
+            params = model_class(name).saved_params(read_model_json(mdir).get("params", {}))
             seed = params.pop("random_state", 0)
             model, _ = fit_model(name, params, seed, data.train.X, data.train.Y,
                                  data.ds.space)
