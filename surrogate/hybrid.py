@@ -27,7 +27,7 @@ import numpy as np
 from .base import Surrogate
 from .data import CTQS
 from .gp import GaussianProcess
-from .mlp import MLPEnsemble
+from .mlp import ALPHA, MLPEnsemble
 from .rom import MeanValueROM
 
 LEARNERS = {"gp": GaussianProcess, "mlp": MLPEnsemble}
@@ -118,11 +118,22 @@ class HybridROM(Surrogate):
         params.update((self.gp_params if self.learner == "gp" else self.mlp_params) or {})
         self.learners_ = []
         for cols, rom in self.parts_:
-            learner = LEARNERS[self.learner](**params)
+            learner = LEARNERS[self.learner](**self._learner_params(params, cols))
             learner.space_, learner.version_ = self.space_, self.version_
             self._fit_learner(learner, self.features(X, rom_y, rom), (Y - rom_y)[:, cols])
             self.learners_.append(learner)
         self.oof_ = self._out_of_fold(X, Y)
+
+    def _learner_params(self, params: dict, cols) -> dict:
+        """The hyper-parameters of the learner of the CTQ columns ``cols``: an MLP's
+        ``alpha`` given per CTQ (its default ``mlp.ALPHA``) cut to those CTQs, one
+        penalty per residual network."""
+        if self.learner != "mlp":
+            return params
+        alpha = np.atleast_1d(np.asarray(params.get("alpha", ALPHA), float))
+        if len(alpha) != len(CTQS):
+            return params
+        return {**params, "alpha": [float(alpha[k]) for k in cols]}
 
     def features(self, X: np.ndarray, rom_y: np.ndarray, with_rom: bool) -> np.ndarray:
         """A residual learner's inputs: the design on the unit cube of the trained space

@@ -1,35 +1,56 @@
 """Deep ensemble of multilayer perceptrons (torch) for the four CTQs.
 
-* Inputs: each design parameter mapped onto [-1, 1] over the trained design space
-  (log-scaled where the space says so).
+* Inputs: each design parameter mapped onto the unit cube of the trained design space
+  (log-scaled where the space says so; ``MLPEnsemble._inputs``).
 * Outputs: the four CTQs, log-transformed where a CTQ is positive and spans a decade or
-  more, then standardised (``target_transform.TargetTransform``); one network predicts
-  all four.
-* Ensemble: per fold of a ``cv_folds``-fold split of the training designs, a group of
-  ``n_members`` networks that differ only in their initialisation seed
-  (Lakshminarayanan et al., NeurIPS 2017) trains on the other folds. The prediction is
-  the mean of all networks. The reported uncertainty (``<ctq>_std``) is a variance
-  model fitted per CTQ on the out-of-fold predictions of every training design
-  (``std_calibration.spread_variance_model``): a part proportional to the spread within
-  the groups plus a constant part, so that mean +- 1.96 std holds 95 % of those residuals
-  (a raw spread of a few members understates the error, and misses label noise where
-  the members agree); mapped back to CTQ units by the delta method.
-* Training: Adam with early stopping of each network on the fold next to its group's
-  (each keeps its best epoch), the default; or full-batch L-BFGS-B on the mean squared
-  error plus a weight penalty, each network on every design but its group's fold
-  (``solver="lbfgs"``, ``hidden=(64, 64)``, ``per_target=False``: out-of-fold NRMSE 0.157
-  against Adam's 0.174 on the 500-design set, but its band calibrated on one group's
-  out-of-fold residuals is too wide for the mean of all groups, 99.75 % on noisy labels,
-  and it costs more; not the default yet). All networks train
-  together as one batched tensor program, so a 1000-design set trains in seconds on one
-  core.
+  more, then standardised (``target_transform.TargetTransform``); one network per CTQ
+  (``per_target``).
+* Ensemble by cross-fitting: per fold of a ``cv_folds``-fold split of the training
+  designs, a group of ``n_members`` networks that differ only in their initialisation
+  seed (Lakshminarayanan et al., NeurIPS 2017) trains on the other folds and predicts
+  its own fold out of sample. With L-BFGS (the default) ``full_members`` more networks,
+  as many as a group has, train on every design and make the prediction: their mean,
+  and their spread for the band. With Adam, which needs the folds to stop early on, the
+  mean of all groups predicts.
+* The band (``<ctq>_std``) is a variance model ``c^2 (a s^2 + b)`` per CTQ, s the members'
+  spread, fitted on the out-of-fold residuals of every training design
+  (``std_calibration.spread_variance_model``: a part that grows with the spread, a
+  constant part for label noise and the misfit all members share, and c >= 1 so that
+  mean +- 1.96 std holds 95 % of those residuals); mapped back to CTQ units by the delta
+  method. It is calibrated for the prediction actually made: a residual of the
+  calibration is the error of an ensemble of ``n_members`` networks on a design it never
+  saw, and so is the error of the ``full_members`` = ``n_members`` full-data networks on a
+  new design, with the spread measured on as many members. What differs is the training
+  set, (cv_folds - 1) / cv_folds of the designs for a group, all of them for the full
+  members, so the band errs on the wide side by what the last fifth of the designs
+  improves the fit: where label noise dominates, hardly (labels with noise sd 0.3 on 200
+  training designs: 93.75-97.5 % of 400 new designs inside, training seeds 0-5 on one
+  and two threads, ``tests/test_surrogate_learning.py``); on noise-free labels, 97.5-99 %
+  (rms of error / std 0.69-0.87; the same functions, 300 training and 400 new designs).
+  Networks that fit the label noise break the premise that one ensemble of
+  ``n_members`` errs like the next: at alpha 1e-4 (64 x 64, four outputs, seed 0) the five groups' rms errors against
+  the noise-free truth of the first noisy CTQ were 0.24-0.30, the full members' 0.12 and
+  the mean of all groups' 0.18, and the band held 98.75 and 99.5 % of the first two noisy
+  CTQs with the full members predicting, 98.75 and 99 % with the groups' mean (the
+  default's penalties: 0.09-0.10, 0.09 and 0.08).
+* Training: full-batch L-BFGS (the default, ``solver="lbfgs"``) on the mean squared error
+  plus ``alpha`` / n times the squared weights, each network on every design but its
+  group's fold (scikit-learn's ``MLPRegressor`` objective; ``lbfgs.minimize_batch``); or
+  Adam with early stopping of each network on the fold next to its group's (each keeps
+  its best epoch; the physics MLP's residual network, ``mlp_physics.NET_DEFAULTS``). All
+  networks train together as one batched tensor program on one core.
   ``random_state`` fixes the folds and every network's seed.
+* The defaults (``MLPEnsemble``) were chosen on out-of-fold NRMSE of the 500-design set
+  (``benchmarks/mlp_search.py``), numbers in ``MLPEnsemble``'s docstring.
 * Prediction runs on float32 copies of the weights (torch batched matrix products, no
   autograd), which is what makes 10^5 designs per second on one core possible; save/load stores
   the same float32 tensors, so a loaded model predicts bit-for-bit the same.
 
 Saved as ``model.json`` (hyper-parameters, scalers, design space, version) plus
 ``weights.pt`` (a dict of plain tensors, read with ``torch.load(weights_only=True)``).
+A loaded model keeps the hyper-parameters its ``model.json`` names; one saved before
+``solver`` or ``full_members`` were among them loads as the Adam ensemble without
+full-data members it is (``MLPEnsemble.params_before``), not with today's defaults.
 """
 from __future__ import annotations
 
@@ -43,6 +64,11 @@ from .target_transform import TargetTransform
 
 WEIGHTS_FILE = "weights.pt"
 
+ALPHA = (0.03, 0.03, 0.01, 0.03)
+"""The default L-BFGS penalty per CTQ (``CTQS`` order), chosen on out-of-fold NRMSE of the
+500-design set over alpha 0.01, 0.03, 0.1 (``benchmarks/mlp_search.py``; numbers in
+``MLPEnsemble``'s docstring)."""
+
 
 def _activation(name: str):
     import torch
@@ -53,14 +79,33 @@ def _activation(name: str):
 
 
 class MLPEnsemble(Surrogate):
-    """Deep ensemble of MLPs with early stopping.
+    """Cross-fitted deep ensemble of MLPs, trained by full-batch L-BFGS (or Adam).
 
     Lakshminarayanan et al. 2017 (module docstring); the band from
-    ``std_calibration.spread_variance_model``.
+    ``std_calibration.spread_variance_model``, made for the prediction of the full-data
+    members (module docstring).
+
+    The defaults were chosen on the out-of-fold NRMSE (rmse / std of the CTQ) of the
+    340 training designs of the 500-design set (data-set seed 21: 400 designs inside, 100
+    on the boundary; ``benchmarks/mlp_search.py``: seeds 0-2,
+    per-CTQ networks, 2 members per group and 2 full members; mean over the four CTQs
+    at alpha 0.01 / 0.03 / 0.1, and the training CPU on one core):
+
+    * 32 x 32: 0.129 / 0.123 / 0.135 (12-20 s);
+    * 64 x 64: 0.129 / 0.125 / 0.133 (31-43 s);
+    * 32 x 32 x 32: 0.124 / 0.119 / 0.128 (25-29 s); per CTQ (neutral F, neutral R,
+      start, ripple) 0.179 / 0.177 / 0.192, 0.187 / 0.183 / 0.191, 0.0155 / 0.0171 /
+      0.0276, 0.113 / 0.099 / 0.100: each CTQ its best, ``ALPHA``.
+
+    The default scores 0.120 (0.123, 0.131, 0.106 at seeds 0, 1, 2) against 0.179
+    (0.171, 0.200, 0.166) for the Adam 32 x 32 ensemble that was the default before, at
+    1.1-1.3 times its training CPU (31 s against 24 s on one core). Three members per
+    group and three full ones scored 0.125 (32 x 32) at 1.5 times the CPU of two.
+    On the held-out designs: ``docs/accuracy.md``.
 
     Parameters
     ----------
-    hidden : tuple of int, default (32, 32)
+    hidden : tuple of int, default (32, 32, 32)
         Widths of the hidden layers.
     n_members : int, default 2
         Networks per fold (different initial seeds; their spread is the part
@@ -72,41 +117,44 @@ class MLPEnsemble(Surrogate):
     weight_decay : float, default 0.0
         Adam's L2 penalty.
     max_epochs : int, default 3000
-        Epoch budget (L-BFGS: its iteration budget).
+        Adam's epoch budget; L-BFGS's iteration budget per network.
     patience : int, default 300
-        Early-stopping patience (epochs without a better validation loss).
+        Adam's early-stopping patience (epochs without a better validation loss).
     cv_folds : int, default 5
         Folds of the training designs; each fold g has its own group of
-        ``n_members`` networks, stopped early on fold g + 1 and trained on the rest, and
-        their out-of-fold predictions on fold g calibrate the uncertainty (5: every
-        network trains on 60 % of the designs; the model holds ``cv_folds * n_members``
-        networks per CTQ).
+        ``n_members`` networks that never sees it and predicts it for the calibration
+        (L-BFGS: trained on the other folds, 80 % of the designs; Adam: stopped early on
+        fold g + 1 and trained on the rest, 60 %).
     target_transform : {'auto', 'log', 'none'}, default 'auto'
         'auto': log where a CTQ spans a decade (``target_transform.TargetTransform``).
     per_target : bool, default True
-        One network per CTQ and member (each stops early on its own CTQ's
-        validation loss), instead of one network with four outputs per member.
+        One network per CTQ and member (its own penalty, or its own early stopping),
+        instead of one network with four outputs per member.
     random_state : int, default 0
-        Seed of the validation split and of the members' initialisation.
+        Seed of the folds and of the members' initialisation.
     threads : int or None, default 1
         Torch CPU threads while training (1: the batched tensors are
         small, more threads only contend; None leaves torch's setting).
-    solver : {'adam', 'lbfgs'}, default 'adam'
-        'adam': early stopping on a validation fold; 'lbfgs': full-batch
-        L-BFGS-B on all designs but the network's own fold, penalty ``alpha``, as
-        scikit-learn's ``MLPRegressor``; ``max_epochs`` is its iteration budget.
-    alpha : float, default 1e-4
-        L-BFGS's penalty, ``alpha`` / n times the squared weights.
-    full_members : int, default 0
+    solver : {'lbfgs', 'adam'}, default 'lbfgs'
+        'lbfgs': full-batch L-BFGS on all designs but the network's own fold, penalty
+        ``alpha``, as scikit-learn's ``MLPRegressor`` (``lbfgs.minimize_batch``);
+        'adam': early stopping on a validation fold.
+    alpha : float or sequence of 4 floats, default ``ALPHA`` (0.03, 0.03, 0.01, 0.03)
+        L-BFGS's penalty, ``alpha`` / n times the squared weights; one per CTQ
+        (``CTQS`` order) needs ``per_target=True``.
+    full_members : int or None, default None
         With ``solver="lbfgs"``, networks trained on every design (seeds of
         their own) that give the prediction and its spread; the cross-fitted groups then
-        serve only the out-of-fold predictions that calibrate the band (0: the groups'
-        mean predicts, the default for Adam, which needs their validation folds).
+        serve only the out-of-fold residuals that calibrate the band. None: as many as
+        ``n_members``, the ensemble the calibration measured (0: the groups' mean
+        predicts, as with Adam, which needs their validation folds).
 
     Raises
     ------
     ValueError
-        On ``fit``: an unknown ``activation``.
+        On ``fit``: an unknown ``activation`` or ``solver``, a bad ``n_members``,
+        ``cv_folds``, ``full_members`` or ``alpha`` (one per CTQ with
+        ``per_target=False``).
     """
 
     name = "mlp"
@@ -115,12 +163,12 @@ class MLPEnsemble(Surrogate):
     """Adam (``solver`` arrived with L-BFGS), no full-data members (``full_members``
     arrived later): the ensemble a ``model.json`` without those keys holds."""
 
-    def __init__(self, hidden=(32, 32), n_members: int = 2, activation: str = "tanh",
+    def __init__(self, hidden=(32, 32, 32), n_members: int = 2, activation: str = "tanh",
                  lr: float = 3e-3, weight_decay: float = 0.0, max_epochs: int = 3000,
                  patience: int = 300, cv_folds: int = 5,
                  target_transform: str = "auto", per_target: bool = True,
-                 random_state: int = 0, threads: int | None = 1, solver: str = "adam",
-                 alpha: float = 1e-4, full_members: int = 0):
+                 random_state: int = 0, threads: int | None = 1, solver: str = "lbfgs",
+                 alpha=ALPHA, full_members: int | None = None):
         self.solver = solver
         self.full_members = full_members
         self.alpha = alpha
@@ -156,9 +204,11 @@ class MLPEnsemble(Surrogate):
         """Train on scaled inputs U (n, d) and raw targets Y (n, k).
 
         The designs are split into ``cv_folds`` folds; group g of ``n_members`` networks
-        stops early on fold g + 1 and trains on the other folds but g, so every design
-        is predicted out of sample by one group (cross-fitting) that chose none of its
-        settings on it. Those out-of-fold predictions, one per design, calibrate the
+        trains on every fold but g (L-BFGS), or stops early on fold g + 1 and trains on
+        the others but g (Adam), so every design is predicted out of sample by one group
+        (cross-fitting) that chose none of its settings on it; with L-BFGS
+        ``full_members`` networks more train on every design and predict. Those
+        out-of-fold predictions, one per design, calibrate the
         predictive variance (``std_calibration.spread_variance_model``): n residuals
         instead of one validation split's, so the band no longer rests on a few dozen
         designs (a 30-design split left its 95 % band between 0.89 and 0.97 from one
@@ -187,9 +237,11 @@ class MLPEnsemble(Surrogate):
             K = Z.shape[1]
             per_net = K if self.per_target else 1          # networks per member
             M_groups = groups * self.n_members * per_net
-            full = int(self.full_members) if self.solver == "lbfgs" and groups > 1 else 0
-            if full < 0:
-                raise ValueError(f"full_members must be >= 0, got {self.full_members}")
+            full = self.n_members if self.full_members is None else self.full_members
+            if isinstance(full, bool) or not isinstance(full, (int, np.integer)) or full < 0:
+                raise ValueError(f"full_members must be None or an integer >= 0, got "
+                                 f"{self.full_members!r}")
+            full = int(full) if self.solver == "lbfgs" and groups > 1 else 0
             M = M_groups + full * per_net
             sizes = [U.shape[1], *[int(h) for h in self.hidden], 1 if self.per_target else K]
             params = []
@@ -222,7 +274,7 @@ class MLPEnsemble(Surrogate):
                 return torch.baddbmm(ps[-1], h, ps[-2])
 
             if self.solver == "lbfgs":
-                best_params, epochs = self._lbfgs(params, forward, Ut, Zt, own, groups)
+                best_params, epochs = self._lbfgs(params, Ut, Zt, own, groups)
                 best = torch.zeros(M)
             elif self.solver != "adam":
                 raise ValueError(f"solver {self.solver!r} is not 'adam' or 'lbfgs'")
@@ -247,52 +299,56 @@ class MLPEnsemble(Surrogate):
         finally:
             torch.set_num_threads(old_threads)
 
-    def _lbfgs(self, params, forward, Ut, Zt, own, groups):
-        """Full-batch L-BFGS-B (``scipy.optimize.minimize``, the solver of scikit-learn's
-        ``MLPRegressor``) in float64 on the mean squared error plus ``alpha`` / n times
-        the squared weights (its penalty), each network on its own, on all designs but its
-        own fold (no early stopping: the penalty regularises). Returns (weights, the
-        largest number of iterations a network took)."""
+    def _alphas(self, n_nets: int, k: int) -> np.ndarray:
+        """``alpha`` per network: one float for every network, or one per CTQ for the
+        per-CTQ networks (net j learns CTQ j % k)."""
+        a = np.atleast_1d(np.asarray(self.alpha, dtype=float))
+        if a.ndim != 1 or len(a) not in (1, k) or not np.all(np.isfinite(a) & (a >= 0)):
+            raise ValueError(f"alpha must be a float >= 0 or {k} of them (one per CTQ), got "
+                             f"{self.alpha!r}")
+        if len(a) == k and k > 1 and not self.per_target:
+            raise ValueError(f"alpha {self.alpha!r} is one per CTQ: it needs one network per "
+                             "CTQ (per_target=True); give one float for shared networks")
+        return np.resize(a, n_nets) if len(a) == k else np.full(n_nets, a[0])
+
+    def _lbfgs(self, params, Ut, Zt, own, groups):
+        """Full-batch L-BFGS on the mean squared error plus ``alpha`` / n times the squared
+        weights (the objective of scikit-learn's ``MLPRegressor``, whose solver is scipy's
+        L-BFGS-B), each network on all designs but its own fold (no early stopping: the
+        penalty regularises). Every network is its own problem with its own curvature
+        pairs, line search and stopping test (``lbfgs.minimize_batch``, gradient
+        tolerance 1e-4 as scikit-learn's ``tol``), but all are evaluated as one batched
+        tensor program in float32 (half the time of float64; on the 500-design set the
+        out-of-fold NRMSE of the two agreed to 0.003 over three seeds). Returns (weights,
+        the largest number of iterations a network took)."""
         import torch
-        from scipy.optimize import minimize
+        from .lbfgs import minimize_batch
         act = _activation(self.activation)
-        x = Ut.double()
-        train = (~own if groups > 1 else own)                                # (M, n)
-        out = [[] for _ in params]
-        most = 0
-        for j in range(params[0].shape[0]):
-            shapes = [p.shape[1:] for p in params]
-            sizes = [int(np.prod(sh)) for sh in shapes]
-            theta0 = np.concatenate([p.detach()[j].double().numpy().ravel() for p in params])
-            rows = train[j]
-            xj = x[rows]
-            zj = (Zt[j] if Zt.dim() == 3 else Zt)[rows].double()
-            n_tr = float(rows.sum())
+        M = params[0].shape[0]
+        train = (~own if groups > 1 else own).float()                     # (M, n)
+        n_tr = train.sum(dim=1)
+        z = Zt if Zt.dim() == 3 else Zt.unsqueeze(0).expand(M, -1, -1)
+        k_out = z.shape[2]
+        pen = torch.as_tensor(self._alphas(M, len(self.transform_.log)),
+                              dtype=torch.float32) / n_tr                 # alpha / n per net
+        shapes = [tuple(p.shape[1:]) for p in params]
+        sizes = [int(np.prod(sh)) for sh in shapes]
+        theta0 = torch.cat([p.detach().flatten(1) for p in params], dim=1)
 
-            def unpack(t):
-                ps, k = [], 0
-                for sh, m in zip(shapes, sizes):
-                    ps.append(t[k:k + m].view(*sh))
-                    k += m
-                return ps
-
-            def fun(theta):
-                t = torch.from_numpy(theta).requires_grad_()
-                ps = unpack(t)
-                h = xj
-                for i in range(0, len(ps) - 2, 2):
-                    h = act(torch.addmm(ps[i + 1], h, ps[i]))
-                se = ((torch.addmm(ps[-1], h, ps[-2]) - zj) ** 2).mean()
-                loss = se + float(self.alpha) * sum((W ** 2).sum() for W in ps[0::2]) / n_tr
-                loss.backward()
-                return float(loss), t.grad.numpy().copy()
-            res = minimize(fun, theta0, jac=True, method="L-BFGS-B",
-                           options={"maxiter": int(self.max_epochs), "maxfun": 3 * int(self.max_epochs),
-                                    "gtol": 1e-4})
-            most = max(most, int(res.nit))
-            for k, p in enumerate(unpack(torch.from_numpy(res.x))):
-                out[k].append(p.detach())
-        return [torch.stack(o) for o in out], most
+        def fun(theta, rows):
+            theta = theta.detach().requires_grad_()
+            ps = [q.view(-1, *sh) for q, sh in zip(torch.split(theta, sizes, dim=1), shapes)]
+            h = Ut.unsqueeze(0).expand(len(rows), -1, -1)
+            for i in range(0, len(ps) - 2, 2):
+                h = act(torch.baddbmm(ps[i + 1], h, ps[i]))
+            r2 = ((torch.baddbmm(ps[-1], h, ps[-2]) - z[rows]) ** 2).sum(dim=2)
+            loss = (r2 * train[rows]).sum(dim=1) / (n_tr[rows] * k_out) + pen[rows] * \
+                sum((W ** 2).sum(dim=(1, 2)) for W in ps[0::2])
+            grad, = torch.autograd.grad(loss.sum(), theta)
+            return loss.detach(), grad
+        theta, _, its = minimize_batch(fun, theta0, max_iter=int(self.max_epochs), gtol=1e-4)
+        out = [q.reshape(-1, *sh) for q, sh in zip(torch.split(theta, sizes, dim=1), shapes)]
+        return out, int(its.max())
 
     def _adam(self, params, forward, Ut, Zt, w_tr, w_va, M, progress):
         """Adam with early stopping of each network on its validation fold: (its best

@@ -110,6 +110,14 @@ def test_an_mlp_saved_before_lbfgs_was_the_default_loads_as_the_adam_model_it_is
                                   back.predict(Xn, return_std=True), check_exact=True)
 
 
+def test_an_alpha_per_ctq_needs_a_network_per_ctq():
+    X = design(40, seed=3)
+    with pytest.raises(ValueError, match="per_target"):
+        make_model("mlp", per_target=False, max_epochs=5).fit(X, analytic(X), space=SPACE)
+    with pytest.raises(ValueError, match="alpha"):
+        make_model("mlp", alpha=[0.1, 0.1], max_epochs=5).fit(X, analytic(X), space=SPACE)
+
+
 def test_loading_with_another_version_warns(fitted, tmp_path):
     fitted["rom"].save(str(tmp_path / "r"))
     path = tmp_path / "r" / "model.json"

@@ -84,13 +84,24 @@ def test_ensemble_spread_grows_away_from_the_data():
                       "load_pressure_psi": rng.uniform(0.0, 1.0, 200)})
     f = np.sin(3 * X.pump_speed_rpm) + X.load_pressure_psi
     Y = pd.DataFrame({c: f + k for k, c in enumerate(CTQS)})
-    m = MLPEnsemble(n_members=5, max_epochs=800, random_state=0).fit(X, Y, space=space)
+    m = MLPEnsemble(random_state=0).fit(X, Y, space=space)
     grid = np.linspace(0.05, 0.95, 10)
     near = pd.DataFrame({"pump_speed_rpm": 0.2, "load_pressure_psi": grid})
     far = pd.DataFrame({"pump_speed_rpm": 0.95, "load_pressure_psi": grid})
     s_near = m.predict(near, return_std=True).filter(like="_std").to_numpy().mean()
     s_far = m.predict(far, return_std=True).filter(like="_std").to_numpy().mean()
     assert s_far > 3 * s_near
+
+
+def test_the_default_mlp_predicts_with_as_many_full_data_members_as_a_calibrating_group(data):
+    """The band is calibrated on the out-of-fold residuals of groups of ``n_members``
+    networks; the prediction is the mean of as many networks trained on every design."""
+    X, Y, Xt, _ = data
+    m = MLPEnsemble(max_epochs=20, random_state=0).fit(X, Y, space=SPACE)
+    groups, whole = m._outputs(m._inputs(Xt[SPACE.names].to_numpy()))
+    assert groups.shape[:2] == (m.cv_folds, m.n_members) and whole.shape[0] == m.n_members
+    mean = m.transform_.inverse(whole.mean(axis=0), None)[0]
+    np.testing.assert_allclose(m.predict(Xt).to_numpy(), mean)
 
 
 COVERAGE_RUNS = [("gp", 0, 1), ("mlp", 0, 1),
@@ -128,9 +139,21 @@ def test_the_95_percent_band_covers_about_95_percent_of_new_noisy_designs(name, 
         assert 0.90 <= cov <= 0.99, (c, cov)
 
 
-def test_an_mlp_trained_by_lbfgs_recovers_a_smooth_function(data):
-    """Full-batch L-BFGS (scikit-learn's MLPRegressor's solver and penalty) on the same
-    designs reaches the same R^2 floor as the Adam ensemble."""
+def test_an_mlp_trained_by_adam_recovers_a_smooth_function(data):
+    """Adam with early stopping (the physics MLP's residual network), one member per
+    fold, on the same designs reaches the same R^2 floor as the default."""
+    X, Y, Xt, Yt = data
+    m = MLPEnsemble(solver="adam", hidden=(32, 32), n_members=1, max_epochs=1500,
+                    random_state=0).fit(X, Y, space=SPACE)
+    assert m.n_full_ == 0
+    pred = m.predict(Xt)
+    for c in CTQS:
+        assert r2_score(Yt[c], pred[c]) > 0.99, c
+
+
+def test_an_mlp_of_shared_networks_trained_by_lbfgs_recovers_a_smooth_function(data):
+    """One network for all four CTQs (scikit-learn's MLPRegressor's layout, solver and
+    penalty) on the same designs reaches the same R^2 floor as the default."""
     X, Y, Xt, Yt = data
     m = MLPEnsemble(solver="lbfgs", hidden=(32, 32), n_members=1, per_target=False,
                     max_epochs=400, alpha=1e-4, random_state=0).fit(X, Y, space=SPACE)
