@@ -60,6 +60,9 @@ class HybridROM(Surrogate):
     rom_inputs : sequence of str or bool, default ROM_INPUT_CTQS
         The CTQs whose residual learner reads the ROM's four CTQs as inputs as well
         (``features``); True for every CTQ, False or () for none.
+    rom_parts : bool, default True
+        Those learners also read the parts of the ROM's ripple (``features``); a model
+        saved before this option reads none (``params_before``).
 
     Attributes
     ----------
@@ -71,6 +74,9 @@ class HybridROM(Surrogate):
         The learners fitted on the ROM's residual of their columns (CTQ units).
     rom_mean_, rom_scale_ : numpy.ndarray, shape (4,)
         Mean and std of the ROM's CTQs on the training designs (CTQ units).
+    parts_mean_, parts_scale_ : numpy.ndarray, shape (2,), or None
+        Mean and std of the ROM's ripple parts on the training designs [%]
+        (``rom_parts``).
 
     Raises
     ------
@@ -81,14 +87,16 @@ class HybridROM(Surrogate):
     name = "hybrid"
     supports_std = True
     skips_ctqs = True
+    params_before = {"rom_parts": False}
 
     def __init__(self, learner: str = "gp", gp_params: dict | None = None,
                  mlp_params: dict | None = None, rom_params: dict | None = None,
-                 random_state: int = 0, rom_inputs=ROM_INPUT_CTQS):
+                 random_state: int = 0, rom_inputs=ROM_INPUT_CTQS, rom_parts: bool = True):
         if learner not in LEARNERS:
             raise ValueError(f"hybrid learner {learner!r} is not one of {sorted(LEARNERS)}")
         self.learner = learner
         self.rom_inputs = rom_inputs
+        self.rom_parts = rom_parts
         self.gp_params = gp_params
         self.mlp_params = mlp_params
         self.rom_params = rom_params
@@ -108,10 +116,13 @@ class HybridROM(Surrogate):
         self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)
-        rom_y = self.rom_._predict(X, False)[0]
+        with_rom = self._rom_columns()
+        rom_y, parts = self.rom_.predict_parts(X, parts=self._reads_parts(with_rom))
         self.rom_mean_ = rom_y.mean(axis=0)
         self.rom_scale_ = np.where(rom_y.std(axis=0) > 0, rom_y.std(axis=0), 1.0)
-        with_rom = self._rom_columns()
+        self.parts_mean_ = None if parts is None else parts.mean(axis=0)
+        self.parts_scale_ = None if parts is None else \
+            np.where(parts.std(axis=0) > 0, parts.std(axis=0), 1.0)
         plain = [k for k in range(Y.shape[1]) if k not in with_rom]
         self.parts_ = [(cols, rom) for cols, rom in ((plain, False), (with_rom, True)) if cols]
         params = {"target_transform": "none", "random_state": self.random_state}
@@ -120,9 +131,15 @@ class HybridROM(Surrogate):
         for cols, rom in self.parts_:
             learner = LEARNERS[self.learner](**self._learner_params(params, cols))
             learner.space_, learner.version_ = self.space_, self.version_
-            self._fit_learner(learner, self.features(X, rom_y, rom), (Y - rom_y)[:, cols])
+            self._fit_learner(learner, self.features(X, rom_y, rom, parts),
+                              (Y - rom_y)[:, cols])
             self.learners_.append(learner)
         self.oof_ = self._out_of_fold(X, Y)
+
+    def _reads_parts(self, with_rom=None) -> bool:
+        """Whether the learners that read the ROM's CTQs read its ripple's parts too."""
+        cols = self._rom_columns() if with_rom is None else with_rom
+        return bool(self.rom_parts) and bool(cols)
 
     def _learner_params(self, params: dict, cols) -> dict:
         """The hyper-parameters of the learner of the CTQ columns ``cols``: an MLP's
@@ -135,10 +152,11 @@ class HybridROM(Surrogate):
             return params
         return {**params, "alpha": [float(alpha[k]) for k in cols]}
 
-    def features(self, X: np.ndarray, rom_y: np.ndarray, with_rom: bool) -> np.ndarray:
+    def features(self, X: np.ndarray, rom_y: np.ndarray, with_rom: bool,
+                 parts: np.ndarray | None = None) -> np.ndarray:
         """A residual learner's inputs: the design on the unit cube of the trained space
-        and, ``with_rom``, the reduced model's four CTQs ``rom_y`` standardised on the
-        training designs. The ROM's answer tells the learner where it stands in the physics
+        and, ``with_rom``, the reduced model's four CTQs ``rom_y`` and (``rom_parts``) the
+        parts of its ripple ``parts`` standardised on the training designs. The ROM's answer tells the learner where it stands in the physics
         (how strong the line pulsation is against the motor's own ripple, how close the
         relief is to holding the start), which the design parameters carry only through
         the ROM's nonlinearity. On the 500-design set (``--n 500 --seed 3``, 340 training
@@ -146,7 +164,13 @@ class HybridROM(Surrogate):
         residual, the ripple's R^2 rose from 0.9963 / 0.9949 to 0.9969 / 0.9973 and the
         starting torque's from 0.9999 / 0.9999 to 1.0000 / 1.0000, but the neutral
         pressures' boundary R^2 fell from 0.9998 to 0.9996 (max error 0.41 -> 0.69 psi):
-        hence ``ROM_INPUT_CTQS``.
+        hence ``ROM_INPUT_CTQS``. The ripple's parts (``ripple.RIPPLE_PARTS``: the motor's
+        own ripple, the lines') tell it how the ROM's ripple is made up, where its residual
+        lives: on the issue-37 set (``--n 500 --seed 21``, 340 training designs; the
+        ripple's GP alone, the ROM fitted on every training design) the log marginal
+        likelihood rose from -141.6 to -119.2, the leave-one-out R^2 from 0.99703 to
+        0.99758, the held-out 30 interior / 50 boundary designs' from 0.99504 / 0.99705 to
+        0.99547 / 0.99723.
 
         Parameters
         ----------
@@ -156,17 +180,23 @@ class HybridROM(Surrogate):
             The fitted ROM's CTQs at those designs (psi, N m, %).
         with_rom : bool
             Append the standardised ROM CTQs.
+        parts : numpy.ndarray, shape (n, 2), optional
+            The ROM's ripple parts at those designs [%] (``MeanValueROM.predict_parts``);
+            appended standardised with ``with_rom`` where the model reads them.
 
         Returns
         -------
-        numpy.ndarray, shape (n, d) or (n, d + 4)
+        numpy.ndarray, shape (n, d), (n, d + 4) or (n, d + 6)
             The unit-cube coordinates [-], then (``with_rom``) the standardised ROM
-            CTQs [-].
+            CTQs and ripple parts [-].
         """
         u = self.space_.to_unit(X)
         if not with_rom:
             return u
-        return np.hstack([u, (rom_y - self.rom_mean_) / self.rom_scale_])
+        cols = [u, (rom_y - self.rom_mean_) / self.rom_scale_]
+        if getattr(self, "parts_mean_", None) is not None:
+            cols.append((parts - self.parts_mean_) / self.parts_scale_)
+        return np.hstack(cols)
 
     def _fit_learner(self, learner, F, R) -> None:
         if self.learner == "gp":
@@ -213,11 +243,14 @@ class HybridROM(Surrogate):
             with warnings.catch_warnings():    # a fold's coefficient at its bound
                 warnings.simplefilter("ignore", RuntimeWarning)
                 rom._fit(X[tr], Y[tr])
-            rom_tr, rom_te = rom._predict(X[tr], False)[0], rom._predict(X[te], False)[0]
+            rp = self._reads_parts()
+            rom_tr, parts_tr = rom.predict_parts(X[tr], parts=rp)
+            rom_te, parts_te = rom.predict_parts(X[te], parts=rp)
             for (cols, with_rom), learner in zip(self.parts_, self.learners_):
-                gp = learner.conditioned_unit(self.features(X[tr], rom_tr, with_rom),
+                gp = learner.conditioned_unit(self.features(X[tr], rom_tr, with_rom, parts_tr),
                                               (Y[tr] - rom_tr)[:, cols])
-                corr, s = gp._predict_unit(self.features(X[te], rom_te, with_rom), True)
+                corr, s = gp._predict_unit(self.features(X[te], rom_te, with_rom, parts_te),
+                                           True)
                 mean[np.ix_(te, cols)] = rom_te[:, cols] + corr
                 std[np.ix_(te, cols)] = s
         return mean, std
@@ -227,13 +260,17 @@ class HybridROM(Surrogate):
             base = self.rom_._predict(X, False, wanted)[0]
             corr, std = self.learners_[0]._predict_wanted(X, return_std, wanted)
             return base + corr, std
-        base = self.rom_._predict(X, False)[0]         # every CTQ: they may be inputs
+        # every CTQ, they may be inputs; the ripple's parts where a wanted learner reads them
+        reads = any(r and (wanted is None or np.any(np.asarray(wanted)[cols]))
+                    for cols, r in self.parts_)
+        base, parts = self.rom_.predict_parts(
+            X, parts=reads and getattr(self, "parts_mean_", None) is not None)
         mean = base.copy()
         std = np.full_like(base, np.nan) if return_std else None
         for (cols, with_rom), learner in zip(self.parts_, self.learners_):
             if wanted is not None and not np.any(np.asarray(wanted)[cols]):
                 continue
-            corr, s = self._learner_predict(learner, self.features(X, base, with_rom),
+            corr, s = self._learner_predict(learner, self.features(X, base, with_rom, parts),
                                             return_std)
             mean[:, cols] += corr
             if return_std:
@@ -250,7 +287,9 @@ class HybridROM(Surrogate):
                 "rom_coefficients": self.rom_.coef_,
                 "learners": [{"dir": d, "ctqs": [CTQS[k] for k in cols], "rom_inputs": r}
                              for d, (cols, r) in zip(dirs, self.parts_)],
-                "rom_mean": self.rom_mean_.tolist(), "rom_scale": self.rom_scale_.tolist()}
+                "rom_mean": self.rom_mean_.tolist(), "rom_scale": self.rom_scale_.tolist(),
+                "parts_mean": None if self.parts_mean_ is None else self.parts_mean_.tolist(),
+                "parts_scale": None if self.parts_scale_ is None else self.parts_scale_.tolist()}
 
     def _load_state(self, state, path):
         # a hybrid saved before the learner was selectable has parts ["rom", "mlp"]
@@ -267,3 +306,6 @@ class HybridROM(Surrogate):
                           for d in state["learners"]]
         self.rom_mean_ = np.asarray(state["rom_mean"], float)
         self.rom_scale_ = np.asarray(state["rom_scale"], float)
+        pm, ps = state.get("parts_mean"), state.get("parts_scale")
+        self.parts_mean_ = None if pm is None else np.asarray(pm, float)
+        self.parts_scale_ = None if ps is None else np.asarray(ps, float)

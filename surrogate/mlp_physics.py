@@ -1,8 +1,8 @@
 """Physics-informed MLP: an MLP ensemble that also reads the reduced model's CTQs.
 
 y = ROM(x) + N([u(x), z_ROM(x)]), where u(x) are the design parameters on [-1, 1] of
-the trained space, z_ROM(x) the reduced model's four CTQs standardised on the training
-designs, and N an ``mlp.MLPEnsemble`` trained on the residual y - ROM(x) (targets
+the trained space, z_ROM(x) the reduced model's four CTQs and the two parts of its
+ripple (``ripple.RIPPLE_PARTS``, ``rom_parts``) standardised on the training designs, and N an ``mlp.MLPEnsemble`` trained on the residual y - ROM(x) (targets
 standardised, no log: a residual changes sign). The reduced model knows the regime the
 plain MLP has to learn from the data (the stalled motor's neutral pressure, the
 relief-held start): its CTQs carry the kink as an input, and its prediction carries the
@@ -28,11 +28,16 @@ from .mlp import MLPEnsemble
 from .rom import MeanValueROM
 
 
-NET_DEFAULTS = {"solver": "adam", "hidden": (32, 32), "per_target": True,
+NET_DEFAULTS = {"solver": "adam", "hidden": (64, 64), "per_target": True,
                 "max_epochs": 3000, "patience": 300}
-"""The residual network's settings, chosen on out-of-fold NRMSE of the 500-design set
-among Adam 32 x 32 per CTQ and L-BFGS 32 x 32 / 64 x 64 at alpha 1e-4, 1e-3, 1e-2: 0.0355
-against 0.038-0.046 (``mlp_params`` override them)."""
+"""The residual network's settings (``mlp_params`` override them). Adam per CTQ was
+chosen on out-of-fold NRMSE of a 500-design set among Adam 32 x 32 and L-BFGS 32 x 32 /
+64 x 64 at alpha 1e-4, 1e-3, 1e-2 (0.0355 against 0.038-0.046). With the ROM's ripple
+parts among the inputs (``rom_parts``), on the issue-37 set (``--n 500 --seed 21``, 340
+training designs) the out-of-fold ripple R^2 of Adam 64 x 64 is 0.99177, of 32 x 32
+0.99119 (0.98925 without the parts), 32 x 32 with 4 members 0.99165, 32 x 32 x 32
+0.99169, full-batch L-BFGS 32 x 32 x 32 at the plain MLP's alphas 0.99044; the other
+CTQs' within 1e-4 of each other."""
 
 
 class PhysicsMLP(Surrogate):
@@ -50,6 +55,9 @@ class PhysicsMLP(Surrogate):
         Keyword arguments of ``rom.MeanValueROM`` (its ``oof_folds`` defaults to 0).
     random_state : int, default 0
         Seed of the networks.
+    rom_parts : bool, default True
+        The network also reads the parts of the ROM's ripple; a model saved before this
+        option reads none (``params_before``).
 
     Attributes
     ----------
@@ -57,43 +65,56 @@ class PhysicsMLP(Surrogate):
         The fitted reduced model.
     net_ : MLPEnsemble
         The ensemble fitted on the ROM's residual (CTQ units).
-    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,)
-        Mean and std of the ROM's CTQs on the training designs (CTQ units).
+    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,) or (6,)
+        Mean and std of the ROM's CTQs (and ripple parts, ``rom_parts``) on the training
+        designs (CTQ units, %).
     """
 
     name = "mlp_physics"
     supports_std = True
+    params_before = {"rom_parts": False}
 
     def __init__(self, mlp_params: dict | None = None, rom_params: dict | None = None,
-                 random_state: int = 0):
+                 random_state: int = 0, rom_parts: bool = True):
         self.mlp_params = mlp_params
         self.rom_params = rom_params
         self.random_state = random_state
+        self.rom_parts = rom_parts
 
-    def _features(self, X: np.ndarray, rom_y: np.ndarray) -> np.ndarray:
-        """[u(x) on [-1, 1], the ROM's CTQs standardised on the training designs]."""
+    def _rom_answers(self, X: np.ndarray):
+        """(the ROM's CTQs (n, 4), what the network reads of the ROM (n, 4) or (n, 6): its
+        CTQs and, ``rom_parts``, its ripple's parts)."""
+        parts = len(self.rom_mean_) > 4 if hasattr(self, "rom_mean_") else self.rom_parts
+        rom_y, extra = self.rom_.predict_parts(X, parts=bool(parts))
+        return rom_y, (rom_y if extra is None else np.hstack([rom_y, extra]))
+
+    def _features(self, X: np.ndarray, rom_in: np.ndarray) -> np.ndarray:
+        """[u(x) on [-1, 1], the ROM's answers ``rom_in`` standardised on the training
+        designs]."""
         u = 2.0 * self.space_.to_unit(X) - 1.0
-        return np.hstack([u, (rom_y - self.rom_mean_) / self.rom_scale_])
+        return np.hstack([u, (rom_in - self.rom_mean_) / self.rom_scale_])
 
     def _fit(self, X, Y):
         self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)
-        rom_y = self.rom_._predict(X, False)[0]
-        self.rom_mean_ = rom_y.mean(axis=0)
-        self.rom_scale_ = np.where(rom_y.std(axis=0) > 0, rom_y.std(axis=0), 1.0)
+        for attr in ("rom_mean_", "rom_scale_"):
+            self.__dict__.pop(attr, None)
+        rom_y, rom_in = self._rom_answers(X)
+        self.rom_mean_ = rom_in.mean(axis=0)
+        self.rom_scale_ = np.where(rom_in.std(axis=0) > 0, rom_in.std(axis=0), 1.0)
         params = {"target_transform": "none", "random_state": self.random_state,
                   **NET_DEFAULTS}
         params.update(self.mlp_params or {})
         self.net_ = MLPEnsemble(**params)
         self.net_.space_, self.net_.version_ = self.space_, self.version_
-        self.net_._fit_targets(self._features(X, rom_y), Y - rom_y)
+        self.net_._fit_targets(self._features(X, rom_in), Y - rom_y)
         oof = self.net_.out_of_fold()
         self.oof_ = None if oof is None else (rom_y + oof[0], oof[1])
 
     def _predict(self, X, return_std):
-        rom_y = self.rom_._predict(X, False)[0]
-        corr, std = self.net_._predict_scaled(self._features(X, rom_y), return_std)
+        rom_y, rom_in = self._rom_answers(X)
+        corr, std = self.net_._predict_scaled(self._features(X, rom_in), return_std)
         return rom_y + corr, std
 
     def _save_state(self, path):

@@ -380,7 +380,7 @@ def phase_series(motor, pump, ratio, j, n_phase, z, out):
 
 
 @njit(cache=True)
-def beat_ripple(torque, sens, high, low, k_line, k_motor):
+def beat_ripple(torque, sens, high, low, k_line, k_motor, k_low):
     """Peak-to-peak over mean of the motor torque over one revolution [-] at one
     relative phase of the pump.
 
@@ -389,7 +389,8 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor):
     revolution and the low side's over a pitch [Pa] (``phase_series``, ``low_side.low_side_pulsation``). The
     pistons over the low kidney turn the other way than those over the high one (their
     torque arms sum to minus the high side's: the nine arms of eq 22 sum to zero), so
-    T = mean + k_motor (torque - mean) + sens (k_line high - low).
+    T = mean + k_motor (torque - mean) + sens (k_line high - k_low low); the reduced model
+    has k_low = 1 (``RIPPLE_PARTS`` sets the weights to zero to take the parts apart).
 
     Parameters
     ----------
@@ -406,6 +407,9 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor):
         Weight of the high side's pulsation [-] (fitted, ``surrogate.rom``).
     k_motor : float
         Factor on the motor's own ripple [-] (fitted).
+    k_low : float
+        Weight of the low side's pulsation [-] (1 in the reduced model, no fitted
+        coefficient).
 
     Returns
     -------
@@ -417,7 +421,7 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor):
     lo, hi = 1e300, -1e300
     i = 0
     for k in range(high.size):
-        t = mean + k_motor * (torque[i] - mean) + sens[i] * (k_line * high[k] - low[i])
+        t = mean + k_motor * (torque[i] - mean) + sens[i] * (k_line * high[k] - k_low * low[i])
         lo = min(lo, t)
         hi = max(hi, t)
         i += 1
@@ -426,13 +430,49 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor):
     return (hi - lo) / abs(mean)
 
 
+RIPPLE_PARTS = ("motor_ripple_pct", "line_ripple_pct")
+"""The parts of the reduced ripple that ``ripple_weights`` takes apart, by name: the
+motor's own torque ripple alone (the chambers at the loop's mean pressures) and the
+lines' alone (the high and low sides' pulsation on the motor's torque sensitivity)."""
+
+
+def ripple_weights(k_line: float, k_motor: float, parts: bool = False) -> np.ndarray:
+    """``ripple_kernel``'s weights: the reduced model's ripple, (k_line, k_motor, 1), and
+    with ``parts`` its ``RIPPLE_PARTS``, (0, k_motor, 0) and (k_line, 0, 1).
+
+    Parameters
+    ----------
+    k_line, k_motor : float
+        The fitted coefficients (``beat_ripple``) [-].
+    parts : bool
+        Append the rows of the parts.
+
+    Returns
+    -------
+    numpy.ndarray, shape (1, 3) or (3, 3)
+        Rows (k_line, k_motor, k_low) [-].
+
+    Examples
+    --------
+    >>> ripple_weights(1.1, 1.2, parts=True)
+    array([[1.1, 1.2, 1. ],
+           [0. , 1.2, 0. ],
+           [1.1, 0. , 1. ]])
+    """
+    rows = [(k_line, k_motor, 1.0)]
+    if parts:
+        rows += [(0.0, k_motor, 0.0), (k_line, 0.0, 1.0)]
+    return np.array(rows, float)
+
+
 @njit(cache=True)
-def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
+def ripple_kernel(P, weights, n, n_phase, p_floor, z, out):
     """Torque ripple [-] per design (rows of P in ``RIPPLE_FIELDS`` order): the resolved
     chamber of pump and motor (``chamber_cycle``), the motor torque and the flows summed
     over the pistons, the high side's pulsation (``pulsation``), the low side's
     (``low_side.low_side_pulsation``), the peak-to-peak per revolution averaged over the
-    relative phase of the pump (``beat_ripple``).
+    relative phase of the pump (``beat_ripple``), once per row of ``weights``: the
+    chamber cycles and the low side are solved once and weighed as many times.
 
     Torque of a piston A (p_i - p_case) R tan(beta) cos(phi_i) (paper eq 22, 30-31).
 
@@ -440,8 +480,9 @@ def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
     ----------
     P : numpy.ndarray, shape (n_designs, len(RIPPLE_FIELDS))
         Per-design rows in ``RIPPLE_FIELDS`` order, SI (``surrogate.rom.ripple_inputs``).
-    k_line, k_motor : float
-        The fitted coefficients (``beat_ripple``) [-].
+    weights : numpy.ndarray, shape (c, 3)
+        Rows (k_line, k_motor, k_low) of ``beat_ripple``: the fitted coefficients and 1
+        give the reduced model's ripple; ``RIPPLE_PARTS`` its parts [-].
     n : int
         Steps per revolution (``N_STEPS``), a multiple of ``z``.
     n_phase : int
@@ -450,8 +491,9 @@ def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
         Vacuum floor of the fluid law [Pa].
     z : int
         Number of pistons per machine.
-    out : numpy.ndarray, shape (n_designs,)
-        Filled with the torque ripple [-] (peak-to-peak over mean).
+    out : numpy.ndarray, shape (n_designs, c)
+        Filled with the torque ripple [-] (peak-to-peak over mean), a column per row of
+        ``weights``.
 
     Returns
     -------
@@ -496,7 +538,9 @@ def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
         pulsation(flow, dth, wp, gain, pump)
         ring_sum(qa, z, m, pump_2)
         pump_2 *= -1.0
-        total = 0.0
+        n_w = weights.shape[0]
+        for w in range(n_w):
+            out[j, w] = 0.0
         for ph in range(n_phase):
             phase_series(own, pump, wp / wm, ph, n_phase, z, high)
             phase_series(own_2, pump_2, wp / wm, ph, n_phase, 1, flow_2)
@@ -505,5 +549,6 @@ def ripple_kernel(P, k_line, k_motor, n, n_phase, p_floor, z, out):
                                p_low, p_case, q_c, cv_crack, cv_band, cv_area, cv_w,
                                fl_shift, fl_band, fl_area, fl_w, cr_set, cr_grad, rl_w, cq,
                                dpt, low)
-            total += beat_ripple(tq, sens, high, low, k_line, k_motor)
-        out[j] = total / n_phase
+            for w in range(n_w):
+                out[j, w] += beat_ripple(tq, sens, high, low, weights[w, 0], weights[w, 1],
+                                         weights[w, 2]) / n_phase

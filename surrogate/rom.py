@@ -162,7 +162,7 @@ def ripple_inputs(p, q) -> np.ndarray:
         [np.broadcast_to(np.asarray(cols[f], float), (n,)) for f in R.RIPPLE_FIELDS]))
 
 
-def torque_ripple(p, q, coef) -> np.ndarray:
+def torque_ripple(p, q, coef, parts: bool = False) -> np.ndarray:
     """Torque ripple [%] at steady full stroke and the load pressure (``ripple``).
 
     Parameters
@@ -171,18 +171,21 @@ def torque_ripple(p, q, coef) -> np.ndarray:
         The designs' fields and derived quantities (``ripple_inputs``).
     coef : dict
         The coefficients; ``k_line`` and ``k_motor`` are used [-].
+    parts : bool
+        Also return the ripple's parts (``ripple.RIPPLE_PARTS``: the motor's own, the
+        lines'), from the same solve.
 
     Returns
     -------
-    numpy.ndarray, shape (n,)
+    numpy.ndarray, shape (n,), or (n, 3) with ``parts``
         Peak-to-peak over mean of the motor torque, in percent (100 x the ratio of
-        ``ripple.ripple_kernel``).
+        ``ripple.ripple_kernel``); with ``parts`` the ripple and its two parts.
     """
     P = ripple_inputs(p, q)
-    out = np.empty(P.shape[0])
-    R.ripple_kernel(P, coef["k_line"], coef["k_motor"], R.N_STEPS, R.N_PHASE,
-                    SMOOTHING.vacuum_floor_pa, Z, out)
-    return 100.0 * out
+    weights = R.ripple_weights(coef["k_line"], coef["k_motor"], parts)
+    out = np.empty((P.shape[0], len(weights)))
+    R.ripple_kernel(P, weights, R.N_STEPS, R.N_PHASE, SMOOTHING.vacuum_floor_pa, Z, out)
+    return 100.0 * (out if parts else out[:, 0])
 
 
 def coefficient_stderr(jac: np.ndarray, residuals: np.ndarray) -> np.ndarray:
@@ -359,7 +362,7 @@ class MeanValueROM(Surrogate):
         return mean, None
 
     @staticmethod
-    def _group(group, p, q, coef) -> np.ndarray:
+    def _group(group, p, q, coef, parts: bool = False) -> np.ndarray:
         if group == "neutral":
             # the steady neutral balance does not depend on the direction the pump came
             # from (``rom_neutral._neutral_kernel``): one solve gives both CTQs
@@ -367,19 +370,45 @@ class MeanValueROM(Surrogate):
             return np.column_stack([dp, dp])
         if group == "start":
             return starting_torque(p, q, coef)[:, None]
-        return torque_ripple(p, q, coef)[:, None]
+        r = torque_ripple(p, q, coef, parts)
+        return r if parts else r[:, None]
 
     def _predict(self, X, return_std, wanted=None):
         """The groups' CTQs; with ``wanted`` (a mask over CTQS) only the groups that give
         a wanted CTQ are computed, the others' columns are NaN."""
+        return self.predict_parts(X, wanted)[0], None
+
+    def predict_parts(self, X: np.ndarray, wanted=None, parts: bool = False):
+        """(CTQs, ripple parts): ``_predict``'s CTQs (n, 4) in CTQ units and, with
+        ``parts``, the ripple's ``ripple.RIPPLE_PARTS`` [%] (n, 2) from the same solve
+        (else None). What a residual learner reads besides the CTQs
+        (``hybrid.HybridROM.features``).
+
+        Parameters
+        ----------
+        X : numpy.ndarray, shape (n, d)
+            Designs, columns in ``space_.names`` order, in the parameters' units.
+        wanted : numpy.ndarray of bool, shape (4,), optional
+            The CTQs to compute (the others NaN); the parts need the ripple's.
+        parts : bool
+            Compute the ripple's parts.
+
+        Returns
+        -------
+        tuple of numpy.ndarray and (numpy.ndarray or None)
+        """
         p = params_of_designs(self.space_.names, X, self.space_.derived, self.base_)
         q = derived_quantities(p)
         out = np.full((len(X), len(CTQS)), np.nan)
+        extra = None
         for g, (_, targets) in GROUPS.items():
             cols = [CTQS.index(t) for t in targets]
-            if wanted is None or wanted[cols].any():
-                out[:, cols] = self._group(g, p, q, self.coef_)
-        return out, None
+            if wanted is None or wanted[cols].any() or (parts and g == "ripple"):
+                val = self._group(g, p, q, self.coef_, parts and g == "ripple")
+                if parts and g == "ripple":
+                    val, extra = val[:, :1], val[:, 1:]
+                out[:, cols] = val
+        return out, extra
 
     def _save_state(self, path):
         return {"coefficients": self.coef_, "base": self.base_, "fit_report": getattr(self, "fit_report_", {}),

@@ -26,6 +26,15 @@ SPACE = InputSpace((
               "factor": 1.67, "floor": 2.5},))
 
 
+def nominal_rom():
+    """The reduced model on ``SPACE`` with its physical coefficients, nothing fitted."""
+    m = RM.MeanValueROM(fit_coefficients=False)
+    m.space_ = SPACE
+    m.coef_ = RM.default_coefficients()
+    m.base_ = Params.nominal().to_dict()
+    return m
+
+
 def designs(n, seed=0):
     rng = np.random.default_rng(seed)
     return pd.DataFrame({d.name: rng.uniform(d.lo, d.hi, n) for d in SPACE.dims})
@@ -104,16 +113,34 @@ def test_chamber_returns_to_its_kidney_pressure_after_a_revolution():
 
 
 def test_line_pulsation_falls_with_the_line_volume():
-    m = RM.MeanValueROM(fit_coefficients=False)
-    m.space_ = SPACE
-    m.coef_ = RM.default_coefficients()
-    m.base_ = Params.nominal().to_dict()
+    m = nominal_rom()
     X = designs(1, 3)
     small, big = X.copy(), X.copy()
     small["line_volume"], big["line_volume"] = 0.35e-3, 0.65e-3
     a = m.predict(small)["torque_ripple_pct"].iloc[0]
     b = m.predict(big)["torque_ripple_pct"].iloc[0]
     assert a > b + 0.1
+
+
+def test_ripple_parts_bound_the_ripple_and_the_lines_part_falls_with_the_line_volume():
+    """The parts of the reduced ripple (``ripple.RIPPLE_PARTS``): the torque is the motor's
+    own part plus the lines' part over the mean, so its peak-to-peak is at most the sum of
+    theirs (triangle inequality) and at least their difference; the lines' part is the
+    line pulsation, which a larger line volume softens (B / V); the motor's own part does
+    not see the line volume, and the solve with parts gives the same ripple as without."""
+    m = nominal_rom()
+    X = designs(6, 5)
+    small, big = X.copy(), X.copy()
+    small["line_volume"], big["line_volume"] = 0.35e-3, 0.65e-3
+    y_s, parts_s = m.predict_parts(small.to_numpy(float), parts=True)
+    y_b, parts_b = m.predict_parts(big.to_numpy(float), parts=True)
+    rip = y_s[:, CTQS.index("torque_ripple_pct")]
+    motor, lines = parts_s[:, 0], parts_s[:, 1]
+    assert np.all(rip <= motor + lines + 1e-9)
+    assert np.all(rip >= np.abs(motor - lines) - 1e-9)
+    assert np.all(parts_b[:, 1] < 0.8 * lines)
+    np.testing.assert_allclose(parts_b[:, 0], motor, rtol=1e-9)
+    np.testing.assert_array_equal(rip, m.predict(small)["torque_ripple_pct"].to_numpy())
 
 
 def test_neutral_torque_balance_without_coulomb_friction_is_d_dp_over_2pi():
@@ -135,10 +162,7 @@ def test_neutral_pressure_rises_with_motor_coulomb_friction():
     X = designs(1, 2)
     lo, hi = X.copy(), X.copy()
     lo["motor_coulomb_torque"], hi["motor_coulomb_torque"] = 1.1, 1.9
-    m = RM.MeanValueROM(fit_coefficients=False)
-    m.space_ = SPACE
-    m.coef_ = RM.default_coefficients()
-    m.base_ = Params.nominal().to_dict()
+    m = nominal_rom()
     a, b = m.predict(lo), m.predict(hi)
     assert b["neutral_pressure_fn_psi"].iloc[0] > a["neutral_pressure_fn_psi"].iloc[0] + 5
 
