@@ -2,7 +2,7 @@
 CPU, against the number of training designs, for every model and the peer.
 
     python benchmarks/learning_curve.py --dataset DIR [--models rom,mlp,gp,hybrid,...]
-        [--sizes 100,200,400,800,1600] [--out out/learning_curve]
+        [--sizes 100,200,400,800,1600] [--out out/learning_curve] [--test DIR2]
 
 The split is ``hst train``'s (``pipelines.jobs.evaluation.load_data``: the held-out 20 %
 inside, the data set's boundary test set); the training subsets are nested (the first k
@@ -12,6 +12,11 @@ because the model saw more designs. Every model is fitted with its class default
 and ``learning_curve.png`` (the accuracy report's figure) into ``--out`` and prints R^2
 per model, size and set. The CPU column is the process CPU of each fit, so the curves of
 two models drawn from one run compare as ratios; no wall time is printed.
+
+``--test DIR2`` scores every fit on a second data set of the same design space instead
+of DIR's test sets: all of DIR2's designs (interior) and its boundary test set. A large
+pool generated for training alone (``--boundary-test 0``) is then judged on designs that
+no choice saw.
 """
 import argparse
 import os
@@ -29,6 +34,9 @@ def main(argv=None):
                     help="training-set sizes in designs (a size above the training designs "
                     "is left out)")
     ap.add_argument("--out", default="out/learning_curve")
+    ap.add_argument("--test", metavar="DIR2",
+                    help="score on this data set (all its designs, and its boundary test "
+                    "set) instead of DIR's test sets; the design spaces must agree")
     args = ap.parse_args(argv)
     if not args.dataset:
         print("no data set: pass --dataset DIR (or set HST_DATASET); nothing to measure")
@@ -42,6 +50,8 @@ def main(argv=None):
     from surrogate.registry import make_model
 
     data = load_data(args.dataset)
+    if args.test:
+        data = scored_on(data, load_data(args.test), args.test)
     sizes = [int(s) for s in args.sizes.split(",")]
     names = args.models.split(",")
     bar = tqdm(total=len(names) * len(sizes), desc="learning curve", unit="fit")
@@ -67,6 +77,17 @@ def main(argv=None):
     print((cpu.div(cpu["rom"], axis=0) if "rom" in cpu else cpu).round(1).to_string())
     print(f"wrote {args.out}/learning_curve.csv and learning_curve.png")
     return 0
+
+
+def scored_on(data, other, name):
+    """``data``'s training designs with ``other``'s designs as the test sets (interior: all
+    of them; boundary: its boundary test set); SystemExit where the spaces differ."""
+    from types import SimpleNamespace
+    if other.manifest.get("space_hash") != data.manifest.get("space_hash"):
+        raise SystemExit(f"--test {name}: its design space differs from the training "
+                         "data set's")
+    return SimpleNamespace(train=data.train, test=other.ds, boundary_test=other.boundary,
+                           ds=data.ds)
 
 
 if __name__ == "__main__":

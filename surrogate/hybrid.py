@@ -61,8 +61,8 @@ class HybridROM(Surrogate):
         The CTQs whose residual learner reads the ROM's four CTQs as inputs as well
         (``features``); True for every CTQ, False or () for none.
     rom_parts : bool, default True
-        Those learners also read the parts of the ROM's ripple (``features``); a model
-        saved before this option reads none (``params_before``).
+        Those learners also read the ROM's parts (``rom.ROM_PARTS``, ``features``); a
+        model saved before this option reads none (``params_before``).
 
     Attributes
     ----------
@@ -74,8 +74,8 @@ class HybridROM(Surrogate):
         The learners fitted on the ROM's residual of their columns (CTQ units).
     rom_mean_, rom_scale_ : numpy.ndarray, shape (4,)
         Mean and std of the ROM's CTQs on the training designs (CTQ units).
-    parts_mean_, parts_scale_ : numpy.ndarray, shape (2,), or None
-        Mean and std of the ROM's ripple parts on the training designs [%]
+    parts_mean_, parts_scale_ : numpy.ndarray, shape (3,), or None
+        Mean and std of the ROM's parts on the training designs [%, %, N m]
         (``rom_parts``).
 
     Raises
@@ -137,7 +137,7 @@ class HybridROM(Surrogate):
         self.oof_ = self._out_of_fold(X, Y)
 
     def _reads_parts(self, with_rom=None) -> bool:
-        """Whether the learners that read the ROM's CTQs read its ripple's parts too."""
+        """Whether the learners that read the ROM's CTQs read its parts too."""
         cols = self._rom_columns() if with_rom is None else with_rom
         return bool(self.rom_parts) and bool(cols)
 
@@ -155,8 +155,9 @@ class HybridROM(Surrogate):
     def features(self, X: np.ndarray, rom_y: np.ndarray, with_rom: bool,
                  parts: np.ndarray | None = None) -> np.ndarray:
         """A residual learner's inputs: the design on the unit cube of the trained space
-        and, ``with_rom``, the reduced model's four CTQs ``rom_y`` and (``rom_parts``) the
-        parts of its ripple ``parts`` standardised on the training designs. The ROM's answer tells the learner where it stands in the physics
+        and, ``with_rom``, the reduced model's four CTQs ``rom_y`` and (``rom_parts``) its
+        ``rom.ROM_PARTS`` ``parts``, standardised on the training designs. The ROM's answer
+        tells the learner where it stands in the physics
         (how strong the line pulsation is against the motor's own ripple, how close the
         relief is to holding the start), which the design parameters carry only through
         the ROM's nonlinearity. On the 500-design set (``--n 500 --seed 3``, 340 training
@@ -164,13 +165,17 @@ class HybridROM(Surrogate):
         residual, the ripple's R^2 rose from 0.9963 / 0.9949 to 0.9969 / 0.9973 and the
         starting torque's from 0.9999 / 0.9999 to 1.0000 / 1.0000, but the neutral
         pressures' boundary R^2 fell from 0.9998 to 0.9996 (max error 0.41 -> 0.69 psi):
-        hence ``ROM_INPUT_CTQS``. The ripple's parts (``ripple.RIPPLE_PARTS``: the motor's
-        own ripple, the lines') tell it how the ROM's ripple is made up, where its residual
-        lives: on the issue-37 set (``--n 500 --seed 21``, 340 training designs; the
-        ripple's GP alone, the ROM fitted on every training design) the log marginal
-        likelihood rose from -141.6 to -119.2, the leave-one-out R^2 from 0.99703 to
-        0.99758, the held-out 30 interior / 50 boundary designs' from 0.99504 / 0.99705 to
-        0.99547 / 0.99723.
+        hence ``ROM_INPUT_CTQS``. The ROM's parts tell it how the ROM's answer is made up:
+        the ripple's parts (``ripple.RIPPLE_PARTS``: the motor's own ripple, the lines'),
+        where the ripple's residual lives, and the start that no relief holds, how far a
+        design is from the relief's cap, where the starting torque has its kink. On the
+        issue-37 set (``--n 500 --seed 21``, 340 training designs; each CTQ's GP alone, the
+        ROM fitted on every training design), with the ripple's parts the ripple's log
+        marginal likelihood rose from -141.6 to -119.2, its leave-one-out R^2 from 0.99703
+        to 0.99758, the held-out 30 interior / 50 boundary designs' from 0.99504 / 0.99705
+        to 0.99547 / 0.99723; with the free start the starting torque's likelihood rose
+        from -112.0 to -13.4, its leave-one-out R^2 from 0.99995 to 0.99998, the held-out
+        designs' from 0.99994 / 0.99998 to 0.99997 / 0.99999.
 
         Parameters
         ----------
@@ -180,15 +185,16 @@ class HybridROM(Surrogate):
             The fitted ROM's CTQs at those designs (psi, N m, %).
         with_rom : bool
             Append the standardised ROM CTQs.
-        parts : numpy.ndarray, shape (n, 2), optional
-            The ROM's ripple parts at those designs [%] (``MeanValueROM.predict_parts``);
-            appended standardised with ``with_rom`` where the model reads them.
+        parts : numpy.ndarray, shape (n, 3), optional
+            The ROM's ``rom.ROM_PARTS`` at those designs [%, %, N m]
+            (``MeanValueROM.predict_parts``); appended standardised with ``with_rom``
+            where the model reads them.
 
         Returns
         -------
-        numpy.ndarray, shape (n, d), (n, d + 4) or (n, d + 6)
+        numpy.ndarray, shape (n, d), (n, d + 4) or (n, d + 7)
             The unit-cube coordinates [-], then (``with_rom``) the standardised ROM
-            CTQs and ripple parts [-].
+            CTQs and parts [-].
         """
         u = self.space_.to_unit(X)
         if not with_rom:
@@ -260,7 +266,7 @@ class HybridROM(Surrogate):
             base = self.rom_._predict(X, False, wanted)[0]
             corr, std = self.learners_[0]._predict_wanted(X, return_std, wanted)
             return base + corr, std
-        # every CTQ, they may be inputs; the ripple's parts where a wanted learner reads them
+        # every CTQ, they may be inputs; the ROM's parts where a wanted learner reads them
         reads = any(r and (wanted is None or np.any(np.asarray(wanted)[cols]))
                     for cols, r in self.parts_)
         base, parts = self.rom_.predict_parts(

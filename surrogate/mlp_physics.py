@@ -1,8 +1,10 @@
 """Physics-informed MLP: an MLP ensemble that also reads the reduced model's CTQs.
 
 y = ROM(x) + N([u(x), z_ROM(x)]), where u(x) are the design parameters on [-1, 1] of
-the trained space, z_ROM(x) the reduced model's four CTQs and the two parts of its
-ripple (``ripple.RIPPLE_PARTS``, ``rom_parts``) standardised on the training designs, and N an ``mlp.MLPEnsemble`` trained on the residual y - ROM(x) (targets
+the trained space, z_ROM(x) the reduced model's four CTQs and its parts
+(``rom.ROM_PARTS``: the ripple's two parts, the start that no relief holds;
+``rom_parts``) standardised on the training designs, and N an ``mlp.MLPEnsemble``
+trained on the residual y - ROM(x) (targets
 standardised, no log: a residual changes sign). The reduced model knows the regime the
 plain MLP has to learn from the data (the stalled motor's neutral pressure, the
 relief-held start): its CTQs carry the kink as an input, and its prediction carries the
@@ -56,8 +58,8 @@ class PhysicsMLP(Surrogate):
     random_state : int, default 0
         Seed of the networks.
     rom_parts : bool, default True
-        The network also reads the parts of the ROM's ripple; a model saved before this
-        option reads none (``params_before``).
+        The network also reads the ROM's parts (``rom.ROM_PARTS``); a model saved before
+        this option reads none (``params_before``).
 
     Attributes
     ----------
@@ -65,8 +67,8 @@ class PhysicsMLP(Surrogate):
         The fitted reduced model.
     net_ : MLPEnsemble
         The ensemble fitted on the ROM's residual (CTQ units).
-    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,) or (6,)
-        Mean and std of the ROM's CTQs (and ripple parts, ``rom_parts``) on the training
+    rom_mean_, rom_scale_ : numpy.ndarray, shape (4,) or (7,)
+        Mean and std of the ROM's CTQs (and parts, ``rom_parts``) on the training
         designs (CTQ units, %).
     """
 
@@ -83,7 +85,7 @@ class PhysicsMLP(Surrogate):
 
     def _rom_answers(self, X: np.ndarray):
         """(the ROM's CTQs (n, 4), what the network reads of the ROM (n, 4) or (n, 6): its
-        CTQs and, ``rom_parts``, its ripple's parts)."""
+        CTQs and, ``rom_parts``, its ``rom.ROM_PARTS``)."""
         parts = len(self.rom_mean_) > 4 if hasattr(self, "rom_mean_") else self.rom_parts
         rom_y, extra = self.rom_.predict_parts(X, parts=bool(parts))
         return rom_y, (rom_y if extra is None else np.hstack([rom_y, extra]))

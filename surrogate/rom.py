@@ -87,6 +87,15 @@ GROUPS = {
 }
 
 
+ROM_PARTS = (*R.RIPPLE_PARTS, "free_start_nm")
+"""What the reduced model computes besides its CTQs for a residual learner to read
+(``MeanValueROM.predict_parts``): the two parts of its ripple (``ripple.RIPPLE_PARTS``)
+and the starting torque that no relief holds (``rom_start.starting_torque`` with
+``relief=False``), in their order."""
+PART_GROUPS = {"ripple": R.RIPPLE_PARTS, "start": ("free_start_nm",)}
+"""The groups that give the ``ROM_PARTS``, each its own in the order it returns them."""
+
+
 def default_coefficients() -> dict:
     """The unfitted (physical) value of every coefficient of ``COEFFICIENTS``.
 
@@ -363,13 +372,18 @@ class MeanValueROM(Surrogate):
 
     @staticmethod
     def _group(group, p, q, coef, parts: bool = False) -> np.ndarray:
+        """The CTQ columns of ``group`` (n, its CTQs) and, with ``parts``, its
+        ``ROM_PARTS`` columns after them."""
         if group == "neutral":
             # the steady neutral balance does not depend on the direction the pump came
             # from (``rom_neutral._neutral_kernel``): one solve gives both CTQs
             dp = neutral_balance(p, q, +1, coef)["dp"] / PSI
             return np.column_stack([dp, dp])
         if group == "start":
-            return starting_torque(p, q, coef)[:, None]
+            out = [starting_torque(p, q, coef)]
+            if parts:
+                out.append(starting_torque(p, q, coef, relief=False))
+            return np.column_stack(out)
         r = torque_ripple(p, q, coef, parts)
         return r if parts else r[:, None]
 
@@ -379,19 +393,20 @@ class MeanValueROM(Surrogate):
         return self.predict_parts(X, wanted)[0], None
 
     def predict_parts(self, X: np.ndarray, wanted=None, parts: bool = False):
-        """(CTQs, ripple parts): ``_predict``'s CTQs (n, 4) in CTQ units and, with
-        ``parts``, the ripple's ``ripple.RIPPLE_PARTS`` [%] (n, 2) from the same solve
-        (else None). What a residual learner reads besides the CTQs
-        (``hybrid.HybridROM.features``).
+        """(CTQs, parts): ``_predict``'s CTQs (n, 4) in CTQ units and, with ``parts``, the
+        ``ROM_PARTS`` (n, 3): the ripple's parts [%] from the same solve and the start
+        without its relief [N m] (else None). What a residual learner reads besides the
+        CTQs (``hybrid.HybridROM.features``).
 
         Parameters
         ----------
         X : numpy.ndarray, shape (n, d)
             Designs, columns in ``space_.names`` order, in the parameters' units.
         wanted : numpy.ndarray of bool, shape (4,), optional
-            The CTQs to compute (the others NaN); the parts need the ripple's.
+            The CTQs to compute (the others NaN); the parts need the start's and the
+            ripple's groups, which are computed with them.
         parts : bool
-            Compute the ripple's parts.
+            Compute the ``ROM_PARTS``.
 
         Returns
         -------
@@ -400,15 +415,20 @@ class MeanValueROM(Surrogate):
         p = params_of_designs(self.space_.names, X, self.space_.derived, self.base_)
         q = derived_quantities(p)
         out = np.full((len(X), len(CTQS)), np.nan)
-        extra = None
+        extra = {}
         for g, (_, targets) in GROUPS.items():
             cols = [CTQS.index(t) for t in targets]
-            if wanted is None or wanted[cols].any() or (parts and g == "ripple"):
-                val = self._group(g, p, q, self.coef_, parts and g == "ripple")
-                if parts and g == "ripple":
-                    val, extra = val[:, :1], val[:, 1:]
-                out[:, cols] = val
-        return out, extra
+            with_parts = parts and g in PART_GROUPS
+            if wanted is None or wanted[cols].any() or with_parts:
+                val = self._group(g, p, q, self.coef_, with_parts)
+                out[:, cols] = val[:, :len(cols)]
+                if with_parts:
+                    extra[g] = val[:, len(cols):]
+        if not parts:
+            return out, None
+        by_name = {name: extra[g][:, i] for g, names in PART_GROUPS.items()
+                   for i, name in enumerate(names)}
+        return out, np.column_stack([by_name[name] for name in ROM_PARTS])
 
     def _save_state(self, path):
         return {"coefficients": self.coef_, "base": self.base_, "fit_report": getattr(self, "fit_report_", {}),

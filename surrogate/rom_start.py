@@ -222,7 +222,12 @@ def start_inputs(p, q) -> np.ndarray:
     return design_rows(cols, _START_FIELDS, r_p.shape)
 
 
-def starting_torque(p, q, coef) -> np.ndarray:
+NO_RELIEF_PA = 1e10
+"""IPOR setting [Pa] of a start that no relief holds (10 GPa, beyond any loop pressure):
+``starting_torque(..., relief=False)``."""
+
+
+def starting_torque(p, q, coef, relief: bool = True) -> np.ndarray:
     """Peak |motor torque| [N m] of the start from rest (MODEL.md 4,
     ``starting_torque_nm``): the lumped ODE of ``_start_kernel`` over ``START_RUN_S``,
     the stroke command ramped over ``STROKE_STEP_S`` (``highfid.scenarios``).
@@ -233,6 +238,10 @@ def starting_torque(p, q, coef) -> np.ndarray:
         The designs' fields and derived quantities (``rom_design.derived_quantities``).
     coef : dict
         The coefficients; ``k_servo``, ``k_cap`` and ``k_swivel`` are used [-].
+    relief : bool
+        False: the IPOR reliefs set at ``NO_RELIEF_PA``, the torque the start would
+        reach if no relief held it (how far a design is from the relief's cap, the
+        kink of the starting torque).
 
     Returns
     -------
@@ -240,6 +249,8 @@ def starting_torque(p, q, coef) -> np.ndarray:
         The peak torque [N m].
     """
     P = start_inputs(p, q)
+    if not relief:
+        P[:, _START_FIELDS.index("p_ipor")] = NO_RELIEF_PA
     out = np.empty(P.shape[0])
     _start_kernel(P, coef["k_servo"], coef["k_cap"], coef["k_swivel"], START_RUN_S,
                   STROKE_STEP_S[0], STROKE_STEP_S[1], out)

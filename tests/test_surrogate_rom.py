@@ -238,6 +238,29 @@ def test_starting_torque_is_capped_by_the_ipor_relief():
     assert (t > 0.9 * cap).all() and (t < 1.1 * cap).all()
 
 
+def test_a_start_no_relief_holds_rises_past_the_cap_and_is_unchanged_below_it():
+    """``relief=False`` (a residual learner's ``free_start_nm``): the IPOR relief only
+    takes flow from the high side, so without it the start reaches at least the torque
+    it reaches with it; a heavy flywheel drives the loop past the relief's setting, so
+    the free start ends above the cap d_m p_IPOR, and a light one never reaches the
+    setting, so the relief does not act and the two are the same."""
+    X = designs(10, 3)
+    coef = RM.default_coefficients()
+    for inertia, held in ((5.0, True), (0.01, False)):
+        p = RD.params_of_designs(SPACE.names, X.to_numpy(), SPACE.derived)
+        p["motor_inertia"][:] = inertia
+        q = RD.derived_quantities(p)
+        with_relief = RS.starting_torque(p, q, coef)
+        free = RS.starting_torque(p, q, coef, relief=False)
+        cap = q["d_m"] * p["ipor_pressure"]
+        assert (free >= with_relief - 1e-9).all()
+        if held:
+            assert (free > 1.2 * cap).all()
+        else:
+            assert (with_relief < 0.9 * cap).all()
+            np.testing.assert_allclose(free, with_relief, rtol=1e-9)
+
+
 @pytest.mark.parametrize("speed_rpm", [1700.0, 1800.0])
 def test_relief_capped_starting_torque_matches_the_full_model(speed_rpm):
     """Above about 1600 rpm the start is held by the IPOR relief, which cracks against
