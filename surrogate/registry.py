@@ -16,11 +16,15 @@ _MODELS = {
 MODEL_NAMES: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid", "mlp_physics")
 """The models ``hst train`` can fit (``--model all`` fits every one); ``champion`` is
 composed of those it fitted (``surrogate.champion``)."""
-DEFAULT_MODELS: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid")
-"""The models ``hst train`` and ``hst run`` fit unless told otherwise. ``mlp_physics`` is
-not among them yet: on the main job's ten training designs the champion, chosen on a
-few calibration designs, took it for every CTQ, and its residual network on eight inputs
-is too rough there for ``hst tolerance``'s cubic response surface (issue 37's note)."""
+DEFAULT_MODELS: tuple[str, ...] = ("rom", "mlp", "gp", "hybrid", "mlp_physics")
+"""The models ``hst train`` and ``hst run`` fit unless told otherwise: every one of
+``MODEL_NAMES``. ``mlp_physics`` joined them once the champion chose each CTQ's model on
+the out-of-fold scores of every training design (issue 37, item 1): before, on the main
+job's ten training designs the champion, chosen on a few calibration designs, took it for
+every CTQ, and its residual network was too rough there for ``hst tolerance``'s cubic
+response surface; on the main job's data set now (``hst run --models all``: 60 designs,
+seed 0, 41 of them training) the per-CTQ champion chose the hybrid for every CTQ, and
+``mlp_physics`` took 4.0 s to fit against the hybrid's 7.2 s."""
 SAVED_NAMES: tuple[str, ...] = (*MODEL_NAMES, "champion")
 """The sub-directories of a models directory ``hst train`` writes, in report order."""
 

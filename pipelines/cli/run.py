@@ -33,9 +33,10 @@ def add_run_commands(sub) -> None:
                    help="local Dask workers for the full model (default 2)")
     p.add_argument("--spot-check", type=int, default=4, metavar="K",
                    help="new designs of the report's spot check (default 4)")
+    from surrogate.registry import DEFAULT_MODELS
     p.add_argument("--models", default="default",
-                   help="comma-separated models, all, or default (rom,mlp,gp,hybrid; the "
-                   "default)")
+                   help=f"comma-separated models, all, or default ({','.join(DEFAULT_MODELS)}; "
+                   "the default)")
     from pipelines.cli.options import add_tracking_options
     add_tracking_options(p, no_tracking=False)
     p.add_argument("--hyper", metavar="JSON", default=None,
