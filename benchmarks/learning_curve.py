@@ -14,9 +14,9 @@ per model, size and set. The CPU column is the process CPU of each fit, so the c
 two models drawn from one run compare as ratios; no wall time is printed.
 
 ``--test DIR2`` scores every fit on a second data set of the same design space instead
-of DIR's test sets: all of DIR2's designs (interior) and its boundary test set. A large
-pool generated for training alone (``--boundary-test 0``) is then judged on designs that
-no choice saw.
+of DIR's test sets: all of DIR2's designs (interior) and its boundary test set; every
+design of DIR is then a training design. A large pool generated for training alone
+(``--boundary-test 0``) is so judged on designs that no choice saw.
 """
 import argparse
 import os
@@ -80,13 +80,14 @@ def main(argv=None):
 
 
 def scored_on(data, other, name):
-    """``data``'s training designs with ``other``'s designs as the test sets (interior: all
-    of them; boundary: its boundary test set); SystemExit where the spaces differ."""
+    """Every design of ``data`` (none held out) as the training designs, ``other``'s as
+    the test sets (interior: all of them; boundary: its boundary test set); SystemExit
+    where the spaces differ."""
     from types import SimpleNamespace
     if other.manifest.get("space_hash") != data.manifest.get("space_hash"):
         raise SystemExit(f"--test {name}: its design space differs from the training "
                          "data set's")
-    return SimpleNamespace(train=data.train, test=other.ds, boundary_test=other.boundary,
+    return SimpleNamespace(train=data.ds, test=other.ds, boundary_test=other.boundary,
                            ds=data.ds)
 
 
