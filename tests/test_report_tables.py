@@ -15,6 +15,7 @@ from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
 
 from helpers import load_local
 from surrogate.peer import PEER_NAME, SklearnGP
+from surrogate.registry import DEFAULT_MODELS
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]
@@ -64,7 +65,7 @@ def test_main_table_equals_metrics_recomputed_from_the_data(job):
                            "RMSE/sd"]
     test = heldout(job)
     models = sorted({r[0] for r in rows})
-    assert models == sorted(["rom", "mlp", "gp", "hybrid", "champion", PEER_NAME])
+    assert models == sorted([*DEFAULT_MODELS, "champion", PEER_NAME])
     assert len(rows) == 4 * len(models)
     for model_name in models:
         model = model_of(job, model_name)
@@ -129,7 +130,7 @@ def test_spot_check_table_scores_every_model_on_those_designs(job):
     if ok.empty:
         pytest.skip("no spot design ran through the full model")
     headers, rows = md_table(job, "Spot check: new designs, full model against every model")
-    assert {r[0] for r in rows} == {"rom", "mlp", "gp", "hybrid", "champion"}
+    assert {r[0] for r in rows} == {*DEFAULT_MODELS, "champion"}
     for r in rows:
         model = load_local(job, r[0])
         P = model.predict(ok[list(model.space_.names)])
@@ -180,7 +181,7 @@ def test_report_names_its_data_set_models_and_commits(job):
     html = (job["report"] / "report.html").read_text()
     assert html.count("<table") >= 5
     assert html.count('src="data:image/png;base64,') >= 4 * 2 + 1   # parity, residuals, errors
-    for name in ("rom", "mlp", "gp", "hybrid"):
+    for name in DEFAULT_MODELS:
         assert (job["report"] / "plots" / f"parity_{name}.png").stat().st_size > 5000
 
 

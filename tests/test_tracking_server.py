@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from helpers import free_port, stop, venv_env, wait_http
+from surrogate.registry import DEFAULT_MODELS
 
 
 @pytest.fixture()
@@ -177,8 +178,8 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert m, err
         missed = set(m.group(1).split(", "))
         assert logged and missed and not logged & missed
-        assert logged | missed == {"rom", "mlp", "gp", "hybrid", "champion"}
-        for n in ("rom", "mlp", "gp", "hybrid", "champion"):
+        assert logged | missed == {*DEFAULT_MODELS, "champion"}
+        for n in (*DEFAULT_MODELS, "champion"):
             assert (models / n / "model.json").exists()
     finally:
         stop(proc)
@@ -189,9 +190,9 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         assert rc == 0, err
         c, versions = registered(uri)
         assert sorted(c.get_run(v.run_id).data.tags["hst.model"] for v in versions) == \
-            ["champion", "gp", "hybrid", "mlp", "rom"]
+            sorted([*DEFAULT_MODELS, "champion"])
         runs = json.loads(tracking_file.read_text())
-        assert set(runs) == {"rom", "mlp", "gp", "hybrid", "champion"}
+        assert set(runs) == {*DEFAULT_MODELS, "champion"}
         # evaluating again registers no second version of the same models
         rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
                                 "--tracking-uri", uri])

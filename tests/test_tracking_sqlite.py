@@ -10,10 +10,12 @@ import pytest
 from mlflow import MlflowClient
 
 from helpers import load_local
+from surrogate.registry import DEFAULT_MODELS
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]
-MODELS = ["rom", "mlp", "gp", "hybrid"]
+MODELS = list(DEFAULT_MODELS)
+"""The models the job fits (its default set)."""
 
 
 def client_of(job):

@@ -8,6 +8,7 @@ import math
 from mlflow import MlflowClient
 
 from pipelines.tracking import store as tracking
+from surrogate.registry import DEFAULT_MODELS
 
 CTQS = ["neutral_pressure_fn_psi", "neutral_pressure_rn_psi", "starting_torque_nm",
         "torque_ripple_pct"]
@@ -54,7 +55,7 @@ def test_the_experiment_is_model_training_with_a_view_of_the_model_runs(job):
 def test_each_run_is_named_by_model_or_stage_and_data_set(job):
     _, _, by_stage = job_runs(job)
     ds = job["dataset"].name
-    assert len(by_stage["model"]) == 5     # the four models and the per-CTQ champion
+    assert len(by_stage["model"]) == len(DEFAULT_MODELS) + 1    # and the per-CTQ champion
     for r in by_stage["model"]:
         assert r.info.run_name == f"{r.data.tags[tracking.TAG_MODEL]} on {ds}"
     for stage, what in (("generate", "generate"), ("report", "report"),
