@@ -197,7 +197,7 @@ def test_server_going_away_mid_training_keeps_what_was_logged_and_evaluate_adds_
         rc, out, err = run_hst(["evaluate", "--dataset", ds, "--models", models,
                                 "--tracking-uri", uri])
         assert rc == 0, err
-        assert len(registered(uri)[1]) == 5
+        assert len(registered(uri)[1]) == len(DEFAULT_MODELS) + 1     # and the champion
         assert "already registered as version" in out
     finally:
         stop(proc)
