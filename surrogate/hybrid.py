@@ -166,7 +166,7 @@ class HybridROM(Surrogate):
         starting torque's from 0.9999 / 0.9999 to 1.0000 / 1.0000, but the neutral
         pressures' boundary R^2 fell from 0.9998 to 0.9996 (max error 0.41 -> 0.69 psi):
         hence ``ROM_INPUT_CTQS``. The ROM's parts tell it how the ROM's answer is made up:
-        the ripple's parts (``ripple.RIPPLE_PARTS``: the motor's own ripple, the lines'),
+        the ripple's parts (``ripple_beat.RIPPLE_PARTS``: the motor's own ripple, the lines'),
         where the ripple's residual lives, and the start that no relief holds, how far a
         design is from the relief's cap, where the starting torque has its kink. On the
         issue-37 set (``--n 500 --seed 21``, 340 training designs; each CTQ's GP alone, the

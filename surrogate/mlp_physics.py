@@ -26,6 +26,7 @@ import os
 import numpy as np
 
 from .base import Surrogate
+from .data import CTQS
 from .mlp import MLPEnsemble
 from .rom import MeanValueROM
 
@@ -83,11 +84,10 @@ class PhysicsMLP(Surrogate):
         self.random_state = random_state
         self.rom_parts = rom_parts
 
-    def _rom_answers(self, X: np.ndarray):
-        """(the ROM's CTQs (n, 4), what the network reads of the ROM (n, 4) or (n, 6): its
-        CTQs and, ``rom_parts``, its ``rom.ROM_PARTS``)."""
-        parts = len(self.rom_mean_) > 4 if hasattr(self, "rom_mean_") else self.rom_parts
-        rom_y, extra = self.rom_.predict_parts(X, parts=bool(parts))
+    def _rom_answers(self, X: np.ndarray, parts: bool):
+        """(the ROM's CTQs (n, 4), what the network reads of the ROM (n, 4) or (n, 7): its
+        CTQs and, with ``parts``, its ``rom.ROM_PARTS``)."""
+        rom_y, extra = self.rom_.predict_parts(X, parts=parts)
         return rom_y, (rom_y if extra is None else np.hstack([rom_y, extra]))
 
     def _features(self, X: np.ndarray, rom_in: np.ndarray) -> np.ndarray:
@@ -100,9 +100,7 @@ class PhysicsMLP(Surrogate):
         self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)
-        for attr in ("rom_mean_", "rom_scale_"):
-            self.__dict__.pop(attr, None)
-        rom_y, rom_in = self._rom_answers(X)
+        rom_y, rom_in = self._rom_answers(X, bool(self.rom_parts))
         self.rom_mean_ = rom_in.mean(axis=0)
         self.rom_scale_ = np.where(rom_in.std(axis=0) > 0, rom_in.std(axis=0), 1.0)
         params = {"target_transform": "none", "random_state": self.random_state,
@@ -115,7 +113,8 @@ class PhysicsMLP(Surrogate):
         self.oof_ = None if oof is None else (rom_y + oof[0], oof[1])
 
     def _predict(self, X, return_std):
-        rom_y, rom_in = self._rom_answers(X)
+        # the fitted network reads the parts where its standardisation has their columns
+        rom_y, rom_in = self._rom_answers(X, len(self.rom_mean_) > len(CTQS))
         corr, std = self.net_._predict_scaled(self._features(X, rom_in), return_std)
         return rom_y + corr, std
 

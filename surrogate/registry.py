@@ -103,7 +103,7 @@ def load_model(path: str):
     ValueError
         ``path`` holds no readable saved model, or one of an unregistered class.
     """
-    from .base import read_model_json
+    from .model_json import read_model_json
     name = read_model_json(path).get("name")
     try:
         klass = model_class(name)

@@ -61,6 +61,7 @@ from highfid.smooth import SMOOTHING
 from highfid.valve_plate import kidney_half_span
 
 from . import ripple as R
+from . import ripple_beat as RB
 from .base import Surrogate
 from .data import CTQS
 from .metrics import Z95
@@ -87,12 +88,12 @@ GROUPS = {
 }
 
 
-ROM_PARTS = (*R.RIPPLE_PARTS, "free_start_nm")
+ROM_PARTS = (*RB.RIPPLE_PARTS, "free_start_nm")
 """What the reduced model computes besides its CTQs for a residual learner to read
-(``MeanValueROM.predict_parts``): the two parts of its ripple (``ripple.RIPPLE_PARTS``)
+(``MeanValueROM.predict_parts``): the two parts of its ripple (``ripple_beat.RIPPLE_PARTS``)
 and the starting torque that no relief holds (``rom_start.starting_torque`` with
 ``relief=False``), in their order."""
-PART_GROUPS = {"ripple": R.RIPPLE_PARTS, "start": ("free_start_nm",)}
+PART_GROUPS = {"ripple": RB.RIPPLE_PARTS, "start": ("free_start_nm",)}
 """The groups that give the ``ROM_PARTS``, each its own in the order it returns them."""
 
 
@@ -181,7 +182,7 @@ def torque_ripple(p, q, coef, parts: bool = False) -> np.ndarray:
     coef : dict
         The coefficients; ``k_line`` and ``k_motor`` are used [-].
     parts : bool
-        Also return the ripple's parts (``ripple.RIPPLE_PARTS``: the motor's own, the
+        Also return the ripple's parts (``ripple_beat.RIPPLE_PARTS``: the motor's own, the
         lines'), from the same solve.
 
     Returns
@@ -191,7 +192,7 @@ def torque_ripple(p, q, coef, parts: bool = False) -> np.ndarray:
         ``ripple.ripple_kernel``); with ``parts`` the ripple and its two parts.
     """
     P = ripple_inputs(p, q)
-    weights = R.ripple_weights(coef["k_line"], coef["k_motor"], parts)
+    weights = RB.ripple_weights(coef["k_line"], coef["k_motor"], parts)
     out = np.empty((P.shape[0], len(weights)))
     R.ripple_kernel(P, weights, R.N_STEPS, R.N_PHASE, SMOOTHING.vacuum_floor_pa, Z, out)
     return 100.0 * (out if parts else out[:, 0])

@@ -123,7 +123,7 @@ def test_line_pulsation_falls_with_the_line_volume():
 
 
 def test_ripple_parts_bound_the_ripple_and_the_lines_part_falls_with_the_line_volume():
-    """The parts of the reduced ripple (``ripple.RIPPLE_PARTS``): the torque is the motor's
+    """The parts of the reduced ripple (``ripple_beat.RIPPLE_PARTS``): the torque is the motor's
     own part plus the lines' part over the mean, so its peak-to-peak is at most the sum of
     theirs (triangle inequality) and at least their difference; the lines' part is the
     line pulsation, which a larger line volume softens (B / V); the motor's own part does

@@ -161,7 +161,7 @@ def retrain(models_dir: str) -> object:
     """Refit every model of a models directory on its data set (the split and each
     model's hyper-parameters as ``hst train`` wrote them), calibrate and compose the
     champion again (``training.finish_training``); returns the champion."""
-    from surrogate.base import read_model_json
+    from surrogate.model_json import read_model_json
     from surrogate.registry import MODEL_NAMES, model_class
 
     from pipelines.jobs.evaluation import load_data
