@@ -266,11 +266,14 @@ class HybridROM(Surrogate):
             base = self.rom_._predict(X, False, wanted)[0]
             corr, std = self.learners_[0]._predict_wanted(X, return_std, wanted)
             return base + corr, std
-        # every CTQ, they may be inputs; the ROM's parts where a wanted learner reads them
+        # the ROM's every CTQ and its parts where a wanted learner reads them, else only
+        # the wanted CTQs (a champion that asks this model for a neutral pressure alone
+        # does not pay for the ROM's ripple and start)
         reads = any(r and (wanted is None or np.any(np.asarray(wanted)[cols]))
                     for cols, r in self.parts_)
         base, parts = self.rom_.predict_parts(
-            X, parts=reads and getattr(self, "parts_mean_", None) is not None)
+            X, None if reads else wanted,
+            parts=reads and getattr(self, "parts_mean_", None) is not None)
         mean = base.copy()
         std = np.full_like(base, np.nan) if return_std else None
         for (cols, with_rom), learner in zip(self.parts_, self.learners_):
