@@ -1,9 +1,11 @@
 """Physics-informed MLP: an MLP ensemble that also reads the reduced model's CTQs.
 
-y = ROM(x) + N([u(x), z_ROM(x)]), where u(x) are the design parameters on [-1, 1] of
-the trained space, z_ROM(x) the reduced model's four CTQs and its parts
+y = ROM(x) + N([u(x), s z_ROM(x)]), where u(x) are the design parameters on the unit
+cube of the trained space, z_ROM(x) the reduced model's four CTQs and its parts
 (``rom.ROM_PARTS``: the ripple's two parts, the start that no relief holds;
-``rom_parts``) standardised on the training designs, and N an ``mlp.MLPEnsemble``
+``rom_parts``) standardised on the training designs, s = ``rom_input_scale`` (how large
+the ROM's answers enter the first layer: ``PhysicsMLP._features``), and N an
+``mlp.MLPEnsemble``
 trained on the residual y - ROM(x) (targets
 standardised, no log: a residual changes sign). The reduced model knows the regime the
 plain MLP has to learn from the data (the stalled motor's neutral pressure, the
@@ -40,7 +42,27 @@ parts among the inputs (``rom_parts``), on the issue-37 set (``--n 500 --seed 21
 training designs) the out-of-fold ripple R^2 of Adam 64 x 64 is 0.99177, of 32 x 32
 0.99119 (0.98925 without the parts), 32 x 32 with 4 members 0.99165, 32 x 32 x 32
 0.99169, full-batch L-BFGS 32 x 32 x 32 at the plain MLP's alphas 0.99044; the other
-CTQs' within 1e-4 of each other."""
+CTQs' within 1e-4 of each other. (All with the design on [-1, 1] and the ROM's answers
+unscaled, before ``ROM_INPUT_SCALE``.)"""
+
+ROM_INPUT_SCALE = 0.25
+"""The factor on the standardised ROM answers the residual network reads, with the design
+on the unit cube. Chosen on out-of-fold ripple R^2 (interior / boundary training designs,
+mean of network seeds 0 and 1) of the issue-37 set's 340 training designs (``--n 500
+--seed 21``), the neutral pressures' and start's within 1e-4 everywhere: the design on
+[-1, 1] with the ROM's answers as they are (before) 0.99199 / 0.99044; on the unit cube
+with factor 0.5 0.99415 / 0.99353, 0.25 0.99492 / 0.99388, 0.125 0.99503 / 0.99361; the
+design on [-0.5, 0.5] with 0.5 0.99359 / 0.99250 (seed 0). Smaller inputs start the tanh
+units in their linear range, so Adam with early stopping ends on a smoother correction
+(the unit cube helped the plain MLP the same way: ``MLPEnsemble._inputs``). Full-data
+members (Adam on every design for the groups' median stopping epoch, a prototype not
+kept) did not help the inputs of before: 2, 5, 10 of them against the groups' mean, the
+30 interior / 50 boundary test designs' ripple R^2 within 0.0012 (seed 0). Held out
+(``python benchmarks/peers.py --dataset d500 --models m500s --seeds 3 --verify v300 --fit
+mlp_physics``), the ripple's R^2 on d500's 30 interior / 50 boundary test designs went
+from 0.9920 / 0.9886 to 0.9940 / 0.9929, on the 150 / 150 designs of a set made only to
+check (``--n 300 --seed 77 --boundary-share 0 --boundary-test 0.5``) from 0.9935 / 0.9886
+to 0.9955 / 0.9932; the other CTQs' within 1e-4."""
 
 
 class PhysicsMLP(Surrogate):
@@ -61,6 +83,12 @@ class PhysicsMLP(Surrogate):
     rom_parts : bool, default True
         The network also reads the ROM's parts (``rom.ROM_PARTS``); a model saved before
         this option reads none (``params_before``).
+    design_inputs : {'unit', 'pm1'}, default 'unit'
+        The design enters on the unit cube of the trained space, or on [-1, 1] (a model
+        saved before this option: ``params_before``).
+    rom_input_scale : float, default ``ROM_INPUT_SCALE``
+        Factor on the standardised ROM answers the network reads (1.0 for a model saved
+        before this option).
 
     Attributes
     ----------
@@ -75,14 +103,17 @@ class PhysicsMLP(Surrogate):
 
     name = "mlp_physics"
     supports_std = True
-    params_before = {"rom_parts": False}
+    params_before = {"rom_parts": False, "design_inputs": "pm1", "rom_input_scale": 1.0}
 
     def __init__(self, mlp_params: dict | None = None, rom_params: dict | None = None,
-                 random_state: int = 0, rom_parts: bool = True):
+                 random_state: int = 0, rom_parts: bool = True, design_inputs: str = "unit",
+                 rom_input_scale: float = ROM_INPUT_SCALE):
         self.mlp_params = mlp_params
         self.rom_params = rom_params
         self.random_state = random_state
         self.rom_parts = rom_parts
+        self.design_inputs = design_inputs
+        self.rom_input_scale = rom_input_scale
 
     def _rom_answers(self, X: np.ndarray, parts: bool):
         """(the ROM's CTQs (n, 4), what the network reads of the ROM (n, 4) or (n, 7): its
@@ -91,12 +122,21 @@ class PhysicsMLP(Surrogate):
         return rom_y, (rom_y if extra is None else np.hstack([rom_y, extra]))
 
     def _features(self, X: np.ndarray, rom_in: np.ndarray) -> np.ndarray:
-        """[u(x) on [-1, 1], the ROM's answers ``rom_in`` standardised on the training
-        designs]."""
-        u = 2.0 * self.space_.to_unit(X) - 1.0
-        return np.hstack([u, (rom_in - self.rom_mean_) / self.rom_scale_])
+        """[u(x) on the unit cube (``design_inputs``), ``rom_input_scale`` times the ROM's
+        answers ``rom_in`` standardised on the training designs] (``ROM_INPUT_SCALE``)."""
+        u = self.space_.to_unit(X)
+        if self.design_inputs == "pm1":
+            u = 2.0 * u - 1.0
+        z = (rom_in - self.rom_mean_) / self.rom_scale_
+        return np.hstack([u, float(self.rom_input_scale) * z])
 
     def _fit(self, X, Y):
+        if self.design_inputs not in ("unit", "pm1"):
+            raise ValueError(f"design_inputs {self.design_inputs!r} is not 'unit' or 'pm1'")
+        scale = self.rom_input_scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) \
+                or not np.isfinite(scale) or scale <= 0:
+            raise ValueError(f"rom_input_scale must be a number > 0, got {scale!r}")
         self.rom_ = MeanValueROM(**{"oof_folds": 0, **(self.rom_params or {})})
         self.rom_.space_, self.rom_.version_ = self.space_, self.version_
         self.rom_._fit(X, Y)

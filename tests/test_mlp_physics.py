@@ -36,3 +36,33 @@ def test_where_the_reduced_model_is_exact_the_physics_mlp_is_the_reduced_model(r
     m.save(str(tmp_path / "m"))
     Q = load_model(str(tmp_path / "m")).predict(Xt, return_std=True)
     np.testing.assert_array_equal(Q.to_numpy(), P.to_numpy())
+
+
+def test_a_physics_mlp_saved_before_its_input_scaling_loads_as_the_model_it_is(rom_world,
+                                                                               tmp_path):
+    """A ``model.json`` from before ``design_inputs`` and ``rom_input_scale`` were saved
+    (the design on [-1, 1], the ROM's answers unscaled) loads as that model
+    (``PhysicsMLP.params_before``) and predicts what it predicted; a bad scale is named."""
+    import json
+
+    import pandas as pd
+
+    from surrogate.mlp_physics import PhysicsMLP
+    from surrogate.registry import load_model
+    data, _ = rom_world
+    tr = data.train
+    old = PhysicsMLP(mlp_params={"max_epochs": 60, "n_members": 1, "hidden": (8,)},
+                     design_inputs="pm1", rom_input_scale=1.0).fit(tr.X, tr.Y,
+                                                                   space=data.ds.space)
+    old.save(str(tmp_path / "m"))
+    path = tmp_path / "m" / "model.json"
+    doc = json.loads(path.read_text())
+    for key in ("design_inputs", "rom_input_scale"):
+        del doc["params"][key]
+    path.write_text(json.dumps(doc))
+    back = load_model(str(tmp_path / "m"))
+    assert (back.design_inputs, back.rom_input_scale) == ("pm1", 1.0)
+    pd.testing.assert_frame_equal(old.predict(data.test.X, return_std=True),
+                                  back.predict(data.test.X, return_std=True), check_exact=True)
+    with pytest.raises(ValueError, match="rom_input_scale must be a number > 0, got -1"):
+        PhysicsMLP(rom_input_scale=-1).fit(tr.X, tr.Y, space=data.ds.space)
