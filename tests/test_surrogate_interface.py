@@ -163,3 +163,23 @@ def test_asking_for_some_ctqs_gives_the_numbers_of_all_four(fitted, name):
         pd.testing.assert_frame_equal(part, full[cols], check_exact=True)
     with pytest.raises(ValueError, match="ctqs = \\['colour'\\]: choose one or more of"):
         m.predict(X, ctqs=["colour"])
+
+
+def test_a_champion_asking_the_hybrid_for_a_neutral_pressure_runs_no_ripple(fitted,
+                                                                           monkeypatch):
+    """The hybrid's neutral pressures' learner reads the design alone, so a champion that
+    takes only a neutral pressure from the hybrid (``hst robust``, ``hst tolerance``)
+    needs the reduced model's neutral balance and not its ripple, the costliest of its
+    solves (before, every prediction paid for it: ``hst robust``'s search 5 times over)."""
+    import surrogate.rom as rom_module
+    champion = _champion_of(fitted)
+    X = design(7, seed=8)
+    full = champion.predict(X)
+
+    def no_ripple(*args, **kwargs):
+        raise AssertionError("the ROM's ripple was solved for a neutral pressure")
+    monkeypatch.setattr(rom_module, "torque_ripple", no_ripple)
+    part = champion.predict(X, ctqs=[CTQS[0]])
+    pd.testing.assert_frame_equal(part, full[[CTQS[0]]], check_exact=True)
+    with pytest.raises(AssertionError, match="ripple was solved"):
+        champion.predict(X, ctqs=[CTQS[3]])
