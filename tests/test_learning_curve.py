@@ -40,3 +40,19 @@ def test_the_report_draws_them(job):
     html = (job["report"] / "report.html").read_text()
     assert "learning curves" in html
     assert (job["report"] / "plots" / "learning_curve.png").stat().st_size > 10_000
+
+
+def test_a_test_set_too_small_for_r2_draws_a_note_not_an_error(tmp_path):
+    """R^2 is undefined on a test set of one design (an adaptive pipeline's early runs): the
+    figure marks those panels and draws the rest, where it once stopped the whole
+    pipeline run on matplotlib's "cannot be log-scaled"."""
+    import pandas as pd
+
+    from pipelines.reports.learning import learning_plot
+    from surrogate.data import CTQS
+    rows = [{"model": "gp", "n_train": k, "set": s, "ctq": c,
+             "r2": float("nan") if s == "interior" or c == CTQS[0] else 0.9 + k / 1000,
+             "rmse": 0.1, "cpu_s": 0.5 * k}
+            for k in (4, 8) for s in ("interior", "boundary") for c in CTQS]
+    path = learning_plot(pd.DataFrame(rows), ["gp"], tmp_path / "lc.png")
+    assert path is not None and path.stat().st_size > 0

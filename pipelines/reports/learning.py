@@ -31,21 +31,32 @@ def learning_plot(lc: pd.DataFrame, names, path: Path, title: str | None = None)
     fig, axes = plt.subplots(1, len(CTQS) + 1, figsize=(3.6 * (len(CTQS) + 1), 3.6))
     sets = [s for s in LINE if s in set(lc["set"])]
     for ax, c in zip(axes, CTQS):
+        drawn = 0
         for name in names:
             for s in sets:
                 t = lc[(lc.model == name) & (lc.ctq == c) & (lc["set"] == s)]
-                t = t.sort_values("n_train")
-                if len(t):
+                t = t[np.isfinite(t.r2.astype(float))].sort_values("n_train")
+                if len(t):          # R^2 is NaN on a test set of fewer than two designs
                     ax.plot(t.n_train, np.maximum(1.0 - t.r2.astype(float), R2_FLOOR),
                             LINE[s], marker="o", ms=3, color=colours[name],
                             label=name if s == sets[0] else None)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
+                    drawn += 1
+        if drawn:
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+        else:
+            ax.text(0.5, 0.5, "no R^2: too few test designs", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=8)
+            ax.set_xticks([])
+            ax.set_yticks([])
         ax.set_title(c, fontsize=9)
         ax.set_xlabel("training designs")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("1 - R^2 (solid: interior, dashed: boundary)")
-    axes[0].legend(fontsize=7)
+    for ax in axes[:-1]:      # the legend on the first panel that has curves
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+            break
     cpu = lc.drop_duplicates(["model", "n_train"])
     ax = axes[-1]
     for name in names:
