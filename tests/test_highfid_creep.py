@@ -209,13 +209,23 @@ SUB_PITCH_DESIGNS = {
 @pytest.mark.parametrize("sample_id", list(SUB_PITCH_DESIGNS))
 def test_a_design_creeping_less_than_a_pitch_in_the_longest_window_labels(sample_id):
     """MODEL.md 4: no design goes unlabelled for want of a pitch. The forward neutral
-    pressure comes from the sub-pitch estimate with a bound under 0.2 psi, and both
-    neutral pressures lie where a motor held by its sliding friction puts them: at or
-    above 2 pi T_s / D_m (the pitch-angle mean; the time mean weights the slow, high-dp
-    part of the pitch more) and at most the dp at the cusp of the kinematic ripple."""
+    pressure comes from the sub-pitch estimate with a bound under 0.2 psi. A neutral
+    pressure of a motor that creeps lies where its sliding friction puts it: at or above
+    2 pi T_s / D_m (the pitch-angle mean; the time mean weights the slow, high-dp part of
+    the pitch more) and at most the dp at the cusp of the kinematic ripple. These designs
+    sit at the border of stalling, so the reverse run may stall instead (the forward
+    run's loaded phase sets the motor going; 6fd2eeba18786d5f's reverse run stalls at
+    27.11 psi, where its forward one creeps at 27.31). A stalled motor is held by its
+    breakaway friction: at most 2 pi T_s / D_m."""
     from dataset.space import DesignSpace
+    from highfid.settling import STALLED_METHOD, settled_neutral
     prm = DesignSpace.default().params_for(SUB_PITCH_DESIGNS[sample_id])
     r = highfid.evaluate_ctqs(prm, strict=False)
+    reverse = {}          # the reverse run again, for how its label was made
+    rn, _, _ = settled_neutral(prm, -1, None, False, info=reverse)
+    assert rn == r["neutral_pressure_rn_psi"]
+    stalled = {"neutral_pressure_fn_psi": False,
+               "neutral_pressure_rn_psi": reverse["method"] == STALLED_METHOD}
     # every CTQ settled, so strict mode returns the same numbers (it raises only where a
     # flag is False)
     assert all(r[f"{k}_settled"] for k in highfid.CTQ_NAMES), r
@@ -225,4 +235,7 @@ def test_a_design_creeping_less_than_a_pitch_in_the_longest_window_labels(sample
     angle_mean = 2 * math.pi * sliding / prm.motor_displacement / PSI
     cusp = angle_mean * (math.sin(P / 2) / (P / 2)) / math.cos(P / 2)
     for k in ("neutral_pressure_fn_psi", "neutral_pressure_rn_psi"):
-        assert angle_mean * 0.999 <= r[k] <= cusp * 1.005, (k, r[k], angle_mean, cusp)
+        if stalled[k]:
+            assert r[k] <= angle_mean * 1.005, (k, r[k], angle_mean)
+        else:
+            assert angle_mean * 0.999 <= r[k] <= cusp * 1.005, (k, r[k], angle_mean, cusp)
