@@ -111,6 +111,20 @@ def test_a_full_disk_gives_one_line_and_leaves_the_previous_models(trained, tmp_
     assert not list(tmp_path.glob(".models.staging-*"))
 
 
+def test_a_retrain_keeps_the_directory_s_growth_record(trained, tmp_path):
+    """The lines each evaluated run appends to ``history.jsonl`` (the report's "accuracy
+    after each run") are the model directory's, not one training's: the swap of a
+    retrain into place keeps them (it once dropped all but the last run's)."""
+    from pipelines.reports.history import HISTORY_FILE
+    models = copy_models(trained, tmp_path)
+    lines = '{"n_designs": 30}\n{"n_designs": 60}\n'
+    (models / HISTORY_FILE).write_text(lines)
+    rc, _, err = run_hst(["train", "--dataset", str(trained["ds"]), "--model", "rom", "--out",
+                          str(models), "--no-tracking"])
+    assert rc == 0, err
+    assert (models / HISTORY_FILE).read_text() == lines
+
+
 # --- the tracking store is never in the way ------------------------------------------------
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])
 def test_a_damaged_tracking_store_does_not_stop_training(trained, tmp_path, damage):

@@ -34,6 +34,7 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
     fails, the models saved all the same). Returns name -> Trained, the champion last."""
     from tqdm import tqdm
 
+    from pipelines.reports import history
     from pipelines.tracking import model_dir
     split = cfg.split
     out: dict[str, Trained] = {}
@@ -44,6 +45,7 @@ def train(cfg: TrainConfig, data: Data, tracker=None, parent_run_id: str | None 
                                 data)
         kept = model_dir.carry_over(final, tmp, new_split, data.digest,
                                     skip=[*cfg.models, "champion"])
+        model_dir.carry_records(final, tmp, [history.HISTORY_FILE])
         bar = tqdm(cfg.models, desc="train", unit="model", disable=not progress)
         for name in bar:
             bar.set_postfix_str(name)
