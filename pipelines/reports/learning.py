@@ -31,7 +31,7 @@ def learning_plot(lc: pd.DataFrame, names, path: Path, title: str | None = None)
     fig, axes = plt.subplots(1, len(CTQS) + 1, figsize=(3.6 * (len(CTQS) + 1), 3.6))
     sets = [s for s in LINE if s in set(lc["set"])]
     for ax, c in zip(axes, CTQS):
-        drawn = 0
+        drawn = False
         for name in names:
             for s in sets:
                 t = lc[(lc.model == name) & (lc.ctq == c) & (lc["set"] == s)]
@@ -40,7 +40,7 @@ def learning_plot(lc: pd.DataFrame, names, path: Path, title: str | None = None)
                     ax.plot(t.n_train, np.maximum(1.0 - t.r2.astype(float), R2_FLOOR),
                             LINE[s], marker="o", ms=3, color=colours[name],
                             label=name if s == sets[0] else None)
-                    drawn += 1
+                    drawn = True
         if drawn:
             ax.set_xscale("log")
             ax.set_yscale("log")

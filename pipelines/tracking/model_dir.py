@@ -148,19 +148,16 @@ def carry_over(final, tmp, split: dict, dataset_digest: str, skip) -> list[str]:
     return others
 
 
-def carry_records(final, tmp, names) -> list[str]:
+def carry_records(final, tmp, names) -> None:
     """Copy into the staging directory ``tmp`` the files ``names`` of the model directory
     ``final`` that record its life rather than one training (the growth record that each
     evaluated run appends, ``pipelines.reports.history.HISTORY_FILE``), so that the swap
-    of a new training into place keeps them. Returns the names copied."""
+    of a new training into place keeps them."""
     import shutil
-    kept = []
     for name in names:
         src = Path(final) / name
         if src.is_file():
             shutil.copy2(src, Path(tmp) / name)
-            kept.append(name)
-    return kept
 
 
 def part_of_models_dir(path) -> Path | None:
