@@ -100,6 +100,30 @@ def steady_low_side(p_high, p_guess, p_case, q_charge, crack, cv_band, cv_area, 
 
 
 @njit(cache=True)
+def steady_low_sides(P, out):
+    """``steady_low_side`` over designs: row j of ``P`` holds its 17 arguments in order;
+    the low side [Pa, absolute] goes to ``out[j]``. Compiled; no return value.
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, 17)
+        (p_high, p_guess, p_case, q_charge, crack, cv_band, cv_area, cv_w, shift, sh_band,
+        fl_area, sh_w, cr_set, cr_grad, rl_w, cq, dp_t) per design, SI.
+    out : numpy.ndarray, shape (n,)
+        Filled with the low side [Pa].
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
+    for j in range(P.shape[0]):
+        r = P[j]
+        out[j] = steady_low_side(r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9],
+                                 r[10], r[11], r[12], r[13], r[14], r[15], r[16])[0]
+
+
+@njit(cache=True)
 def low_side_pulsation(flow, dt, v_side, v_charge, b_liquid, eps0, p_floor, p_high,
                        p_guess, p_case, q_charge, crack, cv_band, cv_area, cv_w, shift,
                        sh_band, fl_area, sh_w, cr_set, cr_grad, rl_w, cq, dp_t, out):

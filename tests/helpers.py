@@ -236,3 +236,15 @@ def markdown_table(md_text: str, title: str) -> tuple[list[str], list[list[str]]
     if not rows:
         raise ValueError(f"section {title!r} has no table")
     return rows[0], [r for r in rows[2:]]
+
+
+def stalled_neutral_design(speed_rpm: float, notch_deg: float, index_deg: float):
+    """A design whose motor stalls at neutral (the lowest null offset and spring rate, the
+    tightest pump bores, the highest friction of the default space): the full-model checks
+    of the reduced model's neutral balance."""
+    from highfid.params import Params
+    return Params.nominal().replace(
+        pump_speed_rpm=speed_rpm, servo_spring_rate=5e4, servo_null_offset=5.5e-5,
+        notch_length=math.radians(notch_deg), pump_plate_index=math.radians(index_deg),
+        pump_piston_clearance=1e-5, motor_coulomb_torque=1.13,
+        motor_breakaway_torque=1.13 * 5 / 3)

@@ -7,6 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from helpers import stalled_neutral_design
 from highfid.params import Params
 from surrogate import ripple as R
 from surrogate import rom as RM
@@ -191,15 +192,11 @@ def test_swivel_moment_at_a_stalled_neutral_matches_the_full_model(speed_rpm, no
     only the swivel moment of the port transitions. The reduced model's moment, unfitted
     (k_swivel = 1) at the full model's loop pressure and angle, must match the full
     model's: measured +4.9 % and +1.5 % here. Shifting the arc by the angle at which a
-    transition completes instead of its mean lag gave +65 % and +23 %. And the pump's
-    flow balance there holds with the chambers' carry-over across the ports."""
+    transition completes instead of its mean lag gave +65 % and +23 %. (The pump's flow
+    balance at the same two designs: ``test_swash_ripple``.)"""
     from highfid.ctq import settled_neutral
 
-    prm = Params.nominal().replace(
-        pump_speed_rpm=speed_rpm, servo_spring_rate=5e4, servo_null_offset=5.5e-5,
-        notch_length=math.radians(notch_deg), pump_plate_index=math.radians(index_deg),
-        pump_piston_clearance=1e-5, motor_coulomb_torque=1.13,
-        motor_breakaway_torque=1.13 * 5 / 3)
+    prm = stalled_neutral_design(speed_rpm, notch_deg, index_deg)
     _, ok, res = settled_neutral(prm, +1, strict=False)
     a, b = res.scenario.meta["neutral_window"]
     w = res.signals[(res.signals.index >= a) & (res.signals.index <= b)]
@@ -210,22 +207,6 @@ def test_swivel_moment_at_a_stalled_neutral_matches_the_full_model(speed_rpm, no
     rom = RD.swivel_moment(p, RD.derived_quantities(p), np.array([dp]), np.array([tan_a]))[0]
     full = -float(w["swash_moment_nm"].mean())
     assert rom == pytest.approx(full, rel=0.10)
-    # mass balance of the pump at neutral: its delivered flow is the kinematic flow less
-    # the chambers' carry-over z n V dp / B and the bore leakage of the half of its
-    # chambers on the high side
-    from highfid.piston import bore_leakage_conductance
-
-    q = RD.derived_quantities(p)
-    n_rev = prm.pump_speed_rpm / 60.0
-    kinematic = RD.Z * q["a_p"][0] * 2 * prm.pump_pitch_radius * n_rev * tan_a
-    carry = RN.carry_over_conductance(p, q, np.array([dp]))[0] * dp
-    g_bore = bore_leakage_conductance(prm.pump_piston_diameter, prm.pump_piston_clearance,
-                                      prm.pump_piston_length, prm.viscosity)
-    bore = RD.Z / 2 * g_bore * (float(w["p1_bar"].mean()) * 1e5 - prm.case_pressure)
-    delivered = float(w["pump_flow_lpm"].mean()) / 6e4
-    # measured: -0.029 (1800 rpm) and -0.111 (700 rpm) of the kinematic flow; without the
-    # carry-over -0.63 and -0.39
-    assert abs(delivered - (kinematic - carry - bore)) < 0.15 * kinematic
 
 
 def test_starting_torque_is_capped_by_the_ipor_relief():
