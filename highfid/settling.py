@@ -250,7 +250,7 @@ def settled_neutral(params: Params, direction: int, settings=None, strict: bool 
                     grow = window
         except CreepTooSlowError as exc:
             if window >= MAX_NEUTRAL_WINDOW_S:
-                return _sub_pitch_result(params, res, name, strict, info)
+                return _sub_pitch_result(params, res, name, strict, info, settings)
             value, ok, why = math.nan, False, f"{name}: {exc}"
             grow = max(exc.needed_s, 1.5 * window)
         if window >= MAX_NEUTRAL_WINDOW_S:
@@ -323,9 +323,15 @@ def _stalled_result(params: Params, res, name: str, value: float, settings,
     return 0.5 * (lo + hi), ok
 
 
-def _sub_pitch_result(params: Params, res, name: str, strict: bool, info: dict | None):
+def _sub_pitch_result(params: Params, res, name: str, strict: bool, info: dict | None,
+                      settings=None):
     """``settled_neutral``'s return for a motor creeping by less than a pitch in the
-    longest window (``settled_sub_pitch``)."""
+    longest window (``settled_sub_pitch``). A motor that has come to rest in that window
+    is stalled there: it gets the stalled label, the mean of its two levels
+    (``_stalled_result``), as in a window that settled at once. Its value at the stop
+    angle had been the label before: design 628d2a448fa8b5fe of d500 (``--n 500 --seed 21``),
+    1691 rpm, read 33.18 psi after the forward run and 32.78 after the reverse one, whose
+    motor stopped elsewhere; its two levels are 32.780 / 32.779 psi."""
     a, b = res.scenario.meta["neutral_window"]
     value, ok, est = settled_sub_pitch(res.signals, a, b, params.motor_plate_index)
     if est is not None:
@@ -335,8 +341,9 @@ def _sub_pitch_result(params: Params, res, name: str, strict: bool, info: dict |
         if info is not None:
             info.update(method=SUB_PITCH_METHOD, error_bound_psi=est.bound_psi, estimate=est)
     else:
-        LOG.info("%s: %.4f psi, stalled in the window; the doubled window's motor creeps by "
-                 "less than a pitch (sub-pitch estimate for the settling guard)", name, value)
+        LOG.info("%s: %.4f psi at the stop angle, stalled in the window; the doubled "
+                 "window's motor creeps by less than a pitch", name, value)
+        value, ok = _stalled_result(params, res, name, value, settings, info)
     if not ok and strict:
         raise NotSettledError(f"{name} has not settled: {value:.4g} psi over the "
                               f"{b - a:.3g} s window (sub-pitch estimate), the doubled "

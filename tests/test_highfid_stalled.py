@@ -61,3 +61,30 @@ def test_a_stalled_neutral_pressure_forgets_where_the_motor_stopped(design):
              for r in (r1, r2, r3)}
     assert len(stops) > 1                               # it did stop elsewhere
     assert max(fn, fn600, rn) - min(fn, fn600, rn) < 0.01, (fn, fn600, rn)
+
+
+# design 628d2a448fa8b5fe of the issue-37 data set (--n 500 --seed 21): 1691 rpm; after the
+# forward run (the ripple window's load) its motor creeps by less than a pitch in the
+# doubled window and comes to rest in the longest one, 30 s
+CAME_TO_REST = {
+    'pump_speed_rpm': 1691.3537709253765, 'load_pressure_psi': 1144.0397428299896,
+    'servo_spring_rate': 52217.1294265689, 'servo_null_offset': 6.109447012505173e-05,
+    'servo_damping': 1807.0598837939058, 'notch_length': 0.15374827196196333,
+    'pump_plate_index': 0.01981370752762243, 'pump_piston_clearance': 1.1656838111763845e-05,
+    'motor_coulomb_torque': 1.0621215801414952, 'line_volume': 0.0004044990556988692,
+    'bulk_modulus': 1340094485.592316, 'viscosity': 0.023567304509099853}
+
+
+def test_a_motor_that_comes_to_rest_in_the_longest_window_gets_the_stalled_label():
+    """A motor at rest in the longest neutral window is stalled, however slowly it got
+    there: its label is the mean of its two levels, the same after the forward run as after
+    the reverse one (within 0.01 psi). Its value at the stop angle had been the label:
+    33.18 psi forward, 32.78 reverse."""
+    from dataset.space import DesignSpace
+    prm = DesignSpace.default().params_for(CAME_TO_REST)
+    info_f, info_r = {}, {}
+    fn, ok_f, _ = ctq.settled_neutral(prm, 1, ripple=True, info=info_f)
+    rn, ok_r, _ = ctq.settled_neutral(prm, -1, info=info_r)
+    assert ok_f and ok_r
+    assert info_f["method"] == info_r["method"] == ctq.STALLED_METHOD
+    assert abs(fn - rn) < 0.01, (fn, rn)
