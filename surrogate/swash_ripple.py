@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from .rom_design import Z, bulk_modulus_of_designs, lag_k
-from .transition_lag import transition_fraction
+from .transition_lag import transition_fraction, transition_lag
 
 N_GRID = 512
 """Samples of a chamber's pressure profile over a revolution. The crossing deficit of the
@@ -109,18 +109,23 @@ def pressure_profile(p, q, dp, theta) -> np.ndarray:
     -------
     numpy.ndarray, shape (n, m)
     """
-    col = lambda a: np.asarray(a, float)[:, None]  # noqa: E731
-    lap = col(p["plate_lap"])
+    lap = np.asarray(p["plate_lap"], float)
     v = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
-    k = col(lag_k(p, q, v, q["omega_p"], q["p_charge"] + 0.5 * dp))
-    args = (col(dp), col(p["notch_area"]), col(p["notch_length"]), col(p["kidney_area"]),
-            col(q["half_port"]))
-    u = np.mod(theta[None, :] - (0.5 * math.pi + col(p["pump_plate_index"]) + lap), 2.0 * math.pi)
-    on_b = u < math.pi - 2.0 * lap
-    u_a = u - math.pi                       # past kidney A's notch tip
-    # the chamber's volume is the same at both (the swash at zero): one law for both steps
-    done = transition_fraction(np.where(on_b, u, np.maximum(u_a, 0.0)), k, *args)
-    return np.where(on_b, done, np.where(u_a >= 0.0, 1.0 - done, 1.0))
+    k = lag_k(p, q, v, q["omega_p"], q["p_charge"] + 0.5 * dp)
+    opening = (p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
+    u = np.mod(theta[None, :] - (0.5 * math.pi + p["pump_plate_index"] + lap)[:, None],
+               2.0 * math.pi)
+    on_b = u < (math.pi - 2.0 * lap)[:, None]
+    past = np.where(on_b, u, u - math.pi)   # past the notch tip of the kidney it meets
+    out = np.where(on_b | (past < 0.0), 1.0, 0.0)    # settled high on B or trapped after it
+    # the transitions, through the notch: the chamber's volume is the same at both (the
+    # swash at zero), so one law serves both steps; only the angles before a step
+    # completes are evaluated (a few % of a revolution)
+    busy = (past >= 0.0) & (past < transition_lag(k, dp, *opening)[:, None])
+    row = np.nonzero(busy)[0]
+    done = transition_fraction(past[busy], k[row], dp[row], *(np.asarray(a)[row] for a in opening))
+    out[busy] = np.where(on_b[busy], done, 1.0 - done)
+    return out
 
 
 def crossing_deficit(p, q, dp) -> np.ndarray:
