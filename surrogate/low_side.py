@@ -75,8 +75,12 @@ def steady_low_side(p_high, p_guess, p_case, q_charge, crack, cv_band, cv_area, 
     """
     p2 = p_guess
     pc = p_guess
+    q_last = -1.0
     for _ in range(4):
         q_f = flushing_flow(p_high, p2, p_case, shift, sh_band, fl_area, cq, dp_t, sh_w)[0]
+        if q_f == q_last:          # the same flushing flow gives the same nodes again
+            break
+        q_last = q_f
         # the relief takes the rest: invert its law by bisection on p_c - p_case
         lo, hi = 0.0, cr_set + 10.0 * (q_charge + 1e-12) / cr_grad + 1e6
         for _ in range(100):

@@ -113,8 +113,8 @@ def pressure_profile(p, q, dp, theta) -> np.ndarray:
     v = p["pump_dead_volume"] + q["a_p"] * p["pump_pitch_radius"] * q["tan_amax"]
     k = lag_k(p, q, v, q["omega_p"], q["p_charge"] + 0.5 * dp)
     opening = (p["notch_area"], p["notch_length"], p["kidney_area"], q["half_port"])
-    u = np.mod(theta[None, :] - (0.5 * math.pi + p["pump_plate_index"] + lap)[:, None],
-               2.0 * math.pi)
+    u = theta[None, :] - (0.5 * math.pi + p["pump_plate_index"] + lap)[:, None]
+    u = np.where(u < 0.0, u + 2.0 * math.pi, u)   # theta in [0, 2 pi), the entry in (0, pi)
     on_b = u < (math.pi - 2.0 * lap)[:, None]
     past = np.where(on_b, u, u - math.pi)   # past the notch tip of the kidney it meets
     out = np.where(on_b | (past < 0.0), 1.0, 0.0)    # settled high on B or trapped after it
