@@ -183,10 +183,16 @@ class Params:
         return dict(self._v)
 
     def __getattr__(self, name):
+        if name == "_v":              # not yet set (an object being unpickled)
+            raise AttributeError(name)
         try:
             return self._v[name]
         except KeyError:
             raise AttributeError(name) from None
+
+    def __reduce__(self):
+        """Pickled as its values: unpickling builds it again through ``__init__``."""
+        return (type(self), (dict(self._v),))
 
     def __setattr__(self, name, value):
         raise AttributeError("Params is immutable; use .replace(**changes)")

@@ -73,3 +73,14 @@ def test_breakaway_below_coulomb_is_rejected():
     with pytest.raises(ValueError, match="motor_coulomb_torque"):
         Params.nominal().replace(motor_coulomb_torque=10.0, motor_breakaway_torque=5.0)
     assert math.isfinite(Params.nominal().replace(plate_lap=2 * DEG).plate_lap)
+
+
+def test_a_design_survives_pickling_with_every_value():
+    """A design pickled (a worker's result, a cached run) loads back as the same design;
+    unpickling once recursed in attribute lookup."""
+    import pickle
+
+    from highfid.params import Params
+    prm = Params.nominal().replace(pump_speed_rpm=700.0)
+    back = pickle.loads(pickle.dumps(prm))
+    assert back.to_dict() == prm.to_dict()
