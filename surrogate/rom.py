@@ -65,7 +65,8 @@ from . import ripple_beat as RB
 from .base import Surrogate
 from .data import CTQS
 from .metrics import Z95
-from .rom_design import Z, bulk_modulus_of_designs, derived_quantities, params_of_designs
+from .rom_design import (Z, bulk_modulus_of_designs, charge_circuit, derived_quantities,
+                         params_of_designs)
 from .rom_neutral import neutral_balance
 from .rom_start import starting_torque
 
@@ -148,9 +149,8 @@ def ripple_inputs(p, q) -> np.ndarray:
                                             p[m + "_piston_clearance"],
                                             p[m + "_piston_length"], p["viscosity"])
     cols = dict(
-        dp=dp, p_low=p_low, p_case=p["case_pressure"], b_liquid=p["bulk_modulus"],
-        air_fraction=p["air_fraction"], cq=q["cq"], dp_t=p["orifice_transition_pressure"],
-        a_kidney=p["kidney_area"], half_port=q["half_port"],
+        **charge_circuit(p, q), dp=dp, p_low=p_low, b_liquid=p["bulk_modulus"],
+        air_fraction=p["air_fraction"], a_kidney=p["kidney_area"], half_port=q["half_port"],
         half_span=kidney_half_span(q["half_port"], p["notch_length"], p["plate_lap"]),
         a_notch=p["notch_area"], notch_length=p["notch_length"],
         edge=SMOOTHING.port_edge_rad, b_line=b_line, v_side=q["v_side"],
@@ -160,13 +160,7 @@ def ripple_inputs(p, q) -> np.ndarray:
         m_omega=omega_m, m_vd=p["motor_dead_volume"], m_area=q["a_m"],
         m_r=p["motor_pitch_radius"], m_tan=q["tan_b"], m_idx=p["motor_plate_index"],
         m_gl=gl("motor"),
-        v_charge=p["charge_volume"], q_charge=p["charge_displacement"] * q["omega_p"]
-        / (2.0 * math.pi), cv_crack=p["check_cracking_pressure"],
-        cv_band=p["check_open_band"], cv_area=p["check_area"], cv_w=SMOOTHING.check_band,
-        fl_shift=p["shuttle_shift_pressure"], fl_band=p["shuttle_band"],
-        fl_area=p["flushing_area"], fl_w=SMOOTHING.shuttle_band,
-        cr_set=p["charge_relief_pressure"], cr_grad=p["charge_relief_gradient"],
-        rl_w=SMOOTHING.relief_pa)
+        v_charge=p["charge_volume"])
     n = len(dp)
     return np.ascontiguousarray(np.column_stack(
         [np.broadcast_to(np.asarray(cols[f], float), (n,)) for f in R.RIPPLE_FIELDS]))

@@ -220,6 +220,53 @@ def swivel_moment(p, q, dp, tan_a):
     return Z * a_p * r * dp * (np.sin(lag_r + start) + np.sin(lag_d + start)) / (2.0 * math.pi)
 
 
+def inertia_stiffness(p, q) -> np.ndarray:
+    """The pump pistons' negative stiffness on the servo piston [N/m]:
+    z m R^2 omega^2 / (2 arm^2) (paper eq 10-12 averaged over a revolution).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``derived_quantities``).
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    r = p["pump_pitch_radius"]
+    return Z * p["pump_piston_mass"] * r * r * q["omega_p"] ** 2 / (2.0 * p["servo_arm"] ** 2)
+
+
+def charge_circuit(p, q) -> dict:
+    """The charge circuit's columns the reduced model's low side reads
+    (``low_side.steady_low_side``, ``low_side.low_side_pulsation``): the charge pump's
+    flow D_c omega_p / (2 pi) [m^3/s], the check valve, the shuttle and flushing orifice,
+    the charge relief (with the simulator's smoothing scales), the orifice law's
+    coefficient and laminar transition, and the case pressure.
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``derived_quantities``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray or float
+        ``q_charge``, ``cv_crack``, ``cv_band``, ``cv_area``, ``cv_w``, ``fl_shift``,
+        ``fl_band``, ``fl_area``, ``fl_w``, ``cr_set``, ``cr_grad``, ``rl_w``, ``cq``,
+        ``dp_t``, ``p_case`` (SI).
+    """
+    return dict(
+        q_charge=p["charge_displacement"] * q["omega_p"] / (2.0 * math.pi),
+        cv_crack=p["check_cracking_pressure"], cv_band=p["check_open_band"],
+        cv_area=p["check_area"], cv_w=SMOOTHING.check_band,
+        fl_shift=p["shuttle_shift_pressure"], fl_band=p["shuttle_band"],
+        fl_area=p["flushing_area"], fl_w=SMOOTHING.shuttle_band,
+        cr_set=p["charge_relief_pressure"], cr_grad=p["charge_relief_gradient"],
+        rl_w=SMOOTHING.relief_pa, cq=q["cq"], dp_t=p["orifice_transition_pressure"],
+        p_case=p["case_pressure"])
+
+
 def design_rows(cols, fields, shape) -> np.ndarray:
     """Per-design rows of a compiled kernel: ``cols[f]`` for each of ``fields``, each
     broadcast to ``shape``, as one C-contiguous float array.

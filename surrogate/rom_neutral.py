@@ -13,10 +13,9 @@ import math
 import numpy as np
 from numba import njit
 
-from highfid.smooth import SMOOTHING
-
 from .low_side import steady_low_sides
-from .rom_design import Z, bulk_modulus_of_designs, design_rows, swivel_moment
+from .rom_design import (Z, bulk_modulus_of_designs, charge_circuit, design_rows,
+                         inertia_stiffness, swivel_moment)
 from .swash_ripple import crossing_deficit
 
 
@@ -132,7 +131,7 @@ def neutral_inputs(p, q) -> np.ndarray:
         SI rows (m, N/m, Pa, m^3/s, N m, rad/s).
     """
     arm, r, w = p["servo_arm"], p["pump_pitch_radius"], q["omega_p"]
-    k_inertia = Z * p["pump_piston_mass"] * r * r * w * w / (2.0 * arm * arm)   # N/m
+    k_inertia = inertia_stiffness(p, q)
     dp0 = np.maximum(p["motor_coulomb_torque"] / q["d_m"], 1e4)   # lag reference [Pa]
     cols = dict(
         arm=arm, k_net=np.maximum(p["servo_spring_rate"] - k_inertia, 0.05 * p["servo_spring_rate"]),
@@ -147,6 +146,12 @@ def neutral_inputs(p, q) -> np.ndarray:
         d_m=q["d_m"], T_c=p["motor_coulomb_torque"], T_s=p["motor_breakaway_torque"],
         w_s=p["motor_stribeck_speed"], b_tot=p["motor_viscous_friction"] + q["c_slip"])
     return design_rows(cols, _NEUTRAL_FIELDS, r.shape)
+
+
+_LOW_SIDE_ARGS = ("p_case", "q_charge", "cv_crack", "cv_band", "cv_area", "cv_w", "fl_shift",
+                  "fl_band", "fl_area", "fl_w", "cr_set", "cr_grad", "rl_w", "cq", "dp_t")
+"""``low_side.steady_low_side``'s arguments after (p_high, p_guess), by their
+``rom_design.charge_circuit`` names."""
 
 
 def neutral_low_side(p, q) -> np.ndarray:
@@ -166,13 +171,8 @@ def neutral_low_side(p, q) -> np.ndarray:
     numpy.ndarray, shape (n,)
     """
     rest = q["p_charge"]
-    cols = (rest, rest, p["case_pressure"],
-            p["charge_displacement"] * q["omega_p"] / (2.0 * math.pi),
-            p["check_cracking_pressure"], p["check_open_band"], p["check_area"],
-            SMOOTHING.check_band, p["shuttle_shift_pressure"], p["shuttle_band"],
-            p["flushing_area"], SMOOTHING.shuttle_band, p["charge_relief_pressure"],
-            p["charge_relief_gradient"], SMOOTHING.relief_pa, q["cq"],
-            p["orifice_transition_pressure"])
+    c = charge_circuit(p, q)
+    cols = (rest, rest, *(c[k] for k in _LOW_SIDE_ARGS))
     n = len(rest)
     P = np.ascontiguousarray(np.column_stack([np.broadcast_to(np.asarray(c, float), (n,))
                                               for c in cols]))

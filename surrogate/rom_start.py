@@ -14,7 +14,7 @@ from highfid.fluid import bulk_modulus as fluid_bulk_modulus
 from highfid.scenarios import START_RUN_S, STROKE_STEP_S
 from highfid.smooth import SMOOTHING
 
-from .rom_design import Z, design_rows, swivel_moment
+from .rom_design import Z, design_rows, inertia_stiffness, swivel_moment
 
 
 _START_FIELDS = ("tan_scale", "x_max", "arm", "K", "x_null", "c_servo", "A_s",
@@ -213,8 +213,7 @@ def start_inputs(p, q) -> np.ndarray:
         p_case=p["case_pressure"], v_side=q["v_side"],
         b_liq=p["bulk_modulus"], eps=p["air_fraction"], p_floor=SMOOTHING.vacuum_floor_pa,
         p_ipor=p["ipor_pressure"], g_ipor=p["ipor_gradient"], m_sw_per_dp=unit,
-        m_inertia_per_x=Z * p["pump_piston_mass"] * r_p * r_p * q["omega_p"] ** 2
-        / (2.0 * p["servo_arm"] ** 2),
+        m_inertia_per_x=inertia_stiffness(p, q),
         q_cp=p["charge_displacement"] * q["omega_p"] / (2.0 * math.pi),
         p_cr=p["charge_relief_pressure"], g_cr=p["charge_relief_gradient"],
         cq_af=q["cq"] * p["flushing_area"], p_shift=p["shuttle_shift_pressure"],

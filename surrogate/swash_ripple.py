@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from .rom_design import Z, bulk_modulus_of_designs, lag_k
+from .rom_design import Z, bulk_modulus_of_designs, inertia_stiffness, lag_k
 from .transition_lag import transition_fraction, transition_lag
 
 N_GRID = 512
@@ -69,10 +69,10 @@ def servo_impedance(p, q, omega) -> np.ndarray:
     >>> from surrogate.rom_design import derived_quantities, params_of_designs
     >>> p = params_of_designs([], np.zeros((1, 0)))
     >>> z = servo_impedance(p, derived_quantities(p), np.array([[0.0, 1e9]]))
-    >>> bool(z[0, 0].real == p["servo_spring_rate"][0] - _inertia_stiffness(p, derived_quantities(p))[0])
+    >>> bool(z[0, 0].real == p["servo_spring_rate"][0] - inertia_stiffness(p, derived_quantities(p))[0])
     True
     """
-    k_net = (p["servo_spring_rate"] - _inertia_stiffness(p, q))[:, None]
+    k_net = (p["servo_spring_rate"] - inertia_stiffness(p, q))[:, None]
     volume = p["servo_dead_volume"] + p["servo_area"] * p["servo_arm"] * p["pump_max_swash_angle"]
     b = bulk_modulus_of_designs(p["case_pressure"], p["bulk_modulus"], p["air_fraction"])
     g = p["control_orifice_area"] * q["cq"] / np.sqrt(p["orifice_transition_pressure"])
@@ -81,13 +81,6 @@ def servo_impedance(p, q, omega) -> np.ndarray:
     iw = 1j * omega
     return (k_net + p["servo_mass"][:, None] * iw * iw + p["servo_damping"][:, None] * iw
             + 2.0 * k_h * iw * tau / (1.0 + iw * tau))
-
-
-def _inertia_stiffness(p, q) -> np.ndarray:
-    """The pistons' negative stiffness on the servo [N/m]: z m R^2 omega^2 / (2 arm^2)
-    (paper eq 10-12 averaged over a revolution)."""
-    r = p["pump_pitch_radius"]
-    return Z * p["pump_piston_mass"] * r * r * q["omega_p"] ** 2 / (2.0 * p["servo_arm"] ** 2)
 
 
 def pressure_profile(p, q, dp, theta) -> np.ndarray:

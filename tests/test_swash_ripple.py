@@ -26,7 +26,7 @@ def test_the_servo_is_its_net_spring_at_rest_and_gains_its_closed_chambers_far_a
     element's real and imaginary parts are equal."""
     prm = Params.nominal()
     p, q = one_design(prm)
-    k_net = prm.servo_spring_rate - SR._inertia_stiffness(p, q)[0]
+    k_net = prm.servo_spring_rate - RD.inertia_stiffness(p, q)[0]
     volume = prm.servo_dead_volume + prm.servo_area * prm.servo_arm * prm.pump_max_swash_angle
     b = RD.bulk_modulus_of_designs(p["case_pressure"], p["bulk_modulus"], p["air_fraction"])[0]
     k_h = b * prm.servo_area ** 2 / volume
