@@ -4,10 +4,10 @@ paper eq 1-8, 22-31).
 The piston-resolved simulator is reduced to one chamber per machine and the loop's
 high side:
 
-1. Port transitions, resolved (``chamber_cycle``). Every piston of a machine sees the
-   same pressure history, shifted by its pitch 2 pi / z. One chamber is carried through
-   a revolution between two kidneys held at the loop pressures, with the simulator's own
-   laws (``highfid.valve_plate.kidney_area`` for the notch and port areas,
+1. Port transitions, resolved (``chamber_cycle.chamber_cycle``). Every piston of a
+   machine sees the same pressure history, shifted by its pitch 2 pi / z. One chamber is
+   carried through a revolution between two kidneys held at the loop pressures, with the
+   simulator's own laws (``highfid.valve_plate.kidney_area`` for the notch and port areas,
    ``highfid.orifice.orifice_flow``, ``highfid.piston`` for the volume and its rate,
    ``highfid.fluid.bulk_modulus``): ``V / B dp/dt = Q_A + Q_B - Q_leak - dV/dt``
    (eq 8), integrated by implicit Euler in the shaft angle. This carries both the
@@ -21,17 +21,28 @@ high side:
    motor's drawn flow waveforms (sums over the pistons of the chamber's port flow) as
    dp_1 = (B / V_side) * integral of (Q - mean Q) dt. The pump turns faster than the motor
    by its slip, so the pump's part arrives at every phase; the CTQ's per-revolution
-   peak-to-peak is averaged over the relative phase (``ripple_beat``).
+   peak-to-peak is averaged over the relative phase (``ripple_beat``). The slip is the
+   side's mass balance: the motor turns where its chambers draw what the pump's deliver
+   (``chamber_cycle.motor_speed``), so the pump's compression loss, which its plate index
+   sets, slows the motor (0.9-1.2 % at the nominal design against 0.08 % from the
+   geometric displacement less the bore leakage) and lets the pump's pulsation drift
+   further across a motor revolution: the reduced model's ripple then moves with the
+   index by 0.24 pp from -2 to +2 deg at the nominal design (the full model's 0.28;
+   0.18 with the geometric slip).
 4. The low side: the pump's intake and the motor's outlet flow into a line that the
    charge node feeds through check valve 2 and the flushing orifice drains
    (``low_side``); the valve shuts where the side would rise and opens where it would
    dip, so the pulsation is a third of a capacitive one. The motor's pistons over the
    low kidney turn it with the opposite sign.
 
+The torque's peak-to-peak is taken over the shaft's mean torque, the pistons' less the
+slippers' viscous drag (paper eq 24-25; 2 % at 1525 rpm).
+
 Two coefficients are fitted (``surrogate.rom``): the weight of the high side's
-pulsation (``k_line``: the line's distributed dynamics) and a factor on the motor's own
-ripple (``k_motor``: its coupling to the shaft and the kidneys, which this reduction
-holds at fixed pressure).
+pulsation (``k_line``) and a factor on the motor's own ripple (``k_motor``: chiefly the
+first-order bias of ``N_STEPS``). On the 340 training designs of the seed-21 set they
+came to 1.02 and 1.06 (1.13 and 1.15 before the slip and the drag were in), the fit's
+R^2 0.980 (0.968).
 
 What the reduction leaves out, measured against the full model (issue 37): the swash
 moment's ripple drives the servo piston on its end stop, whose chambers breathe in and
@@ -39,7 +50,10 @@ out of the charge node (5-7 l/min peak to peak at full stroke); with a stiff end
 the full model's ripple rises by 0.08-0.18 pp. Modelled one way (the charge node held at
 its mean for the servo), that path reproduced the flow to 10 % and the ripple's change
 to half, and worsened the fit (training rms 0.044 -> 0.049 pp): the servo's chambers and
-the charge node would have to be solved together.
+the charge node would have to be solved together. Over the 340 training designs of the
+seed-21 set the stiff stop (1e9 N/m for 5e7) raises the full model's ripple by 0.085 pp
+(sd 0.029, more at high speed and with long notches), and the reduced model, fitted to
+those stiff-stop labels, would reach R^2 0.985 (0.980 on the labels).
 """
 from __future__ import annotations
 
@@ -48,12 +62,9 @@ import math
 import numpy as np
 from numba import njit
 
-from highfid.fluid import bulk_modulus
-from highfid.orifice import orifice_flow
 from highfid.params import Z_PISTONS
-from highfid.piston import chamber_volume, chamber_volume_rate
-from highfid.valve_plate import kidney_area, wrap_pi
 
+from .chamber_cycle import chamber_cycle, motor_speed, pulsation, ring_sum
 from .low_side import low_side_pulsation
 from .ripple_beat import beat_ripple, phase_series
 
@@ -130,10 +141,10 @@ def ideal_ripple_ratio(z: int = Z) -> float:
 # --- resolved port transitions (one chamber per machine) ----------------------------------
 N_STEPS = 360
 """Implicit-Euler steps per revolution of ``chamber_cycle`` (1 deg). First order: the
-motor's own ripple at a nominal design is 1.489 % at 360 steps, 1.526 at 720, 1.563 at
-2880, 1.570 at 5760; the 5 % bias is a factor that ``k_motor`` takes up (fitted R^2 on
-the 995 designs of the issue-7 data set 0.959 at 360 and 0.957 at 720 steps), at half
-the cost."""
+motor's own ripple at the nominal design is 1.618 % at 360 steps, 1.654 at 720, 1.681 at
+1440, 1.694 at 2880, 1.700 at 5760; the 5 % bias is a factor that ``k_motor`` takes up
+(the fit's R^2 on the 340 training designs of the seed-21 set is 0.9820 at 360 and at
+720 steps, 0.9815 at 1440), at half the cost."""
 N_PHASE = 8
 """Relative phases of the pump's pulsation averaged over (``beat_ripple``)."""
 
@@ -142,201 +153,117 @@ RIPPLE_FIELDS = ("dp", "p_low", "p_case", "b_liquid", "air_fraction", "cq", "dp_
                  "a_kidney", "half_port", "half_span", "a_notch", "notch_length", "edge",
                  "b_line", "v_side",
                  "p_omega", "p_vd", "p_area", "p_r", "p_tan", "p_idx", "p_gl",
-                 "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl",
+                 "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl", "m_drag",
                  "v_charge", "q_charge", "cv_crack", "cv_band", "cv_area", "cv_w",
                  "fl_shift", "fl_band", "fl_area", "fl_w", "cr_set", "cr_grad", "rl_w")
 
 
 @njit(cache=True)
-def chamber_cycle(n, omega, v_dead, area, r, tan_a, idx, p_a, p_b, p_case, g_leak, b_liquid,
-                  eps0, p_floor, cq, dp_t, a_kidney, c, h, a_notch, phi_n, edge, out_p,
-                  out_qa, out_qb):
-    """One revolution of one chamber at full stroke between kidney A (pressure p_a) and
-    kidney B (p_b), integrated by implicit Euler in the angle from the middle of kidney A.
+def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pump, own_2,
+                  pump_2):
+    """The two machines of one design at steady full stroke (``ripple_kernel``'s first
+    half): the resolved chamber of the pump, then the motor at the speed where it draws
+    what the pump delivers (``chamber_cycle.motor_speed``), summed over their pistons.
 
-    Fills, at theta_k = idx + 2 pi (k + 1) / n: the chamber pressure ``out_p`` [Pa] and
-    the flows into the chamber from A and B [m^3/s] (``highfid.circuit`` conventions:
-    kidney A centred at theta = idx, cos(theta) > 0). Pump and motor differ only in
-    which kidney is high.
-
-    Solves, per step, V / B dp/dt = Q_A + Q_B - Q_leak - dV/dt (paper eq 8) with
-    ``highfid.orifice.orifice_flow`` (eq 3), ``highfid.valve_plate.kidney_area`` (eq 1-2),
-    ``highfid.piston.chamber_volume`` / ``chamber_volume_rate`` (eq 7-8) and
-    ``highfid.fluid.bulk_modulus`` (MODEL.md 2.14). Compiled (numba); no return value.
+    Fills, over one pitch: the motor's torque ``tq`` [N m] (paper eq 22, 30-31: a piston
+    gives A (p_i - p_case) R tan(beta) cos(phi_i)) and its sensitivity to the high side's
+    pressure ``sens`` [m^3]; the high side's pulsation from the motor's draw ``own`` and
+    the pump's delivery ``pump`` [Pa] (``chamber_cycle.pulsation``); the flows into the
+    low side from the motor's outlet ``own_2`` and the pump's intake ``pump_2`` [m^3/s].
+    ``pr``, ``qa``, ``qb``, ``tq_i`` (n) and ``flow`` (n / z) are work arrays.
 
     Parameters
     ----------
+    row : numpy.ndarray, shape (len(RIPPLE_FIELDS),)
+        One design's row (``surrogate.rom.ripple_inputs``), SI.
     n : int
-        Steps per revolution (``N_STEPS``).
-    omega : float
-        Shaft speed [rad/s].
-    v_dead : float
-        Dead volume of the chamber [m^3].
-    area : float
-        Piston area [m^2].
-    r : float
-        Pitch radius [m].
-    tan_a : float
-        tan of the swash angle [-] (full stroke).
-    idx : float
-        Plate indexing angle [rad].
-    p_a, p_b : float
-        Pressures of kidneys A and B [Pa, absolute].
-    p_case : float
-        Case pressure [Pa, absolute].
-    g_leak : float
-        Bore leakage conductance [m^3/(s Pa)] (``highfid.piston.bore_leakage_conductance``).
-    b_liquid : float
-        Bulk modulus of the air-free oil [Pa].
-    eps0 : float
-        Free-air volume fraction at atmospheric pressure [-].
+        Steps per revolution, a multiple of ``z``.
     p_floor : float
         Vacuum floor of the fluid law [Pa].
-    cq : float
-        Cd sqrt(2 / rho) [m^1.5 / kg^0.5].
-    dp_t : float
-        Orifice transition pressure (laminar below) [Pa].
-    a_kidney : float
-        Full kidney area [m^2].
-    c : float
-        Cylinder port half-width [rad].
-    h : float
-        Kidney half-span [rad] (``highfid.valve_plate.kidney_half_span``).
-    a_notch : float
-        Notch root area [m^2].
-    phi_n : float
-        Notch length [rad].
-    edge : float
-        Edge smoothing of the port areas [rad].
-    out_p : numpy.ndarray, shape (n,)
-        Filled with the chamber pressure [Pa].
-    out_qa, out_qb : numpy.ndarray, shape (n,)
-        Filled with the flows into the chamber from kidneys A and B [m^3/s].
-
-    Returns
-    -------
-    None
-        The results are written into ``out_p``, ``out_qa`` and ``out_qb``.
-    """
-    dth = 2.0 * math.pi / n
-    dt = dth / abs(omega)
-    sec2 = 1.0 + tan_a * tan_a
-    p = p_a
-    for k in range(n):
-        th = idx + dth * (k + 1)
-        s, co = math.sin(th), math.cos(th)
-        a_a = kidney_area(wrap_pi(th - idx), a_kidney, c, h, a_notch, phi_n, edge)[0]
-        a_b = kidney_area(wrap_pi(th - math.pi - idx), a_kidney, c, h, a_notch, phi_n, edge)[0]
-        dv = chamber_volume_rate(area, r, 0.0, tan_a, sec2, 0.0, s, co, omega)
-        full = a_kidney + a_notch
-        if (a_a == full and a_b == 0.0) or (a_b == full and a_a == 0.0):
-            # wholly over one kidney's full opening: the chamber is at its pressure (the
-            # throttling of the displacement flow there is below 1e-4 of dp) and passes
-            # the displacement and leakage flow
-            p = p_a if a_a == full else p_b
-            q = dv + g_leak * (p - p_case)
-            out_p[k] = p
-            out_qa[k] = q if a_a == full else 0.0
-            out_qb[k] = q if a_b == full else 0.0
-            continue
-        vol = chamber_volume(v_dead, area, r, 0.0, tan_a, tan_a, s)
-        # g(x) = 0 rises with x: Newton, kept inside a bracket by bisection (a stiff
-        # liquid and the square-root law of the orifice make plain Newton overshoot)
-        reach = dt * bulk_modulus(max(p_a, p_b, p), b_liquid, eps0, p_floor)[0] / vol \
-            * (abs(dv) + g_leak * abs(p - p_case)) + 1.0
-        lo = min(p_a, p_b, p) - reach
-        hi = max(p_a, p_b, p) + reach
-        x = p
-        g_last = 1e300
-        for _ in range(80):
-            qa, ga, _ka = orifice_flow(a_a, p_a - x, cq, dp_t)
-            qb, gb, _kb = orifice_flow(a_b, p_b - x, cq, dp_t)
-            bv = bulk_modulus(x, b_liquid, eps0, p_floor)[0] * dt / vol
-            g = x - p - bv * (qa + qb - g_leak * (x - p_case) - dv)
-            if g > 0.0:
-                hi = x
-            else:
-                lo = x
-            nxt = x - g / (1.0 + bv * (ga + gb + g_leak))
-            if not lo < nxt < hi or abs(g) > 0.5 * g_last:     # no progress: bisect
-                nxt = 0.5 * (lo + hi)
-            g_last = abs(g)
-            if abs(nxt - x) < 1.0:
-                x = nxt
-                break
-            x = nxt
-        p = x
-        out_p[k] = p
-        out_qa[k] = orifice_flow(a_a, p_a - p, cq, dp_t)[0]
-        out_qb[k] = orifice_flow(a_b, p_b - p, cq, dp_t)[0]
-
-
-@njit(cache=True)
-def ring_sum(x, z, pitch, out):
-    """out[k] = sum over the z pistons of x[k + i * pitch] (one pitch of the machine).
-
-    Every piston sees the same history shifted by one pitch, so the machine's total
-    (torque, flow) over one pitch is this ring sum of one chamber's revolution.
-
-    Parameters
-    ----------
-    x : numpy.ndarray, shape (n,)
-        One chamber's quantity over a revolution (any unit).
     z : int
-        Number of pistons.
-    pitch : int
-        Samples per pitch (n // z).
-    out : numpy.ndarray, shape (pitch,)
-        Filled with the sum, same unit as ``x``.
+        Number of pistons per machine.
+    pr, qa, qb, tq_i, tq, sens, flow, own, pump, own_2, pump_2 : numpy.ndarray
+        Work and output arrays (above).
 
     Returns
     -------
-    None
-        The result is written into ``out``.
+    omega_m : float
+        The motor's speed [rad/s].
+    drag : float
+        The slipper drag on its shaft [N m] (paper eq 24-25), which its mean torque loses.
     """
-    n = x.size
-    for k in range(pitch):
-        acc = 0.0
-        for i in range(z):
-            acc += x[(k + i * pitch) % n]
-        out[k] = acc
+    (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
+     wp, p_vd, p_area, p_r, p_tan, p_idx, p_gl,
+     wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl, m_drag) = row[:30]
+    m = n // z
+    dth = 2.0 * math.pi / n
+    p_high = p_low + dp
+    gain = b_line / v_side
+    # pump: kidney B high (its delivery), flow delivered into side 1, drawn from side 2
+    chamber_cycle(n, wp, p_vd, p_area, p_r, p_tan, p_idx, p_low, p_high, p_case, p_gl,
+                  bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
+    ring_sum(qb, z, m, flow)
+    flow *= -1.0
+    delivered = flow.mean()
+    pulsation(flow, dth, wp, gain, pump)
+    ring_sum(qa, z, m, pump_2)
+    pump_2 *= -1.0
+    # motor: kidney A high (its intake); its speed where it draws what the pump
+    # delivers (``motor_speed``), then the torque of every piston, the flow drawn
+    # from side 1 and returned into side 2
+    wm = motor_speed(n, wm, delivered, m_vd, m_area, m_r, m_tan, m_idx, p_high, p_low,
+                     p_case, m_gl, bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge,
+                     z, pr, qa, qb)
+    chamber_cycle(n, wm, m_vd, m_area, m_r, m_tan, m_idx, p_high, p_low, p_case, m_gl,
+                  bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
+    for k in range(n):
+        th = m_idx + dth * (k + 1)
+        tq_i[k] = m_area * (pr[k] - p_case) * m_r * m_tan * math.cos(th)
+    ring_sum(tq_i, z, m, tq)
+    for k in range(m):
+        sens[k] = tq[k] / dp
+    ring_sum(qa, z, m, flow)
+    flow *= -1.0
+    pulsation(flow, dth, wm, gain, own)
+    ring_sum(qb, z, m, own_2)
+    own_2 *= -1.0
+    drag = m_drag * wm
+    return wm, drag
 
 
 @njit(cache=True)
-def pulsation(flow, dth, omega, gain, out):
-    """Pressure [Pa] of a volume fed by ``flow`` [m^3/s] over one pitch (samples dth
-    [rad] apart at shaft speed omega): gain * integral of (Q - mean Q) dt, zero mean;
-    gain = B / V_side.
-
-    The line's compressibility (MODEL.md 2.13, ``lines.pressure_rate``): dp/dt =
-    (B / V) (Q - mean Q), with dt = dth / omega.
+def operating_point(P, n, p_floor, z):
+    """The motor's speed [rad/s] and mean shaft torque [N m] per design (rows of ``P`` in
+    ``RIPPLE_FIELDS`` order) at steady full stroke, as ``ripple_kernel`` weighs them: the
+    speed sets the pump's slip against the motor, the torque the ripple's denominator.
 
     Parameters
     ----------
-    flow : numpy.ndarray, shape (m,)
-        Flow into the volume over one pitch [m^3/s].
-    dth : float
-        Angle between samples [rad].
-    omega : float
-        Shaft speed [rad/s].
-    gain : float
-        B / V_side [Pa/m^3].
-    out : numpy.ndarray, shape (m,)
-        Filled with the pressure pulsation [Pa], zero mean.
+    P : numpy.ndarray, shape (n_designs, len(RIPPLE_FIELDS))
+        Per-design rows (``surrogate.rom.ripple_inputs``), SI.
+    n : int
+        Steps per revolution (``N_STEPS``).
+    p_floor : float
+        Vacuum floor of the fluid law [Pa].
+    z : int
+        Number of pistons per machine.
 
     Returns
     -------
-    None
-        The result is written into ``out``.
+    numpy.ndarray, shape (n_designs, 2)
+        Columns: the motor's speed [rad/s], its mean shaft torque [N m].
     """
-    m = flow.size
-    mean = flow.mean()
-    acc = 0.0
-    for k in range(m):
-        acc += (flow[k] - mean) * dth / omega
-        out[k] = acc
-    out -= out.mean()
-    out *= gain
+    m = n // z
+    pr, qa, qb, tq_i = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    tq, sens, flow, own, pump = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    own_2, pump_2 = np.empty(m), np.empty(m)
+    out = np.empty((P.shape[0], 2))
+    for j in range(P.shape[0]):
+        wm, drag = machine_waves(P[j], n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own,
+                                 pump, own_2, pump_2)
+        out[j, 0] = wm
+        out[j, 1] = tq.mean() - drag
+    return out
 
 
 @njit(cache=True)
@@ -383,35 +310,12 @@ def ripple_kernel(P, weights, n, n_phase, p_floor, z, out):
     high, flow_2, low = np.empty(m * z), np.empty(m), np.empty(m)
     for j in range(P.shape[0]):
         (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
-         wp, p_vd, p_area, p_r, p_tan, p_idx, p_gl,
-         wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl,
+         wp, _, _, _, _, _, _, _, _, _, _, _, _, _, _,
          v_c, q_c, cv_crack, cv_band, cv_area, cv_w, fl_shift, fl_band, fl_area, fl_w,
          cr_set, cr_grad, rl_w) = P[j]
         p_high = p_low + dp
-        gain = b_line / v_side
-        # motor: kidney A high (its intake), torque of every piston, flow drawn from side 1,
-        # flow returned into side 2
-        chamber_cycle(n, wm, m_vd, m_area, m_r, m_tan, m_idx, p_high, p_low, p_case, m_gl,
-                      bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
-        for k in range(n):
-            th = m_idx + dth * (k + 1)
-            tq_i[k] = m_area * (pr[k] - p_case) * m_r * m_tan * math.cos(th)
-        ring_sum(tq_i, z, m, tq)
-        for k in range(m):
-            sens[k] = tq[k] / dp
-        ring_sum(qa, z, m, flow)
-        flow *= -1.0
-        pulsation(flow, dth, wm, gain, own)
-        ring_sum(qb, z, m, own_2)
-        own_2 *= -1.0
-        # pump: kidney B high (its delivery), flow delivered into side 1, drawn from side 2
-        chamber_cycle(n, wp, p_vd, p_area, p_r, p_tan, p_idx, p_low, p_high, p_case, p_gl,
-                      bl, eps, p_floor, cq, dpt, ak, c, h, an, phn, edge, pr, qa, qb)
-        ring_sum(qb, z, m, flow)
-        flow *= -1.0
-        pulsation(flow, dth, wp, gain, pump)
-        ring_sum(qa, z, m, pump_2)
-        pump_2 *= -1.0
+        wm, drag = machine_waves(P[j], n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own,
+                                 pump, own_2, pump_2)
         n_w = weights.shape[0]
         for w in range(n_w):
             out[j, w] = 0.0
@@ -424,5 +328,5 @@ def ripple_kernel(P, weights, n, n_phase, p_floor, z, out):
                                fl_shift, fl_band, fl_area, fl_w, cr_set, cr_grad, rl_w, cq,
                                dpt, low)
             for w in range(n_w):
-                out[j, w] += beat_ripple(tq, sens, high, low, weights[w, 0], weights[w, 1],
-                                         weights[w, 2]) / n_phase
+                out[j, w] += beat_ripple(tq, sens, high, low, drag, weights[w, 0],
+                                         weights[w, 1], weights[w, 2]) / n_phase

@@ -52,12 +52,13 @@ def phase_series(motor, pump, ratio, j, n_phase, z, out):
 
 
 @njit(cache=True)
-def beat_ripple(torque, sens, high, low, k_line, k_motor, k_low):
+def beat_ripple(torque, sens, high, low, drag, k_line, k_motor, k_low):
     """Peak-to-peak over mean of the motor torque over one revolution [-] at one
     relative phase of the pump.
 
     torque: the motor's torque over one of its pitches [N m]; sens: its sensitivity to
-    the high side's pressure [m^3]; high / low: the high side's pulsation over the
+    the high side's pressure [m^3]; drag: the slipper drag [N m], which the shaft's mean
+    torque loses (paper eq 24-25: it is steady at a steady speed); high / low: the high side's pulsation over the
     revolution and the low side's over a pitch [Pa] (``phase_series``, ``low_side.low_side_pulsation``). The
     pistons over the low kidney turn the other way than those over the high one (their
     torque arms sum to minus the high side's: the nine arms of eq 22 sum to zero), so
@@ -75,6 +76,8 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor, k_low):
     low : numpy.ndarray, shape (m,)
         The pulsation of the low side over one pitch [Pa] (it repeats every pitch:
         ``low_side.low_side_pulsation``).
+    drag : float
+        The slipper drag on the shaft [N m], Z R c omega_m (paper eq 24-25).
     k_line : float
         Weight of the high side's pulsation [-] (fitted, ``surrogate.rom``).
     k_motor : float
@@ -86,7 +89,7 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor, k_low):
     Returns
     -------
     float
-        Peak-to-peak over mean of the torque [-].
+        Peak-to-peak of the torque over its mean less the drag [-].
     """
     m = torque.size
     mean = torque.mean()
@@ -99,7 +102,7 @@ def beat_ripple(torque, sens, high, low, k_line, k_motor, k_low):
         i += 1
         if i == m:
             i = 0
-    return (hi - lo) / abs(mean)
+    return (hi - lo) / abs(mean - drag)
 
 
 RIPPLE_PARTS = ("motor_ripple_pct", "line_ripple_pct")

@@ -119,8 +119,9 @@ def default_coefficients() -> dict:
 def ripple_inputs(p, q) -> np.ndarray:
     """Per-design rows of ``ripple.RIPPLE_FIELDS`` at steady full stroke and the load
     pressure: the low side at charge pressure (its pulsation from its check valve,
-    flushing orifice and the charge circuit, ``low_side``), the motor at the speed the
-    pump's flow less the bore leakage gives it.
+    flushing orifice and the charge circuit, ``low_side``), the motor's speed guessed
+    from the pump's flow less the bore leakage (the kernel corrects it by the chambers'
+    compression, ``chamber_cycle.motor_speed``), the slippers' drag per speed ``m_drag``.
 
     omega_m = (D_p omega_p / (2 pi) - G (p_low + dp - p_case)) / d_m, at least 1e-3 of
     the pump's flow over d_m; the line's bulk modulus at the mean loop pressure
@@ -159,7 +160,7 @@ def ripple_inputs(p, q) -> np.ndarray:
         p_gl=gl("pump"),
         m_omega=omega_m, m_vd=p["motor_dead_volume"], m_area=q["a_m"],
         m_r=p["motor_pitch_radius"], m_tan=q["tan_b"], m_idx=p["motor_plate_index"],
-        m_gl=gl("motor"),
+        m_gl=gl("motor"), m_drag=q["c_slip"],
         v_charge=p["charge_volume"])
     n = len(dp)
     return np.ascontiguousarray(np.column_stack(

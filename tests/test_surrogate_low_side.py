@@ -10,6 +10,7 @@ from highfid.flushing import flushing_flow
 from highfid.params import Params
 from highfid.relief import relief_flow
 from highfid.smooth import SMOOTHING
+from surrogate import chamber_cycle as CC
 from surrogate import ripple as R
 from surrogate import rom as RM
 from surrogate import rom_design as RD
@@ -48,7 +49,7 @@ def capacitive(flow: np.ndarray, f: dict) -> np.ndarray:
     b = float(bulk_modulus_of_designs(np.array([f["p_low"]]), np.array([f["b_liquid"]]),
                                       np.array([f["air_fraction"]]))[0])
     out = np.empty(flow.size)
-    R.pulsation(flow, 2 * math.pi / 360, f["m_omega"], b / f["v_side"], out)
+    CC.pulsation(flow, 2 * math.pi / 360, f["m_omega"], b / f["v_side"], out)
     return out
 
 

@@ -9,6 +9,7 @@ import pytest
 
 from helpers import stalled_neutral_design
 from highfid.params import Params
+from surrogate import chamber_cycle as CC
 from surrogate import ripple as R
 from surrogate import rom as RM
 from surrogate import rom_design as RD
@@ -66,14 +67,14 @@ def motor_cycle(P, n=3600):
     rotating group [N m] over one pitch, from ``ripple.chamber_cycle``."""
     f = dict(zip(R.RIPPLE_FIELDS, P[0]))
     pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
-    R.chamber_cycle(n, f["m_omega"], f["m_vd"], f["m_area"], f["m_r"], f["m_tan"], f["m_idx"],
+    CC.chamber_cycle(n, f["m_omega"], f["m_vd"], f["m_area"], f["m_r"], f["m_tan"], f["m_idx"],
                     f["p_low"] + f["dp"], f["p_low"], f["p_case"], f["m_gl"], f["b_liquid"],
                     f["air_fraction"], 10.0, f["cq"], f["dp_t"], f["a_kidney"], f["half_port"],
                     f["half_span"], f["a_notch"], f["notch_length"], f["edge"], pr, qa, qb)
     th = f["m_idx"] + 2 * np.pi * (np.arange(n) + 1) / n
     t = f["m_area"] * (pr - f["p_case"]) * f["m_r"] * f["m_tan"] * np.cos(th)
     out = np.empty(n // 9)
-    R.ring_sum(t, 9, n // 9, out)
+    CC.ring_sum(t, 9, n // 9, out)
     return out, f
 
 
@@ -105,7 +106,7 @@ def test_chamber_returns_to_its_kidney_pressure_after_a_revolution():
     f = dict(zip(R.RIPPLE_FIELDS, P[0]))
     n = 720
     pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
-    R.chamber_cycle(n, f["p_omega"], f["p_vd"], f["p_area"], f["p_r"], f["p_tan"], f["p_idx"],
+    CC.chamber_cycle(n, f["p_omega"], f["p_vd"], f["p_area"], f["p_r"], f["p_tan"], f["p_idx"],
                     f["p_low"], f["p_low"] + f["dp"], f["p_case"], f["p_gl"], f["b_liquid"],
                     f["air_fraction"], 10.0, f["cq"], f["dp_t"], f["a_kidney"], f["half_port"],
                     f["half_span"], f["a_notch"], f["notch_length"], f["edge"], pr, qa, qb)
@@ -335,9 +336,9 @@ def test_the_rom_shares_the_simulators_constants_and_laws_not_copies():
     assert RS.STROKE_STEP_S is highfid.scenarios.STROKE_STEP_S
     assert RM.SMOOTHING is RD.SMOOTHING is RS.SMOOTHING is highfid.smooth.SMOOTHING
     assert RD.fluid_bulk_modulus is RS.fluid_bulk_modulus is highfid.fluid.bulk_modulus
-    assert R.bulk_modulus is highfid.fluid.bulk_modulus
-    assert R.orifice_flow is highfid.orifice.orifice_flow
-    assert R.kidney_area is highfid.valve_plate.kidney_area
-    assert R.chamber_volume is highfid.piston.chamber_volume
+    assert CC.bulk_modulus is highfid.fluid.bulk_modulus
+    assert CC.orifice_flow is highfid.orifice.orifice_flow
+    assert CC.kidney_area is highfid.valve_plate.kidney_area
+    assert CC.chamber_volume is highfid.piston.chamber_volume
     assert RM.bore_leakage_conductance is highfid.piston.bore_leakage_conductance
     assert not any(hasattr(m, "P_ATM") or hasattr(m, "PRELOAD_EPS") for m in (RM, RD, RN, RS))
