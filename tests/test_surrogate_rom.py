@@ -100,8 +100,14 @@ def test_softer_oil_lags_the_transitions_and_raises_the_motor_ripple():
 
 
 def test_chamber_returns_to_its_kidney_pressure_after_a_revolution():
-    """The cycle starts in the middle of kidney A at its pressure; one revolution later,
-    back over the full opening, it is there again (the transitions are complete)."""
+    """The cycle starts in the middle of kidney A; one revolution later, back over the full
+    opening, the transitions are complete: the chamber sits below the kidney's pressure by
+    the drop that passes the piston's displacement rate and its leakage through the open
+    port (the simulator's own laws, eq 3 and 8), and mid kidney B holds B's pressure."""
+    from highfid.orifice import orifice_flow
+    from highfid.piston import chamber_volume_rate
+    from highfid.valve_plate import kidney_area
+    from scipy.optimize import brentq
     P = ripple_rows()
     f = dict(zip(R.RIPPLE_FIELDS, P[0]))
     n = 720
@@ -110,7 +116,14 @@ def test_chamber_returns_to_its_kidney_pressure_after_a_revolution():
                     f["p_low"], f["p_low"] + f["dp"], f["p_case"], f["p_gl"], f["b_liquid"],
                     f["air_fraction"], 10.0, f["cq"], f["dp_t"], f["a_kidney"], f["half_port"],
                     f["half_span"], f["a_notch"], f["notch_length"], f["edge"], pr, qa, qb)
-    assert abs(pr[-1] - f["p_low"]) < 1e-3 * f["dp"]
+    th = f["p_idx"]                                  # mid kidney A, a revolution on
+    rate = chamber_volume_rate(f["p_area"], f["p_r"], 0.0, f["p_tan"], 1 + f["p_tan"] ** 2,
+                               0.0, math.sin(th), math.cos(th), f["p_omega"])
+    port = kidney_area(0.0, f["a_kidney"], f["half_port"], f["half_span"], f["a_notch"],
+                       f["notch_length"], f["edge"])[0]
+    drop = brentq(lambda d: orifice_flow(port, d, f["cq"], f["dp_t"])[0] - rate
+                  - f["p_gl"] * (f["p_low"] - d - f["p_case"]), 0.0, f["dp"])
+    assert f["p_low"] - pr[-1] == pytest.approx(drop, rel=1e-3)
     assert abs(pr[n // 2 - 1] - f["p_low"] - f["dp"]) < 1e-2 * f["dp"]     # mid kidney B
 
 
