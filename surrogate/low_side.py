@@ -128,7 +128,7 @@ def steady_low_sides(P, out):
 
 
 @njit(cache=True)
-def low_side_pulsation(flow, dt, v_side, v_charge, b_liquid, eps0, p_floor, p_high,
+def low_side_pulsation(flow, draw, dt, v_side, v_charge, b_liquid, eps0, p_floor, p_high,
                        p_guess, p_case, q_charge, crack, cv_band, cv_area, cv_w, shift,
                        sh_band, fl_area, sh_w, cr_set, cr_grad, rl_w, cq, dp_t, out):
     """Pulsation of the low side [Pa, zero mean] under the machines' flow into it.
@@ -146,6 +146,9 @@ def low_side_pulsation(flow, dt, v_side, v_charge, b_liquid, eps0, p_floor, p_hi
     ----------
     flow : numpy.ndarray, shape (m,)
         Flow into the low side from the machines, zero mean [m^3/s].
+    draw : numpy.ndarray, shape (m,)
+        Flow drawn from the charge node besides the check valve's [m^3/s]: the servo's
+        fed chamber breathing at full stroke (``servo_breathing``), zero mean.
     dt : float
         Time between samples [s].
     v_side, v_charge : float
@@ -183,7 +186,7 @@ def low_side_pulsation(flow, dt, v_side, v_charge, b_liquid, eps0, p_floor, p_hi
                                                     fl_area, cq, dp_t, sh_w)
                     q_r, dr = relief_flow(xc - p_case, cr_set, cr_grad, rl_w)
                     r1 = c2 * (x2 - p2) - (q_k + q_cv - q_f)
-                    r2 = cc * (xc - pc) - (q_charge - q_r - q_cv)
+                    r2 = cc * (xc - pc) - (q_charge - q_r - q_cv - draw[k])
                     j11 = c2 - dcv_2 + df_2
                     j12 = -dcv_c
                     j21 = dcv_2

@@ -34,6 +34,10 @@ high side:
    (``low_side``); the valve shuts where the side would rise and opens where it would
    dip, so the pulsation is a third of a capacitive one. The motor's pistons over the
    low kidney turn it with the opposite sign.
+5. The servo's breathing (``servo_breathing``): at full stroke the pump's swivel moment
+   pulses z times a revolution and moves the servo piston on its end stop, and the
+   chamber the spool feeds breathes in and out of the charge node, which feeds the low
+   side. The flow is drawn from the charge node in the low side's solve.
 
 The torque's peak-to-peak is taken over the shaft's mean torque, the pistons' less the
 slippers' viscous drag (paper eq 24-25; 2 % at 1525 rpm).
@@ -41,19 +45,23 @@ slippers' viscous drag (paper eq 24-25; 2 % at 1525 rpm).
 Two coefficients are fitted (``surrogate.rom``): the weight of the high side's
 pulsation (``k_line``) and a factor on the motor's own ripple (``k_motor``: chiefly the
 first-order bias of ``N_STEPS``). On the 340 training designs of the seed-21 set they
-came to 1.02 and 1.06 (1.13 and 1.15 before the slip and the drag were in), the fit's
-R^2 0.980 (0.968).
+came to 1.08 and 1.03, the fit's R^2 0.9835 (1.03 / 1.05 and 0.9820 without the servo's
+breathing, 1.13 / 1.15 and 0.968 before the slip and the drag were in).
 
-What the reduction leaves out, measured against the full model (issue 37): the swash
-moment's ripple drives the servo piston on its end stop, whose chambers breathe in and
-out of the charge node (5-7 l/min peak to peak at full stroke); with a stiff end stop
-the full model's ripple rises by 0.08-0.18 pp. Modelled one way (the charge node held at
-its mean for the servo), that path reproduced the flow to 10 % and the ripple's change
-to half, and worsened the fit (training rms 0.044 -> 0.049 pp): the servo's chambers and
-the charge node would have to be solved together. Over the 340 training designs of the
-seed-21 set the stiff stop (1e9 N/m for 5e7) raises the full model's ripple by 0.085 pp
-(sd 0.029, more at high speed and with long notches), and the reduced model, fitted to
-those stiff-stop labels, would reach R^2 0.985 (0.980 on the labels).
+What the reduction still leaves out, measured against the full model (issue 37): part of
+the end stop's effect. Over the 340 training designs the full model's ripple rises by
+0.085 pp (sd 0.029) with a stop 20 times as stiff (1e9 for 5e7 N/m), more at high speed
+and with long notches. At two corners of the check set v300 (1800 rpm, 600 psi, the
+longest notch, plate index +2 deg) the stiff stop gives the reduced model's ripple
+without the breathing to 0.5 % (2.788 / 2.183 against 2.802 / 2.181 %), so its error
+there, +0.25 / +0.20 pp, is the stop's; the breathing takes 0.09 / 0.11 pp of it
+(+0.16 / +0.10 pp left). Through the low side it is right: at design 90 of that set
+(1800 rpm, 623 psi, the longest notch, index -2 deg) the full model's pump-locked
+low-side pulsation is 0.337 bar peak to peak (0.210 with the stiff stop), the reduced
+model's 0.318 with the breathing and 0.202 without. The rest of the stop's path was not
+found; the plate's own motion on the stop (the servo piston's 10-15 um over the arm) is
+not modelled: an estimate, A (R sin(theta) - e) times the angle's rate summed over the
+delivering pistons, puts its flow at about 1 % of the pump's flow ripple.
 """
 from __future__ import annotations
 
@@ -66,6 +74,7 @@ from highfid.params import Z_PISTONS
 
 from .chamber_cycle import chamber_cycle, motor_speed, pulsation, ring_sum
 from .low_side import low_side_pulsation
+from .servo_breathing import breathing_flow, swivel_moment_wave
 from .ripple_beat import beat_ripple, phase_series
 
 Z = Z_PISTONS
@@ -155,12 +164,14 @@ RIPPLE_FIELDS = ("dp", "p_low", "p_case", "b_liquid", "air_fraction", "cq", "dp_
                  "p_omega", "p_vd", "p_area", "p_r", "p_tan", "p_idx", "p_gl",
                  "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl", "m_drag",
                  "v_charge", "q_charge", "cv_crack", "cv_band", "cv_area", "cv_w",
-                 "fl_shift", "fl_band", "fl_area", "fl_w", "cr_set", "cr_grad", "rl_w")
+                 "fl_shift", "fl_band", "fl_area", "fl_w", "cr_set", "cr_grad", "rl_w",
+                 "s_arm", "s_area", "s_knet", "s_mass", "s_damp", "s_g", "s_cfed",
+                 "s_cdrained", "p_e")
 
 
 @njit(cache=True)
 def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pump, own_2,
-                  pump_2):
+                  pump_2, servo):
     """The two machines of one design at steady full stroke (``ripple_kernel``'s first
     half): the resolved chamber of the pump, then the motor at the speed where it draws
     what the pump delivers (``chamber_cycle.motor_speed``), summed over their pistons.
@@ -170,7 +181,9 @@ def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pum
     pressure ``sens`` [m^3]; the high side's pulsation from the motor's draw ``own`` and
     the pump's delivery ``pump`` [Pa] (``chamber_cycle.pulsation``); the flows into the
     low side from the motor's outlet ``own_2`` and the pump's intake ``pump_2`` [m^3/s].
-    ``pr``, ``qa``, ``qb``, ``tq_i`` (n) and ``flow`` (n / z) are work arrays.
+    the flow the servo's fed chamber draws from the charge node under the pump's swivel
+    moment ``servo`` [m^3/s] (``servo_breathing``). ``pr``, ``qa``, ``qb``, ``tq_i`` (n)
+    and ``flow`` (n / z) are work arrays.
 
     Parameters
     ----------
@@ -182,7 +195,7 @@ def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pum
         Vacuum floor of the fluid law [Pa].
     z : int
         Number of pistons per machine.
-    pr, qa, qb, tq_i, tq, sens, flow, own, pump, own_2, pump_2 : numpy.ndarray
+    pr, qa, qb, tq_i, tq, sens, flow, own, pump, own_2, pump_2, servo : numpy.ndarray
         Work and output arrays (above).
 
     Returns
@@ -195,6 +208,7 @@ def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pum
     (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
      wp, p_vd, p_area, p_r, p_tan, p_idx, p_gl,
      wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl, m_drag) = row[:30]
+    s_arm, s_area, s_knet, s_mass, s_damp, s_g, s_cfed, s_cdrained, p_e = row[43:52]
     m = n // z
     dth = 2.0 * math.pi / n
     p_high = p_low + dp
@@ -208,6 +222,9 @@ def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pum
     pulsation(flow, dth, wp, gain, pump)
     ring_sum(qa, z, m, pump_2)
     pump_2 *= -1.0
+    swivel_moment_wave(pr, p_idx, p_area, p_r, p_e, p_tan, p_case, z, tq_i, flow)
+    breathing_flow(flow, z * wp, s_arm, s_area, s_knet, s_mass, s_damp, s_g, s_cfed,
+                   s_cdrained, servo)
     # motor: kidney A high (its intake); its speed where it draws what the pump
     # delivers (``motor_speed``), then the torque of every piston, the flow drawn
     # from side 1 and returned into side 2
@@ -256,11 +273,11 @@ def operating_point(P, n, p_floor, z):
     m = n // z
     pr, qa, qb, tq_i = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     tq, sens, flow, own, pump = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    own_2, pump_2 = np.empty(m), np.empty(m)
+    own_2, pump_2, servo = np.empty(m), np.empty(m), np.empty(m)
     out = np.empty((P.shape[0], 2))
     for j in range(P.shape[0]):
         wm, drag = machine_waves(P[j], n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own,
-                                 pump, own_2, pump_2)
+                                 pump, own_2, pump_2, servo)
         out[j, 0] = wm
         out[j, 1] = tq.mean() - drag
     return out
@@ -306,16 +323,17 @@ def ripple_kernel(P, weights, n, n_phase, p_floor, z, out):
     pr, qa, qb = np.empty(n), np.empty(n), np.empty(n)
     tq_i, tq = np.empty(n), np.empty(m)
     flow, own, pump, sens = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    own_2, pump_2 = np.empty(m), np.empty(m)
+    own_2, pump_2, servo, draw = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     high, flow_2, low = np.empty(m * z), np.empty(m), np.empty(m)
+    still = np.zeros(m)
     for j in range(P.shape[0]):
         (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
          wp, _, _, _, _, _, _, _, _, _, _, _, _, _, _,
          v_c, q_c, cv_crack, cv_band, cv_area, cv_w, fl_shift, fl_band, fl_area, fl_w,
-         cr_set, cr_grad, rl_w) = P[j]
+         cr_set, cr_grad, rl_w) = P[j][:43]
         p_high = p_low + dp
         wm, drag = machine_waves(P[j], n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own,
-                                 pump, own_2, pump_2)
+                                 pump, own_2, pump_2, servo)
         n_w = weights.shape[0]
         for w in range(n_w):
             out[j, w] = 0.0
@@ -323,7 +341,9 @@ def ripple_kernel(P, weights, n, n_phase, p_floor, z, out):
             phase_series(own, pump, wp / wm, ph, n_phase, z, high)
             phase_series(own_2, pump_2, wp / wm, ph, n_phase, 1, flow_2)
             flow_2 -= flow_2.mean()
-            low_side_pulsation(flow_2, dth / wm, v_side, v_c, bl, eps, p_floor, p_high,
+            phase_series(still, servo, wp / wm, ph, n_phase, 1, draw)
+            low_side_pulsation(flow_2, draw, dth / wm, v_side, v_c, bl, eps, p_floor,
+                               p_high,
                                p_low, p_case, q_c, cv_crack, cv_band, cv_area, cv_w,
                                fl_shift, fl_band, fl_area, fl_w, cr_set, cr_grad, rl_w, cq,
                                dpt, low)

@@ -69,6 +69,7 @@ from .rom_design import (Z, bulk_modulus_of_designs, charge_circuit, derived_qua
                          params_of_designs)
 from .rom_neutral import neutral_balance
 from .rom_start import starting_torque
+from .servo_breathing import breathing_inputs
 
 
 # name: (unfitted value, lower bound, upper bound, meaning)
@@ -161,7 +162,7 @@ def ripple_inputs(p, q) -> np.ndarray:
         m_omega=omega_m, m_vd=p["motor_dead_volume"], m_area=q["a_m"],
         m_r=p["motor_pitch_radius"], m_tan=q["tan_b"], m_idx=p["motor_plate_index"],
         m_gl=gl("motor"), m_drag=q["c_slip"],
-        v_charge=p["charge_volume"])
+        v_charge=p["charge_volume"], **breathing_inputs(p, q))
     n = len(dp)
     return np.ascontiguousarray(np.column_stack(
         [np.broadcast_to(np.asarray(cols[f], float), (n,)) for f in R.RIPPLE_FIELDS]))

@@ -37,7 +37,8 @@ def pulsation_of(flow: np.ndarray, f: dict, **changes) -> np.ndarray:
     f = {**f, **changes}
     out = np.empty(flow.size)
     dt = 2 * math.pi / 360 / f["m_omega"]
-    low_side_pulsation(flow, dt, f["v_side"], f["v_charge"], f["b_liquid"],
+    low_side_pulsation(flow, np.zeros(flow.size), dt, f["v_side"], f["v_charge"],
+                       f["b_liquid"],
                        f["air_fraction"], SMOOTHING.vacuum_floor_pa, f["p_low"] + f["dp"],
                        f["p_low"], f["p_case"], f["q_charge"], *valve_args(f), out)
     return out

@@ -1,0 +1,184 @@
+"""The servo piston on its end stop at full stroke, and the flow its chamber draws from
+the charge node (paper eq 14-15, 19; ``highfid.circuit``, ``highfid.swash_control``).
+
+At full stroke the servo piston rests on its end stop, held there by the pressure of the
+chamber the spool feeds from the charge node. The swivel moment is not steady: each pump
+chamber that meets the high kidney pushes on the plate at its arm R sin(theta), so the
+moment pulses z times a revolution (38 N m peak to peak at 600 psi, 64 at 1500), and the
+piston moves on the stop's compliance by 10-15 um. The fed chamber breathes with it, in
+and out of the charge node through the spool's open edge: 3.4-5.1 l/min peak to peak in
+the full model at three corners of the check set v300 at 1800 rpm, 0.7 with a stop 20
+times as stiff. The charge node feeds the low side through check valve 2, so the
+breathing reaches the low side's pressure at the pump's pitch (``low_side``): at those
+designs the pump-locked part of the low side's pulsation is 0.21-0.34 bar peak to peak
+in the full model, of which the reduced model without the breathing had 0.16-0.21; at
+one of them (design 90: 1800 rpm, 623 psi, the longest notch) 0.337 bar in the full
+model, 0.210 with the stiff stop, 0.318 in the reduced model with the breathing and
+0.202 without. The flow this module gives is 25-55 % above the full model's control
+flow at those designs (the spool edge taken laminar, the charge node steady).
+
+Per harmonic k of the pitch frequency (omega = k z omega_p) the piston follows the
+moment's force M / arm through its impedance
+
+    Z = K_net - m omega^2 + i omega c + a_s^2 i omega / (G + i omega C_1)
+        + a_s^2 i omega / (G + i omega C_2),
+
+K_net the stop's stiffness and the centring spring less the pump pistons' inertia
+(``rom_design.inertia_stiffness``), c the servo's and the stop's damping, and each servo
+chamber a compliance C = V / B behind its spool edge's laminar conductance G
+(``highfid.orifice.orifice_flow`` below its transition pressure): the fed chamber at its
+largest, at charge pressure, the drained one at its smallest, at case pressure. The
+flow drawn from the charge node is the fed chamber's edge flow,
+G a_s i omega X / (G + i omega C_1). The charge node is held at its mean here; the low
+side's solve (``low_side.low_side_pulsation``) then draws the flow from it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .chamber_cycle import ring_sum
+from .rom_design import bulk_modulus_of_designs, inertia_stiffness
+
+
+@njit(cache=True)
+def swivel_moment_wave(pr, idx, area, r, e, tan_a, p_case, z, one, out):
+    """The pump's swivel moment [N m] over one pitch from one chamber's pressure over a
+    revolution: the sum over the z pistons of A (p_i - p_case) (R sin(theta_i) - e)
+    sec^2(alpha) (paper eq 14-15; ``highfid.pump.swash_moment_arm``). The pistons'
+    inertia adds a steady moment only (their sin^2 terms sum to z / 2), left out.
+
+    Parameters
+    ----------
+    pr : numpy.ndarray, shape (n,)
+        The chamber's pressure at theta_k = idx + 2 pi (k + 1) / n [Pa, absolute]
+        (``chamber_cycle.chamber_cycle``).
+    idx : float
+        The pump's plate index [rad].
+    area, r, e, tan_a : float
+        Piston area [m^2], pitch radius [m], pivot offset [m], tan of the swash angle.
+    p_case : float
+        Case pressure [Pa, absolute].
+    z : int
+        Number of pistons.
+    one : numpy.ndarray, shape (n,)
+        Work array.
+    out : numpy.ndarray, shape (n // z,)
+        Filled with the moment over one pitch [N m].
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
+    n = pr.size
+    dth = 2.0 * math.pi / n
+    sec2 = 1.0 + tan_a * tan_a
+    for k in range(n):
+        th = idx + dth * (k + 1)
+        one[k] = area * (pr[k] - p_case) * (r * math.sin(th) - e) * sec2
+    ring_sum(one, z, n // z, out)
+
+
+@njit(cache=True)
+def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, g, c_fed,
+                   c_drained, out):
+    """Flow [m^3/s] the fed servo chamber draws from the charge node over one pitch of the
+    pump, under the swivel moment's pulsation ``moment`` (module docstring), by harmonic:
+    a discrete Fourier series of the pitch's samples (the mean moment only presses the
+    stop).
+
+    Parameters
+    ----------
+    moment : numpy.ndarray, shape (m,)
+        The swivel moment over one pitch [N m] (``swivel_moment_wave``).
+    omega_pitch : float
+        The pitch's angular frequency z omega_p [rad/s].
+    arm : float
+        Servo arm [m] (force = moment / arm).
+    a_s : float
+        Servo piston area [m^2].
+    k_net : float
+        The stop's stiffness and the spring less the pistons' inertia [N/m].
+    mass : float
+        Servo piston mass [kg].
+    damping : float
+        The servo's and the stop's viscous damping [N s/m].
+    g : float
+        A spool edge's laminar conductance [m^3/(s Pa)].
+    c_fed, c_drained : float
+        The two servo chambers' compliances V / B [m^3/Pa].
+    out : numpy.ndarray, shape (m,)
+        Filled with the flow from the charge node into the fed chamber [m^3/s].
+
+    Returns
+    -------
+    None
+        The result is written into ``out``.
+    """
+    m = moment.size
+    out[:] = 0.0
+    for h in range(1, m // 2 + 1):
+        re = 0.0
+        im = 0.0
+        for k in range(m):
+            a = 2.0 * math.pi * h * k / m
+            re += moment[k] * math.cos(a)
+            im -= moment[k] * math.sin(a)
+        # the one-sided amplitude of a real series; the Nyquist term once
+        scale = (1.0 if 2 * h == m else 2.0) / m
+        force = complex(re, im) * scale / arm
+        iw = 1j * h * omega_pitch
+        imp = k_net - mass * (h * omega_pitch) ** 2 + iw * damping \
+            + a_s * a_s * iw / (g + iw * c_fed) + a_s * a_s * iw / (g + iw * c_drained)
+        q = g * a_s * iw * (force / imp) / (g + iw * c_fed)
+        for k in range(m):
+            a = 2.0 * math.pi * h * k / m
+            out[k] += q.real * math.cos(a) - q.imag * math.sin(a)
+
+
+def fed_chamber_volume(p) -> np.ndarray:
+    """Volume [m^3] of the servo chamber the spool feeds from the charge node at full
+    stroke: its dead volume and the full stroke's, V_0 + 2 a_s arm alpha_max
+    (``highfid.circuit``: chamber 1 is smallest at x = -x_max).
+
+    Parameters
+    ----------
+    p : dict of str to numpy.ndarray
+        The designs' fields.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    return p["servo_dead_volume"] + 2.0 * p["servo_area"] * p["servo_arm"] \
+        * p["pump_max_swash_angle"]
+
+
+def breathing_inputs(p, q) -> dict:
+    """The servo's columns of ``ripple.RIPPLE_FIELDS`` at full stroke: ``s_arm`` [m],
+    ``s_area`` [m^2], ``s_knet`` [N/m], ``s_mass`` [kg], ``s_damp`` [N s/m], ``s_g``
+    [m^3/(s Pa)], ``s_cfed`` and ``s_cdrained`` [m^3/Pa], ``p_e`` [m] (module docstring).
+
+    Parameters
+    ----------
+    p, q : dict of str to numpy.ndarray
+        The designs' fields and derived quantities (``rom_design.derived_quantities``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+    """
+    b_fed = bulk_modulus_of_designs(q["p_charge"], p["bulk_modulus"], p["air_fraction"])
+    b_drained = bulk_modulus_of_designs(p["case_pressure"], p["bulk_modulus"],
+                                        p["air_fraction"])
+    return dict(
+        s_arm=p["servo_arm"], s_area=p["servo_area"],
+        s_knet=p["end_stop_stiffness"] + p["servo_spring_rate"] - inertia_stiffness(p, q),
+        s_mass=p["servo_mass"], s_damp=p["servo_damping"] + p["end_stop_damping"],
+        s_g=p["control_orifice_area"] * q["cq"] / np.sqrt(p["orifice_transition_pressure"]),
+        s_cfed=fed_chamber_volume(p) / b_fed,
+        s_cdrained=p["servo_dead_volume"] / b_drained,
+        p_e=p["pump_pivot_offset"])
