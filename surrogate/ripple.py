@@ -59,9 +59,10 @@ there, +0.25 / +0.20 pp, is the stop's; the breathing takes 0.09 / 0.11 pp of it
 (1800 rpm, 623 psi, the longest notch, index -2 deg) the full model's pump-locked
 low-side pulsation is 0.337 bar peak to peak (0.210 with the stiff stop), the reduced
 model's 0.318 with the breathing and 0.202 without. The rest of the stop's path was not
-found; the plate's own motion on the stop (the servo piston's 10-15 um over the arm) is
-not modelled: an estimate, A (R sin(theta) - e) times the angle's rate summed over the
-delivering pistons, puts its flow at about 1 % of the pump's flow ripple.
+found. Not the plate's own motion on the stop (the servo piston's 10-15 um over the
+arm): carried into the pump's chamber cycle (its volume and rate at the moving angle,
+two passes with the moment; tried, not kept) it moved the ripple at design 58 by
+0.005 pp, and the training fit's R^2 from 0.9835 to 0.9826.
 """
 from __future__ import annotations
 
