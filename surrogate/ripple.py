@@ -45,24 +45,29 @@ slippers' viscous drag (paper eq 24-25; 2 % at 1525 rpm).
 Two coefficients are fitted (``surrogate.rom``): the weight of the high side's
 pulsation (``k_line``) and a factor on the motor's own ripple (``k_motor``: chiefly the
 first-order bias of ``N_STEPS``). On the 340 training designs of the seed-21 set they
-came to 1.08 and 1.03, the fit's R^2 0.9835 (1.03 / 1.05 and 0.9820 without the servo's
+came to 1.08 and 1.03, the fit's R^2 0.9833 (1.03 / 1.05 and 0.9820 without the servo's
 breathing, 1.13 / 1.15 and 0.968 before the slip and the drag were in).
 
 What the reduction still leaves out, measured against the full model (issue 37): part of
 the end stop's effect. Over the 340 training designs the full model's ripple rises by
 0.085 pp (sd 0.029) with a stop 20 times as stiff (1e9 for 5e7 N/m), more at high speed
-and with long notches. At two corners of the check set v300 (1800 rpm, 600 psi, the
-longest notch, plate index +2 deg) the stiff stop gives the reduced model's ripple
-without the breathing to 0.5 % (2.788 / 2.183 against 2.802 / 2.181 %), so its error
-there, +0.25 / +0.20 pp, is the stop's; the breathing takes 0.09 / 0.11 pp of it
-(+0.16 / +0.10 pp left). Through the low side it is right: at design 90 of that set
-(1800 rpm, 623 psi, the longest notch, index -2 deg) the full model's pump-locked
-low-side pulsation is 0.337 bar peak to peak (0.210 with the stiff stop), the reduced
-model's 0.318 with the breathing and 0.202 without. The rest of the stop's path was not
-found. Not the plate's own motion on the stop (the servo piston's 10-15 um over the
-arm): carried into the pump's chamber cycle (its volume and rate at the moving angle,
-two passes with the moment; tried, not kept) it moved the ripple at design 58 by
-0.005 pp, and the training fit's R^2 from 0.9835 to 0.9826.
+and with long notches; at four designs of the check set v300's corner of 1800 rpm,
+600 psi and the longest notch (58 and 30 at plate index +2 deg, 90 and 140 at -2) by
+0.23, 0.20, 0.25 and 0.19 pp. The stop acts through the low side: in the full model at
+design 90 the pump-locked torque moves with the stop as -0.74 N m/bar times the
+pump-locked low-side pressure (the motor's sensitivity, 0.77), which the breathing
+raises from 0.209 to 0.339 bar peak to peak. At the fitted coefficients the breathing
+lowers the reduced model's ripple at the four by 0.16, 0.14, 0.15 and 0.14 pp (60-77 %
+of the stop's effect), and its pump-locked torque follows the full model's in shape
+(correlation 0.99 with and without, 0.819 against 0.808 N m peak to peak at design
+90), its breathing flow 25 % larger there (6.4 against 5.1 l/min) and the low-side change
+it causes 13 % larger. Left: with the stiff stop the full model's ripple
+moves with the index at that corner by 0.2 pp more than the reduced model's (2.883 against
+2.788 % at 58, 3.335 against 3.437 % at 90, the reduced model without the breathing).
+Not the plate's own motion on the stop (the servo piston's 10-15 um over the arm):
+carried into the pump's chamber cycle (its volume and rate at the moving angle, two
+passes with the moment; tried, not kept) it moved the ripple at design 58 by 0.005 pp,
+and the training fit's R^2 from 0.9835 to 0.9826.
 """
 from __future__ import annotations
 
@@ -166,7 +171,7 @@ RIPPLE_FIELDS = ("dp", "p_low", "p_case", "b_liquid", "air_fraction", "cq", "dp_
                  "m_omega", "m_vd", "m_area", "m_r", "m_tan", "m_idx", "m_gl", "m_drag",
                  "v_charge", "q_charge", "cv_crack", "cv_band", "cv_area", "cv_w",
                  "fl_shift", "fl_band", "fl_area", "fl_w", "cr_set", "cr_grad", "rl_w",
-                 "s_arm", "s_area", "s_knet", "s_mass", "s_damp", "s_g", "s_cfed",
+                 "s_arm", "s_area", "s_knet", "s_mass", "s_damp", "s_kq", "s_cfed",
                  "s_cdrained", "p_e")
 
 
@@ -209,7 +214,7 @@ def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pum
     (dp, p_low, p_case, bl, eps, cq, dpt, ak, c, h, an, phn, edge, b_line, v_side,
      wp, p_vd, p_area, p_r, p_tan, p_idx, p_gl,
      wm, m_vd, m_area, m_r, m_tan, m_idx, m_gl, m_drag) = row[:30]
-    s_arm, s_area, s_knet, s_mass, s_damp, s_g, s_cfed, s_cdrained, p_e = row[43:52]
+    s_arm, s_area, s_knet, s_mass, s_damp, s_kq, s_cfed, s_cdrained, p_e = row[43:52]
     m = n // z
     dth = 2.0 * math.pi / n
     p_high = p_low + dp
@@ -224,7 +229,7 @@ def machine_waves(row, n, p_floor, z, pr, qa, qb, tq_i, tq, sens, flow, own, pum
     ring_sum(qa, z, m, pump_2)
     pump_2 *= -1.0
     swivel_moment_wave(pr, p_idx, p_area, p_r, p_e, p_tan, p_case, z, tq_i, flow)
-    breathing_flow(flow, z * wp, s_arm, s_area, s_knet, s_mass, s_damp, s_g, s_cfed,
+    breathing_flow(flow, z * wp, s_arm, s_area, s_knet, s_mass, s_damp, s_kq, dpt, s_cfed,
                    s_cdrained, servo)
     # motor: kidney A high (its intake); its speed where it draws what the pump
     # delivers (``motor_speed``), then the torque of every piston, the flow drawn

@@ -12,10 +12,12 @@ times as stiff. The charge node feeds the low side through check valve 2, so the
 breathing reaches the low side's pressure at the pump's pitch (``low_side``): at those
 designs the pump-locked part of the low side's pulsation is 0.21-0.34 bar peak to peak
 in the full model, of which the reduced model without the breathing had 0.16-0.21; at
-one of them (design 90: 1800 rpm, 623 psi, the longest notch) 0.337 bar in the full
-model, 0.210 with the stiff stop, 0.318 in the reduced model with the breathing and
-0.202 without. The flow this module gives is 25-55 % above the full model's control
-flow at those designs (the spool edge taken laminar, the charge node steady).
+one of them (design 90: 1800 rpm, 623 psi, the longest notch) 0.339 bar in the full
+model, 0.209 with the stiff stop, 0.307 in the reduced model with the breathing and
+0.196 without (its shape correlating 0.96 and 0.99 with the full model's). The flow
+this module gives at design 90 is 6.4 l/min peak to peak against the full model's 5.1
+(7.9 with the spool edge taken laminar), its shape over the pitch correlating 0.98 with
+the full model's; the charge node is held steady here.
 
 Per harmonic k of the pitch frequency (omega = k z omega_p) the piston follows the
 moment's force M / arm through its impedance
@@ -25,9 +27,12 @@ moment's force M / arm through its impedance
 
 K_net the stop's stiffness and the centring spring less the pump pistons' inertia
 (``rom_design.inertia_stiffness``), c the servo's and the stop's damping, and each servo
-chamber a compliance C = V / B behind its spool edge's laminar conductance G
-(``highfid.orifice.orifice_flow`` below its transition pressure): the fed chamber at its
-largest, at charge pressure, the drained one at its smallest, at case pressure. The
+chamber a compliance C = V / B behind its spool edge's conductance G: the fed chamber at
+its largest, at charge pressure, the drained one at its smallest, at case pressure. The
+fed chamber's pressure swings by about 0.6 bar, six times the orifices' transition
+pressure, where ``highfid.orifice.orifice_flow`` follows the square-root law, so G is
+the law's equivalent conductance at that swing (``edge_conductance``), not its laminar
+slope (which made the flow 55 % too large at design 90). The
 flow drawn from the charge node is the fed chamber's edge flow,
 G a_s i omega X / (G + i omega C_1). The charge node is held at its mean here; the low
 side's solve (``low_side.low_side_pulsation``) then draws the flow from it.
@@ -82,13 +87,49 @@ def swivel_moment_wave(pr, idx, area, r, e, tan_a, p_case, z, one, out):
     ring_sum(one, z, n // z, out)
 
 
+SQRT_LAW_GAIN = 1.1125
+"""First-harmonic gain of the square-root law, (2 / pi) * integral_0^pi sin(phi)^1.5 dphi:
+the flow k sign(dp) sqrt|dp| under dp = a sin(phi) has the fundamental 1.1125 k sqrt(a)
+sin(phi), so its equivalent conductance is 1.1125 k / sqrt(a)."""
+
+
+N_EDGE_PASSES = 4
+"""Fixed-point passes of ``breathing_flow``'s edge conductance at its swing."""
+
+
 @njit(cache=True)
-def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, g, c_fed,
+def edge_conductance(kq, dp_t, swing):
+    """Equivalent linear conductance [m^3/(s Pa)] of an orifice of ``kq`` = A cq under a
+    pressure swing of amplitude ``swing`` [Pa] (``highfid.orifice.orifice_flow``'s law,
+    Q = kq dp / (dp^2 + dp_t^2)^(1/4), eq 3): kq / ((swing / g^2)^2 + dp_t^2)^(1/4),
+    g = ``SQRT_LAW_GAIN``: the laminar kq / sqrt(dp_t) for a swing well below the
+    transition pressure, the square-root law's first harmonic well above it.
+
+    Parameters
+    ----------
+    kq : float
+        Open area times cq [m^3.5 / kg^0.5].
+    dp_t : float
+        The orifice's transition pressure [Pa].
+    swing : float
+        Amplitude of the pressure drop's oscillation [Pa].
+
+    Returns
+    -------
+    float
+    """
+    return kq / ((swing / SQRT_LAW_GAIN ** 2) ** 2 + dp_t * dp_t) ** 0.25
+
+
+@njit(cache=True)
+def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, kq, dp_t, c_fed,
                    c_drained, out):
     """Flow [m^3/s] the fed servo chamber draws from the charge node over one pitch of the
     pump, under the swivel moment's pulsation ``moment`` (module docstring), by harmonic:
     a discrete Fourier series of the pitch's samples (the mean moment only presses the
-    stop).
+    stop). The spool edges' conductance is the equivalent one at the fed chamber's own
+    pressure swing (``edge_conductance``), found by a few fixed-point passes from the
+    laminar one.
 
     Parameters
     ----------
@@ -106,8 +147,10 @@ def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, g, c_fed
         Servo piston mass [kg].
     damping : float
         The servo's and the stop's viscous damping [N s/m].
-    g : float
-        A spool edge's laminar conductance [m^3/(s Pa)].
+    kq : float
+        A spool edge's open area times cq [m^3.5 / kg^0.5].
+    dp_t : float
+        The orifices' transition pressure [Pa].
     c_fed, c_drained : float
         The two servo chambers' compliances V / B [m^3/Pa].
     out : numpy.ndarray, shape (m,)
@@ -119,8 +162,9 @@ def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, g, c_fed
         The result is written into ``out``.
     """
     m = moment.size
-    out[:] = 0.0
-    for h in range(1, m // 2 + 1):
+    n_h = m // 2
+    force = np.empty(n_h, np.complex128)
+    for h in range(1, n_h + 1):
         re = 0.0
         im = 0.0
         for k in range(m):
@@ -128,15 +172,25 @@ def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, g, c_fed
             re += moment[k] * math.cos(a)
             im -= moment[k] * math.sin(a)
         # the one-sided amplitude of a real series; the Nyquist term once
-        scale = (1.0 if 2 * h == m else 2.0) / m
-        force = complex(re, im) * scale / arm
-        iw = 1j * h * omega_pitch
-        imp = k_net - mass * (h * omega_pitch) ** 2 + iw * damping \
-            + a_s * a_s * iw / (g + iw * c_fed) + a_s * a_s * iw / (g + iw * c_drained)
-        q = g * a_s * iw * (force / imp) / (g + iw * c_fed)
-        for k in range(m):
-            a = 2.0 * math.pi * h * k / m
-            out[k] += q.real * math.cos(a) - q.imag * math.sin(a)
+        force[h - 1] = complex(re, im) * ((1.0 if 2 * h == m else 2.0) / m) / arm
+    g = kq / math.sqrt(dp_t)
+    swing = np.empty(m)
+    for _ in range(N_EDGE_PASSES + 1):
+        out[:] = 0.0
+        swing[:] = 0.0
+        for h in range(1, n_h + 1):
+            iw = 1j * h * omega_pitch
+            imp = k_net - mass * (h * omega_pitch) ** 2 + iw * damping \
+                + a_s * a_s * iw / (g + iw * c_fed) + a_s * a_s * iw / (g + iw * c_drained)
+            x = force[h - 1] / imp
+            q = g * a_s * iw * x / (g + iw * c_fed)
+            dp = q / g                       # the fed edge's drop, charge node to chamber
+            for k in range(m):
+                a = 2.0 * math.pi * h * k / m
+                ca, sa = math.cos(a), math.sin(a)
+                out[k] += q.real * ca - q.imag * sa
+                swing[k] += dp.real * ca - dp.imag * sa
+        g = edge_conductance(kq, dp_t, 0.5 * (swing.max() - swing.min()))
 
 
 def fed_chamber_volume(p) -> np.ndarray:
@@ -159,8 +213,8 @@ def fed_chamber_volume(p) -> np.ndarray:
 
 def breathing_inputs(p, q) -> dict:
     """The servo's columns of ``ripple.RIPPLE_FIELDS`` at full stroke: ``s_arm`` [m],
-    ``s_area`` [m^2], ``s_knet`` [N/m], ``s_mass`` [kg], ``s_damp`` [N s/m], ``s_g``
-    [m^3/(s Pa)], ``s_cfed`` and ``s_cdrained`` [m^3/Pa], ``p_e`` [m] (module docstring).
+    ``s_area`` [m^2], ``s_knet`` [N/m], ``s_mass`` [kg], ``s_damp`` [N s/m], ``s_kq``
+    [m^3.5/kg^0.5], ``s_cfed`` and ``s_cdrained`` [m^3/Pa], ``p_e`` [m] (module docstring).
 
     Parameters
     ----------
@@ -178,7 +232,7 @@ def breathing_inputs(p, q) -> dict:
         s_arm=p["servo_arm"], s_area=p["servo_area"],
         s_knet=p["end_stop_stiffness"] + p["servo_spring_rate"] - inertia_stiffness(p, q),
         s_mass=p["servo_mass"], s_damp=p["servo_damping"] + p["end_stop_damping"],
-        s_g=p["control_orifice_area"] * q["cq"] / np.sqrt(p["orifice_transition_pressure"]),
+        s_kq=p["control_orifice_area"] * q["cq"],
         s_cfed=fed_chamber_volume(p) / b_fed,
         s_cdrained=p["servo_dead_volume"] / b_drained,
         p_e=p["pump_pivot_offset"])
