@@ -32,10 +32,10 @@ its largest, at charge pressure, the drained one at its smallest, at case pressu
 fed chamber's pressure swings by about 0.6 bar, six times the orifices' transition
 pressure, where ``highfid.orifice.orifice_flow`` follows the square-root law, so G is
 the law's equivalent conductance at that swing (``edge_conductance``), not its laminar
-slope (which made the flow 55 % too large at design 90). The
-flow drawn from the charge node is the fed chamber's edge flow,
-G a_s i omega X / (G + i omega C_1). The charge node is held at its mean here; the low
-side's solve (``low_side.low_side_pulsation``) then draws the flow from it.
+slope (which made the flow 55 % too large at design 90). The flow drawn from the charge
+node is the fed chamber's edge flow, G a_s i omega X / (G + i omega C_1). The charge node
+is held at its mean here; the low side's solve (``low_side.low_side_pulsation``) then
+draws the flow from it.
 """
 from __future__ import annotations
 
