@@ -163,34 +163,32 @@ def breathing_flow(moment, omega_pitch, arm, a_s, k_net, mass, damping, kq, dp_t
     """
     m = moment.size
     n_h = m // 2
+    cs = np.empty(m)                     # cos and sin of 2 pi j / m: the DFT's one table
+    sn = np.empty(m)
+    for j in range(m):
+        cs[j] = math.cos(2.0 * math.pi * j / m)
+        sn[j] = math.sin(2.0 * math.pi * j / m)
     force = np.empty(n_h, np.complex128)
     for h in range(1, n_h + 1):
         re = 0.0
         im = 0.0
         for k in range(m):
-            a = 2.0 * math.pi * h * k / m
-            re += moment[k] * math.cos(a)
-            im -= moment[k] * math.sin(a)
+            re += moment[k] * cs[h * k % m]
+            im -= moment[k] * sn[h * k % m]
         # the one-sided amplitude of a real series; the Nyquist term once
         force[h - 1] = complex(re, im) * ((1.0 if 2 * h == m else 2.0) / m) / arm
     g = kq / math.sqrt(dp_t)
-    swing = np.empty(m)
-    for _ in range(N_EDGE_PASSES + 1):
+    for it in range(N_EDGE_PASSES + 1):
         out[:] = 0.0
-        swing[:] = 0.0
         for h in range(1, n_h + 1):
             iw = 1j * h * omega_pitch
             imp = k_net - mass * (h * omega_pitch) ** 2 + iw * damping \
                 + a_s * a_s * iw / (g + iw * c_fed) + a_s * a_s * iw / (g + iw * c_drained)
-            x = force[h - 1] / imp
-            q = g * a_s * iw * x / (g + iw * c_fed)
-            dp = q / g                       # the fed edge's drop, charge node to chamber
+            q = g * a_s * iw * (force[h - 1] / imp) / (g + iw * c_fed)
             for k in range(m):
-                a = 2.0 * math.pi * h * k / m
-                ca, sa = math.cos(a), math.sin(a)
-                out[k] += q.real * ca - q.imag * sa
-                swing[k] += dp.real * ca - dp.imag * sa
-        g = edge_conductance(kq, dp_t, 0.5 * (swing.max() - swing.min()))
+                out[k] += q.real * cs[h * k % m] - q.imag * sn[h * k % m]
+        if it < N_EDGE_PASSES:           # the fed edge's drop is its flow over g
+            g = edge_conductance(kq, dp_t, 0.5 * (out.max() - out.min()) / g)
 
 
 def fed_chamber_volume(p) -> np.ndarray:
